@@ -1,0 +1,1 @@
+"""MAVLink 2 links between UAVs over local UDP with emulated impairments."""

@@ -1,0 +1,1 @@
+"""Formation controller: communication graphs, H-infinity synthesis and the formation law."""

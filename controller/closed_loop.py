@@ -1,0 +1,47 @@
+"""The closed loop of the formation error under the law of Eq. 5 (Eq. 6).
+
+    d/dt xi~ = (I_N (x) A + Theta (x) B Kr + L (x) B Kc) xi~ + (I_N (x) Bd) Omega
+    z        = (I_N (x) C + Theta (x) D Kr + L (x) D Kc) xi~ + (I_N (x) Dd) Omega
+
+States are the stacked errors ``xi~ = [xi~_1; ...; xi~_N]`` (2nN), inputs the stacked
+disturbances ``Omega`` (nN, m/s^2), outputs the stacked ``z`` (2nN).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.graph import CommGraph
+from controller.model import DesignWeights, error_model
+
+__all__ = ["ClosedLoop", "closed_loop"]
+
+
+@dataclass(frozen=True)
+class ClosedLoop:
+    """State-space matrices ``(A, B, C, D)`` of Eq. 6 from Omega to z."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+
+
+def closed_loop(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray) -> ClosedLoop:
+    """Eq. 6 for gains ``Kr``, ``Kc`` (each n x 2n) on ``graph`` with design ``weights``."""
+    n = weights.n
+    Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
+    for name, K in (("Kr", Kr), ("Kc", Kc)):
+        if K.shape != (n, 2 * n):
+            raise ValueError(f"{name} must be {n} x {2 * n} (n x 2n), got {K.shape[0]} x {K.shape[1]}")
+    A, B, Bd = error_model(n)
+    I_N, Theta, L = np.eye(graph.N), graph.Theta, graph.L
+    C, D, Dd = weights.C, weights.D, weights.Dd
+    return ClosedLoop(
+        A=np.kron(I_N, A) + np.kron(Theta, B @ Kr) + np.kron(L, B @ Kc),
+        B=np.kron(I_N, Bd),
+        C=np.kron(I_N, C) + np.kron(Theta, D @ Kr) + np.kron(L, D @ Kc),
+        D=np.kron(I_N, Dd),
+    )

@@ -1,0 +1,208 @@
+"""Communication graphs of the formation (Section 2.1 of the paper).
+
+An edge ``i <- j`` with weight ``w_ij > 0`` means that UAV ``i`` receives information from
+UAV ``j``. UAV ids are 1-based, as in the paper; matrices are indexed from 0, so UAV ``i`` is
+row ``i - 1``. The Laplacian follows the paper's convention ``l_ii = sum_j w_ij`` and
+``l_ij = -w_ij``, so row ``i`` of ``L`` collects what UAV ``i`` receives.
+
+``theta_i = 1`` when UAV ``i`` receives its virtual leader's state (Eq. 4). The formation can
+only converge when every UAV is reached, along received edges, from a leader-informed UAV;
+:class:`CommGraph` rejects any other graph, naming the UAVs that are cut off.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+__all__ = ["CommGraph", "Edge", "GraphError", "chain_graph", "formation_graph", "tree_graph"]
+
+
+class GraphError(ValueError):
+    """A communication graph that the formation law cannot use (one-line message)."""
+
+
+@dataclass(frozen=True)
+class Edge:
+    """``receiver <- sender``: UAV ``receiver`` receives from UAV ``sender`` with weight > 0."""
+
+    receiver: int
+    sender: int
+    weight: float = 1.0
+
+
+class CommGraph:
+    """A weighted directed communication graph with leader-informed UAVs.
+
+    Parameters
+    ----------
+    n_uavs:
+        Number of UAVs N (ids 1..N).
+    edges:
+        Directed edges ``receiver <- sender`` (``Edge`` or ``(receiver, sender[, weight])``).
+    theta:
+        Length-N sequence of 0/1: ``theta[i-1] = 1`` when UAV i receives its virtual leader.
+
+    Raises
+    ------
+    GraphError
+        Unknown UAV ids, self-loops, duplicate edges, non-positive or non-finite weights,
+        theta of the wrong length or with values other than 0/1, no leader-informed UAV,
+        or UAVs that no leader-informed UAV reaches.
+    """
+
+    def __init__(
+        self,
+        n_uavs: int,
+        edges: Sequence[Edge | tuple[int, int] | tuple[int, int, float]],
+        theta: Sequence[int | bool],
+    ) -> None:
+        if isinstance(n_uavs, bool) or not isinstance(n_uavs, (int, np.integer)) or n_uavs < 1:
+            raise GraphError(f"number of UAVs must be a positive integer, got {n_uavs!r}")
+        self.n_uavs = int(n_uavs)
+        self.edges: tuple[Edge, ...] = tuple(self._checked_edges(edges))
+        self.theta: np.ndarray = self._checked_theta(theta)
+        unreachable = self.unreachable()
+        if unreachable:
+            ids = ", ".join(str(i) for i in unreachable)
+            informed = ", ".join(str(i) for i in self.leader_informed)
+            raise GraphError(
+                f"UAV(s) {ids} cannot be reached from a leader-informed UAV ({informed}) along "
+                "the graph's edges: the formation cannot converge"
+            )
+
+    def _checked_edges(self, edges: Sequence) -> list[Edge]:
+        checked: list[Edge] = []
+        seen: set[tuple[int, int]] = set()
+        for k, raw in enumerate(edges):
+            edge = raw if isinstance(raw, Edge) else Edge(*raw)
+            for role, uav in (("receiver", edge.receiver), ("sender", edge.sender)):
+                if isinstance(uav, bool) or not isinstance(uav, (int, np.integer)):
+                    raise GraphError(f"edge {k}: {role} must be a UAV id (integer), got {uav!r}")
+                if not 1 <= uav <= self.n_uavs:
+                    raise GraphError(
+                        f"edge {k}: unknown UAV id {uav} as {role}; allowed ids are 1..{self.n_uavs}"
+                    )
+            if edge.receiver == edge.sender:
+                raise GraphError(f"edge {k}: self-loop {edge.receiver} <- {edge.sender} is not allowed")
+            weight = edge.weight
+            if isinstance(weight, bool) or not np.isfinite(weight) or weight <= 0:
+                raise GraphError(
+                    f"edge {k} ({edge.receiver} <- {edge.sender}): weight must be a finite "
+                    f"number > 0, got {weight!r}"
+                )
+            key = (int(edge.receiver), int(edge.sender))
+            if key in seen:
+                raise GraphError(f"edge {k}: duplicate edge {key[0]} <- {key[1]}")
+            seen.add(key)
+            checked.append(Edge(key[0], key[1], float(weight)))
+        return checked
+
+    def _checked_theta(self, theta: Sequence[int | bool]) -> np.ndarray:
+        values = list(theta)
+        if len(values) != self.n_uavs:
+            raise GraphError(f"theta has {len(values)} entries, expected one per UAV ({self.n_uavs})")
+        for k, value in enumerate(values):
+            if value not in (0, 1):
+                raise GraphError(f"theta[{k}] (UAV {k + 1}) must be 0 or 1, got {value!r}")
+        arr = np.array([float(v) for v in values])
+        if not arr.any():
+            raise GraphError(
+                "theta is all zero: no UAV receives a virtual leader, so the formation has no "
+                "reference to track; set theta = 1 for at least one UAV"
+            )
+        return arr
+
+    @property
+    def N(self) -> int:  # noqa: N802 - the paper's symbol
+        """Number of UAVs."""
+        return self.n_uavs
+
+    @property
+    def leader_informed(self) -> list[int]:
+        """Ids of the UAVs with theta_i = 1."""
+        return [i + 1 for i in np.flatnonzero(self.theta)]
+
+    @cached_property
+    def W(self) -> np.ndarray:  # noqa: N802
+        """Weighted adjacency matrix (N x N): ``W[i-1, j-1] = w_ij`` for edge ``i <- j``."""
+        W = np.zeros((self.n_uavs, self.n_uavs))
+        for e in self.edges:
+            W[e.receiver - 1, e.sender - 1] = e.weight
+        return W
+
+    @cached_property
+    def L(self) -> np.ndarray:  # noqa: N802
+        """Laplacian (N x N), paper's convention: ``l_ii = sum_j w_ij``, ``l_ij = -w_ij``."""
+        return np.diag(self.W.sum(axis=1)) - self.W
+
+    @cached_property
+    def Theta(self) -> np.ndarray:  # noqa: N802
+        """``Theta_N = diag(theta_1, ..., theta_N)`` (N x N), Eq. 5."""
+        return np.diag(self.theta)
+
+    def senders_to(self, uav: int) -> list[int]:
+        """Ids of the UAVs that ``uav`` receives from (its in-neighbours), ascending."""
+        return sorted(e.sender for e in self.edges if e.receiver == uav)
+
+    def receivers_of(self, uav: int) -> list[int]:
+        """Ids of the UAVs that receive from ``uav``, ascending."""
+        return sorted(e.receiver for e in self.edges if e.sender == uav)
+
+    def unreachable(self) -> list[int]:
+        """UAVs not reached from any leader-informed UAV along sender -> receiver paths."""
+        reached = set(self.leader_informed)
+        queue = deque(reached)
+        while queue:
+            j = queue.popleft()
+            for i in self.receivers_of(j):
+                if i not in reached:
+                    reached.add(i)
+                    queue.append(i)
+        return [i for i in range(1, self.n_uavs + 1) if i not in reached]
+
+    def __repr__(self) -> str:
+        edges = ", ".join(f"{e.receiver}<-{e.sender}" for e in self.edges)
+        return f"CommGraph(N={self.n_uavs}, theta={self.theta.astype(int).tolist()}, edges=[{edges}])"
+
+
+def chain_graph(n_uavs: int) -> CommGraph:
+    """UAV 1 receives the leader; UAV k receives from UAV k-1 (a directed chain).
+
+    Deep graphs like this one make Theorem 1's bound grow quickly with the depth (disturbances
+    are amplified along the chain), see docs/synthesis.md.
+    """
+    edges = [Edge(k, k - 1) for k in range(2, n_uavs + 1)]
+    return CommGraph(n_uavs, edges, [1] + [0] * (n_uavs - 1))
+
+
+def tree_graph(n_uavs: int, branching: int = 2) -> CommGraph:
+    """UAV 1 receives the leader; UAV k receives from UAV (k - 2) // branching + 1 (a tree)."""
+    edges = [Edge(k, (k - 2) // branching + 1) for k in range(2, n_uavs + 1)]
+    return CommGraph(n_uavs, edges, [1] + [0] * (n_uavs - 1))
+
+
+def formation_graph(n_uavs: int, group_size: int = 3) -> CommGraph:
+    """The paper's structure replicated: groups of ``group_size`` UAVs.
+
+    The first UAV of each group (its head: UAVs 1, 1 + g, 1 + 2g, ...) receives its virtual
+    leader (theta = 1) and exchanges states with the neighbouring heads in both directions;
+    the other UAVs of the group receive from their head. For 6 UAVs and groups of 3 this is
+    the paper's graph with UAVs renumbered (heads 1 and 4 instead of 1 and 2).
+    """
+    if group_size < 1:
+        raise GraphError(f"group_size must be >= 1, got {group_size}")
+    heads = list(range(1, n_uavs + 1, group_size))
+    edges = []
+    for a, b in zip(heads, heads[1:]):
+        edges += [Edge(a, b), Edge(b, a)]
+    for uav in range(1, n_uavs + 1):
+        head = heads[(uav - 1) // group_size]
+        if uav != head:
+            edges.append(Edge(uav, head))
+    theta = [1 if uav in heads else 0 for uav in range(1, n_uavs + 1)]
+    return CommGraph(n_uavs, edges, theta)

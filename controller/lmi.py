@@ -1,0 +1,178 @@
+"""The bounded-real-lemma LMI of Theorem 1 (Eqs. 7-15), written once with CasADi symbolics.
+
+Unknowns: ``mu`` (scalar), ``J = J^T > 0`` (2n x 2n), ``Yr`` and ``Yc`` (n x 2n). With
+``Theta = diag(theta_i)`` and the Laplacian ``L`` (N x N), the LMI is (``He(X) = X + X^T``,
+``(x)`` the Kronecker product; ``shared/paper/NOTES.md`` fixes the paper's typos)::
+
+    [ He(I_N(x)AJ + Theta(x)B Yr + L(x)B Yc)   I_N(x)Bd     (I_N(x)CJ + Theta(x)D Yr + L(x)D Yc)^T ]
+    [ *                                         -mu I_Nn     (I_N(x)Dd)^T                           ]  < 0
+    [ *                                         *            -I_N2n                                 ]
+
+The rows are then permuted so that the 5n rows that belong to UAV i (its 2n state, n
+disturbance and 2n output rows) are contiguous: a symmetric permutation does not change
+definiteness, and in this order the matrix has the block sparsity of the undirected graph,
+which the solvers exploit.
+
+The matrix is affine in the decision vector ``x = [mu; vech(J); vec(Yr); vec(Yc)]``:
+``M(x) = M0 + sum_k x_k M_k``. :class:`Theorem1LMI` holds the symbolic matrix, its numeric
+evaluation and that affine basis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sp
+
+from controller.graph import CommGraph
+from controller.model import DesignWeights, error_model
+
+__all__ = ["Theorem1LMI", "Theorem1Point"]
+
+
+@dataclass(frozen=True)
+class Theorem1Point:
+    """A point of Theorem 1's decision variables (mu, J, Yr, Yc) and its gains (Eqs. 12-15)."""
+
+    mu: float
+    J: np.ndarray
+    Yr: np.ndarray
+    Yc: np.ndarray
+
+    @property
+    def Kr(self) -> np.ndarray:  # noqa: N802
+        """Leader-tracking gain ``Kr = Yr J^-1`` (n x 2n), Eq. 12."""
+        return np.linalg.solve(self.J.T, self.Yr.T).T
+
+    @property
+    def Kc(self) -> np.ndarray:  # noqa: N802
+        """Consensus gain ``Kc = Yc J^-1`` (n x 2n), Eq. 13."""
+        return np.linalg.solve(self.J.T, self.Yc.T).T
+
+    @property
+    def gamma(self) -> float:
+        """Guaranteed H-infinity bound ``gamma = sqrt(mu)``, Eq. 15."""
+        return float(np.sqrt(self.mu))
+
+
+def _sym_from_vech(v: ca.SX, size: int) -> ca.SX:
+    """Symmetric size x size matrix from its lower triangle, stacked column by column."""
+    M = ca.SX.zeros(size, size)
+    k = 0
+    for j in range(size):
+        for i in range(j, size):
+            M[i, j] = v[k]
+            M[j, i] = v[k]
+            k += 1
+    return M
+
+
+def _sparse(M: np.ndarray) -> ca.DM:
+    return ca.sparsify(ca.DM(M))
+
+
+class Theorem1LMI:
+    """Theorem 1's LMI for a communication graph and design weights.
+
+    ``size`` = 5nN rows; ``n_vars`` = 1 + n(2n+1) + 4n^2 unknowns (27 for n = 2).
+    """
+
+    def __init__(self, graph: CommGraph, weights: DesignWeights) -> None:
+        self.graph = graph
+        self.weights = weights
+        self.n = n = weights.n
+        self.N = N = graph.N
+        self.A, self.B, self.Bd = error_model(n)
+        self.size = 5 * n * N
+        self.n_J = n * (2 * n + 1)
+        self.n_Y = 2 * n * n
+        self.n_vars = 1 + self.n_J + 2 * self.n_Y
+        self.x = ca.SX.sym("x", self.n_vars)
+
+    # -- decision vector <-> matrices ------------------------------------------------------
+    def split(self, x: ca.SX | np.ndarray) -> tuple:
+        """``(mu, J, Yr, Yc)`` from the decision vector (symbolic or numeric)."""
+        n, nJ, nY = self.n, self.n_J, self.n_Y
+        if isinstance(x, (ca.SX, ca.MX)):
+            mu = x[0]
+            J = _sym_from_vech(x[1 : 1 + nJ], 2 * n)
+            Yr = ca.reshape(x[1 + nJ : 1 + nJ + nY], n, 2 * n)
+            Yc = ca.reshape(x[1 + nJ + nY :], n, 2 * n)
+            return mu, J, Yr, Yc
+        x = np.asarray(x, dtype=float).ravel()
+        J = np.zeros((2 * n, 2 * n))
+        rows, cols = np.triu_indices(2 * n)  # row-major upper == column-major lower, transposed
+        J[cols, rows] = x[1 : 1 + nJ]
+        J[rows, cols] = x[1 : 1 + nJ]
+        Yr = x[1 + nJ : 1 + nJ + nY].reshape(2 * n, n).T
+        Yc = x[1 + nJ + nY :].reshape(2 * n, n).T
+        return float(x[0]), J, Yr, Yc
+
+    def join(self, mu: float, J: np.ndarray, Yr: np.ndarray, Yc: np.ndarray) -> np.ndarray:
+        """The decision vector of ``(mu, J, Yr, Yc)``; inverse of :meth:`split`."""
+        n = self.n
+        rows, cols = np.triu_indices(2 * n)
+        return np.concatenate([[mu], np.asarray(J)[cols, rows], np.asarray(Yr).T.ravel(),
+                               np.asarray(Yc).T.ravel()])
+
+    def point(self, x: np.ndarray) -> Theorem1Point:
+        """The decision vector as a :class:`Theorem1Point`."""
+        return Theorem1Point(*self.split(x))
+
+    # -- the matrix ----------------------------------------------------------------------
+    @cached_property
+    def permutation(self) -> np.ndarray:
+        """Row order grouping each UAV's 5n rows (state 2n, disturbance n, output 2n)."""
+        n, N = self.n, self.N
+        order = []
+        for i in range(N):
+            order += list(range(2 * n * i, 2 * n * (i + 1)))  # state rows
+            order += list(range(2 * n * N + n * i, 2 * n * N + n * (i + 1)))  # disturbance rows
+            order += list(range(3 * n * N + 2 * n * i, 3 * n * N + 2 * n * (i + 1)))  # output
+        return np.array(order)
+
+    def matrix_in_paper_order(self, x: ca.SX) -> ca.SX:
+        """The LMI matrix of Theorem 1 in the paper's block order (Eq. 10-11 with NOTES.md)."""
+        mu, J, Yr, Yc = self.split(x)
+        A, B, Bd = self.A, self.B, self.Bd
+        C, D, Dd = self.weights.C, self.weights.D, self.weights.Dd
+        N, n = self.N, self.n
+        IN = _sparse(np.eye(N))
+        Theta = _sparse(self.graph.Theta)
+        L = _sparse(self.graph.L)
+        X = ca.kron(IN, A @ J) + ca.kron(Theta, B @ Yr) + ca.kron(L, B @ Yc)
+        Z = ca.kron(IN, C @ J) + ca.kron(Theta, D @ Yr) + ca.kron(L, D @ Yc)  # output row
+        IBd = ca.kron(IN, _sparse(Bd))
+        IDd = ca.kron(IN, _sparse(Dd))
+        top = ca.horzcat(X + X.T, IBd, Z.T)
+        mid = ca.horzcat(IBd.T, -mu * ca.SX.eye(N * n), IDd.T)
+        bot = ca.horzcat(Z, IDd, -ca.SX.eye(N * 2 * n))
+        return ca.vertcat(top, mid, bot)
+
+    @cached_property
+    def symbolic(self) -> ca.SX:
+        """``M(x)`` (size x size, symbolic in :attr:`x`), rows grouped by UAV."""
+        M = self.matrix_in_paper_order(self.x)
+        p = self.permutation.tolist()
+        return M[p, p]
+
+    @cached_property
+    def function(self) -> ca.Function:
+        """CasADi function ``x -> M(x)``."""
+        return ca.Function("theorem1_lmi", [self.x], [self.symbolic], ["x"], ["M"])
+
+    def evaluate(self, x: np.ndarray) -> np.ndarray:
+        """``M(x)`` as a dense numpy array (rows grouped by UAV)."""
+        return np.asarray(self.function(np.asarray(x, dtype=float)).full())
+
+    @cached_property
+    def affine_basis(self) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(G, m0)`` with ``vec(M(x)) = m0 + G x`` (column-major vec, exact: M is affine)."""
+        v = ca.vec(ca.densify(self.symbolic))
+        jac = ca.Function("lmi_affine", [self.x], [ca.jacobian(v, self.x), v])
+        G, m0 = jac(np.zeros(self.n_vars))
+        G = sp.csc_matrix(G.sparse()) if hasattr(G, "sparse") else sp.csc_matrix(G.full())
+        return G, np.asarray(m0.full()).ravel()

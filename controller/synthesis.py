@@ -1,0 +1,160 @@
+"""H-infinity synthesis of the formation gains, Theorem 1 of the paper (Eqs. 7-15).
+
+``synthesize`` builds the LMI of :mod:`controller.lmi` for a graph and design weights,
+minimises mu with a backend, turns the point into gains ``Kr = Yr J^-1``, ``Kc = Yc J^-1``
+(Eqs. 12-13) and certifies the result independently (:mod:`controller.certificate`).
+
+Backends (``solver``):
+
+* ``"casadi"``: log-det barrier method, IPOPT through CasADi (:mod:`controller.backends.casadi_barrier`);
+* ``"clarabel"``: conic program for Clarabel (:mod:`controller.backends.clarabel_sdp`);
+* ``"auto"`` (default): casadi; then clarabel when casadi fails, ends inaccurate, or its
+  certificate fails. The result records which backend produced it and why the fallback was taken.
+
+The strict LMI ``M(x) < 0`` is imposed as ``M(x) <= -eps I`` and ``J >= eps I``, and both
+backends solve it to a relative accuracy of about ``rtol`` in mu; the gains are well defined
+only because the solve is tight (the optimum is flat in the gains, see docs/synthesis.md).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.backends import BackendError, BackendOutcome, LMIInfeasible
+from controller.certificate import Certificate, certify
+from controller.graph import CommGraph
+from controller.lmi import Theorem1LMI, Theorem1Point
+from controller.model import DesignWeights
+
+__all__ = ["SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "synthesize"]
+
+log = logging.getLogger(__name__)
+
+SOLVERS = ("auto", "casadi", "clarabel")
+
+
+class SynthesisError(RuntimeError):
+    """Synthesis produced no certified gains (one-line reason)."""
+
+
+class InfeasibleSynthesis(SynthesisError):
+    """Theorem 1's LMI has no solution for this graph, weights and gamma bound."""
+
+
+@dataclass(frozen=True)
+class SynthesisResult:
+    """Certified gains of Theorem 1.
+
+    ``Kr``, ``Kc``: n x 2n (acceleration per metre and per m/s); ``mu``, ``gamma = sqrt(mu)``;
+    ``solver``: the backend that produced the point; ``fallback_reason``: why ``auto`` left
+    casadi (None otherwise); ``seconds``: wall time of build, solve and certificate.
+    """
+
+    point: Theorem1Point
+    certificate: Certificate
+    solver: str
+    status: str
+    iterations: int
+    fallback_reason: str | None
+    seconds: float
+
+    @property
+    def Kr(self) -> np.ndarray:  # noqa: N802
+        return self.point.Kr
+
+    @property
+    def Kc(self) -> np.ndarray:  # noqa: N802
+        return self.point.Kc
+
+    @property
+    def mu(self) -> float:
+        return self.point.mu
+
+    @property
+    def gamma(self) -> float:
+        return self.point.gamma
+
+    def as_dict(self) -> dict:
+        """The JSON form printed by ``uavform synthesize --json``."""
+        return {
+            "Kr": self.Kr.tolist(),
+            "Kc": self.Kc.tolist(),
+            "mu": self.mu,
+            "gamma": self.gamma,
+            "solver": self.solver,
+            "fallback_reason": self.fallback_reason,
+            "certificate": self.certificate.as_dict(),
+            "seconds": self.seconds,
+        }
+
+
+def _run_backend(name: str, lmi: Theorem1LMI, eps: float, mu_max: float | None) -> BackendOutcome:
+    if name == "casadi":
+        from controller.backends import casadi_barrier
+
+        return casadi_barrier.solve(lmi, eps=eps, mu_max=mu_max)
+    from controller.backends import clarabel_sdp
+
+    return clarabel_sdp.solve(lmi, eps=eps, mu_max=mu_max)
+
+
+def synthesize(
+    graph: CommGraph,
+    weights: DesignWeights | None = None,
+    *,
+    solver: str = "auto",
+    max_gamma: float | None = None,
+    eps: float = 1e-6,
+) -> SynthesisResult:
+    """Minimise the H-infinity bound of Theorem 1 and return certified gains.
+
+    ``weights`` default to :meth:`DesignWeights.default` for n = 2. ``max_gamma`` (optional)
+    bounds gamma from above: the synthesis is infeasible when no gains achieve it.
+
+    Raises :class:`InfeasibleSynthesis` when the LMI has no solution, :class:`SynthesisError`
+    when no backend returns a certified point, ``ValueError`` for a bad ``solver`` name.
+    """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; allowed: {', '.join(SOLVERS)}")
+    if max_gamma is not None and not (np.isfinite(max_gamma) and max_gamma > 0):
+        raise ValueError(f"max_gamma must be a finite number > 0, got {max_gamma!r}")
+    weights = weights if weights is not None else DesignWeights.default()
+    mu_max = None if max_gamma is None else float(max_gamma) ** 2
+    start = time.perf_counter()
+    lmi = Theorem1LMI(graph, weights)
+    order = ["casadi", "clarabel"] if solver == "auto" else [solver]
+    fallback_reason: str | None = None
+    for name in order:
+        try:
+            outcome = _run_backend(name, lmi, eps, mu_max)
+        except LMIInfeasible as exc:
+            raise InfeasibleSynthesis(str(exc)) from None
+        except BackendError as exc:
+            reason = f"{name} failed: {exc}"
+        else:
+            point = lmi.point(outcome.x)
+            certificate = certify(lmi, point)
+            if not outcome.accurate:
+                reason = f"{name} ended inaccurate ({outcome.status})"
+            elif not certificate.passed:
+                reason = f"{name} certificate failed: {'; '.join(certificate.failures)}"
+            else:
+                seconds = time.perf_counter() - start
+                log.info("synthesis: %s, mu = %.6g after %.3f s", name, point.mu, seconds)
+                return SynthesisResult(
+                    point, certificate, name, outcome.status, outcome.iterations, fallback_reason, seconds
+                )
+            if name == order[-1] and certificate.passed:
+                # The last backend is inaccurate but its point is certified: usable, say so.
+                log.warning("synthesis: %s", reason)
+                return SynthesisResult(
+                    point, certificate, name, outcome.status, outcome.iterations,
+                    fallback_reason or reason, time.perf_counter() - start,
+                )
+        log.warning("synthesis: %s", reason)
+        fallback_reason = reason
+    raise SynthesisError(fallback_reason or "no backend ran")

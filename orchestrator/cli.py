@@ -1,0 +1,168 @@
+"""The ``uavform`` command line.
+
+``uavform synthesize [SCENARIO] [--solver auto|casadi|clarabel] [--gains paper] [--json]``
+designs (or, with ``--gains paper``, evaluates) the formation gains of Theorem 1 for a
+scenario (default: the paper's, ``scenarios/paper.toml``).
+
+Exit codes: 0 success, 1 the solvers produced no certified result, 2 bad input (a rejected
+scenario, bad arguments, an infeasible problem). Errors are one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+
+__all__ = ["main"]
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the project's one-line error format (exit code 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"uavform: error: {message}\n")
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="uavform", description="Robust multi-UAV formation control toolkit.")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    synth = commands.add_parser(
+        "synthesize",
+        help="design the formation gains (H-infinity, Theorem 1) and certify them",
+        description="Design the formation gains Kr, Kc of Theorem 1 for a scenario and certify "
+        "them independently (LMI eigenvalues, closed-loop stability, true H-infinity norm).",
+    )
+    synth.add_argument("scenario", nargs="?", default=None,
+                       help="scenario TOML file (default: the paper's scenario)")
+    synth.add_argument("--solver", choices=("auto", "casadi", "clarabel"), default=None,
+                       help="LMI backend (default: the scenario's synthesis.solver, 'auto')")
+    synth.add_argument("--gains", choices=("paper",), default=None,
+                       help="evaluate the paper's published gains (Eqs. 25-26) instead of "
+                       "synthesizing")
+    synth.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    synth.set_defaults(handler=_synthesize)
+    return parser
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"uavform: error: {message}", file=sys.stderr)
+    return code
+
+
+def _matrix_rows(K: np.ndarray) -> list[str]:
+    K = np.where(np.abs(K) < 5e-5, 0.0, K)  # print solver round-off as 0, not -0.0000
+    return ["[" + "  ".join(f"{v:9.4f}" for v in row) + " ]" for row in K]
+
+
+def _frequency(omega: float | None) -> str:
+    if omega is None or omega < 1e-6:
+        return "0 rad/s (DC)"
+    return f"{omega:.4g} rad/s"
+
+
+def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
+    width = max(len(k) for k, _ in rows)
+    print(title)
+    for key, value in rows:
+        print(f"  {key:<{width}}  {value}")
+
+
+def _synthesize(args: argparse.Namespace) -> int:
+    from controller.certificate import PAPER_KC, PAPER_KR, analyse_gains
+    from controller.model import DesignWeights
+    from controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
+    from orchestrator.scenario import ScenarioError, load_scenario
+
+    try:
+        scenario = load_scenario(args.scenario)
+        graph = scenario.comm_graph()
+    except ScenarioError as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    spec = scenario.synthesis
+    n = scenario.formation.dimension
+    defaults = DesignWeights.default(n)
+    weights = DesignWeights(
+        C=defaults.C if spec.C is None else spec.C,
+        D=defaults.D if spec.D is None else spec.D,
+        Dd=defaults.Dd if spec.Dd is None else spec.Dd,
+    )
+    gains = args.gains or ("paper" if spec.gains == "paper" else None)
+
+    if gains == "paper":
+        if n != 2:
+            return _fail(f"the paper's gains are for a planar formation (n = 2); this scenario "
+                         f"has formation.dimension = {n}", EXIT_USAGE)
+        start = time.perf_counter()
+        analysis = analyse_gains(graph, weights, PAPER_KR, PAPER_KC)
+        seconds = time.perf_counter() - start
+        if args.json:
+            print(json.dumps({
+                "Kr": PAPER_KR.tolist(), "Kc": PAPER_KC.tolist(), "mu": None, "gamma": None,
+                "solver": "paper", "fallback_reason": None,
+                "certificate": {"lmi_max_eig": None, "J_min_eig": None,
+                                "spectral_abscissa": analysis.spectral_abscissa,
+                                "hinf_norm": analysis.hinf_norm},
+                "stable": analysis.stable, "seconds": seconds,
+            }))
+        else:
+            _print_table(f"Published gains of the paper (Eqs. 25-26) on scenario '{scenario.name}'", [
+                ("Kr", _matrix_rows(PAPER_KR)[0]), ("", _matrix_rows(PAPER_KR)[1]),
+                ("Kc", _matrix_rows(PAPER_KC)[0]), ("", _matrix_rows(PAPER_KC)[1]),
+                ("closed loop", "stable" if analysis.stable else "UNSTABLE"),
+                ("spectral abscissa", f"{analysis.spectral_abscissa:.6f} 1/s"),
+                ("slowest time constant", f"{analysis.slowest_time_constant:.3f} s"),
+                ("H-inf norm Omega -> z", "unbounded" if analysis.hinf_norm is None
+                 else f"{analysis.hinf_norm:.6f} (peak at {_frequency(analysis.peak_frequency)})"),
+            ])
+        return EXIT_OK if analysis.stable else EXIT_FAILED
+
+    try:
+        result = synthesize(graph, weights, solver=args.solver or spec.solver,
+                            max_gamma=spec.max_gamma)
+    except InfeasibleSynthesis as exc:
+        return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
+    except SynthesisError as exc:
+        return _fail(f"{scenario.name}: synthesis failed: {exc}", EXIT_FAILED)
+    if args.json:
+        print(json.dumps(result.as_dict()))
+        return EXIT_OK
+    cert = result.certificate
+    _print_table(f"H-infinity formation gains (Theorem 1) for scenario '{scenario.name}'", [
+        ("Kr", _matrix_rows(result.Kr)[0]), *[("", r) for r in _matrix_rows(result.Kr)[1:]],
+        ("Kc", _matrix_rows(result.Kc)[0]), *[("", r) for r in _matrix_rows(result.Kc)[1:]],
+        ("mu", f"{result.mu:.6f}"),
+        ("gamma = sqrt(mu)", f"{result.gamma:.6f}"),
+        ("backend", result.solver + (f" (fallback: {result.fallback_reason})"
+                                     if result.fallback_reason else "")),
+        ("certificate", "PASSED" if cert.passed else "FAILED: " + "; ".join(cert.failures)),
+        ("  LMI max eigenvalue", f"{cert.lmi_max_eig:.3e}  (< 0)"),
+        ("  J min eigenvalue", f"{cert.J_min_eig:.3e}  (> 0)"),
+        ("  spectral abscissa", f"{cert.spectral_abscissa:.6f} 1/s  (< 0)"),
+        ("  true H-inf norm", f"{cert.hinf_norm:.6f}  (<= gamma)"),
+        ("time", f"{result.seconds:.3f} s"),
+    ])
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``uavform`` console script; returns the exit code."""
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="uavform: %(levelname)s: %(message)s", stream=sys.stderr)
+    if args.command is None:
+        parser.print_help(sys.stderr)
+        return EXIT_USAGE
+    try:
+        return int(args.handler(args))
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)

@@ -1,0 +1,765 @@
+"""Scenario files: loading and validating the TOML description of one formation run.
+
+A scenario names the communication graph, the formation (groups and offsets), the virtual
+leaders' trajectories, the actuator saturations and the H-infinity synthesis settings. Every
+key, its type, unit, frame, default and allowed values is listed once, in :data:`SCHEMA`;
+``docs/scenario.md`` documents the same table (a test checks that they agree).
+
+Positions and velocities are in metres and metres per second in the ENU world frame (x east,
+y north, z up). UAV ids and leader numbers are 1-based, as in the paper. Indices in key paths
+(``graph.edges[2].weight``) are 0-based, as in Python; where an array is per UAV or per leader
+the message adds the id, e.g. ``formation.offsets[2] (UAV 3)``.
+
+Every problem raises :class:`ScenarioError` with a one-line message
+``<file>: <dotted.key>: <problem>, got <value>``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import logging
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from controller.graph import CommGraph
+
+__all__ = [
+    "PAPER_SCENARIO",
+    "SCHEMA",
+    "EdgeSpec",
+    "FormationSpec",
+    "GraphSpec",
+    "KeySpec",
+    "LeaderSpec",
+    "SaturationSpec",
+    "Scenario",
+    "ScenarioError",
+    "SynthesisSpec",
+    "load_scenario",
+]
+
+logger = logging.getLogger(__name__)
+
+#: The paper's scenario (Section 4), shipped at the repository root in ``scenarios/``.
+PAPER_SCENARIO: Path = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
+
+
+class ScenarioError(ValueError):
+    """An unreadable or invalid scenario; the one-line message names the file and the key."""
+
+
+# --------------------------------------------------------------------------------------------
+# The key schema: the single list of allowed keys
+# --------------------------------------------------------------------------------------------
+
+
+class Kind(Enum):
+    """The TOML type a key must have."""
+
+    STRING = "string"
+    INTEGER = "integer"
+    NUMBER = "number"
+    INTEGERS = "array of integers"
+    NUMBERS = "array of numbers"
+    ROWS = "array of arrays of numbers"
+    MATRIX = "matrix (array of rows of numbers)"
+    TABLE = "table"
+    TABLES = "array of tables"
+
+
+class _Marker(Enum):
+    REQUIRED = "required"
+    DERIVED = "derived"
+
+
+#: Default of a key that must be present.
+REQUIRED = _Marker.REQUIRED
+#: Default of a key whose default depends on other keys (described in ``KeySpec.default_text``).
+DERIVED = _Marker.DERIVED
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """One allowed scenario key.
+
+    ``path`` is dotted; ``[]`` marks the elements of an array of tables (``graph.edges[]``).
+    ``choices`` and ``minimum`` (inclusive) apply to a scalar or to each element of an array.
+    ``allowed`` is the human-readable range, including checks that involve other keys.
+    """
+
+    path: str
+    kind: Kind
+    default: Any = REQUIRED
+    unit: str = ""
+    allowed: str = ""
+    doc: str = ""
+    choices: tuple[Any, ...] | None = None
+    minimum: int | float | None = None
+    default_text: str = ""
+
+    @property
+    def default_repr(self) -> str:
+        """The default as written in the docs."""
+        if self.default_text:
+            return self.default_text
+        if self.default is REQUIRED:
+            return "required"
+        if self.default is None:
+            return "absent"
+        return _toml_literal(self.default)
+
+
+_ENU = "ENU world frame"
+
+SCHEMA: tuple[KeySpec, ...] = (
+    KeySpec("name", Kind.STRING, DERIVED, allowed="non-empty",
+            doc="Short name of the scenario, used in result directory names.",
+            default_text="the file name without .toml"),
+    KeySpec("description", Kind.STRING, "", doc="Free text describing the scenario."),
+    # [graph]
+    KeySpec("graph", Kind.TABLE, REQUIRED, doc="Communication graph between the UAVs."),
+    KeySpec("graph.uavs", Kind.INTEGER, REQUIRED, allowed=">= 1", minimum=1,
+            doc="Number of UAVs N; UAV ids are 1..N."),
+    KeySpec("graph.theta", Kind.INTEGERS, REQUIRED, allowed="N entries, each 0 or 1",
+            choices=(0, 1),
+            doc="theta[i-1] = 1 when UAV i receives its virtual leader's state (Theta_N, Eq. 5)."),
+    KeySpec("graph.edges", Kind.TABLES, (), default_text="[] (no links)",
+            allowed="no duplicate receiver/sender pairs; every UAV reachable from a UAV with "
+                    "theta = 1",
+            doc="Directed links: UAV `receiver` receives information from UAV `sender`."),
+    KeySpec("graph.edges[].receiver", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N",
+            doc="UAV i of w_ij: the UAV that receives."),
+    KeySpec("graph.edges[].sender", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N, != receiver",
+            doc="UAV j of w_ij: the UAV that sends."),
+    KeySpec("graph.edges[].weight", Kind.NUMBER, 1.0, allowed="> 0, finite",
+            doc="Weight w_ij of the link in the Laplacian."),
+    # [formation]
+    KeySpec("formation", Kind.TABLE, REQUIRED,
+            doc="Groups and geometric offsets of the formation."),
+    KeySpec("formation.dimension", Kind.INTEGER, 2, allowed="2 or 3", choices=(2, 3),
+            doc="Dimension n of the formation law (2: planar x, y; altitude held separately)."),
+    KeySpec("formation.groups", Kind.INTEGERS, DERIVED, allowed="N entries, each a leader number "
+            "1..L", minimum=1, default_text="every UAV in group 1",
+            doc="groups[i-1] = number of the virtual leader UAV i follows."),
+    KeySpec("formation.offsets", Kind.ROWS, REQUIRED, unit="m",
+            allowed="N rows of n finite numbers",
+            doc=f"offsets[i-1] = h_i, UAV i's desired position relative to its group's virtual "
+                f"leader ({_ENU})."),
+    # [[leaders]]
+    KeySpec("leaders", Kind.TABLES, REQUIRED, allowed="at least one; each used by a group",
+            doc="Virtual leaders, numbered 1..L in file order: p_vl(t) = position + velocity * t."),
+    KeySpec("leaders[].position", Kind.NUMBERS, REQUIRED, unit="m", allowed="n finite numbers",
+            doc=f"Leader position at t = 0 ({_ENU})."),
+    KeySpec("leaders[].velocity", Kind.NUMBERS, DERIVED, unit="m/s", allowed="n finite numbers",
+            default_text="zeros (a fixed leader)", doc=f"Constant leader velocity ({_ENU})."),
+    # [saturation]
+    KeySpec("saturation", Kind.TABLE, {}, default_text="all defaults",
+            doc="Actuator limits of every UAV's inner loop."),
+    KeySpec("saturation.propeller_force", Kind.NUMBERS, (0.0, 20.0), unit="N",
+            allowed="[lower, upper], 0 <= lower < upper",
+            doc="Thrust range of each propeller (rotor frame, along the rotor axis)."),
+    KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-5.0, 5.0), unit="N.m",
+            allowed="[lower, upper], lower < upper",
+            doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
+    # [synthesis]
+    KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
+            doc="H-infinity gain synthesis (Theorem 1)."),
+    KeySpec("synthesis.solver", Kind.STRING, "auto", allowed='"auto", "casadi" or "clarabel"',
+            choices=("auto", "casadi", "clarabel"), doc="SDP solver for the LMI of Theorem 1."),
+    KeySpec("synthesis.C", Kind.MATRIX, None, allowed="2n x 2n, finite",
+            default_text="absent: controller.model defaults (diag(I_n, 1.75 I_n), docs/synthesis.md)",
+            doc="Weight of the error state in z = C xi~ + D u + Dd Omega."),
+    KeySpec("synthesis.D", Kind.MATRIX, None, allowed="2n x n, finite",
+            default_text="absent: controller.model defaults ([I_n; 1.5 I_n], docs/synthesis.md)",
+            doc="Weight of the command u in z."),
+    KeySpec("synthesis.Dd", Kind.MATRIX, None, allowed="2n x n, finite",
+            default_text="absent: controller.model defaults (0, docs/synthesis.md)",
+            doc="Weight of the disturbance Omega in z."),
+    KeySpec("synthesis.gains", Kind.STRING, "synthesize", allowed='"synthesize" or "paper"',
+            choices=("synthesize", "paper"),
+            doc='"synthesize": solve Theorem 1; "paper": use the published Kr, Kc (Eqs. 25-26).'),
+    KeySpec("synthesis.max_gamma", Kind.NUMBER, None, allowed="> 0, finite",
+            default_text="absent: no bound (gamma < 1000)",
+            doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
+                "gamma <= max_gamma."),
+)
+
+_BY_PATH: dict[str, KeySpec] = {spec.path: spec for spec in SCHEMA}
+
+
+def _children(pattern: str) -> dict[str, KeySpec]:
+    """The keys directly inside the table ``pattern`` ("" for the top level)."""
+    prefix = f"{pattern}." if pattern else ""
+    return {
+        spec.path[len(prefix):]: spec
+        for spec in SCHEMA
+        if spec.path.startswith(prefix) and "." not in spec.path[len(prefix):]
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# The validated scenario
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EdgeSpec:
+    """Link ``receiver <- sender``: UAV ``receiver`` receives from UAV ``sender`` (w_ij > 0)."""
+
+    receiver: int
+    sender: int
+    weight: float = 1.0
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """Communication graph: N UAVs (ids 1..N), leader-informed flags theta (0/1), edges."""
+
+    uavs: int
+    theta: tuple[int, ...]
+    edges: tuple[EdgeSpec, ...]
+
+
+@dataclass(frozen=True)
+class FormationSpec:
+    """Formation plan: dimension n, 1-based leader number per UAV, offsets h_i (m, ENU)."""
+
+    dimension: int
+    groups: tuple[int, ...]
+    offsets: tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class LeaderSpec:
+    """Virtual leader ``p_vl(t) = position + velocity * t`` (m, m/s, ENU world frame)."""
+
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+    def at(self, t: float) -> np.ndarray:
+        """Leader position (m, ENU) at time ``t`` (s)."""
+        return np.asarray(self.position) + np.asarray(self.velocity) * t
+
+
+@dataclass(frozen=True)
+class SaturationSpec:
+    """Actuator ranges (lower, upper): propeller force (N), rotor-tilt torque (N.m)."""
+
+    propeller_force: tuple[float, float] = (0.0, 20.0)
+    tilt_torque: tuple[float, float] = (-5.0, 5.0)
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisSpec:
+    """Synthesis settings; ``C``, ``D``, ``Dd`` are read-only arrays or None (model defaults)."""
+
+    solver: str = "auto"
+    C: np.ndarray | None = None
+    D: np.ndarray | None = None
+    Dd: np.ndarray | None = None
+    gains: str = "synthesize"
+    max_gamma: float | None = None
+
+    def _matrices(self) -> tuple[np.ndarray | None, ...]:
+        return (self.C, self.D, self.Dd)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SynthesisSpec):
+            return NotImplemented
+        return (self.solver, self.gains, self.max_gamma) == (
+            other.solver, other.gains, other.max_gamma) and all(
+            (a is None and b is None)
+            or (a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b))
+            for a, b in zip(self._matrices(), other._matrices(), strict=True)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.solver, self.gains, self.max_gamma) + tuple(
+            None if m is None else (m.shape, m.tobytes()) for m in self._matrices()
+        ))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``source`` is the file it was loaded from (None if built in code)."""
+
+    name: str
+    description: str
+    graph: GraphSpec
+    formation: FormationSpec
+    leaders: tuple[LeaderSpec, ...]
+    saturation: SaturationSpec
+    synthesis: SynthesisSpec
+    source: Path | None = None
+
+    def comm_graph(self) -> CommGraph:
+        """The graph as a :class:`controller.graph.CommGraph` (checks reachability).
+
+        Raises :class:`ScenarioError` (prefixed with the file and ``graph:``) when
+        ``controller.graph`` rejects it.
+        """
+        from controller.graph import CommGraph, Edge, GraphError
+
+        edges = [Edge(e.receiver, e.sender, e.weight) for e in self.graph.edges]
+        try:
+            return CommGraph(n_uavs=self.graph.uavs, edges=edges, theta=self.graph.theta)
+        except GraphError as exc:
+            label = str(self.source) if self.source is not None else "<scenario>"
+            raise ScenarioError(f"{label}: graph: {exc}") from exc
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------
+
+
+def load_scenario(
+    path: str | Path | None = None, overrides: Mapping[str, str] | None = None
+) -> Scenario:
+    """Load, override and validate a scenario TOML file (None: the paper's scenario).
+
+    ``overrides`` maps dotted keys (``"synthesis.solver"``, ``"leaders[1].velocity"``) to TOML
+    literals (``"[1.0, 0.0]"``); text that is not a TOML literal is taken as a bare string.
+    The result passes every check, including ``controller.graph``'s reachability check.
+    """
+    if path is None:
+        if not PAPER_SCENARIO.is_file():
+            raise ScenarioError(
+                f"{PAPER_SCENARIO}: the paper's scenario file is missing; it ships in the "
+                "repository's scenarios/ directory (install uavform from a source checkout "
+                "with pip install -e .)"
+            )
+        path = PAPER_SCENARIO
+    source = Path(path)
+    label = str(path)
+    try:
+        text = source.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{label}: cannot read scenario file: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{label}: not a UTF-8 text file: {exc}") from exc
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{label}: invalid TOML: {exc}") from exc
+
+    overridden: list[str] = []
+    for key, value_text in (overrides or {}).items():
+        _apply_override(raw, key, value_text, label)
+        overridden.append(key)
+    if overridden:
+        logger.info("scenario %s: overrides %s", label, ", ".join(overridden))
+
+    checker = _Checker(label, overridden)
+    scenario = checker.build(raw, default_name=source.stem, source=source)
+    scenario.comm_graph()
+    logger.debug("loaded scenario %r from %s", scenario.name, label)
+    return scenario
+
+
+# --------------------------------------------------------------------------------------------
+# Overrides
+# --------------------------------------------------------------------------------------------
+
+_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_-]*)((?:\[\d+\])*)")
+_INDEX = re.compile(r"\[(\d+)\]")
+
+
+def _parse_key(key: str, label: str) -> list[str | int]:
+    """``"graph.edges[2].weight"`` -> ``["graph", "edges", 2, "weight"]``."""
+    parts: list[str | int] = []
+    for segment in key.strip().split("."):
+        match = _SEGMENT.fullmatch(segment)
+        if match is None:
+            raise ScenarioError(
+                f"{label}: override {key!r}: not a key path (expected e.g. synthesis.solver or "
+                "graph.edges[0].weight)"
+            )
+        parts.append(match.group(1))
+        parts.extend(int(i) for i in _INDEX.findall(match.group(2)))
+    return parts
+
+
+def _parse_value(text: str) -> Any:
+    """A TOML literal (``3``, ``[1.0, 2.0]``, ``"x"``, ``true``) or, failing that, the bare text."""
+    try:
+        parsed = tomllib.loads(f"v = {text}")
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+    if set(parsed) != {"v"}:
+        return text.strip()
+    return parsed["v"]
+
+
+def _apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -> None:
+    """Set ``key`` in the parsed TOML ``raw``; the key must be in :data:`SCHEMA`."""
+    parts = _parse_key(key, label)
+    # Check the path against the schema: names must be keys; an index may follow an array of
+    # tables (then a key), or an array-valued key (then only more indices).
+    pattern = ""
+    spec: KeySpec | None = None
+    for k, part in enumerate(parts):
+        if isinstance(part, int):
+            if spec is None or spec.kind not in (Kind.TABLES, Kind.INTEGERS, Kind.NUMBERS,
+                                                 Kind.ROWS, Kind.MATRIX):
+                raise ScenarioError(
+                    f"{label}: override {key!r}: {_path(parts[:k])} is not an array"
+                )
+            if spec.kind is Kind.TABLES:
+                pattern += "[]"
+            continue
+        if spec is not None and spec.kind is Kind.TABLES and not pattern.endswith("[]"):
+            raise ScenarioError(
+                f"{label}: override {key!r}: {_path(parts[:k])} is an array of tables; index it, "
+                f"e.g. {_path(parts[:k])}[0].{part}"
+            )
+        if spec is not None and spec.kind not in (Kind.TABLE, Kind.TABLES):
+            raise ScenarioError(f"{label}: override {key!r}: {_path(parts[:k])} has no keys")
+        candidates = _children(pattern)
+        if part not in candidates:
+            raise ScenarioError(
+                f"{label}: override {key!r}: unknown key {_path(parts[:k + 1])}"
+                f"{_suggestion(part, candidates, pattern)}"
+            )
+        spec = candidates[part]
+        pattern = spec.path
+    # Walk the parsed document, creating missing tables on the way.
+    node: Any = raw
+    for k, part in enumerate(parts):
+        here = parts[:k]
+        last = k == len(parts) - 1
+        if isinstance(part, int):
+            _index(node, part, here, key, label)
+        elif not isinstance(node, dict):
+            raise ScenarioError(f"{label}: override {key!r}: {_path(here)} is not a table")
+        if last:
+            node[part] = _parse_value(value_text)
+            return
+        if isinstance(part, str) and part not in node:
+            nxt = parts[k + 1]
+            if isinstance(nxt, int):
+                raise ScenarioError(
+                    f"{label}: override {key!r}: {_path(parts[:k + 1])} is not set, so it has no "
+                    f"element [{nxt}]"
+                )
+            node[part] = {}
+        node = node[part]
+
+
+def _index(node: Any, i: int, parts: list[str | int], key: str, label: str) -> Any:
+    if not isinstance(node, list):
+        raise ScenarioError(f"{label}: override {key!r}: {_path(parts)} is not an array")
+    if not node:
+        raise ScenarioError(f"{label}: override {key!r}: {_path(parts)} is empty, got index {i}")
+    if i >= len(node):
+        raise ScenarioError(
+            f"{label}: override {key!r}: {_path(parts)} has {len(node)} element(s) "
+            f"(indices 0..{len(node) - 1}), got index {i}"
+        )
+    return node[i]
+
+
+# --------------------------------------------------------------------------------------------
+# Validation
+# --------------------------------------------------------------------------------------------
+
+
+def _path(parts: list[str | int] | tuple[str | int, ...]) -> str:
+    out = ""
+    for part in parts:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
+    return out
+
+
+def _suggestion(name: str, candidates: Mapping[str, KeySpec], pattern: str) -> str:
+    if pattern.endswith("[]"):
+        where = f"in each {pattern[:-2]} entry"
+    else:
+        where = f"in [{pattern}]" if pattern else "at the top level"
+    close = difflib.get_close_matches(name, list(candidates), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f" (allowed {where}: {', '.join(candidates)}){hint}"
+
+
+def _toml_literal(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_literal(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_toml_literal(v)}" for k, v in value.items()) + "}"
+    return repr(value)
+
+
+def _given(value: Any) -> str:
+    """How a wrong value is shown in a message: its TOML type and (short) literal."""
+    if isinstance(value, bool):
+        kind = "boolean"
+    elif isinstance(value, int):
+        kind = "integer"
+    elif isinstance(value, float):
+        kind = "float"
+    elif isinstance(value, str):
+        kind = "string"
+    elif isinstance(value, list):
+        kind = "array"
+    elif isinstance(value, dict):
+        kind = "table"
+    else:
+        kind = type(value).__name__
+    text = _toml_literal(value)
+    if len(text) > 60:
+        text = text[:57] + "..."
+    return f"{kind} {text}"
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _is_integer(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+class _Checker:
+    """Validates a parsed document against :data:`SCHEMA`, then the cross-key rules."""
+
+    def __init__(self, label: str, overridden: list[str]) -> None:
+        self.label = label
+        self.overridden = overridden
+
+    def fail(self, key: str, problem: str, who: str = "") -> ScenarioError:
+        """The error for ``key``; ``who`` names the UAV or leader of a per-UAV/leader entry."""
+        notes = [who] if who else []
+        if any(key == o or key.startswith((f"{o}.", f"{o}["))
+               or o.startswith((f"{key}.", f"{key}[")) for o in self.overridden):
+            notes.append("set by override")
+        note = f" ({', '.join(notes)})" if notes else ""
+        return ScenarioError(f"{self.label}: {key}{note}: {problem}")
+
+    # -- generic pass: keys, types, simple ranges -----------------------------------------
+
+    def table(self, raw: Any, key: str, pattern: str) -> dict[str, Any]:
+        """Check one table: unknown keys, required keys, types; fill plain defaults."""
+        if not isinstance(raw, dict):
+            raise self.fail(key or "<top level>", f"expected a table, got {_given(raw)}")
+        children = _children(pattern)
+        for name in raw:
+            if name not in children:
+                where = f"{key}.{name}" if key else name
+                raise self.fail(where, f"unknown key{_suggestion(name, children, pattern)}")
+        out: dict[str, Any] = {}
+        for name, spec in children.items():
+            where = f"{key}.{name}" if key else name
+            if name not in raw:
+                if spec.default is REQUIRED:
+                    what = "table" if spec.kind in (Kind.TABLE, Kind.TABLES) else "key"
+                    raise self.fail(where, f"required {what} is missing")
+                if spec.default is DERIVED:
+                    continue
+                if spec.kind is Kind.TABLE:
+                    out[name] = self.table({}, where, spec.path)
+                else:
+                    out[name] = spec.default
+                continue
+            out[name] = self.value(raw[name], where, spec)
+        return out
+
+    def value(self, raw: Any, key: str, spec: KeySpec) -> Any:
+        kind = spec.kind
+        if kind is Kind.TABLE:
+            return self.table(raw, key, spec.path)
+        if kind is Kind.TABLES:
+            if not isinstance(raw, list):
+                raise self.fail(key, f"expected an array of tables, got {_given(raw)}")
+            return tuple(self.table(item, f"{key}[{i}]", f"{spec.path}[]")
+                         for i, item in enumerate(raw))
+        if kind is Kind.STRING:
+            if not isinstance(raw, str):
+                raise self.fail(key, f"expected a string, got {_given(raw)}")
+            self.range(raw, key, spec)
+            return raw
+        if kind in (Kind.INTEGER, Kind.NUMBER):
+            return self.scalar(raw, key, spec)
+        if kind in (Kind.INTEGERS, Kind.NUMBERS):
+            if not isinstance(raw, list):
+                raise self.fail(key, f"expected an {kind.value}, got {_given(raw)}")
+            return tuple(self.scalar(item, f"{key}[{i}]", spec) for i, item in enumerate(raw))
+        # ROWS and MATRIX
+        if not isinstance(raw, list) or not all(isinstance(row, list) for row in raw):
+            raise self.fail(key, f"expected an {Kind.ROWS.value}, got {_given(raw)}")
+        rows = tuple(tuple(self.scalar(x, f"{key}[{i}][{j}]", spec) for j, x in enumerate(row))
+                     for i, row in enumerate(raw))
+        if kind is Kind.MATRIX:
+            if not rows or not rows[0]:
+                raise self.fail(key, f"expected a non-empty matrix, got {_given(raw)}")
+            for i, row in enumerate(rows):
+                if len(row) != len(rows[0]):
+                    raise self.fail(key, f"ragged matrix: row {i} has {len(row)} entries but row 0 "
+                                         f"has {len(rows[0])}")
+        return rows
+
+    def scalar(self, raw: Any, key: str, spec: KeySpec) -> int | float:
+        integer = spec.kind in (Kind.INTEGER, Kind.INTEGERS)
+        if integer and not _is_integer(raw):
+            raise self.fail(key, f"expected an integer, got {_given(raw)}")
+        if not integer and not _is_number(raw):
+            raise self.fail(key, f"expected a number, got {_given(raw)}")
+        if not integer:
+            raw = float(raw)
+            if not math.isfinite(raw):
+                raise self.fail(key, f"must be a finite number, got {raw!r}")
+        self.range(raw, key, spec)
+        return raw
+
+    def range(self, value: Any, key: str, spec: KeySpec) -> None:
+        if spec.choices is not None and value not in spec.choices:
+            literals = [_toml_literal(c) for c in spec.choices]
+            allowed = (" or ".join(literals) if len(literals) == 2
+                       else f"one of {', '.join(literals)}")
+            raise self.fail(key, f"must be {allowed}, got {_toml_literal(value)}")
+        if spec.minimum is not None and value < spec.minimum:
+            raise self.fail(key, f"must be >= {spec.minimum}, got {value!r}")
+
+    # -- cross-key rules --------------------------------------------------------------------
+
+    def build(self, raw: Any, default_name: str, source: Path | None) -> Scenario:
+        doc = self.table(raw, "", "")
+        name = doc.get("name", default_name)
+        if not name.strip():
+            raise self.fail("name", "must not be empty")
+        graph = self.graph(doc["graph"])
+        n_uavs = graph.uavs
+        formation_raw = doc["formation"]
+        n = formation_raw["dimension"]
+        leaders = self.leaders(doc["leaders"], n)
+        formation = self.formation(formation_raw, n_uavs, len(leaders))
+        return Scenario(
+            name=name,
+            description=doc["description"],
+            graph=graph,
+            formation=formation,
+            leaders=leaders,
+            saturation=self.saturation(doc["saturation"]),
+            synthesis=self.synthesis(doc["synthesis"], n),
+            source=source,
+        )
+
+    def graph(self, raw: dict[str, Any]) -> GraphSpec:
+        n_uavs: int = raw["uavs"]
+        theta: tuple[int, ...] = raw["theta"]
+        self.per_uav(theta, "graph.theta", n_uavs)
+        edges: list[EdgeSpec] = []
+        seen: dict[tuple[int, int], int] = {}
+        for k, edge in enumerate(raw["edges"]):
+            key = f"graph.edges[{k}]"
+            for role in ("receiver", "sender"):
+                if not 1 <= edge[role] <= n_uavs:
+                    raise self.fail(f"{key}.{role}", f"must be a UAV id in 1..{n_uavs} "
+                                                     f"(graph.uavs = {n_uavs}), got {edge[role]}")
+            pair = (edge["receiver"], edge["sender"])
+            if pair[0] == pair[1]:
+                raise self.fail(key, f"self-loop {pair[0]} <- {pair[1]} is not allowed "
+                                     "(receiver and sender must differ)")
+            if pair in seen:
+                raise self.fail(key, f"duplicate edge {pair[0]} <- {pair[1]} "
+                                     f"(also graph.edges[{seen[pair]}])")
+            seen[pair] = k
+            if not edge["weight"] > 0:
+                raise self.fail(f"{key}.weight", f"must be > 0, got {edge['weight']!r}")
+            edges.append(EdgeSpec(edge["receiver"], edge["sender"], edge["weight"]))
+        return GraphSpec(uavs=n_uavs, theta=theta, edges=tuple(edges))
+
+    def per_uav(self, values: tuple[Any, ...], key: str, n_uavs: int) -> None:
+        if len(values) != n_uavs:
+            raise self.fail(key, f"expected {n_uavs} entries (one per UAV, graph.uavs = {n_uavs}), "
+                                 f"got {len(values)}")
+
+    def vector(self, values: tuple[float, ...], key: str, n: int, who: str) -> tuple[float, ...]:
+        if len(values) != n:
+            raise self.fail(key, f"expected {n} numbers (formation.dimension = {n}), "
+                                 f"got {len(values)}", who)
+        return values
+
+    def leaders(self, raw: tuple[dict[str, Any], ...], n: int) -> tuple[LeaderSpec, ...]:
+        if not raw:
+            raise self.fail("leaders", "at least one [[leaders]] table is required, got none")
+        out = []
+        for k, leader in enumerate(raw):
+            key, who = f"leaders[{k}]", f"leader {k + 1}"
+            position = self.vector(leader["position"], f"{key}.position", n, who)
+            velocity = self.vector(leader.get("velocity", (0.0,) * n), f"{key}.velocity", n, who)
+            out.append(LeaderSpec(position=position, velocity=velocity))
+        return tuple(out)
+
+    def formation(self, raw: dict[str, Any], n_uavs: int, n_leaders: int) -> FormationSpec:
+        n: int = raw["dimension"]
+        groups: tuple[int, ...] = raw.get("groups", (1,) * n_uavs)
+        self.per_uav(groups, "formation.groups", n_uavs)
+        for i, group in enumerate(groups):
+            if group > n_leaders:
+                raise self.fail(f"formation.groups[{i}]",
+                                f"leader {group} does not exist (there are {n_leaders} "
+                                f"[[leaders]], numbered 1..{n_leaders})", f"UAV {i + 1}")
+        for k in range(1, n_leaders + 1):
+            if k not in groups:
+                raise self.fail(f"leaders[{k - 1}]",
+                                f"not used by any group (formation.groups = "
+                                f"{_toml_literal(groups)})", f"leader {k}")
+        offsets: tuple[tuple[float, ...], ...] = raw["offsets"]
+        self.per_uav(offsets, "formation.offsets", n_uavs)
+        for i, offset in enumerate(offsets):
+            self.vector(offset, f"formation.offsets[{i}]", n, f"UAV {i + 1}")
+        return FormationSpec(dimension=n, groups=groups, offsets=offsets)
+
+    def saturation(self, raw: dict[str, Any]) -> SaturationSpec:
+        bounds: dict[str, tuple[float, float]] = {}
+        for name, unit in (("propeller_force", "N"), ("tilt_torque", "N.m")):
+            key = f"saturation.{name}"
+            pair = tuple(raw[name])
+            if len(pair) != 2:
+                raise self.fail(key, f"expected [lower, upper] ({unit}), got {len(pair)} numbers")
+            lower, upper = pair
+            if not lower < upper:
+                raise self.fail(key, f"lower bound must be < upper bound, got "
+                                     f"[{lower!r}, {upper!r}] {unit}")
+            bounds[name] = (lower, upper)
+        lower = bounds["propeller_force"][0]
+        if lower < 0:
+            raise self.fail("saturation.propeller_force",
+                            f"lower bound must be >= 0 N (propellers only push), got {lower!r}")
+        return SaturationSpec(**bounds)
+
+    def synthesis(self, raw: dict[str, Any], n: int) -> SynthesisSpec:
+        shapes = {"C": (2 * n, 2 * n, "2n x 2n"), "D": (2 * n, n, "2n x n"),
+                  "Dd": (2 * n, n, "2n x n")}
+        matrices: dict[str, np.ndarray | None] = {}
+        for name, (rows, cols, text) in shapes.items():
+            value = raw[name]
+            if value is None:
+                matrices[name] = None
+                continue
+            got = (len(value), len(value[0]))
+            if got != (rows, cols):
+                raise self.fail(f"synthesis.{name}", f"expected a {rows} x {cols} matrix "
+                                                     f"({text}, n = {n}), got {got[0]} x {got[1]}")
+            array = np.array(value, dtype=float)
+            array.setflags(write=False)
+            matrices[name] = array
+        max_gamma = raw["max_gamma"]
+        if max_gamma is not None and not max_gamma > 0:
+            raise self.fail("synthesis.max_gamma", f"must be > 0, got {max_gamma!r}")
+        return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
+                             **matrices)
+

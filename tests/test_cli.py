@@ -1,0 +1,120 @@
+"""The ``uavform synthesize`` command line, run as a user would (a real subprocess)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from orchestrator.scenario import PAPER_SCENARIO
+
+REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds"}
+CERT_KEYS = {"lmi_max_eig", "J_min_eig", "spectral_abscissa", "hinf_norm"}
+
+
+def uavform(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def scenario_with(tmp_path: Path, old: str, new: str) -> Path:
+    """The paper's scenario with one text substitution (which must apply)."""
+    text = PAPER_SCENARIO.read_text()
+    assert old in text, old
+    path = tmp_path / "variant.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def assert_clean_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("uavform: error: ")
+    assert "Traceback" not in proc.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("solver", ["casadi", "clarabel"])
+def test_json_output(solver) -> None:
+    proc = uavform("synthesize", "--solver", solver, "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)  # exactly one JSON object, nothing else on stdout
+    assert set(result) == REQUIRED_KEYS
+    assert set(result["certificate"]) == CERT_KEYS
+    assert result["solver"] == solver and result["fallback_reason"] is None
+    assert len(result["Kr"]) == 2 and len(result["Kr"][0]) == 4
+    assert result["gamma"] == pytest.approx(result["mu"] ** 0.5)
+    cert = result["certificate"]
+    assert cert["lmi_max_eig"] < 0 < cert["J_min_eig"] and cert["spectral_abscissa"] < 0
+    assert cert["hinf_norm"] <= result["gamma"]
+
+
+def test_table_output_default_scenario() -> None:
+    proc = uavform("synthesize")
+    assert proc.returncode == 0, proc.stderr
+    for word in ("Kr", "Kc", "gamma", "backend", "casadi", "PASSED", "H-inf"):
+        assert word in proc.stdout
+
+
+def test_paper_gains() -> None:
+    proc = uavform("synthesize", "--gains", "paper", "--json")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["solver"] == "paper"
+    assert result["Kr"][0] == [-1.4428, 0.0, -13.0127, 0.0]
+    assert result["certificate"]["spectral_abscissa"] == pytest.approx(-0.1114, abs=5e-4)
+    assert result["certificate"]["hinf_norm"] > 0 and result["stable"] is True
+
+
+def test_paper_gains_table() -> None:
+    proc = uavform("synthesize", "--gains", "paper")
+    assert proc.returncode == 0, proc.stderr
+    assert "stable" in proc.stdout and "spectral abscissa" in proc.stdout and "-0.0000" not in proc.stdout
+
+
+def test_unreachable_uav(tmp_path) -> None:
+    path = scenario_with(tmp_path, "{ receiver = 6, sender = 2, weight = 1.0 },", "")
+    assert_clean_error(uavform("synthesize", str(path)), "UAV(s) 6 cannot be reached")
+
+
+def test_theta_all_zero(tmp_path) -> None:
+    path = scenario_with(tmp_path, "theta = [1, 1, 0, 0, 0, 0]", "theta = [0, 0, 0, 0, 0, 0]")
+    assert_clean_error(uavform("synthesize", str(path)), "theta is all zero")
+
+
+def test_weight_matrix_of_wrong_shape(tmp_path) -> None:
+    path = scenario_with(tmp_path, 'gains = "synthesize"',
+                         'gains = "synthesize"\nD = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]')
+    assert_clean_error(uavform("synthesize", str(path)), "synthesis.D", "expected a 4 x 2 matrix")
+
+
+def test_infeasible_problem(tmp_path) -> None:
+    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0')
+    assert_clean_error(uavform("synthesize", str(path)), "infeasible")
+
+
+def test_infeasible_problem_with_clarabel_names_best_gamma(tmp_path) -> None:
+    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0')
+    assert_clean_error(uavform("synthesize", str(path), "--solver", "clarabel"),
+                       "infeasible with gamma <= 2", "smallest achievable gamma is 3.1")
+
+
+def test_missing_scenario_file(tmp_path) -> None:
+    assert_clean_error(uavform("synthesize", str(tmp_path / "nope.toml")), "nope.toml")
+
+
+def test_bad_solver_option() -> None:
+    proc = uavform("synthesize", "--solver", "mosek")
+    assert proc.returncode == 2 and "invalid choice: 'mosek'" in proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_no_command_is_usage_error() -> None:
+    proc = uavform()
+    assert proc.returncode == 2

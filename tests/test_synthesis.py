@@ -1,0 +1,149 @@
+"""Theorem 1 synthesis with both real backends (IPOPT through CasADi, Clarabel) and the fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.backends import BackendError, BackendOutcome, LMIInfeasible, casadi_barrier, clarabel_sdp
+from controller.certificate import certify
+from controller.graph import CommGraph, Edge, formation_graph
+from controller.lmi import Theorem1LMI
+from controller.model import DesignWeights
+from controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
+
+
+@pytest.fixture(scope="module")
+def paper_results(paper_graph, default_weights):
+    return {name: synthesize(paper_graph, default_weights, solver=name) for name in ("casadi", "clarabel")}
+
+
+def test_backends_agree_on_paper_scenario(paper_results) -> None:
+    """Must show 1: mu within 0.1 %, gains within 2 %, certificates passing, hinf <= gamma."""
+    a, b = paper_results["casadi"], paper_results["clarabel"]
+    assert a.solver == "casadi" and b.solver == "clarabel"
+    assert abs(a.mu - b.mu) / b.mu < 1e-3
+    for K_a, K_b in ((a.Kr, b.Kr), (a.Kc, b.Kc)):
+        assert np.max(np.abs(K_a - K_b)) / np.max(np.abs(K_b)) < 0.02
+    for r in (a, b):
+        assert r.certificate.passed, r.certificate.failures
+        assert r.certificate.hinf_norm <= r.gamma
+        assert r.gamma == pytest.approx(np.sqrt(r.mu))
+
+
+def test_paper_solution_structure(paper_results) -> None:
+    """Gains act per axis (block structure of Eqs. 25-26) and Kc = 0.3923 Kr as in the paper."""
+    r = paper_results["casadi"]
+    for K in (r.Kr, r.Kc):
+        assert np.allclose(K[0, [1, 3]], 0, atol=1e-6) and np.allclose(K[1, [0, 2]], 0, atol=1e-6)
+        assert np.allclose(K[0, [0, 2]], K[1, [1, 3]], rtol=1e-5)
+    ratio = r.Kc[0, [0, 2]] / r.Kr[0, [0, 2]]
+    assert np.allclose(ratio, 0.3923, atol=5e-4)
+    # The documented defaults were chosen to land near the published gains (within 2.1 %).
+    assert np.allclose(r.Kr[0, [0, 2]], [-1.4428, -13.0127], rtol=0.025)
+    assert np.allclose(r.Kc[0, [0, 2]], [-0.5660, -5.1050], rtol=0.025)
+
+
+def test_reference_weights_reproduce_measured_optimum(paper_graph) -> None:
+    """C = I, D = [I; I], Dd = 0: mu = 6.4118, Kr = [-1.3918, -15.9037] (shared/design figures)."""
+    I = np.eye(2)
+    weights = DesignWeights(C=np.eye(4), D=np.vstack([I, I]), Dd=np.zeros((4, 2)))
+    r = synthesize(paper_graph, weights, solver="casadi")
+    assert r.mu == pytest.approx(6.4118, rel=2e-4)
+    assert np.allclose(r.Kr[0, [0, 2]], [-1.3918, -15.9037], rtol=2e-3)
+    assert np.allclose(r.Kc[0, [0, 2]], [-0.5460, -6.2391], rtol=2e-3)
+
+
+def test_auto_uses_casadi_without_fallback(paper_graph, default_weights) -> None:
+    r = synthesize(paper_graph, default_weights)
+    assert r.solver == "casadi" and r.fallback_reason is None
+    assert set(r.as_dict()) == {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds"}
+
+
+@pytest.mark.parametrize("solver", ["casadi", "clarabel"])
+def test_three_dimensional_formation(solver) -> None:
+    """n = 3 works: gains are 3 x 6 and the result is certified."""
+    graph = CommGraph(3, [Edge(2, 1), Edge(3, 2)], [1, 0, 0])
+    r = synthesize(graph, DesignWeights.default(3), solver=solver)
+    assert r.Kr.shape == (3, 6) and r.Kc.shape == (3, 6)
+    assert r.certificate.passed, r.certificate.failures
+
+
+@pytest.mark.parametrize("solver", ["casadi", "clarabel"])
+def test_infeasible_gamma_bound(paper_graph, default_weights, solver) -> None:
+    """A gamma bound below the optimum (about 3.19 for the defaults) is infeasible in both backends."""
+    with pytest.raises(InfeasibleSynthesis, match="infeasible"):
+        synthesize(paper_graph, default_weights, solver=solver, max_gamma=2.0)
+
+
+def test_feasible_gamma_bound_is_respected(paper_graph, default_weights) -> None:
+    r = synthesize(paper_graph, default_weights, solver="casadi", max_gamma=5.0)
+    assert r.gamma < 5.0 and r.certificate.passed
+
+
+def test_larger_formation_backends_agree() -> None:
+    graph = formation_graph(12)
+    a = synthesize(graph, solver="casadi")
+    b = synthesize(graph, solver="clarabel")
+    assert a.certificate.passed and b.certificate.passed
+    assert abs(a.mu - b.mu) / b.mu < 1e-3
+
+
+def test_bad_solver_name(paper_graph) -> None:
+    with pytest.raises(ValueError, match="unknown solver 'mosek'"):
+        synthesize(paper_graph, solver="mosek")
+
+
+def test_auto_falls_back_when_casadi_fails(paper_graph, default_weights, monkeypatch) -> None:
+    """The fallback path: casadi raising is recorded, clarabel (the real solver) produces the gains."""
+
+    def broken(*args, **kwargs):
+        raise BackendError("IPOPT returned non-finite values (Restoration_Failed)")
+
+    monkeypatch.setattr(casadi_barrier, "solve", broken)
+    r = synthesize(paper_graph, default_weights)
+    assert r.solver == "clarabel"
+    assert r.fallback_reason == "casadi failed: IPOPT returned non-finite values (Restoration_Failed)"
+    assert r.certificate.passed
+
+
+def test_auto_falls_back_when_casadi_certificate_fails(paper_graph, default_weights, monkeypatch) -> None:
+    """A point whose certificate fails (here: mu halved, so the LMI no longer holds) is not used."""
+    real = casadi_barrier.solve
+
+    def optimistic(lmi, **kwargs):
+        out = real(lmi, **kwargs)
+        x = out.x.copy()
+        x[0] *= 0.5
+        return BackendOutcome(x=x, status=out.status, iterations=out.iterations, accurate=True)
+
+    monkeypatch.setattr(casadi_barrier, "solve", optimistic)
+    r = synthesize(paper_graph, default_weights)
+    assert r.solver == "clarabel"
+    assert r.fallback_reason.startswith("casadi certificate failed: the LMI is not negative definite")
+
+
+def test_no_backend_certified_raises(paper_graph, default_weights, monkeypatch) -> None:
+    def broken(*args, **kwargs):
+        raise BackendError("boom")
+
+    monkeypatch.setattr(casadi_barrier, "solve", broken)
+    monkeypatch.setattr(clarabel_sdp, "solve", broken)
+    with pytest.raises(SynthesisError, match="clarabel failed: boom"):
+        synthesize(paper_graph, default_weights)
+
+
+def test_backends_directly_report_infeasibility(paper_graph, default_weights) -> None:
+    lmi = Theorem1LMI(paper_graph, default_weights)
+    for backend in (casadi_barrier, clarabel_sdp):
+        with pytest.raises(LMIInfeasible):
+            backend.solve(lmi, mu_max=1.0)
+
+
+def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weights) -> None:
+    lmi = Theorem1LMI(paper_graph, default_weights)
+    out = casadi_barrier.solve(lmi, eps=1e-6)
+    assert out.accurate
+    M = lmi.evaluate(out.x)
+    assert np.linalg.eigvalsh(M)[-1] <= -1e-6 * (1 - 1e-6)
+    assert certify(lmi, lmi.point(out.x)).passed
