@@ -4,6 +4,9 @@
 designs (or, with ``--gains paper``, evaluates) the formation gains of Theorem 1 for a
 scenario (default: the paper's, ``scenarios/paper.toml``).
 
+``uavform build-fmu [--out PATH]`` builds the tilt-rotor plant FMU (cached);
+``uavform check-fmu [PATH]`` runs the FMU unit checks on it (or on any FMU at PATH).
+
 Exit codes: 0 success, 1 the solvers produced no certified result, 2 bad input (a rejected
 scenario, bad arguments, an infeasible problem). Errors are one line on stderr.
 """
@@ -16,6 +19,7 @@ import logging
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 import numpy as np
 
@@ -50,6 +54,24 @@ def _build_parser() -> argparse.ArgumentParser:
                        "synthesizing")
     synth.add_argument("--json", action="store_true", help="print exactly one JSON object")
     synth.set_defaults(handler=_synthesize)
+
+    build = commands.add_parser(
+        "build-fmu", help="build the tilt-rotor plant FMU (FMI 2.0 Co-Simulation)",
+        description="Generate the plant's C code from its CasADi model, compile it with the "
+        "system C compiler and package it as an FMI 2.0 Co-Simulation FMU (cached by a hash "
+        "of the generated sources).",
+    )
+    build.add_argument("--out", default=None, help="where to write the FMU (default: build/TiltRotorUAV.fmu)")
+    build.set_defaults(handler=_build_fmu)
+
+    check = commands.add_parser(
+        "check-fmu", help="run the FMU unit checks and print a pass/fail table",
+        description="Run the plant FMU checks (validation, lifecycle, hover, lateral steps, "
+        "saturations, independence, determinism, agreement with the CasADi model, parameter "
+        "range) on the FMU at PATH, or on a freshly built one.",
+    )
+    check.add_argument("path", nargs="?", default=None, help="FMU file (default: build it)")
+    check.set_defaults(handler=_check_fmu)
     return parser
 
 
@@ -151,6 +173,55 @@ def _synthesize(args: argparse.Namespace) -> int:
         ("time", f"{result.seconds:.3f} s"),
     ])
     return EXIT_OK
+
+
+def _built_fmu(out: str | None) -> Path:
+    from plant.fmu_build import build_fmu
+    from plant.tiltrotor_fmu import tiltrotor_spec
+
+    return build_fmu(tiltrotor_spec(), Path(out) if out else None)
+
+
+def _build_fmu(args: argparse.Namespace) -> int:
+    from plant.fmu_build import FmuBuildError, fmu_sha256
+
+    try:
+        path = _built_fmu(args.out)
+    except FmuBuildError as exc:
+        return _fail(str(exc), EXIT_FAILED)
+    except OSError as exc:
+        return _fail(f"cannot write the FMU: {exc}", EXIT_USAGE)
+    print(f"{path}  sha256 {fmu_sha256(path)}")
+    return EXIT_OK
+
+
+def _check_fmu(args: argparse.Namespace) -> int:
+    from plant.checks import run_checks
+    from plant.fmu_build import FmuBuildError
+    from plant.fmu_runner import ExtractedFMU
+
+    if args.path is None:
+        try:
+            path = _built_fmu(None)
+        except FmuBuildError as exc:
+            return _fail(str(exc), EXIT_FAILED)
+    else:
+        path = Path(args.path)
+        if not path.is_file():
+            return _fail(f"no FMU at {path}", EXIT_USAGE)
+    try:
+        fmu = ExtractedFMU(path)
+    except Exception as exc:  # noqa: BLE001 - FMPy raises many kinds for a bad file
+        return _fail(f"{path} is not a readable FMU: {exc}", EXIT_USAGE)
+    with fmu:
+        results = run_checks(fmu)
+    width = max(len(r.name) for r in results)
+    print(f"FMU checks of {path}")
+    for r in results:
+        print(f"  {'PASS' if r.passed else 'FAIL'}  {r.name:<{width}}  {r.detail}")
+    failed = sum(not r.passed for r in results)
+    print(f"{len(results) - failed} passed, {failed} failed")
+    return EXIT_OK if failed == 0 else EXIT_FAILED
 
 
 def main(argv: Sequence[str] | None = None) -> int:

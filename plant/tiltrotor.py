@@ -1,0 +1,348 @@
+"""The tilt-rotor UAV with its inner loops, written once as CasADi expressions.
+
+This module is the single source of truth of the plant: the FMU's C code is generated from
+the functions built here (:func:`tiltrotor_functions`), and the Python-side reference
+simulation calls the same functions. ``docs/plant.md`` is the model card.
+
+Frames
+    World: ENU (x east, y north, z up), gravity along -z. Body: FLU (x forward, y left,
+    z up), origin at the centre of mass. Attitude: ZYX Euler angles (roll phi, pitch theta,
+    yaw psi), ``R = Rz(psi) Ry(theta) Rx(phi)`` maps body to world. The attitude loop holds
+    roll and pitch near zero (the tilting rotors make the horizontal force), so Euler angles
+    stay far from their singularity at |theta| = 90 deg and keep the sliding surfaces in
+    the angles the GSTSMC is written in.
+
+Rotors ("+" configuration, arms of length l)
+    Rotor 1 at (+l, 0, 0), 2 at (0, +l, 0), 3 at (-l, 0, 0), 4 at (0, -l, 0) in the body
+    frame. Rotors 1 and 3 (x arms) tilt about the body x axis by alpha_i, their axis
+    ``n_i = Rx(alpha_i) e_z = (0, -sin a, cos a)`` (lateral force along y); rotors 2 and 4
+    (y arms) tilt about the body y axis, ``n_i = Ry(alpha_i) e_z = (sin a, 0, cos a)``
+    (force along x). Thrust ``f_i n_i``; drag torque ``sigma_i k_tau f_i n_i`` with spin
+    signs ``sigma = (+1, -1, +1, -1)``; tilt torque tau_i drives the tilt inertia and reacts
+    on the body with ``-tau_i`` about the tilt axis.
+
+State vector x (28 entries, see :data:`STATE_NAMES`), input u = (ax_cmd, ay_cmd, z_ref,
+yaw_ref), actuators act = (f1..f4, tau1..tau4). One call of the step function is one inner
+step: the digital inner loops sample x and u, compute saturated actuator commands and update
+their own states (explicit Euler), then the physics is integrated with RK4 over ``dt`` with
+the commands held (zero-order hold).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "ACTUATOR_NAMES",
+    "INPUTS",
+    "INPUT_NAMES",
+    "OUTPUTS",
+    "PARAMETERS",
+    "STATE_NAMES",
+    "Parameter",
+    "Signal",
+    "parameter_vector",
+    "tiltrotor_functions",
+]
+
+STATE_NAMES: tuple[str, ...] = (
+    "x", "y", "z",                      # position, m, ENU world
+    "vx", "vy", "vz",                   # velocity, m/s, ENU world
+    "roll", "pitch", "yaw",             # ZYX Euler angles, rad
+    "p", "q", "r",                      # body rates, rad/s, FLU body
+    "alpha1", "alpha2", "alpha3", "alpha4",          # rotor tilt angles, rad
+    "alpha_dot1", "alpha_dot2", "alpha_dot3", "alpha_dot4",  # tilt rates, rad/s
+    "z_integral",                       # altitude PID integral of (z_ref - z), m.s
+    "w_roll", "w_pitch", "w_yaw",       # GSTSMC integral terms of the attitude loops, rad/s^2
+    "w_tilt1", "w_tilt2", "w_tilt3", "w_tilt4",      # GSTSMC integral terms of the tilt loops, rad/s^2
+)
+INPUT_NAMES: tuple[str, ...] = ("ax_cmd", "ay_cmd", "z_ref", "yaw_ref")
+ACTUATOR_NAMES: tuple[str, ...] = ("f1", "f2", "f3", "f4", "tau1", "tau2", "tau3", "tau4")
+
+SIGMA = (1.0, -1.0, 1.0, -1.0)  # rotor spin directions (drag-torque signs)
+
+
+@dataclass(frozen=True)
+class Signal:
+    """An input or output of the plant: SI unit, meaning, and (outputs) where it is read from."""
+
+    name: str
+    unit: str
+    description: str
+    source: str = ""  # outputs: "state" (x[index]) or "actuator" (act[index])
+    index: int = 0
+    start: float = 0.0  # inputs: start value
+
+
+INPUTS: tuple[Signal, ...] = (
+    Signal("ax_cmd", "m/s2", "commanded horizontal acceleration along x (ENU east)"),
+    Signal("ay_cmd", "m/s2", "commanded horizontal acceleration along y (ENU north)"),
+    Signal("z_ref", "m", "altitude reference (ENU up)", start=1.0),
+    Signal("yaw_ref", "rad", "yaw reference (ZYX, 0 = body x along east)"),
+)
+_STATE_OUTPUTS = (
+    ("x", "m", "position, ENU east"), ("y", "m", "position, ENU north"), ("z", "m", "altitude, ENU up"),
+    ("vx", "m/s", "velocity, ENU east"), ("vy", "m/s", "velocity, ENU north"),
+    ("vz", "m/s", "velocity, ENU up"),
+    ("roll", "rad", "roll angle (ZYX Euler)"), ("pitch", "rad", "pitch angle (ZYX Euler)"),
+    ("yaw", "rad", "yaw angle (ZYX Euler), 0 = body x along east"),
+    ("p", "rad/s", "body rate about body x (FLU)"), ("q", "rad/s", "body rate about body y (FLU)"),
+    ("r", "rad/s", "body rate about body z (FLU)"),
+)
+OUTPUTS: tuple[Signal, ...] = (
+    *(Signal(name, unit, text, "state", k) for k, (name, unit, text) in enumerate(_STATE_OUTPUTS)),
+    *(Signal(f"f{i + 1}", "N", f"thrust of propeller {i + 1} (saturated command)", "actuator", i)
+      for i in range(4)),
+    *(Signal(f"tau{i + 1}", "N.m", f"tilt torque of rotor {i + 1} (saturated command)", "actuator", 4 + i)
+      for i in range(4)),
+    *(Signal(f"alpha{i + 1}", "rad", f"tilt angle of rotor {i + 1}", "state", 12 + i) for i in range(4)),
+)
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A model parameter: SI unit, default, allowed range, and whether its value is assumed."""
+
+    name: str
+    default: float
+    unit: str
+    description: str
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    assumed: bool = True
+
+
+_P = Parameter
+PARAMETERS: tuple[Parameter, ...] = (
+    # initial conditions
+    _P("x0", 0.0, "m", "initial position x (ENU east)", assumed=False),
+    _P("y0", 0.0, "m", "initial position y (ENU north)", assumed=False),
+    _P("z0", 1.0, "m", "initial altitude z (ENU up)", assumed=False),
+    _P("yaw0", 0.0, "rad", "initial yaw (ZYX), 0 = body x along east", -np.pi, np.pi, assumed=False),
+    # rigid body
+    _P("mass", 2.5, "kg", "total mass", 0.0, None, True),
+    _P("arm_length", 0.25, "m", "distance from the centre of mass to each rotor hub", 0.0, None, True),
+    _P("Ixx", 0.03, "kg.m2", "body inertia about x", 0.0, None, True),
+    _P("Iyy", 0.03, "kg.m2", "body inertia about y", 0.0, None, True),
+    _P("Izz", 0.05, "kg.m2", "body inertia about z", 0.0, None, True),
+    _P("gravity", 9.81, "m/s2", "gravitational acceleration", 0.0, None, True, assumed=False),
+    _P("drag", 0.25, "N.s/m", "linear translational drag coefficient", 0.0),
+    _P("rot_drag", 0.01, "N.m.s/rad", "linear rotational drag coefficient", 0.0),
+    _P("k_tau", 0.016, "m", "rotor drag torque per unit thrust", 0.0),
+    # tilt mechanism
+    _P("tilt_inertia", 0.005, "kg.m2", "inertia of a rotor assembly about its tilt axis", 0.0, None, True),
+    _P("tilt_damping", 0.02, "N.m.s/rad", "viscous damping of the tilt joint", 0.0),
+    _P("tilt_limit", 0.5236, "rad", "mechanical end stop of the tilt angle (30 deg)", 0.0, 1.5, True),
+    _P("stop_stiffness", 200.0, "N.m/rad", "stiffness of the tilt end stop", 0.0),
+    _P("stop_damping", 2.0, "N.m.s/rad", "damping of the tilt end stop", 0.0),
+    # saturations (paper, Section 4)
+    _P("f_min", 0.0, "N", "lower propeller force limit", 0.0, assumed=False),
+    _P("f_max", 20.0, "N", "upper propeller force limit", 0.0, None, True, assumed=False),
+    _P("tau_max", 5.0, "N.m", "tilt torque limit (symmetric)", 0.0, None, True, assumed=False),
+    # altitude PID (with clamping anti-windup)
+    _P("alt_kp", 6.0, "1/s2", "altitude PID proportional gain", 0.0),
+    _P("alt_ki", 1.5, "1/s3", "altitude PID integral gain", 0.0),
+    _P("alt_kd", 5.0, "1/s", "altitude PID derivative gain (on -vz)", 0.0),
+    _P("alt_i_max", 2.0, "m.s", "clamp of the altitude integral (anti-windup)", 0.0),
+    # attitude GSTSMC: s = e_rate + lambda e, u = -k1 phi1(s) + w, dw/dt = -k2 phi2(s)
+    _P("att_lambda", 10.0, "1/s", "attitude sliding-surface slope", 0.0, None, True),
+    _P("att_k1", 4.0, "SI", "attitude GSTSMC gain k1", 0.0, None, True),
+    _P("att_k2", 6.0, "SI", "attitude GSTSMC gain k2", 0.0, None, True),
+    _P("att_beta", 2.0, "SI", "attitude GSTSMC linear-term weight beta", 0.0, None, True),
+    _P("yaw_lambda", 4.0, "1/s", "yaw sliding-surface slope", 0.0, None, True),
+    _P("yaw_k1", 2.0, "SI", "yaw GSTSMC gain k1", 0.0, None, True),
+    _P("yaw_k2", 2.0, "SI", "yaw GSTSMC gain k2", 0.0, None, True),
+    _P("yaw_beta", 1.0, "SI", "yaw GSTSMC linear-term weight beta", 0.0, None, True),
+    # tilt-angle GSTSMC
+    _P("tilt_lambda", 30.0, "1/s", "tilt sliding-surface slope", 0.0, None, True),
+    _P("tilt_k1", 6.0, "SI", "tilt GSTSMC gain k1", 0.0, None, True),
+    _P("tilt_k2", 20.0, "SI", "tilt GSTSMC gain k2", 0.0, None, True),
+    _P("tilt_beta", 2.0, "SI", "tilt GSTSMC linear-term weight beta", 0.0, None, True),
+    _P("tilt_ref_limit", 0.4363, "rad", "limit of the commanded tilt angle (25 deg)", 0.0, 1.5, True),
+)
+_INDEX = {p.name: k for k, p in enumerate(PARAMETERS)}
+
+
+def parameter_vector(**overrides: float) -> np.ndarray:
+    """The parameter vector p with defaults, some replaced by name (unknown names: KeyError)."""
+    p = np.array([par.default for par in PARAMETERS])
+    for name, value in overrides.items():
+        if name not in _INDEX:
+            raise KeyError(f"unknown plant parameter {name!r}")
+        p[_INDEX[name]] = value
+    return p
+
+
+def _rot_x(a: ca.SX) -> ca.SX:
+    return ca.vertcat(ca.horzcat(1, 0, 0), ca.horzcat(0, ca.cos(a), -ca.sin(a)), ca.horzcat(0, ca.sin(a), ca.cos(a)))
+
+
+def _rot_y(a: ca.SX) -> ca.SX:
+    return ca.vertcat(ca.horzcat(ca.cos(a), 0, ca.sin(a)), ca.horzcat(0, 1, 0), ca.horzcat(-ca.sin(a), 0, ca.cos(a)))
+
+
+def _rot_z(a: ca.SX) -> ca.SX:
+    return ca.vertcat(ca.horzcat(ca.cos(a), -ca.sin(a), 0), ca.horzcat(ca.sin(a), ca.cos(a), 0), ca.horzcat(0, 0, 1))
+
+
+def _clamp(v: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
+    return ca.fmin(ca.fmax(v, lo), hi)
+
+
+def _wrap(angle: ca.SX) -> ca.SX:
+    """Angle wrapped to (-pi, pi]."""
+    return ca.atan2(ca.sin(angle), ca.cos(angle))
+
+
+def _gstsmc(s: ca.SX, w: ca.SX, k1: ca.SX, k2: ca.SX, beta: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Generalized super-twisting: ``(u, dw/dt)`` with u = -k1 phi1(s) + w, dw/dt = -k2 phi2(s)."""
+    root = ca.sqrt(ca.fabs(s)) * ca.sign(s)
+    phi1 = root + beta * s
+    phi2 = 0.5 * ca.sign(s) + 1.5 * beta * root + beta**2 * s
+    return -k1 * phi1 + w, -k2 * phi2
+
+
+class _Params:
+    """Named access to the symbolic parameter vector."""
+
+    def __init__(self, p: ca.SX) -> None:
+        self._p = p
+
+    def __getattr__(self, name: str) -> ca.SX:
+        return self._p[_INDEX[name]]
+
+
+def _rotor_geometry(alpha: ca.SX, P: _Params) -> tuple[list[ca.SX], list[ca.SX]]:
+    """Rotor axes n_i (body) and moment arms a_i = r_i x n_i + sigma_i k_tau n_i per unit thrust."""
+    l = P.arm_length
+    positions = [ca.vertcat(l, 0, 0), ca.vertcat(0, l, 0), ca.vertcat(-l, 0, 0), ca.vertcat(0, -l, 0)]
+    axes, arms = [], []
+    for i in range(4):
+        a = alpha[i]
+        n = ca.vertcat(0, -ca.sin(a), ca.cos(a)) if i in (0, 2) else ca.vertcat(ca.sin(a), 0, ca.cos(a))
+        axes.append(n)
+        arms.append(ca.cross(positions[i], n) + SIGMA[i] * P.k_tau * n)
+    return axes, arms
+
+
+def _inner_loops(x: ca.SX, u: ca.SX, P: _Params) -> tuple[ca.SX, ca.SX]:
+    """The digital inner loops: saturated actuator commands and the controller-state rates."""
+    pos, vel, eul, omega = x[0:3], x[3:6], x[6:9], x[9:12]
+    alpha, alpha_dot = x[12:16], x[16:20]
+    z_int, w_att, w_tilt = x[20], x[21:24], x[24:28]
+    ax_cmd, ay_cmd, z_ref, yaw_ref = u[0], u[1], u[2], u[3]
+    m, g = P.mass, P.gravity
+    R = _rot_z(eul[2]) @ _rot_y(eul[1]) @ _rot_x(eul[0])
+
+    # Altitude PID (acceleration demand) with drag compensation of the whole force demand.
+    e_z = z_ref - pos[2]
+    a_z = P.alt_kp * e_z + P.alt_ki * z_int - P.alt_kd * vel[2]
+    F_world = m * ca.vertcat(ax_cmd, ay_cmd, g + a_z) + P.drag * vel
+    F_body = R.T @ F_world
+
+    # Allocation of the horizontal force to tilt-angle references (per rotor pair).
+    Fz4 = ca.fmax(F_body[2], 0.1 * m * g) / 4
+    lim = P.tilt_ref_limit
+    a_ref13 = _clamp(ca.atan2(-F_body[1] / 2, Fz4), -lim, lim)
+    a_ref24 = _clamp(ca.atan2(F_body[0] / 2, Fz4), -lim, lim)
+    alpha_ref = ca.vertcat(a_ref13, a_ref24, a_ref13, a_ref24)
+
+    # Tilt-angle GSTSMC on J_t alpha'' = tau - b alpha'' (equivalent control + super-twisting).
+    s_tilt = alpha_dot + P.tilt_lambda * (alpha - alpha_ref)
+    tau, dw_tilt = [], []
+    for i in range(4):
+        v, dw = _gstsmc(s_tilt[i], w_tilt[i], P.tilt_k1, P.tilt_k2, P.tilt_beta)
+        tau_i = P.tilt_inertia * (-P.tilt_lambda * alpha_dot[i] + v) + P.tilt_damping * alpha_dot[i]
+        tau.append(_clamp(tau_i, -P.tau_max, P.tau_max))
+        dw_tilt.append(dw)
+
+    # Attitude GSTSMC: roll and pitch held level, yaw to its reference (body rates ~ Euler rates).
+    J = ca.diag(ca.vertcat(P.Ixx, P.Iyy, P.Izz))
+    e_att = ca.vertcat(eul[0], eul[1], _wrap(eul[2] - yaw_ref))
+    lam = ca.vertcat(P.att_lambda, P.att_lambda, P.yaw_lambda)
+    k1 = ca.vertcat(P.att_k1, P.att_k1, P.yaw_k1)
+    k2 = ca.vertcat(P.att_k2, P.att_k2, P.yaw_k2)
+    beta = ca.vertcat(P.att_beta, P.att_beta, P.yaw_beta)
+    s_att = omega + lam * e_att
+    v_att, dw_att = [], []
+    for k in range(3):
+        v, dw = _gstsmc(s_att[k], w_att[k], k1[k], k2[k], beta[k])
+        v_att.append(-lam[k] * omega[k] + v)
+        dw_att.append(dw)
+    M_des = J @ ca.vertcat(*v_att) + ca.cross(omega, J @ omega) + P.rot_drag * omega
+
+    # Rotor forces: vertical force and the three moments, exactly for the current tilt angles.
+    axes, arms = _rotor_geometry(alpha, P)
+    A = ca.horzcat(*[ca.vertcat(axes[i][2], arms[i]) for i in range(4)])
+    f = ca.solve(A, ca.vertcat(F_body[2], M_des))
+    f = _clamp(f, P.f_min, P.f_max)
+
+    act = ca.vertcat(f, *tau)
+    # Controller-state rates (integrated by explicit Euler at the inner rate); the altitude
+    # integral is clamped (anti-windup) in the step function.
+    dctrl = ca.vertcat(e_z, *dw_att, *dw_tilt)
+    return act, dctrl
+
+
+def _physics(x: ca.SX, act: ca.SX, P: _Params) -> ca.SX:
+    """Time derivative of the physical states x[0:20] for held actuator values."""
+    vel, eul, omega = x[3:6], x[6:9], x[9:12]
+    alpha, alpha_dot = x[12:16], x[16:20]
+    f, tau = act[0:4], act[4:8]
+    phi, theta, psi = eul[0], eul[1], eul[2]
+    R = _rot_z(psi) @ _rot_y(theta) @ _rot_x(phi)
+    axes, arms = _rotor_geometry(alpha, P)
+    F_body = sum((f[i] * axes[i] for i in range(4)), ca.SX.zeros(3))
+    M_body = sum((f[i] * arms[i] for i in range(4)), ca.SX.zeros(3))
+    # Reaction of the tilt actuators on the body: rotors 1, 3 about x, rotors 2, 4 about y.
+    M_body += ca.vertcat(-(tau[0] + tau[2]), -(tau[1] + tau[3]), 0)
+    J = ca.diag(ca.vertcat(P.Ixx, P.Iyy, P.Izz))
+    acc = R @ F_body / P.mass - ca.vertcat(0, 0, P.gravity) - P.drag / P.mass * vel
+    omega_dot = ca.solve(J, M_body - ca.cross(omega, J @ omega) - P.rot_drag * omega)
+    W = ca.vertcat(
+        ca.horzcat(1, ca.sin(phi) * ca.tan(theta), ca.cos(phi) * ca.tan(theta)),
+        ca.horzcat(0, ca.cos(phi), -ca.sin(phi)),
+        ca.horzcat(0, ca.sin(phi) / ca.cos(theta), ca.cos(phi) / ca.cos(theta)),
+    )
+    # Tilt joints with a stiff, damped mechanical end stop at +-tilt_limit.
+    over = alpha - _clamp(alpha, -P.tilt_limit, P.tilt_limit)
+    outside = ca.fabs(over) > 0
+    tau_stop = -P.stop_stiffness * over - P.stop_damping * alpha_dot * outside
+    alpha_ddot = (tau - P.tilt_damping * alpha_dot + tau_stop) / P.tilt_inertia
+    return ca.vertcat(vel, acc, W @ omega, omega_dot, alpha_dot, alpha_ddot)
+
+
+def tiltrotor_functions() -> dict[str, ca.Function]:
+    """CasADi functions of the plant: ``init(p) -> x0``, ``step(x, u, p, dt) -> (x_next, act)``
+    and ``actuators(x, u, p) -> act`` (see the module docstring for the vectors)."""
+    nx, nu, npar = len(STATE_NAMES), len(INPUT_NAMES), len(PARAMETERS)
+    x, u, p, dt = ca.SX.sym("x", nx), ca.SX.sym("u", nu), ca.SX.sym("p", npar), ca.SX.sym("dt")
+    P = _Params(p)
+
+    x0 = ca.SX.zeros(nx)
+    x0[0], x0[1], x0[2], x0[8] = P.x0, P.y0, P.z0, P.yaw0
+    init = ca.Function("tiltrotor_init", [p], [x0], ["p"], ["x0"])
+
+    act, dctrl = _inner_loops(x, u, P)
+    actuators = ca.Function("tiltrotor_actuators", [x, u, p], [act], ["x", "u", "p"], ["act"])
+
+    # RK4 of the physics with the actuator commands held over dt.
+    xs = x[0:20]
+
+    def rate(state: ca.SX) -> ca.SX:
+        return _physics(ca.vertcat(state, x[20:]), act, P)
+
+    k1 = rate(xs)
+    k2 = rate(xs + dt / 2 * k1)
+    k3 = rate(xs + dt / 2 * k2)
+    k4 = rate(xs + dt * k3)
+    xs_next = xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    ctrl_next = x[20:] + dt * dctrl
+    ctrl_next[0] = _clamp(ctrl_next[0], -P.alt_i_max, P.alt_i_max)
+    x_next = ca.vertcat(xs_next, ctrl_next)
+    step = ca.Function("tiltrotor_step", [x, u, p, dt], [x_next, act], ["x", "u", "p", "dt"], ["x_next", "act"])
+    return {"init": init, "step": step, "actuators": actuators}

@@ -1,0 +1,41 @@
+"""The tilt-rotor plant described for the FMU builder: ``uavform build-fmu`` packages this spec.
+
+Inputs, outputs and parameters come from :mod:`plant.tiltrotor` (one source of truth); the
+FMU's inner step is 1 ms (1 kHz) and its default experiment 30 s at 10 ms steps.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+from plant.fmu_spec import ModelSpec, Variable
+from plant.reference import INNER_STEP
+from plant.tiltrotor import INPUTS, OUTPUTS, PARAMETERS, tiltrotor_functions
+
+__all__ = ["MODEL_IDENTIFIER", "tiltrotor_spec"]
+
+MODEL_IDENTIFIER = "TiltRotorUAV"
+
+
+@lru_cache(maxsize=1)
+def tiltrotor_spec() -> ModelSpec:
+    """The :class:`ModelSpec` of the tilt-rotor UAV with its inner loops."""
+    functions = tiltrotor_functions()
+    return ModelSpec(
+        model_identifier=MODEL_IDENTIFIER,
+        model_name="TiltRotorUAV",
+        description="Quadrotor with four tilting rotors, PID altitude loop, GSTSMC attitude and "
+        "rotor-inclination loops and actuator saturations (uavform). World frame ENU, body FLU.",
+        inner_step=INNER_STEP,
+        inputs=tuple(Variable(s.name, s.description, s.unit, start=s.start) for s in INPUTS),
+        outputs=tuple(Variable(s.name, s.description, s.unit, source=s.source, index=s.index) for s in OUTPUTS),
+        parameters=tuple(
+            Variable(p.name, p.description + (" (assumed)" if p.assumed else ""), p.unit, start=p.default,
+                     min=p.min, max=p.max, min_exclusive=p.min_exclusive)
+            for p in PARAMETERS
+        ),
+        init=functions["init"],
+        step=functions["step"],
+        actuators=functions["actuators"],
+        default_experiment=(0.0, 30.0, 0.01),
+    )

@@ -1,0 +1,423 @@
+"""FMU packaging of a CasADi model (plant.fmu_build) with a toy model that follows the contract.
+
+The toy model is a 1-D mass ``m`` under the PD position loop ``F = kp (x_ref - x) - kd v``,
+integrated with RK4 in the ``step`` Function (inner step 1 ms). Every FMU result is compared
+with the same CasADi Functions iterated in Python.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from ctypes import byref
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+from fmpy import calloc, extract, free, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    fmi2Error,
+)
+from fmpy.validation import validate_fmu
+
+from plant.fmu_build import FmuBuildError, build_fmu, fmu_sha256, generate_sources, value_references
+from plant.fmu_spec import ModelSpec, Variable
+
+INNER = 1e-3  # s
+DEFAULTS = {"mass": 2.0, "kp": 8.0, "kd": 4.0, "x0": 0.5}
+PARAM_ORDER = ("mass", "kp", "kd", "x0")
+
+
+def toy_spec(identifier: str = "ToyMass") -> ModelSpec:
+    """1-D mass with a PD position loop: states (x, v), input x_ref, actuator F."""
+    x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 4), ca.SX.sym("dt")
+    m, kp, kd, x0 = p[0], p[1], p[2], p[3]
+
+    def force(s: ca.SX) -> ca.SX:
+        return kp * (u[0] - s[0]) - kd * s[1]
+
+    def rhs(s: ca.SX) -> ca.SX:
+        return ca.vertcat(s[1], force(s) / m)
+
+    k1 = rhs(x)
+    k2 = rhs(x + dt / 2 * k1)
+    k3 = rhs(x + dt / 2 * k2)
+    k4 = rhs(x + dt * k3)
+    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ModelSpec(
+        model_identifier=identifier,
+        model_name="Toy mass",
+        description="1-D mass with a PD position loop (test model)",
+        inner_step=INNER,
+        inputs=(Variable("x_ref", "position reference", "m", start=0.0),),
+        outputs=(
+            Variable("x", "position", "m", source="state", index=0),
+            Variable("v", "velocity", "m/s", source="state", index=1),
+            Variable("force", "force applied by the loop", "N", source="actuator", index=0),
+        ),
+        parameters=(
+            Variable("mass", "mass", "kg", start=DEFAULTS["mass"], min=0.0, min_exclusive=True),
+            Variable("kp", "position gain", "N/m", start=DEFAULTS["kp"], min=0.0, max=1e4),
+            Variable("kd", "damping gain", "N.s/m", start=DEFAULTS["kd"], min=0.0),
+            Variable("x0", "initial position", "m", start=DEFAULTS["x0"]),
+        ),
+        init=ca.Function("init", [p], [ca.vertcat(x0, 0)]),
+        step=ca.Function("step", [x, u, p, dt], [x_next, force(x)]),
+        actuators=ca.Function("actuators", [x, u, p], [force(x)]),
+        default_experiment=(0.0, 1.0, 0.01),
+    )
+
+
+def reference(spec: ModelSpec, params: dict[str, float], x_ref: float, steps: list[float]) -> np.ndarray:
+    """Rows (x, v, force) after initialization and after each communication step, in Python."""
+    p = [params.get(name, DEFAULTS[name]) for name in PARAM_ORDER]
+    x = spec.init(p)
+    act = spec.actuators(x, x_ref, p)
+    rows = [[float(x[0]), float(x[1]), float(act[0])]]
+    for h in steps:
+        n = math.floor(h / INNER + 1e-9)
+        dts = [INNER] * n
+        if h - n * INNER > 1e-12:
+            dts.append(h - n * INNER)
+        for dt in dts:
+            x, act = spec.step(x, x_ref, p, dt)
+        rows.append([float(x[0]), float(x[1]), float(act[0])])
+    return np.array(rows)
+
+
+@pytest.fixture(scope="module")
+def spec() -> ModelSpec:
+    return toy_spec()
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("fmu-cache")
+
+
+@pytest.fixture(scope="module")
+def fmu(spec: ModelSpec, cache: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_fmu(spec, tmp_path_factory.mktemp("out") / "ToyMass.fmu", cache_dir=cache)
+
+
+@pytest.fixture(scope="module")
+def unzipdir(fmu: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
+    return extract(str(fmu), str(tmp_path_factory.mktemp("unzipped")))
+
+
+class Logged:
+    """FMI 2.0 callbacks whose logger collects (status, category, message) tuples."""
+
+    def __init__(self) -> None:
+        self.messages: list[tuple[int, str, str]] = []
+        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference: C holds a pointer
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+
+    def _log(self, env, instance_name, status, category, message) -> None:
+        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
+
+
+def make_slave(unzipdir: str, name: str, logged: Logged | None = None) -> FMU2Slave:
+    md = read_model_description(unzipdir)
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    slave.instantiate(callbacks=logged.callbacks if logged is not None else None)
+    return slave
+
+
+def initialize(slave: FMU2Slave, vr: dict[str, int], params: dict[str, float], x_ref: float) -> None:
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    if params:
+        slave.setReal([vr[k] for k in params], list(params.values()))
+    slave.setReal([vr["x_ref"]], [x_ref])
+    slave.exitInitializationMode()
+
+
+def run(slave: FMU2Slave, vr: dict[str, int], steps: list[float], t0: float = 0.0) -> np.ndarray:
+    """Outputs (x, v, force) now and after each communication step of ``steps`` (s) from ``t0``."""
+    outs = [vr["x"], vr["v"], vr["force"]]
+    rows, t = [slave.getReal(outs)], t0
+    for h in steps:
+        slave.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        t += h
+        rows.append(slave.getReal(outs))
+    return np.array(rows)
+
+
+# --- tests ------------------------------------------------------------------------------------------
+
+
+def test_validate_fmu_reports_no_problems(fmu: Path) -> None:
+    assert validate_fmu(str(fmu)) == []
+
+
+def test_model_description_layout(fmu: Path, spec: ModelSpec) -> None:
+    md = read_model_description(str(fmu))
+    assert md.fmiVersion == "2.0" and md.generationTool == "uavform"
+    assert md.coSimulation.modelIdentifier == "ToyMass"
+    assert md.coSimulation.canHandleVariableCommunicationStepSize
+    assert not md.coSimulation.canBeInstantiatedOnlyOncePerProcess
+    by_name = {v.name: v for v in md.modelVariables}
+    assert {n: v.valueReference for n, v in by_name.items()} == value_references(spec)
+    assert [v.name for v in md.modelVariables] == ["x", "v", "force", "x_ref", "mass", "kp", "kd", "x0"]
+    assert (by_name["mass"].causality, by_name["mass"].variability) == ("parameter", "fixed")
+    assert by_name["mass"].min == "0.0" and by_name["kp"].max == "10000.0"
+    assert (by_name["x_ref"].causality, by_name["x_ref"].variability) == ("input", "continuous")
+    assert (by_name["force"].causality, by_name["force"].initial) == ("output", "calculated")
+    assert [u.variable.name for u in md.outputs] == ["x", "v", "force"]
+    assert md.defaultExperiment.stopTime == "1.0"
+
+
+def test_simulate_fmu_matches_python(fmu: Path, spec: ModelSpec) -> None:
+    params = {"mass": 1.5, "kd": 3.0}
+    result = simulate_fmu(str(fmu), start_values={"x_ref": 1.0, **params}, stop_time=1.0,
+                          output_interval=0.01, output=["x", "v", "force"])
+    assert len(result) == 101
+    np.testing.assert_allclose(result["time"], np.linspace(0.0, 1.0, 101), atol=1e-12)
+    expected = reference(spec, params, 1.0, [0.01] * 100)
+    got = np.column_stack([result["x"], result["v"], result["force"]])
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
+    assert abs(got[-1, 0] - 1.0) < 0.2  # the loop pulls x towards x_ref
+
+
+def test_step_not_a_multiple_of_the_inner_step(unzipdir: str, spec: ModelSpec) -> None:
+    vr = value_references(spec)
+    slave = make_slave(unzipdir, "odd-step")
+    try:
+        initialize(slave, vr, {}, x_ref=2.0)
+        got = run(slave, vr, [0.0105] * 20)
+        # 10 steps of 1 ms + one of 0.5 ms each time
+        np.testing.assert_allclose(got, reference(spec, {}, 2.0, [0.0105] * 20), rtol=0, atol=1e-12)
+        # and it differs from stepping 1 ms only (the remainder was really taken)
+        assert abs(got[-1, 0] - reference(spec, {}, 2.0, [0.010] * 20)[-1, 0]) > 1e-6
+        assert slave.getRealStatus(2) == pytest.approx(0.21, abs=1e-12)  # fmi2LastSuccessfulTime
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+
+
+def test_two_instances_are_independent(unzipdir: str, spec: ModelSpec) -> None:
+    vr = value_references(spec)
+    params_a, params_b = {"mass": 1.0, "kp": 5.0}, {"mass": 4.0, "kp": 20.0, "x0": -1.0}
+    a, b = make_slave(unzipdir, "a"), make_slave(unzipdir, "b")
+    try:
+        initialize(a, vr, params_a, x_ref=1.0)
+        initialize(b, vr, params_b, x_ref=-2.0)
+        outs = [vr["x"], vr["v"], vr["force"]]
+        rows_a, rows_b = [a.getReal(outs)], [b.getReal(outs)]
+        for k in range(50):  # interleaved
+            a.doStep(k * 0.02, 0.02)
+            b.doStep(k * 0.02, 0.02)
+            rows_a.append(a.getReal(outs))
+            rows_b.append(b.getReal(outs))
+        np.testing.assert_allclose(rows_a, reference(spec, params_a, 1.0, [0.02] * 50), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(rows_b, reference(spec, params_b, -2.0, [0.02] * 50), rtol=0, atol=1e-12)
+    finally:
+        for s in (a, b):
+            s.terminate()
+            s.freeInstance()
+
+
+def test_out_of_range_parameter_is_rejected_and_logged(unzipdir: str, spec: ModelSpec) -> None:
+    vr = value_references(spec)
+    logged = Logged()
+    slave = make_slave(unzipdir, "bad-mass", logged)
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        with pytest.raises(FMICallException) as info:
+            slave.setReal([vr["mass"]], [-1.0])
+        assert info.value.status == fmi2Error
+        assert (fmi2Error, "logStatusError", "parameter mass = -1 is out of range: must be > 0 (kg)") \
+            in logged.messages
+        with pytest.raises(FMICallException):
+            slave.setReal([vr["kp"]], [float("nan")])
+        assert any("parameter kp = nan" in m for _, _, m in logged.messages)
+        with pytest.raises(FMICallException):
+            slave.setReal([12345], [1.0])
+        assert any("unknown value reference 12345" in m for _, _, m in logged.messages)
+        assert slave.getReal([vr["mass"], vr["kp"]]) == [DEFAULTS["mass"], DEFAULTS["kp"]]  # old values kept
+        # the instance still works
+        slave.setReal([vr["mass"], vr["x_ref"]], [3.0, 1.0])
+        slave.exitInitializationMode()
+        with pytest.raises(FMICallException):
+            slave.setReal([vr["mass"]], [1.0])  # fixed parameter after initialization
+        assert any("cannot be set after initialization" in m for _, _, m in logged.messages)
+        got = run(slave, vr, [0.01] * 10)
+        np.testing.assert_allclose(got, reference(spec, {"mass": 3.0}, 1.0, [0.01] * 10), rtol=0, atol=1e-12)
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+
+
+def test_reset_repeats_the_trajectory_bit_identically(unzipdir: str, spec: ModelSpec) -> None:
+    vr = value_references(spec)
+    slave = make_slave(unzipdir, "reset")
+    try:
+        params = {"mass": 0.7, "kd": 1.0}
+        initialize(slave, vr, params, x_ref=1.0)
+        first = run(slave, vr, [0.01] * 30 + [0.0033] * 5)
+        slave.terminate()
+        slave.reset()
+        assert slave.getReal([vr["mass"], vr["x_ref"]]) == [DEFAULTS["mass"], 0.0]  # start values again
+        initialize(slave, vr, params, x_ref=1.0)
+        second = run(slave, vr, [0.01] * 30 + [0.0033] * 5)
+        assert np.array_equal(first, second)
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+
+
+def test_fmu_state_round_trip(unzipdir: str, spec: ModelSpec) -> None:
+    vr = value_references(spec)
+    slave = make_slave(unzipdir, "state")
+    try:
+        initialize(slave, vr, {}, x_ref=1.0)
+        run(slave, vr, [0.01] * 5)  # to t = 0.05 s
+        state = slave.getFMUstate()
+        blob = slave.serializeFMUstate(state)
+        after = run(slave, vr, [0.01] * 5, t0=0.05)
+        restored = slave.deSerializeFMUstate(blob)
+        slave.setFMUstate(restored)
+        assert np.array_equal(run(slave, vr, [0.01] * 5, t0=0.05), after)
+        slave.setFMUstate(state)
+        assert np.array_equal(run(slave, vr, [0.01] * 5, t0=0.05), after)
+        slave.freeFMUstate(state)
+        slave.freeFMUstate(restored)
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+
+
+def test_outputs_before_initialization_follow_the_parameters(unzipdir: str, spec: ModelSpec) -> None:
+    vr = value_references(spec)
+    slave = make_slave(unzipdir, "pre-init")
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setReal([vr["x0"], vr["x_ref"]], [0.25, 1.0])
+        x, v, force = slave.getReal([vr["x"], vr["v"], vr["force"]])
+        assert (x, v) == (0.25, 0.0) and force == pytest.approx(DEFAULTS["kp"] * 0.75, abs=1e-12)
+        slave.exitInitializationMode()
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+
+
+def test_non_finite_state_is_an_error(tmp_path: Path, cache: Path) -> None:
+    base = toy_spec("ToyBlowUp")
+    x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 4), ca.SX.sym("dt")
+    # the position is multiplied by 1e200 each step: overflows to inf within two steps
+    step = ca.Function("step", [x, u, p, dt], [ca.vertcat(x[0] * 1e200, x[1]), u[0] - x[0]])
+    spec = ModelSpec(**{**base.__dict__, "step": step})
+    fmu = build_fmu(spec, tmp_path / "ToyBlowUp.fmu", cache_dir=cache)
+    vr = value_references(spec)
+    logged = Logged()
+    slave = make_slave(extract(str(fmu), str(tmp_path / "u")), "blow-up", logged)
+    try:
+        initialize(slave, vr, {}, x_ref=0.0)
+        with pytest.raises(FMICallException):
+            slave.doStep(0.0, 0.01)
+        assert any("became non-finite" in m for _, _, m in logged.messages)
+        assert math.isfinite(slave.getReal([vr["x"]])[0])  # the last finite state is kept
+    finally:
+        slave.freeInstance()
+
+
+def test_mx_functions_with_sparse_outputs(tmp_path: Path, cache: Path) -> None:
+    """MX Functions work too; a structurally zero output entry is densified for the wrapper."""
+    base = toy_spec("ToyMX")
+    p = ca.MX.sym("p", 4)
+    init = ca.Function("init", [p], [ca.vertcat(p[3], ca.MX(1, 1))])  # x0[1] is a structural zero
+    assert init.sparsity_out(0).nnz() == 1
+
+    def mx(fn: ca.Function) -> ca.Function:
+        args = fn.mx_in()
+        return ca.Function(fn.name(), args, fn.call(args))
+
+    spec = ModelSpec(**{**base.__dict__, "init": init, "step": mx(base.step), "actuators": mx(base.actuators)})
+    fmu = build_fmu(spec, tmp_path / "ToyMX.fmu", cache_dir=cache)
+    assert validate_fmu(str(fmu)) == []
+    result = simulate_fmu(str(fmu), start_values={"x_ref": 1.0}, stop_time=0.2, output_interval=0.01,
+                          output=["x", "v", "force"])
+    got = np.column_stack([result["x"], result["v"], result["force"]])
+    np.testing.assert_allclose(got, reference(base, {}, 1.0, [0.01] * 20), rtol=0, atol=1e-12)
+
+
+def test_rebuild_is_reproducible_and_hits_the_cache(
+    spec: ModelSpec, fmu: Path, cache: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    with caplog.at_level(logging.INFO, logger="plant.fmu_build"):
+        again = build_fmu(toy_spec(), tmp_path / "again.fmu", cache_dir=cache)
+    assert any("cache hit" in r.getMessage() for r in caplog.records)
+    assert not any("cache miss" in r.getMessage() for r in caplog.records)
+    assert fmu_sha256(again) == fmu_sha256(fmu)
+
+    # a fresh cache compiles again and still produces the identical file
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="plant.fmu_build"):
+        fresh = build_fmu(toy_spec(), tmp_path / "fresh.fmu", cache_dir=tmp_path / "other-cache")
+    assert any("cache miss" in r.getMessage() for r in caplog.records)
+    assert not any(r.levelno >= logging.WARNING for r in caplog.records)  # wrapper compiles cleanly
+    assert fmu_sha256(fresh) == fmu_sha256(fmu)
+    assert generate_sources(toy_spec()) == generate_sources(spec)
+    assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave nothing behind
+
+
+def test_missing_compiler_raises_one_line_error(spec: ModelSpec, tmp_path: Path) -> None:
+    with pytest.raises(FmuBuildError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache", cc="/nonexistent/cc")
+    message = str(info.value)
+    assert "\n" not in message and "/nonexistent/cc" in message and "apt-get install gcc" in message
+    assert isinstance(info.value, RuntimeError)
+    assert not (tmp_path / "x.fmu").exists()
+
+
+def test_compile_error_reports_first_error_line(spec: ModelSpec, tmp_path: Path) -> None:
+    fake_cc = tmp_path / "fake-cc"
+    fake_cc.write_text(
+        "#!/bin/sh\n"
+        'if [ "$1" = "--version" ]; then echo "fake-cc 1.0"; exit 0; fi\n'
+        'echo "fmi2_cosimulation.c:1:1: error: something is wrong" >&2\n'
+        'echo "second line" >&2\n'
+        "exit 1\n"
+    )
+    fake_cc.chmod(0o755)
+    with pytest.raises(FmuBuildError, match=r"fmi2_cosimulation\.c:1:1: error: something is wrong$"):
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache", cc=str(fake_cc))
+
+
+def test_spec_validation() -> None:
+    base = toy_spec()
+    fields = dict(base.__dict__)
+    with pytest.raises(ValueError, match="C identifier"):
+        ModelSpec(**{**fields, "model_identifier": "Toy-Mass"})
+    with pytest.raises(ValueError, match="more than once"):
+        ModelSpec(**{**fields, "inputs": (Variable("x", "dup", "m", start=0.0),)})
+    with pytest.raises(ValueError, match="index 2 is out of range"):
+        ModelSpec(**{**fields, "outputs": (Variable("q", "q", "m", source="state", index=2),)})
+    with pytest.raises(ValueError, match="source must be"):
+        ModelSpec(**{**fields, "outputs": (Variable("q", "q", "m"),)})
+    with pytest.raises(ValueError, match="needs a start value"):
+        ModelSpec(**{**fields, "parameters": base.parameters[:3] + (Variable("x0", "x0", "m"),)})
+    with pytest.raises(ValueError, match="start = 0 is out of range"):
+        bad_mass = Variable("mass", "mass", "kg", start=0.0, min=0.0, min_exclusive=True)
+        ModelSpec(**{**fields, "parameters": (bad_mass,) + base.parameters[1:]})
+    with pytest.raises(ValueError, match=r"input 2 \(p\) has 4 entries, expected 3"):
+        p = ca.SX.sym("p", 3)
+        ModelSpec(**{**fields, "init": ca.Function("init", [p], [ca.vertcat(p[0], 0)])})
+    with pytest.raises(ValueError, match="x_next"):
+        x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 4), ca.SX.sym("dt")
+        ModelSpec(**{**fields, "step": ca.Function("step", [x, u, p, dt], [x[0], u])})
+    assert (base.n_x, base.n_u, base.n_p, base.n_act) == (2, 1, 4, 1)

@@ -1,0 +1,120 @@
+"""The tilt-rotor plant FMU: built by the project's own builder, loaded and stepped by FMPy."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+
+from plant.checks import CHECKS, OUT, _run
+from plant.fmu_build import build_fmu
+from plant.fmu_runner import ExtractedFMU
+from plant.reference import reference_run
+from plant.tiltrotor import INPUTS, parameter_vector
+from plant.tiltrotor_fmu import tiltrotor_spec
+
+
+@pytest.fixture(scope="module")
+def fmu_path(tmp_path_factory):
+    return build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
+
+
+@pytest.fixture(scope="module")
+def fmu(fmu_path):
+    with ExtractedFMU(fmu_path) as extracted:
+        yield extracted
+
+
+@pytest.mark.parametrize("check", CHECKS, ids=lambda c: c.__name__)
+def test_fmu_check(fmu, check) -> None:
+    """Every check of ``uavform check-fmu`` (must show 5), run as a test."""
+    result = check(fmu)
+    assert result.passed, f"{result.name}: {result.detail}"
+
+
+def test_simulate_fmu_hover(fmu_path) -> None:
+    """Must show 1: fmpy.simulate_fmu, 30 s of hover, inputs unchanged."""
+    res = simulate_fmu(str(fmu_path), stop_time=30.0, output_interval=0.01,
+                       output=["x", "y", "z", "f1", "f2", "f3", "f4"])
+    assert res["time"][-1] == pytest.approx(30.0)
+    drift = np.sqrt(res["x"] ** 2 + res["y"] ** 2 + (res["z"] - 1.0) ** 2).max()
+    assert drift < 0.01
+    hover = 2.5 * 9.81 / 4
+    for f in ("f1", "f2", "f3", "f4"):
+        assert np.all(np.abs(res[f] - hover) < 0.01 * hover)
+
+
+def test_model_comparison_can_fail(fmu) -> None:
+    """The 1e-9 agreement is meaningful: a model with 1 % more mass is far from the FMU."""
+    h, n = 0.01, 100
+    U = np.tile([1.0, 0.0, 1.0, 0.0], (n, 1))
+    fmu_out = _run(fmu, lambda t: dict(zip([i.name for i in INPUTS], U[0])), n * h)
+    same = reference_run(parameter_vector(), U, h)
+    heavier = reference_run(parameter_vector(mass=2.525), U, h)
+    assert np.max(np.abs(fmu_out - same)) <= 1e-9
+    assert np.max(np.abs(fmu_out - heavier)) > 1e-4
+
+
+def test_outputs_are_enu(fmu) -> None:
+    """A positive ay_cmd moves the UAV north (+y) and a positive z_ref step moves it up (+z)."""
+    Y = _run(fmu, lambda t: {"ay_cmd": 1.0, "z_ref": 2.0}, 2.0)
+    assert Y[-1, OUT.index("y")] > 0.5 and Y[-1, OUT.index("vy")] > 0.5
+    assert Y[-1, OUT.index("z")] > 1.3
+    assert abs(Y[-1, OUT.index("x")]) < 1e-3
+
+
+def test_build_is_reproducible(fmu_path, tmp_path) -> None:
+    again = build_fmu(tiltrotor_spec(), tmp_path / "again.fmu", cache_dir=tmp_path / "cache")
+    assert again.read_bytes() == fmu_path.read_bytes()
+
+
+def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True, text=True,
+                          timeout=600, env=env)
+
+
+def test_cli_check_fmu(fmu_path) -> None:
+    proc = _cli("check-fmu", str(fmu_path))
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.count("PASS") == len(CHECKS) and "FAIL" not in proc.stdout
+
+
+def test_cli_build_fmu(tmp_path) -> None:
+    out = tmp_path / "plant.fmu"
+    proc = _cli("build-fmu", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert out.is_file() and "sha256" in proc.stdout
+
+
+def test_cli_missing_compiler(tmp_path) -> None:
+    env = {**os.environ, "CC": "/nonexistent/cc", "XDG_CACHE_HOME": str(tmp_path / "empty-cache")}
+    proc = _cli("build-fmu", "--out", str(tmp_path / "x.fmu"), env=env)
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "compiler" in lines[0] and "Traceback" not in proc.stderr
+    assert not (tmp_path / "x.fmu").exists()
+
+
+def test_cli_check_fmu_bad_path(tmp_path) -> None:
+    proc = _cli("check-fmu", str(tmp_path / "missing.fmu"))
+    assert proc.returncode == 2 and "no FMU at" in proc.stderr
+
+
+def test_model_card_lists_every_parameter() -> None:
+    """docs/plant.md's parameter table matches plant.tiltrotor.PARAMETERS (name, default, unit)."""
+    from pathlib import Path
+
+    from plant.tiltrotor import PARAMETERS
+
+    rows = {}
+    for line in (Path(__file__).parents[1] / "docs" / "plant.md").read_text().splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 6 and cells[0].startswith("`"):
+            rows[cells[0].strip("`")] = cells
+    assert set(rows) == {p.name for p in PARAMETERS}
+    for p in PARAMETERS:
+        assert float(rows[p.name][1]) == pytest.approx(p.default) and rows[p.name][2] == p.unit
