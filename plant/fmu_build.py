@@ -36,7 +36,9 @@ import time
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
+from typing import BinaryIO
 
 import casadi
 
@@ -223,7 +225,9 @@ def _compile(files: dict[str, bytes], ident: str, compiler: list[str]) -> bytes:
             proc = subprocess.run(argv, cwd=src_dir, capture_output=True, text=True,
                                   timeout=_COMPILE_TIMEOUT_S)
         except subprocess.TimeoutExpired:
-            raise FmuBuildError(f"compiling {ident}.fmu took longer than {_COMPILE_TIMEOUT_S:.0f} s") from None
+            raise FmuBuildError(
+                f"compiling {ident}.fmu took longer than {_COMPILE_TIMEOUT_S:.0f} s"
+            ) from None
         except OSError as exc:
             raise FmuBuildError(f"C compiler {shlex.join(compiler)!r} could not be started: {exc}") from None
         _report_warnings(proc.stderr, ident)
@@ -251,7 +255,7 @@ def _first_error_line(stderr: str) -> str:
     return lines[0] if lines else "(no compiler output)"
 
 
-def _write_zip(fh, files: dict[str, bytes], ident: str, binary: bytes) -> None:
+def _write_zip(fh: BinaryIO, files: dict[str, bytes], ident: str, binary: bytes) -> None:
     """The FMU archive: sorted entries, fixed timestamps and permissions."""
     entries = dict(files)
     entries[f"binaries/{PLATFORM}/{ident}.so"] = binary
@@ -265,7 +269,7 @@ def _write_zip(fh, files: dict[str, bytes], ident: str, binary: bytes) -> None:
             zf.writestr(info, entries[name], compresslevel=9)
 
 
-def _write_atomically(path: Path, write) -> None:
+def _write_atomically(path: Path, write: Callable[[BinaryIO], object]) -> None:
     """Write a file through ``write(fh)`` to a temporary name next to ``path``, then rename."""
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -327,7 +331,9 @@ def _casadi_sources(spec: ModelSpec) -> dict[str, bytes]:
             gen.generate(tmp + os.sep)
         except RuntimeError as exc:  # e.g. a Function type CasADi cannot generate C code for
             first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "unknown error")
-            raise FmuBuildError(f"CasADi code generation failed for {spec.model_identifier}: {first}") from None
+            raise FmuBuildError(
+                f"CasADi code generation failed for {spec.model_identifier}: {first}"
+            ) from None
         out = {}
         for suffix in (".c", ".h"):
             path = Path(tmp) / f"{base}{suffix}"
@@ -408,7 +414,8 @@ def _model_config(spec: ModelSpec, guid: str) -> str:
     ]
     for v in spec.outputs:
         source = "MODEL_SOURCE_STATE" if v.source == "state" else "MODEL_SOURCE_ACTUATOR"
-        lines.append(f"    /* vr {vrs[v.name]} */ {{{_c_string(v.name)}, {_c_string(v.unit)}, {source}, {v.index}}},")
+        entry = f"{{{_c_string(v.name)}, {_c_string(v.unit)}, {source}, {v.index}}}"
+        lines.append(f"    /* vr {vrs[v.name]} */ {entry},")
     if not spec.outputs:
         lines.append('    {"", "", MODEL_SOURCE_STATE, 0} /* none */')
     lines += ["};", "", "static const model_variable_t MODEL_INPUTS[MODEL_ARRAY_LEN(MODEL_N_U)] = {",

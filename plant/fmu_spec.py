@@ -219,7 +219,9 @@ class ModelSpec:
 
     def _check_variables(self) -> None:
         if len(self.inputs) != self.n_u:
-            raise ValueError(f"{len(self.inputs)} inputs declared but the step Function takes n_u = {self.n_u}")
+            raise ValueError(
+                f"{len(self.inputs)} inputs declared but the step Function takes n_u = {self.n_u}"
+            )
         if len(self.parameters) != self.n_p:
             raise ValueError(
                 f"{len(self.parameters)} parameters declared but the init Function takes n_p = {self.n_p}"

@@ -150,18 +150,18 @@ PARAMETERS: tuple[Parameter, ...] = (
     _P("alt_i_max", 2.0, "m.s", "clamp of the altitude integral (anti-windup)", 0.0),
     # attitude GSTSMC: s = e_rate + lambda e, u = -k1 phi1(s) + w, dw/dt = -k2 phi2(s)
     _P("att_lambda", 10.0, "1/s", "attitude sliding-surface slope", 0.0, None, True),
-    _P("att_k1", 4.0, "SI", "attitude GSTSMC gain k1", 0.0, None, True),
-    _P("att_k2", 6.0, "SI", "attitude GSTSMC gain k2", 0.0, None, True),
-    _P("att_beta", 2.0, "SI", "attitude GSTSMC linear-term weight beta", 0.0, None, True),
+    _P("att_k1", 4.0, "", "attitude GSTSMC gain k1", 0.0, None, True),
+    _P("att_k2", 6.0, "", "attitude GSTSMC gain k2", 0.0, None, True),
+    _P("att_beta", 2.0, "", "attitude GSTSMC linear-term weight beta", 0.0, None, True),
     _P("yaw_lambda", 4.0, "1/s", "yaw sliding-surface slope", 0.0, None, True),
-    _P("yaw_k1", 2.0, "SI", "yaw GSTSMC gain k1", 0.0, None, True),
-    _P("yaw_k2", 2.0, "SI", "yaw GSTSMC gain k2", 0.0, None, True),
-    _P("yaw_beta", 1.0, "SI", "yaw GSTSMC linear-term weight beta", 0.0, None, True),
+    _P("yaw_k1", 2.0, "", "yaw GSTSMC gain k1", 0.0, None, True),
+    _P("yaw_k2", 2.0, "", "yaw GSTSMC gain k2", 0.0, None, True),
+    _P("yaw_beta", 1.0, "", "yaw GSTSMC linear-term weight beta", 0.0, None, True),
     # tilt-angle GSTSMC
     _P("tilt_lambda", 30.0, "1/s", "tilt sliding-surface slope", 0.0, None, True),
-    _P("tilt_k1", 6.0, "SI", "tilt GSTSMC gain k1", 0.0, None, True),
-    _P("tilt_k2", 20.0, "SI", "tilt GSTSMC gain k2", 0.0, None, True),
-    _P("tilt_beta", 2.0, "SI", "tilt GSTSMC linear-term weight beta", 0.0, None, True),
+    _P("tilt_k1", 6.0, "", "tilt GSTSMC gain k1", 0.0, None, True),
+    _P("tilt_k2", 20.0, "", "tilt GSTSMC gain k2", 0.0, None, True),
+    _P("tilt_beta", 2.0, "", "tilt GSTSMC linear-term weight beta", 0.0, None, True),
     _P("tilt_ref_limit", 0.4363, "rad", "limit of the commanded tilt angle (25 deg)", 0.0, 1.5, True),
 )
 _INDEX = {p.name: k for k, p in enumerate(PARAMETERS)}
