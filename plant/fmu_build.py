@@ -270,15 +270,26 @@ def _write_zip(fh: BinaryIO, files: dict[str, bytes], ident: str, binary: bytes)
 
 
 def _write_atomically(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    """Write a file through ``write(fh)`` to a temporary name next to ``path``, then rename."""
+    """Write a file through ``write(fh)`` to a temporary name next to ``path``, then rename.
+
+    The file gets the usual ``0o666 & ~umask`` permissions (mkstemp alone would leave 0o600).
+    """
     fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
             write(fh)
+        os.chmod(tmp_name, 0o666 & ~_umask())
         os.replace(tmp_name, path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    """The process umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def _digest(files: dict[str, bytes]) -> str:

@@ -12,7 +12,6 @@ import logging
 import shutil
 import tempfile
 from collections.abc import Mapping, Sequence
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
@@ -69,12 +68,8 @@ class PlantInstance:
         self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(byref(self._callbacks))
-        except Exception:  # noqa: BLE001 - the proxy only formats variadic messages
-            log.debug("FMPy logger proxy unavailable; FMU messages are not formatted")
+        # The project's FMUs send fully formatted messages, so a plain ctypes logger suffices
+        # (FMPy's logger proxy keeps one global callback and must not be used per instance).
         self._slave.instantiate(callbacks=self._callbacks, loggingOn=False)
         self.time = 0.0
         self._slave.setupExperiment(startTime=0.0)

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import stat
 from ctypes import byref
 from pathlib import Path
 
@@ -346,7 +348,8 @@ def test_mx_functions_with_sparse_outputs(tmp_path: Path, cache: Path) -> None:
         args = fn.mx_in()
         return ca.Function(fn.name(), args, fn.call(args))
 
-    spec = ModelSpec(**{**base.__dict__, "init": init, "step": mx(base.step), "actuators": mx(base.actuators)})
+    spec = ModelSpec(**{**base.__dict__, "init": init, "step": mx(base.step),
+                        "actuators": mx(base.actuators)})
     fmu = build_fmu(spec, tmp_path / "ToyMX.fmu", cache_dir=cache)
     assert validate_fmu(str(fmu)) == []
     result = simulate_fmu(str(fmu), start_values={"x_ref": 1.0}, stop_time=0.2, output_interval=0.01,
@@ -373,6 +376,9 @@ def test_rebuild_is_reproducible_and_hits_the_cache(
     assert fmu_sha256(fresh) == fmu_sha256(fmu)
     assert generate_sources(toy_spec()) == generate_sources(spec)
     assert not list(tmp_path.glob(".*.tmp"))  # atomic writes leave nothing behind
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert stat.S_IMODE(fresh.stat().st_mode) == 0o666 & ~mask  # usual permissions, not mkstemp's 0600
 
 
 def test_missing_compiler_raises_one_line_error(spec: ModelSpec, tmp_path: Path) -> None:
