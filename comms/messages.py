@@ -1,0 +1,398 @@
+"""Node identities, the three MAVLink 2 message kinds of the formation network, and framing.
+
+Identities (MAVLink system id, component id, HEARTBEAT type):
+
+* UAV ``i`` (1 <= i <= 100): system id ``i``, component ``MAV_COMP_ID_AUTOPILOT1`` (1),
+  ``MAV_TYPE_QUADROTOR`` with ``MAV_AUTOPILOT_GENERIC``.
+* virtual leader ``k`` (k >= 1): system id ``100 + k`` (101, 102, ...), component
+  ``MAV_COMP_ID_MISSIONPLANNER`` (190), ``MAV_TYPE_GCS`` with ``MAV_AUTOPILOT_INVALID``. A virtual
+  leader does not fly: it is a ground-side reference generator that supplies position set-points,
+  which is what MAVLink calls a GCS / mission-planner component. Announcing it as a GCS also keeps
+  standard tools from listing it as a vehicle.
+
+Messages, all from pymavlink's common dialect (MAVLink 2):
+
+* ``HEARTBEAT`` (1 Hz, simulation time) from every node;
+* ``LOCAL_POSITION_NED`` (position m, velocity m/s, NED) from every UAV;
+* ``POSITION_TARGET_LOCAL_NED`` (position + velocity, ``MAV_FRAME_LOCAL_NED``, ``type_mask``
+  ignoring accelerations, yaw and yaw rate) from every virtual leader.
+
+``time_boot_ms`` carries the SAMPLING time of the state, in ms of simulation time (rounded to
+the nearest ms). Positions and velocities travel as float32 (the MAVLink field type) in NED; the
+conversion from and to the plant's ENU frame happens here (:mod:`comms.frames`).
+
+Framing: one MAVLink packet per UDP datagram. Messages are built as pymavlink message objects;
+their payload is packed with the dialect's own ``struct`` layout (wire order, MAVLink 2 trailing
+zeros removed) and framed once per link (:func:`frame_packet`; the signature block is added by
+:func:`comms.signing.sign_packet`). This is what ``MAVLink_message.pack`` does, byte for byte (the
+tests check it), without pymavlink's per-call objects, so that one payload is packed once
+however many links carry it. :func:`parse_datagram` checks the frame (length, flags, CRC with the
+dialect's CRC_EXTRA) and unpacks the payload with the dialect's layout; every failure has a
+reason (:class:`BadPacket`). Tools such as ``mavutil`` read the packets unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import struct
+from enum import Enum
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+from pymavlink.dialects.v20 import common as mavlink
+
+from comms.frames import enu_to_ned_xyz, ned_to_enu_xyz
+
+__all__ = [
+    "BadPacket",
+    "Frame",
+    "LEADER_COMPONENT_ID",
+    "LEADER_SYSTEM_ID_BASE",
+    "MAX_LEADER_ID",
+    "MAX_PACKET_LEN",
+    "MAX_UAV_ID",
+    "NodeId",
+    "PacketError",
+    "Payload",
+    "StateSample",
+    "TARGET_TYPE_MASK",
+    "UAV_COMPONENT_ID",
+    "heartbeat_message",
+    "leader_state_message",
+    "frame_packet",
+    "parse_datagram",
+    "payload_of",
+    "sampling_time_s",
+    "state_from_frame",
+    "time_boot_ms",
+    "uav_state_message",
+]
+
+#: Largest MAVLink 2 packet, bytes: 10 header + 255 payload + 2 CRC + 13 signature.
+MAX_PACKET_LEN = 280
+#: Component id of every UAV node (MAV_COMP_ID_AUTOPILOT1).
+UAV_COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
+#: Component id of every virtual-leader node (MAV_COMP_ID_MISSIONPLANNER).
+LEADER_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
+#: Virtual leader k has system id LEADER_SYSTEM_ID_BASE + k.
+LEADER_SYSTEM_ID_BASE = 100
+#: Largest UAV number (its system id must stay below the leaders').
+MAX_UAV_ID = LEADER_SYSTEM_ID_BASE
+#: Largest leader number: system ids stop at 254 (255 is the customary GCS id, 0 is broadcast).
+MAX_LEADER_ID = 254 - LEADER_SYSTEM_ID_BASE
+#: POSITION_TARGET_LOCAL_NED.type_mask: use position and velocity; ignore acceleration, yaw, yaw rate.
+TARGET_TYPE_MASK = (
+    mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AY_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_AZ_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+)
+_POS_VEL_BITS = (
+    mavlink.POSITION_TARGET_TYPEMASK_X_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_Y_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_Z_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | mavlink.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+)
+_UINT32_MAX = 2**32 - 1
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+class NodeId(NamedTuple):
+    """A node of the network: ``NodeId("uav", i)`` or ``NodeId("leader", k)`` (1-based)."""
+
+    kind: str
+    """``"uav"`` or ``"leader"``."""
+    number: int
+    """UAV number i (1..100) or virtual-leader number k (1..154)."""
+
+    @classmethod
+    def uav(cls, i: int) -> NodeId:
+        """UAV ``i`` (system id ``i``)."""
+        return cls("uav", _checked_number(i, MAX_UAV_ID, "UAV"))
+
+    @classmethod
+    def leader(cls, k: int) -> NodeId:
+        """Virtual leader ``k`` (system id ``100 + k``)."""
+        return cls("leader", _checked_number(k, MAX_LEADER_ID, "leader"))
+
+    @property
+    def system_id(self) -> int:
+        """MAVLink system id: i for UAV i, 100 + k for leader k."""
+        return self.number if self.kind == "uav" else LEADER_SYSTEM_ID_BASE + self.number
+
+    @property
+    def component_id(self) -> int:
+        """MAVLink component id: 1 (autopilot) for UAVs, 190 (mission planner) for leaders."""
+        return UAV_COMPONENT_ID if self.kind == "uav" else LEADER_COMPONENT_ID
+
+    @property
+    def mav_type(self) -> int:
+        """HEARTBEAT.type: MAV_TYPE_QUADROTOR for UAVs, MAV_TYPE_GCS for leaders."""
+        return mavlink.MAV_TYPE_QUADROTOR if self.kind == "uav" else mavlink.MAV_TYPE_GCS
+
+    @property
+    def label(self) -> str:
+        """Short name for records: ``"uav3"``, ``"leader1"``."""
+        return f"{self.kind}{self.number}"
+
+
+def _checked_number(n: int, upper: int, what: str) -> int:
+    try:
+        number = operator.index(n)
+    except TypeError:
+        number = None
+    if isinstance(n, bool) or number is None or not 1 <= number <= upper:
+        raise ValueError(f"{what} number must be an int in [1, {upper}], got {n!r}")
+    return number
+
+
+class StateSample(NamedTuple):
+    """A neighbour state as decoded from one message (ENU world frame)."""
+
+    sampling_time: float
+    """s, simulation time at which the sender sampled the state (from time_boot_ms)."""
+    position_enu: tuple[float, float, float]
+    """m, ENU."""
+    velocity_enu: tuple[float, float, float]
+    """m/s, ENU."""
+
+
+def time_boot_ms(t: float) -> int:
+    """``time_boot_ms`` field (ms, uint32) for sampling time ``t`` (s, simulation time, >= 0)."""
+    ms = round(t * 1000.0) if math.isfinite(t) else -1
+    if not 0 <= ms <= _UINT32_MAX:
+        raise ValueError(f"sampling time must be finite, >= 0 s and < 49.7 days, got {t!r}")
+    return ms
+
+
+def sampling_time_s(ms: int) -> float:
+    """Sampling time (s, simulation time) from a ``time_boot_ms`` field (ms)."""
+    return ms / 1000.0
+
+
+def _ned(v: ArrayLike, name: str) -> tuple[float, float, float]:
+    """ENU (2 or 3 components; 2 means z = 0) to an NED tuple of floats."""
+    if isinstance(v, list | tuple) and len(v) == 3 or isinstance(v, np.ndarray) and v.shape == (3,):
+        x, y, z = float(v[0]), float(v[1]), float(v[2])
+    else:
+        comps = [float(c) for c in np.asarray(v, dtype=float).reshape(-1)]
+        if len(comps) == 2:
+            comps.append(0.0)
+        if len(comps) != 3:
+            raise ValueError(f"{name} must have 2 or 3 components, got {len(comps)}")
+        x, y, z = comps
+    if not (abs(x) <= _FLOAT32_MAX and abs(y) <= _FLOAT32_MAX and abs(z) <= _FLOAT32_MAX):
+        raise ValueError(f"{name} must be finite and fit a float32 field, got {v!r}")
+    return enu_to_ned_xyz(x, y, z)
+
+
+def heartbeat_message(node: NodeId) -> mavlink.MAVLink_heartbeat_message:
+    """The HEARTBEAT of ``node`` (type and autopilot as in the module docstring; MAV_STATE_ACTIVE)."""
+    if node.kind == "uav":
+        autopilot = mavlink.MAV_AUTOPILOT_GENERIC
+        base_mode = mavlink.MAV_MODE_FLAG_GUIDED_ENABLED | mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    else:
+        autopilot, base_mode = mavlink.MAV_AUTOPILOT_INVALID, 0
+    return mavlink.MAVLink_heartbeat_message(
+        node.mav_type, autopilot, base_mode, 0, mavlink.MAV_STATE_ACTIVE, 3
+    )
+
+
+def uav_state_message(
+    t_sample: float, position_enu: ArrayLike, velocity_enu: ArrayLike
+) -> mavlink.MAVLink_local_position_ned_message:
+    """LOCAL_POSITION_NED of a UAV state sampled at ``t_sample`` (s); inputs ENU (m, m/s; 2 components mean z = 0)."""
+    x, y, z = _ned(position_enu, "position_enu")
+    vx, vy, vz = _ned(velocity_enu, "velocity_enu")
+    return mavlink.MAVLink_local_position_ned_message(time_boot_ms(t_sample), x, y, z, vx, vy, vz)
+
+
+def leader_state_message(
+    t_sample: float, position_enu: ArrayLike, velocity_enu: ArrayLike
+) -> mavlink.MAVLink_position_target_local_ned_message:
+    """POSITION_TARGET_LOCAL_NED of a leader reference sampled at ``t_sample`` (s); ENU inputs."""
+    x, y, z = _ned(position_enu, "position_enu")
+    vx, vy, vz = _ned(velocity_enu, "velocity_enu")
+    return mavlink.MAVLink_position_target_local_ned_message(
+        time_boot_ms(t_sample), mavlink.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK,
+        x, y, z, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, 0.0,
+    )
+
+
+def _wire_index(cls: type[mavlink.MAVLink_message], *names: str) -> tuple[int, ...]:
+    return tuple(cls.ordered_fieldnames.index(n) for n in names)
+
+
+_STATE_FIELDS = ("time_boot_ms", "x", "y", "z", "vx", "vy", "vz")
+_LPN = operator.itemgetter(*_wire_index(mavlink.MAVLink_local_position_ned_message, *_STATE_FIELDS))
+_PTL = operator.itemgetter(*_wire_index(mavlink.MAVLink_position_target_local_ned_message, *_STATE_FIELDS))
+_PTL_FRAME, _PTL_MASK = _wire_index(
+    mavlink.MAVLink_position_target_local_ned_message, "coordinate_frame", "type_mask"
+)
+
+
+def state_from_frame(frame: Frame) -> StateSample:
+    """The ENU state carried by a LOCAL_POSITION_NED or POSITION_TARGET_LOCAL_NED frame.
+
+    Raises :class:`PacketError` (``"unexpected_message"``) for any other message, or for a
+    set-point not in MAV_FRAME_LOCAL_NED or whose type_mask ignores position or velocity.
+    """
+    v = frame.values
+    if frame.msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+        fields = _LPN
+    elif frame.msg_id == mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
+        if v[_PTL_FRAME] != mavlink.MAV_FRAME_LOCAL_NED or v[_PTL_MASK] & _POS_VEL_BITS:
+            raise PacketError(BadPacket.UNEXPECTED_MESSAGE)
+        fields = _PTL
+    else:
+        raise PacketError(BadPacket.UNEXPECTED_MESSAGE)
+    t, x, y, z, vx, vy, vz = fields(v)
+    return StateSample(sampling_time_s(t), ned_to_enu_xyz(x, y, z), ned_to_enu_xyz(vx, vy, vz))
+
+
+class BadPacket(str, Enum):
+    """Why a datagram was dropped before any signature check (counted per node)."""
+
+    OVERSIZED = "oversized"
+    """Longer than MAX_PACKET_LEN (280 bytes)."""
+    TRUNCATED = "truncated"
+    """Shorter than its header says (or than a header)."""
+    MALFORMED = "malformed"
+    """Not a MAVLink start byte, unknown incompat flags, or bytes after the packet."""
+    BAD_CRC = "bad_crc"
+    """Checksum (with CRC_EXTRA) does not match."""
+    UNKNOWN_MESSAGE = "unknown_message"
+    """Message id not in the common dialect."""
+    UNKNOWN_SYSTEM = "unknown_system"
+    """Source system id is no node of this network."""
+    NOT_NEIGHBOUR = "not_neighbour"
+    """Source is a node of the network without a link to this receiver."""
+    UNEXPECTED_MESSAGE = "unexpected_message"
+    """Authentic, but not a message this receiver uses from that sender."""
+
+
+class PacketError(Exception):
+    """A datagram that cannot be used, with its :class:`BadPacket` reason."""
+
+    def __init__(self, reason: BadPacket) -> None:
+        super().__init__(reason.value)
+        self.reason = reason
+
+
+class Payload(NamedTuple):
+    """A message's packed MAVLink 2 payload, ready to be framed for any number of links."""
+
+    msg_id: int
+    name: str
+    """MAVLink message name, e.g. ``"HEARTBEAT"``."""
+    crc_extra: int
+    body: bytes
+    """Payload in wire order, trailing zero bytes removed (at least one byte kept)."""
+
+
+_SCALAR_ONLY: set[type[mavlink.MAVLink_message]] = set()  # message classes checked to have no arrays
+
+
+def payload_of(msg: mavlink.MAVLink_message) -> Payload:
+    """Pack a pymavlink message's payload with its dialect layout (no array fields)."""
+    cls = type(msg)
+    if cls not in _SCALAR_ONLY:
+        if any(n != 1 for n in cls.lengths):
+            raise ValueError(f"{cls.msgname}: array fields are not supported")
+        _SCALAR_ONLY.add(cls)
+    body = cls.unpacker.pack(*[getattr(msg, name) for name in cls.ordered_fieldnames])
+    return Payload(cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1])
+
+
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
+_V1_HEADER = struct.Struct("<BBBBBB")
+_CRC = mavlink.mcrf4xx if mavlink.mcrf4xx is not None else None
+
+
+def _crc16(data: bytes) -> int:
+    """CRC-16/MCRF4XX (X.25) as MAVLink uses it, through pymavlink's implementation."""
+    if _CRC is not None:
+        return _CRC(data, 0xFFFF)
+    return mavlink.x25crc(data).crc
+
+
+def frame_packet(payload: Payload, seq: int, system_id: int, component_id: int, signed: bool) -> bytes:
+    """A MAVLink 2 frame: header, payload, CRC. With ``signed`` the header's signed flag is set
+    and the caller must append the 13-byte signature block (:func:`comms.signing.sign_packet`)."""
+    msg_id = payload.msg_id
+    body = payload.body
+    head = _V2_HEADER.pack(
+        mavlink.PROTOCOL_MARKER_V2, len(body), mavlink.MAVLINK_IFLAG_SIGNED if signed else 0, 0,
+        seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16,
+    ) + body
+    crc = _crc16(head[1:] + bytes((payload.crc_extra,)))
+    return head + crc.to_bytes(2, "little")
+
+
+class Frame(NamedTuple):
+    """Facts of one well-framed MAVLink packet with a valid CRC (signature NOT yet checked)."""
+
+    version: int
+    """1 or 2."""
+    signed: bool
+    """True if the MAVLink 2 signature block is present."""
+    seq: int
+    system_id: int
+    component_id: int
+    msg_id: int
+    name: str
+    """MAVLink message name."""
+    values: tuple[Any, ...]
+    """Payload fields in WIRE order (the dialect's ``ordered_fieldnames``)."""
+
+
+def parse_datagram(data: bytes) -> Frame:
+    """Frame-check, CRC-check and unpack one datagram holding exactly one MAVLink packet.
+
+    Raises :class:`PacketError` with the reason. Signatures are checked by the caller
+    (:class:`comms.signing.SignatureVerifier`).
+    """
+    n = len(data)
+    if n > MAX_PACKET_LEN:
+        raise PacketError(BadPacket.OVERSIZED)
+    if n == 0:
+        raise PacketError(BadPacket.TRUNCATED)
+    magic = data[0]
+    if magic == mavlink.PROTOCOL_MARKER_V2:
+        if n < mavlink.HEADER_LEN_V2 + 2:
+            raise PacketError(BadPacket.TRUNCATED)
+        _, mlen, incompat, _, seq, sysid, compid, id_low, id_high = _V2_HEADER.unpack_from(data)
+        if incompat & ~mavlink.MAVLINK_IFLAG_SIGNED:
+            raise PacketError(BadPacket.MALFORMED)
+        signed = bool(incompat)
+        start, version, msg_id = mavlink.HEADER_LEN_V2, 2, id_low | id_high << 16
+    elif magic == mavlink.PROTOCOL_MARKER_V1:
+        if n < mavlink.HEADER_LEN_V1 + 2:
+            raise PacketError(BadPacket.TRUNCATED)
+        _, mlen, seq, sysid, compid, msg_id = _V1_HEADER.unpack_from(data)
+        signed, start, version = False, mavlink.HEADER_LEN_V1, 1
+    else:
+        raise PacketError(BadPacket.MALFORMED)
+    end = start + mlen
+    expected = end + 2 + (mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
+    if n < expected:
+        raise PacketError(BadPacket.TRUNCATED)
+    if n > expected:
+        raise PacketError(BadPacket.MALFORMED)
+    cls = mavlink.mavlink_map.get(msg_id)
+    if cls is None:
+        raise PacketError(BadPacket.UNKNOWN_MESSAGE)
+    if _crc16(data[1:end] + bytes((cls.crc_extra,))) != int.from_bytes(data[end : end + 2], "little"):
+        raise PacketError(BadPacket.BAD_CRC)
+    unpacker = cls.unpacker
+    body = data[start:end]
+    if mlen < unpacker.size:  # MAVLink 2 trailing-zero truncation
+        body += bytes(unpacker.size - mlen)
+    elif mlen > unpacker.size:  # longer than the dialect knows (newer extensions): ignore the rest
+        body = body[: unpacker.size]
+    return Frame(version, signed, seq, sysid, compid, msg_id, cls.msgname, unpacker.unpack(body))

@@ -1,0 +1,93 @@
+"""What one UAV's controller knows of its neighbours: the latest state per sender.
+
+A neighbour's entry is replaced only by a message with a LATER sampling time; older messages
+(reordered) and messages with the same sampling time (duplicates) are ignored and counted. The
+age of an entry at time ``t`` is ``t - sampling_time`` (s, simulation time), so it includes the
+link latency.
+
+Stale-neighbour policy, chosen per network:
+
+* ``"hold"`` (default): the last value is kept and reported, however old; the controller sees
+  its age and may decide itself (zero-order hold, as a sampled-data controller would do).
+* ``"drop"``: a neighbour whose age exceeds ``timeout`` (s; up to 1 ns of rounding) is left out of the view until a
+  newer message arrives; the controller then acts as if that link were absent.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from comms.messages import NodeId, StateSample
+
+__all__ = ["NeighbourState", "NeighbourTable", "STALE_POLICIES"]
+
+_TIME_TOL = 1e-9  # s: an age equal to the timeout (up to rounding) is still usable
+#: Accepted values of the stale-neighbour policy.
+STALE_POLICIES = ("hold", "drop")
+
+
+class NeighbourState(NamedTuple):
+    """A neighbour's latest state as one controller may use it (ENU world frame)."""
+
+    sampling_time: float
+    """s, simulation time at which the neighbour sampled it."""
+    position_enu: np.ndarray
+    """m, shape (3,), ENU (a copy; float32-rounded by the MAVLink field type)."""
+    velocity_enu: np.ndarray
+    """m/s, shape (3,), ENU."""
+    age: float
+    """s, query time minus sampling time."""
+
+
+class NeighbourTable:
+    """Latest state per neighbour, with the stale policy applied on every :meth:`view`."""
+
+    def __init__(self, policy: str = "hold", timeout: float = 0.5) -> None:
+        if policy not in STALE_POLICIES:
+            raise ValueError(f"stale policy must be one of {STALE_POLICIES}, got {policy!r}")
+        if not (math.isfinite(timeout) and timeout > 0.0):
+            raise ValueError(f"stale timeout must be finite and > 0 s, got {timeout!r}")
+        self.policy = policy
+        self.timeout = timeout
+        self._latest: dict[NodeId, StateSample] = {}
+        self.updates = 0
+        """Messages that replaced an entry (or created one)."""
+        self.ignored_old = 0
+        """Messages older than the entry they would replace (reordered)."""
+        self.ignored_duplicate = 0
+        """Messages with the same sampling time as the entry."""
+
+    def update(self, sender: NodeId, sample: StateSample) -> bool:
+        """Offer a decoded state; True if it became ``sender``'s entry."""
+        current = self._latest.get(sender)
+        if current is not None:
+            if sample.sampling_time < current.sampling_time:
+                self.ignored_old += 1
+                return False
+            if sample.sampling_time == current.sampling_time:
+                self.ignored_duplicate += 1
+                return False
+        self._latest[sender] = sample
+        self.updates += 1
+        return True
+
+    def age(self, sender: NodeId, t: float) -> float:
+        """Age (s) of ``sender``'s entry at sim time ``t``; inf if nothing was received."""
+        sample = self._latest.get(sender)
+        return math.inf if sample is None else t - sample.sampling_time
+
+    def view(self, t: float) -> dict[NodeId, NeighbourState]:
+        """The entries usable at sim time ``t`` (s) under the stale policy, by sender."""
+        out: dict[NodeId, NeighbourState] = {}
+        drop = self.policy == "drop"
+        for sender, s in self._latest.items():
+            age = t - s.sampling_time
+            if drop and age > self.timeout + _TIME_TOL:
+                continue
+            out[sender] = NeighbourState(
+                s.sampling_time, np.array(s.position_enu), np.array(s.velocity_enu), age
+            )
+        return out

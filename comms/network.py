@@ -1,0 +1,507 @@
+"""The formation's MAVLink network: nodes, links routed from the graph, emulation, delivery.
+
+Lockstep use by the co-simulation master, at every step ``t`` (s, simulation time)::
+
+    with CommsNetwork(uav_ids, edges, leader_of, seed=seed) as net:
+        for t in steps:
+            for i in uavs:    net.publish_uav_state(t, i, p_enu[i], v_enu[i])
+            for k in leaders: net.publish_leader_state(t, k, p_vl[k], v_vl[k])
+            net.deliver(t)
+            for i in uavs:    neighbours = net.view(i, t)   # what controller i may use
+        records = net.records()
+
+Routing: UAV ``j``'s state goes to every UAV ``i`` with an edge ``(i, j)`` (``i <- j``);
+virtual leader ``k``'s state goes only to the UAVs ``i`` with ``leader_of[i] == k``
+(theta_i = 1). Nothing else is ever sent, and a receiver accepts only from its own senders, so a
+view holds only in-neighbours (and the UAV's leader).
+
+Publishing: the master may call ``publish_*`` every step; a state sample is taken when one is
+due at ``rate_hz`` (sample k is due at ``k / rate_hz``), a HEARTBEAT when one is due at
+``heartbeat_hz``. Each message is packed and signed once per outgoing link, then its fate is
+decided by the link's emulator (:mod:`comms.emulation`) in simulation time; delivered copies
+wait in a time-ordered queue ``(delivery_time, seq, ...)``. ``deliver(t)`` sends every datagram
+due by ``t`` through the OS's UDP stack (loopback) from the sender's socket to the receiver's,
+then drains the receivers' sockets and updates their neighbour tables. A datagram due at
+``t_d`` is therefore usable from the first ``deliver(t)`` with ``t >= t_d``.
+
+Impairment of link ``sender -> receiver``: ``link_impairments[(sender, receiver)]`` if given,
+else ``sender_impairments[sender]``, else ``impairment``. Each link draws from its own stream
+``link_rng(seed, sender_system_id, receiver_system_id)``. ``node_outages[node]``: a node that is
+down at ``t`` neither publishes nor receives (datagrams due while it is down are dropped).
+
+Nodes are :class:`comms.messages.NodeId`; wherever a node is expected, a plain int means a UAV.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+import math
+import os
+import selectors
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from types import TracebackType
+
+from numpy.typing import ArrayLike
+from pymavlink.dialects.v20.common import MAVLink_message as mavlink_message
+
+from comms.emulation import LinkEmulator, LinkImpairment, Outage, Verdict, link_rng, node_down
+from comms.messages import (
+    BadPacket,
+    NodeId,
+    heartbeat_message,
+    leader_state_message,
+    payload_of,
+    uav_state_message,
+)
+from comms.neighbours import NeighbourState, NeighbourTable
+from comms.node import MavlinkNode
+from comms.records import MESSAGE_TYPES, CommsRecords, LinkRecord, NodeRecord, latency_stats
+from comms.signing import Rejection, derive_key, key_fingerprint, link_id
+from comms.tlog import TlogWriter
+
+__all__ = ["CommsNetwork", "NodeLike"]
+
+logger = logging.getLogger(__name__)
+
+#: A node, or an int for the UAV of that number.
+NodeLike = NodeId | int
+
+_TIME_TOL = 1e-9  # s: "due by t" and time monotonicity tolerance
+_DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
+_DRAIN_EVERY = 64  # datagrams queued to one receiver before its socket is drained mid-delivery
+
+
+def _node(n: NodeLike) -> NodeId:
+    if isinstance(n, NodeId):
+        return NodeId.uav(n.number) if n.kind == "uav" else NodeId.leader(n.number)
+    return NodeId.uav(n)
+
+
+@dataclass(eq=False)
+class _Link:
+    """One directed link and its sender-side counts (receive-side counts live in the node)."""
+
+    sender: NodeId
+    receiver: NodeId
+    emulator: LinkEmulator
+    sender_mav: MavlinkNode
+    receiver_mav: MavlinkNode
+    receiver_outages: tuple[Outage, ...]
+    ideal: bool
+    """The impairment is ideal: the emulator is bypassed (nothing to draw)."""
+    sent: int = 0
+    delivered: int = 0
+    dropped_receiver_down: int = 0
+    sent_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
+    delivered_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
+    latencies: list[float] = field(default_factory=list)
+    """s: delivery minus sampling time of each delivered packet's first copy."""
+
+
+@dataclass(eq=False)
+class _Sender:
+    """Publication state of one node: its out-links, next due indices, last publish time."""
+
+    node: NodeId
+    mav: MavlinkNode
+    outages: tuple[Outage, ...]
+    links: list[_Link] = field(default_factory=list)
+    next_sample: int = 0
+    next_heartbeat: int = 0
+    last_t: float = -math.inf
+
+
+class CommsNetwork:
+    """MAVLink 2 nodes for the UAVs and virtual leaders, with per-link emulation.
+
+    Parameters
+    ----------
+    uav_ids:
+        UAV numbers (1..100; UAV i has system id i).
+    edges:
+        ``(receiver, sender)`` UAV pairs: ``receiver`` receives ``sender``'s state.
+    leader_of:
+        ``uav -> leader number`` for the leader-informed UAVs (theta_i = 1). Leader k has
+        system id 100 + k.
+    seed:
+        Seeds every link's random stream and, unless ``key`` is given, the signing key.
+    impairment, link_impairments, sender_impairments:
+        Default link impairment, overrides per ``(sender, receiver)`` and per sender.
+    node_outages:
+        Per node, time windows (s) during which it neither publishes nor receives.
+    rate_hz, heartbeat_hz:
+        State publication rate and HEARTBEAT rate (Hz, simulation time).
+    signing:
+        MAVLink 2 signing on every link (default) and rejection of unauthenticated packets.
+    key:
+        The 32-byte secret key; default :func:`comms.signing.derive_key` ``(seed)``.
+    tlog_path:
+        Where to write the .tlog of every datagram that crossed a socket, or None.
+    stale_policy, stale_timeout:
+        ``"hold"`` or ``"drop"`` (after ``stale_timeout`` s), see :mod:`comms.neighbours`.
+    trace:
+        Keep :attr:`events`, one tuple per packet fate (for tests and debugging).
+    """
+
+    def __init__(
+        self,
+        uav_ids: Iterable[int],
+        edges: Iterable[tuple[int, int]],
+        leader_of: Mapping[int, int] | None = None,
+        *,
+        seed: int,
+        impairment: LinkImpairment | None = None,
+        link_impairments: Mapping[tuple[NodeLike, NodeLike], LinkImpairment] | None = None,
+        sender_impairments: Mapping[NodeLike, LinkImpairment] | None = None,
+        node_outages: Mapping[NodeLike, Sequence[Outage]] | None = None,
+        rate_hz: float = 100.0,
+        heartbeat_hz: float = 1.0,
+        signing: bool = True,
+        key: bytes | None = None,
+        tlog_path: str | os.PathLike[str] | None = None,
+        stale_policy: str = "hold",
+        stale_timeout: float = 0.5,
+        trace: bool = False,
+    ) -> None:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+        for name, hz in (("rate_hz", rate_hz), ("heartbeat_hz", heartbeat_hz)):
+            if not (math.isfinite(hz) and hz > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {hz!r}")
+        self.seed = seed
+        self.rate_hz = float(rate_hz)
+        self.heartbeat_hz = float(heartbeat_hz)
+        self.signing = bool(signing)
+        self._key = (key if key is not None else derive_key(seed)) if signing else None
+        self.key_fingerprint: str | None = key_fingerprint(self._key) if self._key is not None else None
+        """sha256 (hex) of the signing key; None without signing."""
+
+        uavs = [NodeId.uav(i) for i in uav_ids]
+        if len(set(uavs)) != len(uavs):
+            raise ValueError("uav_ids must be distinct")
+        uav_set = set(uavs)
+        routes: set[tuple[NodeId, NodeId]] = set()  # (sender, receiver)
+        for pair in edges:
+            receiver, sender = (NodeId.uav(x) for x in pair)
+            for u in (receiver, sender):
+                if u not in uav_set:
+                    raise ValueError(f"edge {pair!r} names unknown UAV {u.number}")
+            if receiver == sender:
+                raise ValueError(f"edge {pair!r} is a self-loop")
+            if (sender, receiver) in routes:
+                raise ValueError(f"duplicate edge {pair!r}")
+            routes.add((sender, receiver))
+        leaders: set[NodeId] = set()
+        for i, k in (leader_of or {}).items():
+            receiver = NodeId.uav(i)
+            if receiver not in uav_set:
+                raise ValueError(f"leader_of names unknown UAV {i}")
+            leader = NodeId.leader(k)
+            leaders.add(leader)
+            routes.add((leader, receiver))
+        self.uavs: tuple[NodeId, ...] = tuple(sorted(uavs, key=lambda n: n.system_id))
+        self.leaders: tuple[NodeId, ...] = tuple(sorted(leaders, key=lambda n: n.system_id))
+        self.nodes: tuple[NodeId, ...] = self.uavs + self.leaders
+        ordered = sorted(routes, key=lambda r: (r[0].system_id, r[1].system_id))
+
+        default = impairment if impairment is not None else LinkImpairment()
+        per_link = {(_node(s), _node(r)): imp for (s, r), imp in (link_impairments or {}).items()}
+        per_sender = {_node(s): imp for s, imp in (sender_impairments or {}).items()}
+        for s, r in per_link:
+            if (s, r) not in routes:
+                raise ValueError(f"link_impairments: no link {s.label} -> {r.label}")
+        for s in per_sender:
+            if s not in self.nodes:
+                raise ValueError(f"sender_impairments: unknown node {s.label}")
+        self._outages: dict[NodeId, tuple[Outage, ...]] = {}
+        for n, outages in (node_outages or {}).items():
+            nid = _node(n)
+            if nid not in self.nodes:
+                raise ValueError(f"node_outages: unknown node {nid.label}")
+            self._outages[nid] = tuple(outages)
+
+        known = [n.system_id for n in self.nodes]
+        self._mav: dict[NodeId, MavlinkNode] = {}
+        self._tables: dict[NodeId, NeighbourTable] = {}
+        self._tlog: TlogWriter | None = None
+        self._closed = True  # until construction succeeds
+        try:
+            for n in self.nodes:
+                senders = [s for s, r in ordered if r == n]
+                self._mav[n] = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known)
+                if n.kind == "uav":
+                    self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
+            self._links: list[_Link] = []
+            self._senders: dict[NodeId, _Sender] = {
+                n: _Sender(n, self._mav[n], self._outages.get(n, ())) for n in self.nodes
+            }
+            for s, r in ordered:
+                imp = per_link.get((s, r), per_sender.get(s, default))
+                emulator = LinkEmulator(imp, link_rng(seed, s.system_id, r.system_id))
+                link = _Link(s, r, emulator, self._mav[s], self._mav[r],
+                             self._outages.get(r, ()), imp.ideal and imp.reorder == 0.0)
+                self._links.append(link)
+                self._senders[s].links.append(link)
+                self._mav[s].add_link(r)
+            self._by_uav = {n.number: self._senders[n] for n in self.uavs}
+            self._by_leader = {n.number: self._senders[n] for n in self.leaders}
+            self._addresses = frozenset(m.address for m in self._mav.values())
+            self._selector = selectors.DefaultSelector()
+            for m in self._mav.values():
+                self._selector.register(m, selectors.EVENT_READ, m)
+            if tlog_path is not None:
+                self._tlog = TlogWriter(tlog_path)
+        except BaseException:
+            self.close()
+            raise
+        self._closed = False
+        # (delivery time s, queue seq, link, message name, datagram, first copy?, sampling time s)
+        self._queue: list[tuple[float, int, _Link, str, bytes, bool, float]] = []
+        self._qseq = 0
+        self._last_deliver = -math.inf
+        self.events: list[tuple[str, float, str, str, str]] = []
+        """With ``trace``: (event, t, sender, receiver, message) for every packet fate, event in
+        ``sent``, ``lost_bernoulli``, ``lost_burst``, ``lost_outage``, ``receiver_down``,
+        ``delivered``; t is the send or the (emulated) delivery time."""
+        self._trace = trace
+        logger.info(
+            "comms network: %d UAVs, %d leaders, %d links, %.0f Hz, signing %s, seed %d",
+            len(self.uavs), len(self.leaders), len(self._links), self.rate_hz,
+            "on" if self.signing else "off", seed,
+        )
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def links(self) -> tuple[tuple[NodeId, NodeId], ...]:
+        """Every directed link as (sender, receiver), in link order."""
+        return tuple((lk.sender, lk.receiver) for lk in self._links)
+
+    def senders_of(self, receiver: NodeLike) -> tuple[NodeId, ...]:
+        """The nodes whose states ``receiver`` is sent (in-neighbours, then its leader)."""
+        r = _node(receiver)
+        return tuple(lk.sender for lk in self._links if lk.receiver == r)
+
+    def address(self, node: NodeLike) -> tuple[str, int]:
+        """(host, port) on which ``node`` receives (127.0.0.1, OS-assigned port)."""
+        return self._mav[_node(node)].address
+
+    @property
+    def pending(self) -> int:
+        """Datagrams queued for a future delivery."""
+        return len(self._queue)
+
+    # --------------------------------------------------------------- publishing
+    def publish_uav_state(self, t: float, uav: int, position_enu: ArrayLike, velocity_enu: ArrayLike) -> bool:
+        """Offer UAV ``uav``'s state at sim time ``t`` (s): position (m), velocity (m/s), ENU.
+
+        Sent (as LOCAL_POSITION_NED) only when a sample is due; returns True if it was.
+        """
+        sender = self._by_uav.get(uav)
+        if sender is None:
+            raise KeyError(f"UAV {uav!r} is not a node of this network")
+        if not self._heartbeat_and_due(sender, t):
+            return False
+        if sender.links:
+            msg = uav_state_message(t, position_enu, velocity_enu)
+            self._send_all(sender, t, "LOCAL_POSITION_NED", msg)
+        return True
+
+    def publish_leader_state(self, t: float, leader: int, position_enu: ArrayLike, velocity_enu: ArrayLike) -> bool:
+        """Offer virtual leader ``leader``'s reference at sim time ``t`` (s), ENU (m, m/s).
+
+        Sent (as POSITION_TARGET_LOCAL_NED) only when a sample is due; returns True if it was.
+        """
+        sender = self._by_leader.get(leader)
+        if sender is None:
+            raise KeyError(f"leader {leader!r} is not a node of this network")
+        if not self._heartbeat_and_due(sender, t):
+            return False
+        if sender.links:
+            msg = leader_state_message(t, position_enu, velocity_enu)
+            self._send_all(sender, t, "POSITION_TARGET_LOCAL_NED", msg)
+        return True
+
+    def _heartbeat_and_due(self, sender: _Sender, t: float) -> bool:
+        if self._closed:
+            raise RuntimeError("the network is closed")
+        if not (t >= 0.0 and t < math.inf):  # also rejects NaN
+            raise ValueError(f"t must be finite and >= 0 s, got {t!r}")
+        if t < sender.last_t - _TIME_TOL:
+            raise ValueError(f"{sender.node.label}: time went backwards ({t} s after {sender.last_t} s)")
+        sender.last_t = t
+        if sender.outages and node_down(sender.outages, t):
+            return False
+        if t * self.heartbeat_hz + _DUE_TOL >= sender.next_heartbeat:
+            sender.next_heartbeat = math.floor(t * self.heartbeat_hz + _DUE_TOL) + 1
+            if sender.links:
+                self._send_all(sender, t, "HEARTBEAT", heartbeat_message(sender.node))
+        if t * self.rate_hz + _DUE_TOL >= sender.next_sample:
+            sender.next_sample = math.floor(t * self.rate_hz + _DUE_TOL) + 1
+            return True
+        return False
+
+    def _send_all(self, sender: _Sender, t: float, msg_type: str, msg: mavlink_message) -> None:
+        payload = payload_of(msg)
+        pack = sender.mav.pack
+        queue = self._queue
+        trace = self._trace
+        for link in sender.links:
+            data = pack(payload, link.receiver.system_id, t)
+            link.sent += 1
+            link.sent_by_type[msg_type] += 1
+            if trace:
+                self.events.append(("sent", t, link.sender.label, link.receiver.label, msg_type))
+            if link.ideal:  # surely delivered once at t: no random draws needed
+                self._qseq += 1
+                heapq.heappush(queue, (t, self._qseq, link, msg_type, data, True, t))
+                continue
+            tx = link.emulator.transmit(t)
+            if tx.verdict is not Verdict.DELIVERED:
+                if trace:
+                    self.events.append((tx.verdict.value, t, link.sender.label, link.receiver.label, msg_type))
+                continue
+            first = True
+            for t_arrival in tx.delivery_times:
+                self._qseq += 1
+                heapq.heappush(queue, (t_arrival, self._qseq, link, msg_type, data, first, t))
+                first = False
+
+    # ----------------------------------------------------------------- delivery
+    def deliver(self, t: float) -> int:
+        """Send every queued datagram due by sim time ``t`` (s), then drain all sockets.
+
+        Returns the number of datagrams sent through the OS. Neighbour tables are up to date
+        for ``view(uav, t)`` when it returns.
+        """
+        if self._closed:
+            raise RuntimeError("the network is closed")
+        if not math.isfinite(t):
+            raise ValueError(f"t must be finite, got {t!r}")
+        if t < self._last_deliver - _TIME_TOL:
+            raise ValueError(f"deliver: time went backwards ({t} s after {self._last_deliver} s)")
+        self._last_deliver = t
+        queue, tlog, trace = self._queue, self._tlog, self._trace
+        pending: dict[MavlinkNode, int] = {}
+        sent = 0
+        horizon = t + _TIME_TOL
+        heappop = heapq.heappop
+        while queue and queue[0][0] <= horizon:
+            t_arrival, _, link, msg_type, data, first, t_sample = heappop(queue)
+            if link.receiver_outages and node_down(link.receiver_outages, t_arrival):
+                link.dropped_receiver_down += 1
+                if trace:
+                    self.events.append(("receiver_down", t_arrival, link.sender.label, link.receiver.label, msg_type))
+                continue
+            receiver = link.receiver_mav
+            link.sender_mav.send(data, receiver.address)
+            sent += 1
+            if tlog is not None:
+                tlog.write(t_arrival, data)
+            link.delivered += 1
+            link.delivered_by_type[msg_type] += 1
+            if first:
+                link.latencies.append(t_arrival - t_sample)
+            if trace:
+                self.events.append(("delivered", t_arrival, link.sender.label, link.receiver.label, msg_type))
+            count = pending.get(receiver, 0) + 1
+            if count >= _DRAIN_EVERY:
+                self._drain(receiver, t, count)
+                count = 0
+            pending[receiver] = count
+        for receiver, expected in pending.items():
+            if expected:
+                self._drain(receiver, t, expected)
+        # Anything still readable is foreign (or queued behind foreign datagrams): drain it.
+        for key, _ in self._selector.select(0):
+            self._drain(key.data, t, 0)
+        return sent
+
+    def _drain(self, mav: MavlinkNode, t: float, expected: int) -> None:
+        accepted = mav.receive(t, expected, self._addresses)
+        table = self._tables.get(mav.node)
+        if table is None:
+            return
+        for a in accepted:
+            if a.sample is not None:
+                table.update(a.sender, a.sample)
+
+    # --------------------------------------------------------------------- view
+    def view(self, uav: NodeLike, t: float) -> dict[NodeId, NeighbourState]:
+        """The neighbour states UAV ``uav``'s controller may use at sim time ``t`` (s).
+
+        Keys are the senders (in-neighbour UAVs, and the UAV's leader when theta_i = 1); values
+        ``(sampling_time s, position_enu m, velocity_enu m/s, age s)``, the stale policy applied.
+        """
+        node = _node(uav)
+        table = self._tables.get(node)
+        if table is None:
+            raise KeyError(f"{node.label} is not a UAV of this network")
+        return table.view(t)
+
+    # ------------------------------------------------------------------ records
+    def records(self) -> CommsRecords:
+        """Per-link and per-node records so far (plain dataclasses; see :mod:`comms.records`)."""
+        links: list[LinkRecord] = []
+        for link in self._links:
+            c = link.emulator.counters
+            rc = self._mav[link.receiver].counters
+            sid = link.sender.system_id
+            accepted = rc.accepted_by_type[sid]
+            links.append(LinkRecord(
+                sender=link.sender.label, receiver=link.receiver.label,
+                sender_system_id=sid, receiver_system_id=link.receiver.system_id,
+                link_id=link_id(link.receiver.system_id),
+                sent=link.sent, dropped_bernoulli=c.lost_bernoulli, dropped_burst=c.lost_burst,
+                dropped_outage=c.lost_outage, dropped_receiver_down=link.dropped_receiver_down,
+                duplicated=c.duplicated, reordered=c.reordered, delivered=link.delivered,
+                accepted=sum(accepted.values()), seq_gaps=rc.seq_gaps[sid],
+                rejected={r.value: rc.rejected[sid].get(r.value, 0) for r in Rejection},
+                sent_by_type=dict(link.sent_by_type), delivered_by_type=dict(link.delivered_by_type),
+                accepted_by_type={k: accepted.get(k, 0) for k in MESSAGE_TYPES},
+                latency=latency_stats(link.latencies),
+            ))
+        nodes: list[NodeRecord] = []
+        for n in self.nodes:
+            c = self._mav[n].counters
+            rejected: Counter[str] = Counter()
+            for counts in c.rejected.values():
+                rejected.update(counts)
+            labels = {s.system_id: s.label for s in self.senders_of(n)}
+            table = self._tables.get(n)
+            nodes.append(NodeRecord(
+                node=n.label, system_id=n.system_id, component_id=n.component_id,
+                packets_received=c.datagrams, foreign_datagrams=c.foreign_datagrams,
+                accepted=c.accepted, bad_packets=sum(c.bad.values()),
+                rejected_packets=sum(rejected.values()),
+                bad={b.value: c.bad.get(b.value, 0) for b in BadPacket},
+                rejected={r.value: rejected.get(r.value, 0) for r in Rejection},
+                seq_gaps={labels[s]: g for s, g in c.seq_gaps.items()},
+                seq_repeats={labels[s]: g for s, g in c.seq_repeats.items()},
+                states_ignored_old=table.ignored_old if table is not None else 0,
+                states_ignored_duplicate=table.ignored_duplicate if table is not None else 0,
+                missing_from_os=c.missing_from_os,
+            ))
+        return CommsRecords(self.seed, self.signing, self.key_fingerprint, self.rate_hz, links, nodes)
+
+    # ------------------------------------------------------------------ closing
+    def close(self) -> None:
+        """Close every socket and the tlog (idempotent); records stay readable."""
+        self._closed = True
+        selector = getattr(self, "_selector", None)
+        if selector is not None:
+            selector.close()
+        for m in self._mav.values():
+            m.close()
+        if self._tlog is not None:
+            self._tlog.close()
+
+    def __enter__(self) -> CommsNetwork:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

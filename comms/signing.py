@@ -1,0 +1,161 @@
+"""MAVLink 2 message signing: keys, deterministic timestamps, link ids and verification.
+
+* Key: 32 bytes per run, :func:`derive_key` from the seed unless one is given. Records carry
+  only :func:`key_fingerprint` (sha256 of the key), never the key. A seed-derived key protects
+  against senders that do not know the seed (the point here: reproducible experiments); give an
+  explicit random key when the seed itself is not secret.
+* Timestamps: MAVLink counts 10 us units since 2015-01-01T00:00:00Z. Here simulation time 0 IS
+  that epoch, so a packet sampled at ``t`` s is stamped ``round(t * 1e5)``, bumped to stay
+  strictly increasing per stream (:func:`next_timestamp`). No wall clock is read, so the same
+  seed gives byte-identical signed traffic.
+* Link ids: the directed link ``sender -> receiver`` signs with link id = the RECEIVER's system
+  id (< 255). The link ids of one sender's links are therefore distinct, so a packet captured on
+  one of its links and replayed on another is rejected (``wrong_link``).
+* Verification (:class:`SignatureVerifier`) follows the MAVLink 2 rules, done here rather than
+  by pymavlink's ``MAVLink.check_signature`` because that one records a stream's timestamp
+  before it has checked the signature (a forged packet with a far-future timestamp would then
+  make every later genuine packet look like a replay), does not check the link id and reports a
+  single reason. The order is: signature present, signature valid, link id, timestamp. A
+  timestamp not newer than its stream's newest is refused (MAVLink 2 accepts only increasing
+  timestamps): as ``replay`` if it was accepted before (or is older than the last 1024 to 2048
+  accepted ones), else as ``out_of_order`` (a packet overtaken on the link, e.g. by jitter).
+"""
+
+from __future__ import annotations
+
+import bisect
+import hashlib
+import math
+from enum import Enum
+
+__all__ = [
+    "KEY_LEN",
+    "MAVLINK_EPOCH_UNIX_S",
+    "NEW_STREAM_WINDOW",
+    "Rejection",
+    "SignatureVerifier",
+    "derive_key",
+    "key_fingerprint",
+    "link_id",
+    "next_timestamp",
+    "sign_packet",
+    "signing_timestamp",
+]
+
+#: Length of a MAVLink 2 secret key, bytes.
+KEY_LEN = 32
+#: 2015-01-01T00:00:00Z in Unix seconds: the MAVLink signing epoch = simulation time 0.
+MAVLINK_EPOCH_UNIX_S = 1_420_070_400
+#: Signing timestamp units per second (one unit = 10 us).
+_TICKS_PER_S = 100_000
+#: A new stream's first timestamp may be at most this many units (60 s) behind the receiver's clock.
+NEW_STREAM_WINDOW = 60 * _TICKS_PER_S
+#: Accepted timestamps remembered per stream (at least) to tell a replay from a reordered packet.
+_REMEMBERED = 1024
+_KEY_DOMAIN = b"uavform/comms/mavlink2-signing-key/v1\x00"
+
+
+def derive_key(seed: int) -> bytes:
+    """The run's 32-byte secret key derived from ``seed`` (>= 0): sha256(domain || seed)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    return hashlib.sha256(_KEY_DOMAIN + str(seed).encode("ascii")).digest()
+
+
+def key_fingerprint(key: bytes) -> str:
+    """sha256 of the key, hex: the only form in which a key may appear in records."""
+    return hashlib.sha256(_checked_key(key)).hexdigest()
+
+
+def _checked_key(key: bytes) -> bytes:
+    if not isinstance(key, bytes | bytearray) or len(key) != KEY_LEN:
+        raise ValueError(f"a MAVLink 2 secret key is {KEY_LEN} bytes")
+    return bytes(key)
+
+
+def signing_timestamp(t: float) -> int:
+    """Signing timestamp (10 us units since 2015-01-01 = sim time 0) of sim time ``t`` (s)."""
+    if not (math.isfinite(t) and t >= 0.0):
+        raise ValueError(f"simulation time must be finite and >= 0 s, got {t!r}")
+    return round(t * _TICKS_PER_S)
+
+
+def link_id(receiver_system_id: int) -> int:
+    """Link id of a directed link: the receiver's MAVLink system id (1..254)."""
+    if not 1 <= receiver_system_id <= 254:
+        raise ValueError(f"system id must be in [1, 254], got {receiver_system_id}")
+    return receiver_system_id
+
+
+def next_timestamp(last: int, t: float) -> int:
+    """The signing timestamp of a packet sampled at sim time ``t`` (s) on a stream whose previous
+    packet had ``last``: ``max(signing_timestamp(t), last + 1)``, so strictly increasing."""
+    ts = signing_timestamp(t)
+    return ts if ts > last else last + 1
+
+
+def sign_packet(frame: bytes, key: bytes, link: int, timestamp: int) -> bytes:
+    """Append the MAVLink 2 signature block to ``frame`` (header with the signed flag, payload,
+    CRC): link id (1 byte), timestamp (6 bytes, little-endian, 10 us units) and the first 6 bytes
+    of sha256(key || frame || link id || timestamp), as ``MAVLink_message.sign_packet`` does."""
+    block = frame + bytes((link,)) + timestamp.to_bytes(6, "little")
+    return block + hashlib.sha256(key + block).digest()[:6]
+
+
+class Rejection(str, Enum):
+    """Why a well-formed packet from a known neighbour failed authentication."""
+
+    UNSIGNED = "unsigned"
+    """No signature (includes every MAVLink 1 packet)."""
+    BAD_SIGNATURE = "bad_signature"
+    """The 48-bit signature does not match the run's key."""
+    WRONG_LINK = "wrong_link"
+    """Validly signed, but for another link (cross-link replay)."""
+    REPLAY = "replay"
+    """Timestamp already accepted on its stream: a replayed (or duplicated) packet."""
+    OUT_OF_ORDER = "out_of_order"
+    """Timestamp older than the stream's newest but never accepted: overtaken by a later packet."""
+    STALE_TIMESTAMP = "stale_timestamp"
+    """First packet of a stream more than 60 s behind the receiver's clock."""
+
+
+class SignatureVerifier:
+    """Verifies incoming signed packets for one receiver (streams: (link id, system, component))."""
+
+    def __init__(self, key: bytes, expected_link_id: int) -> None:
+        self._key = _checked_key(key)
+        self._link_id = expected_link_id
+        # Per stream, its accepted timestamps in ascending order (the last 1024 to 2048).
+        self._accepted: dict[tuple[int, int, int], list[int]] = {}
+
+    def check(self, packet: bytes, signed: bool, system_id: int, component_id: int, now: float) -> Rejection | None:
+        """None if ``packet`` (one whole MAVLink frame) is authentic and fresh, else the reason.
+
+        ``now`` is the receiver's simulation time (s), used only for a new stream's first
+        timestamp. A packet is recorded in its stream only after it passed every check.
+        """
+        if not signed:
+            return Rejection.UNSIGNED
+        if hashlib.sha256(self._key + packet[:-6]).digest()[:6] != packet[-6:]:
+            return Rejection.BAD_SIGNATURE
+        link = packet[-13]
+        if link != self._link_id:
+            return Rejection.WRONG_LINK
+        timestamp = int.from_bytes(packet[-12:-6], "little")
+        stream = (link, system_id, component_id)
+        accepted = self._accepted.get(stream)
+        if accepted is None:
+            if timestamp + NEW_STREAM_WINDOW < signing_timestamp(now):
+                return Rejection.STALE_TIMESTAMP
+            self._accepted[stream] = [timestamp]
+            return None
+        if timestamp <= accepted[-1]:
+            # Both are refused, as MAVLink 2 requires; the reason tells them apart.
+            i = bisect.bisect_left(accepted, timestamp)
+            if i == 0 or accepted[i] == timestamp:
+                return Rejection.REPLAY
+            return Rejection.OUT_OF_ORDER
+        accepted.append(timestamp)
+        if len(accepted) > 2 * _REMEMBERED:
+            del accepted[:_REMEMBERED]
+        return None

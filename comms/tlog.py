@@ -1,0 +1,60 @@
+"""MAVLink telemetry log (.tlog) writer.
+
+A .tlog is the raw packets, each prefixed by an 8-byte big-endian timestamp in microseconds
+since the Unix epoch (the format MAVProxy, QGroundControl, Mission Planner and
+``pymavlink.mavutil.mavlink_connection(path)`` read). Here the timestamp is the packet's
+SIMULATION delivery time on a fixed epoch: simulation time 0 = 2015-01-01T00:00:00Z (the
+MAVLink signing epoch, :data:`comms.signing.MAVLINK_EPOCH_UNIX_S`), so the same seed gives a
+byte-identical file. As ``mavutil`` does when it writes logs, the two low bits of the
+timestamp are cleared (``mavutil`` reads them as a link number).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import struct
+from pathlib import Path
+from types import TracebackType
+
+from comms.signing import MAVLINK_EPOCH_UNIX_S
+
+__all__ = ["TlogWriter", "tlog_timestamp_us"]
+
+logger = logging.getLogger(__name__)
+
+_STAMP = struct.Struct(">Q")
+
+
+def tlog_timestamp_us(t: float) -> int:
+    """The .tlog timestamp (us since the Unix epoch, low 2 bits clear) of sim time ``t`` (s)."""
+    return (MAVLINK_EPOCH_UNIX_S * 1_000_000 + round(t * 1e6)) & ~3
+
+
+class TlogWriter:
+    """Appends timestamped packets to a new .tlog file (truncated if it exists)."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        self.path = Path(path)
+        self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close()/__exit__
+        self.packets = 0
+        logger.debug("tlog %s opened", self.path)
+
+    def write(self, t: float, packet: bytes) -> None:
+        """Log one packet delivered at simulation time ``t`` (s)."""
+        self._file.write(_STAMP.pack(tlog_timestamp_us(t)) + packet)
+        self.packets += 1
+
+    def close(self) -> None:
+        """Flush and close (idempotent)."""
+        if not self._file.closed:
+            self._file.close()
+            logger.debug("tlog %s closed: %d packets", self.path, self.packets)
+
+    def __enter__(self) -> TlogWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

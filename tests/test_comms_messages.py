@@ -1,0 +1,178 @@
+"""comms.messages: identities, the three message kinds, and framing checked against pymavlink.
+
+The network frames payloads itself (one payload, many links); these tests pin that framing to
+pymavlink's own ``MAVLink_message.pack`` byte for byte, signed and unsigned, and its parsing to
+pymavlink's ``MAVLink.decode``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink
+
+from comms.messages import (
+    MAX_PACKET_LEN,
+    TARGET_TYPE_MASK,
+    BadPacket,
+    NodeId,
+    PacketError,
+    frame_packet,
+    heartbeat_message,
+    leader_state_message,
+    parse_datagram,
+    payload_of,
+    sampling_time_s,
+    state_from_frame,
+    time_boot_ms,
+    uav_state_message,
+)
+from comms.signing import sign_packet
+
+KEY = bytes(range(32))
+
+
+def pymavlink_encoder(sysid: int, compid: int, *, key: bytes | None = None, link: int = 0) -> mavlink.MAVLink:
+    enc = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    if key is not None:
+        enc.signing.secret_key = key
+        enc.signing.link_id = link
+        enc.signing.sign_outgoing = True
+    return enc
+
+
+def sample_messages() -> list[mavlink.MAVLink_message]:
+    return [
+        heartbeat_message(NodeId.uav(3)),
+        heartbeat_message(NodeId.leader(1)),
+        uav_state_message(12.34, (1.0, -2.5, 30.125), (0.1, 0.2, -0.3)),
+        uav_state_message(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),  # all-zero payload: truncated to 1 byte
+        leader_state_message(7.0, (7.0, -1.0, 0.0), (1.0, 0.2, 0.0)),
+    ]
+
+
+def test_identities() -> None:
+    uav, leader = NodeId.uav(4), NodeId.leader(2)
+    assert (uav.system_id, uav.component_id, uav.mav_type) == (4, 1, mavlink.MAV_TYPE_QUADROTOR)
+    assert (leader.system_id, leader.component_id, leader.mav_type) == (102, 190, mavlink.MAV_TYPE_GCS)
+    assert uav.label == "uav4" and leader.label == "leader2"
+    assert NodeId.uav(4) == NodeId("uav", 4)
+    for bad in (0, 101, -1, True, 2.0):
+        with pytest.raises(ValueError):
+            NodeId.uav(bad)  # type: ignore[arg-type]
+    with pytest.raises(ValueError):
+        NodeId.leader(155)  # system id 255 is reserved
+
+
+def test_heartbeat_fields() -> None:
+    hb = heartbeat_message(NodeId.uav(1))
+    assert hb.type == mavlink.MAV_TYPE_QUADROTOR and hb.autopilot == mavlink.MAV_AUTOPILOT_GENERIC
+    assert hb.system_status == mavlink.MAV_STATE_ACTIVE and hb.mavlink_version == 3
+    hb = heartbeat_message(NodeId.leader(1))
+    assert hb.type == mavlink.MAV_TYPE_GCS and hb.autopilot == mavlink.MAV_AUTOPILOT_INVALID
+
+
+def test_state_message_fields() -> None:
+    assert uav_state_message(1.2344, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0)).time_boot_ms == 1234  # nearest ms
+    assert uav_state_message(1.2346, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0)).time_boot_ms == 1235
+    assert uav_state_message(0.01, (0, 0, 0), (0, 0, 0)).time_boot_ms == 10
+    t = leader_state_message(2.0, (1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    assert t.coordinate_frame == mavlink.MAV_FRAME_LOCAL_NED
+    assert t.type_mask == TARGET_TYPE_MASK == 64 | 128 | 256 | 1024 | 2048  # accel, yaw, yaw rate ignored
+    assert (t.afx, t.afy, t.afz, t.yaw, t.yaw_rate) == (0.0,) * 5
+
+
+def test_time_boot_ms() -> None:
+    assert time_boot_ms(0.0) == 0 and time_boot_ms(0.3) == 300 and time_boot_ms(0.1 + 0.2) == 300
+    assert sampling_time_s(300) == 0.3
+    for bad in (-0.001, float("nan"), float("inf"), 2.0**33):
+        with pytest.raises(ValueError):
+            time_boot_ms(bad)
+    for bad in (float("nan"), float("inf"), 1e39):  # 1e39 does not fit a float32 field
+        with pytest.raises(ValueError, match="float32"):
+            uav_state_message(0.0, (bad, 0.0, 0.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="2 or 3 components"):
+        leader_state_message(0.0, (1.0, 2.0, 3.0, 4.0), (0.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_framing_is_byte_identical_to_pymavlink(signed: bool) -> None:
+    enc = pymavlink_encoder(5, 1, key=KEY if signed else None, link=7)
+    for k, msg in enumerate(sample_messages() * 60):  # seq wraps past 255
+        seq, ts = enc.seq, 123_456 + 3 * k
+        enc.signing.timestamp = ts
+        expected = msg.pack(enc)
+        enc.seq = (enc.seq + 1) % 256
+        ours = frame_packet(payload_of(msg), seq, 5, 1, signed)
+        if signed:
+            ours = sign_packet(ours, KEY, 7, ts)
+        assert ours == expected
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_parsing_agrees_with_pymavlink_decode(signed: bool) -> None:
+    enc = pymavlink_encoder(101, 190, key=KEY if signed else None, link=2)
+    dec = mavlink.MAVLink(None)  # no key: decodes signed packets without checking them
+    for msg in sample_messages():
+        data = msg.pack(enc)
+        enc.seq += 1
+        frame = parse_datagram(data)
+        ref = dec.decode(bytearray(data))
+        assert (frame.version, frame.signed, frame.seq) == (2, signed, ref.get_seq())
+        assert (frame.system_id, frame.component_id) == (101, 190)
+        assert (frame.msg_id, frame.name) == (ref.get_msgId(), ref.get_type())
+        assert frame.values == tuple(getattr(ref, n) for n in type(ref).ordered_fieldnames)
+
+
+def test_state_from_frame_round_trip() -> None:
+    # float32-representable values come back bit-identical; others float32-rounded.
+    msg = uav_state_message(3.5, (0.1, 2.0, -4.0), (1.0, 0.2, 0.0))
+    sample = state_from_frame(parse_datagram(frame_packet(payload_of(msg), 0, 1, 1, False)))
+    assert sample.sampling_time == 3.5
+    assert sample.position_enu == tuple(float(np.float32(x)) for x in (0.1, 2.0, -4.0))
+    assert sample.velocity_enu == tuple(float(np.float32(x)) for x in (1.0, 0.2, 0.0))
+
+
+def test_state_from_frame_rejects_other_content() -> None:
+    hb = parse_datagram(frame_packet(payload_of(heartbeat_message(NodeId.uav(1))), 0, 1, 1, False))
+    with pytest.raises(PacketError) as err:
+        state_from_frame(hb)
+    assert err.value.reason is BadPacket.UNEXPECTED_MESSAGE
+    for frame_id, mask in ((mavlink.MAV_FRAME_BODY_NED, TARGET_TYPE_MASK), (mavlink.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK | 1)):
+        t = mavlink.MAVLink_position_target_local_ned_message(0, frame_id, mask, 1, 2, 3, 4, 5, 6, 0, 0, 0, 0, 0)
+        with pytest.raises(PacketError):
+            state_from_frame(parse_datagram(frame_packet(payload_of(t), 0, 101, 190, False)))
+
+
+def test_mavlink1_packets_parse_as_unsigned() -> None:
+    enc = pymavlink_encoder(2, 1)
+    data = uav_state_message(1.0, (1, 2, 3), (4, 5, 6)).pack(enc, force_mavlink1=True)
+    frame = parse_datagram(data)
+    assert (frame.version, frame.signed, frame.name) == (1, False, "LOCAL_POSITION_NED")
+
+
+def reason(data: bytes) -> BadPacket:
+    with pytest.raises(PacketError) as err:
+        parse_datagram(data)
+    return err.value.reason
+
+
+def test_bad_datagrams_have_reasons() -> None:
+    good = frame_packet(payload_of(uav_state_message(1.0, (1, 2, 3), (4, 5, 6))), 9, 2, 1, False)
+    assert parse_datagram(good).seq == 9
+    assert reason(b"") is BadPacket.TRUNCATED
+    assert reason(good[:5]) is BadPacket.TRUNCATED
+    assert reason(good[:-1]) is BadPacket.TRUNCATED
+    assert reason(good + b"\x00") is BadPacket.MALFORMED  # trailing bytes / two packets in one
+    assert reason(b"\x55" + good[1:]) is BadPacket.MALFORMED  # not a start byte
+    assert reason(good[:2] + b"\x80" + good[3:]) is BadPacket.MALFORMED  # unknown incompat flag
+    flipped = bytearray(good)
+    flipped[12] ^= 0x01
+    assert reason(bytes(flipped)) is BadPacket.BAD_CRC
+    unknown = bytearray(good)
+    unknown[7:10] = (0xFF, 0xFF, 0xFF)  # message id 0xFFFFFF is in no dialect
+    assert reason(bytes(unknown)) is BadPacket.UNKNOWN_MESSAGE
+    assert reason(b"\xfd" + bytes(MAX_PACKET_LEN)) is BadPacket.OVERSIZED
+    # A pymavlink-signed packet with its signature cut off is truncated, not accepted unsigned.
+    signed = uav_state_message(1.0, (1, 2, 3), (4, 5, 6)).pack(pymavlink_encoder(2, 1, key=KEY))
+    assert reason(signed[:-13]) is BadPacket.TRUNCATED
