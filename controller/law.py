@@ -1,0 +1,107 @@
+"""The leader-follower + consensus formation law of Eq. 4, one instance per UAV.
+
+    u_i = theta_i Kr xi~_i + sum_j w_ij Kc (xi~_i - xi~_j),    xi~_i = xi_i - xi_vl(i) - h_i
+
+with ``xi = [p; v]`` (m, m/s) in the formation plane of the world frame (ENU x, y for n = 2)
+and ``h_i = [h_p,i; 0]``. ``u_i`` is the commanded acceleration (m/s^2, same frame).
+
+Information structure (``shared/paper/NOTES.md``): UAV i uses its own state, the formation
+plan (every UAV's offset and group and the relative motion of the virtual leaders, known
+before flight), the states it receives from its in-neighbours j (w_ij > 0), and its virtual
+leader's state only when theta_i = 1. For two UAVs of different groups,
+
+    xi~_i - xi~_j = (xi_i - h_i) - (xi_j - h_j) - (xi_vl(i) - xi_vl(j)),
+
+where the last term, the relative motion of the two leaders, is part of the plan; so no leader
+state is needed for the consensus term. A neighbour or leader missing from what was received
+(for example dropped as stale by the link layer) contributes nothing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from controller.graph import CommGraph
+
+__all__ = ["FormationLaw", "FormationPlan", "LeaderPlan"]
+
+State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), formation plane
+
+
+@dataclass(frozen=True)
+class LeaderPlan:
+    """A virtual leader moving at constant velocity: ``p(t) = position + velocity t`` (m, m/s)."""
+
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+    def state(self, t: float) -> State:
+        """``(p_vl(t), v_vl)`` at simulation time ``t`` (s)."""
+        v = np.asarray(self.velocity, dtype=float)
+        return np.asarray(self.position, dtype=float) + v * t, v
+
+
+@dataclass(frozen=True)
+class FormationPlan:
+    """What every UAV knows before flight: offsets ``h_i`` (m), groups, and the leaders' plan.
+
+    ``offsets[i-1]`` and ``groups[i-1]`` (1-based leader number) belong to UAV i. Only the
+    relative motion of the leaders (:meth:`leader_relative`) is used by the law.
+    """
+
+    offsets: tuple[tuple[float, ...], ...]
+    groups: tuple[int, ...]
+    leaders: tuple[LeaderPlan, ...]
+
+    def offset(self, uav: int) -> np.ndarray:
+        """``h_p,i`` of UAV ``uav`` (m)."""
+        return np.asarray(self.offsets[uav - 1], dtype=float)
+
+    def leader_relative(self, i: int, j: int, t: float) -> State:
+        """``xi_vl(i) - xi_vl(j)`` at time ``t``: relative position (m) and velocity (m/s)."""
+        pi, vi = self.leaders[self.groups[i - 1] - 1].state(t)
+        pj, vj = self.leaders[self.groups[j - 1] - 1].state(t)
+        return pi - pj, vi - vj
+
+
+class FormationLaw:
+    """Eq. 4 for UAV ``uav`` with gains ``Kr``, ``Kc`` (n x 2n) on ``graph`` with ``plan``."""
+
+    def __init__(self, uav: int, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan) -> None:
+        self.uav = uav
+        self.Kr = np.asarray(Kr, dtype=float)
+        self.Kc = np.asarray(Kc, dtype=float)
+        n = self.Kr.shape[0]
+        if self.Kr.shape != (n, 2 * n) or self.Kc.shape != (n, 2 * n):
+            raise ValueError(f"Kr and Kc must both be n x 2n, got {self.Kr.shape} and {self.Kc.shape}")
+        self.n = n
+        self.theta = bool(graph.theta[uav - 1])
+        self.weights: dict[int, float] = {e.sender: e.weight for e in graph.edges if e.receiver == uav}
+        self.plan = plan
+
+    @property
+    def senders(self) -> Sequence[int]:
+        """The UAVs whose states this law uses (its in-neighbours)."""
+        return tuple(sorted(self.weights))
+
+    def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None) -> np.ndarray:
+        """``u_i`` (m/s^2, n entries) from the own state, received neighbour states and the
+        received leader state (``None`` when not received; ignored unless theta_i = 1)."""
+        i = self.uav
+        e_i = np.concatenate([np.asarray(own[0], float)[: self.n] - self.plan.offset(i),
+                              np.asarray(own[1], float)[: self.n]])  # xi_i - h_i
+        u = np.zeros(self.n)
+        if self.theta and leader is not None:
+            xi_vl = np.concatenate([np.asarray(leader[0], float)[: self.n], np.asarray(leader[1], float)[: self.n]])
+            u += self.Kr @ (e_i - xi_vl)  # theta_i Kr xi~_i
+        for j, w in self.weights.items():
+            if j not in neighbours:
+                continue
+            pj, vj = neighbours[j]
+            e_j = np.concatenate([np.asarray(pj, float)[: self.n] - self.plan.offset(j), np.asarray(vj, float)[: self.n]])
+            dp, dv = self.plan.leader_relative(i, j, t)
+            u += w * (self.Kc @ (e_i - e_j - np.concatenate([dp, dv])))  # w_ij Kc (xi~_i - xi~_j)
+        return u

@@ -1,0 +1,76 @@
+"""The per-UAV formation law (Eq. 4) against the stacked law of Eq. 5 with ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from controller.certificate import PAPER_KC, PAPER_KR
+from controller.law import FormationLaw, FormationPlan, LeaderPlan
+
+PLAN = FormationPlan(
+    offsets=((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1)),
+    groups=(1, 2, 1, 1, 2, 2),
+    leaders=(LeaderPlan((0.0, 0.0), (1.0, 0.2)), LeaderPlan((7.0, -1.0), (1.0, 0.2))),
+)
+
+
+def stacked_errors(t: float, P: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """Ground-truth xi~ (2n per UAV, stacked) using the leaders' absolute states."""
+    rows = []
+    for i in range(6):
+        p_vl, v_vl = PLAN.leaders[PLAN.groups[i] - 1].state(t)
+        rows.append(np.concatenate([P[i] - p_vl - PLAN.offset(i + 1), V[i] - v_vl]))
+    return np.concatenate(rows)
+
+
+def test_per_uav_law_equals_eq5(paper_graph) -> None:
+    rng = np.random.default_rng(3)
+    t = 4.2
+    P, V = rng.normal(size=(6, 2)) * 3, rng.normal(size=(6, 2))
+    u_stacked = (np.kron(paper_graph.Theta, PAPER_KR) + np.kron(paper_graph.L, PAPER_KC)) @ stacked_errors(t, P, V)
+    for i in range(1, 7):
+        law = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN)
+        neighbours = {j: (P[j - 1], V[j - 1]) for j in law.senders}
+        leader = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t) if law.theta else None
+        u = law.command(t, (P[i - 1], V[i - 1]), neighbours, leader)
+        assert u == pytest.approx(u_stacked[2 * (i - 1): 2 * i], abs=1e-12)
+
+
+def test_information_structure(paper_graph) -> None:
+    """UAV 3 uses only UAV 1; UAVs without theta ignore a leader state even if given one."""
+    law3 = FormationLaw(3, paper_graph, PAPER_KR, PAPER_KC, PLAN)
+    assert law3.senders == (1,) and not law3.theta
+    own = (np.array([-1.0, -1.0]), np.zeros(2))
+    u1 = law3.command(0.0, own, {1: (np.zeros(2), np.zeros(2))}, None)
+    u2 = law3.command(0.0, own, {1: (np.zeros(2), np.zeros(2)), 5: (np.ones(2), np.ones(2))},
+                      (np.full(2, 100.0), np.zeros(2)))
+    assert np.array_equal(u1, u2)
+
+
+def test_formation_at_rest_in_the_plan_needs_no_command(paper_graph) -> None:
+    """Every UAV exactly at leader + offset with the leader's velocity: all commands zero."""
+    t = 10.0
+    for i in range(1, 7):
+        law = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN)
+
+        def state(k: int) -> tuple[np.ndarray, np.ndarray]:
+            p, v = PLAN.leaders[PLAN.groups[k - 1] - 1].state(t)
+            return p + PLAN.offset(k), v
+
+        leader = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t)
+        u = law.command(t, state(i), {j: state(j) for j in law.senders}, leader)
+        assert np.allclose(u, 0.0, atol=1e-12)
+
+
+def test_missing_neighbour_contributes_nothing(paper_graph) -> None:
+    law = FormationLaw(1, paper_graph, PAPER_KR, PAPER_KC, PLAN)
+    own = (np.array([0.5, 0.0]), np.zeros(2))
+    leader = PLAN.leaders[0].state(0.0)
+    only_leader = law.command(0.0, own, {}, leader)
+    assert only_leader == pytest.approx(PAPER_KR @ np.array([0.5, 0.0, -1.0, -0.2]))
+
+
+def test_gain_shape_checked(paper_graph) -> None:
+    with pytest.raises(ValueError, match="n x 2n"):
+        FormationLaw(1, paper_graph, PAPER_KR[:, :3], PAPER_KC, PLAN)
