@@ -1,7 +1,8 @@
 """Scenario files: loading and validating the TOML description of one formation run.
 
-A scenario names the communication graph, the formation (groups and offsets), the virtual
-leaders' trajectories, the actuator saturations and the H-infinity synthesis settings. Every
+A scenario names the run's seed, the communication graph, the formation (groups and offsets),
+the virtual leaders' trajectories, the actuator saturations, the H-infinity synthesis settings
+and the MAVLink network (``[comms]``: rates, signing, stale policy, link impairments). Every
 key, its type, unit, frame, default and allowed values is listed once, in :data:`SCHEMA`;
 ``docs/scenario.md`` documents the same table (a test checks that they agree).
 
@@ -22,12 +23,15 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from comms.emulation import GilbertElliott, LinkImpairment, Outage
+from comms.messages import NodeId
 
 if TYPE_CHECKING:
     from controller.graph import CommGraph
@@ -35,6 +39,7 @@ if TYPE_CHECKING:
 __all__ = [
     "PAPER_SCENARIO",
     "SCHEMA",
+    "CommsSpec",
     "EdgeSpec",
     "FormationSpec",
     "GraphSpec",
@@ -66,6 +71,7 @@ class Kind(Enum):
     """The TOML type a key must have."""
 
     STRING = "string"
+    BOOLEAN = "boolean"
     INTEGER = "integer"
     NUMBER = "number"
     INTEGERS = "array of integers"
@@ -120,11 +126,74 @@ class KeySpec:
 
 _ENU = "ENU world frame"
 
+_PROBABILITY = "in [0, 1]"
+_DURATION = ">= 0, finite"
+_INHERIT = "inherited (per-sender override, else comms.default)"
+
+
+def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
+    """The link-impairment keys (``comms.emulation.LinkImpairment``) of the table ``prefix``.
+
+    In ``[comms.default]`` every key has the ideal link's default; in a per-link or per-sender
+    override an absent key is inherited (:data:`DERIVED`).
+    """
+
+    def default(value: Any, text: str = "") -> dict[str, Any]:
+        if inherited:
+            return {"default": DERIVED, "default_text": _INHERIT}
+        return {"default": value, "default_text": text}
+
+    p = prefix
+    return (
+        KeySpec(f"{p}.delay", Kind.NUMBER, **default(0.0), unit="s", allowed=_DURATION,
+                doc="Constant one-way latency (simulation time)."),
+        KeySpec(f"{p}.jitter", Kind.NUMBER, **default(0.0), unit="s", allowed=_DURATION,
+                doc="Extra latency abs(N(0, jitter)): jitter is the std. dev. of the normal whose "
+                    "absolute value is added."),
+        KeySpec(f"{p}.loss", Kind.NUMBER, **default(0.0), unit="probability",
+                allowed=_PROBABILITY,
+                doc="Bernoulli loss probability per packet (on top of gilbert_elliott)."),
+        KeySpec(f"{p}.duplicate", Kind.NUMBER, **default(0.0), unit="probability",
+                allowed=_PROBABILITY,
+                doc="Probability that a delivered packet is delivered twice."),
+        KeySpec(f"{p}.duplicate_delay", Kind.NUMBER, **default(0.001), unit="s",
+                allowed=_DURATION, doc="Delay of the duplicate copy after the original."),
+        KeySpec(f"{p}.reorder", Kind.NUMBER, **default(0.0), unit="probability",
+                allowed=_PROBABILITY,
+                doc="Probability that a delivered packet gets the extra latency reorder_delay."),
+        KeySpec(f"{p}.reorder_delay", Kind.NUMBER, **default(0.02), unit="s", allowed=_DURATION,
+                doc="Extra latency of a reordered packet (later packets can overtake it)."),
+        KeySpec(f"{p}.gilbert_elliott", Kind.TABLE, **default(None, "absent: no bursty loss"),
+                doc="Bursty loss: a good/bad Markov chain stepped once per packet, starting "
+                    "good (inline table; replaces the inherited one as a whole)."),
+        KeySpec(f"{p}.gilbert_elliott.p_good_to_bad", Kind.NUMBER, REQUIRED,
+                unit="probability", allowed=_PROBABILITY,
+                doc="Probability per packet of moving good -> bad."),
+        KeySpec(f"{p}.gilbert_elliott.p_bad_to_good", Kind.NUMBER, REQUIRED,
+                unit="probability", allowed=_PROBABILITY,
+                doc="Probability per packet of moving bad -> good."),
+        KeySpec(f"{p}.gilbert_elliott.loss_good", Kind.NUMBER, 0.0, unit="probability",
+                allowed=_PROBABILITY, doc="Loss probability in the good state."),
+        KeySpec(f"{p}.gilbert_elliott.loss_bad", Kind.NUMBER, 1.0, unit="probability",
+                allowed=_PROBABILITY, doc="Loss probability in the bad state."),
+        KeySpec(f"{p}.outages", Kind.TABLES, **default((), "[] (none)"),
+                doc="Link outages: packets sent in [start, end) on the link are lost (an array "
+                    "replaces the inherited one; [] clears it)."),
+        KeySpec(f"{p}.outages[].start", Kind.NUMBER, REQUIRED, unit="s", allowed="finite",
+                doc="First instant of the outage (simulation time)."),
+        KeySpec(f"{p}.outages[].end", Kind.NUMBER, REQUIRED, unit="s", allowed="> start, finite",
+                doc="End of the outage (excluded)."),
+    )
+
+
 SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("name", Kind.STRING, DERIVED, allowed="non-empty",
             doc="Short name of the scenario, used in result directory names.",
             default_text="the file name without .toml"),
     KeySpec("description", Kind.STRING, "", doc="Free text describing the scenario."),
+    KeySpec("seed", Kind.INTEGER, 0, allowed=">= 0", minimum=0,
+            doc="Seed of the run: every random choice (link emulation, derived signing key) "
+                "derives from it."),
     # [graph]
     KeySpec("graph", Kind.TABLE, REQUIRED, doc="Communication graph between the UAVs."),
     KeySpec("graph.uavs", Kind.INTEGER, REQUIRED, allowed=">= 1", minimum=1,
@@ -191,6 +260,66 @@ SCHEMA: tuple[KeySpec, ...] = (
             default_text="absent: no bound (gamma < 1000)",
             doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
                 "gamma <= max_gamma."),
+    # [comms]
+    KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
+            doc="The MAVLink network between the UAVs and the virtual leaders "
+                "(comms.network.CommsNetwork)."),
+    KeySpec("comms.rate", Kind.NUMBER, 100.0, unit="Hz", allowed="> 0, finite",
+            doc="State publication rate of every node, in simulation time."),
+    KeySpec("comms.heartbeat_rate", Kind.NUMBER, 1.0, unit="Hz", allowed="> 0, finite",
+            doc="HEARTBEAT rate of every node, in simulation time."),
+    KeySpec("comms.signing", Kind.BOOLEAN, True, allowed="true or false",
+            doc="MAVLink 2 signing on every link, and rejection of unauthenticated packets."),
+    KeySpec("comms.key", Kind.STRING, None, allowed="64 hex digits (32 bytes)",
+            default_text="absent: derived from seed",
+            doc="The 32-byte MAVLink 2 signing key; never written to results in clear (only its "
+                "sha256 fingerprint)."),
+    KeySpec("comms.stale_policy", Kind.STRING, "hold", allowed='"hold" or "drop"',
+            choices=("hold", "drop"),
+            doc='"hold": keep the last state of a neighbour, however old; "drop": leave it out '
+                "of the view once older than stale_timeout."),
+    KeySpec("comms.stale_timeout", Kind.NUMBER, 0.5, unit="s", allowed="> 0, finite",
+            doc='Age after which a neighbour is stale (used by stale_policy = "drop").'),
+    KeySpec("comms.default", Kind.TABLE, {}, default_text="all defaults (ideal links)",
+            doc="Impairment of every link without an override."),
+    *_impairment_keys("comms.default", inherited=False),
+    KeySpec("comms.links", Kind.TABLES, (), default_text="[] (none)",
+            allowed="each an existing link; no link twice",
+            doc="Per-link overrides; absent keys inherit from the sender's override, else from "
+                "comms.default."),
+    KeySpec("comms.links[].sender", Kind.INTEGER, None, allowed="UAV id in 1..N; exactly one of "
+            "sender, sender_leader", doc="UAV that sends on the link."),
+    KeySpec("comms.links[].sender_leader", Kind.INTEGER, None, allowed="leader number in 1..L",
+            doc="Virtual leader that sends on the link (a leader -> UAV link)."),
+    KeySpec("comms.links[].receiver", Kind.INTEGER, REQUIRED,
+            allowed="UAV id in 1..N that receives from the sender",
+            doc="UAV that receives: it has a graph.edges entry from sender, or theta = 1 and "
+                "follows sender_leader."),
+    *_impairment_keys("comms.links[]", inherited=True),
+    KeySpec("comms.senders", Kind.TABLES, (), default_text="[] (none)",
+            allowed="no sender twice",
+            doc="Per-sender overrides: for every link out of the sender; absent keys inherit "
+                "from comms.default."),
+    KeySpec("comms.senders[].sender", Kind.INTEGER, None, allowed="UAV id in 1..N; exactly one "
+            "of sender, sender_leader", doc="UAV whose outgoing links are overridden."),
+    KeySpec("comms.senders[].sender_leader", Kind.INTEGER, None,
+            allowed="leader number in 1..L, followed by a UAV with theta = 1",
+            doc="Virtual leader whose outgoing links are overridden."),
+    *(KeySpec(spec.path, spec.kind, spec.default, unit=spec.unit, allowed=spec.allowed,
+              doc=spec.doc, default_text="inherited (comms.default)" if spec.default is DERIVED
+              else spec.default_text)
+      for spec in _impairment_keys("comms.senders[]", inherited=True)),
+    KeySpec("comms.node_outages", Kind.TABLES, (), default_text="[] (none)",
+            doc="Node outages: during [start, end) the node neither sends nor receives."),
+    KeySpec("comms.node_outages[].node", Kind.INTEGER, None, allowed="UAV id in 1..N; exactly "
+            "one of node, leader", doc="UAV that is down."),
+    KeySpec("comms.node_outages[].leader", Kind.INTEGER, None,
+            allowed="leader number in 1..L, followed by a UAV with theta = 1",
+            doc="Virtual leader that is down."),
+    KeySpec("comms.node_outages[].start", Kind.NUMBER, REQUIRED, unit="s", allowed="finite",
+            doc="First instant of the outage (simulation time)."),
+    KeySpec("comms.node_outages[].end", Kind.NUMBER, REQUIRED, unit="s",
+            allowed="> start, finite", doc="End of the outage (excluded)."),
 )
 
 _BY_PATH: dict[str, KeySpec] = {spec.path: spec for spec in SCHEMA}
@@ -289,6 +418,38 @@ class SynthesisSpec:
 
 
 @dataclass(frozen=True)
+class CommsSpec:
+    """The ``[comms]`` settings, with every per-link and per-sender override fully resolved.
+
+    Nodes are :class:`comms.messages.NodeId`. ``links`` holds ``(sender, receiver, impairment)``
+    for each ``[[comms.links]]`` entry (inheriting from the sender's override, then from
+    ``default``); ``senders`` holds ``(sender, impairment)`` for each ``[[comms.senders]]`` entry
+    (inheriting from ``default``); ``node_outages`` holds ``(node, outages)``. ``key`` is the
+    signing key (None: derived from the scenario's seed); it is left out of ``repr``.
+    """
+
+    rate: float = 100.0
+    """Hz, state publication rate (simulation time)."""
+    heartbeat_rate: float = 1.0
+    """Hz, HEARTBEAT rate (simulation time)."""
+    signing: bool = True
+    key: bytes | None = field(default=None, repr=False)
+    stale_policy: str = "hold"
+    stale_timeout: float = 0.5
+    """s, age after which a neighbour is stale (``stale_policy = "drop"``)."""
+    default: LinkImpairment = field(default_factory=LinkImpairment)
+    links: tuple[tuple[NodeId, NodeId, LinkImpairment], ...] = ()
+    senders: tuple[tuple[NodeId, LinkImpairment], ...] = ()
+    node_outages: tuple[tuple[NodeId, tuple[Outage, ...]], ...] = ()
+
+    @property
+    def ideal(self) -> bool:
+        """True when no link is impaired and no node has an outage."""
+        return (self.default.ideal and all(imp.ideal for *_, imp in self.links)
+                and all(imp.ideal for _, imp in self.senders) and not self.node_outages)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario; ``source`` is the file it was loaded from (None if built in code)."""
 
@@ -300,6 +461,38 @@ class Scenario:
     saturation: SaturationSpec
     synthesis: SynthesisSpec
     source: Path | None = None
+    comms: CommsSpec = field(default_factory=CommsSpec)
+    seed: int = 0
+    """The run's seed: every random choice derives from it."""
+
+    def leader_of(self) -> dict[int, int]:
+        """UAV id -> number of its virtual leader, for the leader-informed UAVs (theta = 1)."""
+        return {i + 1: group for i, (theta, group)
+                in enumerate(zip(self.graph.theta, self.formation.groups, strict=True)) if theta}
+
+    def network_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`comms.network.CommsNetwork` for this scenario.
+
+        Everything but ``tlog_path`` and ``trace``: ``CommsNetwork(**s.network_kwargs())``.
+        ``link_impairments`` and ``sender_impairments`` are fully resolved (inheritance applied).
+        """
+        c = self.comms
+        return {
+            "uav_ids": list(range(1, self.graph.uavs + 1)),
+            "edges": [(e.receiver, e.sender) for e in self.graph.edges],
+            "leader_of": self.leader_of(),
+            "seed": self.seed,
+            "impairment": c.default,
+            "link_impairments": {(s, r): imp for s, r, imp in c.links},
+            "sender_impairments": dict(c.senders),
+            "node_outages": dict(c.node_outages),
+            "rate_hz": c.rate,
+            "heartbeat_hz": c.heartbeat_rate,
+            "signing": c.signing,
+            "key": c.key,
+            "stale_policy": c.stale_policy,
+            "stale_timeout": c.stale_timeout,
+        }
 
     def comm_graph(self) -> CommGraph:
         """The graph as a :class:`controller.graph.CommGraph` (checks reachability).
@@ -568,7 +761,7 @@ class _Checker:
                     raise self.fail(where, f"required {what} is missing")
                 if spec.default is DERIVED:
                     continue
-                if spec.kind is Kind.TABLE:
+                if spec.kind is Kind.TABLE and spec.default is not None:
                     out[name] = self.table({}, where, spec.path)
                 else:
                     out[name] = spec.default
@@ -585,6 +778,10 @@ class _Checker:
                 raise self.fail(key, f"expected an array of tables, got {_given(raw)}")
             return tuple(self.table(item, f"{key}[{i}]", f"{spec.path}[]")
                          for i, item in enumerate(raw))
+        if kind is Kind.BOOLEAN:
+            if not isinstance(raw, bool):
+                raise self.fail(key, f"expected a boolean (true or false), got {_given(raw)}")
+            return raw
         if kind is Kind.STRING:
             if not isinstance(raw, str):
                 raise self.fail(key, f"expected a string, got {_given(raw)}")
@@ -645,6 +842,7 @@ class _Checker:
         n = formation_raw["dimension"]
         leaders = self.leaders(doc["leaders"], n)
         formation = self.formation(formation_raw, n_uavs, len(leaders))
+        comms = self.comms(doc["comms"], graph, formation, len(leaders))
         return Scenario(
             name=name,
             description=doc["description"],
@@ -654,6 +852,8 @@ class _Checker:
             saturation=self.saturation(doc["saturation"]),
             synthesis=self.synthesis(doc["synthesis"], n),
             source=source,
+            comms=comms,
+            seed=doc["seed"],
         )
 
     def graph(self, raw: dict[str, Any]) -> GraphSpec:
@@ -763,3 +963,154 @@ class _Checker:
         return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
                              **matrices)
 
+
+    # -- [comms] ---------------------------------------------------------------------------
+
+    def comms(self, raw: dict[str, Any], graph: GraphSpec, formation: FormationSpec,
+              n_leaders: int) -> CommsSpec:
+        for name, unit in (("rate", "Hz"), ("heartbeat_rate", "Hz"), ("stale_timeout", "s")):
+            if not raw[name] > 0:
+                raise self.fail(f"comms.{name}", f"must be > 0 {unit}, got {raw[name]!r}")
+        key: bytes | None = None
+        if raw["key"] is not None:
+            text = raw["key"]
+            if re.fullmatch(r"[0-9A-Fa-f]{64}", text) is None:
+                # The value is a secret (or nearly one): never echo it.
+                raise self.fail("comms.key", f"expected 64 hex digits (a 32-byte key), got a "
+                                             f"string of {len(text)} characters (not shown)")
+            key = bytes.fromhex(text)
+
+        n_uavs = graph.uavs
+        leader_of = {i + 1: g for i, (t, g) in enumerate(zip(graph.theta, formation.groups))
+                     if t}
+        senders_of: dict[NodeId, list[NodeId]] = {NodeId.uav(i): [] for i in range(1, n_uavs + 1)}
+        for e in graph.edges:
+            senders_of[NodeId.uav(e.receiver)].append(NodeId.uav(e.sender))
+        for i, k in leader_of.items():
+            senders_of[NodeId.uav(i)].append(NodeId.leader(k))
+        informed_leaders = set(leader_of.values())
+
+        default = self.impairment(raw["default"], "comms.default", LinkImpairment())
+
+        senders: dict[NodeId, LinkImpairment] = {}
+        where_sender: dict[NodeId, str] = {}
+        for k, entry in enumerate(raw["senders"]):
+            key_k = f"comms.senders[{k}]"
+            node = self.node(entry, key_k, "sender", "sender_leader", n_uavs, n_leaders,
+                             informed_leaders)
+            if node in senders:
+                raise self.fail(key_k, f"{node.label} already has an override "
+                                       f"({where_sender[node]})")
+            where_sender[node] = key_k
+            senders[node] = self.impairment(entry, key_k, default)
+
+        links: dict[tuple[NodeId, NodeId], LinkImpairment] = {}
+        where_link: dict[tuple[NodeId, NodeId], str] = {}
+        for k, entry in enumerate(raw["links"]):
+            key_k = f"comms.links[{k}]"
+            receiver_id = entry["receiver"]
+            if not 1 <= receiver_id <= n_uavs:
+                raise self.fail(f"{key_k}.receiver", f"must be a UAV id in 1..{n_uavs} "
+                                                     f"(graph.uavs = {n_uavs}), got {receiver_id}")
+            sender = self.node(entry, key_k, "sender", "sender_leader", n_uavs, n_leaders, None)
+            receiver = NodeId.uav(receiver_id)
+            if sender not in senders_of[receiver]:
+                existing = ", ".join(f"{_describe(s)} -> UAV {receiver_id}"
+                                     for s in senders_of[receiver]) or "none"
+                raise self.fail(key_k, f"no link {_describe(sender)} -> UAV {receiver_id} in the "
+                                       f"routing (graph.edges, graph.theta, formation.groups); "
+                                       f"links to UAV {receiver_id}: {existing}")
+            pair = (sender, receiver)
+            if pair in links:
+                raise self.fail(key_k, f"link {_describe(sender)} -> UAV {receiver_id} already has "
+                                       f"an override ({where_link[pair]})")
+            where_link[pair] = key_k
+            links[pair] = self.impairment(entry, key_k, senders.get(sender, default))
+
+        outages: dict[NodeId, list[Outage]] = {}
+        for k, entry in enumerate(raw["node_outages"]):
+            key_k = f"comms.node_outages[{k}]"
+            node = self.node(entry, key_k, "node", "leader", n_uavs, n_leaders, informed_leaders)
+            outages.setdefault(node, []).append(self.outage(entry, key_k))
+
+        return CommsSpec(
+            rate=raw["rate"], heartbeat_rate=raw["heartbeat_rate"], signing=raw["signing"],
+            key=key, stale_policy=raw["stale_policy"], stale_timeout=raw["stale_timeout"],
+            default=default,
+            links=tuple((s, r, imp) for (s, r), imp in links.items()),
+            senders=tuple(senders.items()),
+            node_outages=tuple((n, tuple(o)) for n, o in outages.items()),
+        )
+
+    def node(self, entry: dict[str, Any], key: str, uav_key: str, leader_key: str, n_uavs: int,
+             n_leaders: int, informed_leaders: set[int] | None) -> NodeId:
+        """The node named by exactly one of ``entry[uav_key]`` (UAV id), ``entry[leader_key]``.
+
+        With ``informed_leaders``, a leader must be followed by a UAV with theta = 1 (otherwise
+        it is not a node of the network).
+        """
+        uav, leader = entry[uav_key], entry[leader_key]
+        if (uav is None) == (leader is None):
+            given = "both" if uav is not None else "neither"
+            raise self.fail(key, f"give exactly one of {uav_key} (UAV id) and {leader_key} "
+                                 f"(leader number), got {given}")
+        if uav is not None:
+            if not 1 <= uav <= n_uavs:
+                raise self.fail(f"{key}.{uav_key}", f"must be a UAV id in 1..{n_uavs} "
+                                                    f"(graph.uavs = {n_uavs}), got {uav}")
+            return NodeId.uav(uav)
+        if not 1 <= leader <= n_leaders:
+            raise self.fail(f"{key}.{leader_key}", f"leader {leader} does not exist (there are "
+                                                   f"{n_leaders} [[leaders]], numbered "
+                                                   f"1..{n_leaders})")
+        if informed_leaders is not None and leader not in informed_leaders:
+            raise self.fail(f"{key}.{leader_key}", f"leader {leader} sends to no UAV (no UAV with "
+                                                   f"theta = 1 follows it), so it is not a node "
+                                                   f"of the network")
+        return NodeId.leader(leader)
+
+    def outage(self, entry: dict[str, Any], key: str) -> Outage:
+        start, end = entry["start"], entry["end"]
+        if not start < end:
+            raise self.fail(key, f"start must be < end, got start = {start!r} s, end = {end!r} s")
+        return Outage(start, end)
+
+    def impairment(self, entry: dict[str, Any], key: str, base: LinkImpairment) -> LinkImpairment:
+        """``base`` with the impairment keys given in ``entry`` (checked) replaced."""
+        changes: dict[str, Any] = {}
+        for name in ("loss", "duplicate", "reorder"):
+            if name in entry:
+                changes[name] = self.probability(entry[name], f"{key}.{name}")
+        for name in ("delay", "jitter", "duplicate_delay", "reorder_delay"):
+            if name in entry:
+                value = entry[name]
+                if not value >= 0:
+                    raise self.fail(f"{key}.{name}", f"must be >= 0 s, got {value!r}")
+                changes[name] = value
+        if entry.get("gilbert_elliott") is not None:
+            ge_key = f"{key}.gilbert_elliott"
+            ge = entry["gilbert_elliott"]
+            changes["gilbert_elliott"] = GilbertElliott(**{
+                name: self.probability(ge[name], f"{ge_key}.{name}")
+                for name in ("p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad")})
+        if "outages" in entry:
+            changes["outages"] = tuple(self.outage(o, f"{key}.outages[{k}]")
+                                       for k, o in enumerate(entry["outages"]))
+        values = {name: getattr(base, name) for name in (
+            "delay", "jitter", "loss", "gilbert_elliott", "outages", "duplicate",
+            "duplicate_delay", "reorder", "reorder_delay")}
+        values.update(changes)
+        try:
+            return LinkImpairment(**values)
+        except (TypeError, ValueError) as exc:  # not expected after the checks above
+            raise self.fail(key, str(exc)) from exc
+
+    def probability(self, value: float, key: str) -> float:
+        if not 0.0 <= value <= 1.0:
+            raise self.fail(key, f"must be in [0, 1], got {value!r}")
+        return value
+
+
+def _describe(node: NodeId) -> str:
+    """``"UAV 3"`` or ``"leader 1"``, as in messages."""
+    return f"UAV {node.number}" if node.kind == "uav" else f"leader {node.number}"
