@@ -100,7 +100,6 @@ def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
 
 def _synthesize(args: argparse.Namespace) -> int:
     from controller.certificate import PAPER_KC, PAPER_KR, analyse_gains
-    from controller.model import DesignWeights
     from controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
     from orchestrator.scenario import ScenarioError, load_scenario
 
@@ -111,12 +110,7 @@ def _synthesize(args: argparse.Namespace) -> int:
         return _fail(str(exc), EXIT_USAGE)
     spec = scenario.synthesis
     n = scenario.formation.dimension
-    defaults = DesignWeights.default(n)
-    weights = DesignWeights(
-        C=defaults.C if spec.C is None else spec.C,
-        D=defaults.D if spec.D is None else spec.D,
-        Dd=defaults.Dd if spec.Dd is None else spec.Dd,
-    )
+    weights = scenario.design_weights()
     gains = args.gains or ("paper" if spec.gains == "paper" else None)
 
     if gains == "paper":

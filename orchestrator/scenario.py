@@ -35,6 +35,7 @@ from comms.messages import NodeId
 
 if TYPE_CHECKING:
     from controller.graph import CommGraph
+    from controller.model import DesignWeights
 
 __all__ = [
     "PAPER_SCENARIO",
@@ -493,6 +494,18 @@ class Scenario:
             "stale_policy": c.stale_policy,
             "stale_timeout": c.stale_timeout,
         }
+
+    def design_weights(self) -> DesignWeights:
+        """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults."""
+        from controller.model import DesignWeights
+
+        defaults = DesignWeights.default(self.formation.dimension)
+        spec = self.synthesis
+        return DesignWeights(
+            C=defaults.C if spec.C is None else spec.C,
+            D=defaults.D if spec.D is None else spec.D,
+            Dd=defaults.Dd if spec.Dd is None else spec.Dd,
+        )
 
     def comm_graph(self) -> CommGraph:
         """The graph as a :class:`controller.graph.CommGraph` (checks reachability).
