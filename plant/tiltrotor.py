@@ -273,7 +273,9 @@ def _inner_loops(x: ca.SX, u: ca.SX, P: _Params) -> tuple[ca.SX, ca.SX]:
         v, dw = _gstsmc(s_att[k], w_att[k], k1[k], k2[k], beta[k])
         v_att.append(-lam[k] * omega[k] + v)
         dw_att.append(dw)
-    M_des = J @ ca.vertcat(*v_att) + ca.cross(omega, J @ omega) + P.rot_drag * omega
+    # Feed-forward of the tilt actuators' reaction on the body (the loops know what they command).
+    reaction = ca.vertcat(tau[0] + tau[2], tau[1] + tau[3], 0)
+    M_des = J @ ca.vertcat(*v_att) + ca.cross(omega, J @ omega) + P.rot_drag * omega + reaction
 
     # Rotor forces: vertical force and the three moments, exactly for the current tilt angles.
     axes, arms = _rotor_geometry(alpha, P)
