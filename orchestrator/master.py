@@ -1,0 +1,148 @@
+"""The co-simulation master: FMUs, formation controllers and MAVLink links in lockstep.
+
+Coupling scheme, at every communication step ``t_k = k h`` (h = 10 ms by default):
+
+1. every UAV reads its plant outputs (FMU, ENU) and publishes its state; every virtual leader
+   publishes its reference (the network decides whether a sample is due at its rate);
+2. the links deliver everything due by ``t_k`` (real UDP datagrams, emulated impairments);
+3. every controller computes ``u_i`` (Eq. 4) from its own state and what it has received;
+4. the commands are set as the FMUs' inputs and every FMU steps from ``t_k`` to ``t_k + h``.
+
+Simulation time only (lockstep): the same scenario and seed give identical results. The
+ground-truth formation errors ``xi~_i = xi_i - xi_vl(i) - h_i`` are computed here for logging
+only; no controller sees them.
+
+This module holds the loop; scenario wiring and result files build on :func:`fly`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from comms.network import CommsNetwork
+from controller.graph import CommGraph
+from controller.law import FormationLaw, FormationPlan
+from plant.fmu_runner import ExtractedFMU, PlantInstance
+
+__all__ = ["LOG_COLUMNS", "FlightLog", "fly"]
+
+log = logging.getLogger(__name__)
+
+#: Plant outputs logged per UAV per step (SI, ENU world frame).
+PLANT_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "f1", "f2", "f3", "f4",
+                 "tau1", "tau2", "tau3", "tau4", "alpha1", "alpha2", "alpha3", "alpha4")
+#: Columns of one log row: time, UAV, plant outputs, commands, ground-truth errors.
+LOG_COLUMNS = ("time", "uav", *PLANT_OUTPUTS, "ax_cmd", "ay_cmd", "ex", "ey", "evx", "evy")
+
+
+@dataclass
+class FlightLog:
+    """Rows of :data:`LOG_COLUMNS` (one per UAV per logged step) and how the flight ended."""
+
+    rows: list[list[float]] = field(default_factory=list)
+    status: str = "running"
+    message: str = ""
+
+    def array(self) -> np.ndarray:
+        """The rows as an array (steps * UAVs, len(LOG_COLUMNS))."""
+        return np.array(self.rows, dtype=float).reshape(-1, len(LOG_COLUMNS))
+
+
+def fly(
+    fmu: ExtractedFMU,
+    graph: CommGraph,
+    Kr: np.ndarray,
+    Kc: np.ndarray,
+    plan: FormationPlan,
+    network: CommsNetwork,
+    initial_positions: Mapping[int, tuple[float, float]],
+    *,
+    duration: float = 60.0,
+    step: float = 0.01,
+    altitude: float = 1.0,
+    plant_parameters: Mapping[str, float] | None = None,
+    max_distance: float = 1000.0,
+    log_every: int = 1,
+    on_step: Callable[[float], None] | None = None,
+) -> FlightLog:
+    """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
+
+    ``initial_positions``: UAV id -> (x, y) at t = 0 (m, ENU), at rest at ``altitude`` (m).
+    The flight stops early with status ``"diverged"`` on a non-finite output, a UAV farther
+    than ``max_distance`` m from its planned position, or a UAV below the ground (z < 0).
+    """
+    uav_ids = list(range(1, graph.N + 1))
+    laws = {i: FormationLaw(i, graph, Kr, Kc, plan) for i in uav_ids}
+    params = dict(plant_parameters or {})
+    uavs = {
+        i: PlantInstance(fmu, f"uav{i}", {**params, "x0": initial_positions[i][0], "y0": initial_positions[i][1],
+                                           "z0": altitude}, {"z_ref": altitude})
+        for i in uav_ids
+    }
+    flight = FlightLog()
+    n_steps = int(round(duration / step))
+    try:
+        for k in range(n_steps + 1):
+            t = k * step
+            Y = {i: uavs[i].get(PLANT_OUTPUTS) for i in uav_ids}
+            for i in uav_ids:  # 1. publish
+                network.publish_uav_state(t, i, Y[i][0:3], Y[i][3:6])
+            for number, leader in enumerate(plan.leaders, start=1):
+                p, v = leader.state(t)
+                network.publish_leader_state(t, number, [*p, altitude], [*v, 0.0])
+            network.deliver(t)  # 2. links
+            commands = {}
+            for i in uav_ids:  # 3. controllers: only what was received
+                received = network.view(i, t)
+                neighbours = {n.number: (s.position_enu, s.velocity_enu) for n, s in received.items() if n.kind == "uav"}
+                leader_state = next(((s.position_enu, s.velocity_enu) for n, s in received.items()
+                                     if n.kind == "leader"), None)
+                commands[i] = laws[i].command(t, (Y[i][0:2], Y[i][3:5]), neighbours, leader_state)
+            status = _check(t, Y, plan, max_distance)
+            if k % log_every == 0 or status:
+                _log_rows(flight, t, Y, commands, plan)
+            if status:
+                flight.status, flight.message = "diverged", status
+                log.warning("flight diverged at t = %.2f s: %s", t, status)
+                return flight
+            if k == n_steps:
+                break
+            for i in uav_ids:  # 4. plants
+                uavs[i].set({"ax_cmd": commands[i][0], "ay_cmd": commands[i][1]})
+                uavs[i].step(step)
+            if on_step is not None:
+                on_step(t)
+        flight.status = "completed"
+        return flight
+    finally:
+        for uav in uavs.values():
+            uav.close()
+
+
+def _planned(plan: FormationPlan, uav: int, t: float) -> tuple[np.ndarray, np.ndarray]:
+    p, v = plan.leaders[plan.groups[uav - 1] - 1].state(t)
+    return p + plan.offset(uav), v
+
+
+def _check(t: float, Y: Mapping[int, np.ndarray], plan: FormationPlan, max_distance: float) -> str:
+    for i, y in Y.items():
+        if not np.all(np.isfinite(y)):
+            return f"UAV {i}: non-finite plant output at t = {t:.2f} s"
+        if y[2] < 0.0:
+            return f"UAV {i}: below the ground (z = {y[2]:.2f} m) at t = {t:.2f} s"
+        p, _ = _planned(plan, i, t)
+        distance = float(np.hypot(*(y[0:2] - p)))
+        if distance > max_distance:
+            return f"UAV {i}: {distance:.1f} m from its planned position (bound {max_distance:g} m) at t = {t:.2f} s"
+    return ""
+
+
+def _log_rows(flight: FlightLog, t: float, Y: Mapping[int, np.ndarray], commands: Mapping[int, np.ndarray],
+              plan: FormationPlan) -> None:
+    for i, y in Y.items():
+        p, v = _planned(plan, i, t)
+        flight.rows.append([t, i, *y, *commands[i], *(y[0:2] - p), *(y[3:5] - v)])
