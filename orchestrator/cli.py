@@ -55,6 +55,19 @@ def _build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--json", action="store_true", help="print exactly one JSON object")
     synth.set_defaults(handler=_synthesize)
 
+    run = commands.add_parser(
+        "run", help="fly a scenario: FMUs, formation controllers and MAVLink links in lockstep",
+        description="Fly the formation of a scenario (default: the paper's) in lockstep "
+        "co-simulation and write a new run directory with CSV results, run.json, the .tlog "
+        "and the paper's figures.",
+    )
+    run.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the paper's)")
+    run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scenario key (TOML value), e.g. --set run.duration=10")
+    run.add_argument("--out", default=None, help="directory that receives the run directory (default: results/)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+    run.set_defaults(handler=_run)
+
     build = commands.add_parser(
         "build-fmu", help="build the tilt-rotor plant FMU (FMI 2.0 Co-Simulation)",
         description="Generate the plant's C code from its CasADi model, compile it with the "
@@ -167,6 +180,41 @@ def _synthesize(args: argparse.Namespace) -> int:
         ("time", f"{result.seconds:.3f} s"),
     ])
     return EXIT_OK
+
+
+def _run(args: argparse.Namespace) -> int:
+    from controller.synthesis import InfeasibleSynthesis, SynthesisError
+    from orchestrator.run import run_scenario
+    from orchestrator.scenario import ScenarioError, load_scenario
+    from plant.fmu_build import FmuBuildError
+
+    overrides = {}
+    for item in args.overrides:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            return _fail(f"--set expects KEY=VALUE, got {item!r}", EXIT_USAGE)
+        overrides[key.strip()] = value.strip()
+    try:
+        scenario = load_scenario(args.scenario, overrides)
+        scenario.comm_graph()
+    except ScenarioError as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    out_root = Path(args.out) if args.out else Path("results")
+    try:
+        outcome = run_scenario(scenario, out_root, progress=not args.quiet)
+    except InfeasibleSynthesis as exc:
+        return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
+    except (SynthesisError, FmuBuildError) as exc:
+        return _fail(f"{scenario.name}: {exc}", EXIT_FAILED)
+    if not args.quiet:
+        table = outcome.summary[["uav", "final_position_error", "rms_position_error", "settling_time_5cm",
+                                 "min_separation", "max_force", "max_abs_torque", "messages_sent",
+                                 "messages_delivered", "messages_dropped", "messages_rejected"]]
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    print(f"{outcome.status}: {outcome.path}" + (f" ({outcome.message})" if outcome.message else ""))
+    if outcome.status == "interrupted":
+        return 130
+    return EXIT_OK if outcome.status == "completed" else EXIT_FAILED
 
 
 def _built_fmu(out: str | None) -> Path:

@@ -118,6 +118,9 @@ def fly(
                 on_step(t)
         flight.status = "completed"
         return flight
+    except KeyboardInterrupt:
+        flight.status, flight.message = "interrupted", f"interrupted at t = {t:.2f} s"
+        return flight
     finally:
         for uav in uavs.values():
             uav.close()

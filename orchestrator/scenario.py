@@ -48,6 +48,7 @@ __all__ = [
     "LeaderSpec",
     "SaturationSpec",
     "Scenario",
+    "RunSpec",
     "ScenarioError",
     "SynthesisSpec",
     "load_scenario",
@@ -261,6 +262,21 @@ SCHEMA: tuple[KeySpec, ...] = (
             default_text="absent: no bound (gamma < 1000)",
             doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
                 "gamma <= max_gamma."),
+    # [run]
+    KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
+            doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds."),
+    KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s", allowed="> 0, finite",
+            doc="Simulated time of the flight."),
+    KeySpec("run.step", Kind.NUMBER, 0.01, unit="s", allowed="> 0, <= duration",
+            doc="Communication step of the master (publish, deliver, control, step every FMU)."),
+    KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed="> 0",
+            doc="Altitude reference z_ref of every UAV (ENU up); the UAVs start at rest at it."),
+    KeySpec("run.initial_positions", Kind.ROWS, DERIVED, unit="m",
+            allowed="N rows of 2 finite numbers",
+            default_text="each UAV's planned position at t = 0 shifted by (-2, +0.5) m",
+            doc=f"initial_positions[i-1] = (x, y) of UAV i at t = 0 ({_ENU}), at rest."),
+    KeySpec("run.max_distance", Kind.NUMBER, 1000.0, unit="m", allowed="> 0",
+            doc="A UAV farther than this from its planned position stops the run as diverged."),
     # [comms]
     KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
             doc="The MAVLink network between the UAVs and the virtual leaders "
@@ -451,6 +467,17 @@ class CommsSpec:
 
 
 @dataclass(frozen=True)
+class RunSpec:
+    """Co-simulation settings (s, m, ENU); ``initial_positions`` is None for the default."""
+
+    duration: float = 60.0
+    step: float = 0.01
+    altitude: float = 1.0
+    initial_positions: tuple[tuple[float, float], ...] | None = None
+    max_distance: float = 1000.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario; ``source`` is the file it was loaded from (None if built in code)."""
 
@@ -465,6 +492,7 @@ class Scenario:
     comms: CommsSpec = field(default_factory=CommsSpec)
     seed: int = 0
     """The run's seed: every random choice derives from it."""
+    run: RunSpec = field(default_factory=lambda: RunSpec())
 
     def leader_of(self) -> dict[int, int]:
         """UAV id -> number of its virtual leader, for the leader-informed UAVs (theta = 1)."""
@@ -494,6 +522,16 @@ class Scenario:
             "stale_policy": c.stale_policy,
             "stale_timeout": c.stale_timeout,
         }
+
+    def initial_positions(self) -> dict[int, tuple[float, float]]:
+        """UAV id -> (x, y) at t = 0 (m, ENU): ``run.initial_positions`` or the default."""
+        if self.run.initial_positions is not None:
+            return {i + 1: (float(r[0]), float(r[1])) for i, r in enumerate(self.run.initial_positions)}
+        out = {}
+        for i, (group, offset) in enumerate(zip(self.formation.groups, self.formation.offsets, strict=True)):
+            p0 = self.leaders[group - 1].position
+            out[i + 1] = (p0[0] + offset[0] - 2.0, p0[1] + offset[1] + 0.5)
+        return out
 
     def design_weights(self) -> DesignWeights:
         """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults."""
@@ -867,7 +905,24 @@ class _Checker:
             source=source,
             comms=comms,
             seed=doc["seed"],
+            run=self.run(doc["run"], n_uavs),
         )
+
+    def run(self, raw: dict[str, Any], n_uavs: int) -> RunSpec:
+        for name in ("duration", "step", "altitude", "max_distance"):
+            if not raw[name] > 0:
+                raise self.fail(f"run.{name}", f"must be > 0, got {raw[name]!r}")
+        if raw["step"] > raw["duration"]:
+            raise self.fail("run.step", f"must be <= run.duration ({raw['duration']!r} s), got {raw['step']!r}")
+        positions = raw.get("initial_positions")
+        if positions is not None:
+            self.per_uav(positions, "run.initial_positions", n_uavs)
+            for i, row in enumerate(positions):
+                if len(row) != 2:
+                    raise self.fail(f"run.initial_positions[{i}]", f"expected 2 numbers (x, y), got {len(row)}",
+                                    f"UAV {i + 1}")
+        return RunSpec(duration=raw["duration"], step=raw["step"], altitude=raw["altitude"],
+                       initial_positions=positions, max_distance=raw["max_distance"])
 
     def graph(self, raw: dict[str, Any]) -> GraphSpec:
         n_uavs: int = raw["uavs"]

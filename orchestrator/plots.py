@@ -1,0 +1,158 @@
+"""Figures 4-7 of the paper from a run's ``trajectories.csv`` and ``leaders.csv``."""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+logger = logging.getLogger(__name__)
+
+TRAJ_COLUMNS: tuple[str, ...] = (
+    "time", "uav", "x", "y", "ex", "ey", "evx", "evy",
+    "f1", "f2", "f3", "f4", "tau1", "tau2", "tau3", "tau4",
+)
+LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
+
+
+def _read(path: Path, required: Sequence[str]) -> pd.DataFrame:
+    """Read a CSV and check that the required columns are present."""
+    df = pd.read_csv(path)
+    for col in required:
+        if col not in df.columns:
+            raise ValueError(f"{path.name}: missing required column '{col}'")
+    return df
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    """Write a figure atomically: temporary file, then os.replace."""
+    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
+    try:
+        fig.savefig(tmp, format="png", dpi=120)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        tmp.unlink(missing_ok=True)
+    logger.info("wrote %s", path)
+    return path
+
+
+def _fig_trajectories(traj: pd.DataFrame, leaders: pd.DataFrame | None) -> Figure:
+    """Fig. 4: x-y paths of UAVs and virtual leaders, final formation shape."""
+    fig, ax = plt.subplots(figsize=(7, 6))
+    finals = []
+    for uav, g in traj.groupby("uav", sort=True):
+        g = g.sort_values("time")
+        (line,) = ax.plot(g["x"], g["y"], label=f"UAV {uav}")
+        ax.plot(g["x"].iloc[0], g["y"].iloc[0], "o", color=line.get_color(), mfc="none")
+        ax.plot(g["x"].iloc[-1], g["y"].iloc[-1], "s", color=line.get_color())
+        finals.append((g["x"].iloc[-1], g["y"].iloc[-1]))
+    if leaders is not None:
+        for k, (lid, g) in enumerate(leaders.groupby("leader", sort=True)):
+            g = g.sort_values("time")
+            ax.plot(g["x"], g["y"], "k--", lw=1.0,
+                    label="virtual leaders" if k == 0 else None)
+    if len(finals) >= 2:
+        xs = [p[0] for p in finals] + ([finals[0][0]] if len(finals) > 2 else [])
+        ys = [p[1] for p in finals] + ([finals[0][1]] if len(finals) > 2 else [])
+        ax.plot(xs, ys, ":", color="grey", lw=1.0, label="formation at final time")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (East) [m]")
+    ax.set_ylabel("y (North) [m]")
+    ax.set_title("UAV trajectories in the x-y plane (o start, \u25a0 end)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_errors(traj: pd.DataFrame) -> Figure:
+    """Fig. 5: position and velocity formation errors, x and y components."""
+    panels = (
+        ("ex", "Position error $e_x$", "$e_x$ [m]"),
+        ("ey", "Position error $e_y$", "$e_y$ [m]"),
+        ("evx", "Velocity error $e_{vx}$", "$e_{vx}$ [m/s]"),
+        ("evy", "Velocity error $e_{vy}$", "$e_{vy}$ [m/s]"),
+    )
+    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
+    for ax, (col, title, ylabel) in zip(axes.flat, panels):
+        for uav, g in traj.groupby("uav", sort=True):
+            g = g.sort_values("time")
+            ax.plot(g["time"], g[col], label=f"UAV {uav}")
+        ax.set_title(title)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel("time [s]")
+    axes[0, 0].legend(loc="best", fontsize="small")
+    fig.suptitle("Formation tracking errors")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_actuators(
+    traj: pd.DataFrame,
+    prefix: str,
+    limits: tuple[float, float],
+    title: str,
+    ylabel: str,
+) -> Figure:
+    """Figs. 6-7: four actuator signals per UAV, one panel per UAV, with limits."""
+    uavs = sorted(traj["uav"].unique())
+    n = max(len(uavs), 1)
+    fig, axes = plt.subplots(n, 1, figsize=(8, 2.2 * n + 1), sharex=True, sharey=True,
+                             squeeze=False)
+    for ax, uav in zip(axes[:, 0], uavs):
+        g = traj[traj["uav"] == uav].sort_values("time")
+        for i in range(1, 5):
+            ax.plot(g["time"], g[f"{prefix}{i}"], label=f"{prefix}{i}")
+        for lim in limits:
+            ax.axhline(lim, color="r", ls="--", lw=1.0)
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"UAV {uav}", fontsize="medium")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="upper right", fontsize="small", ncol=4)
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"{title} (dashed: saturation limits)")
+    fig.tight_layout()
+    return fig
+
+
+def plot_run(
+    run_dir: Path,
+    *,
+    force_limits: tuple[float, float] = (0.0, 20.0),
+    torque_limits: tuple[float, float] = (-5.0, 5.0),
+) -> list[Path]:
+    """Write fig4..fig7 PNGs into ``run_dir`` and return their paths in order."""
+    run_dir = Path(run_dir)
+    traj = _read(run_dir / "trajectories.csv", TRAJ_COLUMNS)
+    leaders_path = run_dir / "leaders.csv"
+    leaders = _read(leaders_path, LEADER_COLUMNS) if leaders_path.exists() else None
+    if leaders is None:
+        logger.warning("%s not found: leaders not drawn", leaders_path)
+
+    out = [
+        _save(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
+        _save(_fig_errors(traj), run_dir / "fig5_errors.png"),
+        _save(
+            _fig_actuators(traj, "f", force_limits, "Propeller forces",
+                           "force [N]"),
+            run_dir / "fig6_forces.png",
+        ),
+        _save(
+            _fig_actuators(traj, "tau", torque_limits, "Rotor tilt torques",
+                           "torque [N.m]"),
+            run_dir / "fig7_torques.png",
+        ),
+    ]
+    return out

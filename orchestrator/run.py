@@ -1,0 +1,147 @@
+"""One co-simulation run of a scenario, from gains to a complete run directory.
+
+``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
+formation with :func:`orchestrator.master.fly` over the MAVLink network, and writes the run
+directory (:mod:`orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
+``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, ``comms.tlog`` and the figures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import hashlib
+import logging
+import platform
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from comms.network import CommsNetwork
+from controller.certificate import PAPER_KC, PAPER_KR
+from controller.law import FormationPlan, LeaderPlan
+from controller.synthesis import synthesize
+from orchestrator.master import fly
+from orchestrator.plots import plot_run
+from orchestrator.results import RunDirectory, summary_table, trajectories_frame
+from orchestrator.scenario import Scenario
+from plant.fmu_build import build_fmu, fmu_sha256
+from plant.fmu_runner import ExtractedFMU
+from plant.tiltrotor_fmu import tiltrotor_spec
+
+__all__ = ["RunOutcome", "run_scenario"]
+
+log = logging.getLogger(__name__)
+
+PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "clarabel", "matplotlib")
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """Where the run went, how it ended (``completed``, ``diverged``, ``interrupted``) and its summary."""
+
+    path: Path
+    status: str
+    message: str
+    summary: pd.DataFrame
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready form of scenario values; the signing key is never written in clear."""
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, bytes):
+        return {"sha256": hashlib.sha256(value).hexdigest()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, enum.Enum):
+        return value.value
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for name in ("uavform", *PACKAGES):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "not installed"
+    return out
+
+
+def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False) -> RunOutcome:
+    """Fly ``scenario`` and write a new run directory under ``out_root``."""
+    graph = scenario.comm_graph()
+    if scenario.synthesis.gains == "paper":
+        Kr, Kc, gains_info = PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
+    else:
+        result = synthesize(graph, scenario.design_weights(), solver=scenario.synthesis.solver,
+                            max_gamma=scenario.synthesis.max_gamma)
+        Kr, Kc = result.Kr, result.Kc
+        gains_info = {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
+                      "backend": result.solver, "fallback_reason": result.fallback_reason,
+                      "certificate": result.certificate.as_dict()}
+    plan = FormationPlan(scenario.formation.offsets, scenario.formation.groups,
+                         tuple(LeaderPlan(l.position, l.velocity) for l in scenario.leaders))
+    sat = scenario.saturation
+    plant_parameters = {"f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
+                        "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1])}
+    run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}")
+    try:
+        fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=int(round(scenario.run.duration / scenario.run.step)), unit="step",
+                       desc=f"{scenario.name}", leave=False)
+        with ExtractedFMU(fmu_path) as fmu, CommsNetwork(**scenario.network_kwargs(),
+                                                          tlog_path=run_dir.path / "comms.tlog") as net:
+            flight = fly(fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
+                         duration=scenario.run.duration, step=scenario.run.step,
+                         altitude=scenario.run.altitude, plant_parameters=plant_parameters,
+                         max_distance=scenario.run.max_distance,
+                         on_step=(lambda t: bar.update(1)) if bar is not None else None)
+            records = net.records()
+        if bar is not None:
+            bar.close()
+        traj = trajectories_frame(flight.array())
+        run_dir.write_csv("trajectories.csv", traj)
+        times = np.unique(traj["time"].to_numpy())
+        leaders = []
+        for number, leader in enumerate(plan.leaders, start=1):
+            for t in times:
+                p, v = leader.state(float(t))
+                leaders.append({"time": t, "leader": number, "x": p[0], "y": p[1], "vx": v[0], "vy": v[1]})
+        run_dir.write_csv("leaders.csv", pd.DataFrame(leaders))
+        link_rows = records.link_rows()
+        run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
+        run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
+        summary = summary_table(traj, link_rows)
+        run_dir.write_csv("summary.csv", summary)
+        plot_run(run_dir.path, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
+        run_dir.write_json("run.json", {
+            "scenario": _plain(scenario),
+            "seed": scenario.seed,
+            "gains": {"Kr": np.asarray(Kr).tolist(), "Kc": np.asarray(Kc).tolist(), **gains_info},
+            "fmu_sha256": fmu_sha256(fmu_path),
+            "signing_key_sha256": net.key_fingerprint,
+            "status": flight.status,
+            "message": flight.message,
+            "versions": _versions(),
+        })
+    except BaseException:
+        run_dir.abandon()
+        raise
+    path = run_dir.finish()
+    return RunOutcome(path, flight.status, flight.message, summary)

@@ -1,0 +1,70 @@
+"""Tests for orchestrator.plots on a small synthetic run directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from orchestrator.plots import plot_run
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def _make_run(run_dir: Path) -> None:
+    """Three UAVs converging exponentially onto offsets from two leaders, 5 s."""
+    t = np.linspace(0.0, 5.0, 51)
+    offsets = {1: (0.0, 2.0), 2: (-2.0, -1.0), 3: (2.0, -1.0)}
+    leader_of = {1: 1, 2: 1, 3: 2}
+    leaders = {1: (1.0, 0.5), 2: (1.0, 0.3)}  # leader velocity (vx, vy)
+    rows, lrows = [], []
+    for lid, (lvx, lvy) in leaders.items():
+        for ti in t:
+            lrows.append({"time": ti, "leader": lid, "x": lvx * ti, "y": lvy * ti,
+                          "vx": lvx, "vy": lvy})
+    for uav, (hx, hy) in offsets.items():
+        lvx, lvy = leaders[leader_of[uav]]
+        e0x, e0y = 3.0 * uav - 6.0, 2.0 - uav
+        for ti in t:
+            decay = np.exp(-1.2 * ti)
+            ex, ey = e0x * decay, e0y * decay
+            row = {
+                "time": ti, "uav": uav,
+                "x": lvx * ti + hx + ex, "y": lvy * ti + hy + ey, "z": 10.0,
+                "vx": lvx - 1.2 * ex, "vy": lvy - 1.2 * ey, "vz": 0.0,
+                "roll": 0.0, "pitch": 0.0, "yaw": 0.0,
+                "ax_cmd": 1.44 * ex, "ay_cmd": 1.44 * ey,
+                "ex": ex, "ey": ey, "evx": -1.2 * ex, "evy": -1.2 * ey,
+            }
+            for i in range(1, 5):
+                row[f"f{i}"] = 5.0 + 3.0 * decay * np.cos(i * ti)
+                row[f"tau{i}"] = 2.0 * decay * np.sin(i * ti)
+                row[f"alpha{i}"] = 0.1 * decay
+            rows.append(row)
+    pd.DataFrame(rows).to_csv(run_dir / "trajectories.csv", index=False)
+    pd.DataFrame(lrows).to_csv(run_dir / "leaders.csv", index=False)
+
+
+def test_plot_run_writes_four_pngs(tmp_path: Path) -> None:
+    _make_run(tmp_path)
+    paths = plot_run(tmp_path)
+    names = ["fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png"]
+    assert [p.name for p in paths] == names
+    for p in paths:
+        assert p.parent == tmp_path and p.is_file()
+        data = p.read_bytes()
+        assert data.startswith(PNG_MAGIC)
+        assert 10_000 < len(data) < 5_000_000
+    # no temporary files left behind
+    assert not [f for f in tmp_path.iterdir() if ".tmp" in f.name]
+
+
+def test_plot_run_missing_column(tmp_path: Path) -> None:
+    _make_run(tmp_path)
+    df = pd.read_csv(tmp_path / "trajectories.csv").drop(columns=["tau3"])
+    df.to_csv(tmp_path / "trajectories.csv", index=False)
+    with pytest.raises(ValueError, match="tau3"):
+        plot_run(tmp_path)
+    assert not list(tmp_path.glob("*.png"))

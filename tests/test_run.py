@@ -1,0 +1,61 @@
+"""``uavform run``: a short flight of the paper's scenario end to end (real FMUs, real sockets)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+FILES = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "run.json", "comms.tlog",
+         "fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
+
+
+def uavform(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True, text=True,
+                          timeout=600)
+
+
+def sha(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.mark.slow
+def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
+    args = ("run", "--set", "run.duration=3", "--quiet", "--out", str(tmp_path))
+    first, second = uavform(*args), uavform(*args)
+    assert first.returncode == 0, first.stderr
+    assert second.returncode == 0, second.stderr
+    a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
+    for name in FILES:
+        assert (a / name).is_file() and (b / name).is_file(), name
+    for name in ("trajectories.csv", "comms.csv", "summary.csv", "comms.tlog"):
+        assert sha(a / name) == sha(b / name), name
+    traj = pd.read_csv(a / "trajectories.csv")
+    assert traj["time"].max() == pytest.approx(3.0) and sorted(traj["uav"].unique()) == [1, 2, 3, 4, 5, 6]
+    meta = json.loads((a / "run.json").read_text())
+    assert meta["status"] == "completed" and meta["seed"] == 0 and len(meta["fmu_sha256"]) == 64
+    assert meta["scenario"]["comms"]["key"] is None and meta["gains"]["backend"] == "casadi"
+    assert not list(tmp_path.glob(".*partial"))
+
+
+@pytest.mark.parametrize("setting, needle", [
+    ("run.duration=-1", "run.duration (set by override): must be > 0"),
+    ("run.step=0", "run.step (set by override): must be > 0"),
+    ("run.durationn=3", "run.durationn"),
+])
+def test_bad_scenarios_fail_before_anything_starts(tmp_path, setting, needle) -> None:
+    proc = uavform("run", "--set", setting, "--out", str(tmp_path))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+    assert not any(tmp_path.iterdir())
+
+
+def test_bad_set_syntax(tmp_path) -> None:
+    proc = uavform("run", "--set", "run.duration", "--out", str(tmp_path))
+    assert proc.returncode == 2 and "KEY=VALUE" in proc.stderr
