@@ -18,6 +18,7 @@ This module holds the loop; scenario wiring and result files build on :func:`fly
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
@@ -68,13 +69,21 @@ def fly(
     max_distance: float = 1000.0,
     log_every: int = 1,
     on_step: Callable[[float], None] | None = None,
+    timers: dict[str, float] | None = None,
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
     ``initial_positions``: UAV id -> (x, y) at t = 0 (m, ENU), at rest at ``altitude`` (m).
     The flight stops early with status ``"diverged"`` on a non-finite output, a UAV farther
     than ``max_distance`` m from its planned position, or a UAV below the ground (z < 0).
+    ``timers``, if given, accumulates wall time (s) per phase: ``plant`` (FMU get/set/step),
+    ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``.
+    ``on_step(t)`` is called after every step (progress bars, real-time pacing).
     """
+    clock = timers if timers is not None else {}
+    for phase in ("plant", "links", "controllers", "logging"):
+        clock.setdefault(phase, 0.0)
+    now = time.perf_counter
     uav_ids = list(range(1, graph.N + 1))
     laws = {i: FormationLaw(i, graph, Kr, Kc, plan) for i in uav_ids}
     params = dict(plant_parameters or {})
@@ -88,13 +97,16 @@ def fly(
     try:
         for k in range(n_steps + 1):
             t = k * step
+            t0 = now()
             Y = {i: uavs[i].get(PLANT_OUTPUTS) for i in uav_ids}
+            t1 = now()
             for i in uav_ids:  # 1. publish
                 network.publish_uav_state(t, i, Y[i][0:3], Y[i][3:6])
             for number, leader in enumerate(plan.leaders, start=1):
                 p, v = leader.state(t)
                 network.publish_leader_state(t, number, [*p, altitude], [*v, 0.0])
             network.deliver(t)  # 2. links
+            t2 = now()
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received
                 received = network.view(i, t)
@@ -102,18 +114,26 @@ def fly(
                 leader_state = next(((s.position_enu, s.velocity_enu) for n, s in received.items()
                                      if n.kind == "leader"), None)
                 commands[i] = laws[i].command(t, (Y[i][0:2], Y[i][3:5]), neighbours, leader_state)
+            t3 = now()
             status = _check(t, Y, plan, max_distance)
             if k % log_every == 0 or status:
                 _log_rows(flight, t, Y, commands, plan)
+            t4 = now()
+            clock["plant"] += t1 - t0
+            clock["links"] += t2 - t1
+            clock["controllers"] += t3 - t2
+            clock["logging"] += t4 - t3
             if status:
                 flight.status, flight.message = "diverged", status
                 log.warning("flight diverged at t = %.2f s: %s", t, status)
                 return flight
             if k == n_steps:
                 break
+            t5 = now()
             for i in uav_ids:  # 4. plants
                 uavs[i].set({"ax_cmd": commands[i][0], "ay_cmd": commands[i][1]})
                 uavs[i].step(step)
+            clock["plant"] += now() - t5
             if on_step is not None:
                 on_step(t)
         flight.status = "completed"
