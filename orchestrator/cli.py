@@ -65,6 +65,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario key (TOML value), e.g. --set run.duration=10")
     run.add_argument("--out", default=None, help="directory that receives the run directory (default: results/)")
+    run.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")
+    run.add_argument("--mavlink-out", default=None, metavar="HOST:PORT",
+                     help="mirror the UAVs' HEARTBEAT and LOCAL_POSITION_NED live to this UDP address")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     run.set_defaults(handler=_run)
 
@@ -200,8 +203,17 @@ def _run(args: argparse.Namespace) -> int:
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
     out_root = Path(args.out) if args.out else Path("results")
+    mavlink_out = None
+    if args.mavlink_out:
+        from orchestrator.live import parse_host_port
+
+        try:
+            mavlink_out = parse_host_port(args.mavlink_out)
+        except ValueError as exc:
+            return _fail(str(exc), EXIT_USAGE)
     try:
-        outcome = run_scenario(scenario, out_root, progress=not args.quiet)
+        outcome = run_scenario(scenario, out_root, progress=not args.quiet, realtime=args.realtime,
+                               mavlink_out=mavlink_out)
     except InfeasibleSynthesis as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
     except (SynthesisError, FmuBuildError) as exc:

@@ -70,6 +70,7 @@ def fly(
     log_every: int = 1,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
+    mirror: Callable[[float, dict[int, tuple[np.ndarray, np.ndarray]]], None] | None = None,
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -78,7 +79,8 @@ def fly(
     than ``max_distance`` m from its planned position, or a UAV below the ground (z < 0).
     ``timers``, if given, accumulates wall time (s) per phase: ``plant`` (FMU get/set/step),
     ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``.
-    ``on_step(t)`` is called after every step (progress bars, real-time pacing).
+    ``on_step(t)`` is called after every step (progress bars, real-time pacing);
+    ``mirror(t, states)`` receives every UAV's (position, velocity) ENU (live MAVLink output).
     """
     clock = timers if timers is not None else {}
     for phase in ("plant", "links", "controllers", "logging"):
@@ -106,6 +108,8 @@ def fly(
                 p, v = leader.state(t)
                 network.publish_leader_state(t, number, [*p, altitude], [*v, 0.0])
             network.deliver(t)  # 2. links
+            if mirror is not None:
+                mirror(t, {i: (Y[i][0:3], Y[i][3:6]) for i in uav_ids})
             t2 = now()
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received

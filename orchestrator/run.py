@@ -13,6 +13,7 @@ import enum
 import hashlib
 import logging
 import platform
+import time
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -25,6 +26,7 @@ from comms.network import CommsNetwork
 from controller.certificate import PAPER_KC, PAPER_KR
 from controller.law import FormationPlan, LeaderPlan
 from controller.synthesis import synthesize
+from orchestrator.live import MavlinkMirror, WallClockPacer
 from orchestrator.master import fly
 from orchestrator.plots import plot_run
 from orchestrator.results import RunDirectory, summary_table, trajectories_frame
@@ -79,8 +81,13 @@ def _versions() -> dict[str, str]:
     return out
 
 
-def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False) -> RunOutcome:
-    """Fly ``scenario`` and write a new run directory under ``out_root``."""
+def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, realtime: bool = False,
+                 mavlink_out: tuple[str, int] | None = None) -> RunOutcome:
+    """Fly ``scenario`` and write a new run directory under ``out_root``.
+
+    ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving a
+    live MAVLink mirror of the UAVs' states.
+    """
     graph = scenario.comm_graph()
     if scenario.synthesis.gains == "paper":
         Kr, Kc, gains_info = PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
@@ -105,16 +112,29 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False) 
 
             bar = tqdm(total=int(round(scenario.run.duration / scenario.run.step)), unit="step",
                        desc=f"{scenario.name}", leave=False)
+        pacer = WallClockPacer() if realtime else None
+        mirror = MavlinkMirror(*mavlink_out, range(1, graph.N + 1)) if mavlink_out else None
+
+        def after_step(t: float) -> None:
+            if bar is not None:
+                bar.update(1)
+            if pacer is not None:
+                pacer(t + scenario.run.step)
+
         with ExtractedFMU(fmu_path) as fmu, CommsNetwork(**scenario.network_kwargs(),
                                                           tlog_path=run_dir.path / "comms.tlog") as net:
+            started = time.perf_counter()
             flight = fly(fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
                          duration=scenario.run.duration, step=scenario.run.step,
                          altitude=scenario.run.altitude, plant_parameters=plant_parameters,
-                         max_distance=scenario.run.max_distance,
-                         on_step=(lambda t: bar.update(1)) if bar is not None else None)
+                         max_distance=scenario.run.max_distance, on_step=after_step,
+                         mirror=mirror.publish if mirror is not None else None)
+            flight_wall = time.perf_counter() - started
             records = net.records()
         if bar is not None:
             bar.close()
+        if mirror is not None:
+            mirror.close()
         traj = trajectories_frame(flight.array())
         run_dir.write_csv("trajectories.csv", traj)
         times = np.unique(traj["time"].to_numpy())
@@ -137,6 +157,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False) 
             "fmu_sha256": fmu_sha256(fmu_path),
             "signing_key_sha256": net.key_fingerprint,
             "status": flight.status,
+            "mode": "realtime" if realtime else "lockstep",
+            "flight_wall_seconds": flight_wall,
             "message": flight.message,
             "versions": _versions(),
         })

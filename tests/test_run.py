@@ -59,3 +59,46 @@ def test_bad_scenarios_fail_before_anything_starts(tmp_path, setting, needle) ->
 def test_bad_set_syntax(tmp_path) -> None:
     proc = uavform("run", "--set", "run.duration", "--out", str(tmp_path))
     assert proc.returncode == 2 and "KEY=VALUE" in proc.stderr
+
+
+@pytest.mark.slow
+def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
+    """--realtime takes about its duration in wall time; a plain pymavlink listener on
+    --mavlink-out receives HEARTBEAT and all six UAVs' LOCAL_POSITION_NED while it runs."""
+    import threading
+    from collections import Counter
+
+    from pymavlink import mavutil
+
+    listener = mavutil.mavlink_connection("udpin:127.0.0.1:0")
+    port = listener.port.getsockname()[1]
+    counts: Counter = Counter()
+    systems: set[int] = set()
+    done = threading.Event()
+
+    def listen() -> None:
+        while not done.is_set():
+            msg = listener.recv_match(blocking=True, timeout=0.2)
+            if msg is not None:
+                counts[msg.get_type()] += 1
+                if msg.get_type() == "LOCAL_POSITION_NED":
+                    systems.add(msg.get_srcSystem())
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    proc = uavform("run", "--realtime", "--mavlink-out", f"127.0.0.1:{port}", "--set", "run.duration=3",
+                   "--quiet", "--out", str(tmp_path))
+    done.set()
+    thread.join(timeout=5)
+    listener.close()
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
+    assert meta["mode"] == "realtime"
+    assert 2.95 <= meta["flight_wall_seconds"] < 4.5  # paced to the wall clock, within a step
+    assert counts["HEARTBEAT"] >= 6 and counts["LOCAL_POSITION_NED"] > 6 * 20
+    assert systems == {1, 2, 3, 4, 5, 6}
+
+
+def test_bad_mavlink_out(tmp_path) -> None:
+    proc = uavform("run", "--mavlink-out", "nowhere", "--out", str(tmp_path))
+    assert proc.returncode == 2 and "HOST:PORT" in proc.stderr and not any(tmp_path.iterdir())
