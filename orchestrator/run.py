@@ -98,6 +98,9 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         gains_info = {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
                       "backend": result.solver, "fallback_reason": result.fallback_reason,
                       "certificate": result.certificate.as_dict()}
+    scale = scenario.synthesis.gain_scale
+    Kr, Kc = scale * np.asarray(Kr), scale * np.asarray(Kc)
+    gains_info["gain_scale"] = scale
     plan = FormationPlan(scenario.formation.offsets, scenario.formation.groups,
                          tuple(LeaderPlan(l.position, l.velocity) for l in scenario.leaders))
     sat = scenario.saturation

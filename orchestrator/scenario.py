@@ -258,6 +258,9 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("synthesis.gains", Kind.STRING, "synthesize", allowed='"synthesize" or "paper"',
             choices=("synthesize", "paper"),
             doc='"synthesize": solve Theorem 1; "paper": use the published Kr, Kc (Eqs. 25-26).'),
+    KeySpec("synthesis.gain_scale", Kind.NUMBER, 1.0, allowed="finite",
+            doc="Factor applied to Kr and Kc before flight (1: as designed; for robustness "
+                "studies, e.g. -1 to check that a destabilised run is caught)."),
     KeySpec("synthesis.max_gamma", Kind.NUMBER, None, allowed="> 0, finite",
             default_text="absent: no bound (gamma < 1000)",
             doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
@@ -414,6 +417,7 @@ class SynthesisSpec:
     Dd: np.ndarray | None = None
     gains: str = "synthesize"
     max_gamma: float | None = None
+    gain_scale: float = 1.0
 
     def _matrices(self) -> tuple[np.ndarray | None, ...]:
         return (self.C, self.D, self.Dd)
@@ -421,15 +425,15 @@ class SynthesisSpec:
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SynthesisSpec):
             return NotImplemented
-        return (self.solver, self.gains, self.max_gamma) == (
-            other.solver, other.gains, other.max_gamma) and all(
+        return (self.solver, self.gains, self.max_gamma, self.gain_scale) == (
+            other.solver, other.gains, other.max_gamma, other.gain_scale) and all(
             (a is None and b is None)
             or (a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b))
             for a, b in zip(self._matrices(), other._matrices(), strict=True)
         )
 
     def __hash__(self) -> int:
-        return hash((self.solver, self.gains, self.max_gamma) + tuple(
+        return hash((self.solver, self.gains, self.max_gamma, self.gain_scale) + tuple(
             None if m is None else (m.shape, m.tobytes()) for m in self._matrices()
         ))
 
@@ -1029,7 +1033,7 @@ class _Checker:
         if max_gamma is not None and not max_gamma > 0:
             raise self.fail("synthesis.max_gamma", f"must be > 0, got {max_gamma!r}")
         return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
-                             **matrices)
+                             gain_scale=raw["gain_scale"], **matrices)
 
 
     # -- [comms] ---------------------------------------------------------------------------

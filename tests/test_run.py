@@ -102,3 +102,40 @@ def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
 def test_bad_mavlink_out(tmp_path) -> None:
     proc = uavform("run", "--mavlink-out", "nowhere", "--out", str(tmp_path))
     assert proc.returncode == 2 and "HOST:PORT" in proc.stderr and not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_diverging_run_stops_with_its_status(tmp_path) -> None:
+    proc = uavform("run", "--set", "synthesis.gain_scale=-1", "--quiet", "--out", str(tmp_path))
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stdout.startswith("diverged:")
+    meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
+    assert meta["status"] == "diverged" and "UAV" in meta["message"]
+    traj = pd.read_csv(tmp_path / "paper-seed0" / "trajectories.csv")
+    assert 0 < traj["time"].max() < 60.0
+
+
+def test_unreachable_graph_is_rejected_before_flight(tmp_path) -> None:
+    proc = uavform("run", "--set", "graph.theta=[1, 0, 0, 0, 0, 0]", "--set",
+                   'graph.edges=[{receiver = 3, sender = 1}, {receiver = 4, sender = 1}, '
+                   '{receiver = 5, sender = 2}, {receiver = 6, sender = 2}]', "--out", str(tmp_path))
+    assert proc.returncode == 2 and "cannot be reached" in proc.stderr and not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_interrupted_run_is_marked(tmp_path) -> None:
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", "--realtime", "--quiet", "--set",
+                             "run.duration=30", "--out", str(tmp_path)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(6.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
+    assert meta["status"] == "interrupted"
+    traj = pd.read_csv(tmp_path / "paper-seed0" / "trajectories.csv")
+    assert 0 < traj["time"].max() < 30.0
+    assert not list(tmp_path.glob(".*partial"))
