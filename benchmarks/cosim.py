@@ -28,6 +28,7 @@ from controller.graph import formation_graph  # noqa: E402
 from controller.law import FormationPlan, LeaderPlan  # noqa: E402
 from controller.synthesis import synthesize  # noqa: E402
 from orchestrator.master import fly  # noqa: E402
+from orchestrator.run import flight_gains  # noqa: E402
 from orchestrator.scenario import load_scenario  # noqa: E402
 from plant.fmu_build import build_fmu  # noqa: E402
 from plant.fmu_runner import ExtractedFMU  # noqa: E402
@@ -43,16 +44,9 @@ SHIFT = (-2.0, 0.5)
 
 def paper_case(scenario):
     graph = scenario.comm_graph()
-    if scenario.synthesis.gains == "paper":
-        from controller.certificate import PAPER_KC, PAPER_KR
-
-        Kr, Kc, gains = PAPER_KR, PAPER_KC, "paper Eqs. 25-26"
-    else:
-        res = synthesize(graph, scenario.design_weights(), solver=scenario.synthesis.solver,
-                         max_gamma=scenario.synthesis.max_gamma)
-        Kr, Kc, gains = res.Kr, res.Kc, f"synthesized on paper graph ({res.solver})"
-    plan = FormationPlan(scenario.formation.offsets, scenario.formation.groups,
-                         tuple(LeaderPlan(l.position, l.velocity) for l in scenario.leaders))
+    Kr, Kc, info = flight_gains(scenario, graph)
+    gains = "paper Eqs. 25-26" if info["source"] != "synthesized" else f"synthesized on paper graph ({info['backend']})"
+    plan = scenario.formation_plan()
     net_kwargs = scenario.network_kwargs()
     return graph, Kr, Kc, plan, net_kwargs, scenario.initial_positions(), gains
 
@@ -100,9 +94,7 @@ def main() -> None:
     args = parser.parse_args()
 
     scenario = load_scenario()
-    sat = scenario.saturation
-    plant_parameters = {"f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
-                        "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1])}
+    plant_parameters = scenario.plant_parameters()
     step, altitude = scenario.run.step, scenario.run.altitude
     paper = paper_case(scenario)
     results = {}

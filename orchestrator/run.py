@@ -24,7 +24,7 @@ import pandas as pd
 
 from comms.network import CommsNetwork
 from controller.certificate import PAPER_KC, PAPER_KR
-from controller.law import FormationPlan, LeaderPlan
+from controller.graph import CommGraph
 from controller.synthesis import synthesize
 from orchestrator.live import MavlinkMirror, WallClockPacer
 from orchestrator.master import fly
@@ -35,7 +35,7 @@ from plant.fmu_build import build_fmu, fmu_sha256
 from plant.fmu_runner import ExtractedFMU
 from plant.tiltrotor_fmu import tiltrotor_spec
 
-__all__ = ["RunOutcome", "run_scenario"]
+__all__ = ["RunOutcome", "flight_gains", "run_scenario"]
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +81,21 @@ def _versions() -> dict[str, str]:
     return out
 
 
+def flight_gains(scenario: Scenario, graph: CommGraph) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """``(Kr, Kc, info)`` the UAVs fly with: synthesized (or the paper's), times ``gain_scale``."""
+    if scenario.synthesis.gains == "paper":
+        Kr, Kc, info = PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
+    else:
+        result = synthesize(graph, scenario.design_weights(), solver=scenario.synthesis.solver,
+                            max_gamma=scenario.synthesis.max_gamma)
+        Kr, Kc = result.Kr, result.Kc
+        info = {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
+                "backend": result.solver, "fallback_reason": result.fallback_reason,
+                "certificate": result.certificate.as_dict()}
+    scale = scenario.synthesis.gain_scale
+    return scale * np.asarray(Kr), scale * np.asarray(Kc), {**info, "gain_scale": scale}
+
+
 def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, realtime: bool = False,
                  mavlink_out: tuple[str, int] | None = None) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
@@ -89,23 +104,10 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     live MAVLink mirror of the UAVs' states.
     """
     graph = scenario.comm_graph()
-    if scenario.synthesis.gains == "paper":
-        Kr, Kc, gains_info = PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
-    else:
-        result = synthesize(graph, scenario.design_weights(), solver=scenario.synthesis.solver,
-                            max_gamma=scenario.synthesis.max_gamma)
-        Kr, Kc = result.Kr, result.Kc
-        gains_info = {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
-                      "backend": result.solver, "fallback_reason": result.fallback_reason,
-                      "certificate": result.certificate.as_dict()}
-    scale = scenario.synthesis.gain_scale
-    Kr, Kc = scale * np.asarray(Kr), scale * np.asarray(Kc)
-    gains_info["gain_scale"] = scale
-    plan = FormationPlan(scenario.formation.offsets, scenario.formation.groups,
-                         tuple(LeaderPlan(l.position, l.velocity) for l in scenario.leaders))
+    Kr, Kc, gains_info = flight_gains(scenario, graph)
+    plan = scenario.formation_plan()
     sat = scenario.saturation
-    plant_parameters = {"f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
-                        "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1])}
+    plant_parameters = scenario.plant_parameters()
     run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}")
     try:
         fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")

@@ -35,6 +35,7 @@ from comms.messages import NodeId
 
 if TYPE_CHECKING:
     from controller.graph import CommGraph
+    from controller.law import FormationPlan
     from controller.model import DesignWeights
 
 __all__ = [
@@ -526,6 +527,19 @@ class Scenario:
             "stale_policy": c.stale_policy,
             "stale_timeout": c.stale_timeout,
         }
+
+    def formation_plan(self) -> FormationPlan:
+        """What every UAV knows before flight: offsets, groups and the leaders' trajectories."""
+        from controller.law import FormationPlan, LeaderPlan
+
+        return FormationPlan(self.formation.offsets, self.formation.groups,
+                             tuple(LeaderPlan(l.position, l.velocity) for l in self.leaders))
+
+    def plant_parameters(self) -> dict[str, float]:
+        """FMU parameters set from the scenario: the saturations (N, N.m)."""
+        sat = self.saturation
+        return {"f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
+                "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1])}
 
     def initial_positions(self) -> dict[int, tuple[float, float]]:
         """UAV id -> (x, y) at t = 0 (m, ENU): ``run.initial_positions`` or the default."""

@@ -19,7 +19,7 @@ from plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 from plant.reference import reference_run
 from plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 
-__all__ = ["CHECKS", "CheckResult", "run_checks"]
+__all__ = ["CHECKS", "CheckResult", "run_checks", "simulate"]
 
 log = logging.getLogger(__name__)
 
@@ -37,8 +37,8 @@ class CheckResult:
     detail: str
 
 
-def _run(fmu: ExtractedFMU, inputs: Callable[[float], dict[str, float]], duration: float,
-         h: float = H, parameters: dict[str, float] | None = None) -> np.ndarray:
+def simulate(fmu: ExtractedFMU, inputs: Callable[[float], dict[str, float]], duration: float,
+             h: float = H, parameters: dict[str, float] | None = None) -> np.ndarray:
     """Outputs at every communication point (rows), inputs held over each step."""
     uav = PlantInstance(fmu, "check", parameters, inputs(0.0))
     try:
@@ -80,7 +80,7 @@ def check_lifecycle(fmu: ExtractedFMU) -> CheckResult:
 
 
 def check_hover(fmu: ExtractedFMU) -> CheckResult:
-    Y = _run(fmu, lambda t: {}, 30.0)
+    Y = simulate(fmu, lambda t: {}, 30.0)
     start = np.array([fmu.start[n] for n in ("x0", "y0", "z0")])
     drift = float(np.max(np.linalg.norm(Y[:, [_col("x"), _col("y"), _col("z")]] - start, axis=1)))
     hover = fmu.start["mass"] * fmu.start["gravity"] / 4
@@ -95,7 +95,7 @@ def check_lateral_step(fmu: ExtractedFMU) -> CheckResult:
     def cmd(t: float) -> dict[str, float]:
         return {"ax_cmd": 1.0 if 1.0 <= t < 4.0 else 0.0, "ay_cmd": 1.0 if t >= 4.0 else 0.0}
 
-    Y = _run(fmu, cmd, 7.0)
+    Y = simulate(fmu, cmd, 7.0)
     t = np.arange(len(Y)) * H
 
     def accel(axis: str, t0: float) -> float:  # mean acceleration over [t0 - 0.05, t0 + 0.05]
@@ -114,7 +114,7 @@ def check_saturation(fmu: ExtractedFMU) -> CheckResult:
     worst_f, worst_tau, finite = [np.inf, -np.inf], [np.inf, -np.inf], True
     cases = [(50, 0, 1), (0, -50, 1), (-50, 50, 1), (50, 50, 30), (0, 0, -20)]
     for ax, ay, z in cases:
-        Y = _run(fmu, lambda t, ax=ax, ay=ay, z=z: {"ax_cmd": ax, "ay_cmd": ay, "z_ref": z}, 3.0)
+        Y = simulate(fmu, lambda t, ax=ax, ay=ay, z=z: {"ax_cmd": ax, "ay_cmd": ay, "z_ref": z}, 3.0)
         f = Y[:, [_col(f"f{i}") for i in range(1, 5)]]
         tau = Y[:, [_col(f"tau{i}") for i in range(1, 5)]]
         finite &= bool(np.all(np.isfinite(Y)))
@@ -130,7 +130,7 @@ def check_saturation(fmu: ExtractedFMU) -> CheckResult:
 
 def check_independent_instances(fmu: ExtractedFMU) -> CheckResult:
     def solo(params: dict[str, float], ax: float) -> np.ndarray:
-        return _run(fmu, lambda t: {"ax_cmd": ax}, 1.0, parameters=params)
+        return simulate(fmu, lambda t: {"ax_cmd": ax}, 1.0, parameters=params)
 
     pa, pb = {"mass": 2.5, "x0": 0.0}, {"mass": 3.0, "x0": 5.0}
     a_alone, b_alone = solo(pa, 1.0), solo(pb, -1.0)
@@ -155,7 +155,7 @@ def check_deterministic(fmu: ExtractedFMU) -> CheckResult:
     def cmd(t: float) -> dict[str, float]:
         return {"ax_cmd": math.sin(t), "ay_cmd": math.cos(2 * t), "yaw_ref": 0.2 * t}
 
-    same = np.array_equal(_run(fmu, cmd, 2.0), _run(fmu, cmd, 2.0))
+    same = np.array_equal(simulate(fmu, cmd, 2.0), simulate(fmu, cmd, 2.0))
     return CheckResult("deterministic", same, "same inputs, identical outputs" if same else "outputs differ")
 
 
@@ -168,7 +168,7 @@ def check_matches_model(fmu: ExtractedFMU) -> CheckResult:
         U = np.column_stack([np.where(t > 0.3, 1.0, 0.0), np.where(t > 0.8, -0.5, 0.0),
                              1.0 + 0.2 * (t > 0.5), 0.1 * t])
         ref = reference_run(parameter_vector(), U, h)
-        Y = _run(fmu, lambda tk, U=U, h=h: dict(zip(IN, U[min(int(round(tk / h)), n - 1)])), n * h, h=h)
+        Y = simulate(fmu, lambda tk, U=U, h=h: dict(zip(IN, U[min(int(round(tk / h)), n - 1)])), n * h, h=h)
         worst = max(worst, float(np.max(np.abs(Y - ref))))
     return CheckResult("trajectory equals the CasADi model", worst <= 1e-9,
                        f"max |FMU - model| = {worst:.2g} (<= 1e-9), steps of 10 ms and 10.5 ms")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from comms.network import CommsNetwork
-from controller.law import FormationPlan, LeaderPlan
+from controller.law import FormationPlan
 from controller.synthesis import synthesize
 from orchestrator.master import LOG_COLUMNS, fly
 from orchestrator.scenario import load_scenario
@@ -20,8 +20,7 @@ def setup(tmp_path_factory):
     scenario = load_scenario()
     graph = scenario.comm_graph()
     gains = synthesize(graph, scenario.design_weights())
-    plan = FormationPlan(scenario.formation.offsets, scenario.formation.groups,
-                         tuple(LeaderPlan(l.position, l.velocity) for l in scenario.leaders))
+    plan = scenario.formation_plan()
     path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
     with ExtractedFMU(path) as fmu:
         yield scenario, graph, gains, plan, fmu

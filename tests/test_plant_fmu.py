@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from plant.checks import CHECKS, OUT, _run
+from plant.checks import CHECKS, OUT, simulate
 from plant.fmu_build import build_fmu
 from plant.fmu_runner import ExtractedFMU
 from plant.reference import reference_run
@@ -52,7 +52,7 @@ def test_model_comparison_can_fail(fmu) -> None:
     """The 1e-9 agreement is meaningful: a model with 1 % more mass is far from the FMU."""
     h, n = 0.01, 100
     U = np.tile([1.0, 0.0, 1.0, 0.0], (n, 1))
-    fmu_out = _run(fmu, lambda t: dict(zip([i.name for i in INPUTS], U[0])), n * h)
+    fmu_out = simulate(fmu, lambda t: dict(zip([i.name for i in INPUTS], U[0])), n * h)
     same = reference_run(parameter_vector(), U, h)
     heavier = reference_run(parameter_vector(mass=2.525), U, h)
     assert np.max(np.abs(fmu_out - same)) <= 1e-9
@@ -61,7 +61,7 @@ def test_model_comparison_can_fail(fmu) -> None:
 
 def test_outputs_are_enu(fmu) -> None:
     """A positive ay_cmd moves the UAV north (+y) and a positive z_ref step moves it up (+z)."""
-    Y = _run(fmu, lambda t: {"ay_cmd": 1.0, "z_ref": 2.0}, 2.0)
+    Y = simulate(fmu, lambda t: {"ay_cmd": 1.0, "z_ref": 2.0}, 2.0)
     assert Y[-1, OUT.index("y")] > 0.5 and Y[-1, OUT.index("vy")] > 0.5
     assert Y[-1, OUT.index("z")] > 1.3
     assert abs(Y[-1, OUT.index("x")]) < 1e-3

@@ -19,7 +19,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from plant.checks import OUT, _run  # noqa: E402
+from plant.checks import OUT, simulate  # noqa: E402
 from plant.fmu_build import build_fmu  # noqa: E402
 from plant.fmu_runner import ExtractedFMU  # noqa: E402
 from plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
@@ -34,7 +34,7 @@ def main(out: Path) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         path = build_fmu(tiltrotor_spec(), Path(tmp) / "TiltRotorUAV.fmu")
         with ExtractedFMU(path) as fmu:
-            Y = _run(fmu, cmd, 7.0)
+            Y = simulate(fmu, cmd, 7.0)
     t = np.arange(len(Y)) * H
     col = {name: Y[:, OUT.index(name)] for name in OUT}
     fig, axes = plt.subplots(4, 1, figsize=(8, 10), sharex=True)
