@@ -81,6 +81,9 @@ class FormationLaw:
         self.theta = bool(graph.theta[uav - 1])
         self.weights: dict[int, float] = {e.sender: e.weight for e in graph.edges if e.receiver == uav}
         self.plan = plan
+        # The plan is fixed before flight: offsets h_j and "same group?" looked up once.
+        self._h = {j: plan.offset(j) for j in (uav, *self.weights)}
+        self._other_group = {j: plan.groups[j - 1] != plan.groups[uav - 1] for j in self.weights}
 
     @property
     def senders(self) -> Sequence[int]:
@@ -91,7 +94,7 @@ class FormationLaw:
         """``u_i`` (m/s^2, n entries) from the own state, received neighbour states and the
         received leader state (``None`` when not received; ignored unless theta_i = 1)."""
         i = self.uav
-        e_i = np.concatenate([np.asarray(own[0], float)[: self.n] - self.plan.offset(i),
+        e_i = np.concatenate([np.asarray(own[0], float)[: self.n] - self._h[i],
                               np.asarray(own[1], float)[: self.n]])  # xi_i - h_i
         u = np.zeros(self.n)
         if self.theta and leader is not None:
@@ -101,7 +104,9 @@ class FormationLaw:
             if j not in neighbours:
                 continue
             pj, vj = neighbours[j]
-            e_j = np.concatenate([np.asarray(pj, float)[: self.n] - self.plan.offset(j), np.asarray(vj, float)[: self.n]])
-            dp, dv = self.plan.leader_relative(i, j, t)
-            u += w * (self.Kc @ (e_i - e_j - np.concatenate([dp, dv])))  # w_ij Kc (xi~_i - xi~_j)
+            rel = np.concatenate([np.asarray(pj, float)[: self.n] - self._h[j], np.asarray(vj, float)[: self.n]])
+            if self._other_group[j]:  # xi~_i - xi~_j also removes the leaders' relative motion
+                dp, dv = self.plan.leader_relative(i, j, t)
+                rel = rel + np.concatenate([dp, dv])
+            u += w * (self.Kc @ (e_i - rel))  # w_ij Kc (xi~_i - xi~_j)
         return u

@@ -119,9 +119,10 @@ def fly(
                                      if n.kind == "leader"), None)
                 commands[i] = laws[i].command(t, (Y[i][0:2], Y[i][3:5]), neighbours, leader_state)
             t3 = now()
-            status = _check(t, Y, plan, max_distance)
+            planned = {i: _planned(plan, i, t) for i in uav_ids}  # ground truth, logging only
+            status = _check(t, Y, planned, max_distance)
             if k % log_every == 0 or status:
-                _log_rows(flight, t, Y, commands, plan)
+                _log_rows(flight, t, Y, commands, planned)
             t4 = now()
             clock["plant"] += t1 - t0
             clock["links"] += t2 - t1
@@ -155,13 +156,14 @@ def _planned(plan: FormationPlan, uav: int, t: float) -> tuple[np.ndarray, np.nd
     return p + plan.offset(uav), v
 
 
-def _check(t: float, Y: Mapping[int, np.ndarray], plan: FormationPlan, max_distance: float) -> str:
+def _check(t: float, Y: Mapping[int, np.ndarray], planned: Mapping[int, tuple[np.ndarray, np.ndarray]],
+           max_distance: float) -> str:
     for i, y in Y.items():
         if not np.all(np.isfinite(y)):
             return f"UAV {i}: non-finite plant output at t = {t:.2f} s"
         if y[2] < 0.0:
             return f"UAV {i}: below the ground (z = {y[2]:.2f} m) at t = {t:.2f} s"
-        p, _ = _planned(plan, i, t)
+        p, _ = planned[i]
         distance = float(np.hypot(*(y[0:2] - p)))
         if distance > max_distance:
             return f"UAV {i}: {distance:.1f} m from its planned position (bound {max_distance:g} m) at t = {t:.2f} s"
@@ -169,7 +171,7 @@ def _check(t: float, Y: Mapping[int, np.ndarray], plan: FormationPlan, max_dista
 
 
 def _log_rows(flight: FlightLog, t: float, Y: Mapping[int, np.ndarray], commands: Mapping[int, np.ndarray],
-              plan: FormationPlan) -> None:
+              planned: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> None:
     for i, y in Y.items():
-        p, v = _planned(plan, i, t)
+        p, v = planned[i]
         flight.rows.append([t, i, *y, *commands[i], *(y[0:2] - p), *(y[3:5] - v)])

@@ -60,6 +60,7 @@ class PlantInstance:
     def __init__(self, fmu: ExtractedFMU, name: str = "uav", parameters: Mapping[str, float] | None = None,
                  inputs: Mapping[str, float] | None = None) -> None:
         self.fmu = fmu
+        self._vr_cache: dict[tuple[str, ...], list[int]] = {}
         self.messages: list[tuple[str, str]] = []
         md = fmu.model_description
         self._slave = FMU2Slave(guid=md.guid, unzipDirectory=str(fmu.directory),
@@ -93,11 +94,16 @@ class PlantInstance:
         return default
 
     def vrs(self, names: Sequence[str]) -> list[int]:
-        """Value references of ``names`` (KeyError naming an unknown variable)."""
-        try:
-            return [self.fmu.vr[n] for n in names]
-        except KeyError as exc:
-            raise KeyError(f"the FMU has no variable {exc.args[0]!r}") from None
+        """Value references of ``names`` (KeyError naming an unknown variable); resolved once
+        per list of names, since the master asks for the same ones every step."""
+        key = tuple(names)
+        refs = self._vr_cache.get(key)
+        if refs is None:
+            try:
+                refs = self._vr_cache[key] = [self.fmu.vr[n] for n in key]
+            except KeyError as exc:
+                raise KeyError(f"the FMU has no variable {exc.args[0]!r}") from None
+        return refs
 
     def set(self, values: Mapping[str, float]) -> None:
         """Set real variables by name (parameters before initialization, inputs any time)."""
