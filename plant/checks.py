@@ -16,6 +16,7 @@ import numpy as np
 from fmpy.validation import validate_fmu
 
 from plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
+from plant.frequency_response import FREQUENCIES, TARGETS, describing_function
 from plant.reference import reference_run
 from plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 
@@ -166,12 +167,34 @@ def check_matches_model(fmu: ExtractedFMU) -> CheckResult:
         n = int(round(1.5 / h))
         t = np.arange(n) * h
         U = np.column_stack([np.where(t > 0.3, 1.0, 0.0), np.where(t > 0.8, -0.5, 0.0),
-                             1.0 + 0.2 * (t > 0.5), 0.1 * t])
+                             np.where(t > 1.0, 0.3, 0.0), 1.0 + 0.2 * (t > 0.5), 0.1 * t])
         ref = reference_run(parameter_vector(), U, h)
         Y = simulate(fmu, lambda tk, U=U, h=h: dict(zip(IN, U[min(int(round(tk / h)), n - 1)])), n * h, h=h)
         worst = max(worst, float(np.max(np.abs(Y - ref))))
     return CheckResult("trajectory equals the CasADi model", worst <= 1e-9,
                        f"max |FMU - model| = {worst:.2g} (<= 1e-9), steps of 10 ms and 10.5 ms")
+
+
+def check_acceleration_tracking(fmu: ExtractedFMU, parameters: dict[str, float] | None = None,
+                                frequencies: tuple[float, ...] = FREQUENCIES) -> CheckResult:
+    """Describing function of ax_cmd -> a_x and ay_cmd -> a_y (plant.frequency_response),
+    against :data:`plant.frequency_response.TARGETS`, with the FMU's defaults or ``parameters``."""
+    points = describing_function(fmu, parameters=parameters, frequencies=frequencies)
+    at_crossover = [p for p in points if p.omega == TARGETS.lag_omega]
+    worst_lag = max(p.lag_deg for p in at_crossover)
+    gain_lo, gain_hi = min(p.gain for p in points), max(p.gain for p in points)
+    residual = max(p.residual for p in points)
+    ok = (worst_lag <= TARGETS.max_lag_deg and TARGETS.gain_min <= gain_lo and gain_hi <= TARGETS.gain_max
+          and residual <= TARGETS.max_residual)
+    amplitudes = sorted({p.amplitude for p in points})
+    omegas = sorted({p.omega for p in points})
+    return CheckResult(
+        "acceleration tracking fast enough (describing function)", ok,
+        f"lag at {TARGETS.lag_omega:g} rad/s <= {worst_lag:.1f} deg (<= {TARGETS.max_lag_deg:g}); gain in "
+        f"[{gain_lo:.3f}, {gain_hi:.3f}] (within [{TARGETS.gain_min:g}, {TARGETS.gain_max:g}]) over "
+        f"{omegas[0]:g}-{omegas[-1]:g} rad/s; no limit cycle (acceleration std after the command "
+        f"{residual:.1g} m/s^2 <= {TARGETS.max_residual:g}); x and y, amplitudes "
+        f"{', '.join(f'{a:g}' for a in amplitudes)} m/s^2")
 
 
 def check_rejects_bad_parameter(fmu: ExtractedFMU) -> CheckResult:
@@ -195,6 +218,7 @@ CHECKS: tuple[Callable[[ExtractedFMU], CheckResult], ...] = (
     check_independent_instances,
     check_deterministic,
     check_matches_model,
+    check_acceleration_tracking,
     check_rejects_bad_parameter,
 )
 

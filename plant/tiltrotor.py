@@ -21,8 +21,8 @@ Rotors ("+" configuration, arms of length l)
     signs ``sigma = (+1, -1, +1, -1)``; tilt torque tau_i drives the tilt inertia and reacts
     on the body with ``-tau_i`` about the tilt axis.
 
-State vector x (28 entries, see :data:`STATE_NAMES`), input u = (ax_cmd, ay_cmd, z_ref,
-yaw_ref), actuators act = (f1..f4, tau1..tau4). One call of the step function is one inner
+State vector x (36 entries, see :data:`STATE_NAMES`), input u = (ax_cmd, ay_cmd, az_cmd,
+z_ref, yaw_ref), actuators act = (f1..f4, tau1..tau4). One call of the step function is one inner
 step: the digital inner loops sample x and u, compute saturated actuator commands and update
 their own states (explicit Euler), then the physics is integrated with RK4 over ``dt`` with
 the commands held (zero-order hold).
@@ -58,8 +58,10 @@ STATE_NAMES: tuple[str, ...] = (
     "z_integral",                       # altitude PID integral of (z_ref - z), m.s
     "w_roll", "w_pitch", "w_yaw",       # GSTSMC integral terms of the attitude loops, rad/s^2
     "w_tilt1", "w_tilt2", "w_tilt3", "w_tilt4",      # GSTSMC integral terms of the tilt loops, rad/s^2
+    "alpha_f1", "alpha_f2", "alpha_f3", "alpha_f4",  # filtered tilt references, rad
+    "alpha_f_dot1", "alpha_f_dot2", "alpha_f_dot3", "alpha_f_dot4",  # their rates, rad/s
 )
-INPUT_NAMES: tuple[str, ...] = ("ax_cmd", "ay_cmd", "z_ref", "yaw_ref")
+INPUT_NAMES: tuple[str, ...] = ("ax_cmd", "ay_cmd", "az_cmd", "z_ref", "yaw_ref")
 ACTUATOR_NAMES: tuple[str, ...] = ("f1", "f2", "f3", "f4", "tau1", "tau2", "tau3", "tau4")
 
 SIGMA = (1.0, -1.0, 1.0, -1.0)  # rotor spin directions (drag-torque signs)
@@ -80,6 +82,8 @@ class Signal:
 INPUTS: tuple[Signal, ...] = (
     Signal("ax_cmd", "m/s2", "commanded horizontal acceleration along x (ENU east)"),
     Signal("ay_cmd", "m/s2", "commanded horizontal acceleration along y (ENU north)"),
+    Signal("az_cmd", "m/s2", "commanded vertical acceleration along z (ENU up); added to the "
+           "altitude PID's demand, or alone when alt_hold = 0"),
     Signal("z_ref", "m", "altitude reference (ENU up)", start=1.0),
     Signal("yaw_ref", "rad", "yaw reference (ZYX, 0 = body x along east)"),
 )
@@ -133,17 +137,19 @@ PARAMETERS: tuple[Parameter, ...] = (
     _P("drag", 0.25, "N.s/m", "linear translational drag coefficient", 0.0),
     _P("rot_drag", 0.01, "N.m.s/rad", "linear rotational drag coefficient", 0.0),
     _P("k_tau", 0.016, "m", "rotor drag torque per unit thrust", 0.0),
-    # tilt mechanism
-    _P("tilt_inertia", 0.005, "kg.m2", "inertia of a rotor assembly about its tilt axis", 0.0, None, True),
-    _P("tilt_damping", 0.02, "N.m.s/rad", "viscous damping of the tilt joint", 0.0),
-    _P("tilt_limit", 0.5236, "rad", "mechanical end stop of the tilt angle (30 deg)", 0.0, 1.5, True),
-    _P("stop_stiffness", 200.0, "N.m/rad", "stiffness of the tilt end stop", 0.0),
-    _P("stop_damping", 2.0, "N.m.s/rad", "damping of the tilt end stop", 0.0),
+    # tilt mechanism (a direct-drive rotor assembly: motor, propeller and mount, see docs/plant.md)
+    _P("tilt_inertia", 2e-4, "kg.m2", "inertia of a rotor assembly about its tilt axis", 0.0, None, True),
+    _P("tilt_damping", 0.002, "N.m.s/rad", "viscous damping of the tilt joint", 0.0),
+    _P("tilt_limit", 0.6981, "rad", "mechanical end stop of the tilt angle (40 deg)", 0.0, 1.5, True),
+    _P("stop_stiffness", 20.0, "N.m/rad", "stiffness of the tilt end stop", 0.0),
+    _P("stop_damping", 0.05, "N.m.s/rad", "damping of the tilt end stop", 0.0),
     # saturations (paper, Section 4)
     _P("f_min", 0.0, "N", "lower propeller force limit", 0.0, assumed=False),
     _P("f_max", 20.0, "N", "upper propeller force limit", 0.0, None, True, assumed=False),
     _P("tau_max", 5.0, "N.m", "tilt torque limit (symmetric)", 0.0, None, True, assumed=False),
     # altitude PID (with clamping anti-windup)
+    _P("alt_hold", 1.0, "1", "weight of the altitude PID in the vertical demand (1: hold z_ref, "
+       "az_cmd a feed-forward; 0: az_cmd alone, for 3-D formations)", 0.0, 1.0, assumed=False),
     _P("alt_kp", 6.0, "1/s2", "altitude PID proportional gain", 0.0),
     _P("alt_ki", 1.5, "1/s3", "altitude PID integral gain", 0.0),
     _P("alt_kd", 5.0, "1/s", "altitude PID derivative gain (on -vz)", 0.0),
@@ -157,12 +163,14 @@ PARAMETERS: tuple[Parameter, ...] = (
     _P("yaw_k1", 2.0, "", "yaw GSTSMC gain k1", 0.0, None, True),
     _P("yaw_k2", 2.0, "", "yaw GSTSMC gain k2", 0.0, None, True),
     _P("yaw_beta", 1.0, "", "yaw GSTSMC linear-term weight beta", 0.0, None, True),
-    # tilt-angle GSTSMC
-    _P("tilt_lambda", 30.0, "1/s", "tilt sliding-surface slope", 0.0, None, True),
+    # tilt-angle loop: second-order reference filter, then GSTSMC on the filtered reference
+    _P("tilt_ref_bandwidth", 100.0, "rad/s", "natural frequency of the tilt-reference filter", 0.0, 400.0, True),
+    _P("tilt_ref_damping", 0.7, "1", "damping ratio of the tilt-reference filter", 0.0, 2.0, True),
+    _P("tilt_lambda", 50.0, "1/s", "tilt sliding-surface slope", 0.0, None, True),
     _P("tilt_k1", 6.0, "", "tilt GSTSMC gain k1", 0.0, None, True),
     _P("tilt_k2", 20.0, "", "tilt GSTSMC gain k2", 0.0, None, True),
     _P("tilt_beta", 2.0, "", "tilt GSTSMC linear-term weight beta", 0.0, None, True),
-    _P("tilt_ref_limit", 0.4363, "rad", "limit of the commanded tilt angle (25 deg)", 0.0, 1.5, True),
+    _P("tilt_ref_limit", 0.6109, "rad", "limit of the commanded tilt angle (35 deg)", 0.0, 1.5, True),
 )
 _INDEX = {p.name: k for k, p in enumerate(PARAMETERS)}
 
@@ -229,34 +237,66 @@ def _rotor_geometry(alpha: ca.SX, P: _Params) -> tuple[list[ca.SX], list[ca.SX]]
     return axes, arms
 
 
+def _virtual_wrench_matrix(P: _Params) -> ca.SX:
+    """``B_w`` (6 x 8): body force and moment per unit of q = (v_1, h_1, ..., v_4, h_4), the
+    horizontal and vertical thrust components of each rotor (``f_i n_i = v_i t_i + h_i e_z``,
+    t_i = -e_y for rotors 1, 3 and e_x for rotors 2, 4), including the rotor drag torques."""
+    l = P.arm_length
+    positions = [ca.vertcat(l, 0, 0), ca.vertcat(0, l, 0), ca.vertcat(-l, 0, 0), ca.vertcat(0, -l, 0)]
+    columns = []
+    for i in range(4):
+        t = ca.vertcat(0, -1, 0) if i in (0, 2) else ca.vertcat(1, 0, 0)
+        for direction in (t, ca.vertcat(0, 0, 1)):
+            moment = ca.cross(positions[i], direction) + SIGMA[i] * P.k_tau * direction
+            columns.append(ca.vertcat(direction, moment))
+    return ca.horzcat(*columns)
+
+
 def _inner_loops(x: ca.SX, u: ca.SX, P: _Params) -> tuple[ca.SX, ca.SX]:
     """The digital inner loops: saturated actuator commands and the controller-state rates."""
     pos, vel, eul, omega = x[0:3], x[3:6], x[6:9], x[9:12]
     alpha, alpha_dot = x[12:16], x[16:20]
     z_int, w_att, w_tilt = x[20], x[21:24], x[24:28]
-    ax_cmd, ay_cmd, z_ref, yaw_ref = u[0], u[1], u[2], u[3]
+    alpha_f, alpha_f_dot = x[28:32], x[32:36]
+    ax_cmd, ay_cmd, az_cmd, z_ref, yaw_ref = u[0], u[1], u[2], u[3], u[4]
     m, g = P.mass, P.gravity
     R = _rot_z(eul[2]) @ _rot_y(eul[1]) @ _rot_x(eul[0])
 
-    # Altitude PID (acceleration demand) with drag compensation of the whole force demand.
+    # Altitude PID (weighted by alt_hold) plus the commanded vertical acceleration, and drag
+    # compensation of the whole force demand (the outer loop sees the double integrator).
     e_z = z_ref - pos[2]
-    a_z = P.alt_kp * e_z + P.alt_ki * z_int - P.alt_kd * vel[2]
+    a_z = az_cmd + P.alt_hold * (P.alt_kp * e_z + P.alt_ki * z_int - P.alt_kd * vel[2])
     F_world = m * ca.vertcat(ax_cmd, ay_cmd, g + a_z) + P.drag * vel
     F_body = R.T @ F_world
 
-    # Allocation of the horizontal force to tilt-angle references (per rotor pair).
-    Fz4 = ca.fmax(F_body[2], 0.1 * m * g) / 4
+    # Allocation of the force demand to tilt-angle references: per rotor, the thrust's
+    # horizontal and vertical components (v_i, h_i) enter the body wrench linearly,
+    # [F_b; M_b] = B_w q. The minimum-norm q for [F_b; 0] gives alpha_ref,i = atan2(v_i, h_i):
+    # exact, so that the force allocation below (at the measured tilts) realises F_b once the
+    # tilts have arrived. (Moments are left to that allocation; putting M_des here would close
+    # an algebraic loop through the tilt torques' reaction.)
+    B_w = _virtual_wrench_matrix(P)
+    q = B_w.T @ ca.solve(B_w @ B_w.T, ca.vertcat(F_body, 0, 0, 0))
+    h_min = 0.1 * m * g / 4
     lim = P.tilt_ref_limit
-    a_ref13 = _clamp(ca.atan2(-F_body[1] / 2, Fz4), -lim, lim)
-    a_ref24 = _clamp(ca.atan2(F_body[0] / 2, Fz4), -lim, lim)
-    alpha_ref = ca.vertcat(a_ref13, a_ref24, a_ref13, a_ref24)
+    alpha_ref = ca.vertcat(*[_clamp(ca.atan2(q[2 * i], ca.fmax(q[2 * i + 1], h_min)), -lim, lim)
+                             for i in range(4)])
 
-    # Tilt-angle GSTSMC on J_t alpha'' = tau - b alpha'' (equivalent control + super-twisting).
-    s_tilt = alpha_dot + P.tilt_lambda * (alpha - alpha_ref)
+    # Second-order reference filter per rotor: alpha_f'' = wf^2 (alpha_ref - alpha_f)
+    # - 2 zeta wf alpha_f'. It turns the reference, which jumps at every communication step,
+    # into one with a known rate and acceleration for the sliding surface below.
+    wf, zf = P.tilt_ref_bandwidth, P.tilt_ref_damping
+    alpha_f_ddot = wf**2 * (alpha_ref - alpha_f) - 2 * zf * wf * alpha_f_dot
+
+    # Tilt-angle GSTSMC on J_t alpha'' = tau - b alpha'': s = (alpha - alpha_f)' + lambda
+    # (alpha - alpha_f); the equivalent control cancels the known dynamics including the
+    # reference's acceleration, so s' = u_st and alpha follows alpha_f once s = 0.
     tau, dw_tilt = [], []
     for i in range(4):
-        v, dw = _gstsmc(s_tilt[i], w_tilt[i], P.tilt_k1, P.tilt_k2, P.tilt_beta)
-        tau_i = P.tilt_inertia * (-P.tilt_lambda * alpha_dot[i] + v) + P.tilt_damping * alpha_dot[i]
+        de = alpha_dot[i] - alpha_f_dot[i]
+        s_i = de + P.tilt_lambda * (alpha[i] - alpha_f[i])
+        v, dw = _gstsmc(s_i, w_tilt[i], P.tilt_k1, P.tilt_k2, P.tilt_beta)
+        tau_i = P.tilt_inertia * (alpha_f_ddot[i] - P.tilt_lambda * de + v) + P.tilt_damping * alpha_dot[i]
         tau.append(_clamp(tau_i, -P.tau_max, P.tau_max))
         dw_tilt.append(dw)
 
@@ -286,7 +326,7 @@ def _inner_loops(x: ca.SX, u: ca.SX, P: _Params) -> tuple[ca.SX, ca.SX]:
     act = ca.vertcat(f, *tau)
     # Controller-state rates (integrated by explicit Euler at the inner rate); the altitude
     # integral is clamped (anti-windup) in the step function.
-    dctrl = ca.vertcat(e_z, *dw_att, *dw_tilt)
+    dctrl = ca.vertcat(P.alt_hold * e_z, *dw_att, *dw_tilt, alpha_f_dot, alpha_f_ddot)
     return act, dctrl
 
 

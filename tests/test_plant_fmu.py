@@ -51,7 +51,8 @@ def test_simulate_fmu_hover(fmu_path) -> None:
 def test_model_comparison_can_fail(fmu) -> None:
     """The 1e-9 agreement is meaningful: a model with 1 % more mass is far from the FMU."""
     h, n = 0.01, 100
-    U = np.tile([1.0, 0.0, 1.0, 0.0], (n, 1))
+    command = {"ax_cmd": 1.0, "z_ref": 1.0}
+    U = np.tile([command.get(i.name, i.start) for i in INPUTS], (n, 1))
     fmu_out = simulate(fmu, lambda t: dict(zip([i.name for i in INPUTS], U[0])), n * h)
     same = reference_run(parameter_vector(), U, h)
     heavier = reference_run(parameter_vector(mass=2.525), U, h)
@@ -65,6 +66,16 @@ def test_outputs_are_enu(fmu) -> None:
     assert Y[-1, OUT.index("y")] > 0.5 and Y[-1, OUT.index("vy")] > 0.5
     assert Y[-1, OUT.index("z")] > 1.3
     assert abs(Y[-1, OUT.index("x")]) < 1e-3
+
+
+def test_vertical_acceleration_command(fmu) -> None:
+    """az_cmd (ENU up): alone with alt_hold = 0, a feed-forward the altitude PID corrects with 1."""
+    alone = simulate(fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 2.0, parameters={"alt_hold": 0.0})
+    z, vz = alone[:, OUT.index("z")], alone[:, OUT.index("vz")]
+    # 1 m/s^2 for 1 s: +1 m/s, then coasting at it (no altitude hold).
+    assert abs(vz[100] - 1.0) < 0.02 and abs(vz[-1] - vz[100]) < 0.02 and z[-1] > 2.4
+    held = simulate(fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 8.0)
+    assert held[100, OUT.index("vz")] > 0.05 and abs(held[-1, OUT.index("z")] - 1.0) < 0.05
 
 
 def test_build_is_reproducible(fmu_path, tmp_path) -> None:
