@@ -51,7 +51,7 @@ def paper_case(scenario):
     return graph, Kr, Kc, plan, net_kwargs, scenario.initial_positions(), gains
 
 
-def generated_case(n, fallback):
+def generated_case(n, fallback, altitude):
     graph = formation_graph(n, GROUP)
     try:
         res = synthesize(graph, solver="clarabel")
@@ -67,7 +67,7 @@ def generated_case(n, fallback):
     initial = {}
     for i in range(1, n + 1):
         p, _ = leaders[groups[i - 1] - 1].state(0.0)
-        initial[i] = (p[0] + offsets[i - 1][0] + SHIFT[0], p[1] + offsets[i - 1][1] + SHIFT[1])
+        initial[i] = (p[0] + offsets[i - 1][0] + SHIFT[0], p[1] + offsets[i - 1][1] + SHIFT[1], altitude)
     net_kwargs = {"uav_ids": list(range(1, n + 1)),
                   "edges": [(e.receiver, e.sender) for e in graph.edges],
                   "leader_of": {i: groups[i - 1] for i in graph.leader_informed},
@@ -75,13 +75,14 @@ def generated_case(n, fallback):
     return graph, Kr, Kc, plan, net_kwargs, initial, gains
 
 
-def one_run(fmu, case, duration, step, altitude, plant_parameters):
+def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters):
     graph, Kr, Kc, plan, net_kwargs, initial, _ = case
     timers: dict[str, float] = {}
     with CommsNetwork(**net_kwargs) as net:
         start = time.perf_counter()
         flight = fly(fmu, graph, Kr, Kc, plan, net, initial, duration=duration, step=step,
-                     altitude=altitude, plant_parameters=plant_parameters, timers=timers)
+                     altitude=altitude, max_distance=max_distance, plant_parameters=plant_parameters,
+                     timers=timers)
         wall = time.perf_counter() - start
     return wall, timers, flight.status
 
@@ -95,7 +96,7 @@ def main() -> None:
 
     scenario = load_scenario()
     plant_parameters = scenario.plant_parameters()
-    step, altitude = scenario.run.step, scenario.run.altitude
+    step, altitude, max_distance = scenario.run.step, scenario.run.altitude, scenario.run.max_distance
     paper = paper_case(scenario)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -104,11 +105,11 @@ def main() -> None:
             print(f"co-simulation: {args.duration:g} s simulated, step {step * 1e3:g} ms, ideal links, "
                   f"signing on, seed 0, {args.repeat} repeat(s) (median run)")
             for n in args.sizes:
-                case = paper if n == 6 else generated_case(n, (paper[1], paper[2]))
+                case = paper if n == 6 else generated_case(n, (paper[1], paper[2]), altitude)
                 label = "paper scenario" if n == 6 else f"formation_graph({n})"
                 print(f"N = {n:>3} ({label}, {len(case[0].edges)} edges, {len(case[3].leaders)} leaders): "
                       f"gains {case[6]}", flush=True)
-                runs = [one_run(fmu, case, args.duration, step, altitude, plant_parameters)
+                runs = [one_run(fmu, case, args.duration, step, altitude, max_distance, plant_parameters)
                         for _ in range(args.repeat)]
                 runs.sort(key=lambda r: r[0])
                 wall, timers, status = runs[(len(runs) - 1) // 2]  # the median run (lower median)

@@ -2,10 +2,11 @@
 
     u_i = theta_i Kr xi~_i + sum_j w_ij Kc (xi~_i - xi~_j),    xi~_i = xi_i - xi_vl(i) - h_i
 
-with ``xi = [p; v]`` (m, m/s) in the formation plane of the world frame (ENU x, y for n = 2)
-and ``h_i = [h_p,i; 0]``. ``u_i`` is the commanded acceleration (m/s^2, same frame).
+with ``xi = [p; v]`` (m, m/s) on the n formation axes of the world frame (ENU x, y for n = 2;
+x, y, z for n = 3) and ``h_i = [h_p,i; 0]``. ``u_i`` is the commanded acceleration (m/s^2,
+same frame and axes).
 
-Information structure (``shared/paper/NOTES.md``): UAV i uses its own state, the formation
+Information structure (``docs/paper.md``): UAV i uses its own state, the formation
 plan (every UAV's offset and group and the relative motion of the virtual leaders, known
 before flight), the states it receives from its in-neighbours j (w_ij > 0), and its virtual
 leader's state only when theta_i = 1. For two UAVs of different groups,
@@ -28,7 +29,7 @@ from controller.graph import CommGraph
 
 __all__ = ["FormationLaw", "FormationPlan", "LeaderPlan"]
 
-State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), formation plane
+State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), the n formation axes
 
 
 @dataclass(frozen=True)
@@ -55,6 +56,23 @@ class FormationPlan:
     offsets: tuple[tuple[float, ...], ...]
     groups: tuple[int, ...]
     leaders: tuple[LeaderPlan, ...]
+
+    def __post_init__(self) -> None:
+        if not self.leaders:
+            raise ValueError("a formation plan needs at least one leader")
+        n = len(self.leaders[0].position)
+        if n not in (2, 3):
+            raise ValueError(f"the formation dimension must be 2 or 3, got {n}")
+        vectors = [*self.offsets, *(l.position for l in self.leaders), *(l.velocity for l in self.leaders)]
+        if any(len(v) != n for v in vectors):
+            raise ValueError(f"offsets and leader positions and velocities must all have {n} entries")
+        if len(self.groups) != len(self.offsets):
+            raise ValueError(f"one group per offset: {len(self.groups)} groups, {len(self.offsets)} offsets")
+
+    @property
+    def dimension(self) -> int:
+        """n: the number of formation axes (2: ENU x, y; 3: x, y, z)."""
+        return len(self.leaders[0].position)
 
     def offset(self, uav: int) -> np.ndarray:
         """``h_p,i`` of UAV ``uav`` (m)."""

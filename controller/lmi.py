@@ -2,7 +2,7 @@
 
 Unknowns: ``mu`` (scalar), ``J = J^T > 0`` (2n x 2n), ``Yr`` and ``Yc`` (n x 2n). With
 ``Theta = diag(theta_i)`` and the Laplacian ``L`` (N x N), the LMI is (``He(X) = X + X^T``,
-``(x)`` the Kronecker product; ``shared/paper/NOTES.md`` fixes the paper's typos)::
+``(x)`` the Kronecker product; ``docs/paper.md`` fixes the paper's typos)::
 
     [ He(I_N(x)AJ + Theta(x)B Yr + L(x)B Yc)   I_N(x)Bd     (I_N(x)CJ + Theta(x)D Yr + L(x)D Yc)^T ]
     [ *                                         -mu I_Nn     (I_N(x)Dd)^T                           ]  < 0

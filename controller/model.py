@@ -6,7 +6,7 @@ formation plane) follows the double integrator
     d/dt xi~_i = A xi~_i + B u_i + Bd Omega_i,     z_i = C xi~_i + D u_i + Dd Omega_i,
 
 with ``A = [[0, I], [0, 0]]`` (2n x 2n), ``B = Bd = [[0], [I]]`` (2n x n; the paper prints a
-2n x 2n block by mistake, see ``shared/paper/NOTES.md``): the command ``u_i`` and the
+2n x 2n block by mistake, see ``docs/paper.md``): the command ``u_i`` and the
 disturbance ``Omega_i`` both enter as accelerations (m/s^2).
 
 ``C`` (2n x 2n), ``D`` (2n x n) and ``Dd`` (2n x n) are the designer's weights of the

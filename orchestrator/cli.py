@@ -4,11 +4,18 @@
 designs (or, with ``--gains paper``, evaluates) the formation gains of Theorem 1 for a
 scenario (default: the paper's, ``scenarios/paper.toml``).
 
+``uavform run [SCENARIO] [--set KEY=VALUE ...] [--out DIR] [--realtime] [--mavlink-out HOST:PORT]
+[--quiet]`` flies a scenario into a new run directory and prints a summary table and one line
+with how the flight ended and its verdict (``completed, converged: <dir>`` or
+``<status>, NOT converged (<reason>): <dir>``).
+
 ``uavform build-fmu [--out PATH]`` builds the tilt-rotor plant FMU (cached);
 ``uavform check-fmu [PATH]`` runs the FMU unit checks on it (or on any FMU at PATH).
 
-Exit codes: 0 success, 1 the solvers produced no certified result, 2 bad input (a rejected
-scenario, bad arguments, an infeasible problem). Errors are one line on stderr.
+Exit codes: 0 success (``run``: the flight completed and converged), 1 failure (the solvers
+produced no certified result; ``run``: the flight diverged or did not converge), 2 bad input
+(a rejected scenario, bad arguments, an infeasible problem), 130 interrupted. Errors are one
+line on stderr.
 """
 
 from __future__ import annotations
@@ -25,7 +32,17 @@ import numpy as np
 
 __all__ = ["main"]
 
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+#: Columns of summary.csv that ``uavform run`` prints, and their short headers (docs/results.md).
+SUMMARY_COLUMNS = {
+    "uav": "uav", "converged": "converged", "final_position_error": "final_m", "rms_position_error": "rms_m",
+    "max_position_error_window": "max_W_m", "settling_time": "settle_s", "command_std_window": "u_std_W",
+    "force_saturation_fraction": "f_sat", "force_saturation_fraction_after_5s": "f_sat_5s",
+    "tilt_saturation_fraction": "tilt_sat", "tilt_saturation_fraction_after_5s": "tilt_sat_5s",
+    "min_separation": "min_sep_m", "max_force": "max_f_N", "max_abs_torque": "max_tau_Nm",
+    "messages_delivered": "delivered", "messages_dropped": "dropped", "messages_rejected": "rejected",
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -59,7 +76,9 @@ def _build_parser() -> argparse.ArgumentParser:
         "run", help="fly a scenario: FMUs, formation controllers and MAVLink links in lockstep",
         description="Fly the formation of a scenario (default: the paper's) in lockstep "
         "co-simulation and write a new run directory with CSV results, run.json, the .tlog "
-        "and the paper's figures.",
+        "and the paper's figures. Exit code 0 when the flight completed and converged (the "
+        "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
+        "it diverged or did not converge, 130 when interrupted, 2 on bad input.",
     )
     run.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the paper's)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -219,14 +238,15 @@ def _run(args: argparse.Namespace) -> int:
     except (SynthesisError, FmuBuildError) as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_FAILED)
     if not args.quiet:
-        table = outcome.summary[["uav", "final_position_error", "rms_position_error", "settling_time_5cm",
-                                 "min_separation", "max_force", "max_abs_torque", "messages_sent",
-                                 "messages_delivered", "messages_dropped", "messages_rejected"]]
+        c = outcome.verdict.criterion
+        print(f"W = the last {c.window:g} s; converged: max_W_m < {c.tolerance:g} m and u_std_W < "
+              f"{c.oscillation_tolerance:g} m/s^2 (columns: docs/results.md)")
+        table = outcome.summary[list(SUMMARY_COLUMNS)].rename(columns=SUMMARY_COLUMNS)
         print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-    print(f"{outcome.status}: {outcome.path}" + (f" ({outcome.message})" if outcome.message else ""))
+    print(outcome.line)
     if outcome.status == "interrupted":
-        return 130
-    return EXIT_OK if outcome.status == "completed" else EXIT_FAILED
+        return EXIT_INTERRUPTED
+    return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
 
 
 def _built_fmu(out: str | None) -> Path:
@@ -290,4 +310,4 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.handler(args))
     except KeyboardInterrupt:
-        return _fail("interrupted", 130)
+        return _fail("interrupted", EXIT_INTERRUPTED)

@@ -8,9 +8,15 @@ Coupling scheme, at every communication step ``t_k = k h`` (h = 10 ms by default
 3. every controller computes ``u_i`` (Eq. 4) from its own state and what it has received;
 4. the commands are set as the FMUs' inputs and every FMU steps from ``t_k`` to ``t_k + h``.
 
+The formation has dimension n (the plan's): n = 2 is planar, the law commands ``ax_cmd``,
+``ay_cmd`` and the plant's altitude loop holds ``z_ref`` = the altitude (``alt_hold`` = 1,
+``az_cmd`` = 0); n = 3 commands ``ax_cmd``, ``ay_cmd``, ``az_cmd`` and the plant holds no
+altitude (``alt_hold`` = 0). Every UAV publishes its 3-D state either way.
+
 Simulation time only (lockstep): the same scenario and seed give identical results. The
 ground-truth formation errors ``xi~_i = xi_i - xi_vl(i) - h_i`` are computed here for logging
-only; no controller sees them.
+only, in 3-D (n = 2: the planned altitude is the altitude reference, its velocity 0); no
+controller sees them.
 
 This module holds the loop; scenario wiring and result files build on :func:`fly`.
 """
@@ -27,17 +33,19 @@ import numpy as np
 from comms.network import CommsNetwork
 from controller.graph import CommGraph
 from controller.law import FormationLaw, FormationPlan
-from plant.fmu_runner import ExtractedFMU, PlantInstance
+from plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
-__all__ = ["LOG_COLUMNS", "FlightLog", "fly"]
+__all__ = ["COMMANDS", "LOG_COLUMNS", "FlightLog", "fly"]
 
 log = logging.getLogger(__name__)
 
 #: Plant outputs logged per UAV per step (SI, ENU world frame).
 PLANT_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "f1", "f2", "f3", "f4",
                  "tau1", "tau2", "tau3", "tau4", "alpha1", "alpha2", "alpha3", "alpha4")
-#: Columns of one log row: time, UAV, plant outputs, commands, ground-truth errors.
-LOG_COLUMNS = ("time", "uav", *PLANT_OUTPUTS, "ax_cmd", "ay_cmd", "ex", "ey", "evx", "evy")
+#: Commanded accelerations (m/s^2, ENU), one per axis; n = 2 sets the first two.
+COMMANDS = ("ax_cmd", "ay_cmd", "az_cmd")
+#: Columns of one log row: time, UAV, plant outputs, commands, ground-truth errors (3-D).
+LOG_COLUMNS = ("time", "uav", *PLANT_OUTPUTS, *COMMANDS, "ex", "ey", "ez", "evx", "evy", "evz")
 
 
 @dataclass
@@ -60,13 +68,13 @@ def fly(
     Kc: np.ndarray,
     plan: FormationPlan,
     network: CommsNetwork,
-    initial_positions: Mapping[int, tuple[float, float]],
+    initial_positions: Mapping[int, tuple[float, float, float]],
     *,
-    duration: float = 60.0,
-    step: float = 0.01,
-    altitude: float = 1.0,
+    duration: float,
+    step: float,
+    altitude: float,
+    max_distance: float,
     plant_parameters: Mapping[str, float] | None = None,
-    max_distance: float = 1000.0,
     log_every: int = 1,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
@@ -74,26 +82,39 @@ def fly(
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
-    ``initial_positions``: UAV id -> (x, y) at t = 0 (m, ENU), at rest at ``altitude`` (m).
+    ``initial_positions``: UAV id -> (x, y, z) at t = 0 (m, ENU), at rest. The dimension n of
+    the formation is the plan's (:attr:`FormationPlan.dimension`); ``Kr``, ``Kc`` are n x 2n.
+    ``altitude`` (m) is the altitude reference for n = 2 (unused for n = 3).
+    ``plant_parameters`` go to every FMU (``Scenario.plant_parameters()``: its ``alt_hold``
+    must be 0 for n = 3); the master adds each UAV's start ``x0``, ``y0``, ``z0``.
     The flight stops early with status ``"diverged"`` on a non-finite output, a UAV farther
-    than ``max_distance`` m from its planned position, or a UAV below the ground (z < 0).
+    than ``max_distance`` m from its planned position (norm over the n formation axes), or a
+    UAV below the ground (z < 0).
     ``timers``, if given, accumulates wall time (s) per phase: ``plant`` (FMU get/set/step),
     ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``.
     ``on_step(t)`` is called after every step (progress bars, real-time pacing);
     ``mirror(t, states)`` receives every UAV's (position, velocity) ENU (live MAVLink output).
     """
+    n = plan.dimension
+    if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
+        raise ValueError(f"Kr and Kc must be {n} x {2 * n} for a formation of dimension {n}, "
+                         f"got {np.shape(Kr)} and {np.shape(Kc)}")
+    params = dict(plant_parameters or {})
+    if n == 3 and params.get("alt_hold") != 0.0:
+        raise ValueError("a 3-D formation commands z itself: plant_parameters must set alt_hold = 0")
     clock = timers if timers is not None else {}
     for phase in ("plant", "links", "controllers", "logging"):
         clock.setdefault(phase, 0.0)
     now = time.perf_counter
     uav_ids = list(range(1, graph.N + 1))
     laws = {i: FormationLaw(i, graph, Kr, Kc, plan) for i in uav_ids}
-    params = dict(plant_parameters or {})
-    uavs = {
-        i: PlantInstance(fmu, f"uav{i}", {**params, "x0": initial_positions[i][0], "y0": initial_positions[i][1],
-                                           "z0": altitude}, {"z_ref": altitude})
-        for i in uav_ids
-    }
+    commanded = COMMANDS[:n]
+    uavs = {}
+    for i in uav_ids:
+        x0, y0, z0 = initial_positions[i]
+        # n = 3: z_ref is unused (alt_hold = 0); set to the start so that it means something.
+        uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, "x0": x0, "y0": y0, "z0": z0},
+                                {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
     flight = FlightLog()
     n_steps = int(round(duration / step))
     try:
@@ -105,8 +126,8 @@ def fly(
             for i in uav_ids:  # 1. publish
                 network.publish_uav_state(t, i, Y[i][0:3], Y[i][3:6])
             for number, leader in enumerate(plan.leaders, start=1):
-                p, v = leader.state(t)
-                network.publish_leader_state(t, number, [*p, altitude], [*v, 0.0])
+                p, v = _as_3d(leader.state(t), altitude)
+                network.publish_leader_state(t, number, p, v)
             network.deliver(t)  # 2. links
             if mirror is not None:
                 mirror(t, {i: (Y[i][0:3], Y[i][3:6]) for i in uav_ids})
@@ -114,13 +135,14 @@ def fly(
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received
                 received = network.view(i, t)
-                neighbours = {n.number: (s.position_enu, s.velocity_enu) for n, s in received.items() if n.kind == "uav"}
-                leader_state = next(((s.position_enu, s.velocity_enu) for n, s in received.items()
-                                     if n.kind == "leader"), None)
-                commands[i] = laws[i].command(t, (Y[i][0:2], Y[i][3:5]), neighbours, leader_state)
+                neighbours = {node.number: (s.position_enu, s.velocity_enu) for node, s in received.items()
+                              if node.kind == "uav"}
+                leader_state = next(((s.position_enu, s.velocity_enu) for node, s in received.items()
+                                     if node.kind == "leader"), None)
+                commands[i] = laws[i].command(t, (Y[i][0:n], Y[i][3:3 + n]), neighbours, leader_state)
             t3 = now()
-            planned = {i: _planned(plan, i, t) for i in uav_ids}  # ground truth, logging only
-            status = _check(t, Y, planned, max_distance)
+            planned = {i: _as_3d(_planned(plan, i, t), altitude) for i in uav_ids}  # ground truth, logging only
+            status = _check(t, Y, planned, max_distance, n)
             if k % log_every == 0 or status:
                 _log_rows(flight, t, Y, commands, planned)
             t4 = now()
@@ -136,8 +158,14 @@ def fly(
                 break
             t5 = now()
             for i in uav_ids:  # 4. plants
-                uavs[i].set({"ax_cmd": commands[i][0], "ay_cmd": commands[i][1]})
-                uavs[i].step(step)
+                uavs[i].set(dict(zip(commanded, commands[i])))
+                try:
+                    uavs[i].step(step)
+                except PlantError as exc:  # the FMU refused the step: the run ends here
+                    flight.status = "diverged"
+                    flight.message = f"UAV {i}: the plant FMU failed at t = {t:.2f} s: {exc}"
+                    log.warning("flight diverged: %s", flight.message)
+                    return flight
             clock["plant"] += now() - t5
             if on_step is not None:
                 on_step(t)
@@ -151,20 +179,28 @@ def fly(
             uav.close()
 
 
+def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.ndarray, np.ndarray]:
+    """A formation-plane state in 3-D (m, m/s, ENU): n = 2 gets z = altitude, vz = 0."""
+    p, v = state
+    if len(p) == 3:
+        return p, v
+    return np.array([p[0], p[1], altitude]), np.array([v[0], v[1], 0.0])
+
+
 def _planned(plan: FormationPlan, uav: int, t: float) -> tuple[np.ndarray, np.ndarray]:
     p, v = plan.leaders[plan.groups[uav - 1] - 1].state(t)
     return p + plan.offset(uav), v
 
 
 def _check(t: float, Y: Mapping[int, np.ndarray], planned: Mapping[int, tuple[np.ndarray, np.ndarray]],
-           max_distance: float) -> str:
+           max_distance: float, n: int) -> str:
     for i, y in Y.items():
         if not np.all(np.isfinite(y)):
             return f"UAV {i}: non-finite plant output at t = {t:.2f} s"
         if y[2] < 0.0:
             return f"UAV {i}: below the ground (z = {y[2]:.2f} m) at t = {t:.2f} s"
         p, _ = planned[i]
-        distance = float(np.hypot(*(y[0:2] - p)))
+        distance = float(np.linalg.norm(y[0:n] - p[0:n]))
         if distance > max_distance:
             return f"UAV {i}: {distance:.1f} m from its planned position (bound {max_distance:g} m) at t = {t:.2f} s"
     return ""
@@ -174,4 +210,5 @@ def _log_rows(flight: FlightLog, t: float, Y: Mapping[int, np.ndarray], commands
               planned: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> None:
     for i, y in Y.items():
         p, v = planned[i]
-        flight.rows.append([t, i, *y, *commands[i], *(y[0:2] - p), *(y[3:5] - v)])
+        u = commands[i]
+        flight.rows.append([t, i, *y, *u, *([0.0] * (3 - len(u))), *(y[0:3] - p), *(y[3:6] - v)])

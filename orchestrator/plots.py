@@ -1,4 +1,5 @@
-"""Figures 4-7 of the paper from a run's ``trajectories.csv`` and ``leaders.csv``."""
+"""Figures 4-7 of the paper from a run's ``trajectories.csv`` and ``leaders.csv``, and for a 3-D
+formation (n = 3) the altitudes of the UAVs against their planned altitudes."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from matplotlib.figure import Figure  # noqa: E402
 logger = logging.getLogger(__name__)
 
 TRAJ_COLUMNS: tuple[str, ...] = (
-    "time", "uav", "x", "y", "ex", "ey", "evx", "evy",
+    "time", "uav", "x", "y", "z", "ex", "ey", "ez", "evx", "evy", "evz",
     "f1", "f2", "f3", "f4", "tau1", "tau2", "tau3", "tau4",
 )
 LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
@@ -75,26 +76,41 @@ def _fig_trajectories(traj: pd.DataFrame, leaders: pd.DataFrame | None) -> Figur
     return fig
 
 
-def _fig_errors(traj: pd.DataFrame) -> Figure:
-    """Fig. 5: position and velocity formation errors, x and y components."""
-    panels = (
-        ("ex", "Position error $e_x$", "$e_x$ [m]"),
-        ("ey", "Position error $e_y$", "$e_y$ [m]"),
-        ("evx", "Velocity error $e_{vx}$", "$e_{vx}$ [m/s]"),
-        ("evy", "Velocity error $e_{vy}$", "$e_{vy}$ [m/s]"),
-    )
-    fig, axes = plt.subplots(2, 2, figsize=(10, 7), sharex=True)
-    for ax, (col, title, ylabel) in zip(axes.flat, panels):
-        for uav, g in traj.groupby("uav", sort=True):
-            g = g.sort_values("time")
-            ax.plot(g["time"], g[col], label=f"UAV {uav}")
-        ax.set_title(title)
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
+def _fig_errors(traj: pd.DataFrame, dimension: int) -> Figure:
+    """Fig. 5: position and velocity formation errors, one column per formation axis."""
+    axes_names = ("x", "y", "z")[:dimension]
+    fig, axes = plt.subplots(2, dimension, figsize=(5 * dimension, 7), sharex=True, squeeze=False)
+    for col_index, a in enumerate(axes_names):
+        panels = ((f"e{a}", f"Position error $e_{a}$", f"$e_{a}$ [m]"),
+                  (f"ev{a}", f"Velocity error $e_{{v{a}}}$", f"$e_{{v{a}}}$ [m/s]"))
+        for row_index, (col, title, ylabel) in enumerate(panels):
+            ax = axes[row_index, col_index]
+            for uav, g in traj.groupby("uav", sort=True):
+                g = g.sort_values("time")
+                ax.plot(g["time"], g[col], label=f"UAV {uav}")
+            ax.set_title(title)
+            ax.set_ylabel(ylabel)
+            ax.grid(True, alpha=0.3)
     for ax in axes[1]:
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize="small")
     fig.suptitle("Formation tracking errors")
+    fig.tight_layout()
+    return fig
+
+
+def _fig_altitude(traj: pd.DataFrame) -> Figure:
+    """Altitude z of every UAV (solid) and its planned altitude z - ez (dashed), ENU up."""
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for uav, g in traj.groupby("uav", sort=True):
+        g = g.sort_values("time")
+        (line,) = ax.plot(g["time"], g["z"], label=f"UAV {uav}")
+        ax.plot(g["time"], g["z"] - g["ez"], "--", color=line.get_color(), lw=1.0)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("z (Up) [m]")
+    ax.set_title("Altitudes (dashed: planned)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
     fig.tight_layout()
     return fig
 
@@ -130,10 +146,12 @@ def _fig_actuators(
 def plot_run(
     run_dir: Path,
     *,
-    force_limits: tuple[float, float] = (0.0, 20.0),
-    torque_limits: tuple[float, float] = (-5.0, 5.0),
+    dimension: int,
+    force_limits: tuple[float, float],
+    torque_limits: tuple[float, float],
 ) -> list[Path]:
-    """Write fig4..fig7 PNGs into ``run_dir`` and return their paths in order."""
+    """Write fig4..fig7 PNGs (and ``altitude.png`` for ``dimension`` 3) into ``run_dir`` and
+    return their paths in order; ``force_limits`` in N, ``torque_limits`` in N.m."""
     run_dir = Path(run_dir)
     traj = _read(run_dir / "trajectories.csv", TRAJ_COLUMNS)
     leaders_path = run_dir / "leaders.csv"
@@ -143,7 +161,7 @@ def plot_run(
 
     out = [
         _save(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
-        _save(_fig_errors(traj), run_dir / "fig5_errors.png"),
+        _save(_fig_errors(traj, dimension), run_dir / "fig5_errors.png"),
         _save(
             _fig_actuators(traj, "f", force_limits, "Propeller forces",
                            "force [N]"),
@@ -155,4 +173,6 @@ def plot_run(
             run_dir / "fig7_torques.png",
         ),
     ]
+    if dimension == 3:
+        out.append(_save(_fig_altitude(traj), run_dir / "altitude.png"))
     return out

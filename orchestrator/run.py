@@ -14,6 +14,7 @@ import hashlib
 import logging
 import platform
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -29,7 +30,7 @@ from controller.synthesis import synthesize
 from orchestrator.live import MavlinkMirror, WallClockPacer
 from orchestrator.master import fly
 from orchestrator.plots import plot_run
-from orchestrator.results import RunDirectory, summary_table, trajectories_frame
+from orchestrator.results import Criterion, Limits, RunDirectory, Verdict, summary_table, trajectories_frame, verdict
 from orchestrator.scenario import Scenario
 from plant.fmu_build import build_fmu, fmu_sha256
 from plant.fmu_runner import ExtractedFMU
@@ -44,12 +45,20 @@ PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "clarabel
 
 @dataclass(frozen=True)
 class RunOutcome:
-    """Where the run went, how it ended (``completed``, ``diverged``, ``interrupted``) and its summary."""
+    """Where the run went, how the flight ended (``completed``, ``diverged``, ``interrupted``),
+    its summary and its verdict (converged or not, and why)."""
 
     path: Path
     status: str
     message: str
     summary: pd.DataFrame
+    verdict: Verdict
+
+    @property
+    def line(self) -> str:
+        """One line: ``completed, converged: <path>`` or ``<status>, NOT converged (<reason>): <path>``."""
+        judged = "converged" if self.verdict.converged else f"NOT converged ({self.verdict.reason})"
+        return f"{self.status}, {judged}: {self.path}"
 
 
 def _plain(value: Any) -> Any:
@@ -60,7 +69,7 @@ def _plain(value: Any) -> Any:
         return {"sha256": hashlib.sha256(value).hexdigest()}
     if isinstance(value, (list, tuple)):
         return [_plain(v) for v in value]
-    if isinstance(value, dict):
+    if isinstance(value, Mapping):
         return {str(k): _plain(v) for k, v in value.items()}
     if isinstance(value, np.ndarray):
         return value.tolist()
@@ -106,6 +115,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     graph = scenario.comm_graph()
     Kr, Kc, gains_info = flight_gains(scenario, graph)
     plan = scenario.formation_plan()
+    n = scenario.formation.dimension
     sat = scenario.saturation
     plant_parameters = scenario.plant_parameters()
     run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}")
@@ -147,21 +157,32 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         for number, leader in enumerate(plan.leaders, start=1):
             for t in times:
                 p, v = leader.state(float(t))
-                leaders.append({"time": t, "leader": number, "x": p[0], "y": p[1], "vx": v[0], "vy": v[1]})
+                if n == 2:  # as published: at the altitude reference
+                    p, v = (*p, scenario.run.altitude), (*v, 0.0)
+                leaders.append({"time": t, "leader": number, "x": p[0], "y": p[1], "z": p[2],
+                                "vx": v[0], "vy": v[1], "vz": v[2]})
         run_dir.write_csv("leaders.csv", pd.DataFrame(leaders))
         link_rows = records.link_rows()
         run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
         run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
-        summary = summary_table(traj, link_rows)
+        criterion = Criterion.of(scenario.run)
+        summary = summary_table(traj, link_rows, dimension=n, criterion=criterion,
+                                limits=Limits(force=sat.propeller_force,
+                                              tilt=plant_parameters["tilt_ref_limit"]),
+                                completed=flight.status == "completed")
+        judged = verdict(summary, flight.status, flight.message, criterion)
         run_dir.write_csv("summary.csv", summary)
-        plot_run(run_dir.path, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
+        plot_run(run_dir.path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
         run_dir.write_json("run.json", {
             "scenario": _plain(scenario),
             "seed": scenario.seed,
             "gains": {"Kr": np.asarray(Kr).tolist(), "Kc": np.asarray(Kc).tolist(), **gains_info},
             "fmu_sha256": fmu_sha256(fmu_path),
+            "plant_parameters": plant_parameters,
+            "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
             "signing_key_sha256": net.key_fingerprint,
             "status": flight.status,
+            "verdict": judged.as_dict(),
             "mode": "realtime" if realtime else "lockstep",
             "flight_wall_seconds": flight_wall,
             "message": flight.message,
@@ -171,4 +192,5 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         run_dir.abandon()
         raise
     path = run_dir.finish()
-    return RunOutcome(path, flight.status, flight.message, summary)
+    log.info("%s: %s", scenario.name, judged.reason or "converged")
+    return RunOutcome(path, flight.status, flight.message, summary, judged)

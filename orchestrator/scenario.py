@@ -1,10 +1,13 @@
 """Scenario files: loading and validating the TOML description of one formation run.
 
 A scenario names the run's seed, the communication graph, the formation (groups and offsets),
-the virtual leaders' trajectories, the actuator saturations, the H-infinity synthesis settings
-and the MAVLink network (``[comms]``: rates, signing, stale policy, link impairments). Every
-key, its type, unit, frame, default and allowed values is listed once, in :data:`SCHEMA`;
-``docs/scenario.md`` documents the same table (a test checks that they agree).
+the virtual leaders' trajectories, the actuator saturations, the plant's parameters
+(``[plant]``, one key per entry of ``plant.tiltrotor.PARAMETERS``), the H-infinity synthesis
+settings, the co-simulation with its starts and verdict (``[run]``) and the MAVLink network
+(``[comms]``: rates, signing, stale policy, link impairments). Every key, its type, unit,
+frame, default and allowed values is listed once, in :data:`SCHEMA`; ``docs/scenario.md``
+documents the same table (a test checks that they agree; its ``[plant]`` rows are generated,
+``python -m orchestrator.scenario`` rewrites them).
 
 Positions and velocities are in metres and metres per second in the ENU world frame (x east,
 y north, z up). UAV ids and leader numbers are 1-based, as in the paper. Indices in key paths
@@ -17,6 +20,7 @@ Every problem raises :class:`ScenarioError` with a one-line message
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import logging
 import math
@@ -26,12 +30,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from comms.emulation import GilbertElliott, LinkImpairment, Outage
 from comms.messages import NodeId
+from plant.tiltrotor import PARAMETERS, Parameter
 
 if TYPE_CHECKING:
     from controller.graph import CommGraph
@@ -39,7 +45,11 @@ if TYPE_CHECKING:
     from controller.model import DesignWeights
 
 __all__ = [
+    "DEFAULT_START_SHIFT",
+    "INITIAL_SPREAD_STREAM",
     "PAPER_SCENARIO",
+    "PLANT_KEYS",
+    "PLANT_SET_ELSEWHERE",
     "SCHEMA",
     "CommsSpec",
     "EdgeSpec",
@@ -189,6 +199,37 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
     )
 
 
+#: FMU parameters (``plant.tiltrotor.PARAMETERS``) that a scenario sets somewhere else than in
+#: ``[plant]``: name -> where they belong (quoted in the error for ``plant.<name>``).
+PLANT_SET_ELSEWHERE: Mapping[str, str] = {
+    "x0": "each UAV's start is run.initial_positions (and run.initial_spread), set by the master",
+    "y0": "each UAV's start is run.initial_positions (and run.initial_spread), set by the master",
+    "z0": "each UAV's start is run.initial_positions (n = 3) or run.altitude (n = 2), set by the "
+          "master",
+    "yaw0": "the initial yaw is set by the master (every UAV starts at yaw 0)",
+    "f_min": "the propeller force range is saturation.propeller_force",
+    "f_max": "the propeller force range is saturation.propeller_force",
+    "tau_max": "the tilt torque range is saturation.tilt_torque",
+    "alt_hold": "it is derived from formation.dimension (1 for n = 2, 0 for n = 3)",
+}
+#: The plant parameters ``[plant]`` can set, by name, as the model declares them.
+PLANT_KEYS: Mapping[str, Parameter] = {p.name: p for p in PARAMETERS
+                                       if p.name not in PLANT_SET_ELSEWHERE}
+
+
+def _plant_keys() -> tuple[KeySpec, ...]:
+    """``[plant]``: one number key per entry of ``plant.tiltrotor.PARAMETERS`` not set elsewhere."""
+    return (
+        KeySpec("plant", Kind.TABLE, {}, default_text="all defaults (the model's)",
+                doc="Parameters of every UAV's plant FMU (plant.tiltrotor.PARAMETERS, docs/plant.md)."),
+        *(KeySpec(f"plant.{p.name}", Kind.NUMBER, float(p.default), unit=p.unit,
+                  allowed=", ".join(filter(None, (p.range_text(), "finite"))),
+                  doc=p.description[:1].upper() + p.description[1:]
+                  + ("; assumed value." if p.assumed else "."))
+          for p in PLANT_KEYS.values()),
+    )
+
+
 SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("name", Kind.STRING, DERIVED, allowed="non-empty",
             doc="Short name of the scenario, used in result directory names.",
@@ -218,7 +259,8 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("formation", Kind.TABLE, REQUIRED,
             doc="Groups and geometric offsets of the formation."),
     KeySpec("formation.dimension", Kind.INTEGER, 2, allowed="2 or 3", choices=(2, 3),
-            doc="Dimension n of the formation law (2: planar x, y; altitude held separately)."),
+            doc="Dimension n of the formation law (2: planar x, y, the plant holds "
+                "run.altitude; 3: x, y, z, the law commands the altitude too)."),
     KeySpec("formation.groups", Kind.INTEGERS, DERIVED, allowed="N entries, each a leader number "
             "1..L", minimum=1, default_text="every UAV in group 1",
             doc="groups[i-1] = number of the virtual leader UAV i follows."),
@@ -242,6 +284,8 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-5.0, 5.0), unit="N.m",
             allowed="[lower, upper], lower < upper",
             doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
+    # [plant]: generated from the model's parameter list
+    *_plant_keys(),
     # [synthesis]
     KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
             doc="H-infinity gain synthesis (Theorem 1)."),
@@ -268,19 +312,35 @@ SCHEMA: tuple[KeySpec, ...] = (
                 "gamma <= max_gamma."),
     # [run]
     KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
-            doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds."),
+            doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "
+                "verdict."),
     KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s", allowed="> 0, finite",
             doc="Simulated time of the flight."),
     KeySpec("run.step", Kind.NUMBER, 0.01, unit="s", allowed="> 0, <= duration",
             doc="Communication step of the master (publish, deliver, control, step every FMU)."),
     KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed="> 0",
-            doc="Altitude reference z_ref of every UAV (ENU up); the UAVs start at rest at it."),
+            doc="n = 2: altitude reference z_ref of every UAV (ENU up), held by the plant's "
+                "altitude loop; the UAVs start at rest at it. Not used for n = 3."),
     KeySpec("run.initial_positions", Kind.ROWS, DERIVED, unit="m",
-            allowed="N rows of 2 finite numbers",
+            allowed="N rows of n finite numbers; z > 0 for n = 3",
             default_text="each UAV's planned position at t = 0 shifted by (-2, +0.5) m",
-            doc=f"initial_positions[i-1] = (x, y) of UAV i at t = 0 ({_ENU}), at rest."),
+            doc=f"initial_positions[i-1] = (x, y) (n = 2, at run.altitude) or (x, y, z) (n = 3) "
+                f"of UAV i at t = 0 ({_ENU}), at rest; run.initial_spread is added."),
+    KeySpec("run.initial_spread", Kind.NUMBER, 0.0, unit="m", allowed=">= 0, finite", minimum=0,
+            doc="Radius of a seeded random offset added to every UAV's start: uniform in a "
+                "horizontal disc for n = 2 (altitudes not spread), in a ball for n = 3."),
     KeySpec("run.max_distance", Kind.NUMBER, 1000.0, unit="m", allowed="> 0",
-            doc="A UAV farther than this from its planned position stops the run as diverged."),
+            doc="A UAV farther than this from its planned position (norm over the n formation "
+                "axes) stops the run as diverged."),
+    KeySpec("run.verdict_window", Kind.NUMBER, 10.0, unit="s", allowed="> 0, finite",
+            doc="The verdict judges the last verdict_window seconds of the flight (the whole "
+                "flight when it is shorter)."),
+    KeySpec("run.tolerance", Kind.NUMBER, 0.05, unit="m", allowed="> 0, finite",
+            doc="Converged needs every UAV's position error below this over the verdict window; "
+                "also the band of the settling time."),
+    KeySpec("run.oscillation_tolerance", Kind.NUMBER, 0.1, unit="m/s^2", allowed="> 0, finite",
+            doc="Converged needs every UAV's command std. dev. over the verdict window below "
+                "this (no sustained oscillation)."),
     # [comms]
     KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
             doc="The MAVLink network between the UAVs and the virtual leaders "
@@ -473,13 +533,42 @@ class CommsSpec:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """Co-simulation settings (s, m, ENU); ``initial_positions`` is None for the default."""
+    """Co-simulation settings (s, m, m/s^2, ENU); defaults: :data:`SCHEMA` (:meth:`default`).
 
-    duration: float = 60.0
-    step: float = 0.01
-    altitude: float = 1.0
-    initial_positions: tuple[tuple[float, float], ...] | None = None
-    max_distance: float = 1000.0
+    ``initial_positions`` is None for the default starts (rows of n numbers otherwise).
+    """
+
+    duration: float
+    step: float
+    altitude: float
+    initial_positions: tuple[tuple[float, ...], ...] | None
+    initial_spread: float
+    max_distance: float
+    verdict_window: float
+    tolerance: float
+    oscillation_tolerance: float
+
+    @classmethod
+    def default(cls) -> RunSpec:
+        """Every ``[run]`` key at its default from :data:`SCHEMA`."""
+        return cls(**{f.name: _schema_default(f"run.{f.name}") for f in dataclasses.fields(cls)})
+
+
+def _schema_default(path: str) -> Any:
+    """The default of ``path`` in :data:`SCHEMA` (None for a derived default)."""
+    default = _BY_PATH[path].default
+    return None if default is DERIVED else default
+
+
+def _default_plant() -> Mapping[str, float]:
+    return MappingProxyType({name: float(p.default) for name, p in PLANT_KEYS.items()})
+
+
+#: Stream of the seed that draws ``run.initial_spread``: ``SeedSequence(seed, spawn_key=(1,))``,
+#: apart from the link streams of ``comms.emulation`` (``SeedSequence([seed, sender, receiver])``).
+INITIAL_SPREAD_STREAM: int = 1
+#: Default start relative to the planned position at t = 0 (m, ENU x, y, z).
+DEFAULT_START_SHIFT: tuple[float, float, float] = (-2.0, 0.5, 0.0)
 
 
 @dataclass(frozen=True)
@@ -497,7 +586,9 @@ class Scenario:
     comms: CommsSpec = field(default_factory=CommsSpec)
     seed: int = 0
     """The run's seed: every random choice derives from it."""
-    run: RunSpec = field(default_factory=lambda: RunSpec())
+    run: RunSpec = field(default_factory=RunSpec.default)
+    plant: Mapping[str, float] = field(default_factory=_default_plant, hash=False)
+    """Every ``[plant]`` parameter (defaults filled in), by name, SI units."""
 
     def leader_of(self) -> dict[int, int]:
         """UAV id -> number of its virtual leader, for the leader-informed UAVs (theta = 1)."""
@@ -536,20 +627,53 @@ class Scenario:
                              tuple(LeaderPlan(l.position, l.velocity) for l in self.leaders))
 
     def plant_parameters(self) -> dict[str, float]:
-        """FMU parameters set from the scenario: the saturations (N, N.m)."""
+        """Every FMU parameter the scenario sets (SI): ``[plant]``, the saturations (N, N.m)
+        and ``alt_hold`` (1: the plant holds run.altitude, n = 2; 0: the law commands z, n = 3).
+        The master adds each UAV's start (x0, y0, z0)."""
         sat = self.saturation
-        return {"f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
-                "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1])}
+        return {**self.plant,
+                "f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
+                "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1]),
+                "alt_hold": 1.0 if self.formation.dimension == 2 else 0.0}
 
-    def initial_positions(self) -> dict[int, tuple[float, float]]:
-        """UAV id -> (x, y) at t = 0 (m, ENU): ``run.initial_positions`` or the default."""
+    def base_positions(self) -> dict[int, tuple[float, float, float]]:
+        """UAV id -> (x, y, z) start before the spread (m, ENU): ``run.initial_positions``
+        (z = run.altitude for n = 2), else the planned position at t = 0 shifted by
+        :data:`DEFAULT_START_SHIFT` (z = run.altitude for n = 2)."""
+        n = self.formation.dimension
+        altitude = self.run.altitude
         if self.run.initial_positions is not None:
-            return {i + 1: (float(r[0]), float(r[1])) for i, r in enumerate(self.run.initial_positions)}
-        out = {}
-        for i, (group, offset) in enumerate(zip(self.formation.groups, self.formation.offsets, strict=True)):
-            p0 = self.leaders[group - 1].position
-            out[i + 1] = (p0[0] + offset[0] - 2.0, p0[1] + offset[1] + 0.5)
-        return out
+            rows = [tuple(float(v) for v in r) for r in self.run.initial_positions]
+        else:
+            rows = [tuple(float(v) for v in np.asarray(self.leaders[g - 1].position) + np.asarray(h)
+                          + np.asarray(DEFAULT_START_SHIFT[:n]))
+                    for g, h in zip(self.formation.groups, self.formation.offsets, strict=True)]
+        return {i + 1: (r[0], r[1], r[2] if n == 3 else altitude) for i, r in enumerate(rows)}
+
+    def spread_offsets(self) -> np.ndarray:
+        """(N, 3) offsets of the starts (m, ENU x, y, z), drawn in UAV order from the seed's own
+        stream (:data:`INITIAL_SPREAD_STREAM`), uniform in a disc (n = 2, horizontal, z = 0:
+        r = R sqrt(U1), phi = 2 pi U2) or in a ball (n = 3: r = R U1^(1/3), cos(polar) =
+        1 - 2 U3, phi = 2 pi U2) of radius R = ``run.initial_spread``."""
+        n_uavs, radius = self.graph.uavs, self.run.initial_spread
+        if radius == 0.0:
+            return np.zeros((n_uavs, 3))
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(INITIAL_SPREAD_STREAM,)))
+        if self.formation.dimension == 2:
+            u = rng.random((n_uavs, 2))
+            r, phi = radius * np.sqrt(u[:, 0]), 2.0 * np.pi * u[:, 1]
+            return np.column_stack([r * np.cos(phi), r * np.sin(phi), np.zeros(n_uavs)])
+        u = rng.random((n_uavs, 3))
+        r, phi, cos_polar = radius * np.cbrt(u[:, 0]), 2.0 * np.pi * u[:, 1], 1.0 - 2.0 * u[:, 2]
+        sin_polar = np.sqrt(1.0 - cos_polar**2)
+        return np.column_stack([r * sin_polar * np.cos(phi), r * sin_polar * np.sin(phi), r * cos_polar])
+
+    def initial_positions(self) -> dict[int, tuple[float, float, float]]:
+        """UAV id -> (x, y, z) at t = 0 (m, ENU), at rest: :meth:`base_positions` plus
+        :meth:`spread_offsets`."""
+        offsets = self.spread_offsets()
+        return {i: tuple(float(c) for c in np.asarray(base) + offsets[i - 1])
+                for i, base in self.base_positions().items()}
 
     def design_weights(self) -> DesignWeights:
         """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults."""
@@ -687,6 +811,9 @@ def _apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) 
         if spec is not None and spec.kind not in (Kind.TABLE, Kind.TABLES):
             raise ScenarioError(f"{label}: override {key!r}: {_path(parts[:k])} has no keys")
         candidates = _children(pattern)
+        if part not in candidates and _set_elsewhere(pattern, part):
+            raise ScenarioError(f"{label}: override {key!r}: {_path(parts[:k + 1])}: "
+                                f"{_set_elsewhere(pattern, part)}")
         if part not in candidates:
             raise ScenarioError(
                 f"{label}: override {key!r}: unknown key {_path(parts[:k + 1])}"
@@ -740,6 +867,13 @@ def _path(parts: list[str | int] | tuple[str | int, ...]) -> str:
     for part in parts:
         out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else part)
     return out
+
+
+def _set_elsewhere(pattern: str, name: str) -> str:
+    """Why ``name`` is no key of the table ``pattern`` although the plant has it ("" if not)."""
+    if pattern == "plant" and name in PLANT_SET_ELSEWHERE:
+        return f"not a [plant] key: {PLANT_SET_ELSEWHERE[name]}"
+    return ""
 
 
 def _suggestion(name: str, candidates: Mapping[str, KeySpec], pattern: str) -> str:
@@ -820,6 +954,9 @@ class _Checker:
         for name in raw:
             if name not in children:
                 where = f"{key}.{name}" if key else name
+                elsewhere = _set_elsewhere(pattern, name)
+                if elsewhere:
+                    raise self.fail(where, elsewhere)
                 raise self.fail(where, f"unknown key{_suggestion(name, children, pattern)}")
         out: dict[str, Any] = {}
         for name, spec in children.items():
@@ -912,35 +1049,72 @@ class _Checker:
         leaders = self.leaders(doc["leaders"], n)
         formation = self.formation(formation_raw, n_uavs, len(leaders))
         comms = self.comms(doc["comms"], graph, formation, len(leaders))
-        return Scenario(
+        saturation = self.saturation(doc["saturation"])
+        run = self.run(doc["run"], n_uavs, n)
+        scenario = Scenario(
             name=name,
             description=doc["description"],
             graph=graph,
             formation=formation,
             leaders=leaders,
-            saturation=self.saturation(doc["saturation"]),
+            saturation=saturation,
             synthesis=self.synthesis(doc["synthesis"], n),
             source=source,
             comms=comms,
             seed=doc["seed"],
-            run=self.run(doc["run"], n_uavs),
+            run=run,
+            plant=self.plant(doc["plant"], saturation),
         )
+        if n == 3:
+            for i, (_, _, z) in scenario.initial_positions().items():
+                if not z > 0:
+                    key = "run.initial_spread" if run.initial_spread > 0 else "run.initial_positions"
+                    raise self.fail(key, f"UAV {i} would start at or below the ground (z = {z:.3g} m, "
+                                         f"planned or given start plus the spread); raise the start or "
+                                         f"lower run.initial_spread")
+        return scenario
 
-    def run(self, raw: dict[str, Any], n_uavs: int) -> RunSpec:
-        for name in ("duration", "step", "altitude", "max_distance"):
+    def run(self, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
+        for name in ("duration", "step", "altitude", "max_distance", "verdict_window", "tolerance",
+                     "oscillation_tolerance"):
             if not raw[name] > 0:
                 raise self.fail(f"run.{name}", f"must be > 0, got {raw[name]!r}")
         if raw["step"] > raw["duration"]:
-            raise self.fail("run.step", f"must be <= run.duration ({raw['duration']!r} s), got {raw['step']!r}")
+            raise self.fail("run.step", f"must be <= run.duration ({raw['duration']!r} s), "
+                                        f"got {raw['step']!r}")
         positions = raw.get("initial_positions")
         if positions is not None:
             self.per_uav(positions, "run.initial_positions", n_uavs)
+            names = "(x, y)" if n == 2 else "(x, y, z)"
             for i, row in enumerate(positions):
-                if len(row) != 2:
-                    raise self.fail(f"run.initial_positions[{i}]", f"expected 2 numbers (x, y), got {len(row)}",
-                                    f"UAV {i + 1}")
-        return RunSpec(duration=raw["duration"], step=raw["step"], altitude=raw["altitude"],
-                       initial_positions=positions, max_distance=raw["max_distance"])
+                key, who = f"run.initial_positions[{i}]", f"UAV {i + 1}"
+                if len(row) != n:
+                    raise self.fail(key, f"expected {n} numbers {names} (formation.dimension = {n}), "
+                                         f"got {len(row)}", who)
+                if n == 3 and not row[2] > 0:
+                    raise self.fail(key, f"start at or below the ground: z must be > 0 m, "
+                                         f"got {row[2]!r}", who)
+        return RunSpec(**{f.name: raw.get(f.name) for f in dataclasses.fields(RunSpec)})
+
+    def plant(self, raw: dict[str, Any], saturation: SaturationSpec) -> Mapping[str, float]:
+        values: dict[str, float] = {}
+        for name, parameter in PLANT_KEYS.items():
+            value = raw[name]
+            if not parameter.in_range(value):
+                unit = f" ({parameter.unit})" if parameter.unit not in ("", "1") else ""
+                raise self.fail(f"plant.{name}", f"must be {parameter.range_text()}{unit}, "
+                                                 f"got {value!r}")
+            values[name] = value
+        if "mass" in values and "gravity" in values:
+            per_propeller = values["mass"] * values["gravity"] / 4
+            f_max = saturation.propeller_force[1]
+            if per_propeller >= f_max:
+                changed = [k for k in ("mass", "gravity") if values[k] != PLANT_KEYS[k].default]
+                key = f"plant.{changed[0]}" if changed else "saturation.propeller_force"
+                raise self.fail(key, f"the plant cannot hover: mass * gravity / 4 = "
+                                     f"{per_propeller:.4g} N per propeller >= the upper propeller "
+                                     f"force limit {f_max:g} N (saturation.propeller_force)")
+        return MappingProxyType(values)
 
     def graph(self, raw: dict[str, Any]) -> GraphSpec:
         n_uavs: int = raw["uavs"]
@@ -1200,3 +1374,43 @@ class _Checker:
 def _describe(node: NodeId) -> str:
     """``"UAV 3"`` or ``"leader 1"``, as in messages."""
     return f"UAV {node.number}" if node.kind == "uav" else f"leader {node.number}"
+
+
+# --------------------------------------------------------------------------------------------
+# The generated part of docs/scenario.md
+# --------------------------------------------------------------------------------------------
+
+#: Markers around the generated ``[plant]`` rows in ``docs/scenario.md``.
+PLANT_DOCS_BEGIN = ("<!-- [plant] keys: generated from plant.tiltrotor.PARAMETERS by "
+                    "`python -m orchestrator.scenario`; do not edit -->")
+PLANT_DOCS_END = "<!-- end of the generated [plant] keys -->"
+SCENARIO_DOCS: Path = Path(__file__).resolve().parent.parent / "docs" / "scenario.md"
+
+
+def docs_row(spec: KeySpec) -> str:
+    """The row of ``spec`` in the key tables of ``docs/scenario.md``."""
+    cells = (f"`{spec.path}`", spec.kind.value, spec.unit or "-", spec.default_repr,
+             spec.allowed or "-", spec.doc)
+    return "| " + " | ".join(cells) + " |"
+
+
+def plant_docs_table() -> str:
+    """The ``[plant]`` key table of ``docs/scenario.md``, generated from :data:`SCHEMA`."""
+    header = "| Key | Type | Unit, frame | Default | Allowed | Meaning |\n|---|---|---|---|---|---|"
+    rows = [docs_row(spec) for spec in SCHEMA if spec.path == "plant" or spec.path.startswith("plant.")]
+    return "\n".join([PLANT_DOCS_BEGIN, header, *rows, PLANT_DOCS_END])
+
+
+def update_plant_docs(path: Path = SCENARIO_DOCS) -> bool:
+    """Rewrite the generated ``[plant]`` table in ``path``; True if the file changed."""
+    text = path.read_text(encoding="utf-8")
+    start, end = text.index(PLANT_DOCS_BEGIN), text.index(PLANT_DOCS_END) + len(PLANT_DOCS_END)
+    new = text[:start] + plant_docs_table() + text[end:]
+    if new != text:
+        path.write_text(new, encoding="utf-8")
+        logger.info("updated the [plant] keys in %s", path)
+    return new != text
+
+
+if __name__ == "__main__":
+    update_plant_docs()

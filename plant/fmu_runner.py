@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 __all__ = ["ExtractedFMU", "PlantError", "PlantInstance"]
@@ -116,8 +117,12 @@ class PlantInstance:
         return np.array(self._slave.getReal(self.vrs(names)))
 
     def step(self, h: float) -> None:
-        """Advance by one communication step of ``h`` seconds."""
-        self._slave.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        """Advance by one communication step of ``h`` seconds; :class:`PlantError` with the FMU's
+        own message when it refuses (for example a state that became non-finite)."""
+        try:
+            self._slave.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
+        except FMICallException as exc:
+            raise PlantError(self.last_error(default=str(exc))) from None
         self.time += h
 
     def reset(self, parameters: Mapping[str, float] | None = None) -> None:

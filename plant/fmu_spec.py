@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import casadi
 
-__all__ = ["ModelSpec", "Variable"]
+__all__ = ["ModelSpec", "Variable", "in_range", "range_text"]
 
 _C_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SOURCES = ("state", "actuator")
@@ -41,6 +41,26 @@ def _optional_float(owner: str, field: str, value: float | None) -> float | None
     if math.isnan(value):
         raise ValueError(f"{owner}: {field} is NaN")
     return value
+
+
+def range_text(lo: float | None, hi: float | None, min_exclusive: bool = False) -> str:
+    """An allowed range in words, e.g. ``"> 0"``, ``"in [0, 10]"``; ``""`` if unbounded."""
+    if lo is not None and hi is not None:
+        return f"in {'(' if min_exclusive else '['}{lo:g}, {hi:g}]"
+    if lo is not None:
+        return f"{'>' if min_exclusive else '>='} {lo:g}"
+    if hi is not None:
+        return f"<= {hi:g}"
+    return ""
+
+
+def in_range(value: float, lo: float | None, hi: float | None, min_exclusive: bool = False) -> bool:
+    """True if ``value`` is finite and inside ``[lo, hi]`` (``(lo, hi]`` if ``min_exclusive``)."""
+    if not math.isfinite(value):
+        return False
+    if lo is not None and (value <= lo if min_exclusive else value < lo):
+        return False
+    return hi is None or value <= hi
 
 
 @dataclass(frozen=True)
@@ -89,23 +109,12 @@ class Variable:
             raise ValueError(f"{owner}: index must be a non-negative integer, got {self.index!r}")
 
     def range_text(self) -> str:
-        """The allowed range in words, e.g. ``"> 0"``, ``"in [0, 10]"``; ``""`` if unbounded."""
-        lo, hi = self.min, self.max
-        if lo is not None and hi is not None:
-            return f"in {'(' if self.min_exclusive else '['}{lo:g}, {hi:g}]"
-        if lo is not None:
-            return f"{'>' if self.min_exclusive else '>='} {lo:g}"
-        if hi is not None:
-            return f"<= {hi:g}"
-        return ""
+        """The allowed range in words (:func:`range_text`)."""
+        return range_text(self.min, self.max, self.min_exclusive)
 
     def in_range(self, value: float) -> bool:
-        """True if ``value`` is finite and inside ``[min, max]`` (``(min, max]`` if exclusive)."""
-        if not math.isfinite(value):
-            return False
-        if self.min is not None and (value <= self.min if self.min_exclusive else value < self.min):
-            return False
-        return self.max is None or value <= self.max
+        """True if ``value`` is finite and in the allowed range (:func:`in_range`)."""
+        return in_range(value, self.min, self.max, self.min_exclusive)
 
 
 def _numel_vector(fn: casadi.Function, kind: str, i: int) -> int:

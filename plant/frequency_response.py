@@ -10,9 +10,11 @@ Measurement of one point (axis x or y, amplitude A in m/s^2, frequency w in rad/
 starts in hover and is stepped at the communication step ``h`` (10 ms by default) with the
 command ``A cos(w t_k)`` sampled at ``t_k = k h`` and held over each step, exactly as the
 co-simulation master drives it. (A cosine from rest makes the velocity swing about zero, so
-drag does not pile up a mean speed.) After ``settle`` periods, the velocity of the same
-axis (ENU world frame) sampled at the communication points over ``periods`` whole periods is
-fitted by least squares with ``c0 + c1 t + a cos(w t) + b sin(w t)``; the realised
+drag does not pile up a mean speed.) After ``settle`` seconds (the inner loops settle in well
+under one), the velocity of the same axis (ENU world frame) sampled at the communication
+points over whole periods (at least one, and at least 2 s) is fitted by least squares with
+``c0 + c1 t + a cos(w t) + b sin(w t)`` (the constant and the trend take up the velocity
+offset that the start leaves); the realised
 acceleration's first harmonic is ``j w (a - j b)``. The describing function is its ratio to
 the phasor of the continuous command ``A cos(w t)``, so the sample-and-hold's half-step delay
 counts as lag.
@@ -95,16 +97,20 @@ class ResponsePoint:
 
 
 def measure_point(fmu: ExtractedFMU, axis: str, amplitude: float, omega: float, *, h: float = 0.01,
-                  settle: float = 1.0, periods: int = 2, rest: float = 2.0, min_fit: float = 2.0,
+                  settle: float = 2.0, periods: int = 1, rest: float = 2.0, min_fit: float = 2.0,
                   parameters: Mapping[str, float] | None = None) -> ResponsePoint:
-    """Measure one point (see the module docstring); ``axis`` is ``"x"`` or ``"y"`` (ENU)."""
+    """Measure one point (see the module docstring); ``axis`` is ``"x"`` or ``"y"`` (ENU).
+
+    ``settle`` (s) before the fit, which covers whole periods, at least ``periods`` and at
+    least ``min_fit`` seconds; ``rest`` (s) of zero command after it (the limit-cycle test).
+    """
     if axis not in ("x", "y"):
         raise ValueError(f"axis must be 'x' or 'y', got {axis!r}")
     if not (amplitude > 0 and omega > 0 and h > 0):
         raise ValueError(f"amplitude, omega and h must be > 0, got {amplitude}, {omega}, {h}")
     period = 2 * math.pi / omega
     n_fit_periods = max(periods, math.ceil(min_fit / period))
-    t_fit0 = settle * period
+    t_fit0 = settle
     t_end = t_fit0 + n_fit_periods * period
     n_drive = int(math.ceil(t_end / h))
     n_rest = int(round(rest / h))

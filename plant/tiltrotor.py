@@ -35,6 +35,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from plant.fmu_spec import in_range, range_text
+
 __all__ = [
     "ACTUATOR_NAMES",
     "INPUTS",
@@ -118,6 +120,14 @@ class Parameter:
     max: float | None = None
     min_exclusive: bool = False
     assumed: bool = True
+
+    def range_text(self) -> str:
+        """The allowed range in words, e.g. ``"> 0"`` (the FMU enforces the same range)."""
+        return range_text(self.min, self.max, self.min_exclusive)
+
+    def in_range(self, value: float) -> bool:
+        """True if ``value`` is finite and in the allowed range."""
+        return in_range(value, self.min, self.max, self.min_exclusive)
 
 
 _P = Parameter

@@ -19,3 +19,20 @@ def paper_graph() -> CommGraph:
 def default_weights() -> DesignWeights:
     """The documented default weights for n = 2."""
     return DesignWeights.default(2)
+
+
+@pytest.fixture(scope="session")
+def short_run(tmp_path_factory):
+    """The paper's scenario (spread starts) flown for 20 s and judged over its last 5 s with a
+    1 m tolerance: a real flight whose verdict is "converged".
+
+    20 s, not the 60 s of the paper's run, keeps the suite fast: the slowest closed-loop mode has
+    a time constant near 9 s (docs/cosim.md), so 20 s from starts 1 to 3 m off the plan leave
+    errors of about 0.5 m, inside 1 m but not inside the default 5 cm. The tests check the
+    verdict's plumbing on a real flight, not the formation's accuracy.
+    """
+    from orchestrator.run import run_scenario
+    from orchestrator.scenario import load_scenario
+
+    scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
+    return run_scenario(scenario, tmp_path_factory.mktemp("short_run"))

@@ -11,7 +11,6 @@ import logging
 import math
 import os
 import stat
-from ctypes import byref
 from pathlib import Path
 
 import casadi as ca

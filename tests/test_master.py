@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from comms.network import CommsNetwork
-from controller.law import FormationPlan
+from controller.law import FormationPlan, LeaderPlan
 from controller.synthesis import synthesize
 from orchestrator.master import LOG_COLUMNS, fly
 from orchestrator.scenario import load_scenario
@@ -26,19 +26,15 @@ def setup(tmp_path_factory):
         yield scenario, graph, gains, plan, fmu
 
 
-def start(plan: FormationPlan) -> dict[int, tuple[float, float]]:
-    out = {}
-    for i in range(1, 7):
-        p, _ = plan.leaders[plan.groups[i - 1] - 1].state(0.0)
-        out[i] = tuple(p + plan.offset(i) + np.array([-1.0, 0.5]))
-    return out
-
-
-def run(setup, duration: float, Kr=None, Kc=None):
+def run(setup, duration: float, Kr=None, Kc=None, plant_parameters=None, max_distance=None):
+    """Fly the paper's scenario from its asymmetric starts (paper.toml: run.initial_spread = 1 m)."""
     scenario, graph, gains, plan, fmu = setup
+    r = scenario.run
     with CommsNetwork(**scenario.network_kwargs()) as net:
         return fly(fmu, graph, gains.Kr if Kr is None else Kr, gains.Kc if Kc is None else Kc, plan, net,
-                   start(plan), duration=duration)
+                   scenario.initial_positions(), duration=duration, step=r.step, altitude=r.altitude,
+                   max_distance=r.max_distance if max_distance is None else max_distance,
+                   plant_parameters=scenario.plant_parameters() if plant_parameters is None else plant_parameters)
 
 
 def test_short_flight_reduces_the_formation_error(setup) -> None:
@@ -51,6 +47,15 @@ def test_short_flight_reduces_the_formation_error(setup) -> None:
     assert err[t == 0].max() > 1.0 and err[t == t.max()].max() < err[t == 0].max()
     f = A[:, [LOG_COLUMNS.index(f"f{i}") for i in range(1, 5)]]
     assert f.min() >= 0.0 and f.max() <= 20.0
+    # The starts are the scenario's (spread, so not all the same offset from the plan).
+    expected = setup[0].initial_positions()
+    for row in A[t == 0]:
+        assert tuple(row[2:5]) == pytest.approx(expected[int(row[1])], abs=1e-9)
+    e0 = A[t == 0][:, [LOG_COLUMNS.index("ex"), LOG_COLUMNS.index("ey")]]
+    assert np.ptp(e0, axis=0).min() > 0.1
+    # n = 2: no vertical command; ez, evz are the altitude hold's errors, small.
+    assert np.all(A[:, LOG_COLUMNS.index("az_cmd")] == 0.0)
+    assert np.abs(A[:, LOG_COLUMNS.index("ez")]).max() < 0.5
 
 
 def test_lockstep_is_deterministic(setup) -> None:
@@ -60,5 +65,27 @@ def test_lockstep_is_deterministic(setup) -> None:
 
 def test_reversed_gains_diverge_with_a_status(setup) -> None:
     _, _, gains, _, _ = setup
-    flight = run(setup, 60.0, Kr=-gains.Kr, Kc=-gains.Kc)
-    assert flight.status == "diverged" and "UAV" in flight.message
+    flight = run(setup, 60.0, Kr=-gains.Kr, Kc=-gains.Kc, max_distance=20.0)
+    assert flight.status == "diverged" and "from its planned position (bound 20 m)" in flight.message
+    assert flight.array()[:, 0].max() < 60.0
+
+
+def test_inconsistent_dimension_is_rejected_before_flight(setup) -> None:
+    scenario, _, gains, _, _ = setup
+    with pytest.raises(ValueError, match="must be 2 x 4"):
+        run(setup, 1.0, Kr=np.zeros((3, 6)), Kc=np.zeros((3, 6)))
+    plan3 = FormationPlan(tuple((*h, 0.0) for h in scenario.formation.offsets), scenario.formation.groups,
+                          tuple(LeaderPlan((*l.position, 2.0), (*l.velocity, 0.0)) for l in scenario.leaders))
+    with pytest.raises(ValueError, match="alt_hold = 0"):
+        run((*setup[:3], plan3, setup[4]), 1.0, Kr=np.zeros((3, 6)), Kc=np.zeros((3, 6)))
+
+
+def test_a_plant_that_fails_mid_flight_ends_the_run_as_diverged(setup) -> None:
+    """An implausible tilt inertia makes the tilt joint numerically unstable: the FMU refuses
+    the step (non-finite state); the flight ends as diverged with the FMU's message, keeping
+    what was logged, instead of raising."""
+    scenario = setup[0]
+    flight = run(setup, 2.0, plant_parameters={**scenario.plant_parameters(), "tilt_inertia": 1e-12})
+    assert flight.status == "diverged"
+    assert flight.message.startswith("UAV ") and "the plant FMU failed" in flight.message
+    assert "non-finite" in flight.message and len(flight.rows) >= 6

@@ -35,8 +35,8 @@ def _make_run(run_dir: Path) -> None:
                 "x": lvx * ti + hx + ex, "y": lvy * ti + hy + ey, "z": 10.0,
                 "vx": lvx - 1.2 * ex, "vy": lvy - 1.2 * ey, "vz": 0.0,
                 "roll": 0.0, "pitch": 0.0, "yaw": 0.0,
-                "ax_cmd": 1.44 * ex, "ay_cmd": 1.44 * ey,
-                "ex": ex, "ey": ey, "evx": -1.2 * ex, "evy": -1.2 * ey,
+                "ax_cmd": 1.44 * ex, "ay_cmd": 1.44 * ey, "az_cmd": 0.0,
+                "ex": ex, "ey": ey, "ez": 0.5 * ex, "evx": -1.2 * ex, "evy": -1.2 * ey, "evz": -0.6 * ex,
             }
             for i in range(1, 5):
                 row[f"f{i}"] = 5.0 + 3.0 * decay * np.cos(i * ti)
@@ -47,11 +47,21 @@ def _make_run(run_dir: Path) -> None:
     pd.DataFrame(lrows).to_csv(run_dir / "leaders.csv", index=False)
 
 
-def test_plot_run_writes_four_pngs(tmp_path: Path) -> None:
-    _make_run(tmp_path)
-    paths = plot_run(tmp_path)
-    names = ["fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png"]
-    assert [p.name for p in paths] == names
+LIMITS = {"force_limits": (0.0, 20.0), "torque_limits": (-5.0, 5.0)}
+NAMES = ["fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png"]
+
+
+@pytest.fixture(scope="module")
+def planar(tmp_path_factory) -> tuple[Path, list[Path]]:
+    """A synthetic run directory plotted as a planar (n = 2) run, and the figures' paths."""
+    run_dir = tmp_path_factory.mktemp("planar")
+    _make_run(run_dir)
+    return run_dir, plot_run(run_dir, dimension=2, **LIMITS)
+
+
+def test_plot_run_writes_four_pngs(planar) -> None:
+    tmp_path, paths = planar
+    assert [p.name for p in paths] == NAMES
     for p in paths:
         assert p.parent == tmp_path and p.is_file()
         data = p.read_bytes()
@@ -66,5 +76,19 @@ def test_plot_run_missing_column(tmp_path: Path) -> None:
     df = pd.read_csv(tmp_path / "trajectories.csv").drop(columns=["tau3"])
     df.to_csv(tmp_path / "trajectories.csv", index=False)
     with pytest.raises(ValueError, match="tau3"):
-        plot_run(tmp_path)
+        plot_run(tmp_path, dimension=2, **LIMITS)
     assert not list(tmp_path.glob("*.png"))
+
+
+def test_plot_run_3d_adds_the_altitudes_and_z_errors(tmp_path: Path, planar) -> None:
+    _make_run(tmp_path)
+    two, _ = planar
+    paths = plot_run(tmp_path, dimension=3, **LIMITS)
+    assert [p.name for p in paths] == [*NAMES, "altitude.png"]
+    assert all(p.read_bytes().startswith(PNG_MAGIC) for p in paths)
+    assert not (two / "altitude.png").exists()
+    # Fig. 5 has a third column of panels (ez, evz) for n = 3: a wider figure.
+    import matplotlib.image as mpimg
+
+    wide, narrow = mpimg.imread(tmp_path / "fig5_errors.png"), mpimg.imread(two / "fig5_errors.png")
+    assert wide.shape[1] == pytest.approx(1.5 * narrow.shape[1], rel=0.01) and wide.shape[0] == narrow.shape[0]

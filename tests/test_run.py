@@ -24,13 +24,20 @@ def sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+SHORT = ("--set", "run.duration=3")
+
+
 @pytest.mark.slow
 def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
-    args = ("run", "--set", "run.duration=3", "--quiet", "--out", str(tmp_path))
+    """Also the verdict of a flight that completes but does not converge: 3 s from the spread
+    starts leave errors far above the 5 cm tolerance, so the exit code is 1."""
+    args = ("run", *SHORT, "--quiet", "--out", str(tmp_path))
     first, second = uavform(*args), uavform(*args)
-    assert first.returncode == 0, first.stderr
-    assert second.returncode == 0, second.stderr
+    assert first.returncode == 1, first.stderr
+    assert second.returncode == 1, second.stderr
     a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
+    assert first.stdout.startswith("completed, NOT converged (UAV ") and "(not settled)" in first.stdout
+    assert first.stdout.rstrip().endswith(f"): {a}") and len(first.stdout.splitlines()) == 1
     for name in FILES:
         assert (a / name).is_file() and (b / name).is_file(), name
     for name in ("trajectories.csv", "comms.csv", "summary.csv", "comms.tlog"):
@@ -39,6 +46,9 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
     assert traj["time"].max() == pytest.approx(3.0) and sorted(traj["uav"].unique()) == [1, 2, 3, 4, 5, 6]
     meta = json.loads((a / "run.json").read_text())
     assert meta["status"] == "completed" and meta["seed"] == 0 and len(meta["fmu_sha256"]) == 64
+    verdict = meta["verdict"]
+    assert verdict["converged"] is False and verdict["reason"] in first.stdout
+    assert verdict["worst_position_error"] >= verdict["tolerance"] == 0.05 and verdict["window"] == 3.0
     assert meta["scenario"]["comms"]["key"] is None and meta["gains"]["backend"] == "casadi"
     assert not list(tmp_path.glob(".*partial"))
 
@@ -86,12 +96,12 @@ def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
 
     thread = threading.Thread(target=listen, daemon=True)
     thread.start()
-    proc = uavform("run", "--realtime", "--mavlink-out", f"127.0.0.1:{port}", "--set", "run.duration=3",
+    proc = uavform("run", "--realtime", "--mavlink-out", f"127.0.0.1:{port}", *SHORT,
                    "--quiet", "--out", str(tmp_path))
     done.set()
     thread.join(timeout=5)
     listener.close()
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 1 and proc.stdout.startswith("completed, NOT converged"), proc.stderr
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["mode"] == "realtime"
     assert 2.95 <= meta["flight_wall_seconds"] < 4.5  # paced to the wall clock, within a step
@@ -106,11 +116,14 @@ def test_bad_mavlink_out(tmp_path) -> None:
 
 @pytest.mark.slow
 def test_diverging_run_stops_with_its_status(tmp_path) -> None:
-    proc = uavform("run", "--set", "synthesis.gain_scale=-1", "--quiet", "--out", str(tmp_path))
+    # A 20 m bound (instead of 1000 m) catches the diverging formation within seconds.
+    proc = uavform("run", "--set", "synthesis.gain_scale=-1", "--set", "run.max_distance=20", "--quiet", "--out",
+                   str(tmp_path))
     assert proc.returncode == 1, proc.stderr
-    assert proc.stdout.startswith("diverged:")
+    assert proc.stdout.startswith("diverged, NOT converged (UAV ")
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["status"] == "diverged" and "UAV" in meta["message"]
+    assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"] == meta["message"]
     traj = pd.read_csv(tmp_path / "paper-seed0" / "trajectories.csv")
     assert 0 < traj["time"].max() < 60.0
 
@@ -135,7 +148,8 @@ def test_interrupted_run_is_marked(tmp_path) -> None:
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
-    assert meta["status"] == "interrupted"
+    assert meta["status"] == "interrupted" and out.startswith("interrupted, NOT converged (interrupted at t = ")
+    assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"].startswith("interrupted at t = ")
     traj = pd.read_csv(tmp_path / "paper-seed0" / "trajectories.csv")
     assert 0 < traj["time"].max() < 30.0
     assert not list(tmp_path.glob(".*partial"))

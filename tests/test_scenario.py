@@ -14,9 +14,9 @@ from orchestrator.scenario import (
     EdgeSpec,
     LeaderSpec,
     SaturationSpec,
-    ScenarioError,
     load_scenario,
 )
+from scenario_errors import error_of
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -50,14 +50,6 @@ def write(tmp_path: Path, text: str, name: str = "x.toml") -> Path:
     path = tmp_path / name
     path.write_text(text, encoding="utf-8")
     return path
-
-
-def error_of(path: Path | None, overrides: dict[str, str] | None = None) -> str:
-    with pytest.raises(ScenarioError) as info:
-        load_scenario(path, overrides)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
 
 
 # --- the paper's scenario ------------------------------------------------------------------
@@ -178,8 +170,11 @@ def test_three_dimensional_formation(tmp_path: Path) -> None:
     text = text.replace("[formation]", "[formation]\ndimension = 3")
     text = text.replace("[0.0, 0.0]", "[0.0, 0.0, 0.0]").replace("[1.0, 0.0]", "[1.0, 0.0, 0.0]")
     text = text.replace("[5.0, 0]", "[5.0, 0, 10.0]")
+    text = text.replace("position = [0.0, 0.0, 0.0]", "position = [0.0, 0.0, 2.0]")  # above the ground
     s = load_scenario(write(tmp_path, text))
     assert s.formation.dimension == 3
+    assert s.plant_parameters()["alt_hold"] == 0.0
+    assert s.initial_positions() == {1: (-2.0, 0.5, 2.0), 2: (3.0, 0.5, 10.0), 3: (-1.0, 1.5, 3.0)}
     assert s.leaders[1] == LeaderSpec((5.0, 0.0, 10.0), (0.0, 0.0, 0.0))
     bad = text + "\n[synthesis]\nC = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]\n"
     message = error_of(write(tmp_path, bad, "bad.toml"))
@@ -190,8 +185,8 @@ def test_three_dimensional_formation(tmp_path: Path) -> None:
 
 ERRORS = {
     "unknown top-level key": (
-        ("[plant]\nmass = 1.0\n", None),
-        ["plant: unknown key", "allowed at the top level"],
+        ("[plants]\nmass = 1.0\n", None),
+        ["plants: unknown key", "allowed at the top level", "did you mean 'plant'"],
     ),
     "unknown nested key": (
         (None, ("[formation]", "[formation]\ndimensions = 2")),
@@ -431,7 +426,7 @@ def test_override_replaces_whole_array_of_tables() -> None:
     [
         ("synthesis.solverr", "casadi",
          ["override 'synthesis.solverr': unknown key synthesis.solverr", "did you mean 'solver'"]),
-        ("plant.mass", "1.0", ["override 'plant.mass': unknown key plant"]),
+        ("plant.mas", "1.0", ["override 'plant.mas': unknown key plant.mas", "did you mean 'mass'"]),
         ("graph.edges[0].w", "1.0", ["unknown key graph.edges[0].w"]),
         ("graph.edges[9].weight", "1.0", ["graph.edges has 6 element(s)", "got index 9"]),
         ("leaders.position", "[0, 0]", ["leaders is an array of tables"]),

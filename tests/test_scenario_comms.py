@@ -11,7 +11,8 @@ from comms.emulation import GilbertElliott, LinkImpairment, Outage
 from comms.messages import NodeId
 from comms.network import CommsNetwork
 from comms.signing import derive_key, key_fingerprint
-from orchestrator.scenario import PAPER_SCENARIO, CommsSpec, ScenarioError, load_scenario
+from orchestrator.scenario import PAPER_SCENARIO, CommsSpec, load_scenario
+from scenario_errors import error_of
 
 REPO = Path(__file__).resolve().parent.parent
 PAPER = PAPER_SCENARIO.read_text(encoding="utf-8")
@@ -30,14 +31,6 @@ def paper_with(tmp_path: Path, comms: str, seed: int | None = None) -> Path:
     path = tmp_path / "x.toml"
     path.write_text(text + "\n" + comms, encoding="utf-8")
     return path
-
-
-def error_of(path: Path | None, overrides: dict[str, str] | None = None) -> str:
-    with pytest.raises(ScenarioError) as info:
-        load_scenario(path, overrides)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
 
 
 # --- defaults ------------------------------------------------------------------------------
