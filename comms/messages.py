@@ -2,13 +2,17 @@
 
 Identities (MAVLink system id, component id, HEARTBEAT type):
 
-* UAV ``i`` (1 <= i <= 100): system id ``i``, component ``MAV_COMP_ID_AUTOPILOT1`` (1),
+* UAV ``i`` (i >= 1): system id ``i``, component ``MAV_COMP_ID_AUTOPILOT1`` (1),
   ``MAV_TYPE_QUADROTOR`` with ``MAV_AUTOPILOT_GENERIC``.
-* virtual leader ``k`` (k >= 1): system id ``100 + k`` (101, 102, ...), component
-  ``MAV_COMP_ID_MISSIONPLANNER`` (190), ``MAV_TYPE_GCS`` with ``MAV_AUTOPILOT_INVALID``. A virtual
-  leader does not fly: it is a ground-side reference generator that supplies position set-points,
-  which is what MAVLink calls a GCS / mission-planner component. Announcing it as a GCS also keeps
-  standard tools from listing it as a vehicle.
+* virtual leader ``k`` (k >= 1): system id ``255 - k`` (254, 253, ...: downward from the top),
+  component ``MAV_COMP_ID_MISSIONPLANNER`` (190), ``MAV_TYPE_GCS`` with ``MAV_AUTOPILOT_INVALID``.
+  A virtual leader does not fly: it is a ground-side reference generator that supplies position
+  set-points, which is what MAVLink calls a GCS / mission-planner component. Announcing it as a
+  GCS also keeps standard tools from listing it as a vehicle.
+
+System ids are 1..254 (0 is broadcast, 255 the customary id of a real ground station), so UAVs
+1..N and leaders 1..L never share an id as long as ``N + L <= 254``; :func:`check_system_ids`
+refuses more (:class:`SystemIdError`).
 
 Messages, all from pymavlink's common dialect (MAVLink 2):
 
@@ -49,16 +53,20 @@ __all__ = [
     "BadPacket",
     "Frame",
     "LEADER_COMPONENT_ID",
-    "LEADER_SYSTEM_ID_BASE",
     "MAX_LEADER_ID",
     "MAX_PACKET_LEN",
+    "MAX_POSITION_M",
+    "MAX_SPEED_M_S",
+    "MAX_SYSTEM_ID",
     "MAX_UAV_ID",
     "NodeId",
     "PacketError",
     "Payload",
     "StateSample",
+    "SystemIdError",
     "TARGET_TYPE_MASK",
     "UAV_COMPONENT_ID",
+    "check_system_ids",
     "heartbeat_message",
     "leader_state_message",
     "frame_packet",
@@ -76,12 +84,16 @@ MAX_PACKET_LEN = 280
 UAV_COMPONENT_ID = mavlink.MAV_COMP_ID_AUTOPILOT1
 #: Component id of every virtual-leader node (MAV_COMP_ID_MISSIONPLANNER).
 LEADER_COMPONENT_ID = mavlink.MAV_COMP_ID_MISSIONPLANNER
-#: Virtual leader k has system id LEADER_SYSTEM_ID_BASE + k.
-LEADER_SYSTEM_ID_BASE = 100
-#: Largest UAV number (its system id must stay below the leaders').
-MAX_UAV_ID = LEADER_SYSTEM_ID_BASE
-#: Largest leader number: system ids stop at 254 (255 is the customary GCS id, 0 is broadcast).
-MAX_LEADER_ID = 254 - LEADER_SYSTEM_ID_BASE
+#: Largest system id a node gets: 0 is broadcast, 255 the customary id of a real ground station.
+MAX_SYSTEM_ID = 254
+#: Largest UAV number (UAV i has system id i); with leaders, see :func:`check_system_ids`.
+MAX_UAV_ID = MAX_SYSTEM_ID
+#: Largest leader number (leader k has system id 255 - k); with UAVs, see :func:`check_system_ids`.
+MAX_LEADER_ID = MAX_SYSTEM_ID
+#: A received position farther than this from the origin (m, norm) is physically absurd.
+MAX_POSITION_M = 1e6
+#: A received velocity faster than this (m/s, norm) is physically absurd.
+MAX_SPEED_M_S = 1e3
 #: POSITION_TARGET_LOCAL_NED.type_mask: use position and velocity; ignore acceleration, yaw, yaw rate.
 TARGET_TYPE_MASK = (
     mavlink.POSITION_TARGET_TYPEMASK_AX_IGNORE
@@ -108,7 +120,7 @@ class NodeId(NamedTuple):
     kind: str
     """``"uav"`` or ``"leader"``."""
     number: int
-    """UAV number i (1..100) or virtual-leader number k (1..154)."""
+    """UAV number i or virtual-leader number k (1..254; together: :func:`check_system_ids`)."""
 
     @classmethod
     def uav(cls, i: int) -> NodeId:
@@ -117,13 +129,13 @@ class NodeId(NamedTuple):
 
     @classmethod
     def leader(cls, k: int) -> NodeId:
-        """Virtual leader ``k`` (system id ``100 + k``)."""
+        """Virtual leader ``k`` (system id ``255 - k``)."""
         return cls("leader", _checked_number(k, MAX_LEADER_ID, "leader"))
 
     @property
     def system_id(self) -> int:
-        """MAVLink system id: i for UAV i, 100 + k for leader k."""
-        return self.number if self.kind == "uav" else LEADER_SYSTEM_ID_BASE + self.number
+        """MAVLink system id: i for UAV i, 255 - k for leader k (254, 253, ...)."""
+        return self.number if self.kind == "uav" else MAX_SYSTEM_ID + 1 - self.number
 
     @property
     def component_id(self) -> int:
@@ -139,6 +151,21 @@ class NodeId(NamedTuple):
     def label(self) -> str:
         """Short name for records: ``"uav3"``, ``"leader1"``."""
         return f"{self.kind}{self.number}"
+
+
+class SystemIdError(ValueError):
+    """More UAVs and virtual leaders than MAVLink system ids (``N + L <= 254``)."""
+
+
+def check_system_ids(n_uavs: int, n_leaders: int) -> None:
+    """Raise :class:`SystemIdError` unless UAVs 1..``n_uavs`` (system ids 1..N) and leaders
+    1..``n_leaders`` (system ids 254 downward) fit the 254 ids without sharing one."""
+    if n_uavs + n_leaders > MAX_SYSTEM_ID:
+        raise SystemIdError(
+            f"{n_uavs} UAVs and {n_leaders} virtual leaders need {n_uavs + n_leaders} MAVLink system ids, "
+            f"more than the {MAX_SYSTEM_ID} there are (UAVs 1..N, leaders 254 downward: "
+            f"N + leaders <= {MAX_SYSTEM_ID})"
+        )
 
 
 def _checked_number(n: int, upper: int, what: str) -> int:

@@ -24,6 +24,16 @@ due by ``t`` through the OS's UDP stack (loopback) from the sender's socket to t
 then drains the receivers' sockets and updates their neighbour tables. A datagram due at
 ``t_d`` is therefore usable from the first ``deliver(t)`` with ``t >= t_d``.
 
+Losses in the OS: on loopback every datagram ``deliver`` sends arrives within that call, so
+whatever does not is counted per link (``lost_by_os``, e.g. a receive queue filled by a local
+flood) and logged as a warning: such a run's results are not the scenario's. Each ``deliver``
+first reads whatever is waiting (a bounded amount per socket), so that foreign datagrams queued
+since the last step do not take the room of genuine ones; receive buffers are sized for the
+traffic (:func:`receive_buffer_bytes`).
+
+Signing key: a fresh random key per network (:func:`comms.signing.new_key`) unless ``key`` is
+given; only its sha256 fingerprint is ever recorded.
+
 Impairment of link ``sender -> receiver``: ``link_impairments[(sender, receiver)]`` if given,
 else ``sender_impairments[sender]``, else ``impairment``. Each link draws from its own stream
 ``link_rng(seed, sender_system_id, receiver_system_id)``. ``node_outages[node]``: a node that is
@@ -47,22 +57,36 @@ from types import TracebackType
 from numpy.typing import ArrayLike
 from pymavlink.dialects.v20.common import MAVLink_message as mavlink_message
 
-from comms.emulation import LinkEmulator, LinkImpairment, Outage, Verdict, link_rng, node_down
+from comms.emulation import (
+    LinkEmulator,
+    LinkImpairment,
+    Outage,
+    Verdict,
+    link_rng,
+    node_down,
+)
 from comms.messages import (
     BadPacket,
     NodeId,
+    check_system_ids,
     heartbeat_message,
     leader_state_message,
     payload_of,
     uav_state_message,
 )
 from comms.neighbours import NeighbourState, NeighbourTable
-from comms.node import MavlinkNode
-from comms.records import MESSAGE_TYPES, CommsRecords, LinkRecord, NodeRecord, latency_stats
-from comms.signing import Rejection, derive_key, key_fingerprint, link_id
+from comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
+from comms.records import (
+    MESSAGE_TYPES,
+    CommsRecords,
+    LinkRecord,
+    NodeRecord,
+    latency_stats,
+)
+from comms.signing import Rejection, key_fingerprint, link_id, new_key
 from comms.tlog import TlogWriter
 
-__all__ = ["CommsNetwork", "NodeLike"]
+__all__ = ["CommsNetwork", "NodeLike", "receive_buffer_bytes"]
 
 logger = logging.getLogger(__name__)
 
@@ -72,6 +96,32 @@ NodeLike = NodeId | int
 _TIME_TOL = 1e-9  # s: "due by t" and time monotonicity tolerance
 _DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
 _DRAIN_EVERY = 64  # datagrams queued to one receiver before its socket is drained mid-delivery
+#: Margin on a receiver's expected burst of genuine datagrams (master steps longer than the
+#: publication period, jitter bunching several samples into one deliver call).
+RECEIVE_MARGIN = 4
+#: Receive buffer requested at least (bytes), so that foreign bursts between two reads find room.
+MIN_RECEIVE_BUFFER = 1 << 20
+#: s: quantisation of time_boot_ms (rounded to the nearest ms) added to the sampling-time check.
+_MS_QUANTUM = 0.0005
+_LOSS_WARNINGS = 5  # deliver calls with OS losses that are logged one by one
+
+
+def receive_buffer_bytes(n_senders: int, rate_hz: float, heartbeat_hz: float, duplicates: bool) -> int:
+    """Kernel bytes of receive queue one node needs for its genuine traffic, margin included.
+
+    Per publication period (1 / ``rate_hz`` s) each of its ``n_senders`` sends one state and at
+    most ``ceil(heartbeat_hz / rate_hz)`` HEARTBEATs (each twice with ``duplicates``); the
+    network reads the socket in every ``deliver`` call, and mid-delivery after every 64
+    datagrams. Needed: :data:`RECEIVE_MARGIN` times that burst (at most 64 datagrams), each
+    charged :data:`comms.node.KERNEL_BYTES_PER_DATAGRAM` by the kernel.
+    """
+    per_period = max(1, n_senders) * (1 + math.ceil(heartbeat_hz / rate_hz)) * (2 if duplicates else 1)
+    return RECEIVE_MARGIN * min(_DRAIN_EVERY, per_period) * KERNEL_BYTES_PER_DATAGRAM
+
+
+def _order(n: NodeId) -> tuple[int, int]:
+    """UAVs by number, then leaders by number."""
+    return (0 if n.kind == "uav" else 1, n.number)
 
 
 def _node(n: NodeLike) -> NodeId:
@@ -92,12 +142,16 @@ class _Link:
     receiver_outages: tuple[Outage, ...]
     ideal: bool
     """The impairment is ideal: the emulator is bypassed (nothing to draw)."""
+    sender_sid: int = 0
+    """The sender's system id (as the receiver counts arrivals)."""
+    lost_by_os: int = 0
+    """Datagrams sent that did not arrive in the deliver call that sent them."""
     sent: int = 0
     delivered: int = 0
     dropped_receiver_down: int = 0
     sent_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
     delivered_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
-    latencies: list[float] = field(default_factory=list)
+    latencies: Counter[float] = field(default_factory=Counter)  # latency (s) -> count: bounded memory
     """s: delivery minus sampling time of each delivered packet's first copy."""
 
 
@@ -120,14 +174,15 @@ class CommsNetwork:
     Parameters
     ----------
     uav_ids:
-        UAV numbers (1..100; UAV i has system id i).
+        UAV numbers (UAV i has system id i; with the leaders, at most 254 ids:
+        :func:`comms.messages.check_system_ids`, else :class:`comms.messages.SystemIdError`).
     edges:
         ``(receiver, sender)`` UAV pairs: ``receiver`` receives ``sender``'s state.
     leader_of:
         ``uav -> leader number`` for the leader-informed UAVs (theta_i = 1). Leader k has
-        system id 100 + k.
+        system id 255 - k.
     seed:
-        Seeds every link's random stream and, unless ``key`` is given, the signing key.
+        Seeds every link's random stream (never the signing key).
     impairment, link_impairments, sender_impairments:
         Default link impairment, overrides per ``(sender, receiver)`` and per sender.
     node_outages:
@@ -137,13 +192,19 @@ class CommsNetwork:
     signing:
         MAVLink 2 signing on every link (default) and rejection of unauthenticated packets.
     key:
-        The 32-byte secret key; default :func:`comms.signing.derive_key` ``(seed)``.
+        The 32-byte secret key; default: a fresh random one (:func:`comms.signing.new_key`),
+        held in memory only. Give one only for byte-identical ``.tlog`` files: whoever knows it
+        can sign packets.
     tlog_path:
         Where to write the .tlog of every datagram that crossed a socket, or None.
     stale_policy, stale_timeout:
         ``"hold"`` or ``"drop"`` (after ``stale_timeout`` s), see :mod:`comms.neighbours`.
     trace:
         Keep :attr:`events`, one tuple per packet fate (for tests and debugging).
+    receive_buffer:
+        Bytes of SO_RCVBUF to request per socket; default: :func:`receive_buffer_bytes` of the
+        node's traffic, at least :data:`MIN_RECEIVE_BUFFER`. A warning is logged when the OS
+        grants less than the traffic needs.
     """
 
     def __init__(
@@ -165,6 +226,7 @@ class CommsNetwork:
         stale_policy: str = "hold",
         stale_timeout: float = 0.5,
         trace: bool = False,
+        receive_buffer: int | None = None,
     ) -> None:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
@@ -175,9 +237,16 @@ class CommsNetwork:
         self.rate_hz = float(rate_hz)
         self.heartbeat_hz = float(heartbeat_hz)
         self.signing = bool(signing)
-        self._key = (key if key is not None else derive_key(seed)) if signing else None
+        self._key = (key if key is not None else new_key()) if signing else None
         self.key_fingerprint: str | None = key_fingerprint(self._key) if self._key is not None else None
         """sha256 (hex) of the signing key; None without signing."""
+        self.max_ahead: float = 1.0 / self.rate_hz + _MS_QUANTUM
+        """s: a packet whose sampling time (time_boot_ms) or signing timestamp is further ahead of
+        the receiver's simulation time is refused: one publication period, plus the 0.5 ms
+        quantisation of time_boot_ms. Nothing genuine is ever ahead."""
+        if receive_buffer is not None and (isinstance(receive_buffer, bool) or not isinstance(receive_buffer, int)
+                                           or receive_buffer < 1):
+            raise ValueError(f"receive_buffer must be an int >= 1 (bytes), got {receive_buffer!r}")
 
         uavs = [NodeId.uav(i) for i in uav_ids]
         if len(set(uavs)) != len(uavs):
@@ -202,10 +271,11 @@ class CommsNetwork:
             leader = NodeId.leader(k)
             leaders.add(leader)
             routes.add((leader, receiver))
+        check_system_ids(max((u.number for u in uavs), default=0), max((k.number for k in leaders), default=0))
         self.uavs: tuple[NodeId, ...] = tuple(sorted(uavs, key=lambda n: n.system_id))
-        self.leaders: tuple[NodeId, ...] = tuple(sorted(leaders, key=lambda n: n.system_id))
+        self.leaders: tuple[NodeId, ...] = tuple(sorted(leaders, key=lambda n: n.number))
         self.nodes: tuple[NodeId, ...] = self.uavs + self.leaders
-        ordered = sorted(routes, key=lambda r: (r[0].system_id, r[1].system_id))
+        ordered = sorted(routes, key=lambda r: (_order(r[0]), _order(r[1])))
 
         default = impairment if impairment is not None else LinkImpairment()
         per_link = {(_node(s), _node(r)): imp for (s, r), imp in (link_impairments or {}).items()}
@@ -231,7 +301,16 @@ class CommsNetwork:
         try:
             for n in self.nodes:
                 senders = [s for s, r in ordered if r == n]
-                self._mav[n] = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known)
+                duplicates = any(per_link.get((s, n), per_sender.get(s, default)).duplicate > 0 for s in senders)
+                needed = receive_buffer_bytes(len(senders), self.rate_hz, self.heartbeat_hz, duplicates)
+                mav = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known,
+                                  max_ahead=self.max_ahead,
+                                  receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER))
+                self._mav[n] = mav
+                if senders and mav.receive_buffer < needed:
+                    logger.warning("%s: the OS granted %d bytes of receive buffer, less than the %d bytes its "
+                                   "traffic needs (raise net.core.rmem_max); genuine datagrams may be lost by the "
+                                   "OS (counted as lost_by_os)", n.label, mav.receive_buffer, needed)
                 if n.kind == "uav":
                     self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
             self._links: list[_Link] = []
@@ -242,13 +321,18 @@ class CommsNetwork:
                 imp = per_link.get((s, r), per_sender.get(s, default))
                 emulator = LinkEmulator(imp, link_rng(seed, s.system_id, r.system_id))
                 link = _Link(s, r, emulator, self._mav[s], self._mav[r],
-                             self._outages.get(r, ()), imp.ideal and imp.reorder == 0.0)
+                             self._outages.get(r, ()), imp.ideal and imp.reorder == 0.0, s.system_id)
                 self._links.append(link)
                 self._senders[s].links.append(link)
                 self._mav[s].add_link(r)
+            self._in_links: dict[NodeId, list[_Link]] = {n: [lk for lk in self._links if lk.receiver == n]
+                                                         for n in self.nodes}
             self._by_uav = {n.number: self._senders[n] for n in self.uavs}
             self._by_leader = {n.number: self._senders[n] for n in self.leaders}
             self._addresses = frozenset(m.address for m in self._mav.values())
+            by_address = {m.address: m.node.system_id for m in self._mav.values()}
+            for m in self._mav.values():
+                m.set_network(by_address)
             self._selector = selectors.DefaultSelector()
             for m in self._mav.values():
                 self._selector.register(m, selectors.EVENT_READ, m)
@@ -267,6 +351,8 @@ class CommsNetwork:
         ``sent``, ``lost_bernoulli``, ``lost_burst``, ``lost_outage``, ``receiver_down``,
         ``delivered``; t is the send or the (emulated) delivery time."""
         self._trace = trace
+        self._lost_by_os = 0  # datagrams sent that did not arrive in their deliver call, so far
+        self._loss_warnings = 0
         logger.info(
             "comms network: %d UAVs, %d leaders, %d links, %.0f Hz, signing %s, seed %d",
             len(self.uavs), len(self.leaders), len(self._links), self.rate_hz,
@@ -371,10 +457,12 @@ class CommsNetwork:
 
     # ----------------------------------------------------------------- delivery
     def deliver(self, t: float) -> int:
-        """Send every queued datagram due by sim time ``t`` (s), then drain all sockets.
+        """Read what is waiting on the sockets, send every queued datagram due by sim time
+        ``t`` (s), and read them.
 
         Returns the number of datagrams sent through the OS. Neighbour tables are up to date
-        for ``view(uav, t)`` when it returns.
+        for ``view(uav, t)`` when it returns. Datagrams sent that did not arrive in this call
+        are counted per link (``lost_by_os``) and logged as a warning.
         """
         if self._closed:
             raise RuntimeError("the network is closed")
@@ -384,7 +472,14 @@ class CommsNetwork:
             raise ValueError(f"deliver: time went backwards ({t} s after {self._last_deliver} s)")
         self._last_deliver = t
         queue, tlog, trace = self._queue, self._tlog, self._trace
-        pending: dict[MavlinkNode, int] = {}
+        lost_before = self._lost_by_os
+        # First, whatever is readable (foreign traffic, or late datagrams) since the last call,
+        # at most one receive queue's worth per socket: it must not take the room of the
+        # genuine datagrams about to be sent. (Reading more, or right before each socket's
+        # first send, measured no better against a flood: docs/comms.md.)
+        for key, _ in self._selector.select(0):
+            self._drain(key.data, t, 0)
+        pending: dict[MavlinkNode, int] = {}  # datagrams sent since the receiver was last read
         sent = 0
         horizon = t + _TIME_TOL
         heappop = heapq.heappop
@@ -403,7 +498,7 @@ class CommsNetwork:
             link.delivered += 1
             link.delivered_by_type[msg_type] += 1
             if first:
-                link.latencies.append(t_arrival - t_sample)
+                link.latencies[t_arrival - t_sample] += 1
             if trace:
                 self.events.append(("delivered", t_arrival, link.sender.label, link.receiver.label, msg_type))
             count = pending.get(receiver, 0) + 1
@@ -414,19 +509,42 @@ class CommsNetwork:
         for receiver, expected in pending.items():
             if expected:
                 self._drain(receiver, t, expected)
-        # Anything still readable is foreign (or queued behind foreign datagrams): drain it.
-        for key, _ in self._selector.select(0):
-            self._drain(key.data, t, 0)
+        if self._lost_by_os > lost_before:
+            self._warn_lost(t, self._lost_by_os - lost_before)
         return sent
 
     def _drain(self, mav: MavlinkNode, t: float, expected: int) -> None:
-        accepted = mav.receive(t, expected, self._addresses)
+        accepted = mav.receive(t, expected)
+        if mav.missing:
+            self._count_lost(mav)
         table = self._tables.get(mav.node)
         if table is None:
             return
         for a in accepted:
             if a.sample is not None:
                 table.update(a.sender, a.sample)
+
+    def _count_lost(self, mav: MavlinkNode) -> None:
+        """After a receive call that missed datagrams: book, per link into ``mav``, what was
+        sent on it and has not arrived (nor been booked as lost before)."""
+        arrived = mav.counters.arrived
+        for link in self._in_links[mav.node]:
+            outstanding = link.delivered - arrived[link.sender_sid] - link.lost_by_os
+            if outstanding > 0:
+                link.lost_by_os += outstanding
+                self._lost_by_os += outstanding
+
+    def _warn_lost(self, t: float, n: int) -> None:
+        """Log genuine datagrams lost by the OS (the first few deliver calls, then only the total)."""
+        self._loss_warnings += 1
+        if self._loss_warnings <= _LOSS_WARNINGS:
+            links = ", ".join(f"{r.sender} -> {r.receiver}: {r.lost_by_os}" for r in self._link_records()
+                              if r.lost_by_os)
+            logger.warning("t = %.3f s: %d genuine datagram(s) sent were lost by the OS (not by the emulated "
+                           "links; e.g. a receive queue filled by a local flood); %d so far (%s): the results "
+                           "are not the scenario's%s", t, n, self._lost_by_os, links,
+                           "; further losses are counted, not logged" if self._loss_warnings == _LOSS_WARNINGS
+                           else "")
 
     # --------------------------------------------------------------------- view
     def view(self, uav: NodeLike, t: float) -> dict[NodeId, NeighbourState]:
@@ -444,28 +562,11 @@ class CommsNetwork:
     # ------------------------------------------------------------------ records
     def records(self) -> CommsRecords:
         """Per-link and per-node records so far (plain dataclasses; see :mod:`comms.records`)."""
-        links: list[LinkRecord] = []
-        for link in self._links:
-            c = link.emulator.counters
-            rc = self._mav[link.receiver].counters
-            sid = link.sender.system_id
-            accepted = rc.accepted_by_type[sid]
-            links.append(LinkRecord(
-                sender=link.sender.label, receiver=link.receiver.label,
-                sender_system_id=sid, receiver_system_id=link.receiver.system_id,
-                link_id=link_id(link.receiver.system_id),
-                sent=link.sent, dropped_bernoulli=c.lost_bernoulli, dropped_burst=c.lost_burst,
-                dropped_outage=c.lost_outage, dropped_receiver_down=link.dropped_receiver_down,
-                duplicated=c.duplicated, reordered=c.reordered, delivered=link.delivered,
-                accepted=sum(accepted.values()), seq_gaps=rc.seq_gaps[sid],
-                rejected={r.value: rc.rejected[sid].get(r.value, 0) for r in Rejection},
-                sent_by_type=dict(link.sent_by_type), delivered_by_type=dict(link.delivered_by_type),
-                accepted_by_type={k: accepted.get(k, 0) for k in MESSAGE_TYPES},
-                latency=latency_stats(link.latencies),
-            ))
+        links = self._link_records()
         nodes: list[NodeRecord] = []
         for n in self.nodes:
-            c = self._mav[n].counters
+            mav = self._mav[n]
+            c = mav.counters
             rejected: Counter[str] = Counter()
             for counts in c.rejected.values():
                 rejected.update(counts)
@@ -482,13 +583,44 @@ class CommsNetwork:
                 seq_repeats={labels[s]: g for s, g in c.seq_repeats.items()},
                 states_ignored_old=table.ignored_old if table is not None else 0,
                 states_ignored_duplicate=table.ignored_duplicate if table is not None else 0,
-                missing_from_os=c.missing_from_os,
+                lost_by_os=sum(lk.lost_by_os for lk in self._in_links[n]),
+                late_from_os=sum(max(0, c.arrived[lk.sender_sid] - (lk.delivered - lk.lost_by_os))
+                                 for lk in self._in_links[n]),
+                socket_drops=mav.socket_drops, receive_buffer=mav.receive_buffer,
             ))
-        return CommsRecords(self.seed, self.signing, self.key_fingerprint, self.rate_hz, links, nodes)
+        counter = sorted({m.drop_counter for m in self._mav.values()})
+        return CommsRecords(self.seed, self.signing, self.key_fingerprint, self.rate_hz, links, nodes,
+                            max_ahead=self.max_ahead, socket_drop_counter="; ".join(counter))
+
+    def _link_records(self) -> list[LinkRecord]:
+        links: list[LinkRecord] = []
+        for link in self._links:
+            c = link.emulator.counters
+            rc = self._mav[link.receiver].counters
+            sid = link.sender.system_id
+            accepted = rc.accepted_by_type[sid]
+            links.append(LinkRecord(
+                sender=link.sender.label, receiver=link.receiver.label,
+                sender_system_id=sid, receiver_system_id=link.receiver.system_id,
+                link_id=link_id(link.receiver.system_id),
+                sent=link.sent, dropped_bernoulli=c.lost_bernoulli, dropped_burst=c.lost_burst,
+                dropped_outage=c.lost_outage, dropped_receiver_down=link.dropped_receiver_down,
+                duplicated=c.duplicated, reordered=c.reordered, delivered=link.delivered,
+                lost_by_os=link.lost_by_os, accepted=sum(accepted.values()), seq_gaps=rc.seq_gaps[sid],
+                rejected={r.value: rc.rejected[sid].get(r.value, 0) for r in Rejection},
+                sent_by_type=dict(link.sent_by_type), delivered_by_type=dict(link.delivered_by_type),
+                accepted_by_type={k: accepted.get(k, 0) for k in MESSAGE_TYPES},
+                latency=latency_stats(link.latencies),
+            ))
+        return links
 
     # ------------------------------------------------------------------ closing
     def close(self) -> None:
-        """Close every socket and the tlog (idempotent); records stay readable."""
+        """Close every socket and the tlog (idempotent); records stay readable. Logs a warning
+        with the total when genuine datagrams were lost by the OS."""
+        if not self._closed and getattr(self, "_lost_by_os", 0):
+            logger.warning("%d genuine datagram(s) were lost by the OS during this network's run (lost_by_os "
+                           "in comms.csv): the results are not the scenario's", self._lost_by_os)
         self._closed = True
         selector = getattr(self, "_selector", None)
         if selector is not None:

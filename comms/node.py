@@ -6,34 +6,57 @@ id, see :mod:`comms.signing`). :meth:`MavlinkNode.pack` frames and signs a paylo
 :meth:`MavlinkNode.send` puts a datagram on the wire. WHEN a datagram is sent is the
 network's business (:mod:`comms.network`), not the node's.
 
-Receiving (:meth:`MavlinkNode.receive`): the socket is drained without blocking; every datagram
-goes through, in this order, and stops at the first failure, which is counted:
+Receiving (:meth:`MavlinkNode.receive`): the socket is read without blocking, at most a bounded
+number of datagrams per call; every datagram goes through, in this order, and stops at the first
+failure, which is counted:
 
-1. framing and CRC (:func:`comms.messages.parse_datagram`) -> ``bad[reason]``;
+1. framing and CRC (:func:`comms.messages.parse_datagram`; empty datagrams and datagrams without
+   a MAVLink start byte are counted before any parsing) -> ``bad[reason]``;
 2. the source: a (system, component) of one of this node's senders, else ``bad`` with
    ``unknown_system`` or ``not_neighbour``;
-3. authentication, when signing is on (:class:`comms.signing.SignatureVerifier`) ->
-   ``rejected[sender][reason]``;
-4. sequence accounting (gaps per sender, as ``mavutil`` counts them);
-5. content: HEARTBEAT from anyone; LOCAL_POSITION_NED only from UAVs; POSITION_TARGET_LOCAL_NED
-   only from leaders -> else ``bad[unexpected_message]``.
+3. authentication, when signing is on (:meth:`comms.signing.SignatureVerifier.verify`, which
+   records nothing) -> ``rejected[sender][reason]``;
+4. content: HEARTBEAT from anyone; LOCAL_POSITION_NED only from UAVs; POSITION_TARGET_LOCAL_NED
+   only from leaders -> else ``bad[unexpected_message]``; a state must be finite, within
+   :data:`comms.messages.MAX_POSITION_M` and :data:`comms.messages.MAX_SPEED_M_S`, and sampled
+   no later than ``max_ahead`` s after the receiver's simulation time -> else
+   ``rejected[sender]`` with ``non_finite``, ``implausible`` or ``future_sample``;
+5. only then: the signing timestamp is recorded in its stream
+   (:meth:`comms.signing.SignatureVerifier.record`) and the sequence accounted (gaps per
+   sender, as ``mavutil`` counts them).
 
-Nothing raises on hostile input; the node keeps working.
+A refused packet therefore changes no stream and no neighbour table. Nothing raises on hostile
+input; the node keeps working.
+
+Losses in the OS: the network tells :meth:`MavlinkNode.receive` how many datagrams it has just
+sent here; the node counts what arrives from each sender's address (``counters.arrived``) and
+how many did not arrive in that call (:attr:`MavlinkNode.missing`), which the network books per
+link (``lost_by_os``). The kernel's own drop counter of the socket (``sk_drops``: datagrams
+refused because the receive queue was full, foreign ones included) is read from the
+``SO_RXQ_OVFL`` ancillary data of the datagrams read while draining foreign traffic and, when
+genuine datagrams are missing (and for the records), directly with ``SO_MEMINFO``: ``SO_RXQ_OVFL``
+alone reports it only with a datagram queued after the drop. Both are Linux-only (elsewhere
+:attr:`MavlinkNode.socket_drops` is None and a missing datagram is waited for up to ``timeout``).
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import select
 import socket
+import struct
+import sys
 import time
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 from comms.messages import (
     MAX_PACKET_LEN,
+    MAX_POSITION_M,
+    MAX_SPEED_M_S,
     BadPacket,
     NodeId,
     PacketError,
@@ -43,17 +66,40 @@ from comms.messages import (
     parse_datagram,
     state_from_frame,
 )
-from comms.signing import SignatureVerifier, link_id, next_timestamp, sign_packet
+from comms.signing import (
+    Rejection,
+    SignatureVerifier,
+    link_id,
+    next_timestamp,
+    sign_packet,
+)
 
-__all__ = ["HOST", "Accepted", "MavlinkNode", "NodeCounters"]
+__all__ = ["HOST", "KERNEL_BYTES_PER_DATAGRAM", "Accepted", "MavlinkNode", "NodeCounters"]
 
 logger = logging.getLogger(__name__)
 
 #: Every socket is bound to the loopback interface.
 HOST = "127.0.0.1"
-_RECEIVE_BUFFER = 1 << 20  # bytes requested for SO_RCVBUF (the kernel may cap it)
+#: Kernel memory one queued datagram of up to MAX_PACKET_LEN bytes is charged against SO_RCVBUF
+#: (the skb's truesize): 832 bytes for up to ~200 bytes and 1,280 for 280 bytes, measured on
+#: Linux 6.18; 1,536 leaves room for other kernels.
+KERNEL_BYTES_PER_DATAGRAM = 1536
+#: The smallest a queued datagram can be charged (bytes): bounds how many one receive queue holds.
+_MIN_DATAGRAM_CHARGE = 512
 _RECV_SIZE = MAX_PACKET_LEN + 1
 _STATE_MESSAGE = {"uav": "LOCAL_POSITION_NED", "leader": "POSITION_TARGET_LOCAL_NED"}
+_MAGIC = (0xFD, 0xFE)  # MAVLink 2 and 1 start bytes
+_MAX_POSITION2 = MAX_POSITION_M * MAX_POSITION_M
+_MAX_SPEED2 = MAX_SPEED_M_S * MAX_SPEED_M_S
+#: Once the kernel's drop counter rose, a missing datagram is waited for this long at most (s).
+_DROP_GRACE = 0.02
+_LINUX = sys.platform.startswith("linux")
+#: Linux socket options Python does not name: the drop counter as ancillary data, and sk_meminfo.
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40 if _LINUX else None)
+_SO_MEMINFO = getattr(socket, "SO_MEMINFO", 55 if _LINUX else None)
+_MEMINFO = struct.Struct("9I")  # sk_meminfo: ..., SK_MEMINFO_DROPS is the 9th (Linux >= 4.12)
+_ANC_SIZE = socket.CMSG_SPACE(4)
+_SOL_SOCKET = socket.SOL_SOCKET
 
 
 @dataclass
@@ -92,8 +138,9 @@ class NodeCounters:
     """Packets missing per sender, from the seq field: sum of (seq - last - 1) mod 256."""
     seq_repeats: dict[int, int] = field(default_factory=dict)
     """Authentic packets repeating the previous seq (duplicates; only possible unsigned)."""
-    missing_from_os: int = 0
-    """Datagrams the network sent that did not show up in the socket in time (should stay 0)."""
+    arrived: Counter[int] = field(default_factory=Counter)
+    """Per sender system id: datagrams read from that node's socket address (the network
+    compares them with what it sent to count losses in the OS)."""
 
 
 class MavlinkNode:
@@ -110,6 +157,12 @@ class MavlinkNode:
     known_system_ids:
         System ids of every node of the network (to tell ``not_neighbour`` from
         ``unknown_system``).
+    max_ahead:
+        s: how far a signing timestamp or a sampling time may lie ahead of the receiver's
+        simulation time (the network: one publication period plus 0.5 ms).
+    receive_buffer:
+        Bytes of SO_RCVBUF to request (the OS may grant less, or, as Linux does, twice as much
+        for its bookkeeping); :attr:`receive_buffer` is what it granted.
     """
 
     def __init__(
@@ -119,32 +172,95 @@ class MavlinkNode:
         key: bytes | None,
         senders: Iterable[NodeId],
         known_system_ids: Iterable[int],
+        max_ahead: float,
+        receive_buffer: int,
     ) -> None:
+        if not (math.isfinite(max_ahead) and max_ahead >= 0.0):
+            raise ValueError(f"max_ahead must be finite and >= 0 s, got {max_ahead!r}")
         self.node = node
         self._key = key
         self._senders = {s.system_id: s for s in senders}
         self._known = frozenset(known_system_ids)
-        self._verifier = SignatureVerifier(key, link_id(node.system_id)) if key is not None else None
+        self._max_ahead = float(max_ahead)
+        self._verifier = (SignatureVerifier(key, link_id(node.system_id), max_ahead=max_ahead)
+                          if key is not None else None)
         self._sysid, self._compid = node.system_id, node.component_id
         self._out: dict[int, _OutLink] = {}
         self._last_seq: dict[int, int] = {}
+        self._network: Mapping[tuple[str, int], int] = {}
         self.counters = NodeCounters()
+        self.missing = 0
+        """Datagrams the last :meth:`receive` call expected that did not arrive."""
         for sysid in self._senders:
             self.counters.rejected[sysid] = Counter()
             self.counters.accepted_by_type[sysid] = Counter()
             self.counters.seq_gaps[sysid] = 0
             self.counters.seq_repeats[sysid] = 0
+            self.counters.arrived[sysid] = 0
+        self._rxq_ovfl = False
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, _RECEIVE_BUFFER)
+            self._sock.setsockopt(_SOL_SOCKET, socket.SO_RCVBUF, max(1, int(receive_buffer)))
+            self.drop_counter: str = self._enable_drop_counter()
+            """How the kernel's drop counter of the socket is read, or why it cannot be."""
             self._sock.bind((HOST, 0))
             self._sock.setblocking(False)
         except OSError:
             self._sock.close()
             raise
+        self.receive_buffer: int = self._sock.getsockopt(_SOL_SOCKET, socket.SO_RCVBUF)
+        """Bytes of receive queue the OS granted (queued datagrams are charged their kernel size)."""
+        self.capacity: int = max(1, self.receive_buffer // _MIN_DATAGRAM_CHARGE)
+        """At most this many datagrams fit the receive queue at once."""
+        self._drops_seen = 0
+        meminfo = self._kernel_drops() is not None
+        self._counts_drops = self._rxq_ovfl or meminfo
+        if self._rxq_ovfl and not meminfo:
+            self.drop_counter = "SO_RXQ_OVFL (SO_MEMINFO unavailable: drops seen with later datagrams only)"
+        elif meminfo and not self._rxq_ovfl:
+            self.drop_counter = f"SO_MEMINFO ({self.drop_counter})"
         self.address: tuple[str, int] = self._sock.getsockname()
         """(host, port) this node receives on; the port is chosen by the OS."""
-        logger.debug("%s (sysid %d) bound to %s:%d", node.label, node.system_id, *self.address)
+        logger.debug("%s (sysid %d) bound to %s:%d, receive buffer %d bytes", node.label, node.system_id,
+                     *self.address, self.receive_buffer)
+
+    def _enable_drop_counter(self) -> str:
+        """Ask for the kernel's drop counter with every datagram; how drops are read, or why not."""
+        if _SO_RXQ_OVFL is None:
+            return f"unavailable: SO_RXQ_OVFL is Linux-only (platform {sys.platform})"
+        try:
+            self._sock.setsockopt(_SOL_SOCKET, _SO_RXQ_OVFL, 1)
+        except OSError as err:
+            return f"unavailable: setsockopt(SO_RXQ_OVFL) failed: {err}"
+        self._rxq_ovfl = True
+        return "SO_RXQ_OVFL, SO_MEMINFO"
+
+    def set_network(self, senders_by_address: Mapping[tuple[str, int], int]) -> None:
+        """The network's own sockets: (host, port) -> system id of the node sending from it."""
+        self._network = dict(senders_by_address)
+
+    @property
+    def socket_drops(self) -> int | None:
+        """Datagrams the kernel refused for this socket so far (its receive queue was full),
+        foreign ones included; None if the OS does not tell."""
+        if not self._counts_drops:
+            return None
+        direct = self._kernel_drops()
+        if direct is not None:
+            self._drops_seen = max(self._drops_seen, direct)
+        return self._drops_seen
+
+    def _kernel_drops(self) -> int | None:
+        """sk_drops through SO_MEMINFO (Linux >= 4.12), None if unavailable."""
+        if _SO_MEMINFO is None or self._sock.fileno() < 0:
+            return None
+        try:
+            raw = self._sock.getsockopt(_SOL_SOCKET, _SO_MEMINFO, _MEMINFO.size)
+        except OSError:
+            return None
+        if len(raw) < _MEMINFO.size:
+            return None
+        return _MEMINFO.unpack(raw)[8]
 
     # ---------------------------------------------------------------- sending
     def add_link(self, receiver: NodeId) -> None:
@@ -166,53 +282,94 @@ class MavlinkNode:
         self._sock.sendto(datagram, address)
 
     # -------------------------------------------------------------- receiving
-    def receive(
-        self, now: float, expected: int = 0, network: frozenset[tuple[str, int]] = frozenset(), timeout: float = 1.0
-    ) -> list[Accepted]:
+    def receive(self, now: float, expected: int = 0, timeout: float = 1.0) -> list[Accepted]:
         """Read datagrams from the socket and return the accepted messages in arrival order.
 
-        ``now``: the receiver's simulation time (s). ``expected``: datagrams the network has just
-        sent here from the addresses in ``network``. With ``expected > 0`` the call reads until
-        that many came from the network (waiting up to ``timeout`` s of wall time if the OS is
-        slow), so that delivery never depends on OS timing; with ``expected == 0`` it drains
-        the socket. Datagrams from other addresses are processed (and counted as foreign) too.
+        ``now``: the receiver's simulation time (s). ``expected``: datagrams the network has
+        just sent here. With ``expected > 0`` the call reads until that many came from the
+        network's addresses, so that delivery never depends on OS timing; it gives up on the
+        rest (:attr:`missing`) when the socket is empty and the kernel's drop counter rose
+        (after at most 20 ms more), after ``timeout`` s of wall time otherwise, or after
+        :attr:`capacity` datagrams more than expected (the queue is first in, first out, so by
+        then everything sent before the call has been read). With ``expected == 0`` it drains
+        the socket, at most :attr:`capacity` datagrams. Datagrams from addresses outside the
+        network are processed (and counted as foreign) too; arrivals from the network's
+        addresses are counted per sender (``counters.arrived``).
         """
         out: list[Accepted] = []
-        sock, process = self._sock, self._process
-        from_network = 0
-        deadline: float | None = None
-        while expected == 0 or from_network < expected:
+        sock, process, network, counters = self._sock, self._process, self._network, self.counters
+        arrived = counters.arrived
+        missing = expected
+        limit = expected + self.capacity
+        reads = 0
+        deadline: list[float] = []
+        # Announced (genuine) traffic is read with recvfrom; a drain, which reads what nobody
+        # announced (foreign traffic), with recvmsg and the kernel's drop counter (SO_RXQ_OVFL).
+        draining = not expected and self._rxq_ovfl
+        recvfrom, recvmsg = sock.recvfrom, sock.recvmsg
+        while reads < limit:
             try:
                 # One byte more than the largest packet: a longer datagram is cut, still oversized.
-                data, addr = sock.recvfrom(_RECV_SIZE)
+                if draining:
+                    data, ancdata, _, addr = recvmsg(_RECV_SIZE, _ANC_SIZE)
+                    if ancdata:
+                        self._note_drops(ancdata)
+                else:
+                    data, addr = recvfrom(_RECV_SIZE)
             except BlockingIOError:
-                if from_network >= expected:
-                    break
-                if deadline is None:
-                    deadline = time.monotonic() + timeout
-                remaining = deadline - time.monotonic()
-                if remaining <= 0.0:
-                    self.counters.missing_from_os += expected - from_network
-                    logger.warning("%s: %d datagram(s) did not arrive within %.1f s",
-                                   self.node.label, expected - from_network, timeout)
-                    break
-                select.select([sock], [], [], remaining)
-                continue
+                if missing > 0 and self._wait(deadline, timeout):
+                    continue
+                break
             except OSError as err:  # e.g. an ICMP error surfaced on the socket
+                reads += 1
                 logger.debug("%s: recv error %s", self.node.label, err)
                 continue
-            if addr in network:
-                from_network += 1
+            reads += 1
+            sender = network.get(addr)
+            if sender is None:
+                counters.foreign_datagrams += 1
             else:
-                self.counters.foreign_datagrams += 1
+                arrived[sender] += 1
+                missing -= 1
             accepted = process(data, now)
             if accepted is not None:
                 out.append(accepted)
+            if expected and missing <= 0:
+                break
+        if missing > 0:
+            self.missing = missing
+            logger.debug("%s: %d datagram(s) sent here did not arrive", self.node.label, missing)
+        else:
+            self.missing = 0
         return out
+
+    def _wait(self, deadline: list[float], timeout: float) -> bool:
+        """The socket is empty but datagrams are missing: wait for more (True) or give up
+        (False). ``deadline`` holds the wall-clock deadline of the call once set."""
+        wall = time.monotonic()
+        if not deadline:
+            deadline.append(wall + timeout)
+        drops = self._kernel_drops()
+        if drops is not None and drops > self._drops_seen:  # the kernel dropped some: lost
+            self._drops_seen = drops
+            deadline[0] = min(deadline[0], wall + _DROP_GRACE)
+        if wall >= deadline[0]:
+            return False
+        select.select([self._sock], [], [], deadline[0] - wall)
+        return True
+
+    def _note_drops(self, ancdata: list[tuple[int, int, bytes]]) -> None:
+        """The kernel's drop counter from SO_RXQ_OVFL ancillary data (sent only once nonzero)."""
+        for level, kind, value in ancdata:
+            if level == _SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                self._drops_seen = max(self._drops_seen, int.from_bytes(value[:4], sys.byteorder))
 
     def _process(self, data: bytes, now: float) -> Accepted | None:
         c = self.counters
         c.datagrams += 1
+        if not data or data[0] not in _MAGIC and len(data) <= MAX_PACKET_LEN:  # garbage: no parsing
+            c.bad[BadPacket.MALFORMED.value if data else BadPacket.TRUNCATED.value] += 1
+            return None
         try:
             frame = parse_datagram(data)
         except PacketError as err:
@@ -227,20 +384,14 @@ class MavlinkNode:
             logger.debug("%s: dropped a packet from %d/%d: %s", self.node.label, sysid,
                          frame.component_id, reason.value)
             return None
-        if self._verifier is not None:
-            rejection = self._verifier.check(data, frame.signed, sysid, frame.component_id, now)
+        verifier = self._verifier
+        if verifier is not None:
+            rejection = verifier.verify(data, frame.signed, sysid, frame.component_id, now)
             if rejection is not None:
                 c.rejected[sysid][rejection.value] += 1
                 logger.debug("%s: rejected a packet claiming %s: %s", self.node.label, sender.label,
                              rejection.value)
                 return None
-        last = self._last_seq.get(sysid)
-        if last is not None:
-            if frame.seq == last:
-                c.seq_repeats[sysid] += 1
-            else:
-                c.seq_gaps[sysid] += (frame.seq - last - 1) & 0xFF
-        self._last_seq[sysid] = frame.seq
         name = frame.name
         if name == "HEARTBEAT":
             sample = None
@@ -250,17 +401,47 @@ class MavlinkNode:
             except PacketError as err:
                 c.bad[err.reason.value] += 1
                 return None
+            # Content no receiver can trust, signed or not: non-finite, absurd, from the future.
+            x, y, z = sample.position_enu
+            vx, vy, vz = sample.velocity_enu
+            if not (x * x + y * y + z * z <= _MAX_POSITION2 and vx * vx + vy * vy + vz * vz <= _MAX_SPEED2
+                    and sample.sampling_time <= now + self._max_ahead):  # NaN compares false
+                problem = self._implausible(sample, now)
+                c.rejected[sysid][problem.value] += 1
+                logger.debug("%s: rejected a state claiming %s: %s", self.node.label, sender.label, problem.value)
+                return None
         else:
             c.bad[BadPacket.UNEXPECTED_MESSAGE.value] += 1
             return None
+        if verifier is not None:
+            verifier.record(data, sysid, frame.component_id)
+        last = self._last_seq.get(sysid)
+        if last is not None:
+            if frame.seq == last:
+                c.seq_repeats[sysid] += 1
+            else:
+                c.seq_gaps[sysid] += (frame.seq - last - 1) & 0xFF
+        self._last_seq[sysid] = frame.seq
         c.accepted += 1
         c.accepted_by_type[sysid][name] += 1
         return Accepted(sender, name, sample)
+
+    def _implausible(self, sample: StateSample, now: float) -> Rejection:
+        """Why a state failed the content check of :meth:`_process`."""
+        p2 = sum(c * c for c in sample.position_enu)
+        v2 = sum(c * c for c in sample.velocity_enu)
+        if not (math.isfinite(p2) and math.isfinite(v2)):
+            return Rejection.NON_FINITE
+        if p2 > _MAX_POSITION2 or v2 > _MAX_SPEED2:
+            return Rejection.IMPLAUSIBLE
+        return Rejection.FUTURE_SAMPLE
 
     def fileno(self) -> int:
         """The socket's file descriptor (so that nodes can be passed to ``select``)."""
         return self._sock.fileno()
 
     def close(self) -> None:
-        """Close the socket (idempotent)."""
+        """Close the socket (idempotent); :attr:`socket_drops` keeps its last value."""
+        if self._sock.fileno() >= 0:
+            _ = self.socket_drops
         self._sock.close()

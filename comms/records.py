@@ -7,12 +7,15 @@ included), so rows of different runs have the same columns. :meth:`LinkRecord.as
 columns; node rows have one ``seq_gaps_<sender>`` / ``seq_repeats_<sender>`` column per sender of
 that node, so write them with the union of the keys (e.g. ``csv.DictWriter(restval="")``).
 Records never hold the signing key: only its sha256 fingerprint
-(:attr:`CommsRecords.key_fingerprint`).
+(:attr:`CommsRecords.key_fingerprint`). No column depends on the key or on signature bytes, so
+runs of the same seed give the same rows whatever their (random) keys.
 """
 
 from __future__ import annotations
 
 import math
+from collections import Counter
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -37,12 +40,33 @@ class LatencyStats:
     p95: float
 
 
-def latency_stats(samples: list[float]) -> LatencyStats:
-    """Mean, max and 95th percentile (linear interpolation) of latencies in s."""
-    if not samples:
+def latency_stats(samples: Iterable[float] | Mapping[float, int]) -> LatencyStats:
+    """Mean, max and 95th percentile of latencies in s, from the samples or from a histogram
+    ``{latency: count}`` (what a link keeps, so that its memory does not grow with the run's
+    length: in lockstep there are only a few distinct latencies). The percentile is numpy's
+    default (linear interpolation between order statistics), computed on the counts."""
+    counts = samples if isinstance(samples, Mapping) else Counter(float(v) for v in samples)
+    values = sorted(v for v, c in counts.items() if c > 0)
+    if not values:
         return LatencyStats(0, math.nan, math.nan, math.nan)
-    a = np.asarray(samples, dtype=float)
-    return LatencyStats(int(a.size), float(a.mean()), float(a.max()), float(np.percentile(a, 95.0)))
+    weights = np.array([counts[v] for v in values], dtype=np.int64)
+    x = np.array(values, dtype=float)
+    n = int(weights.sum())
+    mean = float(np.dot(x, weights) / n)
+    return LatencyStats(n, mean, float(x[-1]), _percentile(x, np.cumsum(weights), n, 95.0))
+
+
+def _percentile(x: np.ndarray, cumulative: np.ndarray, n: int, q: float) -> float:
+    """numpy.percentile(method="linear") of a sample given as sorted distinct values ``x``
+    and the cumulative counts: the same interpolation formula, so the same bits."""
+    position = q / 100.0 * (n - 1)
+    lo = int(math.floor(position))
+    hi = min(lo + 1, n - 1)
+    a = x[int(np.searchsorted(cumulative, lo, side="right"))]
+    b = x[int(np.searchsorted(cumulative, hi, side="right"))]
+    t = position - lo
+    diff = b - a
+    return float(b - diff * (1.0 - t) if t >= 0.5 else a + diff * t)
 
 
 def _zero_reasons(reasons: type[Rejection] | type[BadPacket]) -> dict[str, int]:
@@ -56,9 +80,11 @@ class LinkRecord:
 
     ``sent`` counts packets handed to the link emulator; ``dropped_*`` its verdicts (plus
     ``dropped_receiver_down``: delivered while the receiving node was down); ``delivered``
-    counts datagrams that crossed a socket (a duplicated packet counts twice); ``accepted`` and
-    ``rejected`` what the receiver made of packets claiming this sender. Latency: from sampling
-    to emulated delivery time of each delivered packet's first copy.
+    counts datagrams sent to the receiver's socket (a duplicated packet counts twice), of which
+    ``lost_by_os`` did not arrive in the ``deliver`` call that sent them (dropped by the OS: the
+    results are then not the scenario's); ``accepted`` and ``rejected`` what the receiver made
+    of packets claiming this sender. Latency: from sampling to emulated delivery time of each
+    delivered packet's first copy.
     """
 
     sender: str
@@ -74,6 +100,8 @@ class LinkRecord:
     duplicated: int = 0
     reordered: int = 0
     delivered: int = 0
+    lost_by_os: int = 0
+    """Datagrams sent on the wire that did not arrive in their deliver call (should stay 0)."""
     accepted: int = 0
     seq_gaps: int = 0
     """Losses as the receiver sees them from the MAVLink seq field."""
@@ -116,7 +144,15 @@ class NodeRecord:
     """State messages older than the neighbour-table entry (reordered)."""
     states_ignored_duplicate: int = 0
     """State messages with the entry's sampling time (duplicates)."""
-    missing_from_os: int = 0
+    lost_by_os: int = 0
+    """Datagrams sent to this node that did not arrive in their deliver call (sum over its links)."""
+    late_from_os: int = 0
+    """Datagrams of the network that arrived after the deliver call that sent them."""
+    socket_drops: int | None = None
+    """The kernel's drop counter of the socket (receive queue full; foreign datagrams included),
+    None where the OS does not tell (:attr:`CommsRecords.socket_drop_counter`)."""
+    receive_buffer: int = 0
+    """Bytes of receive queue the OS granted (SO_RCVBUF as read back)."""
 
     def as_row(self) -> dict[str, Any]:
         """One flat dict (CSV row); per-sender dicts become ``seq_gaps_<sender>`` columns."""
@@ -145,6 +181,29 @@ class CommsRecords:
     rate_hz: float
     links: list[LinkRecord]
     nodes: list[NodeRecord]
+    max_ahead: float = math.nan
+    """s: how far ahead of the receiver's clock a sampling time or signing timestamp may be."""
+    socket_drop_counter: str = ""
+    """How the sockets' kernel drop counters were read (or why they could not be)."""
+
+    @property
+    def lost_by_os(self) -> int:
+        """Genuine datagrams lost by the OS, all links."""
+        return sum(r.lost_by_os for r in self.links)
+
+    def os_losses(self) -> dict[str, Any]:
+        """The ``os_losses`` object of ``run.json``: ``lost_by_os`` (total), ``by_link``
+        (``"sender->receiver"``: count, links with losses only), ``late_from_os`` (total),
+        ``socket_drops`` (node label: kernel drop count, nodes with drops only; None if not
+        readable) and ``socket_drop_counter`` (how it was read)."""
+        readable = all(n.socket_drops is not None for n in self.nodes)
+        return {
+            "lost_by_os": self.lost_by_os,
+            "by_link": {f"{r.sender}->{r.receiver}": r.lost_by_os for r in self.links if r.lost_by_os},
+            "late_from_os": sum(n.late_from_os for n in self.nodes),
+            "socket_drops": {n.node: n.socket_drops for n in self.nodes if n.socket_drops} if readable else None,
+            "socket_drop_counter": self.socket_drop_counter,
+        }
 
     def link_rows(self) -> list[dict[str, Any]]:
         """One flat dict per link."""

@@ -1,13 +1,14 @@
 """MAVLink 2 message signing: keys, deterministic timestamps, link ids and verification.
 
-* Key: 32 bytes per run, :func:`derive_key` from the seed unless one is given. Records carry
-  only :func:`key_fingerprint` (sha256 of the key), never the key. A seed-derived key protects
-  against senders that do not know the seed (the point here: reproducible experiments); give an
-  explicit random key when the seed itself is not secret.
+* Key: 32 bytes per network, fresh from the OS CSPRNG (:func:`new_key`, ``secrets``) unless one
+  is given. It is held in memory only; records carry only :func:`key_fingerprint` (sha256 of the
+  key), never the key. A given key (``comms.key`` of a scenario) makes the signed traffic, and so
+  the ``.tlog``, byte-identical from run to run, but then anyone who has the scenario file can
+  sign packets. :func:`derive_key` (the seed-derived key of earlier versions) is public
+  knowledge and never used by the network.
 * Timestamps: MAVLink counts 10 us units since 2015-01-01T00:00:00Z. Here simulation time 0 IS
   that epoch, so a packet sampled at ``t`` s is stamped ``round(t * 1e5)``, bumped to stay
-  strictly increasing per stream (:func:`next_timestamp`). No wall clock is read, so the same
-  seed gives byte-identical signed traffic.
+  strictly increasing per stream (:func:`next_timestamp`). No wall clock is read.
 * Link ids: the directed link ``sender -> receiver`` signs with link id = the RECEIVER's system
   id (< 255). The link ids of one sender's links are therefore distinct, so a packet captured on
   one of its links and replayed on another is rejected (``wrong_link``).
@@ -15,10 +16,14 @@
   by pymavlink's ``MAVLink.check_signature`` because that one records a stream's timestamp
   before it has checked the signature (a forged packet with a far-future timestamp would then
   make every later genuine packet look like a replay), does not check the link id and reports a
-  single reason. The order is: signature present, signature valid, link id, timestamp. A
+  single reason. The order is: signature present, signature valid, link id, timestamp not ahead
+  of the receiver's clock (by more than ``max_ahead``), timestamp newer than the stream's. A
   timestamp not newer than its stream's newest is refused (MAVLink 2 accepts only increasing
   timestamps): as ``replay`` if it was accepted before (or is older than the last 1024 to 2048
   accepted ones), else as ``out_of_order`` (a packet overtaken on the link, e.g. by jitter).
+  :meth:`SignatureVerifier.verify` records nothing: the receiver calls
+  :meth:`SignatureVerifier.record` only once the packet passed its content checks too, so a
+  rejected packet never advances its stream.
 """
 
 from __future__ import annotations
@@ -26,6 +31,7 @@ from __future__ import annotations
 import bisect
 import hashlib
 import math
+import secrets
 from enum import Enum
 
 __all__ = [
@@ -37,6 +43,7 @@ __all__ = [
     "derive_key",
     "key_fingerprint",
     "link_id",
+    "new_key",
     "next_timestamp",
     "sign_packet",
     "signing_timestamp",
@@ -55,8 +62,15 @@ _REMEMBERED = 1024
 _KEY_DOMAIN = b"uavform/comms/mavlink2-signing-key/v1\x00"
 
 
+def new_key() -> bytes:
+    """A fresh 32-byte secret key from the OS CSPRNG (``secrets.token_bytes``): each network's default."""
+    return secrets.token_bytes(KEY_LEN)
+
+
 def derive_key(seed: int) -> bytes:
-    """The run's 32-byte secret key derived from ``seed`` (>= 0): sha256(domain || seed)."""
+    """sha256(domain || seed): the seed-derived key of earlier versions. NOT a secret (the seed
+    is in the scenario, the domain in the source): the network never uses it. Kept only for
+    code that checks a key is not this one."""
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, got {seed!r}")
     return hashlib.sha256(_KEY_DOMAIN + str(seed).encode("ascii")).digest()
@@ -103,7 +117,9 @@ def sign_packet(frame: bytes, key: bytes, link: int, timestamp: int) -> bytes:
 
 
 class Rejection(str, Enum):
-    """Why a well-formed packet from a known neighbour failed authentication."""
+    """Why a well-formed packet from a known neighbour was refused: authentication (the first
+    seven, :class:`SignatureVerifier`), or content the receiver cannot trust (the last three,
+    checked by :class:`comms.node.MavlinkNode` with or without signing)."""
 
     UNSIGNED = "unsigned"
     """No signature (includes every MAVLink 1 packet)."""
@@ -117,45 +133,86 @@ class Rejection(str, Enum):
     """Timestamp older than the stream's newest but never accepted: overtaken by a later packet."""
     STALE_TIMESTAMP = "stale_timestamp"
     """First packet of a stream more than 60 s behind the receiver's clock."""
+    FUTURE_TIMESTAMP = "future_timestamp"
+    """Signing timestamp ahead of the receiver's clock by more than ``max_ahead``."""
+    NON_FINITE = "non_finite"
+    """A position or velocity component is NaN or infinite."""
+    IMPLAUSIBLE = "implausible"
+    """Position farther than 1e6 m from the origin or speed above 1e3 m/s (norms)."""
+    FUTURE_SAMPLE = "future_sample"
+    """``time_boot_ms`` (the sampling time) ahead of the receiver's clock by more than ``max_ahead``."""
 
 
 class SignatureVerifier:
-    """Verifies incoming signed packets for one receiver (streams: (link id, system, component))."""
+    """Verifies incoming signed packets for one receiver (streams: (link id, system, component)).
 
-    def __init__(self, key: bytes, expected_link_id: int) -> None:
+    ``max_ahead`` (s): how far a signing timestamp may lie ahead of the receiver's simulation
+    time (the network uses one publication period plus the 1 ms quantisation of time_boot_ms:
+    no genuine packet is ever ahead, the margin only absorbs the per-stream bumps).
+    """
+
+    def __init__(self, key: bytes, expected_link_id: int, *, max_ahead: float) -> None:
+        if not (math.isfinite(max_ahead) and max_ahead >= 0.0):
+            raise ValueError(f"max_ahead must be finite and >= 0 s, got {max_ahead!r}")
         self._key = _checked_key(key)
         self._link_id = expected_link_id
+        self._ahead = round(max_ahead * _TICKS_PER_S)
         # Per stream, its accepted timestamps in ascending order (the last 1024 to 2048).
         self._accepted: dict[tuple[int, int, int], list[int]] = {}
+        # The packet last passed by verify(), its stream and timestamp (saves record() the work).
+        self._verified: tuple[bytes, tuple[int, int, int], int] | None = None
 
-    def check(self, packet: bytes, signed: bool, system_id: int, component_id: int, now: float) -> Rejection | None:
+    def verify(self, packet: bytes, signed: bool, system_id: int, component_id: int, now: float) -> Rejection | None:
         """None if ``packet`` (one whole MAVLink frame) is authentic and fresh, else the reason.
 
-        ``now`` is the receiver's simulation time (s), used only for a new stream's first
-        timestamp. A packet is recorded in its stream only after it passed every check.
+        ``now`` is the receiver's simulation time (s). Records nothing: call :meth:`record`
+        once the packet is accepted.
         """
         if not signed:
             return Rejection.UNSIGNED
         if hashlib.sha256(self._key + packet[:-6]).digest()[:6] != packet[-6:]:
             return Rejection.BAD_SIGNATURE
-        link = packet[-13]
-        if link != self._link_id:
+        if packet[-13] != self._link_id:
             return Rejection.WRONG_LINK
         timestamp = int.from_bytes(packet[-12:-6], "little")
-        stream = (link, system_id, component_id)
+        clock = round(now * _TICKS_PER_S)
+        if timestamp > clock + self._ahead:
+            return Rejection.FUTURE_TIMESTAMP
+        stream = (packet[-13], system_id, component_id)
         accepted = self._accepted.get(stream)
         if accepted is None:
-            if timestamp + NEW_STREAM_WINDOW < signing_timestamp(now):
+            if timestamp + NEW_STREAM_WINDOW < clock:
                 return Rejection.STALE_TIMESTAMP
-            self._accepted[stream] = [timestamp]
-            return None
-        if timestamp <= accepted[-1]:
+        elif timestamp <= accepted[-1]:
             # Both are refused, as MAVLink 2 requires; the reason tells them apart.
             i = bisect.bisect_left(accepted, timestamp)
             if i == 0 or accepted[i] == timestamp:
                 return Rejection.REPLAY
             return Rejection.OUT_OF_ORDER
+        self._verified = (packet, stream, timestamp)
+        return None
+
+    def record(self, packet: bytes, system_id: int, component_id: int) -> None:
+        """Record the timestamp of ``packet``, verified by :meth:`verify`, as accepted on its stream."""
+        verified = self._verified
+        if verified is not None and verified[0] is packet:
+            _, stream, timestamp = verified
+        else:
+            timestamp = int.from_bytes(packet[-12:-6], "little")
+            stream = (packet[-13], system_id, component_id)
+        self._verified = None
+        accepted = self._accepted.get(stream)
+        if accepted is None:
+            self._accepted[stream] = [timestamp]
+            return
         accepted.append(timestamp)
         if len(accepted) > 2 * _REMEMBERED:
             del accepted[:_REMEMBERED]
-        return None
+
+    def check(self, packet: bytes, signed: bool, system_id: int, component_id: int, now: float) -> Rejection | None:
+        """:meth:`verify`, then :meth:`record` if the packet passed (for receivers without
+        content checks)."""
+        rejection = self.verify(packet, signed, system_id, component_id, now)
+        if rejection is None:
+            self.record(packet, system_id, component_id)
+        return rejection

@@ -14,8 +14,8 @@ with how the flight ended and its verdict (``completed, converged: <dir>`` or
 
 Exit codes: 0 success (``run``: the flight completed and converged), 1 failure (the solvers
 produced no certified result; ``run``: the flight diverged or did not converge), 2 bad input
-(a rejected scenario, bad arguments, an infeasible problem), 130 interrupted. Errors are one
-line on stderr.
+(a rejected scenario, bad arguments, an infeasible problem), 130 interrupted by SIGINT (Ctrl-C),
+143 by SIGTERM (both handled alike: what was flown is kept). Errors are one line on stderr.
 """
 
 from __future__ import annotations
@@ -88,6 +88,9 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--mavlink-out", default=None, metavar="HOST:PORT",
                      help="mirror the UAVs' HEARTBEAT and LOCAL_POSITION_NED live to this UDP address")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+    run.add_argument("--keep-partial", action="store_true",
+                     help="keep stale partial run directories left by processes that are gone "
+                     "(by default they are reported and removed)")
     run.set_defaults(handler=_run)
 
     build = commands.add_parser(
@@ -206,6 +209,8 @@ def _synthesize(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from controller.synthesis import InfeasibleSynthesis, SynthesisError
+    from orchestrator import signals
+    from orchestrator.results import RunDirectoryError
     from orchestrator.run import run_scenario
     from orchestrator.scenario import ScenarioError, load_scenario
     from plant.fmu_build import FmuBuildError
@@ -232,20 +237,22 @@ def _run(args: argparse.Namespace) -> int:
             return _fail(str(exc), EXIT_USAGE)
     try:
         outcome = run_scenario(scenario, out_root, progress=not args.quiet, realtime=args.realtime,
-                               mavlink_out=mavlink_out)
+                               mavlink_out=mavlink_out, keep_partial=args.keep_partial)
     except InfeasibleSynthesis as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
+    except RunDirectoryError as exc:
+        return _fail(f"--out {exc}", EXIT_USAGE)
     except (SynthesisError, FmuBuildError) as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_FAILED)
-    if not args.quiet:
+    if not args.quiet and outcome.verdict is not None:
         c = outcome.verdict.criterion
         print(f"W = the last {c.window:g} s; converged: max_W_m < {c.tolerance:g} m and u_std_W < "
               f"{c.oscillation_tolerance:g} m/s^2 (columns: docs/results.md)")
         table = outcome.summary[list(SUMMARY_COLUMNS)].rename(columns=SUMMARY_COLUMNS)
         print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
     print(outcome.line)
-    if outcome.status == "interrupted":
-        return EXIT_INTERRUPTED
+    if outcome.status == "interrupted" or outcome.files_missing:
+        return signals.exit_code(EXIT_INTERRUPTED)
     return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
 
 
@@ -281,12 +288,15 @@ def _check_fmu(args: argparse.Namespace) -> int:
             return _fail(str(exc), EXIT_FAILED)
     else:
         path = Path(args.path)
-        if not path.is_file():
+        if not path.exists() and not path.is_symlink():
             return _fail(f"no FMU at {path}", EXIT_USAGE)
     try:
-        fmu = ExtractedFMU(path)
+        fmu = ExtractedFMU(path)  # checks the file first: ValueError "<path>: <problem>"
+    except ValueError as exc:
+        return _fail(str(exc), EXIT_USAGE)
     except Exception as exc:  # noqa: BLE001 - FMPy raises many kinds for a bad file
-        return _fail(f"{path} is not a readable FMU: {exc}", EXIT_USAGE)
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        return _fail(f"{path}: not a readable FMU: {first}", EXIT_USAGE)
     with fmu:
         results = run_checks(fmu)
     width = max(len(r.name) for r in results)
@@ -307,7 +317,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    try:
-        return int(args.handler(args))
-    except KeyboardInterrupt:
-        return _fail("interrupted", EXIT_INTERRUPTED)
+    from orchestrator import signals
+
+    with signals.handle_termination():  # SIGTERM interrupts like Ctrl-C: same clean-up, exit 143
+        try:
+            return int(args.handler(args))
+        except KeyboardInterrupt:
+            return _fail("interrupted", signals.exit_code(EXIT_INTERRUPTED))

@@ -8,7 +8,9 @@ output only and never feeds the controllers.
 
 from __future__ import annotations
 
+import ipaddress
 import logging
+import re
 import socket
 import time
 from collections.abc import Mapping, Sequence
@@ -18,17 +20,88 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from comms.messages import NodeId, heartbeat_message, uav_state_message
 
-__all__ = ["MavlinkMirror", "WallClockPacer", "parse_host_port"]
+__all__ = ["MavlinkMirror", "WallClockPacer", "parse_host_port", "resolve_destination"]
 
 log = logging.getLogger(__name__)
 
 
+_PORT = re.compile(r"[0-9]{1,5}", re.ASCII)
+_THIS_NETWORK = ipaddress.IPv4Network("0.0.0.0/8")
+_BROADCAST = ipaddress.IPv4Address("255.255.255.255")
+_HOST_LABEL = re.compile(r"(?!-)[A-Za-z0-9_-]{1,63}(?<!-)", re.ASCII)
+_DOTTED = re.compile(r"[0-9.]+|0[xX][0-9A-Fa-f.xX]*", re.ASCII)
+
+
+def resolve_destination(host: str, port: int, what: str = "--mavlink-out") -> tuple[str, int]:
+    """The IPv4 UDP address ``(dotted quad, port)`` that ``host``, ``port`` name, resolved once.
+
+    ``host`` is a dotted-quad IPv4 address (strict: no ``127.1`` or hexadecimal shorthand) or
+    an ASCII host name (resolved with :func:`socket.getaddrinfo`, IPv4 UDP; names under
+    ``.invalid`` are refused without a lookup, since RFC 6761 reserves them for names that never
+    resolve). Refused: ports outside 1..65535; what does not resolve; and destinations that are
+    not one host: the unspecified network 0.0.0.0/8, multicast 224.0.0.0/4 (a live mirror goes
+    to one ground station, and multicast would need a TTL and an interface chosen for it) and
+    the reserved 240.0.0.0/4 with the limited broadcast 255.255.255.255 (a subnet-directed
+    broadcast cannot be told from a host address without the netmask; the kernel refuses to
+    send to it without SO_BROADCAST, which the mirror never sets). ValueError with a one-line
+    message starting with ``what`` otherwise.
+    """
+
+    shown = host if host.isascii() and host.isprintable() else repr(host)  # no raw escapes
+
+    def fail(problem: str) -> ValueError:
+        return ValueError(f"{what} {shown}:{port}: {problem}")
+
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise ValueError(f"{what} {shown}:{port!r}: the port must be in 1..65535")
+    if ":" in host or host.startswith("["):
+        raise fail("IPv6 is not supported: the mirror sends IPv4 UDP; give an IPv4 address or "
+                   "a host name")
+    name = host[:-1] if host.endswith(".") else host
+    labels = name.split(".")
+    if _DOTTED.fullmatch(name) is not None:
+        try:
+            address = str(ipaddress.IPv4Address(name))
+        except ipaddress.AddressValueError:
+            raise fail("not a valid IPv4 address (four numbers 0..255 separated by dots)") from None
+    else:
+        if len(name) > 253 or not all(_HOST_LABEL.fullmatch(label) for label in labels):
+            raise fail("not a valid host name (ASCII letters, digits, '-' and '_' in dot-separated "
+                       "labels of 1-63 characters; an internationalized name in its xn-- form)")
+        if labels[-1].lower() == "invalid":
+            raise fail("cannot be resolved (RFC 6761 reserves .invalid for names that never "
+                       "resolve)")
+        try:
+            found = socket.getaddrinfo(name, port, socket.AF_INET, socket.SOCK_DGRAM,
+                                       socket.IPPROTO_UDP)
+        except (socket.gaierror, UnicodeError, OSError) as exc:
+            raise fail(f"cannot be resolved to an IPv4 address ({exc})") from None
+        if not found:
+            raise fail("cannot be resolved to an IPv4 address")
+        address = found[0][4][0]
+    ip = ipaddress.IPv4Address(address)
+    kind = ("an unspecified" if ip in _THIS_NETWORK else "a multicast" if ip.is_multicast
+            else "the limited broadcast" if ip == _BROADCAST
+            else "a reserved" if ip.is_reserved else "")
+    if kind:
+        resolved = "" if address == host else f" (it resolves to {address})"
+        raise fail(f"{kind} address{resolved}; the mirror sends to one host (unicast)")
+    if address != host:
+        log.info("%s %s:%d resolved to %s:%d", what, host, port, address, port)
+    return address, port
+
+
 def parse_host_port(text: str) -> tuple[str, int]:
-    """``"HOST:PORT"`` -> (host, port); ValueError with a one-line message otherwise."""
+    """``"HOST:PORT"`` -> the resolved ``(IPv4 address, port)`` (:func:`resolve_destination`);
+    ValueError with a one-line message naming ``--mavlink-out`` otherwise. The port is ASCII
+    digits only (``'²'.isdigit()`` is True in Python, but it is no port)."""
     host, sep, port = text.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"--mavlink-out expects HOST:PORT with a port in 1..65535, got {text!r}")
-    return host, int(port)
+    if not sep or not host or not port:
+        raise ValueError(f"--mavlink-out expects HOST:PORT (e.g. 127.0.0.1:14550), got {text!r}")
+    if _PORT.fullmatch(port) is None or not 1 <= int(port) <= 65535:
+        raise ValueError(f"--mavlink-out {text!r}: the port must be a number in 1..65535 "
+                         f"(ASCII digits), got {port!r}")
+    return resolve_destination(host, int(port))
 
 
 class WallClockPacer:
@@ -44,10 +117,18 @@ class WallClockPacer:
 
 
 class MavlinkMirror:
-    """Mirror of the UAVs' states to ``(host, port)`` over UDP (MAVLink 2, unsigned)."""
+    """Mirror of the UAVs' states to ``(host, port)`` over UDP (MAVLink 2, unsigned).
+
+    ``host`` is resolved once, here (:func:`resolve_destination`: IPv4, unicast), and every
+    packet goes to the resolved address: no name lookup per packet. ``rate_hz`` (Hz, simulation
+    time) is the LOCAL_POSITION_NED rate, in (0, 1000]. ValueError for a bad destination or rate.
+    """
 
     def __init__(self, host: str, port: int, uav_ids: Sequence[int], rate_hz: float = 20.0) -> None:
-        self.address = (host, port)
+        if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) \
+                or not 0.0 < rate_hz <= 1000.0:
+            raise ValueError(f"MavlinkMirror: rate_hz must be in (0, 1000] Hz, got {rate_hz!r}")
+        self.address = resolve_destination(host, port)
         self.period = 1.0 / rate_hz
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.encoders = {i: mavlink.MAVLink(None, srcSystem=i, srcComponent=1) for i in uav_ids}

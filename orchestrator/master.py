@@ -50,11 +50,18 @@ LOG_COLUMNS = ("time", "uav", *PLANT_OUTPUTS, *COMMANDS, "ex", "ey", "ez", "evx"
 
 @dataclass
 class FlightLog:
-    """Rows of :data:`LOG_COLUMNS` (one per UAV per logged step) and how the flight ended."""
+    """How the flight ended, and its rows of :data:`LOG_COLUMNS` (one per UAV per logged step).
+
+    With a ``sink``, each logged step's rows go to it (for example a file writer) and none is
+    kept, so a long flight's memory stays flat; without one they are kept in ``rows``.
+    """
 
     rows: list[list[float]] = field(default_factory=list)
     status: str = "running"
     message: str = ""
+    sink: Callable[[list[list[float]]], None] | None = None
+    steps_logged: int = 0
+    last_time: float = 0.0
 
     def array(self) -> np.ndarray:
         """The rows as an array (steps * UAVs, len(LOG_COLUMNS))."""
@@ -76,6 +83,7 @@ def fly(
     max_distance: float,
     plant_parameters: Mapping[str, float] | None = None,
     log_every: int = 1,
+    log_sink: Callable[[list[list[float]]], None] | None = None,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
     mirror: Callable[[float, dict[int, tuple[np.ndarray, np.ndarray]]], None] | None = None,
@@ -94,6 +102,7 @@ def fly(
     ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``.
     ``on_step(t)`` is called after every step (progress bars, real-time pacing);
     ``mirror(t, states)`` receives every UAV's (position, velocity) ENU (live MAVLink output).
+    ``log_sink(rows)``, if given, receives every logged step's rows instead of the returned log.
     """
     n = plan.dimension
     if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
@@ -115,7 +124,7 @@ def fly(
         # n = 3: z_ref is unused (alt_hold = 0); set to the start so that it means something.
         uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, "x0": x0, "y0": y0, "z0": z0},
                                 {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
-    flight = FlightLog()
+    flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
     try:
         for k in range(n_steps + 1):
@@ -208,7 +217,14 @@ def _check(t: float, Y: Mapping[int, np.ndarray], planned: Mapping[int, tuple[np
 
 def _log_rows(flight: FlightLog, t: float, Y: Mapping[int, np.ndarray], commands: Mapping[int, np.ndarray],
               planned: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> None:
+    rows = []
     for i, y in Y.items():
         p, v = planned[i]
         u = commands[i]
-        flight.rows.append([t, i, *y, *u, *([0.0] * (3 - len(u))), *(y[0:3] - p), *(y[3:6] - v)])
+        rows.append([t, i, *y, *u, *([0.0] * (3 - len(u))), *(y[0:3] - p), *(y[3:6] - v)])
+    flight.steps_logged += 1
+    flight.last_time = t
+    if flight.sink is not None:
+        flight.sink(rows)
+    else:
+        flight.rows.extend(rows)

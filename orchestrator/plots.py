@@ -25,13 +25,22 @@ TRAJ_COLUMNS: tuple[str, ...] = (
 LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
 
 
+#: At most this many time steps are drawn; longer runs are decimated (every k-th step).
+MAX_PLOTTED_STEPS = 20_000
+
+
 def _read(path: Path, required: Sequence[str]) -> pd.DataFrame:
-    """Read a CSV and check that the required columns are present."""
-    df = pd.read_csv(path)
+    """Read a CSV with a ``time`` column, check the required columns, and keep every k-th time
+    step so that at most :data:`MAX_PLOTTED_STEPS` are drawn; read in chunks, so a long run
+    never has all its rows in memory."""
+    header = pd.read_csv(path, nrows=0).columns
     for col in required:
-        if col not in df.columns:
+        if col not in header:
             raise ValueError(f"{path.name}: missing required column '{col}'")
-    return df
+    times = pd.concat(c["time"].drop_duplicates() for c in pd.read_csv(path, usecols=["time"], chunksize=500_000))
+    kept = times.drop_duplicates().to_numpy()
+    kept = kept[:: max(1, -(-len(kept) // MAX_PLOTTED_STEPS))]
+    return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, chunksize=500_000))
 
 
 def _save(fig: Figure, path: Path) -> Path:

@@ -9,11 +9,13 @@ is added to the name). The summary metrics (:func:`summary_table`) and the verdi
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
 import shutil
-from collections.abc import Mapping, Sequence
+import socket
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,10 +26,13 @@ import pandas as pd
 from orchestrator.master import COMMANDS, LOG_COLUMNS
 from orchestrator.scenario import RunSpec
 
-__all__ = ["Criterion", "Limits", "RunDirectory", "Verdict", "summary_table", "trajectories_frame", "verdict"]
+__all__ = ["CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError", "TrajectoryWriter", "Verdict",
+           "read_trajectories", "summary_table", "trajectories_frame", "verdict"]
 
 log = logging.getLogger(__name__)
 
+#: How floats are written in every CSV (enough digits to round-trip the log's precision).
+FLOAT_FORMAT = "%.10g"
 #: The saturation fractions are also given from this time on (s), past the initial transient.
 SATURATION_AFTER = 5.0
 #: A propeller force within this of f_min or f_max is at its limit (N).
@@ -91,38 +96,128 @@ class Verdict:
         }
 
 
-class RunDirectory:
-    """A run directory being written; :meth:`finish` renames it into place."""
+class RunDirectoryError(ValueError):
+    """The output root cannot hold a run directory (one-line message naming the path)."""
 
-    def __init__(self, root: Path, name: str) -> None:
-        root.mkdir(parents=True, exist_ok=True)
-        final = root / name
-        k = 2
-        while final.exists() or (root / f".{final.name}.partial").exists():
-            final = root / f"{name}-{k}"
-            k += 1
-        self.final = final
-        self.path = root / f".{final.name}.partial"
-        self.path.mkdir()
+
+#: Name of the file that records which process owns a ``.partial`` directory.
+OWNER_FILE = ".owner.json"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+class RunDirectory:
+    """A run directory being written into ``<root>/.<name>.partial``.
+
+    Creation is atomic (``mkdir`` of the partial directory, retried with the next suffix when
+    another run holds the name), the owner's pid is recorded so that a later run can tell a
+    stale partial directory (its process is gone) from a live one, and :meth:`finish` renames
+    it into place, again with the next suffix if another run took the name meanwhile: an
+    existing run directory is never overwritten. Every file is written to a temporary name
+    and renamed when complete.
+    """
+
+    def __init__(self, root: Path, name: str, *, keep_partial: bool = False) -> None:
+        self.root, self.name = Path(root), name
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunDirectoryError(f"{root}: cannot create the output directory: {exc.strerror or exc}") from None
+        if not self.root.is_dir():
+            raise RunDirectoryError(f"{root}: not a directory")
+        if not os.access(self.root, os.W_OK | os.X_OK):
+            raise RunDirectoryError(f"{root}: the output directory is not writable")
+        self._clear_stale(keep_partial)
+        for k in range(1, 10_000):
+            final = self.root / (name if k == 1 else f"{name}-{k}")
+            partial = self.root / f".{final.name}.partial"
+            if final.exists():
+                continue
+            try:
+                partial.mkdir()
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise RunDirectoryError(f"{root}: cannot create a run directory: {exc.strerror or exc}") from None
+            break
+        else:
+            raise RunDirectoryError(f"{root}: no free run directory name for {name!r}")
+        self.final, self.path = final, partial
+        owner = {"pid": os.getpid(), "host": socket.gethostname()}
+        (partial / OWNER_FILE).write_text(json.dumps(owner) + "\n")
+
+    def _clear_stale(self, keep: bool) -> None:
+        """Report (and unless ``keep``, remove) partial run directories whose process is gone."""
+        host = socket.gethostname()
+        stale = []
+        for entry in sorted(self.root.glob(".*.partial")):
+            try:
+                owner = json.loads((entry / OWNER_FILE).read_text())
+                pid, owner_host = int(owner["pid"]), str(owner["host"])
+            except (OSError, ValueError, KeyError, TypeError):
+                continue  # not ours to judge
+            if owner_host == host and pid != os.getpid() and not _alive(pid):
+                stale.append(entry)
+        if not stale:
+            return
+        names = ", ".join(e.name for e in stale)
+        if keep:
+            log.warning("%d stale partial run director%s (their process is gone), kept: %s", len(stale),
+                        "y" if len(stale) == 1 else "ies", names)
+            return
+        log.warning("removing %d stale partial run director%s (their process is gone): %s", len(stale),
+                    "y" if len(stale) == 1 else "ies", names)
+        for entry in stale:
+            shutil.rmtree(entry, ignore_errors=True)
+
+    def _atomic(self, name: str, write: Any) -> Path:
+        target = self.path / name
+        tmp = self.path / f".{name}.tmp"
+        try:
+            write(tmp)
+            os.replace(tmp, target)
+        finally:
+            tmp.unlink(missing_ok=True)
+        return target
 
     def write_csv(self, name: str, frame: pd.DataFrame) -> Path:
         """Write ``frame`` as ``name`` (deterministic text: same data, same bytes)."""
-        target = self.path / name
-        frame.to_csv(target, index=False, float_format="%.10g", lineterminator="\n")
-        return target
+        return self._atomic(name, lambda tmp: frame.to_csv(tmp, index=False, float_format=FLOAT_FORMAT,
+                                                           lineterminator="\n"))
 
     def write_json(self, name: str, data: Mapping[str, Any]) -> Path:
-        target = self.path / name
-        target.write_text(json.dumps(data, indent=2, sort_keys=True, default=_json_default) + "\n")
-        return target
+        """Write ``data`` as indented, key-sorted JSON."""
+        text = json.dumps(data, indent=2, sort_keys=True, default=_json_default) + "\n"
+        return self._atomic(name, lambda tmp: tmp.write_text(text))
 
     def finish(self) -> Path:
-        """Rename the complete run into place and return its final path."""
-        os.replace(self.path, self.final)
-        return self.final
+        """Rename the run into place and return its final path (the next free suffix if another
+        run took the name meanwhile). Later writes go to the final directory."""
+        # The owner file stays until after the rename: a directory rename replaces an existing
+        # *empty* directory, so ours must not be empty while it can clash with another run's.
+        final = self.final
+        for k in range(2, 10_000):
+            try:
+                os.rename(self.path, final)
+                break
+            except OSError as exc:
+                if exc.errno not in (errno.EEXIST, errno.ENOTEMPTY):
+                    raise
+                final = self.root / f"{self.name}-{k}"
+        self.final = self.path = final
+        (final / OWNER_FILE).unlink(missing_ok=True)
+        return final
 
     def abandon(self) -> None:
-        """Remove a run that could not be completed."""
+        """Remove a run that flew nothing worth keeping."""
         shutil.rmtree(self.path, ignore_errors=True)
 
 
@@ -134,6 +229,64 @@ def _json_default(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+class CsvStreamWriter:
+    """Streams rows into a CSV file as they come, so that they never all live in memory. The
+    text is what ``DataFrame.to_csv(float_format=FLOAT_FORMAT)`` writes for the same rows
+    (``int_columns`` as integers, NaN as an empty field). Written to a temporary name;
+    :meth:`close` renames it into place."""
+
+    def __init__(self, path: Path, columns: Sequence[str], int_columns: Sequence[str] = ()) -> None:
+        self.path = Path(path)
+        self._tmp = self.path.with_name(f".{self.path.name}.tmp")
+        self._ints = frozenset(columns.index(c) for c in int_columns)
+        self._file = self._tmp.open("w", encoding="ascii", newline="\n")
+        self._file.write(",".join(columns) + "\n")
+
+    def __call__(self, rows: Iterable[Sequence[float]]) -> None:
+        """Append rows."""
+        ints = self._ints
+        self._file.write("".join(
+            ",".join(str(int(v)) if c in ints else ("" if v != v else FLOAT_FORMAT % v) for c, v in enumerate(row))
+            + "\n" for row in rows))
+
+    def close(self) -> Path:
+        """Flush and rename the file into place; returns its path."""
+        if not self._file.closed:
+            self._file.close()
+            os.replace(self._tmp, self.path)
+        return self.path
+
+    def discard(self) -> None:
+        """Close and remove the temporary file."""
+        if not self._file.closed:
+            self._file.close()
+        self._tmp.unlink(missing_ok=True)
+
+
+class TrajectoryWriter(CsvStreamWriter):
+    """``trajectories.csv`` streamed from the master's log rows (:data:`LOG_COLUMNS`)."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path, LOG_COLUMNS, ("uav",))
+
+
+def read_trajectories(path: Path, steps_per_chunk: int = 2000) -> tuple[float, Iterator[pd.DataFrame]]:
+    """``(t_end, chunks)`` of a ``trajectories.csv``: the last logged time (s) and an iterator
+    over frames of whole logged steps (``steps_per_chunk`` of them), in time order, so that a
+    long run's rows are never all in memory."""
+    t_end = -np.inf
+    n_uavs = 0
+    for part in pd.read_csv(path, usecols=["time", "uav"], chunksize=200_000):
+        t_end = max(t_end, float(part["time"].max()))
+        n_uavs = max(n_uavs, int(part["uav"].max()))
+
+    def chunks() -> Iterator[pd.DataFrame]:
+        for part in pd.read_csv(path, chunksize=max(1, steps_per_chunk) * max(n_uavs, 1)):
+            yield part
+
+    return float(t_end), chunks()
 
 
 def trajectories_frame(rows: np.ndarray) -> pd.DataFrame:
@@ -179,87 +332,137 @@ def _fraction(mask: np.ndarray) -> float:
     return float(np.mean(mask)) if mask.size else float("nan")
 
 
-def summary_table(traj: pd.DataFrame, link_rows: Sequence[Mapping[str, Any]], *, dimension: int,
-                  criterion: Criterion, limits: Limits, completed: bool) -> pd.DataFrame:
+class _RunStatistics:
+    """The per-UAV figures of ``summary.csv``, accumulated over chunks of whole logged steps in
+    time order, so that a long run never has all its rows in memory: whole-run sums, extremes,
+    counts and the settling time as the chunks pass, the last ``window`` seconds (the verdict's)
+    kept whole."""
+
+    def __init__(self, dimension: int, criterion: Criterion, limits: Limits, t_end: float) -> None:
+        axes = ("x", "y", "z")[:dimension]
+        self.axes = axes
+        self.e_cols, self.ev_cols = [f"e{a}" for a in axes], [f"ev{a}" for a in axes]
+        self.u_cols = list(COMMANDS[:dimension])
+        self.f_cols, self.tau_cols = [f"f{k}" for k in range(1, 5)], [f"tau{k}" for k in range(1, 5)]
+        self.alpha_cols = [f"alpha{k}" for k in range(1, 5)]
+        self.criterion, self.limits = criterion, limits
+        self.window_start = t_end - criterion.window - 1e-9
+        self.window: list[pd.DataFrame] = []
+        self.uav: dict[int, dict[str, float]] = {}
+
+    def add(self, chunk: pd.DataFrame) -> None:
+        """Fold in ``chunk``: rows of :data:`LOG_COLUMNS` covering whole steps, later than any
+        chunk before."""
+        if chunk.empty:
+            return
+        self.window.append(chunk[chunk["time"].to_numpy() >= self.window_start])
+        positions = chunk.pivot(index="time", columns="uav", values=list(self.axes))
+        ids = sorted(chunk["uav"].unique())
+        f_min, f_max = self.limits.force
+        for i in ids:
+            u = chunk[chunk["uav"].to_numpy() == i]
+            t = u["time"].to_numpy()
+            err = _norm(u, self.e_cols)
+            forces = u[self.f_cols].to_numpy()
+            force_limited = np.any((np.abs(forces - f_min) <= FORCE_AT_LIMIT)
+                                   | (np.abs(forces - f_max) <= FORCE_AT_LIMIT), axis=1)
+            tilt_limited = np.any(np.abs(u[self.alpha_cols].to_numpy()) >= TILT_AT_LIMIT * self.limits.tilt, axis=1)
+            late = t >= SATURATION_AFTER
+            gaps = [np.sqrt(sum((positions[(a, i)] - positions[(a, j)]) ** 2 for a in self.axes)).min()
+                    for j in ids if j != i]
+            acc = self.uav.setdefault(i, {
+                "n": 0, "late": 0, "sum_err2": 0.0, "settled": 0.0, "min_separation": np.inf,
+                "max_force": -np.inf, "min_force": np.inf, "max_abs_torque": 0.0, "max_abs_tilt": 0.0,
+                "force_limited": 0, "force_limited_late": 0, "tilt_limited": 0, "tilt_limited_late": 0})
+            outside = np.flatnonzero(~(err < self.criterion.tolerance))
+            if outside.size:  # settled: the first step after the last one outside the tolerance
+                acc["settled"] = float(t[outside[-1] + 1]) if outside[-1] + 1 < len(t) else float("nan")
+            elif np.isnan(acc["settled"]):
+                acc["settled"] = float(t[0])
+            acc["n"] += len(t)
+            acc["late"] += int(late.sum())
+            acc["sum_err2"] += float(np.sum(err**2))
+            acc["min_separation"] = min(acc["min_separation"], float(min(gaps, default=np.inf)))
+            acc["max_force"] = max(acc["max_force"], float(forces.max()))
+            acc["min_force"] = min(acc["min_force"], float(forces.min()))
+            acc["max_abs_torque"] = max(acc["max_abs_torque"], float(np.abs(u[self.tau_cols].to_numpy()).max()))
+            acc["max_abs_tilt"] = max(acc["max_abs_tilt"], float(np.abs(u[self.alpha_cols].to_numpy()).max()))
+            acc["force_limited"] += int(force_limited.sum())
+            acc["force_limited_late"] += int(force_limited[late].sum())
+            acc["tilt_limited"] += int(tilt_limited.sum())
+            acc["tilt_limited_late"] += int(tilt_limited[late].sum())
+            acc["final_position_error"] = float(err[-1])
+            acc["final_velocity_error"] = float(_norm(u.iloc[[-1]], self.ev_cols)[0])
+
+
+def _ratio(count: float, total: float) -> float:
+    return float(count / total) if total else float("nan")
+
+
+def summary_table(traj: pd.DataFrame | Iterable[pd.DataFrame], link_rows: Sequence[Mapping[str, Any]], *,
+                  dimension: int, criterion: Criterion, limits: Limits, completed: bool,
+                  t_end: float | None = None) -> pd.DataFrame:
     """``summary.csv``: one row per UAV (errors in m and m/s, commands in m/s^2, times in s,
     forces in N, angles in rad); columns in ``docs/results.md``.
 
-    Errors, separations and command deviations use the ``dimension`` formation axes (ENU x, y;
-    x, y, z for 3). ``converged`` is False for every UAV unless the flight ``completed``.
+    ``traj``: the trajectory frame, or chunks of it covering whole logged steps in time order
+    (then ``t_end``, the last logged time in s, is required), as :func:`read_trajectories`
+    gives. Errors, separations and command deviations use the ``dimension`` formation axes
+    (ENU x, y; x, y, z for 3). ``converged`` is False for every UAV unless the flight
+    ``completed``.
     """
-    axes = ("x", "y", "z")[:dimension]
-    e_cols, ev_cols = [f"e{a}" for a in axes], [f"ev{a}" for a in axes]
-    u_cols = list(COMMANDS[:dimension])
-    f_cols, tau_cols = [f"f{k}" for k in range(1, 5)], [f"tau{k}" for k in range(1, 5)]
-    alpha_cols = [f"alpha{k}" for k in range(1, 5)]
-    t_end = float(traj["time"].max())
-    in_window = traj["time"].to_numpy() >= t_end - criterion.window - 1e-9
-    positions = traj.pivot(index="time", columns="uav", values=list(axes))
-    uav_ids = sorted(traj["uav"].unique())
-    # Minimum distance to any other UAV over the run (on the formation axes).
-    min_sep: dict[int, float] = {}
-    for i in uav_ids:
-        d = np.inf
-        for j in uav_ids:
-            if j != i:
-                gap = np.sqrt(sum((positions[(a, i)] - positions[(a, j)]) ** 2 for a in axes))
-                d = min(d, float(gap.min()))
-        min_sep[i] = d
-    f_min, f_max = limits.force
+    if isinstance(traj, pd.DataFrame):
+        t_end = float(traj["time"].max()) if t_end is None else t_end
+        chunks: Iterable[pd.DataFrame] = (traj,)
+    else:
+        if t_end is None:
+            raise ValueError("summary_table over chunks needs t_end")
+        chunks = traj
+    stats = _RunStatistics(dimension, criterion, limits, t_end)
+    for chunk in chunks:
+        stats.add(chunk)
+    window = pd.concat(stats.window, ignore_index=True)
     rows = []
-    for i in uav_ids:
-        mine = (traj["uav"] == i).to_numpy()
-        u, w = traj[mine], traj[mine & in_window]
-        t = u["time"].to_numpy()
-        err = _norm(u, e_cols)
-        err_w = _norm(w, e_cols)
-        outside = np.flatnonzero(~(err < criterion.tolerance))
-        if not outside.size:
-            settled = 0.0
-        elif outside[-1] + 1 < len(err):
-            settled = float(t[outside[-1] + 1])
-        else:
-            settled = float("nan")
-        commands = w[u_cols].to_numpy()
+    for i, acc in sorted(stats.uav.items()):
+        w = window[window["uav"].to_numpy() == i]
+        err_w = _norm(w, stats.e_cols)
+        commands = w[stats.u_cols].to_numpy()
         command_std = float(np.sqrt(np.sum(np.var(commands, axis=0)))) if len(commands) else float("nan")
         wt = w["time"].to_numpy()
         peak_share, peak_hz = command_spectrum_peak(commands, float(np.median(np.diff(wt))) if len(wt) > 1
                                                     else float("nan"))
-        forces = u[f_cols].to_numpy()
-        force_limited = np.any((np.abs(forces - f_min) <= FORCE_AT_LIMIT) | (np.abs(forces - f_max) <= FORCE_AT_LIMIT),
-                               axis=1)
-        tilt_limited = np.any(np.abs(u[alpha_cols].to_numpy()) >= TILT_AT_LIMIT * limits.tilt, axis=1)
-        late = t >= SATURATION_AFTER
-        max_err_w = float(err_w.max())
+        max_err_w = float(err_w.max()) if len(err_w) else float("nan")
         sent = [r for r in link_rows if r["sender"] == f"uav{i}"]
         rows.append({
             "uav": i,
             "converged": bool(completed and max_err_w < criterion.tolerance
                               and command_std < criterion.oscillation_tolerance),
-            "final_position_error": float(err[-1]),
-            "final_velocity_error": float(_norm(u.iloc[[-1]], ev_cols)[0]),
+            "final_position_error": acc["final_position_error"],
+            "final_velocity_error": acc["final_velocity_error"],
             "max_position_error_window": max_err_w,
-            "max_velocity_error_window": float(_norm(w, ev_cols).max()),
-            "rms_position_error": float(np.sqrt(np.mean(err**2))),
-            "rms_position_error_window": float(np.sqrt(np.mean(err_w**2))),
+            "max_velocity_error_window": float(_norm(w, stats.ev_cols).max()) if len(w) else float("nan"),
+            "rms_position_error": float(np.sqrt(acc["sum_err2"] / acc["n"])),
+            "rms_position_error_window": float(np.sqrt(np.mean(err_w**2))) if len(err_w) else float("nan"),
             "command_std_window": command_std,
             "command_peak_share_window": peak_share,
             "command_peak_frequency_window": peak_hz,
-            "settling_time": settled,
-            "min_separation": min_sep[i],
-            "max_force": float(forces.max()),
-            "min_force": float(forces.min()),
-            "max_abs_torque": float(np.abs(u[tau_cols].to_numpy()).max()),
-            "max_abs_tilt": float(np.abs(u[alpha_cols].to_numpy()).max()),
-            "force_saturation_fraction": _fraction(force_limited),
-            f"force_saturation_fraction_after_{SATURATION_AFTER:g}s": _fraction(force_limited[late]),
-            "tilt_saturation_fraction": _fraction(tilt_limited),
-            f"tilt_saturation_fraction_after_{SATURATION_AFTER:g}s": _fraction(tilt_limited[late]),
+            "settling_time": acc["settled"],
+            "min_separation": acc["min_separation"],
+            "max_force": acc["max_force"],
+            "min_force": acc["min_force"],
+            "max_abs_torque": acc["max_abs_torque"],
+            "max_abs_tilt": acc["max_abs_tilt"],
+            "force_saturation_fraction": _ratio(acc["force_limited"], acc["n"]),
+            f"force_saturation_fraction_after_{SATURATION_AFTER:g}s": _ratio(acc["force_limited_late"], acc["late"]),
+            "tilt_saturation_fraction": _ratio(acc["tilt_limited"], acc["n"]),
+            f"tilt_saturation_fraction_after_{SATURATION_AFTER:g}s": _ratio(acc["tilt_limited_late"], acc["late"]),
             "messages_sent": sum(int(r["sent"]) for r in sent),
             "messages_delivered": sum(int(r["delivered"]) for r in sent),
             "messages_dropped": sum(int(r["dropped_bernoulli"]) + int(r["dropped_burst"]) + int(r["dropped_outage"])
                                     + int(r["dropped_receiver_down"]) for r in sent),
             "messages_rejected": sum(int(r[k]) for r in sent for k in r if str(k).startswith("rejected_")),
+            # As receiver: genuine datagrams sent to this UAV that the OS dropped (comms.csv lost_by_os).
+            "messages_lost_by_os": sum(int(r.get("lost_by_os", 0)) for r in link_rows if r["receiver"] == f"uav{i}"),
         })
     return pd.DataFrame(rows)
 
@@ -317,6 +520,11 @@ def verdict(summary: pd.DataFrame, status: str, message: str, criterion: Criteri
                                                          and std[u] < criterion.oscillation_tolerance)}
             if len(failing) > 1:
                 reason += f"; {len(failing)} of {len(err)} UAVs not converged"
+    lost = int(by_uav["messages_lost_by_os"].sum()) if "messages_lost_by_os" in by_uav else 0
+    if lost:  # the controllers did not get what the scenario's links delivered
+        note = (f"{lost} genuine datagrams were lost by the OS (not by the emulated links): the results are "
+                f"not the scenario's")
+        reason = f"{reason}; {note}" if reason else note
     return Verdict(converged=status == "completed" and not reason, criterion=criterion,
                    worst_position_error=worst_err, worst_position_error_uav=worst_err_uav,
                    worst_command_std=worst_std, worst_command_std_uav=worst_std_uav,

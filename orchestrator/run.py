@@ -26,11 +26,23 @@ import pandas as pd
 from comms.network import CommsNetwork
 from controller.certificate import PAPER_KC, PAPER_KR
 from controller.graph import CommGraph
+from controller.law import FormationPlan
 from controller.synthesis import synthesize
 from orchestrator.live import MavlinkMirror, WallClockPacer
 from orchestrator.master import fly
 from orchestrator.plots import plot_run
-from orchestrator.results import Criterion, Limits, RunDirectory, Verdict, summary_table, trajectories_frame, verdict
+from orchestrator.results import (
+    Criterion,
+    Limits,
+    RunDirectory,
+    CsvStreamWriter,
+    TrajectoryWriter,
+    Verdict,
+    read_trajectories,
+    summary_table,
+    verdict,
+)
+from orchestrator.signals import deferred
 from orchestrator.scenario import Scenario
 from plant.fmu_build import build_fmu, fmu_sha256
 from plant.fmu_runner import ExtractedFMU
@@ -51,14 +63,20 @@ class RunOutcome:
     path: Path
     status: str
     message: str
-    summary: pd.DataFrame
-    verdict: Verdict
+    summary: pd.DataFrame | None
+    verdict: Verdict | None
+    files_missing: tuple[str, ...] = ()
 
     @property
     def line(self) -> str:
-        """One line: ``completed, converged: <path>`` or ``<status>, NOT converged (<reason>): <path>``."""
+        """One line: ``completed, converged: <path>``, ``<status>, NOT converged (<reason>): <path>``
+        or, when writing the results was interrupted, what is missing."""
+        if self.verdict is None:
+            return (f"{self.status}, results incomplete (interrupted while writing; missing: "
+                    f"{', '.join(self.files_missing)}): {self.path}")
         judged = "converged" if self.verdict.converged else f"NOT converged ({self.verdict.reason})"
-        return f"{self.status}, {judged}: {self.path}"
+        missing = f" (interrupted while writing; missing: {', '.join(self.files_missing)})" if self.files_missing else ""
+        return f"{self.status}, {judged}{missing}: {self.path}"
 
 
 def _plain(value: Any) -> Any:
@@ -106,22 +124,38 @@ def flight_gains(scenario: Scenario, graph: CommGraph) -> tuple[np.ndarray, np.n
 
 
 def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, realtime: bool = False,
-                 mavlink_out: tuple[str, int] | None = None) -> RunOutcome:
+                 mavlink_out: tuple[str, int] | None = None, keep_partial: bool = False) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
 
     ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving a
-    live MAVLink mirror of the UAVs' states.
+    live MAVLink mirror of the UAVs' states; ``keep_partial``: keep (only report) stale partial
+    run directories of processes that are gone, instead of removing them.
+
+    Nothing a flight produced is ever deleted. The flight streams its log into
+    ``<out_root>/.<name>.partial``; once it has ended (completed, diverged or interrupted) the
+    trajectory and ``run.json`` are made safe and the directory is renamed into place, and only
+    then are the other files written, each atomically. An interrupt (Ctrl-C, SIGTERM) during
+    that writing stops it; ``run.json``'s ``files_missing`` names what was not written, and the
+    outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
+    error or an interrupt removes the partial directory: nothing was flown.
     """
     graph = scenario.comm_graph()
-    Kr, Kc, gains_info = flight_gains(scenario, graph)
+    run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
+    try:
+        Kr, Kc, gains_info = flight_gains(scenario, graph)
+        fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
+        network = CommsNetwork(**scenario.network_kwargs(), tlog_path=run_dir.path / "comms.tlog")
+    except BaseException:
+        run_dir.abandon()
+        raise
     plan = scenario.formation_plan()
     n = scenario.formation.dimension
     sat = scenario.saturation
     plant_parameters = scenario.plant_parameters()
-    run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}")
+    writer = TrajectoryWriter(run_dir.path / "trajectories.csv")
+    bar = None
+    mirror = None
     try:
-        fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
-        bar = None
         if progress:
             from tqdm import tqdm
 
@@ -136,61 +170,96 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             if pacer is not None:
                 pacer(t + scenario.run.step)
 
-        with ExtractedFMU(fmu_path) as fmu, CommsNetwork(**scenario.network_kwargs(),
-                                                          tlog_path=run_dir.path / "comms.tlog") as net:
+        with ExtractedFMU(fmu_path) as fmu, network as net:
             started = time.perf_counter()
             flight = fly(fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
                          duration=scenario.run.duration, step=scenario.run.step,
                          altitude=scenario.run.altitude, plant_parameters=plant_parameters,
                          max_distance=scenario.run.max_distance, on_step=after_step,
-                         mirror=mirror.publish if mirror is not None else None)
+                         mirror=mirror.publish if mirror is not None else None, log_sink=writer)
             flight_wall = time.perf_counter() - started
             records = net.records()
+    except BaseException:
+        # Only an interrupt outside the flight loop itself (which ends the flight as
+        # interrupted) or a failure before the first step gets here: nothing flown to keep.
+        writer.discard()
+        run_dir.abandon()
+        raise
+    finally:
         if bar is not None:
             bar.close()
         if mirror is not None:
             mirror.close()
-        traj = trajectories_frame(flight.array())
-        run_dir.write_csv("trajectories.csv", traj)
-        times = np.unique(traj["time"].to_numpy())
-        leaders = []
-        for number, leader in enumerate(plan.leaders, start=1):
-            for t in times:
-                p, v = leader.state(float(t))
-                if n == 2:  # as published: at the altitude reference
-                    p, v = (*p, scenario.run.altitude), (*v, 0.0)
-                leaders.append({"time": t, "leader": number, "x": p[0], "y": p[1], "z": p[2],
-                                "vx": v[0], "vy": v[1], "vz": v[2]})
-        run_dir.write_csv("leaders.csv", pd.DataFrame(leaders))
+
+    meta: dict[str, Any] = {
+        "scenario": _plain(scenario),
+        "seed": scenario.seed,
+        "gains": {"Kr": np.asarray(Kr).tolist(), "Kc": np.asarray(Kc).tolist(), **gains_info},
+        "fmu_sha256": fmu_sha256(fmu_path),
+        "plant_parameters": plant_parameters,
+        "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
+        "signing_key_sha256": network.key_fingerprint,
+        "os_losses": records.os_losses(),
+        "status": flight.status,
+        "mode": "realtime" if realtime else "lockstep",
+        "flight_wall_seconds": flight_wall,
+        "message": flight.message,
+        "versions": _versions(),
+    }
+    pending = ["leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "figures"]
+    with deferred():  # the flight's data is safe before anything else is attempted
+        writer.close()
+        run_dir.write_json("run.json", {**meta, "files_missing": pending})
+        path = run_dir.finish()
+    summary, judged = None, None
+    try:
         link_rows = records.link_rows()
+        _write_leaders(path / "leaders.csv", plan, n, scenario.run.altitude, scenario.run.step, flight.steps_logged)
+        pending.remove("leaders.csv")
         run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
+        pending.remove("comms.csv")
         run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
+        pending.remove("nodes.csv")
         criterion = Criterion.of(scenario.run)
-        summary = summary_table(traj, link_rows, dimension=n, criterion=criterion,
-                                limits=Limits(force=sat.propeller_force,
-                                              tilt=plant_parameters["tilt_ref_limit"]),
+        t_end, chunks = read_trajectories(path / "trajectories.csv")
+        summary = summary_table(chunks, link_rows, dimension=n, criterion=criterion, t_end=t_end,
+                                limits=Limits(force=sat.propeller_force, tilt=plant_parameters["tilt_ref_limit"]),
                                 completed=flight.status == "completed")
         judged = verdict(summary, flight.status, flight.message, criterion)
         run_dir.write_csv("summary.csv", summary)
-        plot_run(run_dir.path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
-        run_dir.write_json("run.json", {
-            "scenario": _plain(scenario),
-            "seed": scenario.seed,
-            "gains": {"Kr": np.asarray(Kr).tolist(), "Kc": np.asarray(Kc).tolist(), **gains_info},
-            "fmu_sha256": fmu_sha256(fmu_path),
-            "plant_parameters": plant_parameters,
-            "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
-            "signing_key_sha256": net.key_fingerprint,
-            "status": flight.status,
-            "verdict": judged.as_dict(),
-            "mode": "realtime" if realtime else "lockstep",
-            "flight_wall_seconds": flight_wall,
-            "message": flight.message,
-            "versions": _versions(),
-        })
+        pending.remove("summary.csv")
+        meta["verdict"] = judged.as_dict()
+        plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
+        pending.remove("figures")
+    except KeyboardInterrupt:
+        log.warning("%s: interrupted while writing the results; not written: %s", path, ", ".join(pending))
+    finally:
+        with deferred():
+            run_dir.write_json("run.json", {**meta, "files_missing": pending})
+    log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
+    return RunOutcome(path, flight.status, flight.message, summary, judged, tuple(pending))
+
+
+#: Columns of ``leaders.csv`` (s, leader number, m and m/s in the ENU world frame).
+LEADER_COLUMNS = ("time", "leader", "x", "y", "z", "vx", "vy", "vz")
+
+
+def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, step: float, steps: int) -> None:
+    """``leaders.csv``: every virtual leader's reference at the logged times ``k step`` (for
+    n = 2 at the altitude reference, with no vertical speed), streamed."""
+    writer = CsvStreamWriter(path, LEADER_COLUMNS, ("leader",))
+    try:
+        for number, leader in enumerate(plan.leaders, start=1):
+            for first in range(0, steps, 10_000):
+                rows = []
+                for k in range(first, min(first + 10_000, steps)):
+                    t = k * step
+                    p, v = leader.state(t)
+                    if n == 2:
+                        p, v = (*p, altitude), (*v, 0.0)
+                    rows.append((t, number, *p, *v))
+                writer(rows)
     except BaseException:
-        run_dir.abandon()
+        writer.discard()
         raise
-    path = run_dir.finish()
-    log.info("%s: %s", scenario.name, judged.reason or "converged")
-    return RunOutcome(path, flight.status, flight.message, summary, judged)
+    writer.close()

@@ -24,7 +24,9 @@ import dataclasses
 import difflib
 import logging
 import math
+import os
 import re
+import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -70,6 +72,60 @@ logger = logging.getLogger(__name__)
 #: The paper's scenario (Section 4), shipped at the repository root in ``scenarios/``.
 PAPER_SCENARIO: Path = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
 
+# Bounds of the physical keys (docs/scenario.md, "Bounds", gives the reasons). Every one is far
+# beyond a real formation flight; they exist so that a typo or a hostile file fails here, in
+# one line, instead of overflowing a float32 MAVLink field, the FMU or a loop downstream.
+#: Largest scenario file read, bytes (the paper's is 5 kB).
+MAX_FILE_BYTES: int = 1 << 20
+#: Longest scenario name (it names the run directory, ``<name>-seed<seed>``).
+MAX_NAME_LENGTH: int = 64
+#: |position|, |offset|, |start| per axis, m (ENU): float32 keeps 8 mm resolution there.
+MAX_POSITION: float = 1e5
+#: Distance of every planned position from the origin over the flight, m (norm, ENU).
+MAX_PLANNED_DISTANCE: float = 1e6
+#: |leader velocity| per axis, m/s.
+MAX_SPEED: float = 100.0
+#: run.altitude, m.
+MAX_ALTITUDE: float = 1e4
+#: run.max_distance and run.tolerance, m.
+MAX_DISTANCE: float = 1e6
+#: run.duration, run.verdict_window and outage instants, s (27.8 h).
+MAX_DURATION: float = 1e5
+#: run.step range, s.
+MIN_STEP: float = 1e-4
+MAX_STEP: float = 1.0
+#: Communication steps of one flight (duration / step).
+MAX_STEPS: int = 10**7
+#: run.initial_spread, m.
+MAX_SPREAD: float = 1e3
+#: run.oscillation_tolerance, m/s^2.
+MAX_ACCELERATION: float = 1e4
+#: Link latencies (delay, jitter, duplicate_delay, reorder_delay) and comms.stale_timeout, s.
+MAX_DELAY: float = 60.0
+#: comms.rate and comms.heartbeat_rate, Hz (time_boot_ms has 1 ms resolution).
+MAX_RATE: float = 1000.0
+#: Upper propeller force limit, N.
+MAX_FORCE: float = 1e4
+#: Tilt torque limit, N.m.
+MAX_TORQUE: float = 1e3
+#: graph.edges[].weight (dimensionless).
+MAX_WEIGHT: float = 1e3
+#: |synthesis.gain_scale| (dimensionless).
+MAX_GAIN_SCALE: float = 100.0
+#: seed: the largest TOML integer.
+MAX_SEED: int = 2**63 - 1
+#: Relative tolerance of "run.duration is a whole number of run.step" (float rounding).
+WHOLE_STEPS_RTOL: float = 1e-9
+
+
+def _bound(value: float) -> str:
+    """A bound as written in messages and in the allowed text: ``1e5``, ``100``, ``2^63 - 1``."""
+    if value == MAX_SEED:
+        return "2^63 - 1"
+    if value >= 1e4 and math.log10(value).is_integer():
+        return f"1e{int(math.log10(value))}"
+    return f"{value:g}"
+
 
 class ScenarioError(ValueError):
     """An unreadable or invalid scenario; the one-line message names the file and the key."""
@@ -111,8 +167,10 @@ class KeySpec:
     """One allowed scenario key.
 
     ``path`` is dotted; ``[]`` marks the elements of an array of tables (``graph.edges[]``).
-    ``choices`` and ``minimum`` (inclusive) apply to a scalar or to each element of an array.
-    ``allowed`` is the human-readable range, including checks that involve other keys.
+    ``choices``, ``minimum``, ``maximum`` (both inclusive) and ``magnitude`` (|value| <=
+    magnitude) apply to a scalar or to each element of an array; ``reason`` is added to the
+    message of a value above ``maximum``. ``allowed`` is the human-readable range, including
+    checks that involve other keys.
     """
 
     path: str
@@ -124,6 +182,9 @@ class KeySpec:
     choices: tuple[Any, ...] | None = None
     minimum: int | float | None = None
     default_text: str = ""
+    maximum: int | float | None = None
+    magnitude: float | None = None
+    reason: str = ""
 
     @property
     def default_repr(self) -> str:
@@ -138,9 +199,18 @@ class KeySpec:
 
 
 _ENU = "ENU world frame"
+_NAME_RULE = (f"1 to {MAX_NAME_LENGTH} characters: ASCII letters, digits, '.', '_', '-'; "
+              "not starting with '.'")
+#: A scenario name is one plain path component: :data:`_NAME_RULE` (the leading '.' is checked
+#: apart; it also rules out "." and "..").
+_NAME = re.compile(rf"[A-Za-z0-9._-]{{1,{MAX_NAME_LENGTH}}}", re.ASCII)
 
 _PROBABILITY = "in [0, 1]"
-_DURATION = ">= 0, finite"
+_DURATION = f"in [0, {_bound(MAX_DELAY)}]"
+_POSITIONS = f"each in [-{_bound(MAX_POSITION)}, {_bound(MAX_POSITION)}]"
+_INSTANT = {"unit": "s", "maximum": MAX_DURATION}
+_START = f"in [0, {_bound(MAX_DURATION)}]"
+_END = f"> start, <= {_bound(MAX_DURATION)}"
 _INHERIT = "inherited (per-sender override, else comms.default)"
 
 
@@ -159,8 +229,9 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
     p = prefix
     return (
         KeySpec(f"{p}.delay", Kind.NUMBER, **default(0.0), unit="s", allowed=_DURATION,
-                doc="Constant one-way latency (simulation time)."),
+                maximum=MAX_DELAY, doc="Constant one-way latency (simulation time)."),
         KeySpec(f"{p}.jitter", Kind.NUMBER, **default(0.0), unit="s", allowed=_DURATION,
+                maximum=MAX_DELAY,
                 doc="Extra latency abs(N(0, jitter)): jitter is the std. dev. of the normal whose "
                     "absolute value is added."),
         KeySpec(f"{p}.loss", Kind.NUMBER, **default(0.0), unit="probability",
@@ -170,11 +241,13 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
                 allowed=_PROBABILITY,
                 doc="Probability that a delivered packet is delivered twice."),
         KeySpec(f"{p}.duplicate_delay", Kind.NUMBER, **default(0.001), unit="s",
-                allowed=_DURATION, doc="Delay of the duplicate copy after the original."),
+                allowed=_DURATION, maximum=MAX_DELAY,
+                doc="Delay of the duplicate copy after the original."),
         KeySpec(f"{p}.reorder", Kind.NUMBER, **default(0.0), unit="probability",
                 allowed=_PROBABILITY,
                 doc="Probability that a delivered packet gets the extra latency reorder_delay."),
         KeySpec(f"{p}.reorder_delay", Kind.NUMBER, **default(0.02), unit="s", allowed=_DURATION,
+                maximum=MAX_DELAY,
                 doc="Extra latency of a reordered packet (later packets can overtake it)."),
         KeySpec(f"{p}.gilbert_elliott", Kind.TABLE, **default(None, "absent: no bursty loss"),
                 doc="Bursty loss: a good/bad Markov chain stepped once per packet, starting "
@@ -192,9 +265,9 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
         KeySpec(f"{p}.outages", Kind.TABLES, **default((), "[] (none)"),
                 doc="Link outages: packets sent in [start, end) on the link are lost (an array "
                     "replaces the inherited one; [] clears it)."),
-        KeySpec(f"{p}.outages[].start", Kind.NUMBER, REQUIRED, unit="s", allowed="finite",
-                doc="First instant of the outage (simulation time)."),
-        KeySpec(f"{p}.outages[].end", Kind.NUMBER, REQUIRED, unit="s", allowed="> start, finite",
+        KeySpec(f"{p}.outages[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0,
+                **_INSTANT, doc="First instant of the outage (simulation time)."),
+        KeySpec(f"{p}.outages[].end", Kind.NUMBER, REQUIRED, allowed=_END, **_INSTANT,
                 doc="End of the outage (excluded)."),
     )
 
@@ -231,12 +304,13 @@ def _plant_keys() -> tuple[KeySpec, ...]:
 
 
 SCHEMA: tuple[KeySpec, ...] = (
-    KeySpec("name", Kind.STRING, DERIVED, allowed="non-empty",
+    KeySpec("name", Kind.STRING, DERIVED, allowed=_NAME_RULE,
             doc="Short name of the scenario, used in result directory names.",
             default_text="the file name without .toml"),
     KeySpec("description", Kind.STRING, "", doc="Free text describing the scenario."),
-    KeySpec("seed", Kind.INTEGER, 0, allowed=">= 0", minimum=0,
-            doc="Seed of the run: every random choice (link emulation, derived signing key) "
+    KeySpec("seed", Kind.INTEGER, 0, allowed=f">= 0, <= {_bound(MAX_SEED)}", minimum=0,
+            maximum=MAX_SEED, reason="the largest TOML integer",
+            doc="Seed of the run: every random choice (link emulation, initial spread) "
                 "derives from it."),
     # [graph]
     KeySpec("graph", Kind.TABLE, REQUIRED, doc="Communication graph between the UAVs."),
@@ -253,7 +327,8 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="UAV i of w_ij: the UAV that receives."),
     KeySpec("graph.edges[].sender", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N, != receiver",
             doc="UAV j of w_ij: the UAV that sends."),
-    KeySpec("graph.edges[].weight", Kind.NUMBER, 1.0, allowed="> 0, finite",
+    KeySpec("graph.edges[].weight", Kind.NUMBER, 1.0, allowed=f"> 0, <= {_bound(MAX_WEIGHT)}",
+            maximum=MAX_WEIGHT,
             doc="Weight w_ij of the link in the Laplacian."),
     # [formation]
     KeySpec("formation", Kind.TABLE, REQUIRED,
@@ -265,24 +340,27 @@ SCHEMA: tuple[KeySpec, ...] = (
             "1..L", minimum=1, default_text="every UAV in group 1",
             doc="groups[i-1] = number of the virtual leader UAV i follows."),
     KeySpec("formation.offsets", Kind.ROWS, REQUIRED, unit="m",
-            allowed="N rows of n finite numbers",
+            allowed=f"N rows of n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
             doc=f"offsets[i-1] = h_i, UAV i's desired position relative to its group's virtual "
                 f"leader ({_ENU})."),
     # [[leaders]]
     KeySpec("leaders", Kind.TABLES, REQUIRED, allowed="at least one; each used by a group",
             doc="Virtual leaders, numbered 1..L in file order: p_vl(t) = position + velocity * t."),
-    KeySpec("leaders[].position", Kind.NUMBERS, REQUIRED, unit="m", allowed="n finite numbers",
+    KeySpec("leaders[].position", Kind.NUMBERS, REQUIRED, unit="m",
+            allowed=f"n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
             doc=f"Leader position at t = 0 ({_ENU})."),
-    KeySpec("leaders[].velocity", Kind.NUMBERS, DERIVED, unit="m/s", allowed="n finite numbers",
+    KeySpec("leaders[].velocity", Kind.NUMBERS, DERIVED, unit="m/s",
+            allowed=f"n numbers, each in [-{_bound(MAX_SPEED)}, {_bound(MAX_SPEED)}]",
+            magnitude=MAX_SPEED,
             default_text="zeros (a fixed leader)", doc=f"Constant leader velocity ({_ENU})."),
     # [saturation]
     KeySpec("saturation", Kind.TABLE, {}, default_text="all defaults",
             doc="Actuator limits of every UAV's inner loop."),
     KeySpec("saturation.propeller_force", Kind.NUMBERS, (0.0, 20.0), unit="N",
-            allowed="[lower, upper], 0 <= lower < upper",
+            allowed=f"[lower, upper], 0 <= lower < upper <= {_bound(MAX_FORCE)}",
             doc="Thrust range of each propeller (rotor frame, along the rotor axis)."),
     KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-5.0, 5.0), unit="N.m",
-            allowed="[lower, upper], lower < upper",
+            allowed=f"[-t, t] (symmetric), 0 < t <= {_bound(MAX_TORQUE)}",
             doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
     # [plant]: generated from the model's parameter list
     *_plant_keys(),
@@ -303,7 +381,9 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("synthesis.gains", Kind.STRING, "synthesize", allowed='"synthesize" or "paper"',
             choices=("synthesize", "paper"),
             doc='"synthesize": solve Theorem 1; "paper": use the published Kr, Kc (Eqs. 25-26).'),
-    KeySpec("synthesis.gain_scale", Kind.NUMBER, 1.0, allowed="finite",
+    KeySpec("synthesis.gain_scale", Kind.NUMBER, 1.0,
+            allowed=f"in [-{_bound(MAX_GAIN_SCALE)}, {_bound(MAX_GAIN_SCALE)}]",
+            magnitude=MAX_GAIN_SCALE,
             doc="Factor applied to Kr and Kc before flight (1: as designed; for robustness "
                 "studies, e.g. -1 to check that a destabilised run is caught)."),
     KeySpec("synthesis.max_gamma", Kind.NUMBER, None, allowed="> 0, finite",
@@ -314,52 +394,67 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
             doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "
                 "verdict."),
-    KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s", allowed="> 0, finite",
+    KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s",
+            allowed=f"> 0, <= {_bound(MAX_DURATION)}; a whole number of run.step",
+            maximum=MAX_DURATION,
             doc="Simulated time of the flight."),
-    KeySpec("run.step", Kind.NUMBER, 0.01, unit="s", allowed="> 0, <= duration",
+    KeySpec("run.step", Kind.NUMBER, 0.01, unit="s",
+            allowed=f"in [{_bound(MIN_STEP)}, {_bound(MAX_STEP)}], <= duration; at most "
+                    f"{_bound(MAX_STEPS)} steps (duration / step)",
             doc="Communication step of the master (publish, deliver, control, step every FMU)."),
-    KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed="> 0",
+    KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed=f"> 0, <= {_bound(MAX_ALTITUDE)}",
+            maximum=MAX_ALTITUDE,
             doc="n = 2: altitude reference z_ref of every UAV (ENU up), held by the plant's "
                 "altitude loop; the UAVs start at rest at it. Not used for n = 3."),
     KeySpec("run.initial_positions", Kind.ROWS, DERIVED, unit="m",
-            allowed="N rows of n finite numbers; z > 0 for n = 3",
+            allowed=f"N rows of n numbers, {_POSITIONS}; z > 0 for n = 3",
+            magnitude=MAX_POSITION,
             default_text="each UAV's planned position at t = 0 shifted by (-2, +0.5) m",
             doc=f"initial_positions[i-1] = (x, y) (n = 2, at run.altitude) or (x, y, z) (n = 3) "
                 f"of UAV i at t = 0 ({_ENU}), at rest; run.initial_spread is added."),
-    KeySpec("run.initial_spread", Kind.NUMBER, 0.0, unit="m", allowed=">= 0, finite", minimum=0,
+    KeySpec("run.initial_spread", Kind.NUMBER, 0.0, unit="m",
+            allowed=f"in [0, {_bound(MAX_SPREAD)}]", minimum=0, maximum=MAX_SPREAD,
             doc="Radius of a seeded random offset added to every UAV's start: uniform in a "
                 "horizontal disc for n = 2 (altitudes not spread), in a ball for n = 3."),
-    KeySpec("run.max_distance", Kind.NUMBER, 1000.0, unit="m", allowed="> 0",
+    KeySpec("run.max_distance", Kind.NUMBER, 1000.0, unit="m",
+            allowed=f"> 0, <= {_bound(MAX_DISTANCE)}", maximum=MAX_DISTANCE,
             doc="A UAV farther than this from its planned position (norm over the n formation "
                 "axes) stops the run as diverged."),
-    KeySpec("run.verdict_window", Kind.NUMBER, 10.0, unit="s", allowed="> 0, finite",
+    KeySpec("run.verdict_window", Kind.NUMBER, 10.0, unit="s",
+            allowed=f"> 0, <= {_bound(MAX_DURATION)}", maximum=MAX_DURATION,
             doc="The verdict judges the last verdict_window seconds of the flight (the whole "
                 "flight when it is shorter)."),
-    KeySpec("run.tolerance", Kind.NUMBER, 0.05, unit="m", allowed="> 0, finite",
+    KeySpec("run.tolerance", Kind.NUMBER, 0.05, unit="m",
+            allowed=f"> 0, <= {_bound(MAX_DISTANCE)}", maximum=MAX_DISTANCE,
             doc="Converged needs every UAV's position error below this over the verdict window; "
                 "also the band of the settling time."),
-    KeySpec("run.oscillation_tolerance", Kind.NUMBER, 0.1, unit="m/s^2", allowed="> 0, finite",
+    KeySpec("run.oscillation_tolerance", Kind.NUMBER, 0.1, unit="m/s^2",
+            allowed=f"> 0, <= {_bound(MAX_ACCELERATION)}", maximum=MAX_ACCELERATION,
             doc="Converged needs every UAV's command std. dev. over the verdict window below "
                 "this (no sustained oscillation)."),
     # [comms]
     KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
             doc="The MAVLink network between the UAVs and the virtual leaders "
                 "(comms.network.CommsNetwork)."),
-    KeySpec("comms.rate", Kind.NUMBER, 100.0, unit="Hz", allowed="> 0, finite",
+    KeySpec("comms.rate", Kind.NUMBER, 100.0, unit="Hz", allowed=f"> 0, <= {_bound(MAX_RATE)}",
+            maximum=MAX_RATE, reason="time_boot_ms has 1 ms resolution",
             doc="State publication rate of every node, in simulation time."),
-    KeySpec("comms.heartbeat_rate", Kind.NUMBER, 1.0, unit="Hz", allowed="> 0, finite",
+    KeySpec("comms.heartbeat_rate", Kind.NUMBER, 1.0, unit="Hz",
+            allowed=f"> 0, <= {_bound(MAX_RATE)}", maximum=MAX_RATE,
             doc="HEARTBEAT rate of every node, in simulation time."),
     KeySpec("comms.signing", Kind.BOOLEAN, True, allowed="true or false",
             doc="MAVLink 2 signing on every link, and rejection of unauthenticated packets."),
     KeySpec("comms.key", Kind.STRING, None, allowed="64 hex digits (32 bytes)",
-            default_text="absent: derived from seed",
-            doc="The 32-byte MAVLink 2 signing key; never written to results in clear (only its "
-                "sha256 fingerprint)."),
+            default_text="absent: a fresh random key per run",
+            doc="The 32-byte MAVLink 2 signing key, only for byte-identical .tlog files: anyone who "
+                "has the scenario file can then forge packets (docs/security.md). Never written to "
+                "results in clear (only its sha256 fingerprint)."),
     KeySpec("comms.stale_policy", Kind.STRING, "hold", allowed='"hold" or "drop"',
             choices=("hold", "drop"),
             doc='"hold": keep the last state of a neighbour, however old; "drop": leave it out '
                 "of the view once older than stale_timeout."),
-    KeySpec("comms.stale_timeout", Kind.NUMBER, 0.5, unit="s", allowed="> 0, finite",
+    KeySpec("comms.stale_timeout", Kind.NUMBER, 0.5, unit="s",
+            allowed=f"> 0, <= {_bound(MAX_DELAY)}", maximum=MAX_DELAY,
             doc='Age after which a neighbour is stale (used by stale_policy = "drop").'),
     KeySpec("comms.default", Kind.TABLE, {}, default_text="all defaults (ideal links)",
             doc="Impairment of every link without an override."),
@@ -397,10 +492,10 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("comms.node_outages[].leader", Kind.INTEGER, None,
             allowed="leader number in 1..L, followed by a UAV with theta = 1",
             doc="Virtual leader that is down."),
-    KeySpec("comms.node_outages[].start", Kind.NUMBER, REQUIRED, unit="s", allowed="finite",
-            doc="First instant of the outage (simulation time)."),
-    KeySpec("comms.node_outages[].end", Kind.NUMBER, REQUIRED, unit="s",
-            allowed="> start, finite", doc="End of the outage (excluded)."),
+    KeySpec("comms.node_outages[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0,
+            **_INSTANT, doc="First instant of the outage (simulation time)."),
+    KeySpec("comms.node_outages[].end", Kind.NUMBER, REQUIRED, allowed=_END, **_INSTANT,
+            doc="End of the outage (excluded)."),
 )
 
 _BY_PATH: dict[str, KeySpec] = {spec.path: spec for spec in SCHEMA}
@@ -507,7 +602,7 @@ class CommsSpec:
     for each ``[[comms.links]]`` entry (inheriting from the sender's override, then from
     ``default``); ``senders`` holds ``(sender, impairment)`` for each ``[[comms.senders]]`` entry
     (inheriting from ``default``); ``node_outages`` holds ``(node, outages)``. ``key`` is the
-    signing key (None: derived from the scenario's seed); it is left out of ``repr``.
+    signing key (None: a fresh random key per run, never written); it is left out of ``repr``.
     """
 
     rate: float = 100.0
@@ -727,16 +822,11 @@ def load_scenario(
         path = PAPER_SCENARIO
     source = Path(path)
     label = str(path)
-    try:
-        text = source.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"{label}: cannot read scenario file: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{label}: not a UTF-8 text file: {exc}") from exc
+    text = _read_scenario_text(source, label)
     try:
         raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{label}: invalid TOML: {exc}") from exc
+    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
+        raise ScenarioError(f"{label}: invalid TOML: {_first_line(exc)}") from exc
 
     overridden: list[str] = []
     for key, value_text in (overrides or {}).items():
@@ -750,6 +840,52 @@ def load_scenario(
     scenario.comm_graph()
     logger.debug("loaded scenario %r from %s", scenario.name, label)
     return scenario
+
+
+def _first_line(exc: BaseException) -> str:
+    """The first line of ``exc``'s message, at most 200 characters."""
+    text = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+    return text if len(text) <= 200 else f"{text[:197]}..."
+
+
+def _read_scenario_text(source: Path, label: str) -> str:
+    """The text of the scenario file ``source``: a regular file of at most
+    :data:`MAX_FILE_BYTES` bytes, UTF-8. It is opened non-blocking, so that a FIFO does not
+    hang the open, and checked with fstat on the open descriptor (no race with a rename)."""
+
+    def fail(problem: str) -> ScenarioError:
+        return ScenarioError(f"{label}: {problem}")
+
+    try:
+        fd = os.open(source, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        raise fail(f"cannot read scenario file: {getattr(exc, 'strerror', None) or exc}") from exc
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise fail("cannot read scenario file: it is a directory, not a TOML file")
+        if not stat.S_ISREG(mode):
+            raise fail("cannot read scenario file: not a regular file (a FIFO, socket or "
+                       "device); give a TOML file")
+        chunks, size = [], 0
+        while size <= MAX_FILE_BYTES:  # at most MAX_FILE_BYTES + 1 bytes are read
+            chunk = os.read(fd, MAX_FILE_BYTES + 1 - size)
+            if not chunk:
+                break
+            chunks.append(chunk)
+            size += len(chunk)
+        data = b"".join(chunks)
+    except OSError as exc:
+        raise fail(f"cannot read scenario file: {exc.strerror or exc}") from exc
+    finally:
+        os.close(fd)
+    if len(data) > MAX_FILE_BYTES:
+        raise fail(f"scenario file is larger than {MAX_FILE_BYTES >> 20} MiB; a scenario is a few "
+                   f"kB of TOML")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise fail(f"not a UTF-8 text file: {exc}") from exc
 
 
 # --------------------------------------------------------------------------------------------
@@ -779,7 +915,7 @@ def _parse_value(text: str) -> Any:
     """A TOML literal (``3``, ``[1.0, 2.0]``, ``"x"``, ``true``) or, failing that, the bare text."""
     try:
         parsed = tomllib.loads(f"v = {text}")
-    except tomllib.TOMLDecodeError:
+    except ValueError:  # TOMLDecodeError, or an integer of more than 4300 digits
         return text.strip()
     if set(parsed) != {"v"}:
         return text.strip()
@@ -920,6 +1056,12 @@ def _given(value: Any) -> str:
     return f"{kind} {text}"
 
 
+def _short(value: Any) -> str:
+    """``repr(value)``, shortened to 60 characters (a 4000-digit integer stays one short line)."""
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:57]}..."
+
+
 def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
@@ -1034,14 +1176,20 @@ class _Checker:
             raise self.fail(key, f"must be {allowed}, got {_toml_literal(value)}")
         if spec.minimum is not None and value < spec.minimum:
             raise self.fail(key, f"must be >= {spec.minimum}, got {value!r}")
+        unit = f" {spec.unit}" if spec.unit else ""
+        if spec.magnitude is not None and not abs(value) <= spec.magnitude:
+            bound = _bound(spec.magnitude)
+            raise self.fail(key, f"must be in [-{bound}, {bound}]{unit}, got {value!r}")
+        if spec.maximum is not None and not value <= spec.maximum:
+            reason = f" ({spec.reason})" if spec.reason else ""
+            raise self.fail(key, f"must be <= {_bound(spec.maximum)}{unit}{reason}, got "
+                                 f"{_short(value)}")
 
     # -- cross-key rules --------------------------------------------------------------------
 
     def build(self, raw: Any, default_name: str, source: Path | None) -> Scenario:
         doc = self.table(raw, "", "")
-        name = doc.get("name", default_name)
-        if not name.strip():
-            raise self.fail("name", "must not be empty")
+        name = self.name(doc.get("name"), default_name)
         graph = self.graph(doc["graph"])
         n_uavs = graph.uavs
         formation_raw = doc["formation"]
@@ -1065,6 +1213,7 @@ class _Checker:
             run=run,
             plant=self.plant(doc["plant"], saturation),
         )
+        self.planned_extent(scenario)
         if n == 3:
             for i, (_, _, z) in scenario.initial_positions().items():
                 if not z > 0:
@@ -1074,14 +1223,65 @@ class _Checker:
                                          f"lower run.initial_spread")
         return scenario
 
+    def planned_extent(self, scenario: Scenario) -> None:
+        """Every UAV's planned position (m, ENU; z = run.altitude for n = 2) stays within
+        :data:`MAX_PLANNED_DISTANCE` of the origin over the flight. The plan moves linearly in
+        t, so its largest norm is at t = 0 or t = run.duration."""
+        run, n = scenario.run, scenario.formation.dimension
+        for i, (group, offset) in enumerate(zip(scenario.formation.groups,
+                                                scenario.formation.offsets, strict=True)):
+            leader = scenario.leaders[group - 1]
+            for t in (0.0, run.duration):
+                planned = leader.at(t) + np.asarray(offset)
+                distance = float(np.linalg.norm(planned if n == 3 else (*planned, run.altitude)))
+                if distance > MAX_PLANNED_DISTANCE:
+                    raise self.fail("run.duration", f"UAV {i + 1}'s planned position (leader "
+                                                    f"{group}'s, plus its offset) is {distance:.3g} m "
+                                                    f"from the origin at t = {t:g} s; planned "
+                                                    f"positions must stay within "
+                                                    f"{_bound(MAX_PLANNED_DISTANCE)} m over the "
+                                                    f"flight (MAVLink receivers drop states beyond)")
+
+    def name(self, given: str | None, default_name: str) -> str:
+        """The scenario's name: ``given``, or the file's stem; one plain path component
+        (:data:`_NAME_RULE`), since the run directory ``<out>/<name>-seed<seed>`` is made from it
+        (first as ``.<name>-seed<seed>.partial``)."""
+        name = default_name if given is None else given
+        if given is not None and not name.strip():
+            raise self.fail("name", "must not be empty")
+        if _NAME.fullmatch(name) is not None and not name.startswith("."):
+            return name
+        shown = repr(name) if len(name) <= 70 else f"{name[:67]!r}... ({len(name)} characters)"
+        if given is None:
+            raise self.fail("name", f"the scenario has no name key and its file name gives "
+                                    f"{shown}, which is not a valid name: {_NAME_RULE}; add a "
+                                    f'key name = "..." or rename the file')
+        raise self.fail("name", f"must be {_NAME_RULE} (it names the run directory), got {shown}")
+
     def run(self, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
         for name in ("duration", "step", "altitude", "max_distance", "verdict_window", "tolerance",
                      "oscillation_tolerance"):
             if not raw[name] > 0:
                 raise self.fail(f"run.{name}", f"must be > 0, got {raw[name]!r}")
-        if raw["step"] > raw["duration"]:
-            raise self.fail("run.step", f"must be <= run.duration ({raw['duration']!r} s), "
-                                        f"got {raw['step']!r}")
+        duration, step = raw["duration"], raw["step"]
+        if not MIN_STEP <= step <= MAX_STEP:
+            side = f">= {_bound(MIN_STEP)} s" if step < MIN_STEP else f"<= {_bound(MAX_STEP)} s"
+            raise self.fail("run.step", f"must be {side} (allowed: in [{_bound(MIN_STEP)}, "
+                                        f"{_bound(MAX_STEP)}] s), got {step!r}")
+        if step > duration:
+            raise self.fail("run.step", f"must be <= run.duration ({duration!r} s), got {step!r}")
+        steps = duration / step  # <= 1e5 / 1e-4 = 1e9: no overflow
+        if round(steps) > MAX_STEPS:
+            raise self.fail("run.step", f"run.duration / run.step = {duration:g} s / {step:g} s = "
+                                        f"{steps:.4g} steps; a flight takes at most "
+                                        f"{_bound(MAX_STEPS)} steps (raise run.step or lower "
+                                        f"run.duration)")
+        if abs(steps - round(steps)) > WHOLE_STEPS_RTOL * steps:
+            below, above = math.floor(steps) * step, math.ceil(steps) * step
+            nearest = " and ".join(f"{t:.6g} s" for t in (below, above) if t > 0)
+            raise self.fail("run.duration", f"must be a whole number of run.step ({step:g} s): "
+                                            f"{duration:g} s is {steps:.4g} steps (the flight "
+                                            f"would stop short); the nearest are {nearest}")
         positions = raw.get("initial_positions")
         if positions is not None:
             self.per_uav(positions, "run.initial_positions", n_uavs)
@@ -1195,10 +1395,24 @@ class _Checker:
                 raise self.fail(key, f"lower bound must be < upper bound, got "
                                      f"[{lower!r}, {upper!r}] {unit}")
             bounds[name] = (lower, upper)
-        lower = bounds["propeller_force"][0]
+        lower, upper = bounds["propeller_force"]
         if lower < 0:
             raise self.fail("saturation.propeller_force",
                             f"lower bound must be >= 0 N (propellers only push), got {lower!r}")
+        if upper > MAX_FORCE:
+            raise self.fail("saturation.propeller_force", f"upper bound must be <= "
+                                                          f"{_bound(MAX_FORCE)} N, got {upper!r}")
+        lower, upper = bounds["tilt_torque"]
+        if lower != -upper:
+            # The plant takes one limit, tau_max, and clamps to [-tau_max, tau_max] (the
+            # paper's limits are symmetric too); an asymmetric range would fly one range and
+            # plot another.
+            raise self.fail("saturation.tilt_torque",
+                            f"must be symmetric, [-t, t] (the plant takes one limit, tau_max), "
+                            f"got [{lower!r}, {upper!r}] N.m")
+        if upper > MAX_TORQUE:
+            raise self.fail("saturation.tilt_torque", f"upper bound must be <= "
+                                                      f"{_bound(MAX_TORQUE)} N.m, got {upper!r}")
         return SaturationSpec(**bounds)
 
     def synthesis(self, raw: dict[str, Any], n: int) -> SynthesisSpec:
@@ -1241,6 +1455,12 @@ class _Checker:
             key = bytes.fromhex(text)
 
         n_uavs = graph.uavs
+        from comms.messages import SystemIdError, check_system_ids
+
+        try:  # UAVs 1..N and leaders 254 downward must not share a MAVLink system id
+            check_system_ids(n_uavs, n_leaders)
+        except SystemIdError as exc:
+            raise self.fail("graph.uavs", str(exc)) from exc
         leader_of = {i + 1: g for i, (t, g) in enumerate(zip(graph.theta, formation.groups))
                      if t}
         senders_of: dict[NodeId, list[NodeId]] = {NodeId.uav(i): [] for i in range(1, n_uavs + 1)}

@@ -411,6 +411,7 @@ def _model_config(spec: ModelSpec, guid: str) -> str:
         f"#define MODEL_N_P {spec.n_p}",
         f"#define MODEL_N_ACT {spec.n_act}",
         f"#define MODEL_N_OUTPUTS {n_out}",
+        f"#define MODEL_N_ORDERED_PAIRS {len(spec.ordered_pairs)}",
         f"#define MODEL_INNER_STEP {_c_double(spec.inner_step)} /* s */",
         "",
         "#define MODEL_VR_OUTPUTS 0",
@@ -440,6 +441,14 @@ def _model_config(spec: ModelSpec, guid: str) -> str:
         lines.append(f"    /* vr {vrs[v.name]} */ {_c_variable(v)},")
     if not spec.parameters:
         lines.append('    {"", "", 0.0, 0, 0.0, 0, 0, 0.0} /* none */')
+    lines += ["};", "", "/* parameter pairs p[lower] <= p[upper] (indices into MODEL_PARAMETERS) */",
+              "static const model_ordered_pair_t "
+              "MODEL_ORDERED_PAIRS[MODEL_ARRAY_LEN(MODEL_N_ORDERED_PAIRS)] = {"]
+    index = {v.name: k for k, v in enumerate(spec.parameters)}
+    for lower, upper in spec.ordered_pairs:
+        lines.append(f"    /* {lower} <= {upper} */ {{{index[lower]}, {index[upper]}}},")
+    if not spec.ordered_pairs:
+        lines.append("    {0, 0} /* none */")
     lines += ["};", "", "#endif /* MODEL_CONFIG_H */", ""]
     return "\n".join(lines)
 

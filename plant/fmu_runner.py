@@ -8,11 +8,17 @@ frames are those of the FMU's model description (ENU world frame, SI units).
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import shutil
+import stat
 import tempfile
+import xml.etree.ElementTree as ET
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -30,16 +36,107 @@ class PlantError(RuntimeError):
     """The FMU refused a call; the message is the FMU's own (from its logger) when it sent one."""
 
 
+#: Largest modelDescription.xml read, bytes (the tilt-rotor's is about 30 kB).
+_MAX_MODEL_DESCRIPTION_BYTES = 16 << 20
+
+
+def _one_line(exc: BaseException) -> str:
+    """A one-line summary of ``exc``: FMPy's schema errors come as a header line and one
+    ``- ERROR (line l, column c): ...`` line per problem; keep the first problem."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()]
+    if not lines:
+        return type(exc).__name__
+    problems = [ln.lstrip("- ") for ln in lines[1:] if ln.startswith("- ")]
+    text = problems[0] if problems and lines[0].endswith(":") else lines[0]
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    return (text if len(text) <= 300 else f"{text[:297]}...") + more
+
+
+def _check_fmu_file(path: Path) -> Any:
+    """FMPy's model description of the FMU at ``path``, after checking that ``path`` is a
+    regular file holding an FMI 2.0 Co-Simulation FMU with a binary for this platform;
+    ValueError (one line: ``<path>: <problem>``) otherwise. The checks come before FMPy reads the
+    file, since FMPy's own errors for a zip that is not an FMU are not messages (``'NoneType'
+    object has no attribute 'startswith'``). The file is opened non-blocking, so that a FIFO
+    cannot hang the open."""
+    from fmpy import platform, sharedLibraryExtension
+
+    def fail(problem: str) -> ValueError:
+        return ValueError(f"{path}: {problem}")
+
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path
+        raise fail(f"cannot open: {getattr(exc, 'strerror', None) or exc}") from None
+    with contextlib.ExitStack() as stack:
+        stack.callback(os.close, fd)
+        info = os.fstat(fd)
+        if stat.S_ISDIR(info.st_mode):
+            raise fail("is a directory, not an FMU file")
+        if not stat.S_ISREG(info.st_mode):
+            raise fail("not a regular file (a FIFO, socket or device), not an FMU file")
+        if info.st_size == 0:
+            raise fail("not an FMU: the file is empty (an FMU is a zip archive)")
+        fh = stack.enter_context(os.fdopen(os.dup(fd), "rb"))
+        try:
+            archive = stack.enter_context(zipfile.ZipFile(fh))
+            names = set(archive.namelist())
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+            raise fail(f"not an FMU: not a zip archive ({_one_line(exc)})") from None
+        if "modelDescription.xml" not in names:
+            raise fail("not an FMU: the zip archive has no modelDescription.xml at its root")
+        entry = archive.getinfo("modelDescription.xml")
+        if entry.file_size > _MAX_MODEL_DESCRIPTION_BYTES:
+            raise fail(f"modelDescription.xml is {entry.file_size} bytes, more than "
+                       f"{_MAX_MODEL_DESCRIPTION_BYTES >> 20} MiB")
+        try:
+            xml = archive.read(entry)
+        except (zipfile.BadZipFile, OSError, EOFError, ValueError, NotImplementedError) as exc:
+            raise fail(f"modelDescription.xml cannot be read from the archive: {_one_line(exc)}") from None
+    try:
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise fail(f"modelDescription.xml is not well-formed XML: {exc}") from None
+    if root.tag != "fmiModelDescription":
+        raise fail(f"modelDescription.xml has the root element <{root.tag}>, not "
+                   f"<fmiModelDescription>")
+    version = root.get("fmiVersion")
+    if version != "2.0":
+        got = "no fmiVersion" if version is None else f"fmiVersion {version!r}"
+        raise fail(f"modelDescription.xml declares {got}; uavform drives FMI 2.0 (fmiVersion "
+                   f"\"2.0\") Co-Simulation FMUs")
+    co_simulation = root.find("CoSimulation")
+    if co_simulation is None:
+        raise fail("not a Co-Simulation FMU (modelDescription.xml has no <CoSimulation> element)")
+    try:
+        description = read_model_description(str(path))  # with FMPy's schema validation
+    except Exception as exc:  # noqa: BLE001 - FMPy raises many kinds for a bad description
+        raise fail(f"modelDescription.xml is invalid: {_one_line(exc)}") from None
+    binary = f"binaries/{platform}/{co_simulation.get('modelIdentifier')}{sharedLibraryExtension}"
+    if binary not in names:
+        raise fail(f"has no binary {binary} for this platform ({platform})")
+    return description
+
+
 class ExtractedFMU:
     """An FMU unzipped once into a temporary directory; instances share it."""
 
     def __init__(self, path: str | Path) -> None:
+        """Check and extract the FMU at ``path``. ValueError with a one-line message
+        ``<path>: <problem>`` when it is not a readable FMI 2.0 Co-Simulation FMU for this
+        platform (a directory, a FIFO, an empty or non-zip file, no or a malformed
+        modelDescription.xml, no binary); nothing is left behind then."""
         self.path = Path(path)
-        self.model_description = read_model_description(str(self.path))
-        self.directory = Path(extract(str(self.path), unzipdir=tempfile.mkdtemp(prefix="uavform-fmu-")))
-        self.vr = {v.name: v.valueReference for v in self.model_description.modelVariables}
-        self.start = {v.name: float(v.start) for v in self.model_description.modelVariables
-                      if v.start is not None and v.type == "Real"}
+        self.model_description = _check_fmu_file(self.path)
+        directory = tempfile.mkdtemp(prefix="uavform-fmu-")
+        try:
+            self.directory = Path(extract(str(self.path), unzipdir=directory))
+            self.vr = {v.name: v.valueReference for v in self.model_description.modelVariables}
+            self.start = {v.name: float(v.start) for v in self.model_description.modelVariables
+                          if v.start is not None and v.type == "Real"}
+        except Exception as exc:  # noqa: BLE001 - extraction or a start value FMPy let through
+            shutil.rmtree(directory, ignore_errors=True)
+            raise ValueError(f"{self.path}: cannot be extracted or read: {_one_line(exc)}") from None
 
     def close(self) -> None:
         """Remove the extracted files."""

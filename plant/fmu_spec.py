@@ -137,6 +137,9 @@ class ModelSpec:
     ``inner_step`` (s) is the fixed internal step the FMU takes; ``default_experiment`` is
     ``(startTime, stopTime, stepSize)`` in s. The sizes ``n_x``, ``n_u``, ``n_p``, ``n_act``
     are read from the Functions' sparsities and checked against the variable lists.
+    ``ordered_pairs`` names parameter pairs ``(lower, upper)`` that must satisfy
+    ``lower <= upper`` (a saturation's limits, say): the FMU refuses to initialize otherwise.
+    The C layer stays model-independent; it reads the pairs from the generated configuration.
     """
 
     model_identifier: str
@@ -150,6 +153,7 @@ class ModelSpec:
     step: casadi.Function
     actuators: casadi.Function
     default_experiment: tuple[float, float, float]
+    ordered_pairs: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.model_identifier, str) or not _C_IDENTIFIER.match(self.model_identifier):
@@ -171,6 +175,7 @@ class ModelSpec:
         self._check_functions()
         self._check_variables()
         self._check_experiment()
+        self._check_ordered_pairs()
 
     # --- sizes -----------------------------------------------------------------------------
 
@@ -261,6 +266,21 @@ class ModelSpec:
                 )
             if v.start is not None:
                 raise ValueError(f"output {v.name!r}: outputs are calculated and take no start value")
+
+    def _check_ordered_pairs(self) -> None:
+        try:
+            pairs = tuple((lower, upper) for lower, upper in self.ordered_pairs)
+        except (TypeError, ValueError):
+            raise ValueError(f"ordered_pairs must be (lower, upper) pairs of parameter names, "
+                             f"got {self.ordered_pairs!r}") from None
+        names = {v.name for v in self.parameters}
+        for pair in pairs:
+            for name in pair:
+                if name not in names:
+                    raise ValueError(f"ordered pair {pair!r}: {name!r} is not a parameter")
+            if pair[0] == pair[1]:
+                raise ValueError(f"ordered pair {pair!r} names {pair[0]!r} twice")
+        object.__setattr__(self, "ordered_pairs", pairs)
 
     def _check_experiment(self) -> None:
         try:

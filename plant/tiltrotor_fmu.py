@@ -38,4 +38,5 @@ def tiltrotor_spec() -> ModelSpec:
         step=functions["step"],
         actuators=functions["actuators"],
         default_experiment=(0.0, 30.0, 0.01),
+        ordered_pairs=(("f_min", "f_max"),),  # the propeller force saturation [f_min, f_max]
     )

@@ -54,14 +54,15 @@ def sample_messages() -> list[mavlink.MAVLink_message]:
 def test_identities() -> None:
     uav, leader = NodeId.uav(4), NodeId.leader(2)
     assert (uav.system_id, uav.component_id, uav.mav_type) == (4, 1, mavlink.MAV_TYPE_QUADROTOR)
-    assert (leader.system_id, leader.component_id, leader.mav_type) == (102, 190, mavlink.MAV_TYPE_GCS)
+    assert (leader.system_id, leader.component_id, leader.mav_type) == (253, 190, mavlink.MAV_TYPE_GCS)
     assert uav.label == "uav4" and leader.label == "leader2"
     assert NodeId.uav(4) == NodeId("uav", 4)
-    for bad in (0, 101, -1, True, 2.0):
+    for bad in (0, 255, -1, True, 2.0):
         with pytest.raises(ValueError):
             NodeId.uav(bad)  # type: ignore[arg-type]
     with pytest.raises(ValueError):
-        NodeId.leader(155)  # system id 255 is reserved
+        NodeId.leader(255)  # system id 0 is broadcast
+    assert NodeId.leader(254).system_id == 1  # legal alone; the network refuses it next to UAV 1
 
 
 def test_heartbeat_fields() -> None:
@@ -111,7 +112,7 @@ def test_framing_is_byte_identical_to_pymavlink(signed: bool) -> None:
 
 @pytest.mark.parametrize("signed", [False, True])
 def test_parsing_agrees_with_pymavlink_decode(signed: bool) -> None:
-    enc = pymavlink_encoder(101, 190, key=KEY if signed else None, link=2)
+    enc = pymavlink_encoder(254, 190, key=KEY if signed else None, link=2)
     dec = mavlink.MAVLink(None)  # no key: decodes signed packets without checking them
     for msg in sample_messages():
         data = msg.pack(enc)
@@ -119,7 +120,7 @@ def test_parsing_agrees_with_pymavlink_decode(signed: bool) -> None:
         frame = parse_datagram(data)
         ref = dec.decode(bytearray(data))
         assert (frame.version, frame.signed, frame.seq) == (2, signed, ref.get_seq())
-        assert (frame.system_id, frame.component_id) == (101, 190)
+        assert (frame.system_id, frame.component_id) == (254, 190)
         assert (frame.msg_id, frame.name) == (ref.get_msgId(), ref.get_type())
         assert frame.values == tuple(getattr(ref, n) for n in type(ref).ordered_fieldnames)
 
@@ -141,7 +142,7 @@ def test_state_from_frame_rejects_other_content() -> None:
     for frame_id, mask in ((mavlink.MAV_FRAME_BODY_NED, TARGET_TYPE_MASK), (mavlink.MAV_FRAME_LOCAL_NED, TARGET_TYPE_MASK | 1)):
         t = mavlink.MAVLink_position_target_local_ned_message(0, frame_id, mask, 1, 2, 3, 4, 5, 6, 0, 0, 0, 0, 0)
         with pytest.raises(PacketError):
-            state_from_frame(parse_datagram(frame_packet(payload_of(t), 0, 101, 190, False)))
+            state_from_frame(parse_datagram(frame_packet(payload_of(t), 0, 254, 190, False)))
 
 
 def test_mavlink1_packets_parse_as_unsigned() -> None:

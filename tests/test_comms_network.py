@@ -15,7 +15,7 @@ import pytest
 from comms.emulation import GilbertElliott, LinkImpairment, Outage
 from comms.messages import NodeId, sampling_time_s, time_boot_ms
 from comms.network import CommsNetwork
-from comms.signing import derive_key, key_fingerprint
+from comms.signing import key_fingerprint
 
 H = 0.01  # s, communication step of the master
 PAPER_EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]  # (receiver, sender)
@@ -90,7 +90,8 @@ def test_ideal_links_deliver_every_state_once_in_the_same_step() -> None:
     for node in records.nodes:
         assert node.bad_packets == node.rejected_packets == node.foreign_datagrams == 0
         assert node.states_ignored_duplicate == node.states_ignored_old == 0  # exactly once
-        assert node.missing_from_os == 0
+        assert node.lost_by_os == node.late_from_os == 0 and node.socket_drops == 0
+    assert all(link.lost_by_os == 0 for link in records.links) and records.os_losses()["lost_by_os"] == 0
     # Leaders and UAVs 3..6 receive nothing / only from their in-neighbour.
     assert records.node("leader1").packets_received == 0
     assert records.node("uav3").packets_received == steps + 2
@@ -176,10 +177,13 @@ RICH = LinkImpairment(
 )
 
 
+KEY = bytes(range(32))  # explicit: byte-identical .tlog files (random keys: tests/test_security_key.py)
+
+
 def fingerprint_of_run(seed: int, tlog: Path) -> tuple[object, ...]:
     views: list[tuple[object, ...]] = []
     with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=seed, impairment=RICH,
-                      tlog_path=tlog, trace=True) as net:
+                      tlog_path=tlog, trace=True, key=KEY) as net:
 
         def look(k: int, t: float) -> None:
             for i in range(1, 7):
@@ -205,13 +209,13 @@ def test_same_seed_same_network_different_seed_different(tmp_path: Path) -> None
     assert c[0] != a[0] and c[4] != a[4]
 
 
-def test_signing_key_from_seed_and_only_its_fingerprint_in_records() -> None:
+def test_signing_key_random_or_given_and_only_its_fingerprint_in_records() -> None:
     with CommsNetwork([1, 2], [(2, 1)], seed=5) as net:
         run(net, 3)
         rec = net.records()
-    key = derive_key(5)
-    assert rec.signing and rec.key_fingerprint == key_fingerprint(key)
-    dump = repr(rec) + repr(rec.link_rows()) + repr(rec.node_rows())
+        key = net._key  # the random key, read here only to show that records never hold it
+    assert rec.signing and rec.key_fingerprint == key_fingerprint(key) and len(key) == 32
+    dump = repr(rec) + repr(rec.link_rows()) + repr(rec.node_rows()) + repr(rec.os_losses())
     assert key.hex() not in dump and repr(key)[2:-1] not in dump
     explicit = bytes(range(32))
     with CommsNetwork([1, 2], [(2, 1)], seed=5, key=explicit) as net:

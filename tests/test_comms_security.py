@@ -24,6 +24,7 @@ from comms.records import CommsRecords
 EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 LEADERS = {1: 1, 2: 2}
 H = 0.01
+KEY = bytes(range(50, 82))  # an explicit key, known to the attacker of the replay test below
 
 
 def publish_all(net: CommsNetwork, k: int) -> float:
@@ -87,10 +88,11 @@ def captured_packets(path: Path) -> list[bytes]:
 def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
     rogue: socket.socket, tmp_path: Path
 ) -> None:
-    # Capture genuine traffic: a first run's .tlog. The same seed gives the same key and the
-    # same bytes, so its packets are exactly those of the run attacked below.
+    # Capture genuine traffic: a first run's .tlog. The same seed and the same explicit key give
+    # the same bytes, so its packets are exactly those of the run attacked below (with the
+    # default random key they would all be bad signatures: tests/test_security_live.py).
     tlog = tmp_path / "capture.tlog"
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, tlog_path=tlog) as net:
+    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, tlog_path=tlog, key=KEY) as net:
         for k in range(20):
             publish_all(net, k)
     packets = captured_packets(tlog)
@@ -98,7 +100,7 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
     to_uav5 = [p for p in packets if p[5] == 2 and p[-13] == 5 and p[7] == 32]  # uav2 -> uav5 states
     assert len(to_uav1) == len(to_uav5) == 20
 
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9) as net:
+    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_as_tuples(net, 1, t)
@@ -121,7 +123,8 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
         node = rec.node("uav1")
         assert node.rejected == {
             "unsigned": 3, "bad_signature": 2, "wrong_link": 1, "replay": 2,
-            "out_of_order": 0, "stale_timestamp": 0,
+            "out_of_order": 0, "stale_timestamp": 0, "future_timestamp": 0,
+            "non_finite": 0, "implausible": 0, "future_sample": 0,
         }
         assert node.foreign_datagrams == len(attacks) and node.bad_packets == 0
         # Rejections are also booked on the link the rogue pretended to be.
@@ -156,7 +159,7 @@ def test_garbage_is_counted_and_nothing_raises(rogue: socket.socket) -> None:
         flipped[15] ^= 0x10
         garbage.append(bytes(flipped))  # bad CRC
         garbage.append(forged_state(encoder(77)))  # unknown system id
-        garbage.append(forged_state(encoder(101, 190)))  # leader 1 exists but does not feed uav3
+        garbage.append(forged_state(encoder(254, 190)))  # leader 1 exists but does not feed uav3
         garbage.append(forged_state(encoder(1, compid=5)))  # uav1's system id, wrong component
         hb = heartbeat_message(NodeId.uav(1)).pack(encoder(1))
         garbage.append(hb[:2] + b"\x02" + hb[3:])  # an incompat flag nobody knows
@@ -202,11 +205,12 @@ def test_duplicates_and_reordering_never_reach_the_table_twice() -> None:
 
 
 def test_without_signing_the_same_forgery_would_get_through(rogue: socket.socket) -> None:
-    """Contrast: the protection above is the signature, not the test set-up."""
+    """Contrast: the protection above is the signature, not the test set-up. (Sampled 5 ms
+    ahead: within one period, so not refused as from the future.)"""
     with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, signing=False) as net:
         for k in range(20):
             t = publish_all(net, k)
         received = net.records().node("uav1").packets_received
-        rogue.sendto(forged_state(encoder(2), t=0.5), net.address(1))
+        rogue.sendto(forged_state(encoder(2), t=t + 0.005), net.address(1))
         settle(net, t, "uav1", received + 1)
         assert net.view(1, t)[NodeId.uav(2)].position_enu[0] == 1000.0

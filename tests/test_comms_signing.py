@@ -13,15 +13,16 @@ from comms.signing import (
     NEW_STREAM_WINDOW,
     Rejection,
     SignatureVerifier,
-    derive_key,
     key_fingerprint,
     link_id,
+    new_key,
     next_timestamp,
     sign_packet,
     signing_timestamp,
 )
 
-KEY = derive_key(1)
+KEY = bytes(range(7, 39))
+OTHER_KEY = bytes(range(40, 72))
 PAYLOAD = payload_of(uav_state_message(1.0, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0)))
 
 
@@ -34,12 +35,9 @@ def check(verifier: SignatureVerifier, data: bytes, now: float = 0.0) -> Rejecti
     return verifier.check(data, frame.signed, frame.system_id, frame.component_id, now)
 
 
-def test_key_derivation_is_deterministic_and_per_seed() -> None:
-    assert derive_key(7) == derive_key(7)
-    assert len(derive_key(7)) == KEY_LEN == 32
-    assert len({derive_key(s) for s in range(100)}) == 100
-    with pytest.raises(ValueError):
-        derive_key(-1)
+def test_new_keys_are_random() -> None:
+    keys = {new_key() for _ in range(100)}
+    assert len(keys) == 100 and {len(k) for k in keys} == {KEY_LEN} == {32}
 
 
 def test_fingerprint_is_sha256_and_hides_the_key() -> None:
@@ -67,7 +65,7 @@ def test_timestamps_from_simulation_time() -> None:
 
 def test_link_ids_are_receiver_system_ids() -> None:
     assert link_id(NodeId.uav(3).system_id) == 3
-    assert link_id(NodeId.leader(1).system_id) == 101
+    assert link_id(NodeId.leader(1).system_id) == 254
     with pytest.raises(ValueError):
         link_id(255)
 
@@ -83,15 +81,15 @@ def test_signed_packets_interoperate_with_pymavlink() -> None:
     tx.signing.secret_key, tx.signing.link_id, tx.signing.sign_outgoing = KEY, 1, True
     tx.signing.timestamp = 10_000
     data = uav_state_message(1.0, (1, 2, 3), (0, 0, 0)).pack(tx)
-    assert check(SignatureVerifier(KEY, 1), data) is None
+    assert check(SignatureVerifier(KEY, 1, max_ahead=0.01), data, now=0.1) is None
 
 
 def test_rejection_reasons() -> None:
-    v = SignatureVerifier(KEY, expected_link_id=1)
+    v = SignatureVerifier(KEY, expected_link_id=1, max_ahead=1.0)
     assert check(v, packet(1_000)) is None
     unsigned = frame_packet(PAYLOAD, 1, 2, 1, signed=False)
     assert check(v, unsigned) is Rejection.UNSIGNED
-    assert check(v, packet(2_000, key=derive_key(2))) is Rejection.BAD_SIGNATURE
+    assert check(v, packet(2_000, key=OTHER_KEY)) is Rejection.BAD_SIGNATURE
     tampered = bytearray(packet(2_000))
     tampered[-1] ^= 0xFF
     assert check(v, bytes(tampered)) is Rejection.BAD_SIGNATURE
@@ -101,26 +99,35 @@ def test_rejection_reasons() -> None:
     assert check(v, packet(2_500)) is Rejection.OUT_OF_ORDER  # never seen, but older
     assert check(v, packet(3_000)) is Rejection.REPLAY
     assert check(v, packet(3_001)) is None
+    assert check(v, packet(100_001)) is Rejection.FUTURE_TIMESTAMP  # 1.00001 s ahead of now = 0
+    assert check(v, packet(100_000)) is None  # exactly max_ahead: still accepted
 
 
 def test_new_stream_too_far_behind_is_stale() -> None:
-    v = SignatureVerifier(KEY, 1)
+    v = SignatureVerifier(KEY, 1, max_ahead=0.01)
     now = 100.0  # s
     assert check(v, packet(signing_timestamp(now) - NEW_STREAM_WINDOW - 1), now) is Rejection.STALE_TIMESTAMP
     assert check(v, packet(signing_timestamp(now) - NEW_STREAM_WINDOW + 1), now) is None
 
 
 def test_forged_future_timestamp_does_not_poison_the_stream() -> None:
-    """A packet with a wrong key never advances the stream (pymavlink's check_signature would)."""
-    v = SignatureVerifier(KEY, 1)
-    assert check(v, packet(1_000)) is None
+    """A packet with a wrong key never advances the stream (pymavlink's check_signature would),
+    nor does a validly signed one from the future, nor one that is only verified."""
+    v = SignatureVerifier(KEY, 1, max_ahead=0.01)
+    assert check(v, packet(1_000), now=0.01) is None
     forged = packet(2**48 - 1, key=bytes(32))
-    assert check(v, forged) is Rejection.BAD_SIGNATURE
-    assert check(v, packet(2_000)) is None
+    assert check(v, forged, now=0.01) is Rejection.BAD_SIGNATURE
+    assert check(v, packet(2**48 - 1), now=0.01) is Rejection.FUTURE_TIMESTAMP
+    assert check(v, packet(2_000), now=0.02) is None
+    # verify() records nothing: the receiver records only packets it finally accepts.
+    ahead = packet(2_500)
+    frame = parse_datagram(ahead)
+    assert v.verify(ahead, frame.signed, frame.system_id, frame.component_id, 0.02) is None
+    assert check(v, packet(2_400), now=0.02) is None
 
 
 def test_old_replays_beyond_memory_are_still_replays() -> None:
-    v = SignatureVerifier(KEY, 1)
+    v = SignatureVerifier(KEY, 1, max_ahead=1.0)
     first = packet(1)
     assert check(v, first) is None
     for ts in range(2, 5000):

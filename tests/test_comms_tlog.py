@@ -58,7 +58,7 @@ def test_tlog_counts_match_records(tmp_path: Path, signing: bool) -> None:
     assert stamps == sorted(stamps)
     assert 0.02 - 1e-5 <= stamps[0] - MAVLINK_EPOCH_UNIX_S < 0.04  # delay 20 ms + jitter
     assert stamps[-1] - MAVLINK_EPOCH_UNIX_S <= 2.49 + 0.02 + 0.005 * 6
-    assert set(systems) == {1, 2, 101, 102}  # only UAVs 1, 2 and the leaders send
+    assert set(systems) == {1, 2, 254, 253}  # only UAVs 1, 2 and the leaders (255 - k) send
 
 
 def test_writer_format(tmp_path: Path) -> None:

@@ -426,3 +426,33 @@ def test_spec_validation() -> None:
         x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 4), ca.SX.sym("dt")
         ModelSpec(**{**fields, "step": ca.Function("step", [x, u, p, dt], [x[0], u])})
     assert (base.n_x, base.n_u, base.n_p, base.n_act) == (2, 1, 4, 1)
+
+
+def test_step_size_bound_is_inclusive(unzipdir: str, spec: ModelSpec) -> None:
+    """1e6 inner steps per fmi2DoStep (1000 s at 1 kHz) are taken; one more inner step is not."""
+    vr = value_references(spec)
+    logged = Logged()
+    slave = make_slave(unzipdir, "bound", logged)
+    try:
+        initialize(slave, vr, {}, x_ref=1.0)
+        with pytest.raises(FMICallException):
+            slave.doStep(0.0, 1000.001)
+        assert any("at most 1000000 inner steps" in m for _, _, m in logged.messages)
+        slave.doStep(0.0, 1000.0)
+        assert slave.getRealStatus(2) == 1000.0  # fmi2LastSuccessfulTime
+        assert slave.getReal([vr["x"]])[0] == pytest.approx(1.0, abs=1e-9)  # long settled at x_ref
+    finally:
+        slave.terminate()
+        slave.freeInstance()
+
+
+def test_ordered_pairs_are_validated() -> None:
+    fields = dict(toy_spec().__dict__)
+    assert toy_spec().ordered_pairs == ()  # a model without pairs needs no change
+    assert ModelSpec(**{**fields, "ordered_pairs": (("kd", "kp"),)}).ordered_pairs == (("kd", "kp"),)
+    with pytest.raises(ValueError, match="ordered pair .*'k_p'.* is not a parameter"):
+        ModelSpec(**{**fields, "ordered_pairs": (("kd", "k_p"),)})
+    with pytest.raises(ValueError, match="ordered pair .* names 'kp' twice"):
+        ModelSpec(**{**fields, "ordered_pairs": (("kp", "kp"),)})
+    with pytest.raises(ValueError, match="ordered pair .*'x_ref'.* is not a parameter"):
+        ModelSpec(**{**fields, "ordered_pairs": (("x_ref", "kp"),)})

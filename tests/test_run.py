@@ -11,6 +11,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from orchestrator.cli import main
+
 FILES = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "run.json", "comms.tlog",
          "fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
 
@@ -40,8 +42,10 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
     assert first.stdout.rstrip().endswith(f"): {a}") and len(first.stdout.splitlines()) == 1
     for name in FILES:
         assert (a / name).is_file() and (b / name).is_file(), name
-    for name in ("trajectories.csv", "comms.csv", "summary.csv", "comms.tlog"):
+    for name in ("trajectories.csv", "comms.csv", "summary.csv"):
         assert sha(a / name) == sha(b / name), name
+    # A fresh random signing key per run: the .tlog's signatures differ (identical only with comms.key).
+    assert sha(a / "comms.tlog") != sha(b / "comms.tlog")
     traj = pd.read_csv(a / "trajectories.csv")
     assert traj["time"].max() == pytest.approx(3.0) and sorted(traj["uav"].unique()) == [1, 2, 3, 4, 5, 6]
     meta = json.loads((a / "run.json").read_text())
@@ -58,11 +62,10 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
     ("run.step=0", "run.step (set by override): must be > 0"),
     ("run.durationn=3", "run.durationn"),
 ])
-def test_bad_scenarios_fail_before_anything_starts(tmp_path, setting, needle) -> None:
-    proc = uavform("run", "--set", setting, "--out", str(tmp_path))
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and needle in lines[0] and "Traceback" not in proc.stderr
+def test_bad_scenarios_fail_before_anything_starts(tmp_path, capsys, setting, needle) -> None:
+    assert main(["run", "--set", setting, "--out", str(tmp_path)]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0]
     assert not any(tmp_path.iterdir())
 
 
@@ -109,9 +112,9 @@ def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
     assert systems == {1, 2, 3, 4, 5, 6}
 
 
-def test_bad_mavlink_out(tmp_path) -> None:
-    proc = uavform("run", "--mavlink-out", "nowhere", "--out", str(tmp_path))
-    assert proc.returncode == 2 and "HOST:PORT" in proc.stderr and not any(tmp_path.iterdir())
+def test_bad_mavlink_out(tmp_path, capsys) -> None:
+    assert main(["run", "--mavlink-out", "nowhere", "--out", str(tmp_path)]) == 2
+    assert "HOST:PORT" in capsys.readouterr().err and not any(tmp_path.iterdir())
 
 
 @pytest.mark.slow
@@ -128,28 +131,8 @@ def test_diverging_run_stops_with_its_status(tmp_path) -> None:
     assert 0 < traj["time"].max() < 60.0
 
 
-def test_unreachable_graph_is_rejected_before_flight(tmp_path) -> None:
-    proc = uavform("run", "--set", "graph.theta=[1, 0, 0, 0, 0, 0]", "--set",
-                   'graph.edges=[{receiver = 3, sender = 1}, {receiver = 4, sender = 1}, '
-                   '{receiver = 5, sender = 2}, {receiver = 6, sender = 2}]', "--out", str(tmp_path))
-    assert proc.returncode == 2 and "cannot be reached" in proc.stderr and not any(tmp_path.iterdir())
-
-
-@pytest.mark.slow
-def test_interrupted_run_is_marked(tmp_path) -> None:
-    import signal
-    import time
-
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "run", "--realtime", "--quiet", "--set",
-                             "run.duration=30", "--out", str(tmp_path)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, err
-    meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
-    assert meta["status"] == "interrupted" and out.startswith("interrupted, NOT converged (interrupted at t = ")
-    assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"].startswith("interrupted at t = ")
-    traj = pd.read_csv(tmp_path / "paper-seed0" / "trajectories.csv")
-    assert 0 < traj["time"].max() < 30.0
-    assert not list(tmp_path.glob(".*partial"))
+def test_unreachable_graph_is_rejected_before_flight(tmp_path, capsys) -> None:
+    assert main(["run", "--set", "graph.theta=[1, 0, 0, 0, 0, 0]", "--set",
+                 'graph.edges=[{receiver = 3, sender = 1}, {receiver = 4, sender = 1}, '
+                 '{receiver = 5, sender = 2}, {receiver = 6, sender = 2}]', "--out", str(tmp_path)]) == 2
+    assert "cannot be reached" in capsys.readouterr().err and not any(tmp_path.iterdir())

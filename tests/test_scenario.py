@@ -149,14 +149,14 @@ position = [0, 0]
 def test_partial_tables_keep_other_defaults(tmp_path: Path) -> None:
     text = BASE + """
 [saturation]
-tilt_torque = [-2, 3]
+tilt_torque = [-3, 3]
 
 [synthesis]
 gains = "paper"
 D = [[1, 0], [0, 1], [0.5, 0], [0, 0.5]]
 """
     s = load_scenario(write(tmp_path, text))
-    assert s.saturation == SaturationSpec((0.0, 20.0), (-2.0, 3.0))
+    assert s.saturation == SaturationSpec((0.0, 20.0), (-3.0, 3.0))
     assert s.synthesis.gains == "paper" and s.synthesis.solver == "auto"
     assert s.synthesis.D.shape == (4, 2) and s.synthesis.D[2, 0] == 0.5
     assert s.synthesis.C is None

@@ -28,6 +28,9 @@ by ``rtol`` (relative duality gap); IPOPT's own tolerance only governs each cent
 from __future__ import annotations
 
 import logging
+import signal
+import threading
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -85,6 +88,41 @@ def solve(
     ``mu < mu_max``, :class:`BackendError` when IPOPT fails. Without ``mu_max`` the barrier
     uses :data:`DEFAULT_MU_MAX` (gamma < 1000), far above any useful design.
     """
+    with _InterruptsNoted() as interrupts:
+        return _solve(lmi, interrupts, eps=eps, mu_max=mu_max, rtol=rtol, factor=factor, max_stages=max_stages)
+
+
+class _InterruptsNoted:
+    """While active (main thread only), SIGINT and SIGTERM still reach their handlers, and
+    ``noted`` records that one arrived: CasADi swallows the exception a handler raises inside
+    IPOPT, so the caller must check ``noted`` after every solve."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.noted = False
+        self._previous: dict[int, Any] = {}
+
+    def __enter__(self) -> _InterruptsNoted:
+        if threading.current_thread() is threading.main_thread():
+            for signum in self.SIGNALS:
+                previous = signal.getsignal(signum)
+                if callable(previous):
+                    self._previous[signum] = previous
+                    signal.signal(signum, self._note)
+        return self
+
+    def _note(self, signum: int, frame: Any) -> None:
+        self.noted = True
+        self._previous[signum](signum, frame)
+
+    def __exit__(self, *exc: object) -> None:
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
+
+
+def _solve(lmi: Theorem1LMI, interrupts: _InterruptsNoted, *, eps: float, mu_max: float | None, rtol: float,
+           factor: float, max_stages: int) -> BackendOutcome:
     bounded = mu_max is not None
     mu_max = float(mu_max) if bounded else DEFAULT_MU_MAX
     solver = _barrier_nlp(lmi, eps, mu_max)
@@ -96,6 +134,11 @@ def solve(
         sol = solver(x0=z, p=[t, *weights], lbx=lbx, ubx=ubx)
         stats = solver.stats()
         iterations += int(stats["iter_count"])
+        if interrupts.noted:
+            # The KeyboardInterrupt raised inside IPOPT's callbacks is caught by CasADi (IPOPT
+            # then reports NonIpopt_Exception_Thrown); going on would return gains that differ
+            # from an uninterrupted solve. The user asked to stop: stop.
+            raise KeyboardInterrupt(f"interrupted during synthesis (IPOPT: {stats['return_status']})")
         z_new = np.asarray(sol["x"]).ravel()
         if not np.all(np.isfinite(z_new)):
             raise BackendError(f"IPOPT returned non-finite values ({stats['return_status']})")

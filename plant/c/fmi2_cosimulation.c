@@ -20,15 +20,26 @@
  *     parameters and inputs (x = init(p), act = actuators(x, u, p)).
  *     fmi2ExitInitializationMode computes them once more; from then on x and act change only
  *     in fmi2DoStep (act = the actuator values applied during the last internal step).
+ *   - fmi2ExitInitializationMode refuses parameters that break one of the model's ordered
+ *     pairs (MODEL_ORDERED_PAIRS: p[lower] <= p[upper], e.g. f_min <= f_max) with fmi2Error.
  *   - fmi2DoStep(t, h) takes floor(h / MODEL_INNER_STEP + 1e-9) steps of MODEL_INNER_STEP,
  *     then one shorter step with the remainder if it exceeds 1e-12 s. A non-finite state or
- *     actuator value ends the step with fmi2Error (the last finite state is kept).
+ *     actuator value ends the step with fmi2Error (the last finite state is kept). Refused
+ *     with fmi2Error before anything is integrated: a non-finite t or h, h <= 0 (FMI 2.0
+ *     requires h > 0), h longer than MAX_INNER_STEPS inner steps, t not the instance's time
+ *     (relative tolerance 1e-9), and t + h == t (h below the resolution of the time).
  *   - Errors and warnings are always reported through the logger callback; the trace of
  *     calls (category "logCalls") only when logging is on.
- *   - fmi2Get/SetFMUstate and (de)serialization copy x, u, p, act and time.
+ *   - fmi2Get/SetFMUstate and (de)serialization copy x, u, p, act and time. A serialized
+ *     state is the GUID (GUID_BYTES, NUL-padded), a header (SERIAL_VERSION and the size of
+ *     model_state_t, two uint32 in the byte order of the platform) and the model_state_t
+ *     bytes; fmi2DeSerializeFMUstate and fmi2SetFMUstate check every field (a valid mode and
+ *     flag, a finite time and finite x, u, act, parameters in range, ordered pairs kept once
+ *     initialized) before using it.
  */
 #include <math.h>
 #include <stdarg.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -48,6 +59,9 @@
 #if !defined(MODEL_GUID) || !defined(MODEL_INNER_STEP) || !defined(MODEL_IDENTIFIER_STRING)
 #error "model_config.h must define MODEL_GUID, MODEL_INNER_STEP, MODEL_IDENTIFIER_STRING"
 #endif
+#if !defined(MODEL_N_ORDERED_PAIRS)
+#error "model_config.h must define MODEL_N_ORDERED_PAIRS and MODEL_ORDERED_PAIRS (0 and a dummy entry if none)"
+#endif
 
 #define LEN_X MODEL_ARRAY_LEN(MODEL_N_X)
 #define LEN_U MODEL_ARRAY_LEN(MODEL_N_U)
@@ -56,6 +70,13 @@
 
 /* A remainder of a communication step shorter than this (s) is not stepped. */
 #define MIN_REMAINDER 1e-12
+
+/* Most inner steps one fmi2DoStep takes: 1e6, i.e. 1000 s at a 1 kHz inner rate, far longer
+ * than any communication step. It bounds the time one call can take (0.5 s measured for the
+ * tilt-rotor, whose inner step costs about 0.5 us), so a step size in ms given as s, or a
+ * garbage one such as 1e19 s, is refused at once instead of overflowing the step count (a
+ * long) or running for hours. */
+#define MAX_INNER_STEPS 1000000L
 
 /* ---- the CasADi functions, as a table -------------------------------------------------- */
 
@@ -102,7 +123,8 @@ static const char *const MODE_NAMES[] = {
 /* The part of an instance that fmi2GetFMUstate copies. */
 typedef struct {
     double time;               /* s */
-    instance_mode_t mode;
+    int mode;                  /* an instance_mode_t; an int, so a bad serialized value is
+                                  only ever compared, never used as an index */
     int outputs_stale;         /* 1: x and act must be recomputed from p and u (before init) */
     double x[LEN_X];
     double u[LEN_U];
@@ -311,6 +333,74 @@ static int in_range(const model_variable_t *v, double value)
     return 1;
 }
 
+/* 0 if the parameters p keep every ordered pair p[lower] <= p[upper] of the model; otherwise
+ * logs the first broken pair (prefixed with fn) and returns -1. */
+static int check_ordered_pairs(const instance_t *inst, const double *p, const char *fn)
+{
+    int k;
+    for (k = 0; k < MODEL_N_ORDERED_PAIRS; k++) {
+        const model_variable_t *lo = &MODEL_PARAMETERS[MODEL_ORDERED_PAIRS[k].lower];
+        const model_variable_t *hi = &MODEL_PARAMETERS[MODEL_ORDERED_PAIRS[k].upper];
+        const double a = p[MODEL_ORDERED_PAIRS[k].lower], b = p[MODEL_ORDERED_PAIRS[k].upper];
+        if (!(a <= b)) {
+            LOG_ERROR(inst, "%s: parameter %s = %.15g must be <= %s = %.15g%s%s%s (the model "
+                            "declares %s <= %s)", fn, lo->name, a, hi->name, b,
+                      lo->unit[0] ? " (" : "", lo->unit, lo->unit[0] ? ")" : "", lo->name, hi->name);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* 0 if s is a state this instance can take: a known mode, outputs_stale 0 or 1, a finite
+ * time, finite x, u and act, parameters in range and, in "step complete" (the only mode that
+ * steps), the ordered pairs kept. Otherwise logs what is wrong (prefixed with fn) and returns
+ * -1. Nothing in s is used as an index before it is checked. */
+static int check_state(const instance_t *inst, const model_state_t *s, const char *fn)
+{
+    char range[128];
+    int i, bad;
+
+    if (s->mode < MODE_INSTANTIATED || s->mode > MODE_ERROR) {
+        LOG_ERROR(inst, "%s: mode = %d is not an instance state (%d..%d)", fn, s->mode,
+                  (int)MODE_INSTANTIATED, (int)MODE_ERROR);
+        return -1;
+    }
+    if (s->outputs_stale != 0 && s->outputs_stale != 1) {
+        LOG_ERROR(inst, "%s: outputs_stale = %d must be 0 or 1", fn, s->outputs_stale);
+        return -1;
+    }
+    if (!isfinite(s->time)) {
+        LOG_ERROR(inst, "%s: time = %g s is not finite", fn, s->time);
+        return -1;
+    }
+    if (!all_finite(s->x, MODEL_N_X, &bad)) {
+        LOG_ERROR(inst, "%s: state x[%d] = %g is not finite", fn, bad, s->x[bad]);
+        return -1;
+    }
+    if (!all_finite(s->u, MODEL_N_U, &bad)) {
+        LOG_ERROR(inst, "%s: input %s = %g is not finite", fn, MODEL_INPUTS[bad].name, s->u[bad]);
+        return -1;
+    }
+    if (!all_finite(s->act, MODEL_N_ACT, &bad)) {
+        LOG_ERROR(inst, "%s: actuator value act[%d] = %g is not finite", fn, bad, s->act[bad]);
+        return -1;
+    }
+    for (i = 0; i < MODEL_N_P; i++) {
+        const model_variable_t *var = &MODEL_PARAMETERS[i];
+        if (!in_range(var, s->p[i])) {
+            range_text(var, range, sizeof range);
+            LOG_ERROR(inst, "%s: parameter %s = %.15g is out of range: must be %s", fn, var->name,
+                      s->p[i], range);
+            return -1;
+        }
+    }
+    if (s->mode == MODE_STEP_COMPLETE && check_ordered_pairs(inst, s->p, fn) != 0) {
+        return -1;
+    }
+    return 0;
+}
+
 /* What a value reference refers to; *index is the position inside its group. */
 typedef enum { VR_UNKNOWN = 0, VR_OUTPUT, VR_INPUT, VR_PARAMETER } vr_kind_t;
 
@@ -510,7 +600,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     instance_t *inst = (instance_t *)c;
     if (!allowed(inst, "fmi2ExitInitializationMode", M_INIT)) return fmi2Error;
-    if (compute_initial_outputs(inst) != 0) {
+    if (check_ordered_pairs(inst, inst->s.p, "fmi2ExitInitializationMode") != 0 ||
+        compute_initial_outputs(inst) != 0) {
         inst->s.mode = MODE_ERROR;
         return fmi2Error;
     }
@@ -695,10 +786,14 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state ------------------------------------------------------------------------------ */
 
-/* Serialized layout: the GUID (fixed length, NUL-padded) followed by the model_state_t bytes.
- * Only this binary reads it back, so the struct layout is the same. */
+/* Serialized layout: the GUID (fixed length, NUL-padded), a header of two uint32 (the layout
+ * version SERIAL_VERSION and sizeof(model_state_t)), then the model_state_t bytes. Only a
+ * binary with the same GUID reads it back, so the struct layout is the same; the header and
+ * check_state guard against a corrupted or forged buffer. */
 #define GUID_BYTES 64
-#define SERIALIZED_SIZE (GUID_BYTES + sizeof(model_state_t))
+#define HEADER_BYTES 8
+#define SERIAL_VERSION 2u /* 1: GUID + state, without the header */
+#define SERIALIZED_SIZE (GUID_BYTES + HEADER_BYTES + sizeof(model_state_t))
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
@@ -730,6 +825,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
         LOG_ERROR(inst, "fmi2SetFMUstate: NULL state");
         return fmi2Error;
     }
+    if (check_state(inst, (const model_state_t *)FMUstate, "fmi2SetFMUstate") != 0) return fmi2Error;
     inst->s = *(const model_state_t *)FMUstate;
     return fmi2OK;
 }
@@ -762,6 +858,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
 {
     instance_t *inst = (instance_t *)c;
     char guid[GUID_BYTES];
+    uint32_t header[2];
     if (!allowed(inst, "fmi2SerializeFMUstate", M_ANY)) return fmi2Error;
     if (FMUstate == NULL || serializedState == NULL || size < SERIALIZED_SIZE) {
         LOG_ERROR(inst, "fmi2SerializeFMUstate: NULL state or buffer, or buffer smaller than %u bytes",
@@ -770,8 +867,11 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byt
     }
     memset(guid, 0, sizeof guid);
     strncpy(guid, MODEL_GUID, sizeof guid - 1);
+    header[0] = SERIAL_VERSION;
+    header[1] = (uint32_t)sizeof(model_state_t);
     memcpy(serializedState, guid, GUID_BYTES);
-    memcpy(serializedState + GUID_BYTES, FMUstate, sizeof(model_state_t));
+    memcpy(serializedState + GUID_BYTES, header, HEADER_BYTES);
+    memcpy(serializedState + GUID_BYTES + HEADER_BYTES, FMUstate, sizeof(model_state_t));
     return fmi2OK;
 }
 
@@ -780,11 +880,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 {
     instance_t *inst = (instance_t *)c;
     char guid[GUID_BYTES];
-    model_state_t *copy;
+    uint32_t header[2];
+    model_state_t state, *copy;
     if (!allowed(inst, "fmi2DeSerializeFMUstate", M_ANY)) return fmi2Error;
     if (serializedState == NULL || FMUstate == NULL || size != SERIALIZED_SIZE) {
-        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: expected %u bytes, got %u",
-                  (unsigned)SERIALIZED_SIZE, (unsigned)size);
+        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: expected %u bytes, got %lu",
+                  (unsigned)SERIALIZED_SIZE, (unsigned long)size);
         return fmi2Error;
     }
     memset(guid, 0, sizeof guid);
@@ -793,6 +894,16 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         LOG_ERROR(inst, "fmi2DeSerializeFMUstate: the state was serialized by a different FMU");
         return fmi2Error;
     }
+    memcpy(header, serializedState + GUID_BYTES, HEADER_BYTES);
+    if (header[0] != SERIAL_VERSION || header[1] != (uint32_t)sizeof(model_state_t)) {
+        LOG_ERROR(inst, "fmi2DeSerializeFMUstate: layout version %lu with a %lu-byte state, "
+                        "expected version %lu with %lu bytes", (unsigned long)header[0],
+                  (unsigned long)header[1], (unsigned long)SERIAL_VERSION,
+                  (unsigned long)sizeof(model_state_t));
+        return fmi2Error;
+    }
+    memcpy(&state, serializedState + GUID_BYTES + HEADER_BYTES, sizeof state);
+    if (check_state(inst, &state, "fmi2DeSerializeFMUstate") != 0) return fmi2Error;
     copy = (model_state_t *)*FMUstate;
     if (copy == NULL) {
         copy = (model_state_t *)malloc(sizeof *copy);
@@ -801,7 +912,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
             return fmi2Error;
         }
     }
-    memcpy(copy, serializedState + GUID_BYTES, sizeof *copy);
+    *copy = state;
     *FMUstate = copy;
     return fmi2OK;
 }
@@ -867,13 +978,29 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
 
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!allowed(inst, "fmi2DoStep", M_STEP)) return fmi2Error;
-    if (!isfinite(h) || h < 0.0 || !isfinite(t0)) {
-        LOG_ERROR(inst, "fmi2DoStep: communication step size %g s at t = %g s is invalid", h, t0);
+    if (!isfinite(t0)) {
+        LOG_ERROR(inst, "fmi2DoStep: currentCommunicationPoint = %g s is not finite", t0);
+        return fmi2Error;
+    }
+    if (!isfinite(h) || !(h > 0.0)) {
+        LOG_ERROR(inst, "fmi2DoStep: communicationStepSize = %g s at t = %.17g s is invalid: it must "
+                        "be finite and > 0", h, t0);
+        return fmi2Error;
+    }
+    if (h / MODEL_INNER_STEP > (double)MAX_INNER_STEPS + 1e-6) {
+        LOG_ERROR(inst, "fmi2DoStep: communicationStepSize = %g s at t = %.17g s is too long: one call "
+                        "takes at most %ld inner steps of %g s (%g s), so that it returns in bounded time",
+                  h, t0, MAX_INNER_STEPS, MODEL_INNER_STEP, (double)MAX_INNER_STEPS * MODEL_INNER_STEP);
         return fmi2Error;
     }
     if (fabs(t0 - inst->s.time) > 1e-9 * (1.0 + fabs(inst->s.time))) {
         LOG_ERROR(inst, "fmi2DoStep: currentCommunicationPoint = %.17g s does not match the FMU time "
                         "%.17g s", t0, inst->s.time);
+        return fmi2Error;
+    }
+    if (t0 + h == t0) {
+        LOG_ERROR(inst, "fmi2DoStep: communicationStepSize = %g s is below the resolution of the time "
+                        "t = %.17g s (t + h == t): the state would move while the time stands still", h, t0);
         return fmi2Error;
     }
 

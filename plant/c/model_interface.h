@@ -21,13 +21,19 @@
  *                            the wrapper uses <name>, <name>_work, <name>_checkout,
  *                            <name>_release, <name>_incref and <name>_decref
  *
- * and the three tables
+ *   MODEL_N_ORDERED_PAIRS    number of entries of MODEL_ORDERED_PAIRS (0 if none)
  *
- *   static const model_output_t   MODEL_OUTPUTS[MODEL_ARRAY_LEN(MODEL_N_OUTPUTS)];
- *   static const model_variable_t MODEL_INPUTS[MODEL_ARRAY_LEN(MODEL_N_U)];
- *   static const model_variable_t MODEL_PARAMETERS[MODEL_ARRAY_LEN(MODEL_N_P)];
+ * and the four tables
+ *
+ *   static const model_output_t       MODEL_OUTPUTS[MODEL_ARRAY_LEN(MODEL_N_OUTPUTS)];
+ *   static const model_variable_t     MODEL_INPUTS[MODEL_ARRAY_LEN(MODEL_N_U)];
+ *   static const model_variable_t     MODEL_PARAMETERS[MODEL_ARRAY_LEN(MODEL_N_P)];
+ *   static const model_ordered_pair_t MODEL_ORDERED_PAIRS[MODEL_ARRAY_LEN(MODEL_N_ORDERED_PAIRS)];
  *
  * (an empty group still has one dummy entry, since C99 has no zero-length arrays).
+ * MODEL_ORDERED_PAIRS lists parameter pairs that must satisfy p[lower] <= p[upper], such as a
+ * saturation's lower and upper limit: fmi2ExitInitializationMode refuses parameters that break
+ * one, and fmi2DeSerializeFMUstate a state of an initialized instance that breaks one.
  */
 #ifndef MODEL_INTERFACE_H
 #define MODEL_INTERFACE_H
@@ -60,5 +66,11 @@ typedef struct {
     int has_max;               /* 1: value must be <= max */
     double max;
 } model_variable_t;
+
+/* Two parameters that must satisfy p[lower] <= p[upper] (indices into MODEL_PARAMETERS). */
+typedef struct {
+    int lower;
+    int upper;
+} model_ordered_pair_t;
 
 #endif /* MODEL_INTERFACE_H */

@@ -1,0 +1,188 @@
+"""Nothing a flight produced is lost: interrupts after or during the flight, SIGTERM, stale
+partial directories, concurrent runs, bad --out, an interrupt during synthesis, and a log that
+streams to disk. Real `uavform run` processes, real signals."""
+
+from __future__ import annotations
+
+import json
+import logging
+import multiprocessing
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from orchestrator.cli import main
+from orchestrator.results import OWNER_FILE, Criterion, Limits, RunDirectory, read_trajectories, summary_table
+
+SHORT = ("--set", "run.duration=3")
+
+
+def start_run(out: Path, *extra: str, env: dict[str, str] | None = None) -> subprocess.Popen:
+    """`uavform run` in a child whose SIGINT is not ignored (a background job's would be)."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "orchestrator", "run", "--quiet", "--out", str(out), *SHORT, *extra],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def wait_for(predicate, timeout: float = 60.0, poll: float = 0.005) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll)
+    return False
+
+
+def run_dirs(out: Path) -> list[Path]:
+    return sorted(p for p in out.iterdir() if p.is_dir() and not p.name.startswith("."))
+
+
+def flying(out: Path) -> bool:
+    """The flight has started: its log is being streamed into the partial directory."""
+    return any(out.glob(".*.partial/.trajectories.csv.tmp"))
+
+
+def writing_results(out: Path) -> bool:
+    """The flight is over and the results are being written (leaders.csv exists somewhere)."""
+    return any(out.glob("*/leaders.csv")) or any(out.glob(".*.partial/leaders.csv"))
+
+
+def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
+    proc = start_run(tmp_path)
+    assert wait_for(lambda: writing_results(tmp_path)), "the run never reached its results"
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    [run] = run_dirs(tmp_path)
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "completed" and meta["files_missing"], meta["files_missing"]
+    traj = pd.read_csv(run / "trajectories.csv")
+    assert traj["time"].max() == pytest.approx(3.0)
+    assert "missing" in out and "Traceback" not in err
+
+
+def test_two_ctrl_c_during_the_flight_keep_the_interrupted_run(tmp_path) -> None:
+    proc = start_run(tmp_path, "--set", "run.duration=60")
+    assert wait_for(lambda: flying(tmp_path))
+    time.sleep(0.3)  # in the flight
+    proc.send_signal(signal.SIGINT)
+    assert wait_for(lambda: writing_results(tmp_path), timeout=30)
+    proc.send_signal(signal.SIGINT)  # the second one, while the results are written
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    [run] = run_dirs(tmp_path)
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "interrupted" and "interrupted at t =" in meta["message"]
+    assert pd.read_csv(run / "trajectories.csv")["time"].max() > 0.5
+
+
+@pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_an_interrupted_flight_is_kept_complete(tmp_path, signum, code) -> None:
+    """SIGTERM is handled like SIGINT: the flight ends as interrupted, every file is written,
+    no partial directory or temporary file is left, exit 128 + the signal number."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    out = tmp_path / "out"
+    proc = start_run(out, "--set", "run.duration=60", env={**os.environ, "TMPDIR": str(tmp)})
+    assert wait_for(lambda: out.exists() and flying(out))
+    time.sleep(0.3)
+    proc.send_signal(signum)
+    stdout, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    [run] = run_dirs(out)
+    meta = json.loads((run / "run.json").read_text())
+    assert meta["status"] == "interrupted" and meta["files_missing"] == []
+    assert stdout.startswith("interrupted, NOT converged (interrupted at t = ")
+    assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"].startswith("interrupted at t = ")
+    assert 0 < pd.read_csv(run / "trajectories.csv")["time"].max() < 60.0
+    assert not list(out.glob(".*.partial")) and not list(tmp.iterdir())  # no temporary files left
+
+
+def test_stale_partial_directories_are_reported_and_removed(tmp_path, caplog) -> None:
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / ".old-seed0.partial"
+    stale.mkdir()
+    (stale / OWNER_FILE).write_text(json.dumps({"pid": dead.pid, "host": os.uname().nodename}))
+    (stale / "trajectories.csv").write_text("time\n")
+    mine = tmp_path / ".live-seed0.partial"
+    mine.mkdir()
+    (mine / OWNER_FILE).write_text(json.dumps({"pid": os.getpid(), "host": os.uname().nodename}))
+    with caplog.at_level(logging.WARNING, logger="orchestrator.results"):
+        RunDirectory(tmp_path, "x", keep_partial=True).abandon()
+        assert stale.exists()  # --keep-partial: reported only
+        RunDirectory(tmp_path, "x").abandon()
+    lines = [r.getMessage() for r in caplog.records if "stale partial" in r.getMessage()]
+    assert len(lines) == 2 and all(".old-seed0.partial" in line and "\n" not in line for line in lines)
+    assert "kept" in lines[0] and lines[1].startswith("removing 1 stale")
+    assert not stale.exists() and mine.exists()  # a live process's partial run is left alone
+
+
+def _create_and_finish(root: str) -> str:
+    d = RunDirectory(Path(root), "race")
+    d.write_json("run.json", {"pid": os.getpid()})  # a run directory is never empty when it is renamed
+    return str(d.finish())
+
+
+def test_concurrent_runs_get_distinct_directories(tmp_path) -> None:
+    with multiprocessing.get_context("fork").Pool(8) as pool:
+        finals = pool.map(_create_and_finish, [str(tmp_path)] * 200)
+    assert len(set(finals)) == 200 and len(run_dirs(tmp_path)) == 200
+    assert not list(tmp_path.glob(".*.partial"))
+
+
+@pytest.mark.parametrize("out", ["file", "under_file", "/proc/uavform-out"])
+def test_bad_out_is_a_one_line_error(tmp_path, capsys, out) -> None:
+    """Checked before synthesis and flight: exit 2, one line naming --out, nothing written."""
+    (tmp_path / "file").write_text("x")
+    target = {"file": str(tmp_path / "file"), "under_file": str(tmp_path / "file" / "sub")}.get(out, out)
+    assert main(["run", "--quiet", "--out", target, *SHORT]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("uavform: error: --out ") and target in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
+
+
+def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
+    """A 20-UAV synthesis (several seconds of IPOPT): Ctrl-C stops the run with 130 and
+    nothing is written (IPOPT would otherwise swallow it and the run go on)."""
+    text = Path(__file__).resolve().parents[1].joinpath("scenarios", "paper.toml").read_text()
+    n = 20
+    edges = [f"{{ receiver = {i}, sender = {1 + (i - 1) // 3 * 3} }}" for i in range(1, n + 1) if (i - 1) % 3]
+    edges += [f"{{ receiver = {i}, sender = {i - 3} }}" for i in range(4, n + 1, 3)]
+    body = text.split("[graph]")[0] + (
+        f"[graph]\nuavs = {n}\ntheta = [1{', 0' * (n - 1)}]\nedges = [{', '.join(edges)}]\n\n"
+        f"[formation]\ngroups = [{', '.join(['1'] * n)}]\noffsets = [{', '.join(['[0.0, 0.0]'] * n)}]\n\n"
+        "[[leaders]]\nposition = [0.0, 0.0]\nvelocity = [1.0, 0.0]\n\n[synthesis]\nsolver = \"casadi\"\n")
+    scenario = tmp_path / "big.toml"
+    scenario.write_text(body)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "-v", "run", str(scenario), "--quiet",
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    assert wait_for(lambda: out.exists() and any(out.glob(".*.partial")), timeout=60)
+    time.sleep(1.0)  # inside the synthesis
+    proc.send_signal(signal.SIGINT)
+    stdout, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert not run_dirs(out) and not list(out.glob(".*.partial"))
+
+
+def test_a_streamed_log_keeps_no_rows_and_summarises_by_chunks(short_run) -> None:
+    """The run streamed its log (flight rows are not kept), and the summary over chunks of
+    whole steps, with chunk boundaries anywhere, equals the summary over the whole frame."""
+    traj = pd.read_csv(short_run.path / "trajectories.csv")
+    meta = json.loads((short_run.path / "run.json").read_text())
+    kwargs = dict(dimension=2, criterion=Criterion(5.0, 1.0, 0.1), limits=Limits((0.0, 20.0), 0.6109),
+                  completed=True)
+    whole = summary_table(traj, [], **kwargs)
+    t_end, chunks = read_trajectories(short_run.path / "trajectories.csv", steps_per_chunk=97)
+    chunked = summary_table(chunks, [], t_end=t_end, **kwargs)
+    pd.testing.assert_frame_equal(whole, chunked)
+    assert meta["files_missing"] == []
