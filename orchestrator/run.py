@@ -155,6 +155,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     writer = TrajectoryWriter(run_dir.path / "trajectories.csv")
     bar = None
     mirror = None
+    flight, records, flight_wall = None, None, float("nan")
     try:
         if progress:
             from tqdm import tqdm
@@ -180,11 +181,13 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             flight_wall = time.perf_counter() - started
             records = net.records()
     except BaseException:
-        # Only an interrupt outside the flight loop itself (which ends the flight as
-        # interrupted) or a failure before the first step gets here: nothing flown to keep.
-        writer.discard()
-        run_dir.abandon()
-        raise
+        if flight is None:  # failed or interrupted before the flight loop ran: nothing to keep
+            writer.discard()
+            run_dir.abandon()
+            raise
+        # Interrupted just after the flight (taking the records, closing sockets and files):
+        # what was flown is kept; what could not be taken is named missing below.
+        log.warning("%s: interrupted after the flight; keeping it", scenario.name)
     finally:
         if bar is not None:
             bar.close()
@@ -199,7 +202,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         "plant_parameters": plant_parameters,
         "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
         "signing_key_sha256": network.key_fingerprint,
-        "os_losses": records.os_losses(),
+        "os_losses": records.os_losses() if records is not None else None,  # None: not known
         "status": flight.status,
         "mode": "realtime" if realtime else "lockstep",
         "flight_wall_seconds": flight_wall,
@@ -213,6 +216,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         path = run_dir.finish()
     summary, judged = None, None
     try:
+        if records is None:
+            raise KeyboardInterrupt("the network's records were lost to an interrupt")
         link_rows = records.link_rows()
         _write_leaders(path / "leaders.csv", plan, n, scenario.run.altitude, scenario.run.step, flight.steps_logged)
         pending.remove("leaders.csv")
