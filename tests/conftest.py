@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import socket
+from collections.abc import Iterator
+
 import pytest
 
 from controller.graph import CommGraph, Edge
@@ -36,3 +39,12 @@ def short_run(tmp_path_factory):
 
     scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
     return run_scenario(scenario, tmp_path_factory.mktemp("short_run"))
+
+
+@pytest.fixture
+def rogue() -> Iterator[socket.socket]:
+    """A rogue sender's UDP socket on 127.0.0.1 (the attack tests)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    yield sock
+    sock.close()

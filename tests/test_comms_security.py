@@ -7,8 +7,6 @@ by reason, no exception escapes, and the UAV's view is exactly what it was witho
 from __future__ import annotations
 
 import socket
-import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -19,22 +17,12 @@ from pymavlink.dialects.v20 import common as mavlink
 from comms.emulation import LinkImpairment
 from comms.messages import NodeId, heartbeat_message, uav_state_message
 from comms.network import CommsNetwork
-from comms.records import CommsRecords
+from rogue_traffic import EDGES, H, LEADERS, publish_all, settle
 
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
-LEADERS = {1: 1, 2: 2}
-H = 0.01
 KEY = bytes(range(50, 82))  # an explicit key, known to the attacker of the replay test below
 
 
-def publish_all(net: CommsNetwork, k: int) -> float:
-    t = k * H
-    for i in range(1, 7):
-        net.publish_uav_state(t, i, (float(i), float(k), 1.0), (0.5, 0.0, 0.0))
-    for leader in (1, 2):
-        net.publish_leader_state(t, leader, (float(k), 0.0, 0.0), (1.0, 0.0, 0.0))
-    net.deliver(t)
-    return t
+
 
 
 def view_as_tuples(net: CommsNetwork, uav: int, t: float) -> dict[NodeId, tuple[object, ...]]:
@@ -42,12 +30,7 @@ def view_as_tuples(net: CommsNetwork, uav: int, t: float) -> dict[NodeId, tuple[
             for s, v in net.view(uav, t).items()}
 
 
-@pytest.fixture
-def rogue() -> Iterator[socket.socket]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield sock
-    sock.close()
+
 
 
 def encoder(sysid: int, compid: int = 1, key: bytes | None = None, link: int = 1,
@@ -66,14 +49,7 @@ def forged_state(enc: mavlink.MAVLink, t: float = 0.5) -> bytes:
     return data
 
 
-def settle(net: CommsNetwork, t: float, uav: str, received: int) -> CommsRecords:
-    """Deliver at t until ``uav`` has read ``received`` datagrams (the rogue's are in flight)."""
-    deadline = time.monotonic() + 2.0
-    while True:
-        net.deliver(t)
-        rec = net.records()
-        if rec.node(uav).packets_received >= received or time.monotonic() > deadline:
-            return rec
+
 
 
 def captured_packets(path: Path) -> list[bytes]:

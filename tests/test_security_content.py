@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 import socket
-import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -22,31 +20,16 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from comms.messages import NodeId, frame_packet, payload_of
 from comms.network import CommsNetwork
-from comms.records import CommsRecords
+from rogue_traffic import EDGES, H, LEADERS, publish_all, settle
 from comms.signing import sign_packet, signing_timestamp
 
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
-LEADERS = {1: 1, 2: 2}
-H = 0.01
 KEY = bytes(range(100, 132))
 
 
-@pytest.fixture
-def rogue() -> Iterator[socket.socket]:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield sock
-    sock.close()
 
 
-def publish_all(net: CommsNetwork, k: int) -> float:
-    t = k * H
-    for i in range(1, 7):
-        net.publish_uav_state(t, i, (float(i), float(k), 1.0), (0.5, 0.0, 0.0))
-    for leader in (1, 2):
-        net.publish_leader_state(t, leader, (float(k), 0.0, 0.0), (1.0, 0.0, 0.0))
-    net.deliver(t)
-    return t
+
+
 
 
 def state_packet(t_sample_ms: int, ned: tuple[float, ...], *, key: bytes | None, timestamp: int,
@@ -58,13 +41,7 @@ def state_packet(t_sample_ms: int, ned: tuple[float, ...], *, key: bytes | None,
     return frame if key is None else sign_packet(frame, key, link, timestamp)
 
 
-def settle(net: CommsNetwork, t: float, uav: str, received: int) -> CommsRecords:
-    deadline = time.monotonic() + 2.0
-    while True:
-        net.deliver(t)
-        rec = net.records()
-        if rec.node(uav).packets_received >= received or time.monotonic() > deadline:
-            return rec
+
 
 
 def view_of(net: CommsNetwork, uav: int, t: float) -> dict[NodeId, tuple[object, ...]]:
