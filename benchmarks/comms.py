@@ -5,7 +5,7 @@
 Each message goes through pack (pymavlink, MAVLink 2), sign (SHA-256, per-link stream), link
 emulation, the delivery queue, sendto() over loopback UDP, recvfrom(), frame and CRC checks,
 signature verification, decoding, ENU conversion and the neighbour table: everything
-``comms.network.CommsNetwork`` does in a co-simulation step. The loop is the master's: every
+``uavform.comms.network.CommsNetwork`` does in a co-simulation step. The loop is the master's: every
 10 ms of simulation time all UAVs and leaders publish (100 Hz), then ``deliver(t)``.
 
 Graphs: N = 6 is the paper's (2 leaders); N = 100 is generated (seeded): every UAV receives from
@@ -23,16 +23,12 @@ import argparse
 import statistics
 import sys
 import time
-from pathlib import Path
 
-# This script is named like the package it measures: keep its own folder off the import path.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+import numpy as np
+import pymavlink
 
-import numpy as np  # noqa: E402
-import pymavlink  # noqa: E402
-
-from comms.emulation import LinkImpairment  # noqa: E402
-from comms.network import CommsNetwork  # noqa: E402
+from uavform.comms.emulation import LinkImpairment
+from uavform.comms.network import CommsNetwork
 
 TARGET = 50_000.0
 STEP = 0.01  # s, communication step of the master

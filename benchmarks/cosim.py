@@ -1,4 +1,4 @@
-"""Wall time and real-time factor of the full co-simulation loop (`orchestrator.master.fly`).
+"""Wall time and real-time factor of the full co-simulation loop (`uavform.orchestrator.master.fly`).
 
     python benchmarks/cosim.py [--sizes 6 24 96] [--duration 60] [--repeat 1]
 
@@ -15,24 +15,20 @@ are not); `fly`'s own timers split the wall time into plant, controllers, links 
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-# Keep this script's folder off the import path (its siblings are named like packages).
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
-
-from comms.network import CommsNetwork  # noqa: E402
-from controller.graph import formation_graph  # noqa: E402
-from controller.law import FormationPlan, LeaderPlan  # noqa: E402
-from controller.synthesis import synthesize  # noqa: E402
-from orchestrator.master import fly  # noqa: E402
-from orchestrator.run import flight_gains  # noqa: E402
-from orchestrator.scenario import load_scenario  # noqa: E402
-from plant.fmu_build import build_fmu  # noqa: E402
-from plant.fmu_runner import ExtractedFMU  # noqa: E402
-from plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
+from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import formation_graph
+from uavform.controller.law import FormationPlan, LeaderPlan
+from uavform.controller.synthesis import synthesize
+from uavform.orchestrator.master import fly
+from uavform.orchestrator.run import flight_gains
+from uavform.orchestrator.scenario import load_scenario
+from uavform.plant.fmu_build import build_fmu
+from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 PHASES = ("plant", "controllers", "links", "logging")
 GROUP = 3

@@ -14,18 +14,14 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-# This script is named like the package it measures: keep its own folder off the import path.
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
-
-from plant.checks import IN, OUT  # noqa: E402
-from plant.fmu_build import build_fmu  # noqa: E402
-from plant.fmu_runner import ExtractedFMU, PlantInstance  # noqa: E402
-from plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
+from uavform.plant.checks import IN, OUT
+from uavform.plant.fmu_build import build_fmu
+from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 SIM_TIME, H = 60.0, 0.01
 

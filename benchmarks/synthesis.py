@@ -6,7 +6,7 @@ Run from the repository root::
                                    [--timeout 300] [--graph tree|chain|formation]
                                    [--memory-limit MIB]
 
-For every size N, backend and repetition, ``controller.synthesis.synthesize`` is run in a
+For every size N, backend and repetition, ``uavform.controller.synthesis.synthesize`` is run in a
 fresh child process (this script with the hidden ``--child`` option), so that
 
 * the peak resident set size (``ru_maxrss`` of the child's own ``RUSAGE_SELF``, MiB) belongs
@@ -22,8 +22,8 @@ The synthesis is deterministic (no random numbers anywhere), so after a case tim
 fails its remaining repetitions are skipped: they would only fail the same way, slowly.
 
 Graphs: N = 6 is always the paper's graph (Section 4: edges 1<-2, 2<-1, 3<-1, 4<-1, 5<-2,
-6<-2, UAVs 1 and 2 leader-informed, as in ``scenarios/paper.toml``). Other sizes use
-``controller.graph.formation_graph(N)`` by default (the paper's structure replicated: groups
+6<-2, UAVs 1 and 2 leader-informed, as in ``uavform/scenarios/paper.toml``). Other sizes use
+``uavform.controller.graph.formation_graph(N)`` by default (the paper's structure replicated: groups
 of 3, every group head leader-informed, heads exchanging states), or ``tree_graph(N)`` (a
 binary tree, UAV 1 leader-informed) with ``--graph tree``, ``chain_graph(N)`` with
 ``--graph chain``.
@@ -93,7 +93,7 @@ def _maxrss_mib() -> float:
 
 
 def _graph(n_uavs: int, kind: str):
-    from controller import graph
+    from uavform.controller import graph
 
     if n_uavs == PAPER_GRAPH[0]:
         return graph.CommGraph(*PAPER_GRAPH)
@@ -113,7 +113,7 @@ def run_child(n_uavs: int, backend: str, kind: str, memory_limit_mib: int) -> in
     out: dict = {"ok": False}
     start = None
     try:
-        from controller.synthesis import synthesize
+        from uavform.controller.synthesis import synthesize
 
         graph = _graph(n_uavs, kind)
         out["base_rss_mib"] = _maxrss_mib()
@@ -378,7 +378,7 @@ def print_environment(memory_limit_mib: int) -> None:
     import scipy.linalg  # noqa: F401
     import threadpoolctl
 
-    import controller.synthesis  # noqa: F401 - loads casadi as the children do
+    import uavform.controller.synthesis  # noqa: F401 - loads casadi as the children do
 
     versions = []
     for pkg in ("numpy", "scipy", "casadi", "clarabel", "threadpoolctl"):
@@ -436,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
         return run_child(args.sizes[0], args.backends[0], args.graph, args.memory_limit)
 
     print_environment(args.memory_limit)
-    from controller.model import DesignWeights
+    from uavform.controller.model import DesignWeights
 
     n = DesignWeights.default().n
     print(f"\nsizes {args.sizes}, backends {args.backends}, {args.repeat} repetition(s), "

@@ -23,12 +23,12 @@ Messages, all from pymavlink's common dialect (MAVLink 2):
 
 ``time_boot_ms`` carries the SAMPLING time of the state, in ms of simulation time (rounded to
 the nearest ms). Positions and velocities travel as float32 (the MAVLink field type) in NED; the
-conversion from and to the plant's ENU frame happens here (:mod:`comms.frames`).
+conversion from and to the plant's ENU frame happens here (:mod:`uavform.comms.frames`).
 
 Framing: one MAVLink packet per UDP datagram. Messages are built as pymavlink message objects;
 their payload is packed with the dialect's own ``struct`` layout (wire order, MAVLink 2 trailing
 zeros removed) and framed once per link (:func:`frame_packet`; the signature block is added by
-:func:`comms.signing.sign_packet`). This is what ``MAVLink_message.pack`` does, byte for byte (the
+:func:`uavform.comms.signing.sign_packet`). This is what ``MAVLink_message.pack`` does, byte for byte (the
 tests check it), without pymavlink's per-call objects, so that one payload is packed once
 however many links carry it. :func:`parse_datagram` checks the frame (length, flags, CRC with the
 dialect's CRC_EXTRA) and unpacks the payload with the dialect's layout; every failure has a
@@ -47,7 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.frames import enu_to_ned_xyz, ned_to_enu_xyz
+from uavform.comms.frames import enu_to_ned_xyz, ned_to_enu_xyz
 
 __all__ = [
     "BadPacket",
@@ -350,7 +350,7 @@ def _crc16(data: bytes) -> int:
 
 def frame_packet(payload: Payload, seq: int, system_id: int, component_id: int, signed: bool) -> bytes:
     """A MAVLink 2 frame: header, payload, CRC. With ``signed`` the header's signed flag is set
-    and the caller must append the 13-byte signature block (:func:`comms.signing.sign_packet`)."""
+    and the caller must append the 13-byte signature block (:func:`uavform.comms.signing.sign_packet`)."""
     msg_id = payload.msg_id
     body = payload.body
     head = _V2_HEADER.pack(
@@ -382,7 +382,7 @@ def parse_datagram(data: bytes) -> Frame:
     """Frame-check, CRC-check and unpack one datagram holding exactly one MAVLink packet.
 
     Raises :class:`PacketError` with the reason. Signatures are checked by the caller
-    (:class:`comms.signing.SignatureVerifier`).
+    (:class:`uavform.comms.signing.SignatureVerifier`).
     """
     n = len(data)
     if n > MAX_PACKET_LEN:

@@ -20,7 +20,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from comms.messages import NodeId, StateSample
+from uavform.comms.messages import NodeId, StateSample
 
 __all__ = ["NeighbourState", "NeighbourTable", "STALE_POLICIES"]
 

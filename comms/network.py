@@ -18,7 +18,7 @@ view holds only in-neighbours (and the UAV's leader).
 Publishing: the master may call ``publish_*`` every step; a state sample is taken when one is
 due at ``rate_hz`` (sample k is due at ``k / rate_hz``), a HEARTBEAT when one is due at
 ``heartbeat_hz``. Each message is packed and signed once per outgoing link, then its fate is
-decided by the link's emulator (:mod:`comms.emulation`) in simulation time; delivered copies
+decided by the link's emulator (:mod:`uavform.comms.emulation`) in simulation time; delivered copies
 wait in a time-ordered queue ``(delivery_time, seq, ...)``. ``deliver(t)`` sends every datagram
 due by ``t`` through the OS's UDP stack (loopback) from the sender's socket to the receiver's,
 then drains the receivers' sockets and updates their neighbour tables. A datagram due at
@@ -31,7 +31,7 @@ first reads whatever is waiting (a bounded amount per socket), so that foreign d
 since the last step do not take the room of genuine ones; receive buffers are sized for the
 traffic (:func:`receive_buffer_bytes`).
 
-Signing key: a fresh random key per network (:func:`comms.signing.new_key`) unless ``key`` is
+Signing key: a fresh random key per network (:func:`uavform.comms.signing.new_key`) unless ``key`` is
 given; only its sha256 fingerprint is ever recorded.
 
 Impairment of link ``sender -> receiver``: ``link_impairments[(sender, receiver)]`` if given,
@@ -39,7 +39,7 @@ else ``sender_impairments[sender]``, else ``impairment``. Each link draws from i
 ``link_rng(seed, sender_system_id, receiver_system_id)``. ``node_outages[node]``: a node that is
 down at ``t`` neither publishes nor receives (datagrams due while it is down are dropped).
 
-Nodes are :class:`comms.messages.NodeId`; wherever a node is expected, a plain int means a UAV.
+Nodes are :class:`uavform.comms.messages.NodeId`; wherever a node is expected, a plain int means a UAV.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ from types import TracebackType
 from numpy.typing import ArrayLike
 from pymavlink.dialects.v20.common import MAVLink_message as mavlink_message
 
-from comms.emulation import (
+from uavform.comms.emulation import (
     LinkEmulator,
     LinkImpairment,
     Outage,
@@ -65,7 +65,7 @@ from comms.emulation import (
     link_rng,
     node_down,
 )
-from comms.messages import (
+from uavform.comms.messages import (
     BadPacket,
     NodeId,
     check_system_ids,
@@ -74,17 +74,17 @@ from comms.messages import (
     payload_of,
     uav_state_message,
 )
-from comms.neighbours import NeighbourState, NeighbourTable
-from comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
-from comms.records import (
+from uavform.comms.neighbours import NeighbourState, NeighbourTable
+from uavform.comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
+from uavform.comms.records import (
     MESSAGE_TYPES,
     CommsRecords,
     LinkRecord,
     NodeRecord,
     latency_stats,
 )
-from comms.signing import Rejection, key_fingerprint, link_id, new_key
-from comms.tlog import TlogWriter
+from uavform.comms.signing import Rejection, key_fingerprint, link_id, new_key
+from uavform.comms.tlog import TlogWriter
 
 __all__ = ["CommsNetwork", "NodeLike", "receive_buffer_bytes"]
 
@@ -113,7 +113,7 @@ def receive_buffer_bytes(n_senders: int, rate_hz: float, heartbeat_hz: float, du
     most ``ceil(heartbeat_hz / rate_hz)`` HEARTBEATs (each twice with ``duplicates``); the
     network reads the socket in every ``deliver`` call, and mid-delivery after every 64
     datagrams. Needed: :data:`RECEIVE_MARGIN` times that burst (at most 64 datagrams), each
-    charged :data:`comms.node.KERNEL_BYTES_PER_DATAGRAM` by the kernel.
+    charged :data:`uavform.comms.node.KERNEL_BYTES_PER_DATAGRAM` by the kernel.
     """
     per_period = max(1, n_senders) * (1 + math.ceil(heartbeat_hz / rate_hz)) * (2 if duplicates else 1)
     return RECEIVE_MARGIN * min(_DRAIN_EVERY, per_period) * KERNEL_BYTES_PER_DATAGRAM
@@ -175,7 +175,7 @@ class CommsNetwork:
     ----------
     uav_ids:
         UAV numbers (UAV i has system id i; with the leaders, at most 254 ids:
-        :func:`comms.messages.check_system_ids`, else :class:`comms.messages.SystemIdError`).
+        :func:`uavform.comms.messages.check_system_ids`, else :class:`uavform.comms.messages.SystemIdError`).
     edges:
         ``(receiver, sender)`` UAV pairs: ``receiver`` receives ``sender``'s state.
     leader_of:
@@ -192,13 +192,13 @@ class CommsNetwork:
     signing:
         MAVLink 2 signing on every link (default) and rejection of unauthenticated packets.
     key:
-        The 32-byte secret key; default: a fresh random one (:func:`comms.signing.new_key`),
+        The 32-byte secret key; default: a fresh random one (:func:`uavform.comms.signing.new_key`),
         held in memory only. Give one only for byte-identical ``.tlog`` files: whoever knows it
         can sign packets.
     tlog_path:
         Where to write the .tlog of every datagram that crossed a socket, or None.
     stale_policy, stale_timeout:
-        ``"hold"`` or ``"drop"`` (after ``stale_timeout`` s), see :mod:`comms.neighbours`.
+        ``"hold"`` or ``"drop"`` (after ``stale_timeout`` s), see :mod:`uavform.comms.neighbours`.
     trace:
         Keep :attr:`events`, one tuple per packet fate (for tests and debugging).
     receive_buffer:
@@ -561,7 +561,7 @@ class CommsNetwork:
 
     # ------------------------------------------------------------------ records
     def records(self) -> CommsRecords:
-        """Per-link and per-node records so far (plain dataclasses; see :mod:`comms.records`)."""
+        """Per-link and per-node records so far (plain dataclasses; see :mod:`uavform.comms.records`)."""
         links = self._link_records()
         nodes: list[NodeRecord] = []
         for n in self.nodes:

@@ -2,27 +2,27 @@
 
 Sending: the node keeps, per outgoing directed link, its own sequence number (the receiver's
 seq gaps then measure that link's loss) and its own signing stream (link id = receiver's system
-id, see :mod:`comms.signing`). :meth:`MavlinkNode.pack` frames and signs a payload for one link;
+id, see :mod:`uavform.comms.signing`). :meth:`MavlinkNode.pack` frames and signs a payload for one link;
 :meth:`MavlinkNode.send` puts a datagram on the wire. WHEN a datagram is sent is the
-network's business (:mod:`comms.network`), not the node's.
+network's business (:mod:`uavform.comms.network`), not the node's.
 
 Receiving (:meth:`MavlinkNode.receive`): the socket is read without blocking, at most a bounded
 number of datagrams per call; every datagram goes through, in this order, and stops at the first
 failure, which is counted:
 
-1. framing and CRC (:func:`comms.messages.parse_datagram`; empty datagrams and datagrams without
+1. framing and CRC (:func:`uavform.comms.messages.parse_datagram`; empty datagrams and datagrams without
    a MAVLink start byte are counted before any parsing) -> ``bad[reason]``;
 2. the source: a (system, component) of one of this node's senders, else ``bad`` with
    ``unknown_system`` or ``not_neighbour``;
-3. authentication, when signing is on (:meth:`comms.signing.SignatureVerifier.verify`, which
+3. authentication, when signing is on (:meth:`uavform.comms.signing.SignatureVerifier.verify`, which
    records nothing) -> ``rejected[sender][reason]``;
 4. content: HEARTBEAT from anyone; LOCAL_POSITION_NED only from UAVs; POSITION_TARGET_LOCAL_NED
    only from leaders -> else ``bad[unexpected_message]``; a state must be finite, within
-   :data:`comms.messages.MAX_POSITION_M` and :data:`comms.messages.MAX_SPEED_M_S`, and sampled
+   :data:`uavform.comms.messages.MAX_POSITION_M` and :data:`uavform.comms.messages.MAX_SPEED_M_S`, and sampled
    no later than ``max_ahead`` s after the receiver's simulation time -> else
    ``rejected[sender]`` with ``non_finite``, ``implausible`` or ``future_sample``;
 5. only then: the signing timestamp is recorded in its stream
-   (:meth:`comms.signing.SignatureVerifier.record`) and the sequence accounted (gaps per
+   (:meth:`uavform.comms.signing.SignatureVerifier.record`) and the sequence accounted (gaps per
    sender, as ``mavutil`` counts them).
 
 A refused packet therefore changes no stream and no neighbour table. Nothing raises on hostile
@@ -53,7 +53,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-from comms.messages import (
+from uavform.comms.messages import (
     MAX_PACKET_LEN,
     MAX_POSITION_M,
     MAX_SPEED_M_S,
@@ -66,7 +66,7 @@ from comms.messages import (
     parse_datagram,
     state_from_frame,
 )
-from comms.signing import (
+from uavform.comms.signing import (
     Rejection,
     SignatureVerifier,
     link_id,
@@ -149,7 +149,7 @@ class MavlinkNode:
     Parameters
     ----------
     node:
-        This node's identity (system/component ids from :class:`comms.messages.NodeId`).
+        This node's identity (system/component ids from :class:`uavform.comms.messages.NodeId`).
     key:
         The run's 32-byte signing key, or None to neither sign nor verify.
     senders:

@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from comms.messages import BadPacket
-from comms.signing import Rejection
+from uavform.comms.messages import BadPacket
+from uavform.comms.signing import Rejection
 
 __all__ = ["MESSAGE_TYPES", "CommsRecords", "LatencyStats", "LinkRecord", "NodeRecord", "latency_stats"]
 

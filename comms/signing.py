@@ -119,7 +119,7 @@ def sign_packet(frame: bytes, key: bytes, link: int, timestamp: int) -> bytes:
 class Rejection(str, Enum):
     """Why a well-formed packet from a known neighbour was refused: authentication (the first
     seven, :class:`SignatureVerifier`), or content the receiver cannot trust (the last three,
-    checked by :class:`comms.node.MavlinkNode` with or without signing)."""
+    checked by :class:`uavform.comms.node.MavlinkNode` with or without signing)."""
 
     UNSIGNED = "unsigned"
     """No signature (includes every MAVLink 1 packet)."""

@@ -4,7 +4,7 @@ A .tlog is the raw packets, each prefixed by an 8-byte big-endian timestamp in m
 since the Unix epoch (the format MAVProxy, QGroundControl, Mission Planner and
 ``pymavlink.mavutil.mavlink_connection(path)`` read). Here the timestamp is the packet's
 SIMULATION delivery time on a fixed epoch: simulation time 0 = 2015-01-01T00:00:00Z (the
-MAVLink signing epoch, :data:`comms.signing.MAVLINK_EPOCH_UNIX_S`), so the same seed gives a
+MAVLink signing epoch, :data:`uavform.comms.signing.MAVLINK_EPOCH_UNIX_S`), so the same seed gives a
 byte-identical file. As ``mavutil`` does when it writes logs, the two low bits of the
 timestamp are cleared (``mavutil`` reads them as a link number).
 """
@@ -17,7 +17,7 @@ import struct
 from pathlib import Path
 from types import TracebackType
 
-from comms.signing import MAVLINK_EPOCH_UNIX_S
+from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
 
 __all__ = ["TlogWriter", "tlog_timestamp_us"]
 

@@ -7,7 +7,7 @@ here with plain numpy/scipy, not by the solver that produced the point:
 * ``lmi_max_eig < 0``: the LMI matrix at the returned point is negative definite (Eq. 10-11);
 * ``spectral_abscissa < 0``: the closed loop of Eq. 6 is Hurwitz;
 * ``hinf_norm <= gamma``: the true H-infinity norm of Eq. 6 from Omega to z, computed by the
-  Hamiltonian bisection of :mod:`controller.hinf`, is within the bound ``gamma = sqrt(mu)``
+  Hamiltonian bisection of :mod:`uavform.controller.hinf`, is within the bound ``gamma = sqrt(mu)``
   that the LMI guarantees (Eq. 15).
 """
 
@@ -17,11 +17,11 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from controller.closed_loop import closed_loop
-from controller.graph import CommGraph
-from controller.hinf import hinf_norm, spectral_abscissa
-from controller.lmi import Theorem1LMI, Theorem1Point
-from controller.model import DesignWeights
+from uavform.controller.closed_loop import closed_loop
+from uavform.controller.graph import CommGraph
+from uavform.controller.hinf import hinf_norm, spectral_abscissa
+from uavform.controller.lmi import Theorem1LMI, Theorem1Point
+from uavform.controller.model import DesignWeights
 
 __all__ = ["PAPER_KC", "PAPER_KR", "Certificate", "GainAnalysis", "analyse_gains", "certify"]
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.graph import CommGraph
-from controller.model import DesignWeights, error_model
+from uavform.controller.graph import CommGraph
+from uavform.controller.model import DesignWeights, error_model
 
 __all__ = ["ClosedLoop", "closed_loop"]
 

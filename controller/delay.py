@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from controller.graph import CommGraph
+from uavform.controller.graph import CommGraph
 
 __all__ = ["steady_delay_lag"]
 

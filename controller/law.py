@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.graph import CommGraph
+from uavform.controller.graph import CommGraph
 
 __all__ = ["FormationLaw", "FormationPlan", "LeaderPlan"]
 

@@ -27,8 +27,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from controller.graph import CommGraph
-from controller.model import DesignWeights, error_model
+from uavform.controller.graph import CommGraph
+from uavform.controller.model import DesignWeights, error_model
 
 __all__ = ["Theorem1LMI", "Theorem1Point"]
 

@@ -1,13 +1,13 @@
 """H-infinity synthesis of the formation gains, Theorem 1 of the paper (Eqs. 7-15).
 
-``synthesize`` builds the LMI of :mod:`controller.lmi` for a graph and design weights,
+``synthesize`` builds the LMI of :mod:`uavform.controller.lmi` for a graph and design weights,
 minimises mu with a backend, turns the point into gains ``Kr = Yr J^-1``, ``Kc = Yc J^-1``
-(Eqs. 12-13) and certifies the result independently (:mod:`controller.certificate`).
+(Eqs. 12-13) and certifies the result independently (:mod:`uavform.controller.certificate`).
 
 Backends (``solver``):
 
-* ``"casadi"``: log-det barrier method, IPOPT through CasADi (:mod:`controller.backends.casadi_barrier`);
-* ``"clarabel"``: conic program for Clarabel (:mod:`controller.backends.clarabel_sdp`);
+* ``"casadi"``: log-det barrier method, IPOPT through CasADi (:mod:`uavform.controller.backends.casadi_barrier`);
+* ``"clarabel"``: conic program for Clarabel (:mod:`uavform.controller.backends.clarabel_sdp`);
 * ``"auto"`` (default): casadi; then clarabel when casadi fails, ends inaccurate, or its
   certificate fails. The result records which backend produced it and why the fallback was taken.
 
@@ -24,11 +24,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from controller.backends import BackendError, BackendOutcome, LMIInfeasible
-from controller.certificate import Certificate, certify
-from controller.graph import CommGraph
-from controller.lmi import Theorem1LMI, Theorem1Point
-from controller.model import DesignWeights
+from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasible
+from uavform.controller.certificate import Certificate, certify
+from uavform.controller.graph import CommGraph
+from uavform.controller.lmi import Theorem1LMI, Theorem1Point
+from uavform.controller.model import DesignWeights
 
 __all__ = ["SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "synthesize"]
 
@@ -94,10 +94,10 @@ class SynthesisResult:
 
 def _run_backend(name: str, lmi: Theorem1LMI, eps: float, mu_max: float | None) -> BackendOutcome:
     if name == "casadi":
-        from controller.backends import casadi_barrier
+        from uavform.controller.backends import casadi_barrier
 
         return casadi_barrier.solve(lmi, eps=eps, mu_max=mu_max)
-    from controller.backends import clarabel_sdp
+    from uavform.controller.backends import clarabel_sdp
 
     return clarabel_sdp.solve(lmi, eps=eps, mu_max=mu_max)
 

@@ -2,12 +2,17 @@
 
 ``uavform synthesize [SCENARIO] [--solver auto|casadi|clarabel] [--gains paper] [--json]``
 designs (or, with ``--gains paper``, evaluates) the formation gains of Theorem 1 for a
-scenario (default: the paper's, ``scenarios/paper.toml``).
+scenario (default: the paper's, the bundled ``paper``).
 
 ``uavform run [SCENARIO] [--set KEY=VALUE ...] [--out DIR] [--realtime] [--mavlink-out HOST:PORT]
 [--quiet]`` flies a scenario into a new run directory and prints a summary table and one line
 with how the flight ended and its verdict (``completed, converged: <dir>`` or
 ``<status>, NOT converged (<reason>): <dir>``).
+
+``uavform scenarios`` lists the bundled scenarios (name and description), ``uavform scenarios
+show NAME`` prints one, ``uavform init NAME [--from SCENARIO]`` writes an editable copy ``NAME.toml``
+of one (default: the paper's) into the current directory, never overwriting a file. Wherever a
+SCENARIO is expected, a file path or the name of a bundled scenario (``paper3d``) is accepted.
 
 ``uavform build-fmu [--out PATH]`` builds the tilt-rotor plant FMU (cached);
 ``uavform check-fmu [PATH]`` runs the FMU unit checks on it (or on any FMU at PATH).
@@ -53,8 +58,11 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _build_parser() -> argparse.ArgumentParser:
+    from uavform import __version__
+
     parser = _Parser(prog="uavform", description="Robust multi-UAV formation control toolkit.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
+    parser.add_argument("--version", action="version", version=f"uavform {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     synth = commands.add_parser(
         "synthesize",
@@ -63,7 +71,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "them independently (LMI eigenvalues, closed-loop stability, true H-infinity norm).",
     )
     synth.add_argument("scenario", nargs="?", default=None,
-                       help="scenario TOML file (default: the paper's scenario)")
+                       help="scenario TOML file or bundled scenario name (default: the paper's scenario)")
     synth.add_argument("--solver", choices=("auto", "casadi", "clarabel"), default=None,
                        help="LMI backend (default: the scenario's synthesis.solver, 'auto')")
     synth.add_argument("--gains", choices=("paper",), default=None,
@@ -80,7 +88,7 @@ def _build_parser() -> argparse.ArgumentParser:
         "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
         "it diverged or did not converge, 130 when interrupted, 2 on bad input.",
     )
-    run.add_argument("scenario", nargs="?", default=None, help="scenario TOML file (default: the paper's)")
+    run.add_argument("scenario", nargs="?", default=None, help="scenario TOML file or bundled scenario name (default: the paper's)")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a scenario key (TOML value), e.g. --set run.duration=10")
     run.add_argument("--out", default=None, help="directory that receives the run directory (default: results/)")
@@ -92,6 +100,28 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="keep stale partial run directories left by processes that are gone "
                      "(by default they are reported and removed)")
     run.set_defaults(handler=_run)
+
+    scen = commands.add_parser(
+        "scenarios", help="list the bundled scenarios, or print one (scenarios show NAME)",
+        description="List the scenario files bundled with uavform (name and description), or "
+        "print one with 'scenarios show NAME'. A bundled name can be given wherever a scenario "
+        "file is expected; 'uavform init' makes an editable copy.",
+    )
+    scen_commands = scen.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
+    show = scen_commands.add_parser("show", help="print a bundled scenario file",
+                                    description="Print the bundled scenario file NAME.")
+    show.add_argument("name", metavar="NAME", help="bundled scenario name (see 'uavform scenarios')")
+    scen.set_defaults(handler=_scenarios)
+
+    init = commands.add_parser(
+        "init", help="write an editable copy NAME.toml of a bundled scenario here",
+        description="Write NAME.toml into the current directory: a copy of a bundled scenario "
+        "(default: the paper's) with its name set to NAME. An existing file is never overwritten.",
+    )
+    init.add_argument("name", metavar="NAME", help="name of the new scenario (and of its file)")
+    init.add_argument("--from", dest="source", default="paper", metavar="SCENARIO",
+                      help="bundled scenario to copy (default: paper)")
+    init.set_defaults(handler=_init)
 
     build = commands.add_parser(
         "build-fmu", help="build the tilt-rotor plant FMU (FMI 2.0 Co-Simulation)",
@@ -137,12 +167,12 @@ def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
 
 
 def _synthesize(args: argparse.Namespace) -> int:
-    from controller.certificate import PAPER_KC, PAPER_KR, analyse_gains
-    from controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
-    from orchestrator.scenario import ScenarioError, load_scenario
+    from uavform.controller.certificate import PAPER_KC, PAPER_KR, analyse_gains
+    from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
+    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
 
     try:
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(resolve_scenario(args.scenario))
         graph = scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
@@ -208,12 +238,12 @@ def _synthesize(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from controller.synthesis import InfeasibleSynthesis, SynthesisError
-    from orchestrator import signals
-    from orchestrator.results import RunDirectoryError
-    from orchestrator.run import run_scenario
-    from orchestrator.scenario import ScenarioError, load_scenario
-    from plant.fmu_build import FmuBuildError
+    from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
+    from uavform.orchestrator import signals
+    from uavform.orchestrator.results import RunDirectoryError
+    from uavform.orchestrator.run import run_scenario
+    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
+    from uavform.plant.fmu_build import FmuBuildError
 
     overrides = {}
     for item in args.overrides:
@@ -222,14 +252,14 @@ def _run(args: argparse.Namespace) -> int:
             return _fail(f"--set expects KEY=VALUE, got {item!r}", EXIT_USAGE)
         overrides[key.strip()] = value.strip()
     try:
-        scenario = load_scenario(args.scenario, overrides)
+        scenario = load_scenario(resolve_scenario(args.scenario), overrides)
         scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
     out_root = Path(args.out) if args.out else Path("results")
     mavlink_out = None
     if args.mavlink_out:
-        from orchestrator.live import parse_host_port
+        from uavform.orchestrator.live import parse_host_port
 
         try:
             mavlink_out = parse_host_port(args.mavlink_out)
@@ -256,15 +286,73 @@ def _run(args: argparse.Namespace) -> int:
     return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
 
 
+def _scenarios(args: argparse.Namespace) -> int:
+    import tomllib
+
+    from uavform.orchestrator.scenario import ScenarioError, bundled_scenario, bundled_scenarios
+
+    if args.action == "show":
+        try:
+            path = bundled_scenario(args.name)
+        except ScenarioError as exc:
+            return _fail(str(exc), EXIT_USAGE)
+        sys.stdout.write(path.read_text(encoding="utf-8"))
+        return EXIT_OK
+    found = bundled_scenarios()
+    width = max((len(name) for name in found), default=0)
+    for name, path in found.items():
+        try:
+            description = str(tomllib.loads(path.read_text(encoding="utf-8")).get("description", ""))
+        except (OSError, ValueError) as exc:
+            description = f"(unreadable: {exc})"
+        print(f"{name:<{width}}  {description}".rstrip())
+    return EXIT_OK
+
+
+def _init(args: argparse.Namespace) -> int:
+    import re
+
+    from uavform.orchestrator.scenario import (
+        MAX_NAME_LENGTH,
+        ScenarioError,
+        bundled_scenario,
+    )
+
+    name = args.name
+    if not re.fullmatch(rf"[A-Za-z0-9_-][A-Za-z0-9._-]{{0,{MAX_NAME_LENGTH - 1}}}", name, re.ASCII):
+        return _fail(f"init: invalid scenario name {name!r} (1 to {MAX_NAME_LENGTH} characters: "
+                     "ASCII letters, digits, '.', '_', '-'; not starting with '.')", EXIT_USAGE)
+    try:
+        source = bundled_scenario(args.source)
+    except ScenarioError as exc:
+        return _fail(f"init --from: {exc}", EXIT_USAGE)
+    target = Path(f"{name}.toml")
+    text = source.read_text(encoding="utf-8")
+    # The copy's name is NAME (its run directories are NAME-seed<seed>), the rest is verbatim.
+    text, count = re.subn(r'^name = "[^"]*"', f'name = "{name}"', text, count=1, flags=re.M)
+    if count == 0:
+        text = f'name = "{name}"\n' + text
+    try:
+        with open(target, "x", encoding="utf-8") as fh:  # "x": never overwrite
+            fh.write(text)
+    except FileExistsError:
+        return _fail(f"init: {target} already exists (not overwritten)", EXIT_USAGE)
+    except OSError as exc:
+        return _fail(f"init: cannot write {target}: {exc.strerror or exc}", EXIT_USAGE)
+    print(f"wrote {target} (a copy of the bundled scenario {args.source!r}); "
+          f"run it with: uavform run {target}")
+    return EXIT_OK
+
+
 def _built_fmu(out: str | None) -> Path:
-    from plant.fmu_build import build_fmu
-    from plant.tiltrotor_fmu import tiltrotor_spec
+    from uavform.plant.fmu_build import build_fmu
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     return build_fmu(tiltrotor_spec(), Path(out) if out else None)
 
 
 def _build_fmu(args: argparse.Namespace) -> int:
-    from plant.fmu_build import FmuBuildError, fmu_sha256
+    from uavform.plant.fmu_build import FmuBuildError, fmu_sha256
 
     try:
         path = _built_fmu(args.out)
@@ -277,9 +365,9 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 
 def _check_fmu(args: argparse.Namespace) -> int:
-    from plant.checks import run_checks
-    from plant.fmu_build import FmuBuildError
-    from plant.fmu_runner import ExtractedFMU
+    from uavform.plant.checks import run_checks
+    from uavform.plant.fmu_build import FmuBuildError
+    from uavform.plant.fmu_runner import ExtractedFMU
 
     if args.path is None:
         try:
@@ -317,7 +405,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    from orchestrator import signals
+    from uavform.orchestrator import signals
 
     with signals.handle_termination():  # SIGTERM interrupts like Ctrl-C: same clean-up, exit 143
         try:

@@ -18,7 +18,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.messages import NodeId, heartbeat_message, uav_state_message
+from uavform.comms.messages import NodeId, heartbeat_message, uav_state_message
 
 __all__ = ["MavlinkMirror", "WallClockPacer", "parse_host_port", "resolve_destination"]
 

@@ -30,10 +30,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from comms.network import CommsNetwork
-from controller.graph import CommGraph
-from controller.law import FormationLaw, FormationPlan
-from plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
+from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph
+from uavform.controller.law import FormationLaw, FormationPlan
+from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
 __all__ = ["COMMANDS", "LOG_COLUMNS", "FlightLog", "fly"]
 

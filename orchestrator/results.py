@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from orchestrator.master import COMMANDS, LOG_COLUMNS
-from orchestrator.scenario import RunSpec
+from uavform.orchestrator.master import COMMANDS, LOG_COLUMNS
+from uavform.orchestrator.scenario import RunSpec
 
 __all__ = ["CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError", "TrajectoryWriter", "Verdict",
            "read_trajectories", "summary_table", "trajectories_frame", "verdict"]

@@ -1,8 +1,8 @@
 """One co-simulation run of a scenario, from gains to a complete run directory.
 
 ``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
-formation with :func:`orchestrator.master.fly` over the MAVLink network, and writes the run
-directory (:mod:`orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
+formation with :func:`uavform.orchestrator.master.fly` over the MAVLink network, and writes the run
+directory (:mod:`uavform.orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
 ``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, ``comms.tlog`` and the figures.
 """
 
@@ -23,15 +23,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from comms.network import CommsNetwork
-from controller.certificate import PAPER_KC, PAPER_KR
-from controller.graph import CommGraph
-from controller.law import FormationPlan
-from controller.synthesis import synthesize
-from orchestrator.live import MavlinkMirror, WallClockPacer
-from orchestrator.master import fly
-from orchestrator.plots import plot_run
-from orchestrator.results import (
+from uavform.comms.network import CommsNetwork
+from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.graph import CommGraph
+from uavform.controller.law import FormationPlan
+from uavform.controller.synthesis import synthesize
+from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
+from uavform.orchestrator.master import fly
+from uavform.orchestrator.plots import plot_run
+from uavform.orchestrator.results import (
     Criterion,
     Limits,
     RunDirectory,
@@ -42,11 +42,11 @@ from orchestrator.results import (
     summary_table,
     verdict,
 )
-from orchestrator.signals import deferred
-from orchestrator.scenario import Scenario
-from plant.fmu_build import build_fmu, fmu_sha256
-from plant.fmu_runner import ExtractedFMU
-from plant.tiltrotor_fmu import tiltrotor_spec
+from uavform.orchestrator.signals import deferred
+from uavform.orchestrator.scenario import Scenario
+from uavform.plant.fmu_build import build_fmu, fmu_sha256
+from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 __all__ = ["RunOutcome", "flight_gains", "run_scenario"]
 

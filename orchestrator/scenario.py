@@ -2,12 +2,12 @@
 
 A scenario names the run's seed, the communication graph, the formation (groups and offsets),
 the virtual leaders' trajectories, the actuator saturations, the plant's parameters
-(``[plant]``, one key per entry of ``plant.tiltrotor.PARAMETERS``), the H-infinity synthesis
+(``[plant]``, one key per entry of ``uavform.plant.tiltrotor.PARAMETERS``), the H-infinity synthesis
 settings, the co-simulation with its starts and verdict (``[run]``) and the MAVLink network
 (``[comms]``: rates, signing, stale policy, link impairments). Every key, its type, unit,
 frame, default and allowed values is listed once, in :data:`SCHEMA`; ``docs/scenario.md``
 documents the same table (a test checks that they agree; its ``[plant]`` rows are generated,
-``python -m orchestrator.scenario`` rewrites them).
+``python -m uavform.orchestrator.scenario`` rewrites them).
 
 Positions and velocities are in metres and metres per second in the ENU world frame (x east,
 y north, z up). UAV ids and leader numbers are 1-based, as in the paper. Indices in key paths
@@ -30,6 +30,7 @@ import stat
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib import resources
 from enum import Enum
 from pathlib import Path
 from types import MappingProxyType
@@ -37,18 +38,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from comms.emulation import GilbertElliott, LinkImpairment, Outage
-from comms.messages import NodeId
-from plant.tiltrotor import PARAMETERS, Parameter
+from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
+from uavform.comms.messages import NodeId
+from uavform.plant.tiltrotor import PARAMETERS, Parameter
 
 if TYPE_CHECKING:
-    from controller.graph import CommGraph
-    from controller.law import FormationPlan
-    from controller.model import DesignWeights
+    from uavform.controller.graph import CommGraph
+    from uavform.controller.law import FormationPlan
+    from uavform.controller.model import DesignWeights
 
 __all__ = [
     "DEFAULT_START_SHIFT",
     "INITIAL_SPREAD_STREAM",
+    "BUNDLED_DIR",
     "PAPER_SCENARIO",
     "PLANT_KEYS",
     "PLANT_SET_ELSEWHERE",
@@ -64,13 +66,53 @@ __all__ = [
     "RunSpec",
     "ScenarioError",
     "SynthesisSpec",
+    "bundled_scenario",
+    "bundled_scenarios",
     "load_scenario",
+    "resolve_scenario",
 ]
 
 logger = logging.getLogger(__name__)
 
-#: The paper's scenario (Section 4), shipped at the repository root in ``scenarios/``.
-PAPER_SCENARIO: Path = Path(__file__).resolve().parent.parent / "scenarios" / "paper.toml"
+def _bundled_dir() -> Path:
+    # Package data of ``uavform`` (uavform/scenarios/ in the repository and in the wheel), read
+    # through importlib.resources; uavform is a regular package installed as files, so the
+    # traversable is a real directory (a scenario's path is reported in errors and run.json).
+    return Path(str(resources.files("uavform").joinpath("scenarios")))
+
+
+#: Folder of the scenario files bundled with uavform (``uavform scenarios`` lists them).
+BUNDLED_DIR: Path = _bundled_dir()
+#: The paper's scenario (Section 4), bundled as ``uavform/scenarios/paper.toml``.
+PAPER_SCENARIO: Path = BUNDLED_DIR / "paper.toml"
+
+
+def bundled_scenarios() -> dict[str, Path]:
+    """The bundled scenario files by name (the file's stem), sorted by name."""
+    if not BUNDLED_DIR.is_dir():
+        return {}
+    return {p.stem: p for p in sorted(BUNDLED_DIR.glob("*.toml")) if p.is_file()}
+
+
+def bundled_scenario(name: str) -> Path:
+    """The bundled scenario file called ``name``; ScenarioError (one line) if there is none."""
+    found = bundled_scenarios()
+    if name not in found:
+        known = ", ".join(found) or "none"
+        raise ScenarioError(f"unknown scenario {name!r} (bundled scenarios: {known})")
+    return found[name]
+
+
+def resolve_scenario(arg: str | Path | None) -> Path | None:
+    """A scenario argument as a file: None stays None (the paper's), an existing path is itself,
+    else the name of a bundled scenario (``paper3d``) is that file; anything else is returned as a
+    path, so that loading it reports the missing file."""
+    if arg is None:
+        return None
+    path = Path(arg)
+    if not path.exists() and isinstance(arg, str) and arg in bundled_scenarios():
+        return bundled_scenarios()[arg]
+    return path
 
 # Bounds of the physical keys (docs/scenario.md, "Bounds", gives the reasons). Every one is far
 # beyond a real formation flight; they exist so that a typo or a hostile file fails here, in
@@ -215,7 +257,7 @@ _INHERIT = "inherited (per-sender override, else comms.default)"
 
 
 def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
-    """The link-impairment keys (``comms.emulation.LinkImpairment``) of the table ``prefix``.
+    """The link-impairment keys (``uavform.comms.emulation.LinkImpairment``) of the table ``prefix``.
 
     In ``[comms.default]`` every key has the ideal link's default; in a per-link or per-sender
     override an absent key is inherited (:data:`DERIVED`).
@@ -272,7 +314,7 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
     )
 
 
-#: FMU parameters (``plant.tiltrotor.PARAMETERS``) that a scenario sets somewhere else than in
+#: FMU parameters (``uavform.plant.tiltrotor.PARAMETERS``) that a scenario sets somewhere else than in
 #: ``[plant]``: name -> where they belong (quoted in the error for ``plant.<name>``).
 PLANT_SET_ELSEWHERE: Mapping[str, str] = {
     "x0": "each UAV's start is run.initial_positions (and run.initial_spread), set by the master",
@@ -291,10 +333,10 @@ PLANT_KEYS: Mapping[str, Parameter] = {p.name: p for p in PARAMETERS
 
 
 def _plant_keys() -> tuple[KeySpec, ...]:
-    """``[plant]``: one number key per entry of ``plant.tiltrotor.PARAMETERS`` not set elsewhere."""
+    """``[plant]``: one number key per entry of ``uavform.plant.tiltrotor.PARAMETERS`` not set elsewhere."""
     return (
         KeySpec("plant", Kind.TABLE, {}, default_text="all defaults (the model's)",
-                doc="Parameters of every UAV's plant FMU (plant.tiltrotor.PARAMETERS, docs/plant.md)."),
+                doc="Parameters of every UAV's plant FMU (uavform.plant.tiltrotor.PARAMETERS, docs/plant.md)."),
         *(KeySpec(f"plant.{p.name}", Kind.NUMBER, float(p.default), unit=p.unit,
                   allowed=", ".join(filter(None, (p.range_text(), "finite"))),
                   doc=p.description[:1].upper() + p.description[1:]
@@ -435,7 +477,7 @@ SCHEMA: tuple[KeySpec, ...] = (
     # [comms]
     KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
             doc="The MAVLink network between the UAVs and the virtual leaders "
-                "(comms.network.CommsNetwork)."),
+                "(uavform.comms.network.CommsNetwork)."),
     KeySpec("comms.rate", Kind.NUMBER, 100.0, unit="Hz", allowed=f"> 0, <= {_bound(MAX_RATE)}",
             maximum=MAX_RATE, reason="time_boot_ms has 1 ms resolution",
             doc="State publication rate of every node, in simulation time."),
@@ -598,7 +640,7 @@ class SynthesisSpec:
 class CommsSpec:
     """The ``[comms]`` settings, with every per-link and per-sender override fully resolved.
 
-    Nodes are :class:`comms.messages.NodeId`. ``links`` holds ``(sender, receiver, impairment)``
+    Nodes are :class:`uavform.comms.messages.NodeId`. ``links`` holds ``(sender, receiver, impairment)``
     for each ``[[comms.links]]`` entry (inheriting from the sender's override, then from
     ``default``); ``senders`` holds ``(sender, impairment)`` for each ``[[comms.senders]]`` entry
     (inheriting from ``default``); ``node_outages`` holds ``(node, outages)``. ``key`` is the
@@ -660,7 +702,7 @@ def _default_plant() -> Mapping[str, float]:
 
 
 #: Stream of the seed that draws ``run.initial_spread``: ``SeedSequence(seed, spawn_key=(1,))``,
-#: apart from the link streams of ``comms.emulation`` (``SeedSequence([seed, sender, receiver])``).
+#: apart from the link streams of ``uavform.comms.emulation`` (``SeedSequence([seed, sender, receiver])``).
 INITIAL_SPREAD_STREAM: int = 1
 #: Default start relative to the planned position at t = 0 (m, ENU x, y, z).
 DEFAULT_START_SHIFT: tuple[float, float, float] = (-2.0, 0.5, 0.0)
@@ -691,7 +733,7 @@ class Scenario:
                 in enumerate(zip(self.graph.theta, self.formation.groups, strict=True)) if theta}
 
     def network_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of :class:`comms.network.CommsNetwork` for this scenario.
+        """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.
 
         Everything but ``tlog_path`` and ``trace``: ``CommsNetwork(**s.network_kwargs())``.
         ``link_impairments`` and ``sender_impairments`` are fully resolved (inheritance applied).
@@ -716,7 +758,7 @@ class Scenario:
 
     def formation_plan(self) -> FormationPlan:
         """What every UAV knows before flight: offsets, groups and the leaders' trajectories."""
-        from controller.law import FormationPlan, LeaderPlan
+        from uavform.controller.law import FormationPlan, LeaderPlan
 
         return FormationPlan(self.formation.offsets, self.formation.groups,
                              tuple(LeaderPlan(l.position, l.velocity) for l in self.leaders))
@@ -772,7 +814,7 @@ class Scenario:
 
     def design_weights(self) -> DesignWeights:
         """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults."""
-        from controller.model import DesignWeights
+        from uavform.controller.model import DesignWeights
 
         defaults = DesignWeights.default(self.formation.dimension)
         spec = self.synthesis
@@ -783,12 +825,12 @@ class Scenario:
         )
 
     def comm_graph(self) -> CommGraph:
-        """The graph as a :class:`controller.graph.CommGraph` (checks reachability).
+        """The graph as a :class:`uavform.controller.graph.CommGraph` (checks reachability).
 
         Raises :class:`ScenarioError` (prefixed with the file and ``graph:``) when
-        ``controller.graph`` rejects it.
+        ``uavform.controller.graph`` rejects it.
         """
-        from controller.graph import CommGraph, Edge, GraphError
+        from uavform.controller.graph import CommGraph, Edge, GraphError
 
         edges = [Edge(e.receiver, e.sender, e.weight) for e in self.graph.edges]
         try:
@@ -810,14 +852,13 @@ def load_scenario(
 
     ``overrides`` maps dotted keys (``"synthesis.solver"``, ``"leaders[1].velocity"``) to TOML
     literals (``"[1.0, 0.0]"``); text that is not a TOML literal is taken as a bare string.
-    The result passes every check, including ``controller.graph``'s reachability check.
+    The result passes every check, including ``uavform.controller.graph``'s reachability check.
     """
     if path is None:
         if not PAPER_SCENARIO.is_file():
             raise ScenarioError(
-                f"{PAPER_SCENARIO}: the paper's scenario file is missing; it ships in the "
-                "repository's scenarios/ directory (install uavform from a source checkout "
-                "with pip install -e .)"
+                f"{PAPER_SCENARIO}: the paper's scenario file is missing; it ships as package "
+                "data in uavform/scenarios/ (reinstall uavform)"
             )
         path = PAPER_SCENARIO
     source = Path(path)
@@ -1455,7 +1496,7 @@ class _Checker:
             key = bytes.fromhex(text)
 
         n_uavs = graph.uavs
-        from comms.messages import SystemIdError, check_system_ids
+        from uavform.comms.messages import SystemIdError, check_system_ids
 
         try:  # UAVs 1..N and leaders 254 downward must not share a MAVLink system id
             check_system_ids(n_uavs, n_leaders)
@@ -1601,8 +1642,8 @@ def _describe(node: NodeId) -> str:
 # --------------------------------------------------------------------------------------------
 
 #: Markers around the generated ``[plant]`` rows in ``docs/scenario.md``.
-PLANT_DOCS_BEGIN = ("<!-- [plant] keys: generated from plant.tiltrotor.PARAMETERS by "
-                    "`python -m orchestrator.scenario`; do not edit -->")
+PLANT_DOCS_BEGIN = ("<!-- [plant] keys: generated from uavform.plant.tiltrotor.PARAMETERS by "
+                    "`python -m uavform.orchestrator.scenario`; do not edit -->")
 PLANT_DOCS_END = "<!-- end of the generated [plant] keys -->"
 SCENARIO_DOCS: Path = Path(__file__).resolve().parent.parent / "docs" / "scenario.md"
 

@@ -1,6 +1,6 @@
 """The FMU unit checks behind ``uavform check-fmu`` (and the tests, which run the same ones).
 
-Each check takes an extracted FMU (:class:`plant.fmu_runner.ExtractedFMU`) and returns a
+Each check takes an extracted FMU (:class:`uavform.plant.fmu_runner.ExtractedFMU`) and returns a
 :class:`CheckResult`. They exercise the FMU only through FMI 2.0 calls (FMPy), so they apply
 to this project's FMU and to any rebuilt one. Positions are ENU (m), angles rad.
 """
@@ -15,10 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 from fmpy.validation import validate_fmu
 
-from plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
-from plant.frequency_response import FREQUENCIES, TARGETS, describing_function
-from plant.reference import reference_run
-from plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
+from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
+from uavform.plant.frequency_response import FREQUENCIES, TARGETS, describing_function
+from uavform.plant.reference import reference_run
+from uavform.plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 
 __all__ = ["CHECKS", "CheckResult", "run_checks", "simulate"]
 
@@ -178,7 +178,7 @@ def check_matches_model(fmu: ExtractedFMU) -> CheckResult:
 def check_acceleration_tracking(fmu: ExtractedFMU, parameters: dict[str, float] | None = None,
                                 frequencies: tuple[float, ...] = FREQUENCIES) -> CheckResult:
     """Describing function of ax_cmd -> a_x and ay_cmd -> a_y (plant.frequency_response),
-    against :data:`plant.frequency_response.TARGETS`, with the FMU's defaults or ``parameters``."""
+    against :data:`uavform.plant.frequency_response.TARGETS`, with the FMU's defaults or ``parameters``."""
     points = describing_function(fmu, parameters=parameters, frequencies=frequencies)
     at_crossover = [p for p in points if p.omega == TARGETS.lag_omega]
     worst_lag = max(p.lag_deg for p in at_crossover)

@@ -1,4 +1,4 @@
-"""Package a CasADi model (a :class:`plant.fmu_spec.ModelSpec`) as an FMI 2.0 Co-Simulation FMU.
+"""Package a CasADi model (a :class:`uavform.plant.fmu_spec.ModelSpec`) as an FMI 2.0 Co-Simulation FMU.
 
 The FMU holds
 
@@ -42,7 +42,7 @@ from typing import BinaryIO
 
 import casadi
 
-from plant.fmu_spec import ModelSpec, Variable
+from uavform.plant.fmu_spec import ModelSpec, Variable
 
 __all__ = [
     "FmuBuildError",

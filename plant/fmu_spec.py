@@ -1,4 +1,4 @@
-"""The contract between a CasADi plant model and the FMU builder (:mod:`plant.fmu_build`).
+"""The contract between a CasADi plant model and the FMU builder (:mod:`uavform.plant.fmu_build`).
 
 A model describes itself with a :class:`ModelSpec`: its FMI variables (inputs, outputs,
 parameters, each a :class:`Variable`) and three CasADi Functions,

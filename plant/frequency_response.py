@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from plant.fmu_runner import ExtractedFMU, PlantInstance
+from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
 
 __all__ = [
     "AMPLITUDES",

@@ -1,7 +1,7 @@
 """Reference simulation of the plant in Python, with the FMU's stepping semantics.
 
 It calls the same CasADi functions the FMU's C code is generated from
-(:func:`plant.tiltrotor.tiltrotor_functions`), so an FMU run and a reference run with the same
+(:func:`uavform.plant.tiltrotor.tiltrotor_functions`), so an FMU run and a reference run with the same
 inputs must agree to rounding. Stepping, as in the FMU: each communication step ``h`` is
 ``floor(h / inner_step)`` inner steps plus one shorter step with the remainder; actuator
 outputs are those applied during the last inner step (before the first step: what the loops
@@ -16,7 +16,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from plant.tiltrotor import INPUTS, OUTPUTS, tiltrotor_functions
+from uavform.plant.tiltrotor import INPUTS, OUTPUTS, tiltrotor_functions
 
 __all__ = ["INNER_STEP", "inner_steps", "reference_run"]
 

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from plant.fmu_spec import in_range, range_text
+from uavform.plant.fmu_spec import in_range, range_text
 
 __all__ = [
     "ACTUATOR_NAMES",

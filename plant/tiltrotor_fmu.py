@@ -1,6 +1,6 @@
 """The tilt-rotor plant described for the FMU builder: ``uavform build-fmu`` packages this spec.
 
-Inputs, outputs and parameters come from :mod:`plant.tiltrotor` (one source of truth); the
+Inputs, outputs and parameters come from :mod:`uavform.plant.tiltrotor` (one source of truth); the
 FMU's inner step is 1 ms (1 kHz) and its default experiment 30 s at 10 ms steps.
 """
 
@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-from plant.fmu_spec import ModelSpec, Variable
-from plant.reference import INNER_STEP
-from plant.tiltrotor import INPUTS, OUTPUTS, PARAMETERS, tiltrotor_functions
+from uavform.plant.fmu_spec import ModelSpec, Variable
+from uavform.plant.reference import INNER_STEP
+from uavform.plant.tiltrotor import INPUTS, OUTPUTS, PARAMETERS, tiltrotor_functions
 
 __all__ = ["MODEL_IDENTIFIER", "tiltrotor_spec"]
 

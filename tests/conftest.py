@@ -7,8 +7,8 @@ from collections.abc import Iterator
 
 import pytest
 
-from controller.graph import CommGraph, Edge
-from controller.model import DesignWeights
+from uavform.controller.graph import CommGraph, Edge
+from uavform.controller.model import DesignWeights
 
 
 @pytest.fixture(scope="session")
@@ -34,8 +34,8 @@ def short_run(tmp_path_factory):
     errors of about 0.5 m, inside 1 m but not inside the default 5 cm. The tests check the
     verdict's plumbing on a real flight, not the formation's accuracy.
     """
-    from orchestrator.run import run_scenario
-    from orchestrator.scenario import load_scenario
+    from uavform.orchestrator.run import run_scenario
+    from uavform.orchestrator.scenario import load_scenario
 
     scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
     return run_scenario(scenario, tmp_path_factory.mktemp("short_run"))

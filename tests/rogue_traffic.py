@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import time
 
-from comms.network import CommsNetwork
-from comms.records import CommsRecords
+from uavform.comms.network import CommsNetwork
+from uavform.comms.records import CommsRecords
 
 EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 LEADERS = {1: 1, 2: 2}

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.scenario import ScenarioError, load_scenario
+from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
 
 def error_of(path: Path | None, overrides: dict[str, str] | None = None) -> str:

@@ -1,4 +1,4 @@
-"""A three-dimensional formation (scenarios/paper3d.toml) flown end to end for a few seconds:
+"""A three-dimensional formation (uavform/scenarios/paper3d.toml) flown end to end for a few seconds:
 the law commands x, y and z, the plant holds no altitude, and the z columns are logged."""
 
 from __future__ import annotations
@@ -10,10 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from orchestrator.run import run_scenario
-from orchestrator.scenario import load_scenario
+from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.scenario import load_scenario
 
-PAPER3D = Path(__file__).resolve().parents[1] / "scenarios" / "paper3d.toml"
+PAPER3D = Path(__file__).resolve().parents[1] / "uavform" / "scenarios" / "paper3d.toml"
 
 
 @pytest.fixture(scope="module")

@@ -23,8 +23,8 @@ from fmpy.fmi2 import (
     fmi2Error,
 )
 
-from plant.fmu_build import build_fmu, value_references
-from plant.tiltrotor_fmu import tiltrotor_spec
+from uavform.plant.fmu_build import build_fmu, value_references
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 FMI2_LAST_SUCCESSFUL_TIME = 2  # fmi2StatusKind
 MODE_STEP_COMPLETE = 2  # instance_mode_t of fmi2_cosimulation.c
@@ -46,7 +46,7 @@ def unzipdir(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
 @pytest.fixture
 def check_fmu(capsys: pytest.CaptureFixture[str]):
     """``uavform check-fmu PATH`` in this process: (exit code, stdout, stderr)."""
-    from orchestrator.cli import main
+    from uavform.orchestrator.cli import main
 
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 
@@ -140,7 +140,7 @@ def test_check_fmu_on_files_that_are_not_fmus(tmp_path: Path, fmu_path: Path, ch
 def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path, fmu_path: Path) -> None:
     import tempfile
 
-    from plant.fmu_runner import ExtractedFMU
+    from uavform.plant.fmu_runner import ExtractedFMU
 
     before = set(Path(tempfile.gettempdir()).glob("uavform-fmu-*"))
     bad = _replaced(fmu_path, tmp_path / "nobinary.fmu", "binaries/linux64/TiltRotorUAV.so", None)
@@ -310,7 +310,7 @@ def test_deserialize_refuses_a_corrupt_state(slave) -> None:
 
 
 def test_generated_config_declares_the_force_pair() -> None:
-    from plant.fmu_build import generate_sources
+    from uavform.plant.fmu_build import generate_sources
 
     config = generate_sources(tiltrotor_spec())["sources/model_config.h"].decode()
     names = [v.name for v in tiltrotor_spec().parameters]

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.live import MavlinkMirror, parse_host_port
+from uavform.orchestrator.live import MavlinkMirror, parse_host_port
 
 BAD = [
     ("localhost:\u00b2", ["port", "1..65535"]),          # '²'.isdigit() is True, int('²') fails
@@ -84,7 +84,7 @@ def test_the_mirror_checks_its_arguments(host: str, port: int, rate: float, frag
 
 def test_cli_rejects_a_bad_destination_and_writes_nothing(tmp_path: Path,
                                                           capsys: pytest.CaptureFixture[str]) -> None:
-    from orchestrator.cli import main
+    from uavform.orchestrator.cli import main
 
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     out = tmp_path / "out"

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.scenario import PAPER_SCENARIO, SCHEMA, ScenarioError, load_scenario
+from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, ScenarioError, load_scenario
 from scenario_errors import error_of
 
 SIX = 6  # UAVs of the paper's scenario
@@ -250,7 +250,7 @@ def test_asymmetric_tilt_torque_is_rejected() -> None:
 def cli(capsys: pytest.CaptureFixture[str]):
     """``uavform`` in this process: (exit code, stdout, stderr); restores the signal handlers
     that ``main`` installs."""
-    from orchestrator.cli import main
+    from uavform.orchestrator.cli import main
 
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.certificate import PAPER_KC, PAPER_KR, analyse_gains, certify
-from controller.closed_loop import closed_loop
-from controller.hinf import sigma_max
-from controller.lmi import Theorem1LMI, Theorem1Point
-from controller.synthesis import synthesize
+from uavform.controller.certificate import PAPER_KC, PAPER_KR, analyse_gains, certify
+from uavform.controller.closed_loop import closed_loop
+from uavform.controller.hinf import sigma_max
+from uavform.controller.lmi import Theorem1LMI, Theorem1Point
+from uavform.controller.synthesis import synthesize
 
 
 def test_paper_gains_analysis(paper_graph, default_weights) -> None:

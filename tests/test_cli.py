@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.scenario import PAPER_SCENARIO
+from uavform.orchestrator.scenario import PAPER_SCENARIO
 
 REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds"}
 CERT_KEYS = {"lmi_max_eig", "J_min_eig", "spectral_abscissa", "hinf_norm"}
 
 
 def uavform(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "uavform", *args], capture_output=True,
                           text=True, timeout=300)
 
 

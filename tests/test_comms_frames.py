@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comms.frames import enu_to_ned, enu_to_ned_xyz, ned_to_enu, ned_to_enu_xyz
-from comms.messages import (
+from uavform.comms.frames import enu_to_ned, enu_to_ned_xyz, ned_to_enu, ned_to_enu_xyz
+from uavform.comms.messages import (
     frame_packet,
     leader_state_message,
     parse_datagram,

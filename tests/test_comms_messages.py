@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.messages import (
+from uavform.comms.messages import (
     MAX_PACKET_LEN,
     TARGET_TYPE_MASK,
     BadPacket,
@@ -27,7 +27,7 @@ from comms.messages import (
     time_boot_ms,
     uav_state_message,
 )
-from comms.signing import sign_packet
+from uavform.comms.signing import sign_packet
 
 KEY = bytes(range(32))
 

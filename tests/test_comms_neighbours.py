@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from comms.messages import NodeId, StateSample
-from comms.neighbours import NeighbourTable
+from uavform.comms.messages import NodeId, StateSample
+from uavform.comms.neighbours import NeighbourTable
 
 A, B = NodeId.uav(2), NodeId.leader(1)
 

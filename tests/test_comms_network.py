@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from comms.emulation import GilbertElliott, LinkImpairment, Outage
-from comms.messages import NodeId, sampling_time_s, time_boot_ms
-from comms.network import CommsNetwork
-from comms.signing import key_fingerprint
+from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
+from uavform.comms.messages import NodeId, sampling_time_s, time_boot_ms
+from uavform.comms.network import CommsNetwork
+from uavform.comms.signing import key_fingerprint
 
 H = 0.01  # s, communication step of the master
 PAPER_EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]  # (receiver, sender)

@@ -14,9 +14,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.emulation import LinkImpairment
-from comms.messages import NodeId, heartbeat_message, uav_state_message
-from comms.network import CommsNetwork
+from uavform.comms.emulation import LinkImpairment
+from uavform.comms.messages import NodeId, heartbeat_message, uav_state_message
+from uavform.comms.network import CommsNetwork
 from rogue_traffic import EDGES, H, LEADERS, publish_all, settle
 
 KEY = bytes(range(50, 82))  # an explicit key, known to the attacker of the replay test below

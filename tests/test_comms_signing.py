@@ -7,8 +7,8 @@ import hashlib
 import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.messages import NodeId, frame_packet, parse_datagram, payload_of, uav_state_message
-from comms.signing import (
+from uavform.comms.messages import NodeId, frame_packet, parse_datagram, payload_of, uav_state_message
+from uavform.comms.signing import (
     KEY_LEN,
     NEW_STREAM_WINDOW,
     Rejection,

@@ -9,10 +9,10 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from comms.emulation import LinkImpairment
-from comms.network import CommsNetwork
-from comms.signing import MAVLINK_EPOCH_UNIX_S
-from comms.tlog import TlogWriter, tlog_timestamp_us
+from uavform.comms.emulation import LinkImpairment
+from uavform.comms.network import CommsNetwork
+from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
+from uavform.comms.tlog import TlogWriter, tlog_timestamp_us
 
 EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 LEADERS = {1: 1, 2: 2}

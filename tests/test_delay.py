@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.certificate import PAPER_KC, PAPER_KR
-from controller.delay import steady_delay_lag
-from controller.graph import CommGraph, formation_graph
-from orchestrator.scenario import load_scenario
+from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.delay import steady_delay_lag
+from uavform.controller.graph import CommGraph, formation_graph
+from uavform.orchestrator.scenario import load_scenario
 
 
 def paper_graph() -> CommGraph:

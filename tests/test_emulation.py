@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from comms.emulation import (
+from uavform.comms.emulation import (
     GilbertElliott,
     LinkEmulator,
     LinkImpairment,

@@ -28,8 +28,8 @@ from fmpy.fmi2 import (
 )
 from fmpy.validation import validate_fmu
 
-from plant.fmu_build import FmuBuildError, build_fmu, fmu_sha256, generate_sources, value_references
-from plant.fmu_spec import ModelSpec, Variable
+from uavform.plant.fmu_build import FmuBuildError, build_fmu, fmu_sha256, generate_sources, value_references
+from uavform.plant.fmu_spec import ModelSpec, Variable
 
 INNER = 1e-3  # s
 DEFAULTS = {"mass": 2.0, "kp": 8.0, "kd": 4.0, "x0": 0.5}
@@ -360,7 +360,7 @@ def test_mx_functions_with_sparse_outputs(tmp_path: Path, cache: Path) -> None:
 def test_rebuild_is_reproducible_and_hits_the_cache(
     spec: ModelSpec, fmu: Path, cache: Path, tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    with caplog.at_level(logging.INFO, logger="plant.fmu_build"):
+    with caplog.at_level(logging.INFO, logger="uavform.plant.fmu_build"):
         again = build_fmu(toy_spec(), tmp_path / "again.fmu", cache_dir=cache)
     assert any("cache hit" in r.getMessage() for r in caplog.records)
     assert not any("cache miss" in r.getMessage() for r in caplog.records)
@@ -368,7 +368,7 @@ def test_rebuild_is_reproducible_and_hits_the_cache(
 
     # a fresh cache compiles again and still produces the identical file
     caplog.clear()
-    with caplog.at_level(logging.INFO, logger="plant.fmu_build"):
+    with caplog.at_level(logging.INFO, logger="uavform.plant.fmu_build"):
         fresh = build_fmu(toy_spec(), tmp_path / "fresh.fmu", cache_dir=tmp_path / "other-cache")
     assert any("cache miss" in r.getMessage() for r in caplog.records)
     assert not any(r.levelno >= logging.WARNING for r in caplog.records)  # wrapper compiles cleanly

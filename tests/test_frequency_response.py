@@ -7,13 +7,13 @@ import math
 
 import pytest
 
-from plant.checks import check_acceleration_tracking
-from plant.fmu_build import build_fmu
-from plant.fmu_runner import ExtractedFMU
-from plant.frequency_response import TARGETS, measure_point
-from plant.reference import INNER_STEP
-from plant.tiltrotor import PARAMETERS
-from plant.tiltrotor_fmu import tiltrotor_spec
+from uavform.plant.checks import check_acceleration_tracking
+from uavform.plant.fmu_build import build_fmu
+from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.frequency_response import TARGETS, measure_point
+from uavform.plant.reference import INNER_STEP
+from uavform.plant.tiltrotor import PARAMETERS
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 DEFAULT = {p.name: p.default for p in PARAMETERS}
 

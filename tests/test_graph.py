@@ -12,7 +12,7 @@ import re
 import numpy as np
 import pytest
 
-from controller.graph import CommGraph, Edge, GraphError, chain_graph, tree_graph
+from uavform.controller.graph import CommGraph, Edge, GraphError, chain_graph, tree_graph
 
 PAPER_EDGES = [Edge(1, 2), Edge(2, 1), Edge(3, 1), Edge(4, 1), Edge(5, 2), Edge(6, 2)]
 PAPER_THETA = [1, 1, 0, 0, 0, 0]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize_scalar
 
-from controller.hinf import HinfResult, hinf_norm, is_hurwitz, sigma_max, spectral_abscissa
+from uavform.controller.hinf import HinfResult, hinf_norm, is_hurwitz, sigma_max, spectral_abscissa
 
 RTOL = 1e-9
 
@@ -203,7 +203,7 @@ def test_hamiltonian_certificate(feedthrough: bool) -> None:
     # The polish step in hinf_norm can hide a wrong Hamiltonian, so test it directly: j w is
     # an eigenvalue of H(gamma) iff gamma is a singular value of G(j w) (gamma > sigma_max(D)),
     # and H(gamma) has imaginary eigenvalues below the norm and none above it.
-    from controller.hinf import _hamiltonian, _imaginary_crossings
+    from uavform.controller.hinf import _hamiltonian, _imaginary_crossings
 
     rng = np.random.default_rng(21)
     A, B, C, D = _random_stable(rng, 7, 3, 4, feedthrough=feedthrough, resonant=False)

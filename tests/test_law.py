@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.certificate import PAPER_KC, PAPER_KR
-from controller.law import FormationLaw, FormationPlan, LeaderPlan
+from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.law import FormationLaw, FormationPlan, LeaderPlan
 
 PLAN = FormationPlan(
     offsets=((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1)),

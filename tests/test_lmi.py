@@ -17,9 +17,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from controller.graph import CommGraph, Edge
-from controller.lmi import Theorem1LMI, Theorem1Point
-from controller.model import DesignWeights, error_model
+from uavform.controller.graph import CommGraph, Edge
+from uavform.controller.lmi import Theorem1LMI, Theorem1Point
+from uavform.controller.model import DesignWeights, error_model
 
 PAPER_EDGES = [Edge(1, 2), Edge(2, 1), Edge(3, 1), Edge(4, 1), Edge(5, 2), Edge(6, 2)]
 PAPER_THETA = [1, 1, 0, 0, 0, 0]

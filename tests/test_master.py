@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comms.network import CommsNetwork
-from controller.law import FormationPlan, LeaderPlan
-from controller.synthesis import synthesize
-from orchestrator.master import LOG_COLUMNS, fly
-from orchestrator.scenario import load_scenario
-from plant.fmu_build import build_fmu
-from plant.fmu_runner import ExtractedFMU
-from plant.tiltrotor_fmu import tiltrotor_spec
+from uavform.comms.network import CommsNetwork
+from uavform.controller.law import FormationPlan, LeaderPlan
+from uavform.controller.synthesis import synthesize
+from uavform.orchestrator.master import LOG_COLUMNS, fly
+from uavform.orchestrator.scenario import load_scenario
+from uavform.plant.fmu_build import build_fmu
+from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
 @pytest.fixture(scope="module")

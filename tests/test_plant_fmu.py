@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-from plant.checks import CHECKS, OUT, simulate
-from plant.fmu_build import build_fmu
-from plant.fmu_runner import ExtractedFMU
-from plant.reference import reference_run
-from plant.tiltrotor import INPUTS, parameter_vector
-from plant.tiltrotor_fmu import tiltrotor_spec
+from uavform.plant.checks import CHECKS, OUT, simulate
+from uavform.plant.fmu_build import build_fmu
+from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.reference import reference_run
+from uavform.plant.tiltrotor import INPUTS, parameter_vector
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +84,7 @@ def test_build_is_reproducible(fmu_path, tmp_path) -> None:
 
 
 def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "uavform", *args], capture_output=True, text=True,
                           timeout=600, env=env)
 
 
@@ -116,10 +116,10 @@ def test_cli_check_fmu_bad_path(tmp_path) -> None:
 
 
 def test_model_card_lists_every_parameter() -> None:
-    """docs/plant.md's parameter table matches plant.tiltrotor.PARAMETERS (name, default, unit)."""
+    """docs/plant.md's parameter table matches uavform.plant.tiltrotor.PARAMETERS (name, default, unit)."""
     from pathlib import Path
 
-    from plant.tiltrotor import PARAMETERS
+    from uavform.plant.tiltrotor import PARAMETERS
 
     rows = {}
     for line in (Path(__file__).parents[1] / "docs" / "plant.md").read_text().splitlines():

@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from orchestrator.master import LOG_COLUMNS
-from orchestrator.results import (
+from uavform.orchestrator.master import LOG_COLUMNS
+from uavform.orchestrator.results import (
     PERIODIC_SHARE,
     Criterion,
     Limits,

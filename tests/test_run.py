@@ -11,14 +11,14 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from orchestrator.cli import main
+from uavform.orchestrator.cli import main
 
 FILES = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "run.json", "comms.tlog",
          "fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
 
 
 def uavform(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "orchestrator", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "uavform", *args], capture_output=True, text=True,
                           timeout=600)
 
 

@@ -17,8 +17,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from orchestrator.cli import main
-from orchestrator.results import OWNER_FILE, Criterion, Limits, RunDirectory, read_trajectories, summary_table
+from uavform.orchestrator.cli import main
+from uavform.orchestrator.results import OWNER_FILE, Criterion, Limits, RunDirectory, read_trajectories, summary_table
+from uavform.orchestrator.scenario import PAPER_SCENARIO
 
 SHORT = ("--set", "run.duration=3")
 
@@ -26,7 +27,7 @@ SHORT = ("--set", "run.duration=3")
 def start_run(out: Path, *extra: str, env: dict[str, str] | None = None) -> subprocess.Popen:
     """`uavform run` in a child whose SIGINT is not ignored (a background job's would be)."""
     return subprocess.Popen(
-        [sys.executable, "-m", "orchestrator", "run", "--quiet", "--out", str(out), *SHORT, *extra],
+        [sys.executable, "-m", "uavform", "run", "--quiet", "--out", str(out), *SHORT, *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
@@ -115,7 +116,7 @@ def test_stale_partial_directories_are_reported_and_removed(tmp_path, caplog) ->
     mine = tmp_path / ".live-seed0.partial"
     mine.mkdir()
     (mine / OWNER_FILE).write_text(json.dumps({"pid": os.getpid(), "host": os.uname().nodename}))
-    with caplog.at_level(logging.WARNING, logger="orchestrator.results"):
+    with caplog.at_level(logging.WARNING, logger="uavform.orchestrator.results"):
         RunDirectory(tmp_path, "x", keep_partial=True).abandon()
         assert stale.exists()  # --keep-partial: reported only
         RunDirectory(tmp_path, "x").abandon()
@@ -152,7 +153,7 @@ def test_bad_out_is_a_one_line_error(tmp_path, capsys, out) -> None:
 def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
     """A 20-UAV synthesis (several seconds of IPOPT): Ctrl-C stops the run with 130 and
     nothing is written (IPOPT would otherwise swallow it and the run go on)."""
-    text = Path(__file__).resolve().parents[1].joinpath("scenarios", "paper.toml").read_text()
+    text = PAPER_SCENARIO.read_text()
     n = 20
     edges = [f"{{ receiver = {i}, sender = {1 + (i - 1) // 3 * 3} }}" for i in range(1, n + 1) if (i - 1) % 3]
     edges += [f"{{ receiver = {i}, sender = {i - 3} }}" for i in range(4, n + 1, 3)]
@@ -163,7 +164,7 @@ def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
     scenario = tmp_path / "big.toml"
     scenario.write_text(body)
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "orchestrator", "-v", "run", str(scenario), "--quiet",
+    proc = subprocess.Popen([sys.executable, "-m", "uavform", "-v", "run", str(scenario), "--quiet",
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     assert wait_for(lambda: out.exists() and any(out.glob(".*.partial")), timeout=60)

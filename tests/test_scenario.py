@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.scenario import (
+from uavform.orchestrator.scenario import (
     PAPER_SCENARIO,
     SCHEMA,
     EdgeSpec,
@@ -58,7 +58,7 @@ def write(tmp_path: Path, text: str, name: str = "x.toml") -> Path:
 def test_paper_scenario_values() -> None:
     s = load_scenario()
     assert s.source == PAPER_SCENARIO
-    assert PAPER_SCENARIO == REPO / "scenarios" / "paper.toml"
+    assert PAPER_SCENARIO == REPO / "uavform" / "scenarios" / "paper.toml"
     assert s.name == "paper"
     assert s.graph.uavs == 6
     assert s.graph.theta == (1, 1, 0, 0, 0, 0)
@@ -98,7 +98,7 @@ def test_paper_comm_graph() -> None:
 
 def test_paper_commented_matrices_are_the_model_defaults(tmp_path: Path) -> None:
     """The commented C, D, Dd lines in paper.toml are valid and equal controller.model's."""
-    from controller.model import DesignWeights
+    from uavform.controller.model import DesignWeights
 
     text = PAPER_SCENARIO.read_text(encoding="utf-8")
     uncommented = re.sub(r"^# (C|D|Dd) = ", r"\1 = ", text, flags=re.MULTILINE)

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import pytest
 
-from comms.emulation import GilbertElliott, LinkImpairment, Outage
-from comms.messages import NodeId
-from comms.network import CommsNetwork
-from comms.signing import derive_key, key_fingerprint
-from orchestrator.scenario import PAPER_SCENARIO, CommsSpec, load_scenario
+from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
+from uavform.comms.messages import NodeId
+from uavform.comms.network import CommsNetwork
+from uavform.comms.signing import derive_key, key_fingerprint
+from uavform.orchestrator.scenario import PAPER_SCENARIO, CommsSpec, load_scenario
 from scenario_errors import error_of
 
 REPO = Path(__file__).resolve().parent.parent

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.results import Criterion
-from orchestrator.scenario import (
+from uavform.orchestrator.results import Criterion
+from uavform.orchestrator.scenario import (
     INITIAL_SPREAD_STREAM,
     PAPER_SCENARIO,
     PLANT_KEYS,
@@ -22,11 +22,11 @@ from orchestrator.scenario import (
     load_scenario,
     plant_docs_table,
 )
-from plant.tiltrotor import PARAMETERS
+from uavform.plant.tiltrotor import PARAMETERS
 from scenario_errors import error_of
 
 REPO = Path(__file__).resolve().parent.parent
-PAPER3D = REPO / "scenarios" / "paper3d.toml"
+PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
 
 
@@ -64,9 +64,9 @@ def test_plant_defaults_and_derived_parameters() -> None:
 
 def test_plant_override_reaches_the_fmu(tmp_path: Path) -> None:
     """A [plant] value is in plant_parameters() and is what a real FMU instance holds."""
-    from plant.fmu_build import build_fmu
-    from plant.fmu_runner import ExtractedFMU, PlantInstance
-    from plant.tiltrotor_fmu import tiltrotor_spec
+    from uavform.plant.fmu_build import build_fmu
+    from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     mass = DEFAULTS["mass"] * 0.8
     s = load_scenario(paper_with(tmp_path, f"[plant]\nmass = {mass!r}\n"))
@@ -118,11 +118,11 @@ def test_plant_that_cannot_hover(tmp_path: Path) -> None:
 
 def test_plant_rows_in_docs_are_generated_from_the_model() -> None:
     text = SCENARIO_DOCS.read_text(encoding="utf-8")
-    assert plant_docs_table() in text, "docs/scenario.md is stale: run python -m orchestrator.scenario"
+    assert plant_docs_table() in text, "docs/scenario.md is stale: run python -m uavform.orchestrator.scenario"
 
 
 def test_cli_rejects_bad_plant_values(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "orchestrator", "run", "--set", "plant.mass=-1", "--out",
+    proc = subprocess.run([sys.executable, "-m", "uavform", "run", "--set", "plant.mass=-1", "--out",
                            str(tmp_path)], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()

@@ -18,10 +18,10 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.messages import NodeId, frame_packet, payload_of
-from comms.network import CommsNetwork
+from uavform.comms.messages import NodeId, frame_packet, payload_of
+from uavform.comms.network import CommsNetwork
 from rogue_traffic import EDGES, H, LEADERS, publish_all, settle
-from comms.signing import sign_packet, signing_timestamp
+from uavform.comms.signing import sign_packet, signing_timestamp
 
 KEY = bytes(range(100, 132))
 

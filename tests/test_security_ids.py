@@ -12,9 +12,9 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.messages import MAX_SYSTEM_ID, NodeId, SystemIdError, check_system_ids
-from comms.network import CommsNetwork
-from orchestrator.scenario import ScenarioError, load_scenario
+from uavform.comms.messages import MAX_SYSTEM_ID, NodeId, SystemIdError, check_system_ids
+from uavform.comms.network import CommsNetwork
+from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
 
 def test_leader_ids_count_down_from_254() -> None:

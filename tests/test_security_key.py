@@ -1,7 +1,7 @@
 """The signing key is secret: a fresh random key per network, and nothing but signatures depends on it.
 
 Issue 9, item 1: the key used to be derived from the seed (public, e.g. seed 0 in
-scenarios/paper.toml), so anyone could sign packets. Now every network draws its own key from the
+uavform/scenarios/paper.toml), so anyone could sign packets. Now every network draws its own key from the
 OS CSPRNG unless one is given; records, views and the CSV rows do not depend on it, only the
 signature bytes (and so the .tlog) do.
 """
@@ -12,9 +12,9 @@ import hashlib
 import struct
 from pathlib import Path
 
-from comms.emulation import GilbertElliott, LinkImpairment, Outage
-from comms.network import CommsNetwork
-from comms.signing import KEY_LEN, key_fingerprint
+from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
+from uavform.comms.network import CommsNetwork
+from uavform.comms.signing import KEY_LEN, key_fingerprint
 
 EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 LEADERS = {1: 1, 2: 2}

@@ -6,7 +6,7 @@ while the flight runs, sends to every one of them
 
 * forged LOCAL_POSITION_NED packets "from UAV 2" with a far-future signing timestamp and
   time_boot_ms, signed with the key the seed used to give (public: seed 0 is in
-  scenarios/paper.toml), framed and signed with the project's own encoder;
+  uavform/scenarios/paper.toml), framed and signed with the project's own encoder;
 * datagrams copied from an earlier run's ``.tlog`` with the same seed (5 s of flight ahead of
   their time).
 
@@ -30,20 +30,20 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
 
-from comms.messages import frame_packet, payload_of
-from comms.signing import MAVLINK_EPOCH_UNIX_S, sign_packet, signing_timestamp
+from uavform.comms.messages import frame_packet, payload_of
+from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S, sign_packet, signing_timestamp
 
 ARGS = ("run", "--set", "run.duration=8", "--set", 'synthesis.gains="paper"', "--quiet")
 NODES = 8  # the paper's network: 6 UAVs, 2 leaders, one socket each
 
 
 def seed_derived_key(seed: int) -> bytes:
-    """What comms.signing.derive_key(seed) was: the key every run of that seed used to sign with."""
+    """What uavform.comms.signing.derive_key(seed) was: the key every run of that seed used to sign with."""
     return hashlib.sha256(b"uavform/comms/mavlink2-signing-key/v1\x00" + str(seed).encode("ascii")).digest()
 
 
 def uavform(out: Path) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "orchestrator", *ARGS, "--out", str(out)],
+    return subprocess.Popen([sys.executable, "-m", "uavform", *ARGS, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from controller.backends import BackendError, BackendOutcome, LMIInfeasible, casadi_barrier, clarabel_sdp
-from controller.certificate import certify
-from controller.graph import CommGraph, Edge, formation_graph
-from controller.lmi import Theorem1LMI
-from controller.model import DesignWeights
-from controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
+from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasible, casadi_barrier, clarabel_sdp
+from uavform.controller.certificate import certify
+from uavform.controller.graph import CommGraph, Edge, formation_graph
+from uavform.controller.lmi import Theorem1LMI
+from uavform.controller.model import DesignWeights
+from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
 
 
 @pytest.fixture(scope="module")

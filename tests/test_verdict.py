@@ -9,14 +9,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from comms.network import CommsNetwork
-from orchestrator.master import fly
-from orchestrator.results import Criterion, Limits, summary_table, trajectories_frame, verdict
-from orchestrator.run import flight_gains
-from orchestrator.scenario import load_scenario
-from plant.fmu_build import build_fmu
-from plant.fmu_runner import ExtractedFMU
-from plant.tiltrotor_fmu import tiltrotor_spec
+from uavform.comms.network import CommsNetwork
+from uavform.orchestrator.master import fly
+from uavform.orchestrator.results import Criterion, Limits, summary_table, trajectories_frame, verdict
+from uavform.orchestrator.run import flight_gains
+from uavform.orchestrator.scenario import load_scenario
+from uavform.plant.fmu_build import build_fmu
+from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 # The conftest's short_run: 20 s, judged over the last 5 s with a 1 m tolerance.
 SHORT = {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"}

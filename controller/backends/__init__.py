@@ -1,4 +1,4 @@
-"""Numerical backends that solve Theorem 1's LMI (see :mod:`controller.synthesis`).
+"""Numerical backends that solve Theorem 1's LMI (see :mod:`uavform.controller.synthesis`).
 
 Each backend exposes ``solve(lmi, *, eps, mu_max, rtol) -> BackendOutcome`` and raises
 :class:`BackendError` (or its subclass :class:`LMIInfeasible`) when it cannot deliver a point.

@@ -35,8 +35,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from controller.backends import BackendError, BackendOutcome, LMIInfeasible
-from controller.lmi import Theorem1LMI
+from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasible
+from uavform.controller.lmi import Theorem1LMI
 
 __all__ = ["solve"]
 

@@ -24,8 +24,8 @@ import clarabel
 import numpy as np
 import scipy.sparse as sp
 
-from controller.backends import BackendError, BackendOutcome, LMIInfeasible
-from controller.lmi import Theorem1LMI
+from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasible
+from uavform.controller.lmi import Theorem1LMI
 
 __all__ = ["solve", "svec_indices"]
 

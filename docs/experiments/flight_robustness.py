@@ -2,9 +2,9 @@
 
     python docs/experiments/flight_robustness.py [--workers W] [--out DIR]
 
-Every point is a full `uavform run` of the paper's scenario (scenarios/paper.toml: FMUs,
+Every point is a full `uavform run` of the paper's scenario (uavform/scenarios/paper.toml: FMUs,
 signed MAVLink over local UDP, 60 s) with `--set` overrides, through the same
-`orchestrator.run.run_scenario`. Prints the Markdown tables; the run directories go to a
+`uavform.orchestrator.run.run_scenario`. Prints the Markdown tables; the run directories go to a
 temporary directory (or --out).
 
 * starts: seeds 0-19, synthesized and published gains, initial spread 1 m (the default);
@@ -26,9 +26,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from controller.delay import steady_delay_lag
-from orchestrator.run import flight_gains, run_scenario
-from orchestrator.scenario import load_scenario
+from uavform.controller.delay import steady_delay_lag
+from uavform.orchestrator.run import flight_gains, run_scenario
+from uavform.orchestrator.scenario import load_scenario
 
 
 def fly(args: tuple[str, dict[str, str], str]) -> dict:

@@ -19,10 +19,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from plant.checks import OUT, simulate  # noqa: E402
-from plant.fmu_build import build_fmu  # noqa: E402
-from plant.fmu_runner import ExtractedFMU  # noqa: E402
-from plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
+from uavform.plant.checks import OUT, simulate  # noqa: E402
+from uavform.plant.fmu_build import build_fmu  # noqa: E402
+from uavform.plant.fmu_runner import ExtractedFMU  # noqa: E402
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
 
 H = 0.01
 

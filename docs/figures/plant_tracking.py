@@ -20,10 +20,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from plant.fmu_build import build_fmu  # noqa: E402
-from plant.fmu_runner import ExtractedFMU  # noqa: E402
-from plant.frequency_response import AMPLITUDES, TARGETS, describing_function  # noqa: E402
-from plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
+from uavform.plant.fmu_build import build_fmu  # noqa: E402
+from uavform.plant.fmu_runner import ExtractedFMU  # noqa: E402
+from uavform.plant.frequency_response import AMPLITUDES, TARGETS, describing_function  # noqa: E402
+from uavform.plant.tiltrotor_fmu import tiltrotor_spec  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
