@@ -48,3 +48,18 @@ def rogue() -> Iterator[socket.socket]:
     sock.bind(("127.0.0.1", 0))
     yield sock
     sock.close()
+
+
+@pytest.fixture
+def cli(capsys: pytest.CaptureFixture[str]):
+    """``uavform ARGS`` in this process: a function returning (exit code, stdout, stderr).
+    ``main`` restores the signal handlers it installs, so nothing leaks into the test process."""
+    from uavform.orchestrator.cli import main
+
+    def call(*argv: str) -> tuple[int, str, str]:
+        capsys.readouterr()
+        code = main(list(argv))
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return call

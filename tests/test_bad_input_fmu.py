@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 import os
-import signal
 import struct
 import zipfile
 from pathlib import Path
@@ -44,23 +43,9 @@ def unzipdir(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
 
 
 @pytest.fixture
-def check_fmu(capsys: pytest.CaptureFixture[str]):
+def check_fmu(cli):
     """``uavform check-fmu PATH`` in this process: (exit code, stdout, stderr)."""
-    from uavform.orchestrator.cli import main
-
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def call(path: Path) -> tuple[int, str, str]:
-        capsys.readouterr()
-        try:
-            code = main(["check-fmu", str(path)])
-        finally:
-            for s, handler in saved.items():
-                signal.signal(s, handler)
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return call
+    return lambda path: cli("check-fmu", str(path))
 
 
 def _zip(path: Path, entries: dict[str, bytes | str]) -> Path:

@@ -7,7 +7,6 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import signal
 import threading
 from pathlib import Path
 
@@ -244,27 +243,6 @@ def test_asymmetric_tilt_torque_is_rejected() -> None:
 
 
 # --- the command line: exit 2, one line, nothing written --------------------------------------
-
-
-@pytest.fixture
-def cli(capsys: pytest.CaptureFixture[str]):
-    """``uavform`` in this process: (exit code, stdout, stderr); restores the signal handlers
-    that ``main`` installs."""
-    from uavform.orchestrator.cli import main
-
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def call(*argv: str) -> tuple[int, str, str]:
-        capsys.readouterr()
-        try:
-            code = main(list(argv))
-        finally:
-            for s, handler in saved.items():
-                signal.signal(s, handler)
-        out, err = capsys.readouterr()
-        return code, out, err
-
-    return call
 
 
 @pytest.mark.parametrize(("settings", "fragment"), [
