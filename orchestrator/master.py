@@ -61,7 +61,6 @@ class FlightLog:
     message: str = ""
     sink: Callable[[list[list[float]]], None] | None = None
     steps_logged: int = 0
-    last_time: float = 0.0
 
     def array(self) -> np.ndarray:
         """The rows as an array (steps * UAVs, len(LOG_COLUMNS))."""
@@ -126,6 +125,9 @@ def fly(
                                 {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
     flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
+    # The plan in 3-D, looked up once: each UAV's leader and offset (n = 2: at zero height).
+    group = {i: plan.groups[i - 1] - 1 for i in uav_ids}
+    offset = {i: np.array([*plan.offset(i), 0.0][:3]) for i in uav_ids}
     try:
         for k in range(n_steps + 1):
             t = k * step
@@ -134,8 +136,8 @@ def fly(
             t1 = now()
             for i in uav_ids:  # 1. publish
                 network.publish_uav_state(t, i, Y[i][0:3], Y[i][3:6])
-            for number, leader in enumerate(plan.leaders, start=1):
-                p, v = _as_3d(leader.state(t), altitude)
+            references = [_as_3d(leader.state(t), altitude) for leader in plan.leaders]
+            for number, (p, v) in enumerate(references, start=1):
                 network.publish_leader_state(t, number, p, v)
             network.deliver(t)  # 2. links
             if mirror is not None:
@@ -150,7 +152,8 @@ def fly(
                                      if node.kind == "leader"), None)
                 commands[i] = laws[i].command(t, (Y[i][0:n], Y[i][3:3 + n]), neighbours, leader_state)
             t3 = now()
-            planned = {i: _as_3d(_planned(plan, i, t), altitude) for i in uav_ids}  # ground truth, logging only
+            planned = {i: (references[group[i]][0] + offset[i], references[group[i]][1])
+                       for i in uav_ids}  # ground truth, logging only
             status = _check(t, Y, planned, max_distance, n)
             if k % log_every == 0 or status:
                 _log_rows(flight, t, Y, commands, planned)
@@ -196,11 +199,6 @@ def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.nd
     return np.array([p[0], p[1], altitude]), np.array([v[0], v[1], 0.0])
 
 
-def _planned(plan: FormationPlan, uav: int, t: float) -> tuple[np.ndarray, np.ndarray]:
-    p, v = plan.leaders[plan.groups[uav - 1] - 1].state(t)
-    return p + plan.offset(uav), v
-
-
 def _check(t: float, Y: Mapping[int, np.ndarray], planned: Mapping[int, tuple[np.ndarray, np.ndarray]],
            max_distance: float, n: int) -> str:
     for i, y in Y.items():
@@ -223,7 +221,6 @@ def _log_rows(flight: FlightLog, t: float, Y: Mapping[int, np.ndarray], commands
         u = commands[i]
         rows.append([t, i, *y, *u, *([0.0] * (3 - len(u))), *(y[0:3] - p), *(y[3:6] - v)])
     flight.steps_logged += 1
-    flight.last_time = t
     if flight.sink is not None:
         flight.sink(rows)
     else:
