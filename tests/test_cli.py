@@ -1,7 +1,10 @@
-"""The ``uavform synthesize`` command line, run as a user would (a real subprocess)."""
+"""The ``uavform synthesize`` command line: two cases as a real subprocess, as a user runs it,
+the rest in this process (the same ``main``, without a second of interpreter start-up each)."""
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import subprocess
 import sys
@@ -9,15 +12,25 @@ from pathlib import Path
 
 import pytest
 
+from uavform.orchestrator.cli import main
 from uavform.orchestrator.scenario import PAPER_SCENARIO
 
 REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds"}
 CERT_KEYS = {"lmi_max_eig", "J_min_eig", "spectral_abscissa", "hinf_norm"}
 
 
-def uavform(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "uavform", *args], capture_output=True,
-                          text=True, timeout=300)
+def uavform(*args: str, real_process: bool = False) -> subprocess.CompletedProcess:
+    """``uavform ARGS``: exit code, stdout and stderr, in a real subprocess or in this one."""
+    if real_process:
+        return subprocess.run([sys.executable, "-m", "uavform", *args], capture_output=True,
+                              text=True, timeout=300)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse's usage errors end the process with their code
+            code = int(exc.code)
+    return subprocess.CompletedProcess(["uavform", *args], code, out.getvalue(), err.getvalue())
 
 
 def scenario_with(tmp_path: Path, old: str, new: str) -> Path:
@@ -42,7 +55,7 @@ def assert_clean_error(proc: subprocess.CompletedProcess, *needles: str) -> None
 
 @pytest.mark.parametrize("solver", ["casadi", "clarabel"])
 def test_json_output(solver) -> None:
-    proc = uavform("synthesize", "--solver", solver, "--json")
+    proc = uavform("synthesize", "--solver", solver, "--json", real_process=solver == "casadi")
     assert proc.returncode == 0, proc.stderr
     result = json.loads(proc.stdout)  # exactly one JSON object, nothing else on stdout
     assert set(result) == REQUIRED_KEYS
@@ -80,7 +93,7 @@ def test_paper_gains_table() -> None:
 
 def test_unreachable_uav(tmp_path) -> None:
     path = scenario_with(tmp_path, "{ receiver = 6, sender = 2, weight = 1.0 },", "")
-    assert_clean_error(uavform("synthesize", str(path)), "UAV(s) 6 cannot be reached")
+    assert_clean_error(uavform("synthesize", str(path), real_process=True), "UAV(s) 6 cannot be reached")
 
 
 def test_theta_all_zero(tmp_path) -> None:
