@@ -32,6 +32,7 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,8 +64,15 @@ def _build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="uavform", description="Robust multi-UAV formation control toolkit.")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress to stderr")
     parser.add_argument("--version", action="version", version=f"uavform {__version__}")
+    # -v also after the subcommand (`uavform run -v`): SUPPRESS keeps the top-level value when absent.
+    verbose = argparse.ArgumentParser(add_help=False)
+    verbose.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                         help="log progress to stderr")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    synth = commands.add_parser(
+
+    def add(name: str, **kwargs: Any) -> argparse.ArgumentParser:
+        return commands.add_parser(name, parents=[verbose], **kwargs)
+    synth = add(
         "synthesize",
         help="design the formation gains (H-infinity, Theorem 1) and certify them",
         description="Design the formation gains Kr, Kc of Theorem 1 for a scenario and certify "
@@ -80,7 +88,7 @@ def _build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--json", action="store_true", help="print exactly one JSON object")
     synth.set_defaults(handler=_synthesize)
 
-    run = commands.add_parser(
+    run = add(
         "run", help="fly a scenario: FMUs, formation controllers and MAVLink links in lockstep",
         description="Fly the formation of a scenario (default: the paper's) in lockstep "
         "co-simulation and write a new run directory with CSV results, run.json, the .tlog "
@@ -95,25 +103,25 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")
     run.add_argument("--mavlink-out", default=None, metavar="HOST:PORT",
                      help="mirror the UAVs' HEARTBEAT and LOCAL_POSITION_NED live to this UDP address")
-    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table (the bar draws only when stderr is a terminal)")
     run.add_argument("--keep-partial", action="store_true",
                      help="keep stale partial run directories left by processes that are gone "
                      "(by default they are reported and removed)")
     run.set_defaults(handler=_run)
 
-    scen = commands.add_parser(
+    scen = add(
         "scenarios", help="list the bundled scenarios, or print one (scenarios show NAME)",
         description="List the scenario files bundled with uavform (name and description), or "
         "print one with 'scenarios show NAME'. A bundled name can be given wherever a scenario "
         "file is expected; 'uavform init' makes an editable copy.",
     )
     scen_commands = scen.add_subparsers(dest="action", metavar="ACTION", parser_class=_Parser)
-    show = scen_commands.add_parser("show", help="print a bundled scenario file",
+    show = scen_commands.add_parser("show", parents=[verbose], help="print a bundled scenario file",
                                     description="Print the bundled scenario file NAME.")
     show.add_argument("name", metavar="NAME", help="bundled scenario name (see 'uavform scenarios')")
     scen.set_defaults(handler=_scenarios)
 
-    init = commands.add_parser(
+    init = add(
         "init", help="write an editable copy NAME.toml of a bundled scenario here",
         description="Write NAME.toml into the current directory: a copy of a bundled scenario "
         "(default: the paper's) with its name set to NAME. An existing file is never overwritten.",
@@ -123,7 +131,7 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="bundled scenario to copy (default: paper)")
     init.set_defaults(handler=_init)
 
-    build = commands.add_parser(
+    build = add(
         "build-fmu", help="build the tilt-rotor plant FMU (FMI 2.0 Co-Simulation)",
         description="Generate the plant's C code from its CasADi model, compile it with the "
         "system C compiler and package it as an FMI 2.0 Co-Simulation FMU (cached by a hash "
@@ -132,7 +140,7 @@ def _build_parser() -> argparse.ArgumentParser:
     build.add_argument("--out", default=None, help="where to write the FMU (default: build/TiltRotorUAV.fmu)")
     build.set_defaults(handler=_build_fmu)
 
-    check = commands.add_parser(
+    check = add(
         "check-fmu", help="run the FMU unit checks and print a pass/fail table",
         description="Run the plant FMU checks (validation, lifecycle, hover, lateral steps, "
         "saturations, independence, determinism, agreement with the CasADi model, parameter "
@@ -266,7 +274,7 @@ def _run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             return _fail(str(exc), EXIT_USAGE)
     try:
-        outcome = run_scenario(scenario, out_root, progress=not args.quiet, realtime=args.realtime,
+        outcome = run_scenario(scenario, out_root, progress=not args.quiet and sys.stderr.isatty(), realtime=args.realtime,
                                mavlink_out=mavlink_out, keep_partial=args.keep_partial)
     except InfeasibleSynthesis as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)

@@ -131,3 +131,42 @@ def test_bad_solver_option() -> None:
 def test_no_command_is_usage_error() -> None:
     proc = uavform()
     assert proc.returncode == 2
+
+
+@pytest.mark.parametrize("argv", [["-v", "scenarios"], ["scenarios", "-v"], ["scenarios", "show", "paper", "-v"],
+                                  ["run", "--quiet", "-v"]])
+def test_verbose_before_or_after_the_subcommand(argv) -> None:
+    from uavform.orchestrator.cli import _build_parser
+
+    assert _build_parser().parse_args(argv).verbose is True
+    assert _build_parser().parse_args([a for a in argv if a != "-v"]).verbose is False
+
+
+@pytest.mark.slow
+def test_progress_bar_only_on_a_terminal(tmp_path, cli) -> None:
+    """Not on a pipe or a file (logs stay clean); on a real terminal (a pty) it draws."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    code, _, err = cli("run", "--set", "run.duration=0.3", "--out", str(tmp_path / "pipe"))
+    assert code in (0, 1) and "step/s" not in err and "\r" not in err
+    primary, secondary = pty.openpty()
+    fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))  # a real terminal's size
+    proc = subprocess.Popen([sys.executable, "-m", "uavform", "run", "--set", "run.duration=0.3", "--out",
+                             str(tmp_path / "tty")], stdout=subprocess.DEVNULL, stderr=secondary)
+    os.close(secondary)
+    drawn = b""
+    while True:
+        try:
+            chunk = os.read(primary, 4096)
+        except OSError:  # EIO: the child closed the terminal
+            break
+        if not chunk:
+            break
+        drawn += chunk
+    os.close(primary)
+    assert proc.wait(timeout=120) in (0, 1)
+    assert b"step" in drawn and b"\r" in drawn
