@@ -12,11 +12,9 @@ import dataclasses
 import enum
 import hashlib
 import logging
-import platform
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +29,7 @@ from uavform.controller.synthesis import synthesize
 from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.master import fly
 from uavform.orchestrator.plots import plot_run
+from uavform.orchestrator.provenance import source_revision, versions
 from uavform.orchestrator.results import (
     Criterion,
     Limits,
@@ -51,8 +50,6 @@ from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 __all__ = ["RunOutcome", "flight_gains", "run_scenario"]
 
 log = logging.getLogger(__name__)
-
-PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "clarabel", "matplotlib")
 
 
 @dataclass(frozen=True)
@@ -96,16 +93,6 @@ def _plain(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     return value
-
-
-def _versions() -> dict[str, str]:
-    out = {"python": platform.python_version()}
-    for name in ("uavform", *PACKAGES):
-        try:
-            out[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
 
 
 def flight_gains(scenario: Scenario, graph: CommGraph) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
@@ -207,7 +194,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         "mode": "realtime" if realtime else "lockstep",
         "flight_wall_seconds": flight_wall,
         "message": flight.message,
-        "versions": _versions(),
+        "versions": versions(),
+        "git": source_revision(),
     }
     pending = ["leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "figures"]
     with deferred():  # the flight's data is safe before anything else is attempted

@@ -138,6 +138,6 @@ def test_wheel_installs_and_runs_anywhere(wheel, tmp_path) -> None:
     out = work / "results" / "paper-seed0"
     assert (out / "trajectories.csv").is_file(), run.stdout + run.stderr
     meta = json.loads((out / "run.json").read_text())
-    assert meta, "run.json is empty"
+    assert meta["status"] == "completed" and meta["git"] is None  # no checkout above an installed wheel
     assert str(out.name) in run.stdout
     assert list((tmp_path / "cache" / "uavform" / "fmu").glob("*/TiltRotorUAV.fmu")), "no FMU was compiled"
