@@ -15,6 +15,10 @@ and every output reads one entry of ``x`` (``source="state"``) or of ``act``
 
 Both dataclasses validate themselves on construction and raise :class:`ValueError` with a
 message naming the offending variable or Function.
+
+Value references, the FMI numbering of the variables (:func:`value_references`): outputs
+``0 .. n_out-1`` in ``spec.outputs`` order, then inputs ``n_out .. n_out+n_u-1`` in
+``spec.inputs`` order, then parameters in ``spec.parameters`` order.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from dataclasses import dataclass
 
 import casadi
 
-__all__ = ["ModelSpec", "Variable", "in_range", "range_text"]
+__all__ = ["ModelSpec", "Variable", "in_range", "range_text", "value_references"]
 
 _C_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SOURCES = ("state", "actuator")
@@ -295,3 +299,9 @@ class ModelSpec:
                 f"got {self.default_experiment!r}"
             )
         object.__setattr__(self, "default_experiment", (start, stop, step))
+
+
+def value_references(spec: ModelSpec) -> dict[str, int]:
+    """FMI value reference of every variable by name: outputs, then inputs, then parameters."""
+    ordered = spec.outputs + spec.inputs + spec.parameters
+    return {v.name: vr for vr, v in enumerate(ordered)}
