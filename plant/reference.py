@@ -16,12 +16,9 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from uavform.plant.tiltrotor import INPUTS, OUTPUTS, tiltrotor_functions
+from uavform.plant.tiltrotor import INNER_STEP, INPUTS, OUTPUTS, tiltrotor_functions
 
-__all__ = ["INNER_STEP", "inner_steps", "reference_run"]
-
-#: Default inner step of the plant, s (1 kHz).
-INNER_STEP = 1e-3
+__all__ = ["inner_steps", "reference_run"]
 
 
 def inner_steps(h: float, inner_step: float = INNER_STEP) -> list[float]:

@@ -39,6 +39,7 @@ from uavform.plant.fmu_spec import in_range, range_text
 
 __all__ = [
     "ACTUATOR_NAMES",
+    "INNER_STEP",
     "INPUTS",
     "INPUT_NAMES",
     "OUTPUTS",
@@ -67,6 +68,10 @@ INPUT_NAMES: tuple[str, ...] = ("ax_cmd", "ay_cmd", "az_cmd", "z_ref", "yaw_ref"
 ACTUATOR_NAMES: tuple[str, ...] = ("f1", "f2", "f3", "f4", "tau1", "tau2", "tau3", "tau4")
 
 SIGMA = (1.0, -1.0, 1.0, -1.0)  # rotor spin directions (drag-torque signs)
+
+#: Inner step of the plant, s (1 kHz): the length ``dt`` of one call of the step function
+#: that the FMU and the reference simulation take (a communication step is cut into these).
+INNER_STEP = 1e-3
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,8 @@
 """The tilt-rotor plant described for the FMU builder: ``uavform build-fmu`` packages this spec.
 
-Inputs, outputs and parameters come from :mod:`uavform.plant.tiltrotor` (one source of truth); the
-FMU's inner step is 1 ms (1 kHz) and its default experiment 30 s at 10 ms steps.
+Inputs, outputs, parameters and the inner step (:data:`~uavform.plant.tiltrotor.INNER_STEP`,
+1 ms) come from :mod:`uavform.plant.tiltrotor` (one source of truth); the default experiment
+is 30 s at 10 ms steps.
 """
 
 from __future__ import annotations
@@ -9,8 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 
 from uavform.plant.fmu_spec import ModelSpec, Variable
-from uavform.plant.reference import INNER_STEP
-from uavform.plant.tiltrotor import INPUTS, OUTPUTS, PARAMETERS, tiltrotor_functions
+from uavform.plant.tiltrotor import INNER_STEP, INPUTS, OUTPUTS, PARAMETERS, tiltrotor_functions
 
 __all__ = ["MODEL_IDENTIFIER", "tiltrotor_spec"]
 

@@ -11,8 +11,7 @@ from uavform.plant.checks import check_acceleration_tracking
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.frequency_response import TARGETS, measure_point
-from uavform.plant.reference import INNER_STEP
-from uavform.plant.tiltrotor import PARAMETERS
+from uavform.plant.tiltrotor import INNER_STEP, PARAMETERS
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 DEFAULT = {p.name: p.default for p in PARAMETERS}
