@@ -23,11 +23,7 @@ from uavform.controller.hinf import hinf_norm, spectral_abscissa
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights
 
-__all__ = ["PAPER_KC", "PAPER_KR", "Certificate", "GainAnalysis", "analyse_gains", "certify"]
-
-#: Published gains of the paper, Eq. 25 (Kr) and Eq. 26 (Kc), n = 2, identical on x and y.
-PAPER_KR = np.kron([[-1.4428, -13.0127]], np.eye(2)) + 0.0  # + 0.0: no negative zeros
-PAPER_KC = np.kron([[-0.5660, -5.1050]], np.eye(2)) + 0.0
+__all__ = ["Certificate", "GainAnalysis", "analyse_gains", "certify"]
 
 #: Relative slack allowed between the computed H-infinity norm and gamma (rounding only).
 HINF_RTOL = 1e-6

@@ -167,7 +167,8 @@ def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
 
 
 def _synthesize(args: argparse.Namespace) -> int:
-    from uavform.controller.certificate import PAPER_KC, PAPER_KR, analyse_gains
+    from uavform.controller.certificate import analyse_gains
+    from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
     from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
 

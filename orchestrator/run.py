@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from uavform.comms.network import CommsNetwork
-from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
 from uavform.controller.synthesis import synthesize

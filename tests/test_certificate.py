@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavform.controller.certificate import PAPER_KC, PAPER_KR, analyse_gains, certify
+from uavform.controller.certificate import analyse_gains, certify
 from uavform.controller.closed_loop import closed_loop
 from uavform.controller.hinf import sigma_max
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
+from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.synthesis import synthesize
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.delay import steady_delay_lag
 from uavform.controller.graph import CommGraph, formation_graph
 from uavform.orchestrator.scenario import load_scenario

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.law import FormationLaw, FormationPlan, LeaderPlan
 
 PLAN = FormationPlan(
