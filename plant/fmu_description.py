@@ -1,7 +1,7 @@
 """The ``modelDescription.xml`` (FMI 2.0, Co-Simulation) of a :class:`uavform.plant.fmu_spec.ModelSpec`.
 
 Written with :mod:`xml.etree.ElementTree`; deterministic (the same spec, GUID and source list
-give the same bytes). Units are declared with their SI base-unit decomposition where the unit
+give the same bytes; no generation date). Units are declared with their SI base-unit decomposition where the unit
 string is made of known atoms (``"N.m"``, ``"m/s2"``, ``"1/s"``, ...).
 """
 
@@ -13,6 +13,7 @@ import re
 import xml.etree.ElementTree as ET
 from collections.abc import Sequence
 
+from uavform import __version__
 from uavform.plant.fmu_spec import ModelSpec, value_references
 
 __all__ = ["model_description"]
@@ -31,6 +32,16 @@ _ATOMS: dict[str, tuple[dict[str, int], float]] = {
     "min": ({"s": 1}, 60.0), "h": ({"s": 1}, 3600.0),
 }
 _FACTOR = re.compile(r"^([A-Za-z]+)(-?\d+)?$")
+
+# The dependencies of the outputs, as the C layer (plant/c/fmi2_cosimulation.c) computes them:
+# after initialization the outputs are read from the state and the actuator values of the last
+# inner step, and change only in fmi2DoStep; an input set between two steps acts from the next
+# step on. So in step mode no output depends directly on an input (dependencies="").
+_NO_FEEDTHROUGH = (" step mode: outputs depend on the state only (no direct feedthrough from an input;"
+                   " an input acts from the next fmi2DoStep on) ")
+# Before fmi2ExitInitializationMode the outputs are init(p) and actuators(x, u, p): no
+# dependencies attribute, which in FMI 2.0 means "depends on all knowns" (inputs, parameters).
+_INITIAL_DEPENDENCIES = " initialization: outputs depend on the parameters and inputs (all knowns) "
 
 
 def _base_units(unit: str) -> tuple[dict[str, int], float] | None:
@@ -62,12 +73,14 @@ def model_description(spec: ModelSpec, guid: str, source_files: Sequence[str]) -
     ``source_files``: the C files listed under ``<SourceFiles>`` (compiled together they
     give the binary).
     """
+    metadata = {field: getattr(spec, field) for field in ("author", "version", "copyright", "license")}
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0",
         "modelName": spec.model_name,
         "guid": guid,
         "description": spec.description,
-        "generationTool": "uavform",
+        **{field: value for field, value in metadata.items() if value},
+        "generationTool": f"uavform {__version__}",
         "variableNamingConvention": "flat",
         "numberOfEventIndicators": "0",
     })
@@ -145,9 +158,11 @@ def model_description(spec: ModelSpec, guid: str, source_files: Sequence[str]) -
     structure = ET.SubElement(root, "ModelStructure")
     if spec.outputs:
         outputs = ET.SubElement(structure, "Outputs")
+        outputs.append(ET.Comment(_NO_FEEDTHROUGH))
         initial = ET.SubElement(structure, "InitialUnknowns")
+        initial.append(ET.Comment(_INITIAL_DEPENDENCIES))
         for i in range(len(spec.outputs)):
-            ET.SubElement(outputs, "Unknown", {"index": str(i + 1)})
+            ET.SubElement(outputs, "Unknown", {"index": str(i + 1), "dependencies": ""})
             ET.SubElement(initial, "Unknown", {"index": str(i + 1)})
 
     ET.indent(root, space="  ")

@@ -33,6 +33,7 @@ __all__ = ["ModelSpec", "Variable", "in_range", "range_text", "value_references"
 
 _C_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SOURCES = ("state", "actuator")
+_METADATA_FIELDS = ("author", "version", "license", "copyright")
 
 
 def _optional_float(owner: str, field: str, value: float | None) -> float | None:
@@ -144,6 +145,8 @@ class ModelSpec:
     ``ordered_pairs`` names parameter pairs ``(lower, upper)`` that must satisfy
     ``lower <= upper`` (a saturation's limits, say): the FMU refuses to initialize otherwise.
     The C layer stays model-independent; it reads the pairs from the generated configuration.
+    ``author``, ``version``, ``license`` and ``copyright`` describe the model in
+    modelDescription.xml (each written only when not empty).
     """
 
     model_identifier: str
@@ -158,6 +161,10 @@ class ModelSpec:
     actuators: casadi.Function
     default_experiment: tuple[float, float, float]
     ordered_pairs: tuple[tuple[str, str], ...] = ()
+    author: str = ""
+    version: str = ""
+    license: str = ""
+    copyright: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.model_identifier, str) or not _C_IDENTIFIER.match(self.model_identifier):
@@ -176,6 +183,10 @@ class ModelSpec:
             if not all(isinstance(v, Variable) for v in values):
                 raise ValueError(f"{group} must hold Variable objects")
             object.__setattr__(self, group, values)
+        for field in _METADATA_FIELDS:
+            value = getattr(self, field)
+            if not isinstance(value, str) or any(ord(ch) < 32 for ch in value):
+                raise ValueError(f"{field} must be a string without control characters, got {value!r}")
         self._check_functions()
         self._check_variables()
         self._check_experiment()

@@ -2,19 +2,25 @@
 
 Inputs, outputs, parameters and the inner step (:data:`~uavform.plant.tiltrotor.INNER_STEP`,
 1 ms) come from :mod:`uavform.plant.tiltrotor` (one source of truth); the default experiment
-is 30 s at 10 ms steps.
+is 30 s at 10 ms steps. The FMU's version is the package's (``uavform.__version__``); author,
+licence and copyright are the project's (pyproject.toml, LICENSE).
 """
 
 from __future__ import annotations
 
 from functools import lru_cache
 
+from uavform import __version__
 from uavform.plant.fmu_spec import ModelSpec, Variable
 from uavform.plant.tiltrotor import INNER_STEP, INPUTS, OUTPUTS, PARAMETERS, tiltrotor_functions
 
 __all__ = ["MODEL_IDENTIFIER", "tiltrotor_spec"]
 
 MODEL_IDENTIFIER = "TiltRotorUAV"
+
+_AUTHOR = "the uavform authors"
+_LICENSE = "MIT"  # pyproject.toml's license
+_COPYRIGHT = f"Copyright (c) 2026 {_AUTHOR}"  # the copyright line of LICENSE
 
 
 @lru_cache(maxsize=1)
@@ -39,4 +45,8 @@ def tiltrotor_spec() -> ModelSpec:
         actuators=functions["actuators"],
         default_experiment=(0.0, 30.0, 0.01),
         ordered_pairs=(("f_min", "f_max"),),  # the propeller force saturation [f_min, f_max]
+        author=_AUTHOR,
+        version=__version__,
+        license=_LICENSE,
+        copyright=_COPYRIGHT,
     )

@@ -11,9 +11,12 @@ import logging
 import math
 import os
 import stat
+import xml.etree.ElementTree as ET
+import zipfile
 from pathlib import Path
 
 import casadi as ca
+import fmpy
 import numpy as np
 import pytest
 from fmpy import calloc, extract, free, read_model_description, simulate_fmu
@@ -27,6 +30,9 @@ from fmpy.fmi2 import (
     fmi2Error,
 )
 from fmpy.validation import validate_fmu
+from lxml import etree
+
+import uavform
 
 from uavform.plant.fmu_build import FmuBuildError, build_fmu, fmu_sha256, generate_sources, value_references
 from uavform.plant.fmu_spec import ModelSpec, Variable
@@ -34,6 +40,8 @@ from uavform.plant.fmu_spec import ModelSpec, Variable
 INNER = 1e-3  # s
 DEFAULTS = {"mass": 2.0, "kp": 8.0, "kd": 4.0, "x0": 0.5}
 PARAM_ORDER = ("mass", "kp", "kd", "x0")
+METADATA = {"author": "uavform tests", "version": "0.3", "license": "MIT",
+            "copyright": "Copyright (c) 2026 uavform tests"}
 
 
 def toy_spec(identifier: str = "ToyMass") -> ModelSpec:
@@ -73,6 +81,7 @@ def toy_spec(identifier: str = "ToyMass") -> ModelSpec:
         step=ca.Function("step", [x, u, p, dt], [x_next, force(x)]),
         actuators=ca.Function("actuators", [x, u, p], [force(x)]),
         default_experiment=(0.0, 1.0, 0.01),
+        **METADATA,
     )
 
 
@@ -165,7 +174,7 @@ def test_validate_fmu_reports_no_problems(fmu: Path) -> None:
 
 def test_model_description_layout(fmu: Path, spec: ModelSpec) -> None:
     md = read_model_description(str(fmu))
-    assert md.fmiVersion == "2.0" and md.generationTool == "uavform"
+    assert md.fmiVersion == "2.0"
     assert md.coSimulation.modelIdentifier == "ToyMass"
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     assert not md.coSimulation.canBeInstantiatedOnlyOncePerProcess
@@ -178,6 +187,52 @@ def test_model_description_layout(fmu: Path, spec: ModelSpec) -> None:
     assert (by_name["force"].causality, by_name["force"].initial) == ("output", "calculated")
     assert [u.variable.name for u in md.outputs] == ["x", "v", "force"]
     assert md.defaultExperiment.stopTime == "1.0"
+
+
+def test_model_description_metadata(fmu: Path) -> None:
+    """The model's author, version, licence and copyright, and the tool (with its version)."""
+    md = read_model_description(str(fmu))
+    assert md.generationTool == f"uavform {uavform.__version__}"
+    assert {k: getattr(md, k) for k in METADATA} == METADATA
+
+
+def test_model_description_omits_metadata_not_given() -> None:
+    spec = ModelSpec(**{**toy_spec().__dict__, **dict.fromkeys(METADATA, "")})
+    root = ET.fromstring(generate_sources(spec)["modelDescription.xml"])
+    assert not set(METADATA) & set(root.attrib)
+    assert root.get("generationTool") == f"uavform {uavform.__version__}"
+
+
+def test_model_description_matches_the_fmi2_schema(fmu: Path) -> None:
+    """Against FMPy's copy of the FMI 2.0 XML schema, directly (FMPy's reader does the same)."""
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"))
+    with zipfile.ZipFile(fmu) as zf:
+        root = etree.fromstring(zf.read("modelDescription.xml"))
+    assert schema.validate(root), [str(e) for e in schema.error_log]
+
+
+def test_outputs_have_no_direct_feedthrough(fmu: Path, unzipdir: str, spec: ModelSpec) -> None:
+    """ModelStructure: every output depends on no input in step mode (dependencies=""); at
+    initialization it may depend on all of them (InitialUnknowns without dependencies)."""
+    md = read_model_description(str(fmu), validate_model_structure=True)
+    assert [(u.variable.name, u.dependencies) for u in md.outputs] == [("x", []), ("v", []), ("force", [])]
+    assert [(u.variable.name, u.dependencies) for u in md.initialUnknowns] == [("x", None), ("v", None),
+                                                                                ("force", None)]
+    # and the FMU behaves so: an input set between steps changes no output until the next step
+    vr = value_references(spec)
+    outs = [vr["x"], vr["v"], vr["force"]]
+    slave = make_slave(unzipdir, "feedthrough")
+    try:
+        initialize(slave, vr, {}, x_ref=0.0)
+        run(slave, vr, [0.01] * 5)
+        before = slave.getReal(outs)
+        slave.setReal([vr["x_ref"]], [1.0])
+        assert slave.getReal(outs) == before
+        slave.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)
+        assert slave.getReal(outs)[2] != before[2]
+    finally:
+        slave.terminate()
+        slave.freeInstance()
 
 
 def test_simulate_fmu_matches_python(fmu: Path, spec: ModelSpec) -> None:
@@ -425,6 +480,11 @@ def test_spec_validation() -> None:
     with pytest.raises(ValueError, match="x_next"):
         x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 4), ca.SX.sym("dt")
         ModelSpec(**{**fields, "step": ca.Function("step", [x, u, p, dt], [x[0], u])})
+    for field in METADATA:
+        with pytest.raises(ValueError, match=f"{field} must be a string without control characters, got 3"):
+            ModelSpec(**{**fields, field: 3})
+    with pytest.raises(ValueError, match="author must be a string without control characters"):
+        ModelSpec(**{**fields, "author": "a\nb"})
     assert (base.n_x, base.n_u, base.n_p, base.n_act) == (2, 1, 4, 1)
 
 

@@ -5,16 +5,20 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
+
+import uavform
 
 from uavform.plant.checks import CHECKS, OUT, simulate
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.reference import reference_run
-from uavform.plant.tiltrotor import INPUTS, parameter_vector
+from uavform.plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
@@ -76,6 +80,17 @@ def test_vertical_acceleration_command(fmu) -> None:
     assert abs(vz[100] - 1.0) < 0.02 and abs(vz[-1] - vz[100]) < 0.02 and z[-1] > 2.4
     held = simulate(fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 8.0)
     assert held[100, OUT.index("vz")] > 0.05 and abs(held[-1, OUT.index("z")] - 1.0) < 0.05
+
+
+def test_model_description_metadata(fmu_path) -> None:
+    """Author, version (the package's), licence and copyright line (LICENSE's), the generating
+    tool, and every output listed in ModelStructure/Outputs with no input dependency."""
+    md = read_model_description(str(fmu_path), validate_model_structure=True)
+    assert md.version == uavform.__version__ and md.generationTool == f"uavform {uavform.__version__}"
+    assert md.license == "MIT" == metadata.metadata("uavform")["License-Expression"]
+    license_lines = (Path(__file__).parents[1] / "LICENSE").read_text().splitlines()
+    assert md.copyright in license_lines and md.author == "the uavform authors"
+    assert [(u.variable.name, u.dependencies) for u in md.outputs] == [(o.name, []) for o in OUTPUTS]
 
 
 def test_build_is_reproducible(fmu_path, tmp_path) -> None:
