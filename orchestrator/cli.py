@@ -353,10 +353,12 @@ def _built_fmu(out: str | None) -> Path:
 
 
 def _build_fmu(args: argparse.Namespace) -> int:
-    from uavform.plant.fmu_build import FmuBuildError, fmu_sha256
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError, fmu_sha256
 
     try:
         path = _built_fmu(args.out)
+    except BuildHostError as exc:  # no usable compiler, unsupported platform
+        return _fail(str(exc), EXIT_USAGE)
     except FmuBuildError as exc:
         return _fail(str(exc), EXIT_FAILED)
     except OSError as exc:
@@ -367,12 +369,14 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 def _check_fmu(args: argparse.Namespace) -> int:
     from uavform.plant.checks import run_checks
-    from uavform.plant.fmu_build import FmuBuildError
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError
     from uavform.plant.fmu_runner import ExtractedFMU
 
     if args.path is None:
         try:
             path = _built_fmu(None)
+        except BuildHostError as exc:  # no usable compiler, unsupported platform
+            return _fail(str(exc), EXIT_USAGE)
         except FmuBuildError as exc:
             return _fail(str(exc), EXIT_FAILED)
     else:

@@ -7,12 +7,13 @@ This module compiles, caches and zips; the content comes from
   ``model_interface.h``, and the standard FMI 2.0 headers shipped with FMPy),
 * :mod:`uavform.plant.fmu_description`: ``modelDescription.xml``.
 
-The FMU holds ``modelDescription.xml``, ``binaries/linux64/<model_identifier>.so`` compiled
-with the system C compiler, and the C sources under ``sources/``. Value references:
+The FMU holds ``modelDescription.xml``, the binary compiled with the system C compiler for this
+host (``binaries/linux64/<model_identifier>.so``; platform, library suffix, compiler and flags:
+:mod:`uavform.plant.fmu_toolchain`), and the C sources under ``sources/``. Value references:
 :func:`uavform.plant.fmu_spec.value_references` (re-exported here).
 
 Builds are reproducible (fixed zip timestamps and permissions, sorted entries, no build id)
-and cached: the cache key is the sha256 of the generated sources, the compiler's
+and cached: the cache key is the sha256 of the generated sources, the platform, the compiler's
 ``--version`` line and the flags. The cache lives in ``$XDG_CACHE_HOME/uavform/fmu`` (or
 ``~/.cache/uavform/fmu``); a hit is logged at INFO as ``"cache hit"``, a compilation as
 ``"cache miss"``.
@@ -27,7 +28,6 @@ import re
 import shlex
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 import uuid
@@ -38,33 +38,21 @@ from typing import BinaryIO
 
 from uavform.plant.fmu_codegen import CONFIG_HEADER, WRAPPER_FILES, c_sources, translation_units
 from uavform.plant.fmu_description import model_description
-from uavform.plant.fmu_errors import FmuBuildError
+from uavform.plant.fmu_errors import BuildHostError, FmuBuildError
 from uavform.plant.fmu_spec import ModelSpec, value_references
+from uavform.plant.fmu_toolchain import BuildPlatform, compiler_identity, find_compiler, host_platform
 
 __all__ = [
+    "BuildHostError",
     "FmuBuildError",
     "build_fmu",
     "default_cache_dir",
     "fmu_sha256",
     "generate_sources",
     "value_references",
-    "CFLAGS",
-    "LDFLAGS",
-    "PLATFORM",
 ]
 
 log = logging.getLogger(__name__)
-
-PLATFORM = "linux64"
-"""FMI 2.0 platform folder the binary goes into."""
-
-CFLAGS: tuple[str, ...] = (
-    "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-fvisibility=hidden",
-)
-"""Compiler flags (``-fvisibility=hidden``: only the fmi2* functions are exported)."""
-
-LDFLAGS: tuple[str, ...] = ("-Wl,--build-id=none", "-lm")
-"""Linker flags (no build id, so identical sources give an identical binary)."""
 
 _BUILDER_VERSION = "1"  # bump when the layout of the FMU changes, to invalidate caches
 _GUID_PLACEHOLDER = "{00000000-0000-0000-0000-000000000000}"
@@ -120,9 +108,10 @@ def build_fmu(
     ``out``: target file, default ``build/<model_identifier>.fmu`` under the current
     directory (an existing directory means ``<out>/<model_identifier>.fmu``); written
     atomically. ``cache_dir``: default :func:`default_cache_dir`. ``cc``: the C compiler
-    command, default ``$CC`` or ``cc`` (may contain arguments, e.g. ``"ccache gcc"``).
-    Returns the path of the FMU. Raises :class:`FmuBuildError` if there is no compiler or the
-    code does not compile.
+    command, default ``$CC`` or the first of cc, gcc, clang on ``PATH`` (may contain
+    arguments, e.g. ``"ccache gcc"``). Returns the path of the FMU. Raises
+    :class:`BuildHostError` (one line) before any work if this host has no usable compiler or
+    is not a supported platform, :class:`FmuBuildError` if the code does not compile.
     """
     ident = spec.model_identifier
     target = Path(out) if out is not None else Path("build") / f"{ident}.fmu"
@@ -130,14 +119,15 @@ def build_fmu(
         target = target / f"{ident}.fmu"
     cache_root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
 
-    compiler = _resolve_compiler(cc)
-    compiler_id = _compiler_identity(compiler)
+    host = host_platform()
+    compiler = find_compiler(cc)
+    compiler_id = compiler_identity(compiler)
 
     t0 = time.perf_counter()
     files = generate_sources(spec)
     key_material = "\n".join(
-        [f"uavform-fmu-builder {_BUILDER_VERSION}", compiler_id, shlex.join(compiler[1:]),
-         " ".join(CFLAGS), " ".join(LDFLAGS), _digest(files)]
+        [f"uavform-fmu-builder {_BUILDER_VERSION}", host.name, compiler_id, shlex.join(compiler[1:]),
+         " ".join(host.cflags), " ".join(host.ldflags), _digest(files)]
     )
     key = hashlib.sha256(key_material.encode()).hexdigest()
     cached = cache_root / key / f"{ident}.fmu"
@@ -146,9 +136,10 @@ def build_fmu(
         log.info("cache hit: %s (key %s)", cached, key[:12])
     else:
         log.info("cache miss: building %s.fmu with %s (key %s)", ident, compiler_id, key[:12])
-        binary = _compile(files, ident, compiler)
+        binary = _compile(files, ident, compiler, host)
+        binary_name = f"binaries/{host.name}/{ident}{host.library_suffix}"
         cached.parent.mkdir(parents=True, exist_ok=True)
-        _write_atomically(cached, lambda fh: _write_zip(fh, files, ident, binary))
+        _write_atomically(cached, lambda fh: _write_zip(fh, files, binary_name, binary))
         log.info("built %s in %.2f s", cached, time.perf_counter() - t0)
 
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -158,35 +149,9 @@ def build_fmu(
     return target
 
 
-def _resolve_compiler(cc: str | None) -> list[str]:
-    """The compiler command as argv, from ``cc``, ``$CC`` or ``cc``; checks it exists."""
-    origin = "cc argument" if cc is not None else ("$CC" if os.environ.get("CC") else "default")
-    command = cc if cc is not None else (os.environ.get("CC") or "cc")
-    argv = shlex.split(command)
-    if not argv or shutil.which(argv[0]) is None:
-        raise FmuBuildError(
-            f"C compiler {command!r} ({origin}) not found; install one (e.g. `apt-get install gcc`) "
-            f"or point CC at it"
-        )
-    return argv
-
-
-def _compiler_identity(compiler: list[str]) -> str:
-    """First line of ``<cc> --version``."""
-    try:
-        proc = subprocess.run(compiler + ["--version"], capture_output=True, text=True, timeout=60)
-    except (OSError, subprocess.TimeoutExpired) as exc:
-        raise FmuBuildError(f"C compiler {shlex.join(compiler)!r} does not run: {exc}") from None
-    lines = [ln.strip() for ln in (proc.stdout or proc.stderr).splitlines() if ln.strip()]
-    if proc.returncode != 0 or not lines:
-        raise FmuBuildError(f"C compiler {shlex.join(compiler)!r} --version failed (exit {proc.returncode})")
-    return lines[0]
-
-
-def _compile(files: dict[str, bytes], ident: str, compiler: list[str]) -> bytes:
-    """Compile the sources into the shared library; returns its bytes."""
-    if not sys.platform.startswith("linux"):
-        log.warning("building on %s, but the binary is packaged as %s", sys.platform, PLATFORM)
+def _compile(files: dict[str, bytes], ident: str, compiler: list[str], host: BuildPlatform) -> bytes:
+    """Compile the sources into the shared library for ``host``; returns its bytes."""
+    library = f"{ident}{host.library_suffix}"
     with tempfile.TemporaryDirectory(prefix=f"uavform-fmu-{ident}-") as tmp:
         src_dir = Path(tmp) / "sources"
         src_dir.mkdir()
@@ -195,7 +160,7 @@ def _compile(files: dict[str, bytes], ident: str, compiler: list[str]) -> bytes:
                 (src_dir / name.removeprefix("sources/")).write_bytes(data)
         c_files = sorted(n.removeprefix("sources/") for n in files if n.endswith(".c"))
         # relative paths and a fixed cwd keep the temporary directory out of the binary
-        argv = compiler + list(CFLAGS) + ["-I."] + c_files + ["-o", f"../{ident}.so"] + list(LDFLAGS)
+        argv = compiler + list(host.cflags) + ["-I."] + c_files + ["-o", f"../{library}"] + list(host.ldflags)
         log.debug("compiling: %s (in %s)", shlex.join(argv), src_dir)
         try:
             proc = subprocess.run(argv, cwd=src_dir, capture_output=True, text=True,
@@ -209,7 +174,7 @@ def _compile(files: dict[str, bytes], ident: str, compiler: list[str]) -> bytes:
         _report_warnings(proc.stderr, ident)
         if proc.returncode != 0:
             raise FmuBuildError(f"compiling {ident}.fmu failed: {_first_error_line(proc.stderr)}")
-        return (Path(tmp) / f"{ident}.so").read_bytes()
+        return (Path(tmp) / library).read_bytes()
 
 
 def _report_warnings(stderr: str, ident: str) -> None:
@@ -231,16 +196,16 @@ def _first_error_line(stderr: str) -> str:
     return lines[0] if lines else "(no compiler output)"
 
 
-def _write_zip(fh: BinaryIO, files: dict[str, bytes], ident: str, binary: bytes) -> None:
-    """The FMU archive: sorted entries, fixed timestamps and permissions."""
+def _write_zip(fh: BinaryIO, files: dict[str, bytes], binary_name: str, binary: bytes) -> None:
+    """The FMU archive: sorted entries, fixed timestamps and permissions (the binary 0755)."""
     entries = dict(files)
-    entries[f"binaries/{PLATFORM}/{ident}.so"] = binary
+    entries[binary_name] = binary
     with zipfile.ZipFile(fh, "w") as zf:
         for name in sorted(entries):
             info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
             info.create_system = 3  # Unix, so that external_attr means Unix permissions
-            mode = 0o755 if name.endswith(".so") else 0o644
+            mode = 0o755 if name == binary_name else 0o644
             info.external_attr = (0o100000 | mode) << 16
             zf.writestr(info, entries[name], compresslevel=9)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import struct
 import zipfile
 from pathlib import Path
@@ -23,10 +24,12 @@ from fmpy.fmi2 import (
 )
 
 from uavform.plant.fmu_build import build_fmu, value_references
+from uavform.plant.fmu_toolchain import host_platform
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 FMI2_LAST_SUCCESSFUL_TIME = 2  # fmi2StatusKind
 MODE_STEP_COMPLETE = 2  # instance_mode_t of fmi2_cosimulation.c
+BINARY = f"binaries/{host_platform().name}/TiltRotorUAV{host_platform().library_suffix}"  # in the FMU
 
 
 @pytest.fixture(scope="module")
@@ -106,8 +109,8 @@ def _bad_files(tmp: Path, fmu_path: Path) -> dict[str, tuple[Path, list[str]]]:
                       real_md.replace(b'valueReference="0"', b'valueReference="zero"', 1)),
             ["modelDescription.xml is invalid", "valueReference"]),
         "no binary": (
-            _replaced(fmu_path, tmp / "nobinary.fmu", "binaries/linux64/TiltRotorUAV.so", None),
-            ["binaries/linux64/TiltRotorUAV.so"]),
+            _replaced(fmu_path, tmp / "nobinary.fmu", BINARY, None),
+            [BINARY]),
     }
 
 
@@ -128,8 +131,8 @@ def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path
     from uavform.plant.fmu_runner import ExtractedFMU
 
     before = set(Path(tempfile.gettempdir()).glob("uavform-fmu-*"))
-    bad = _replaced(fmu_path, tmp_path / "nobinary.fmu", "binaries/linux64/TiltRotorUAV.so", None)
-    with pytest.raises(ValueError, match="binaries/linux64/TiltRotorUAV.so"):
+    bad = _replaced(fmu_path, tmp_path / "nobinary.fmu", BINARY, None)
+    with pytest.raises(ValueError, match=re.escape(BINARY)):
         ExtractedFMU(bad)
     assert set(Path(tempfile.gettempdir()).glob("uavform-fmu-*")) == before
 

@@ -35,7 +35,9 @@ from lxml import etree
 import uavform
 
 from uavform.plant.fmu_build import FmuBuildError, build_fmu, fmu_sha256, generate_sources, value_references
+from uavform.plant.fmu_errors import BuildHostError, NoCompilerError, UnsupportedPlatformError
 from uavform.plant.fmu_spec import ModelSpec, Variable
+from uavform.plant.fmu_toolchain import host_platform, select_platform
 
 INNER = 1e-3  # s
 DEFAULTS = {"mass": 2.0, "kp": 8.0, "kd": 4.0, "x0": 0.5}
@@ -436,12 +438,76 @@ def test_rebuild_is_reproducible_and_hits_the_cache(
 
 
 def test_missing_compiler_raises_one_line_error(spec: ModelSpec, tmp_path: Path) -> None:
-    with pytest.raises(FmuBuildError) as info:
+    with pytest.raises(NoCompilerError) as info:
         build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache", cc="/nonexistent/cc")
-    message = str(info.value)
-    assert "\n" not in message and "/nonexistent/cc" in message and "apt-get install gcc" in message
-    assert isinstance(info.value, RuntimeError)
-    assert not (tmp_path / "x.fmu").exists()
+    assert str(info.value) == ("no C compiler found: the cc argument = '/nonexistent/cc' is not a program; "
+                               "set CC or install gcc or clang")
+    assert isinstance(info.value, BuildHostError) and isinstance(info.value, FmuBuildError)
+    assert not (tmp_path / "x.fmu").exists() and not (tmp_path / "cache").exists()
+
+
+def test_cc_naming_a_missing_program(spec: ModelSpec, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    missing = tmp_path / "no-such-cc"
+    monkeypatch.setenv("CC", str(missing))
+    with pytest.raises(NoCompilerError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache")
+    assert str(info.value) == f"no C compiler found: CC = '{missing}' is not a program; set CC or install gcc or clang"
+
+
+def test_cc_that_is_not_a_compiler(spec: ModelSpec, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """CC=false: the program exists but answers --version with exit 1."""
+    monkeypatch.setenv("CC", "false")
+    with pytest.raises(NoCompilerError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache")
+    assert str(info.value) == ("C compiler 'false' does not work: `false --version` failed (exit 1); "
+                               "set CC or install gcc or clang")
+    assert not (tmp_path / "cache").exists()
+
+
+def test_no_compiler_on_path(spec: ModelSpec, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty directory: no cc, gcc or clang
+    with pytest.raises(NoCompilerError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache")
+    assert str(info.value) == ("no C compiler found: none of cc, gcc, clang is on PATH; "
+                               "set CC or install gcc or clang")
+
+
+@pytest.mark.parametrize(("system", "machine", "name", "suffix", "link"), [
+    ("Linux", "x86_64", "linux64", ".so", "-shared"),
+    ("Linux", "aarch64", "linux64", ".so", "-shared"),
+    ("Darwin", "arm64", "darwin64", ".dylib", "-dynamiclib"),
+    ("Darwin", "x86_64", "darwin64", ".dylib", "-dynamiclib"),
+])
+def test_select_platform(system: str, machine: str, name: str, suffix: str, link: str) -> None:
+    platform = select_platform(system, machine, 64)
+    assert (platform.name, platform.library_suffix) == (name, suffix)
+    assert link in platform.cflags and "-fvisibility=hidden" in platform.cflags and "-lm" in platform.ldflags
+    assert ("-Wl,--build-id=none" in platform.ldflags) == (name == "linux64")  # GNU ld only
+
+
+@pytest.mark.parametrize(("system", "machine", "bits", "label"), [
+    ("Windows", "AMD64", 64, "Windows AMD64 (win64)"),
+    ("Linux", "i686", 32, "Linux i686 (linux32)"),
+    ("FreeBSD", "amd64", 64, "FreeBSD amd64 (64-bit)"),
+])
+def test_unsupported_platform_is_one_line(system: str, machine: str, bits: int, label: str) -> None:
+    with pytest.raises(UnsupportedPlatformError) as info:
+        select_platform(system, machine, bits)
+    assert str(info.value) == f"platform {label} is not supported: uavform builds FMUs for linux64, darwin64"
+    assert isinstance(info.value, BuildHostError)
+    with pytest.raises(ValueError, match="pointer_bits must be 32 or 64, got 16"):
+        select_platform(system, machine, 16)
+
+
+def test_binary_for_the_host_platform(fmu: Path) -> None:
+    """The host's platform folder and library suffix are those FMPy looks for."""
+    host = host_platform()
+    assert (host.name, host.library_suffix) == (fmpy.platform, fmpy.sharedLibraryExtension)
+    with zipfile.ZipFile(fmu) as zf:
+        binaries = [i for i in zf.infolist() if i.filename.startswith("binaries/")]
+    assert [i.filename for i in binaries] == [f"binaries/{host.name}/ToyMass{host.library_suffix}"]
+    assert stat.S_IMODE(binaries[0].external_attr >> 16) == 0o755
 
 
 def test_compile_error_reports_first_error_line(spec: ModelSpec, tmp_path: Path) -> None:

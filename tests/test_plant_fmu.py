@@ -119,9 +119,9 @@ def test_cli_build_fmu(tmp_path) -> None:
 def test_cli_missing_compiler(tmp_path) -> None:
     env = {**os.environ, "CC": "/nonexistent/cc", "XDG_CACHE_HOME": str(tmp_path / "empty-cache")}
     proc = _cli("build-fmu", "--out", str(tmp_path / "x.fmu"), env=env)
-    assert proc.returncode == 1
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "compiler" in lines[0] and "Traceback" not in proc.stderr
+    assert proc.returncode == 2
+    assert proc.stderr == ("uavform: error: no C compiler found: CC = '/nonexistent/cc' is not a program; "
+                           "set CC or install gcc or clang\n")
     assert not (tmp_path / "x.fmu").exists()
 
 
