@@ -136,9 +136,10 @@ def _build_parser() -> argparse.ArgumentParser:
         "check-fmu", help="run the FMU unit checks and print a pass/fail table",
         description="Run the plant FMU checks (validation, lifecycle, hover, lateral steps, "
         "saturations, independence, determinism, agreement with the CasADi model, parameter "
-        "range) on the FMU at PATH, or on a freshly built one.",
+        "range) on the FMU at PATH, or on the tilt-rotor FMU in the build cache (built if needed).",
     )
-    check.add_argument("path", nargs="?", default=None, help="FMU file (default: build it)")
+    check.add_argument("path", nargs="?", default=None,
+                       help="FMU file (default: the tilt-rotor FMU from the build cache, built if needed)")
     check.set_defaults(handler=_check_fmu)
     return parser
 
@@ -369,12 +370,13 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 def _check_fmu(args: argparse.Namespace) -> int:
     from uavform.plant.checks import run_checks
-    from uavform.plant.fmu_build import BuildHostError, FmuBuildError
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError, cached_fmu
     from uavform.plant.fmu_runner import ExtractedFMU
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     if args.path is None:
         try:
-            path = _built_fmu(None)
+            path = cached_fmu(tiltrotor_spec())  # checked where it is: nothing written here
         except BuildHostError as exc:  # no usable compiler, unsupported platform
             return _fail(str(exc), EXIT_USAGE)
         except FmuBuildError as exc:

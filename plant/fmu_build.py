@@ -46,6 +46,7 @@ __all__ = [
     "BuildHostError",
     "FmuBuildError",
     "build_fmu",
+    "cached_fmu",
     "default_cache_dir",
     "fmu_sha256",
     "generate_sources",
@@ -107,18 +108,32 @@ def build_fmu(
 
     ``out``: target file, default ``build/<model_identifier>.fmu`` under the current
     directory (an existing directory means ``<out>/<model_identifier>.fmu``); written
-    atomically. ``cache_dir``: default :func:`default_cache_dir`. ``cc``: the C compiler
-    command, default ``$CC`` or the first of cc, gcc, clang on ``PATH`` (may contain
-    arguments, e.g. ``"ccache gcc"``). Returns the path of the FMU. Raises
-    :class:`BuildHostError` (one line) before any work if this host has no usable compiler or
-    is not a supported platform, :class:`FmuBuildError` if the code does not compile.
+    atomically. ``cache_dir`` and ``cc``: as for :func:`cached_fmu`. Returns the path of the
+    FMU. Raises what :func:`cached_fmu` raises.
     """
     ident = spec.model_identifier
     target = Path(out) if out is not None else Path("build") / f"{ident}.fmu"
     if target.is_dir():
         target = target / f"{ident}.fmu"
-    cache_root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    cached = cached_fmu(spec, cache_dir=cache_dir, cc=cc)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with open(cached, "rb") as src:
+        _write_atomically(target, lambda fh: shutil.copyfileobj(src, fh))
+    log.info("FMU %s ready: %s", ident, target)
+    return target
 
+
+def cached_fmu(spec: ModelSpec, *, cache_dir: Path | None = None, cc: str | None = None) -> Path:
+    """The FMU of ``spec`` in the cache, built first if it is not there; returns its path.
+
+    Read it, do not modify it (build_fmu copies it out). ``cache_dir``: default
+    :func:`default_cache_dir`. ``cc``: the C compiler command, default ``$CC`` or the first
+    of cc, gcc, clang on ``PATH`` (may contain arguments, e.g. ``"ccache gcc"``). Raises
+    :class:`BuildHostError` (one line) before any work if this host has no usable compiler or
+    is not a supported platform, :class:`FmuBuildError` if the code does not compile.
+    """
+    ident = spec.model_identifier
+    cache_root = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     host = host_platform()
     compiler = find_compiler(cc)
     compiler_id = compiler_identity(compiler)
@@ -141,12 +156,7 @@ def build_fmu(
         cached.parent.mkdir(parents=True, exist_ok=True)
         _write_atomically(cached, lambda fh: _write_zip(fh, files, binary_name, binary))
         log.info("built %s in %.2f s", cached, time.perf_counter() - t0)
-
-    target.parent.mkdir(parents=True, exist_ok=True)
-    with open(cached, "rb") as src:
-        _write_atomically(target, lambda fh: shutil.copyfileobj(src, fh))
-    log.info("FMU %s ready: %s", ident, target)
-    return target
+    return cached
 
 
 def _compile(files: dict[str, bytes], ident: str, compiler: list[str], host: BuildPlatform) -> bytes:

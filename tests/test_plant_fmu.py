@@ -109,6 +109,25 @@ def test_cli_check_fmu(fmu_path) -> None:
     assert proc.stdout.count("PASS") == len(CHECKS) and "FAIL" not in proc.stdout
 
 
+def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli) -> None:
+    """Without PATH, check-fmu checks the cached build: the current directory stays empty."""
+    monkeypatch.chdir(tmp_path)
+    code, out, err = cli("check-fmu")
+    assert code == 0, out + err
+    assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_check_fmu_without_compiler(tmp_path, monkeypatch, cli) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("CC", "false")
+    code, out, err = cli("check-fmu")
+    assert (code, out) == (2, "")
+    assert err == ("uavform: error: C compiler 'false' does not work: `false --version` failed (exit 1); "
+                   "set CC or install gcc or clang\n")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_cli_build_fmu(tmp_path) -> None:
     out = tmp_path / "plant.fmu"
     proc = _cli("build-fmu", "--out", str(out))
