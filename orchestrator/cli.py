@@ -144,9 +144,10 @@ def _build_parser() -> argparse.ArgumentParser:
         "check-fmu", help="run the FMU unit checks and print a pass/fail table",
         description="Run the plant FMU checks (validation, lifecycle, hover, lateral steps, "
         "saturations, independence, determinism, agreement with the CasADi model, parameter "
-        "range) on the FMU at PATH, or on a freshly built one.",
+        "range) on the FMU at PATH, or on the tilt-rotor FMU in the build cache (built if needed).",
     )
-    check.add_argument("path", nargs="?", default=None, help="FMU file (default: build it)")
+    check.add_argument("path", nargs="?", default=None,
+                       help="FMU file (default: the tilt-rotor FMU from the build cache, built if needed)")
     check.set_defaults(handler=_check_fmu)
     return parser
 
@@ -175,7 +176,8 @@ def _print_table(title: str, rows: list[tuple[str, str]]) -> None:
 
 
 def _synthesize(args: argparse.Namespace) -> int:
-    from uavform.controller.certificate import PAPER_KC, PAPER_KR, analyse_gains
+    from uavform.controller.certificate import analyse_gains
+    from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
     from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
 
@@ -360,10 +362,12 @@ def _built_fmu(out: str | None) -> Path:
 
 
 def _build_fmu(args: argparse.Namespace) -> int:
-    from uavform.plant.fmu_build import FmuBuildError, fmu_sha256
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError, fmu_sha256
 
     try:
         path = _built_fmu(args.out)
+    except BuildHostError as exc:  # no usable compiler, unsupported platform
+        return _fail(str(exc), EXIT_USAGE)
     except FmuBuildError as exc:
         return _fail(str(exc), EXIT_FAILED)
     except OSError as exc:
@@ -374,12 +378,15 @@ def _build_fmu(args: argparse.Namespace) -> int:
 
 def _check_fmu(args: argparse.Namespace) -> int:
     from uavform.plant.checks import run_checks
-    from uavform.plant.fmu_build import FmuBuildError
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError, cached_fmu
     from uavform.plant.fmu_runner import ExtractedFMU
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     if args.path is None:
         try:
-            path = _built_fmu(None)
+            path = cached_fmu(tiltrotor_spec())  # checked where it is: nothing written here
+        except BuildHostError as exc:  # no usable compiler, unsupported platform
+            return _fail(str(exc), EXIT_USAGE)
         except FmuBuildError as exc:
             return _fail(str(exc), EXIT_FAILED)
     else:

@@ -15,6 +15,10 @@ and every output reads one entry of ``x`` (``source="state"``) or of ``act``
 
 Both dataclasses validate themselves on construction and raise :class:`ValueError` with a
 message naming the offending variable or Function.
+
+Value references, the FMI numbering of the variables (:func:`value_references`): outputs
+``0 .. n_out-1`` in ``spec.outputs`` order, then inputs ``n_out .. n_out+n_u-1`` in
+``spec.inputs`` order, then parameters in ``spec.parameters`` order.
 """
 
 from __future__ import annotations
@@ -25,10 +29,11 @@ from dataclasses import dataclass
 
 import casadi
 
-__all__ = ["ModelSpec", "Variable", "in_range", "range_text"]
+__all__ = ["ModelSpec", "Variable", "in_range", "range_text", "value_references"]
 
 _C_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _SOURCES = ("state", "actuator")
+_METADATA_FIELDS = ("author", "version", "license", "copyright")
 
 
 def _optional_float(owner: str, field: str, value: float | None) -> float | None:
@@ -140,6 +145,8 @@ class ModelSpec:
     ``ordered_pairs`` names parameter pairs ``(lower, upper)`` that must satisfy
     ``lower <= upper`` (a saturation's limits, say): the FMU refuses to initialize otherwise.
     The C layer stays model-independent; it reads the pairs from the generated configuration.
+    ``author``, ``version``, ``license`` and ``copyright`` describe the model in
+    modelDescription.xml (each written only when not empty).
     """
 
     model_identifier: str
@@ -154,6 +161,10 @@ class ModelSpec:
     actuators: casadi.Function
     default_experiment: tuple[float, float, float]
     ordered_pairs: tuple[tuple[str, str], ...] = ()
+    author: str = ""
+    version: str = ""
+    license: str = ""
+    copyright: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.model_identifier, str) or not _C_IDENTIFIER.match(self.model_identifier):
@@ -172,6 +183,10 @@ class ModelSpec:
             if not all(isinstance(v, Variable) for v in values):
                 raise ValueError(f"{group} must hold Variable objects")
             object.__setattr__(self, group, values)
+        for field in _METADATA_FIELDS:
+            value = getattr(self, field)
+            if not isinstance(value, str) or any(ord(ch) < 32 for ch in value):
+                raise ValueError(f"{field} must be a string without control characters, got {value!r}")
         self._check_functions()
         self._check_variables()
         self._check_experiment()
@@ -295,3 +310,9 @@ class ModelSpec:
                 f"got {self.default_experiment!r}"
             )
         object.__setattr__(self, "default_experiment", (start, stop, step))
+
+
+def value_references(spec: ModelSpec) -> dict[str, int]:
+    """FMI value reference of every variable by name: outputs, then inputs, then parameters."""
+    ordered = spec.outputs + spec.inputs + spec.parameters
+    return {v.name: vr for vr, v in enumerate(ordered)}

@@ -11,9 +11,12 @@ import logging
 import math
 import os
 import stat
+import xml.etree.ElementTree as ET
+import zipfile
 from pathlib import Path
 
 import casadi as ca
+import fmpy
 import numpy as np
 import pytest
 from fmpy import calloc, extract, free, read_model_description, simulate_fmu
@@ -27,13 +30,20 @@ from fmpy.fmi2 import (
     fmi2Error,
 )
 from fmpy.validation import validate_fmu
+from lxml import etree
+
+import uavform
 
 from uavform.plant.fmu_build import FmuBuildError, build_fmu, fmu_sha256, generate_sources, value_references
+from uavform.plant.fmu_errors import BuildHostError, NoCompilerError, UnsupportedPlatformError
 from uavform.plant.fmu_spec import ModelSpec, Variable
+from uavform.plant.fmu_toolchain import host_platform, select_platform
 
 INNER = 1e-3  # s
 DEFAULTS = {"mass": 2.0, "kp": 8.0, "kd": 4.0, "x0": 0.5}
 PARAM_ORDER = ("mass", "kp", "kd", "x0")
+METADATA = {"author": "uavform tests", "version": "0.3", "license": "MIT",
+            "copyright": "Copyright (c) 2026 uavform tests"}
 
 
 def toy_spec(identifier: str = "ToyMass") -> ModelSpec:
@@ -73,6 +83,7 @@ def toy_spec(identifier: str = "ToyMass") -> ModelSpec:
         step=ca.Function("step", [x, u, p, dt], [x_next, force(x)]),
         actuators=ca.Function("actuators", [x, u, p], [force(x)]),
         default_experiment=(0.0, 1.0, 0.01),
+        **METADATA,
     )
 
 
@@ -165,7 +176,7 @@ def test_validate_fmu_reports_no_problems(fmu: Path) -> None:
 
 def test_model_description_layout(fmu: Path, spec: ModelSpec) -> None:
     md = read_model_description(str(fmu))
-    assert md.fmiVersion == "2.0" and md.generationTool == "uavform"
+    assert md.fmiVersion == "2.0"
     assert md.coSimulation.modelIdentifier == "ToyMass"
     assert md.coSimulation.canHandleVariableCommunicationStepSize
     assert not md.coSimulation.canBeInstantiatedOnlyOncePerProcess
@@ -178,6 +189,52 @@ def test_model_description_layout(fmu: Path, spec: ModelSpec) -> None:
     assert (by_name["force"].causality, by_name["force"].initial) == ("output", "calculated")
     assert [u.variable.name for u in md.outputs] == ["x", "v", "force"]
     assert md.defaultExperiment.stopTime == "1.0"
+
+
+def test_model_description_metadata(fmu: Path) -> None:
+    """The model's author, version, licence and copyright, and the tool (with its version)."""
+    md = read_model_description(str(fmu))
+    assert md.generationTool == f"uavform {uavform.__version__}"
+    assert {k: getattr(md, k) for k in METADATA} == METADATA
+
+
+def test_model_description_omits_metadata_not_given() -> None:
+    spec = ModelSpec(**{**toy_spec().__dict__, **dict.fromkeys(METADATA, "")})
+    root = ET.fromstring(generate_sources(spec)["modelDescription.xml"])
+    assert not set(METADATA) & set(root.attrib)
+    assert root.get("generationTool") == f"uavform {uavform.__version__}"
+
+
+def test_model_description_matches_the_fmi2_schema(fmu: Path) -> None:
+    """Against FMPy's copy of the FMI 2.0 XML schema, directly (FMPy's reader does the same)."""
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "schema" / "fmi2" / "fmi2ModelDescription.xsd"))
+    with zipfile.ZipFile(fmu) as zf:
+        root = etree.fromstring(zf.read("modelDescription.xml"))
+    assert schema.validate(root), [str(e) for e in schema.error_log]
+
+
+def test_outputs_have_no_direct_feedthrough(fmu: Path, unzipdir: str, spec: ModelSpec) -> None:
+    """ModelStructure: every output depends on no input in step mode (dependencies=""); at
+    initialization it may depend on all of them (InitialUnknowns without dependencies)."""
+    md = read_model_description(str(fmu), validate_model_structure=True)
+    assert [(u.variable.name, u.dependencies) for u in md.outputs] == [("x", []), ("v", []), ("force", [])]
+    assert [(u.variable.name, u.dependencies) for u in md.initialUnknowns] == [("x", None), ("v", None),
+                                                                                ("force", None)]
+    # and the FMU behaves so: an input set between steps changes no output until the next step
+    vr = value_references(spec)
+    outs = [vr["x"], vr["v"], vr["force"]]
+    slave = make_slave(unzipdir, "feedthrough")
+    try:
+        initialize(slave, vr, {}, x_ref=0.0)
+        run(slave, vr, [0.01] * 5)
+        before = slave.getReal(outs)
+        slave.setReal([vr["x_ref"]], [1.0])
+        assert slave.getReal(outs) == before
+        slave.doStep(currentCommunicationPoint=0.05, communicationStepSize=0.01)
+        assert slave.getReal(outs)[2] != before[2]
+    finally:
+        slave.terminate()
+        slave.freeInstance()
 
 
 def test_simulate_fmu_matches_python(fmu: Path, spec: ModelSpec) -> None:
@@ -381,12 +438,76 @@ def test_rebuild_is_reproducible_and_hits_the_cache(
 
 
 def test_missing_compiler_raises_one_line_error(spec: ModelSpec, tmp_path: Path) -> None:
-    with pytest.raises(FmuBuildError) as info:
+    with pytest.raises(NoCompilerError) as info:
         build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache", cc="/nonexistent/cc")
-    message = str(info.value)
-    assert "\n" not in message and "/nonexistent/cc" in message and "apt-get install gcc" in message
-    assert isinstance(info.value, RuntimeError)
-    assert not (tmp_path / "x.fmu").exists()
+    assert str(info.value) == ("no C compiler found: the cc argument = '/nonexistent/cc' is not a program; "
+                               "set CC or install gcc or clang")
+    assert isinstance(info.value, BuildHostError) and isinstance(info.value, FmuBuildError)
+    assert not (tmp_path / "x.fmu").exists() and not (tmp_path / "cache").exists()
+
+
+def test_cc_naming_a_missing_program(spec: ModelSpec, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    missing = tmp_path / "no-such-cc"
+    monkeypatch.setenv("CC", str(missing))
+    with pytest.raises(NoCompilerError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache")
+    assert str(info.value) == f"no C compiler found: CC = '{missing}' is not a program; set CC or install gcc or clang"
+
+
+def test_cc_that_is_not_a_compiler(spec: ModelSpec, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """CC=false: the program exists but answers --version with exit 1."""
+    monkeypatch.setenv("CC", "false")
+    with pytest.raises(NoCompilerError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache")
+    assert str(info.value) == ("C compiler 'false' does not work: `false --version` failed (exit 1); "
+                               "set CC or install gcc or clang")
+    assert not (tmp_path / "cache").exists()
+
+
+def test_no_compiler_on_path(spec: ModelSpec, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("CC", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty directory: no cc, gcc or clang
+    with pytest.raises(NoCompilerError) as info:
+        build_fmu(spec, tmp_path / "x.fmu", cache_dir=tmp_path / "cache")
+    assert str(info.value) == ("no C compiler found: none of cc, gcc, clang is on PATH; "
+                               "set CC or install gcc or clang")
+
+
+@pytest.mark.parametrize(("system", "machine", "name", "suffix", "link"), [
+    ("Linux", "x86_64", "linux64", ".so", "-shared"),
+    ("Linux", "aarch64", "linux64", ".so", "-shared"),
+    ("Darwin", "arm64", "darwin64", ".dylib", "-dynamiclib"),
+    ("Darwin", "x86_64", "darwin64", ".dylib", "-dynamiclib"),
+])
+def test_select_platform(system: str, machine: str, name: str, suffix: str, link: str) -> None:
+    platform = select_platform(system, machine, 64)
+    assert (platform.name, platform.library_suffix) == (name, suffix)
+    assert link in platform.cflags and "-fvisibility=hidden" in platform.cflags and "-lm" in platform.ldflags
+    assert ("-Wl,--build-id=none" in platform.ldflags) == (name == "linux64")  # GNU ld only
+
+
+@pytest.mark.parametrize(("system", "machine", "bits", "label"), [
+    ("Windows", "AMD64", 64, "Windows AMD64 (win64)"),
+    ("Linux", "i686", 32, "Linux i686 (linux32)"),
+    ("FreeBSD", "amd64", 64, "FreeBSD amd64 (64-bit)"),
+])
+def test_unsupported_platform_is_one_line(system: str, machine: str, bits: int, label: str) -> None:
+    with pytest.raises(UnsupportedPlatformError) as info:
+        select_platform(system, machine, bits)
+    assert str(info.value) == f"platform {label} is not supported: uavform builds FMUs for linux64, darwin64"
+    assert isinstance(info.value, BuildHostError)
+    with pytest.raises(ValueError, match="pointer_bits must be 32 or 64, got 16"):
+        select_platform(system, machine, 16)
+
+
+def test_binary_for_the_host_platform(fmu: Path) -> None:
+    """The host's platform folder and library suffix are those FMPy looks for."""
+    host = host_platform()
+    assert (host.name, host.library_suffix) == (fmpy.platform, fmpy.sharedLibraryExtension)
+    with zipfile.ZipFile(fmu) as zf:
+        binaries = [i for i in zf.infolist() if i.filename.startswith("binaries/")]
+    assert [i.filename for i in binaries] == [f"binaries/{host.name}/ToyMass{host.library_suffix}"]
+    assert stat.S_IMODE(binaries[0].external_attr >> 16) == 0o755
 
 
 def test_compile_error_reports_first_error_line(spec: ModelSpec, tmp_path: Path) -> None:
@@ -425,6 +546,11 @@ def test_spec_validation() -> None:
     with pytest.raises(ValueError, match="x_next"):
         x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u"), ca.SX.sym("p", 4), ca.SX.sym("dt")
         ModelSpec(**{**fields, "step": ca.Function("step", [x, u, p, dt], [x[0], u])})
+    for field in METADATA:
+        with pytest.raises(ValueError, match=f"{field} must be a string without control characters, got 3"):
+            ModelSpec(**{**fields, field: 3})
+    with pytest.raises(ValueError, match="author must be a string without control characters"):
+        ModelSpec(**{**fields, "author": "a\nb"})
     assert (base.n_x, base.n_u, base.n_p, base.n_act) == (2, 1, 4, 1)
 
 

@@ -5,16 +5,20 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from importlib import metadata
+from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import simulate_fmu
+from fmpy import read_model_description, simulate_fmu
+
+import uavform
 
 from uavform.plant.checks import CHECKS, OUT, simulate
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.reference import reference_run
-from uavform.plant.tiltrotor import INPUTS, parameter_vector
+from uavform.plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
@@ -78,6 +82,17 @@ def test_vertical_acceleration_command(fmu) -> None:
     assert held[100, OUT.index("vz")] > 0.05 and abs(held[-1, OUT.index("z")] - 1.0) < 0.05
 
 
+def test_model_description_metadata(fmu_path) -> None:
+    """Author, version (the package's), licence and copyright line (LICENSE's), the generating
+    tool, and every output listed in ModelStructure/Outputs with no input dependency."""
+    md = read_model_description(str(fmu_path), validate_model_structure=True)
+    assert md.version == uavform.__version__ and md.generationTool == f"uavform {uavform.__version__}"
+    assert md.license == "MIT" == metadata.metadata("uavform")["License-Expression"]
+    license_lines = (Path(__file__).parents[1] / "LICENSE").read_text().splitlines()
+    assert md.copyright in license_lines and md.author == "the uavform authors"
+    assert [(u.variable.name, u.dependencies) for u in md.outputs] == [(o.name, []) for o in OUTPUTS]
+
+
 def test_build_is_reproducible(fmu_path, tmp_path) -> None:
     again = build_fmu(tiltrotor_spec(), tmp_path / "again.fmu", cache_dir=tmp_path / "cache")
     assert again.read_bytes() == fmu_path.read_bytes()
@@ -94,6 +109,25 @@ def test_cli_check_fmu(fmu_path) -> None:
     assert proc.stdout.count("PASS") == len(CHECKS) and "FAIL" not in proc.stdout
 
 
+def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli) -> None:
+    """Without PATH, check-fmu checks the cached build: the current directory stays empty."""
+    monkeypatch.chdir(tmp_path)
+    code, out, err = cli("check-fmu")
+    assert code == 0, out + err
+    assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_check_fmu_without_compiler(tmp_path, monkeypatch, cli) -> None:
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("CC", "false")
+    code, out, err = cli("check-fmu")
+    assert (code, out) == (2, "")
+    assert err == ("uavform: error: C compiler 'false' does not work: `false --version` failed (exit 1); "
+                   "set CC or install gcc or clang\n")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_cli_build_fmu(tmp_path) -> None:
     out = tmp_path / "plant.fmu"
     proc = _cli("build-fmu", "--out", str(out))
@@ -104,9 +138,9 @@ def test_cli_build_fmu(tmp_path) -> None:
 def test_cli_missing_compiler(tmp_path) -> None:
     env = {**os.environ, "CC": "/nonexistent/cc", "XDG_CACHE_HOME": str(tmp_path / "empty-cache")}
     proc = _cli("build-fmu", "--out", str(tmp_path / "x.fmu"), env=env)
-    assert proc.returncode == 1
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and "compiler" in lines[0] and "Traceback" not in proc.stderr
+    assert proc.returncode == 2
+    assert proc.stderr == ("uavform: error: no C compiler found: CC = '/nonexistent/cc' is not a program; "
+                           "set CC or install gcc or clang\n")
     assert not (tmp_path / "x.fmu").exists()
 
 
