@@ -253,7 +253,7 @@ def _run(args: argparse.Namespace) -> int:
     from uavform.orchestrator.results import RunDirectoryError
     from uavform.orchestrator.run import run_scenario
     from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
-    from uavform.plant.fmu_build import FmuBuildError
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
     overrides = {}
     for item in args.overrides:
@@ -282,6 +282,8 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
     except RunDirectoryError as exc:
         return _fail(f"--out {exc}", EXIT_USAGE)
+    except BuildHostError as exc:  # no usable compiler, unsupported platform: fix the host
+        return _fail(str(exc), EXIT_USAGE)
     except (SynthesisError, FmuBuildError) as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_FAILED)
     if not args.quiet and outcome.verdict is not None:

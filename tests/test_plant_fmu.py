@@ -128,6 +128,14 @@ def test_cli_check_fmu_without_compiler(tmp_path, monkeypatch, cli) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
+def test_cli_run_without_compiler(tmp_path, monkeypatch, cli) -> None:
+    """A host problem, not a failed run: exit 2 with the one line, no run directory left."""
+    monkeypatch.setenv("CC", "false")
+    code, out, err = cli("run", "--set", "run.duration=1", "--quiet", "--out", str(tmp_path))
+    assert code == 2 and err.count("\n") == 1 and "C compiler 'false' does not work" in err
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_cli_build_fmu(tmp_path) -> None:
     out = tmp_path / "plant.fmu"
     proc = _cli("build-fmu", "--out", str(out))
