@@ -84,7 +84,7 @@ from uavform.comms.records import (
     latency_stats,
 )
 from uavform.comms.signing import Rejection, key_fingerprint, link_id, new_key
-from uavform.comms.tlog import TlogWriter
+from uavform.comms.tlog import TlogWriter, receiver_tlogs
 
 __all__ = ["CommsNetwork", "NodeLike", "receive_buffer_bytes"]
 
@@ -195,8 +195,11 @@ class CommsNetwork:
         The 32-byte secret key; default: a fresh random one (:func:`uavform.comms.signing.new_key`),
         held in memory only. Give one only for byte-identical ``.tlog`` files: whoever knows it
         can sign packets.
-    tlog_path:
-        Where to write the .tlog of every datagram that crossed a socket, or None.
+    tlog_dir:
+        A directory (created if absent) for one .tlog per receiving node,
+        ``<tlog_dir>/<label>.tlog`` (``uav3.tlog``, ``leader1.tlog`` if a leader received
+        anything): every datagram that crossed a socket to that node, in delivery order
+        (:mod:`uavform.comms.tlog`); or None for no logs.
     stale_policy, stale_timeout:
         ``"hold"`` or ``"drop"`` (after ``stale_timeout`` s), see :mod:`uavform.comms.neighbours`.
     trace:
@@ -222,7 +225,7 @@ class CommsNetwork:
         heartbeat_hz: float = 1.0,
         signing: bool = True,
         key: bytes | None = None,
-        tlog_path: str | os.PathLike[str] | None = None,
+        tlog_dir: str | os.PathLike[str] | None = None,
         stale_policy: str = "hold",
         stale_timeout: float = 0.5,
         trace: bool = False,
@@ -296,7 +299,7 @@ class CommsNetwork:
         known = [n.system_id for n in self.nodes]
         self._mav: dict[NodeId, MavlinkNode] = {}
         self._tables: dict[NodeId, NeighbourTable] = {}
-        self._tlog: TlogWriter | None = None
+        self._tlogs: dict[MavlinkNode, TlogWriter] = {}  # per receiving node
         self._closed = True  # until construction succeeds
         try:
             for n in self.nodes:
@@ -336,8 +339,8 @@ class CommsNetwork:
             self._selector = selectors.DefaultSelector()
             for m in self._mav.values():
                 self._selector.register(m, selectors.EVENT_READ, m)
-            if tlog_path is not None:
-                self._tlog = TlogWriter(tlog_path)
+            if tlog_dir is not None:
+                self._tlogs = receiver_tlogs(tlog_dir, {self._mav[n]: n.label for n in self.nodes if self._in_links[n]})
         except BaseException:
             self.close()
             raise
@@ -471,7 +474,7 @@ class CommsNetwork:
         if t < self._last_deliver - _TIME_TOL:
             raise ValueError(f"deliver: time went backwards ({t} s after {self._last_deliver} s)")
         self._last_deliver = t
-        queue, tlog, trace = self._queue, self._tlog, self._trace
+        queue, tlogs, trace = self._queue, self._tlogs, self._trace
         lost_before = self._lost_by_os
         # First, whatever is readable (foreign traffic, or late datagrams) since the last call,
         # at most one receive queue's worth per socket: it must not take the room of the
@@ -493,8 +496,8 @@ class CommsNetwork:
             receiver = link.receiver_mav
             link.sender_mav.send(data, receiver.address)
             sent += 1
-            if tlog is not None:
-                tlog.write(t_arrival, data)
+            if tlogs:
+                tlogs[receiver].write(t_arrival, data)
             link.delivered += 1
             link.delivered_by_type[msg_type] += 1
             if first:
@@ -616,7 +619,7 @@ class CommsNetwork:
 
     # ------------------------------------------------------------------ closing
     def close(self) -> None:
-        """Close every socket and the tlog (idempotent); records stay readable. Logs a warning
+        """Close every socket and the tlogs (idempotent); records stay readable. Logs a warning
         with the total when genuine datagrams were lost by the OS."""
         if not self._closed and getattr(self, "_lost_by_os", 0):
             logger.warning("%d genuine datagram(s) were lost by the OS during this network's run (lost_by_os "
@@ -627,8 +630,8 @@ class CommsNetwork:
             selector.close()
         for m in self._mav.values():
             m.close()
-        if self._tlog is not None:
-            self._tlog.close()
+        for tlog in self._tlogs.values():
+            tlog.close()
 
     def __enter__(self) -> CommsNetwork:
         return self

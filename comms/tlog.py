@@ -7,6 +7,13 @@ SIMULATION delivery time on a fixed epoch: simulation time 0 = 2015-01-01T00:00:
 MAVLink signing epoch, :data:`uavform.comms.signing.MAVLINK_EPOCH_UNIX_S`), so the same seed gives a
 byte-identical file. As ``mavutil`` does when it writes logs, the two low bits of the
 timestamp are cleared (``mavutil`` reads them as a link number).
+
+One log per receiver (:func:`receiver_tlogs`, what :class:`uavform.comms.network.CommsNetwork`
+writes with ``tlog_dir``): ``<label>.tlog`` holds what that node received. MAVLink sequence
+numbers count per sender and link (:mod:`uavform.comms.node`), so in one receiver's log each
+sender's seq runs 0, 1, 2, ... and a gap is a packet the link lost: ``mavloss.py`` then
+reports the emulated loss. (One log of every link would interleave several seq streams of the
+same sender, which tools read as ~99 % loss.)
 """
 
 from __future__ import annotations
@@ -14,16 +21,19 @@ from __future__ import annotations
 import logging
 import os
 import struct
+from collections.abc import Hashable, Mapping
 from pathlib import Path
 from types import TracebackType
+from typing import TypeVar
 
 from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
 
-__all__ = ["TlogWriter", "tlog_timestamp_us"]
+__all__ = ["TlogWriter", "receiver_tlogs", "tlog_timestamp_us"]
 
 logger = logging.getLogger(__name__)
 
 _STAMP = struct.Struct(">Q")
+_K = TypeVar("_K", bound=Hashable)
 
 
 def tlog_timestamp_us(t: float) -> int:
@@ -58,3 +68,24 @@ class TlogWriter:
         self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
     ) -> None:
         self.close()
+
+
+def receiver_tlogs(directory: str | os.PathLike[str], labels: Mapping[_K, str]) -> dict[_K, TlogWriter]:
+    """One new ``<directory>/<label>.tlog`` per key of ``labels`` (the directory is created if
+    absent); on an error the logs already opened are closed. ValueError for a label that is
+    not a plain file name or appears twice."""
+    folder = Path(directory)
+    names = list(labels.values())
+    for label in names:
+        if not label or label != Path(label).name or label in (".", "..") or names.count(label) > 1:
+            raise ValueError(f"tlog labels must be distinct plain file names, got {label!r}")
+    folder.mkdir(parents=True, exist_ok=True)
+    writers: dict[_K, TlogWriter] = {}
+    try:
+        for key, label in labels.items():
+            writers[key] = TlogWriter(folder / f"{label}.tlog")
+    except BaseException:
+        for w in writers.values():
+            w.close()
+        raise
+    return writers

@@ -3,7 +3,8 @@
 ``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
 formation with :func:`uavform.orchestrator.master.fly` over the MAVLink network, and writes the run
 directory (:mod:`uavform.orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
-``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, ``comms.tlog`` and the figures.
+``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, ``tlogs/<node>.tlog`` (what each
+receiving node received) and the figures.
 """
 
 from __future__ import annotations
@@ -144,7 +145,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     try:
         Kr, Kc, gains_info = flight_gains(scenario, graph)
         fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
-        network = CommsNetwork(**scenario.network_kwargs(), tlog_path=run_dir.path / "comms.tlog")
+        network = CommsNetwork(**scenario.network_kwargs(), tlog_dir=run_dir.path / "tlogs")
     except BaseException:
         run_dir.abandon()
         raise

@@ -180,10 +180,10 @@ RICH = LinkImpairment(
 KEY = bytes(range(32))  # explicit: byte-identical .tlog files (random keys: tests/test_security_key.py)
 
 
-def fingerprint_of_run(seed: int, tlog: Path) -> tuple[object, ...]:
+def fingerprint_of_run(seed: int, tlogs: Path) -> tuple[object, ...]:
     views: list[tuple[object, ...]] = []
     with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=seed, impairment=RICH,
-                      tlog_path=tlog, trace=True, key=KEY) as net:
+                      tlog_dir=tlogs, trace=True, key=KEY) as net:
 
         def look(k: int, t: float) -> None:
             for i in range(1, 7):
@@ -193,19 +193,21 @@ def fingerprint_of_run(seed: int, tlog: Path) -> tuple[object, ...]:
         run(net, 300, look)
         rec = net.records()
         events = list(net.events)
-    return events, rec.link_rows(), rec.node_rows(), views, tlog.read_bytes()
+    logs = sorted(tlogs.glob("*.tlog"))
+    assert [p.name for p in logs] == [f"uav{i}.tlog" for i in range(1, 7)]  # every UAV receives
+    return events, rec.link_rows(), rec.node_rows(), views, b"".join(p.read_bytes() for p in logs)
 
 
 def test_same_seed_same_network_different_seed_different(tmp_path: Path) -> None:
-    a = fingerprint_of_run(42, tmp_path / "a.tlog")
-    b = fingerprint_of_run(42, tmp_path / "b.tlog")
-    c = fingerprint_of_run(43, tmp_path / "c.tlog")
+    a = fingerprint_of_run(42, tmp_path / "a")
+    b = fingerprint_of_run(42, tmp_path / "b")
+    c = fingerprint_of_run(43, tmp_path / "c")
     events, link_rows, node_rows, views, tlog = a
     assert any(e[0] == "lost_bernoulli" for e in events) and any(e[0] == "lost_outage" for e in events)
     assert any(r["duplicated"] for r in link_rows) and any(r["rejected_replay"] for r in link_rows)
     assert a[0] == b[0]  # same sequence of deliveries and drops
     assert a[1] == b[1] and a[2] == b[2] and a[3] == b[3]
-    assert a[4] == b[4] and len(tlog) > 10_000  # byte-identical tlog
+    assert a[4] == b[4] and len(tlog) > 10_000  # byte-identical tlogs
     assert c[0] != a[0] and c[4] != a[4]
 
 

@@ -67,11 +67,11 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
     # Capture genuine traffic: a first run's .tlog. The same seed and the same explicit key give
     # the same bytes, so its packets are exactly those of the run attacked below (with the
     # default random key they would all be bad signatures: tests/test_security_live.py).
-    tlog = tmp_path / "capture.tlog"
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, tlog_path=tlog, key=KEY) as net:
+    tlogs = tmp_path / "capture"
+    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, tlog_dir=tlogs, key=KEY) as net:
         for k in range(20):
             publish_all(net, k)
-    packets = captured_packets(tlog)
+    packets = captured_packets(tlogs / "uav1.tlog") + captured_packets(tlogs / "uav5.tlog")
     to_uav1 = [p for p in packets if p[5] == 2 and p[-13] == 1 and p[7] == 32]  # uav2 -> uav1 states
     to_uav5 = [p for p in packets if p[5] == 2 and p[-13] == 5 and p[7] == 32]  # uav2 -> uav5 states
     assert len(to_uav1) == len(to_uav5) == 20

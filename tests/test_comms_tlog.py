@@ -1,4 +1,4 @@
-"""The .tlog of a run opens with standard MAVLink tools and agrees with the records."""
+"""The per-receiver .tlog files open with standard MAVLink tools and agree with the records."""
 
 from __future__ import annotations
 
@@ -12,32 +12,37 @@ from pymavlink import mavutil
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
-from uavform.comms.tlog import TlogWriter, tlog_timestamp_us
+from uavform.comms.tlog import TlogWriter, receiver_tlogs, tlog_timestamp_us
 
 EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 LEADERS = {1: 1, 2: 2}
 H = 0.01
 
 
-def read_tlog(path: Path) -> tuple[Counter[str], list[float], list[int]]:
+def read_tlog(path: Path) -> tuple[Counter[str], list[float], set[int], set[int]]:
+    """Message counts, timestamps (Unix s), source systems and signing link ids of a .tlog."""
     log = mavutil.mavlink_connection(str(path))
     counts: Counter[str] = Counter()
     stamps: list[float] = []
-    systems: list[int] = []
+    systems: set[int] = set()
+    link_ids: set[int] = set()
     while (msg := log.recv_match()) is not None:
         counts[msg.get_type()] += 1
         stamps.append(msg._timestamp)
-        systems.append(msg.get_srcSystem())
+        systems.add(msg.get_srcSystem())
+        buf = msg.get_msgbuf()
+        if buf[2] & 1:  # MAVLink 2 incompat flags: signed; the link id opens the 13-byte block
+            link_ids.add(buf[-13])
     log.close()
-    return counts, stamps, systems
+    return counts, stamps, systems, link_ids
 
 
 @pytest.mark.parametrize("signing", [True, False])
-def test_tlog_counts_match_records(tmp_path: Path, signing: bool) -> None:
-    path = tmp_path / "run.tlog"
+def test_each_receiver_logs_what_it_received(tmp_path: Path, signing: bool) -> None:
+    tlogs = tmp_path / "tlogs"
     impairment = LinkImpairment(delay=0.02, jitter=0.005, loss=0.1, duplicate=0.05)
     with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=8, impairment=impairment,
-                      signing=signing, tlog_path=path) as net:
+                      signing=signing, tlog_dir=tlogs) as net:
         for k in range(250):
             t = k * H
             for i in range(1, 7):
@@ -46,19 +51,37 @@ def test_tlog_counts_match_records(tmp_path: Path, signing: bool) -> None:
                 net.publish_leader_state(t, leader, (t, 0.2 * t), (1.0, 0.2))
             net.deliver(t)
         rec = net.records()
-    counts, stamps, systems = read_tlog(path)
-    delivered = Counter()
-    for link in rec.links:
-        delivered.update(link.delivered_by_type)
-    assert +delivered == counts  # per message type, duplicates included
-    assert set(counts) == {"HEARTBEAT", "LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED"}
-    assert sum(counts.values()) == sum(link.delivered for link in rec.links)
-    assert "BAD_DATA" not in counts
-    # Timestamps: simulation delivery time on the 2015-01-01 epoch, in order.
-    assert stamps == sorted(stamps)
-    assert 0.02 - 1e-5 <= stamps[0] - MAVLINK_EPOCH_UNIX_S < 0.04  # delay 20 ms + jitter
-    assert stamps[-1] - MAVLINK_EPOCH_UNIX_S <= 2.49 + 0.02 + 0.005 * 6
-    assert set(systems) == {1, 2, 254, 253}  # only UAVs 1, 2 and the leaders (255 - k) send
+        senders = {i: {s.system_id for s in net.senders_of(i)} for i in range(1, 7)}
+    # One log per receiving node: the six UAVs; the leaders receive nothing.
+    assert sorted(p.name for p in tlogs.iterdir()) == [f"uav{i}.tlog" for i in range(1, 7)]
+    first, last, total = [], [], 0
+    for i in range(1, 7):
+        counts, stamps, systems, link_ids = read_tlog(tlogs / f"uav{i}.tlog")
+        delivered: Counter[str] = Counter()
+        for link in rec.links:
+            if link.receiver == f"uav{i}":
+                delivered.update(link.delivered_by_type)
+        assert +delivered == counts, f"uav{i}"  # per message type, duplicates included
+        assert "BAD_DATA" not in counts
+        assert systems == senders[i]  # only its own senders (uav1: UAV 2 and leader 1 = 254)
+        assert link_ids == ({i} if signing else set())  # every packet signed for the link into uav i
+        assert stamps == sorted(stamps)  # simulation delivery time on the 2015-01-01 epoch, in order
+        first.append(stamps[0])
+        last.append(stamps[-1])
+        total += sum(counts.values())
+    assert senders[1] == {2, 254} and senders[3] == {1}
+    assert total == sum(link.delivered for link in rec.links)
+    assert 0.02 - 1e-5 <= min(first) - MAVLINK_EPOCH_UNIX_S < 0.04  # delay 20 ms + jitter
+    assert max(last) - MAVLINK_EPOCH_UNIX_S <= 2.49 + 0.02 + 0.005 * 6
+
+
+def test_receiver_logs_refuse_labels_that_are_not_file_names(tmp_path: Path) -> None:
+    for bad in ("", "../uav1", "a/b", ".."):
+        with pytest.raises(ValueError, match="plain file names"):
+            receiver_tlogs(tmp_path, {1: bad})
+    with pytest.raises(ValueError, match="distinct"):
+        receiver_tlogs(tmp_path, {1: "uav1", 2: "uav1"})
+    assert not any(tmp_path.iterdir())
 
 
 def test_writer_format(tmp_path: Path) -> None:

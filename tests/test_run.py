@@ -13,7 +13,8 @@ import pytest
 
 from uavform.orchestrator.cli import main
 
-FILES = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "run.json", "comms.tlog",
+FILES = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "run.json",
+         *(f"tlogs/uav{i}.tlog" for i in range(1, 7)),
          "fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
 
 
@@ -44,8 +45,9 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
         assert (a / name).is_file() and (b / name).is_file(), name
     for name in ("trajectories.csv", "comms.csv", "summary.csv"):
         assert sha(a / name) == sha(b / name), name
-    # A fresh random signing key per run: the .tlog's signatures differ (identical only with comms.key).
-    assert sha(a / "comms.tlog") != sha(b / "comms.tlog")
+    # A fresh random signing key per run: the .tlogs' signatures differ (identical only with comms.key).
+    assert sha(a / "tlogs" / "uav1.tlog") != sha(b / "tlogs" / "uav1.tlog")
+    assert sorted(p.name for p in (a / "tlogs").iterdir()) == [f"uav{i}.tlog" for i in range(1, 7)]
     traj = pd.read_csv(a / "trajectories.csv")
     assert traj["time"].max() == pytest.approx(3.0) and sorted(traj["uav"].unique()) == [1, 2, 3, 4, 5, 6]
     meta = json.loads((a / "run.json").read_text())

@@ -121,11 +121,11 @@ def test_without_signing_absurd_and_future_states_are_rejected_too(rogue: socket
 def test_preplayed_tlog_of_a_run_with_the_same_explicit_key_is_rejected(rogue: socket.socket, tmp_path: Path) -> None:
     """With a known key (comms.key in a public scenario) an earlier run's .tlog is valid traffic;
     sent ahead of its time it is still refused: only packets at most one period ahead could pass."""
-    tlog = tmp_path / "earlier.tlog"
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=3, key=KEY, tlog_path=tlog) as net:
+    tlogs = tmp_path / "earlier"
+    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=3, key=KEY, tlog_dir=tlogs) as net:
         for k in range(80):
             publish_all(net, k)
-    log = mavutil.mavlink_connection(str(tlog))
+    log = mavutil.mavlink_connection(str(tlogs / "uav1.tlog"))  # what UAV 1 received
     packets = []
     while (m := log.recv_match()) is not None:
         packets.append((m._timestamp - 1_420_070_400, bytes(m.get_msgbuf())))

@@ -29,8 +29,8 @@ def test_leader_ids_count_down_from_254() -> None:
 def test_150_uavs_and_two_leaders_fly_on_distinct_ids(tmp_path: Path) -> None:
     n = 150
     edges = [(i, i - 1) for i in range(2, n + 1)] + [(1, n)]  # a ring: i <- i - 1
-    tlog = tmp_path / "big.tlog"
-    with CommsNetwork(range(1, n + 1), edges, {1: 1, 76: 2}, seed=0, tlog_path=tlog) as net:
+    tlogs = tmp_path / "big"
+    with CommsNetwork(range(1, n + 1), edges, {1: 1, 76: 2}, seed=0, tlog_dir=tlogs) as net:
         ids = [node.system_id for node in net.nodes]
         assert len(set(ids)) == len(ids) == n + 2 and max(ids) == 254
         for k in range(3):
@@ -44,12 +44,14 @@ def test_150_uavs_and_two_leaders_fly_on_distinct_ids(tmp_path: Path) -> None:
         assert set(net.view(150, t)) == {NodeId.uav(149)}
         rec = net.records()
     assert all(link.accepted == link.sent == 4 for link in rec.links)  # 3 states + 1 heartbeat
-    log = mavutil.mavlink_connection(str(tlog))
+    assert len(list(tlogs.glob("*.tlog"))) == n  # one per receiving node: every UAV, no leader
     gcs = set()
-    while (m := log.recv_match(type="HEARTBEAT")) is not None:
-        if m.type == mavlink.MAV_TYPE_GCS:
-            gcs.add((m.get_srcSystem(), m.get_srcComponent()))
-    log.close()
+    for tlog in ("uav1.tlog", "uav76.tlog"):  # the two UAVs that receive a leader
+        log = mavutil.mavlink_connection(str(tlogs / tlog))
+        while (m := log.recv_match(type="HEARTBEAT")) is not None:
+            if m.type == mavlink.MAV_TYPE_GCS:
+                gcs.add((m.get_srcSystem(), m.get_srcComponent()))
+        log.close()
     assert gcs == {(254, 190), (253, 190)}
 
 

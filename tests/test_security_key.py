@@ -43,13 +43,15 @@ def fly(net: CommsNetwork, steps: int) -> list[tuple[object, ...]]:
     return views
 
 
-def run(seed: int, tlog: Path, key: bytes | None = None) -> tuple[object, ...]:
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=seed, impairment=RICH, key=key, tlog_path=tlog,
+def run(seed: int, tlogs: Path, key: bytes | None = None) -> tuple[object, ...]:
+    """The run's fingerprint; its last item: every receiver's .tlog, concatenated in name order."""
+    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=seed, impairment=RICH, key=key, tlog_dir=tlogs,
                       trace=True) as net:
         views = fly(net, 300)
         rec = net.records()
         events = list(net.events)
-    return net.key_fingerprint, events, rec.link_rows(), rec.node_rows(), views, tlog.read_bytes()
+    data = b"".join(p.read_bytes() for p in sorted(tlogs.glob("*.tlog")))
+    return net.key_fingerprint, events, rec.link_rows(), rec.node_rows(), views, data
 
 
 def tlog_packets(data: bytes) -> list[tuple[int, bytes]]:
@@ -75,8 +77,8 @@ def test_default_key_is_fresh_per_network_and_not_the_seed_derived_one() -> None
 
 def test_same_seed_same_records_and_views_with_random_keys(tmp_path: Path) -> None:
     """Signatures do not change dynamics: only the key fingerprint and the signature bytes differ."""
-    a = run(42, tmp_path / "a.tlog")
-    b = run(42, tmp_path / "b.tlog")
+    a = run(42, tmp_path / "a")
+    b = run(42, tmp_path / "b")
     assert a[0] != b[0]  # two random keys
     events, link_rows, node_rows = a[1:4]
     assert any(e[0] == "lost_bernoulli" for e in events) and any(r["rejected_replay"] for r in link_rows)
@@ -93,9 +95,9 @@ def test_same_seed_same_records_and_views_with_random_keys(tmp_path: Path) -> No
 
 def test_explicit_key_gives_a_byte_identical_tlog(tmp_path: Path) -> None:
     key = bytes(range(KEY_LEN))
-    a = run(42, tmp_path / "a.tlog", key)
-    b = run(42, tmp_path / "b.tlog", key)
+    a = run(42, tmp_path / "a", key)
+    b = run(42, tmp_path / "b", key)
     assert a[0] == b[0] == key_fingerprint(key)
     assert a[5] == b[5]
-    c = run(42, tmp_path / "c.tlog")  # random key: same records, other bytes
+    c = run(42, tmp_path / "c")  # random key: same records, other bytes
     assert c[1:5] == a[1:5] and c[5] != a[5]

@@ -92,7 +92,7 @@ def preplayed(tlog: Path, start: float, end: float) -> list[bytes]:
 @pytest.mark.slow
 def test_forged_and_preplayed_packets_from_a_local_process_do_not_change_a_live_run(short_run, tmp_path: Path) -> None:
     # The earlier run: the session's short run of the paper's scenario, seed 0 like the runs below.
-    earlier = preplayed(short_run.path / "comms.tlog", 5.005, 5.105)
+    earlier = [p for tlog in sorted((short_run.path / "tlogs").glob("*.tlog")) for p in preplayed(tlog, 5.005, 5.105)]
     assert len(earlier) == 8 * 10  # 8 links, 10 samples each
     attack = forged_far_future(seed_derived_key(0)) + earlier
     reference, attacked = uavform(tmp_path / "reference"), uavform(tmp_path / "attacked")
