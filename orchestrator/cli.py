@@ -83,8 +83,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run = commands.add_parser(
         "run", help="fly a scenario: FMUs, formation controllers and MAVLink links in lockstep",
         description="Fly the formation of a scenario (default: the paper's) in lockstep "
-        "co-simulation and write a new run directory with CSV results, run.json, the .tlog "
-        "and the paper's figures. Exit code 0 when the flight completed and converged (the "
+        "co-simulation and write a new run directory with CSV results, run.json, MAVLink "
+        "telemetry logs (tlogs/<node>.tlog, gcs.tlog) and the paper's figures. Exit code 0 when the flight completed and converged (the "
         "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
         "it diverged or did not converge, 130 when interrupted, 2 on bad input.",
     )
@@ -94,7 +94,8 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", default=None, help="directory that receives the run directory (default: results/)")
     run.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")
     run.add_argument("--mavlink-out", default=None, metavar="HOST:PORT",
-                     help="mirror the UAVs' HEARTBEAT and LOCAL_POSITION_NED live to this UDP address")
+                     help="send the ground-station stream (gcs.tlog: every UAV's HEARTBEAT, origin, home, "
+                     "positions and attitude) live to this UDP address")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     run.add_argument("--keep-partial", action="store_true",
                      help="keep stale partial run directories left by processes that are gone "

@@ -1,9 +1,11 @@
 """Real-time mode: pacing the lockstep loop to the wall clock and mirroring the flight to an
 external MAVLink tool (``uavform run --realtime --mavlink-out HOST:PORT``).
 
-The mirror sends, unsigned, every UAV's HEARTBEAT (1 Hz) and LOCAL_POSITION_NED (NED, at
-``rate_hz``) from system id = UAV number, as a vehicle would to a ground station; it is an
-output only and never feeds the controllers.
+The mirror sends the ground-station stream (:mod:`uavform.comms.ground_station`: every UAV's
+HEARTBEAT, GPS_GLOBAL_ORIGIN, HOME_POSITION, LOCAL_POSITION_NED, GLOBAL_POSITION_INT and
+ATTITUDE, unsigned, from system id = UAV number), byte for byte and in the order of the run's
+``gcs.tlog``, one packet per UDP datagram, as the flight produces it (paced to the wall clock
+with ``--realtime``). It is an output only and never feeds the controllers.
 """
 
 from __future__ import annotations
@@ -13,12 +15,6 @@ import logging
 import re
 import socket
 import time
-from collections.abc import Mapping, Sequence
-
-import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
-
-from uavform.comms.messages import NodeId, heartbeat_message, uav_state_message
 
 __all__ = ["MavlinkMirror", "WallClockPacer", "parse_host_port", "resolve_destination"]
 
@@ -117,40 +113,29 @@ class WallClockPacer:
 
 
 class MavlinkMirror:
-    """Mirror of the UAVs' states to ``(host, port)`` over UDP (MAVLink 2, unsigned).
+    """A live UDP destination ``(host, port)`` for the ground-station stream (a
+    :class:`uavform.comms.ground_station.PacketSink`): each packet is one datagram.
 
     ``host`` is resolved once, here (:func:`resolve_destination`: IPv4, unicast), and every
-    packet goes to the resolved address: no name lookup per packet. ``rate_hz`` (Hz, simulation
-    time) is the LOCAL_POSITION_NED rate, in (0, 1000]. ValueError for a bad destination or rate.
+    packet goes to the resolved address: no name lookup per packet. ValueError for a bad
+    destination. A send that fails (nobody listening, a full queue) is logged at debug level
+    and skipped: an absent ground station must not stop the flight.
     """
 
-    def __init__(self, host: str, port: int, uav_ids: Sequence[int], rate_hz: float = 20.0) -> None:
-        if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) \
-                or not 0.0 < rate_hz <= 1000.0:
-            raise ValueError(f"MavlinkMirror: rate_hz must be in (0, 1000] Hz, got {rate_hz!r}")
+    def __init__(self, host: str, port: int) -> None:
         self.address = resolve_destination(host, port)
-        self.period = 1.0 / rate_hz
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.encoders = {i: mavlink.MAVLink(None, srcSystem=i, srcComponent=1) for i in uav_ids}
-        for enc in self.encoders.values():
-            enc.robust_parsing = True
-        self._next_state = 0.0
-        self._next_heartbeat = 0.0
+        self.packets = 0
+        """Datagrams handed to the OS so far."""
 
-    def publish(self, t: float, states: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> None:
-        """Send what is due at simulation time ``t`` (s); ``states``: UAV -> (position, velocity) ENU."""
-        packets = []
-        if t + 1e-9 >= self._next_heartbeat:
-            self._next_heartbeat += 1.0
-            packets += [(i, heartbeat_message(NodeId.uav(i))) for i in states]
-        if t + 1e-9 >= self._next_state:
-            self._next_state += self.period
-            packets += [(i, uav_state_message(t, p, v)) for i, (p, v) in states.items()]
-        for i, msg in packets:
-            try:
-                self.sock.sendto(msg.pack(self.encoders[i]), self.address)
-            except OSError as exc:  # an absent listener must not stop the flight
-                log.debug("mavlink-out: %s", exc)
+    def write(self, t: float, packet: bytes) -> None:
+        """Send one packet of simulation time ``t`` (s) now."""
+        try:
+            self.sock.sendto(packet, self.address)
+            self.packets += 1
+        except OSError as exc:  # an absent listener must not stop the flight
+            log.debug("mavlink-out at t = %.3f s: %s", t, exc)
 
     def close(self) -> None:
+        """Close the socket (idempotent)."""
         self.sock.close()

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -85,7 +85,7 @@ def fly(
     log_sink: Callable[[list[list[float]]], None] | None = None,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
-    mirror: Callable[[float, dict[int, tuple[np.ndarray, np.ndarray]]], None] | None = None,
+    mirror: Callable[[float, Callable[[Sequence[str]], dict[int, np.ndarray]]], None] | None = None,
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -100,7 +100,9 @@ def fly(
     ``timers``, if given, accumulates wall time (s) per phase: ``plant`` (FMU get/set/step),
     ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``.
     ``on_step(t)`` is called after every step (progress bars, real-time pacing);
-    ``mirror(t, states)`` receives every UAV's (position, velocity) ENU (live MAVLink output).
+    ``mirror(t, read)`` is called at every step after the delivery (the ground-station stream:
+    ``gcs.tlog`` and live MAVLink output); ``read(names)`` returns every UAV's FMU outputs
+    ``names`` at ``t`` (UAV -> array; SI, ENU world frame, FLU body rates), read only if called.
     ``log_sink(rows)``, if given, receives every logged step's rows instead of the returned log.
     """
     n = plan.dimension
@@ -128,6 +130,10 @@ def fly(
     # The plan in 3-D, looked up once: each UAV's leader and offset (n = 2: at zero height).
     group = {i: plan.groups[i - 1] - 1 for i in uav_ids}
     offset = {i: np.array([*plan.offset(i), 0.0][:3]) for i in uav_ids}
+
+    def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
+        return {i: uavs[i].get(names) for i in uav_ids}
+
     try:
         for k in range(n_steps + 1):
             t = k * step
@@ -141,7 +147,7 @@ def fly(
                 network.publish_leader_state(t, number, p, v)
             network.deliver(t)  # 2. links
             if mirror is not None:
-                mirror(t, {i: (Y[i][0:3], Y[i][3:6]) for i in uav_ids})
+                mirror(t, read_outputs)
             t2 = now()
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received

@@ -3,8 +3,11 @@
 ``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
 formation with :func:`uavform.orchestrator.master.fly` over the MAVLink network, and writes the run
 directory (:mod:`uavform.orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
-``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, ``tlogs/<node>.tlog`` (what each
-receiving node received) and the figures.
+``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, the figures, and two kinds of
+MAVLink telemetry logs: ``tlogs/<node>.tlog``, what each receiving node of the formation's
+network received (:class:`uavform.comms.network.CommsNetwork`), and ``gcs.tlog``, the
+ground-station stream of every UAV (:mod:`uavform.comms.ground_station`; the same packets go
+live to ``--mavlink-out``).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import hashlib
 import logging
 import platform
 import time
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -24,7 +27,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from uavform.comms.ground_station import DEFAULT_ORIGIN, GeoOrigin, GroundStationStream, PacketSink
 from uavform.comms.network import CommsNetwork
+from uavform.comms.tlog import TlogWriter
 from uavform.controller.certificate import PAPER_KC, PAPER_KR
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
@@ -49,11 +54,11 @@ from uavform.plant.fmu_build import build_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
-__all__ = ["RunOutcome", "flight_gains", "run_scenario"]
+__all__ = ["RunOutcome", "flight_gains", "open_ground_station", "run_scenario"]
 
 log = logging.getLogger(__name__)
 
-PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "clarabel", "matplotlib")
+PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "pymap3d", "clarabel", "matplotlib")
 
 
 @dataclass(frozen=True)
@@ -128,9 +133,9 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                  mavlink_out: tuple[str, int] | None = None, keep_partial: bool = False) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
 
-    ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving a
-    live MAVLink mirror of the UAVs' states; ``keep_partial``: keep (only report) stale partial
-    run directories of processes that are gone, instead of removing them.
+    ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving the
+    ground-station stream live (the packets of ``gcs.tlog``); ``keep_partial``: keep (only
+    report) stale partial run directories of processes that are gone, instead of removing them.
 
     Nothing a flight produced is ever deleted. The flight streams its log into
     ``<out_root>/.<name>.partial``; once it has ended (completed, diverged or interrupted) the
@@ -155,7 +160,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     plant_parameters = scenario.plant_parameters()
     writer = TrajectoryWriter(run_dir.path / "trajectories.csv")
     bar = None
-    mirror = None
+    ground = None
     flight, records, flight_wall = None, None, float("nan")
     try:
         if progress:
@@ -164,7 +169,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             bar = tqdm(total=int(round(scenario.run.duration / scenario.run.step)), unit="step",
                        desc=f"{scenario.name}", leave=False)
         pacer = WallClockPacer() if realtime else None
-        mirror = MavlinkMirror(*mavlink_out, range(1, graph.N + 1)) if mavlink_out else None
+        ground = open_ground_station(run_dir.path / "gcs.tlog", range(1, graph.N + 1), mavlink_out,
+                                     origin=DEFAULT_ORIGIN)
 
         def after_step(t: float) -> None:
             if bar is not None:
@@ -178,7 +184,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                          duration=scenario.run.duration, step=scenario.run.step,
                          altitude=scenario.run.altitude, plant_parameters=plant_parameters,
                          max_distance=scenario.run.max_distance, on_step=after_step,
-                         mirror=mirror.publish if mirror is not None else None, log_sink=writer)
+                         mirror=ground.publish, log_sink=writer)
             flight_wall = time.perf_counter() - started
             records = net.records()
     except BaseException:
@@ -192,8 +198,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     finally:
         if bar is not None:
             bar.close()
-        if mirror is not None:
-            mirror.close()
+        if ground is not None:
+            ground.close()
 
     meta: dict[str, Any] = {
         "scenario": _plain(scenario),
@@ -244,6 +250,21 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             run_dir.write_json("run.json", {**meta, "files_missing": pending})
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flight.status, flight.message, summary, judged, tuple(pending))
+
+
+def open_ground_station(path: Path, uav_ids: Iterable[int], mavlink_out: tuple[str, int] | None,
+                        origin: GeoOrigin = DEFAULT_ORIGIN) -> GroundStationStream:
+    """The ground-station stream of a run around ``origin``: to the new ``.tlog`` ``path`` and,
+    with ``mavlink_out`` = (host, port), live to that UDP address, the same packets in the
+    same order (:mod:`uavform.comms.ground_station`). ValueError for a bad destination."""
+    sinks: list[PacketSink] = [MavlinkMirror(*mavlink_out)] if mavlink_out else []
+    try:
+        sinks.insert(0, TlogWriter(path))
+        return GroundStationStream(uav_ids, sinks, origin=origin)
+    except BaseException:
+        for sink in sinks:
+            sink.close()
+        raise
 
 
 #: Columns of ``leaders.csv`` (s, leader number, m and m/s in the ENU world frame).

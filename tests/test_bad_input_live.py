@@ -11,9 +11,10 @@ import signal
 import socket
 from pathlib import Path
 
-import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mavlink
 
+from uavform.comms.messages import NodeId, heartbeat_message
 from uavform.orchestrator.live import MavlinkMirror, parse_host_port
 
 BAD = [
@@ -60,26 +61,26 @@ def test_the_mirror_sends_to_the_resolved_address() -> None:
     listener.bind(("127.0.0.1", 0))
     listener.settimeout(2.0)
     port = listener.getsockname()[1]
-    mirror = MavlinkMirror("localhost", port, [1, 2])
+    mirror = MavlinkMirror("localhost", port)
+    packet = heartbeat_message(NodeId.uav(1)).pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1))
     try:
         assert mirror.address == ("127.0.0.1", port)  # resolved at construction, not per packet
-        mirror.publish(0.0, {1: (np.zeros(3), np.zeros(3)), 2: (np.ones(3), np.zeros(3))})
+        mirror.write(0.0, packet)
         data, sender = listener.recvfrom(512)
-        assert data[0] == 0xFD and sender[0] == "127.0.0.1"  # a MAVLink 2 packet
+        assert data == packet and sender[0] == "127.0.0.1" and mirror.packets == 1
     finally:
         mirror.close()
         listener.close()
 
 
-@pytest.mark.parametrize(("host", "port", "rate", "fragment"), [
-    ("no-such-host.invalid", 14550, 20.0, "cannot be resolved"),
-    ("255.255.255.255", 14550, 20.0, "broadcast"),
-    ("127.0.0.1", 0, 20.0, "1..65535"),
-    ("127.0.0.1", 14550, 0.0, "rate_hz"),
+@pytest.mark.parametrize(("host", "port", "fragment"), [
+    ("no-such-host.invalid", 14550, "cannot be resolved"),
+    ("255.255.255.255", 14550, "broadcast"),
+    ("127.0.0.1", 0, "1..65535"),
 ])
-def test_the_mirror_checks_its_arguments(host: str, port: int, rate: float, fragment: str) -> None:
+def test_the_mirror_checks_its_arguments(host: str, port: int, fragment: str) -> None:
     with pytest.raises(ValueError, match=fragment):
-        MavlinkMirror(host, port, [1], rate_hz=rate)
+        MavlinkMirror(host, port)
 
 
 def test_cli_rejects_a_bad_destination_and_writes_nothing(tmp_path: Path,

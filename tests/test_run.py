@@ -14,7 +14,7 @@ import pytest
 from uavform.orchestrator.cli import main
 
 FILES = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "run.json",
-         *(f"tlogs/uav{i}.tlog" for i in range(1, 7)),
+         "gcs.tlog", *(f"tlogs/uav{i}.tlog" for i in range(1, 7)),
          "fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
 
 
@@ -43,7 +43,7 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
     assert first.stdout.rstrip().endswith(f"): {a}") and len(first.stdout.splitlines()) == 1
     for name in FILES:
         assert (a / name).is_file() and (b / name).is_file(), name
-    for name in ("trajectories.csv", "comms.csv", "summary.csv"):
+    for name in ("trajectories.csv", "comms.csv", "summary.csv", "gcs.tlog"):  # gcs.tlog: unsigned
         assert sha(a / name) == sha(b / name), name
     # A fresh random signing key per run: the .tlogs' signatures differ (identical only with comms.key).
     assert sha(a / "tlogs" / "uav1.tlog") != sha(b / "tlogs" / "uav1.tlog")
@@ -79,7 +79,7 @@ def test_bad_set_syntax(tmp_path) -> None:
 @pytest.mark.slow
 def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
     """--realtime takes about its duration in wall time; a plain pymavlink listener on
-    --mavlink-out receives HEARTBEAT and all six UAVs' LOCAL_POSITION_NED while it runs."""
+    --mavlink-out receives every UAV's HEARTBEAT, positions and attitude while it runs."""
     import threading
     from collections import Counter
 
@@ -96,7 +96,7 @@ def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
             msg = listener.recv_match(blocking=True, timeout=0.2)
             if msg is not None:
                 counts[msg.get_type()] += 1
-                if msg.get_type() == "LOCAL_POSITION_NED":
+                if msg.get_type() == "GLOBAL_POSITION_INT":
                     systems.add(msg.get_srcSystem())
 
     thread = threading.Thread(target=listen, daemon=True)
@@ -110,7 +110,8 @@ def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["mode"] == "realtime"
     assert 2.95 <= meta["flight_wall_seconds"] < 4.5  # paced to the wall clock, within a step
-    assert counts["HEARTBEAT"] >= 6 and counts["LOCAL_POSITION_NED"] > 6 * 20
+    assert counts["HEARTBEAT"] >= 6 and counts["GPS_GLOBAL_ORIGIN"] >= 6 and counts["HOME_POSITION"] >= 6
+    assert counts["LOCAL_POSITION_NED"] == counts["GLOBAL_POSITION_INT"] == counts["ATTITUDE"] == 6 * 31  # 10 Hz
     assert systems == {1, 2, 3, 4, 5, 6}
 
 

@@ -1,0 +1,293 @@
+"""The ground-station stream (gcs.tlog, --mavlink-out): every UAV on a map (issue 10, section 3).
+
+Positions are checked against an independent ENU -> ECEF -> geodetic conversion written out
+here (WGS-84; ECEF to geodetic by Heikkinen's closed form, Heikkinen 1982, as given in
+J. Zhu, "Conversion of Earth-centered Earth-fixed coordinates to geodetic coordinates",
+IEEE Trans. Aerospace and Electronic Systems 30(3), 1994), so that pymap3d is never compared
+with itself. The flight is the session's short run of the paper's scenario (20 s).
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import socket
+import struct
+import subprocess
+import sys
+import sysconfig
+import threading
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink
+
+from uavform.comms.ground_station import (
+    DEFAULT_ORIGIN,
+    GeoOrigin,
+    GroundStationStream,
+    attitude_ned_frd,
+    enu_to_geodetic,
+)
+from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
+from uavform.comms.tlog import TlogWriter
+from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.scenario import load_scenario
+
+MAVLOGDUMP = Path(sysconfig.get_path("scripts")) / "mavlogdump.py"
+UAVS = range(1, 7)
+STATES = ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ATTITUDE")
+ANNOUNCEMENTS = ("HEARTBEAT", "GPS_GLOBAL_ORIGIN", "HOME_POSITION")
+
+# WGS-84
+A = 6378137.0
+F = 1.0 / 298.257223563
+B = A * (1.0 - F)
+E2 = F * (2.0 - F)
+EP2 = E2 / (1.0 - E2)
+
+
+def enu_to_geodetic_reference(lat0: float, lon0: float, h0: float, e: float, n: float, u: float
+                              ) -> tuple[float, float]:
+    """(lat, lon) deg of ENU (m) around (lat0, lon0 deg, h0 m): ENU -> ECEF -> Heikkinen."""
+    phi, lam = math.radians(lat0), math.radians(lon0)
+    sp, cp, sl, cl = math.sin(phi), math.cos(phi), math.sin(lam), math.cos(lam)
+    N = A / math.sqrt(1.0 - E2 * sp * sp)
+    x = (N + h0) * cp * cl - sl * e - sp * cl * n + cp * cl * u
+    y = (N + h0) * cp * sl + cl * e - sp * sl * n + cp * sl * u
+    z = (N * (1.0 - E2) + h0) * sp + cp * n + sp * u
+    p = math.hypot(x, y)
+    FF = 54.0 * B * B * z * z
+    G = p * p + (1.0 - E2) * z * z - E2 * (A * A - B * B)
+    c = E2 * E2 * FF * p * p / G**3
+    s = (1.0 + c + math.sqrt(c * c + 2.0 * c)) ** (1.0 / 3.0)
+    k = s + 1.0 + 1.0 / s
+    P = FF / (3.0 * k * k * G * G)
+    Q = math.sqrt(1.0 + 2.0 * E2 * E2 * P)
+    r0 = (-P * E2 * p / (1.0 + Q)
+          + math.sqrt(A * A / 2.0 * (1.0 + 1.0 / Q) - P * (1.0 - E2) * z * z / (Q * (1.0 + Q)) - P * p * p / 2.0))
+    V = math.sqrt((p - E2 * r0) ** 2 + (1.0 - E2) * z * z)
+    z0 = B * B * z / (A * V)
+    return math.degrees(math.atan((z + EP2 * z0) / p)), math.degrees(math.atan2(y, x))
+
+
+def wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def rotation_zyx(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+# ------------------------------------------------------------------------ conversions
+@pytest.mark.parametrize("origin", [DEFAULT_ORIGIN, GeoOrigin(-33.9, 151.2, 20.0), GeoOrigin(0.0, -179.99, 0.0),
+                                    GeoOrigin(78.2, 15.6, 1000.0)])
+def test_enu_to_geodetic_matches_the_closed_form(origin: GeoOrigin) -> None:
+    rng = np.random.default_rng(1)
+    enu = rng.uniform(-1000.0, 1000.0, size=(50, 3))
+    lat, lon, alt = enu_to_geodetic(origin, enu[:, 0], enu[:, 1], enu[:, 2])
+    for k, (e, n, u) in enumerate(enu):
+        ref_lat, ref_lon = enu_to_geodetic_reference(origin.lat, origin.lon, origin.alt, e, n, u)
+        assert abs(lat[k] - ref_lat) < 1e-9 and abs(wrap(math.radians(lon[k] - ref_lon))) < math.radians(1e-9)
+        assert alt[k] == origin.alt + u  # MSL: the origin's altitude plus up
+    # Sanity of the reference itself: 1 km north is about 1/111 deg of latitude.
+    assert enu_to_geodetic_reference(45.0, 0.0, 0.0, 0.0, 1000.0, 0.0)[0] == pytest.approx(45.0 + 1000.0 / 111132.0, abs=1e-5)
+
+
+def test_attitude_is_frd_in_ned() -> None:
+    """The plant's FLU body in ENU (ZYX) against MAVLink's FRD body in NED (ZYX), through
+    rotation matrices: R_ned_frd = T R_enu_flu F with T: ENU -> NED and F: FRD -> FLU."""
+    T = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+    Fm = np.diag([1.0, -1.0, -1.0])
+    rng = np.random.default_rng(2)
+    for roll, pitch, yaw, p, q, r in rng.uniform(-1.0, 1.0, size=(40, 6)) * [1.2, 1.2, 4.0, 3.0, 3.0, 3.0]:
+        R = T @ rotation_zyx(roll, pitch, yaw) @ Fm
+        expected = (math.atan2(R[2, 1], R[2, 2]), -math.asin(R[2, 0]), math.atan2(R[1, 0], R[0, 0]))
+        got = attitude_ned_frd(roll, pitch, yaw, p, q, r)
+        assert all(abs(wrap(a - b)) < 1e-12 for a, b in zip(got[:3], expected))
+        assert -math.pi <= got[2] < math.pi
+        assert np.allclose(got[3:], Fm @ np.array([p, q, r]))  # body rates FLU -> FRD
+
+
+@pytest.mark.parametrize(("kwargs", "fragment"), [
+    ({"lat": 91.0}, "origin.lat must be a number in [-90, 90] deg, got 91.0"),
+    ({"lon": -180.5}, "origin.lon must be a number in [-180, 180] deg, got -180.5"),
+    ({"alt": float("nan")}, "origin.alt must be a number in [-11000, 100000] m, got nan"),
+    ({"lat": True}, "origin.lat"),
+    ({"lon": "8.5"}, "origin.lon"),
+])
+def test_bad_origins_are_refused(kwargs: dict, fragment: str) -> None:
+    values = {"lat": 47.0, "lon": 8.0, "alt": 400.0, **kwargs}
+    with pytest.raises(ValueError) as info:
+        GeoOrigin(**values)
+    assert fragment in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("rate", [0.0, -1.0, 1001.0, float("nan"), True])
+def test_bad_state_rates_are_refused(rate: float) -> None:
+    with pytest.raises(ValueError, match=r"state_rate_hz must be in \(0, 1000\] Hz"):
+        GroundStationStream([1], [], state_rate_hz=rate)
+
+
+def test_a_state_that_is_not_finite_is_not_sent(tmp_path: Path) -> None:
+    stream = GroundStationStream([1, 2], [TlogWriter(tmp_path / "g.tlog")])
+    good = np.array([1.0, 2.0, 3.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+    stream.publish(0.0, lambda names: {1: good, 2: np.full(12, np.nan)})
+    stream.close()
+    assert stream.counts[(1, "GLOBAL_POSITION_INT")] == 1 and stream.counts[(2, "HEARTBEAT")] == 1
+    assert not any(stream.counts[(2, m)] for m in STATES)
+
+
+# ------------------------------------------------------------------------ the flight's gcs.tlog
+def read_gcs(path: Path) -> tuple[dict[tuple[int, str], list], int]:
+    """Every message of a .tlog per (system id, type), and the packets missing from the seq
+    numbers, counted per (system, component) as mavutil does (``mav_loss`` itself is not
+    usable: mavutil's memory-mapped .tlog reader reads ahead when it opens a file)."""
+    log = mavutil.mavlink_connection(str(path))
+    found: dict[tuple[int, str], list] = defaultdict(list)
+    last: dict[tuple[int, int], int] = {}
+    lost = 0
+    while (m := log.recv_match()) is not None:
+        found[(m.get_srcSystem(), m.get_type())].append(m)
+        assert m.get_srcComponent() == 1 and m.get_signed() is False
+        source = (m.get_srcSystem(), m.get_srcComponent())
+        if source in last:
+            lost += (m.get_seq() - last[source] - 1) % 256
+        last[source] = m.get_seq()
+    log.close()
+    return found, lost
+
+
+@pytest.fixture(scope="module")
+def flight(short_run) -> tuple[Path, dict[tuple[int, str], list], pd.DataFrame]:
+    found, lost = read_gcs(short_run.path / "gcs.tlog")
+    assert lost == 0  # one seq counter per system, no gap
+    traj = pd.read_csv(short_run.path / "trajectories.csv")
+    traj["ms"] = (traj["time"] * 1000.0).round().astype(int)
+    return short_run.path, found, traj.set_index(["uav", "ms"])
+
+
+def test_every_uav_appears_with_every_message(flight) -> None:
+    _, found, _ = flight
+    counts = Counter({key: len(ms) for key, ms in found.items()})
+    assert {s for s, _ in counts} == set(UAVS)  # UAVs 3-6 too, although nobody listens to them
+    for i in UAVS:
+        assert {m: counts[(i, m)] for m in ANNOUNCEMENTS + STATES} == {
+            **dict.fromkeys(ANNOUNCEMENTS, 21),  # 1 Hz over 0..20 s
+            **dict.fromkeys(STATES, 201),  # 10 Hz over 0..20 s
+        }, i
+        hb = found[(i, "HEARTBEAT")][0]
+        assert (hb.type, hb.autopilot) == (mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC)
+    assert sum(counts.values()) == 6 * (3 * 21 + 3 * 201)
+
+
+def test_origin_and_home_carry_the_origin(flight) -> None:
+    _, found, _ = flight
+    lat, lon, alt = round(DEFAULT_ORIGIN.lat * 1e7), round(DEFAULT_ORIGIN.lon * 1e7), round(DEFAULT_ORIGIN.alt * 1e3)
+    assert (lat, lon, alt) == (473977420, 85455940, 488000)
+    for i in UAVS:
+        for k, (o, h) in enumerate(zip(found[(i, "GPS_GLOBAL_ORIGIN")], found[(i, "HOME_POSITION")])):
+            assert (o.latitude, o.longitude, o.altitude, o.time_usec) == (lat, lon, alt, k * 1_000_000)
+            assert (h.latitude, h.longitude, h.altitude) == (lat, lon, alt)
+            assert (h.x, h.y, h.z, list(h.q)) == (0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0])
+            assert o._timestamp - MAVLINK_EPOCH_UNIX_S == pytest.approx(k, abs=4e-6)
+
+
+def test_positions_and_attitude_match_the_trajectories(flight) -> None:
+    _, found, traj = flight
+    for i in UAVS:
+        for lpn, gpi, att in zip(*(found[(i, m)] for m in STATES)):
+            ms = gpi.time_boot_ms
+            assert lpn.time_boot_ms == att.time_boot_ms == ms and ms % 100 == 0
+            assert gpi._timestamp - MAVLINK_EPOCH_UNIX_S == pytest.approx(ms / 1000.0, abs=4e-6)
+            row = traj.loc[(i, ms)]
+            x, y, z = row["x"], row["y"], row["z"]
+            ref_lat, ref_lon = enu_to_geodetic_reference(DEFAULT_ORIGIN.lat, DEFAULT_ORIGIN.lon, DEFAULT_ORIGIN.alt,
+                                                         x, y, z)
+            assert abs(gpi.lat * 1e-7 - ref_lat) <= 1e-7 and abs(gpi.lon * 1e-7 - ref_lon) <= 1e-7
+            assert abs(gpi.alt - (DEFAULT_ORIGIN.alt + z) * 1e3) <= 1.0  # mm, MSL
+            assert abs(gpi.relative_alt - z * 1e3) <= 1.0  # mm above home
+            assert np.allclose([gpi.vx, gpi.vy, gpi.vz], 100.0 * np.array([row["vy"], row["vx"], -row["vz"]]), atol=0.51)
+            heading = (90.0 - math.degrees(row["yaw"])) % 360.0
+            assert abs((gpi.hdg / 100.0 - heading + 180.0) % 360.0 - 180.0) <= 0.006 and 0 <= gpi.hdg < 36000
+            assert np.allclose([lpn.x, lpn.y, lpn.z], [y, x, -z], rtol=1e-6, atol=1e-6)  # NED, float32
+            assert np.allclose([lpn.vx, lpn.vy, lpn.vz], [row["vy"], row["vx"], -row["vz"]], rtol=1e-6, atol=1e-6)
+            expected = (row["roll"], -row["pitch"], math.pi / 2.0 - row["yaw"])
+            assert all(abs(wrap(a - b)) <= 1e-6 for a, b in zip((att.roll, att.pitch, att.yaw), expected))
+    moved = [found[(i, "GLOBAL_POSITION_INT")] for i in UAVS]
+    assert all(abs(ms[-1].lat - ms[0].lat) + abs(ms[-1].lon - ms[0].lon) > 100 for ms in moved)  # > ~1 m
+
+
+def test_mavlogdump_csv_gives_the_same_positions(flight) -> None:
+    """pymavlink's mavlogdump.py --format csv, one UAV per --source-system."""
+    path, _, traj = flight
+    procs = {i: subprocess.Popen([sys.executable, str(MAVLOGDUMP), "--format", "csv", "--types", "GLOBAL_POSITION_INT",
+                                  "--source-system", str(i), str(path / "gcs.tlog")],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in UAVS}
+    for i, proc in procs.items():
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+        dump = pd.read_csv(io.StringIO(out))
+        assert len(dump) == 201
+        for _, d in dump.iterrows():
+            ms = int(d["GLOBAL_POSITION_INT.time_boot_ms"])
+            assert d["timestamp"] - MAVLINK_EPOCH_UNIX_S == pytest.approx(ms / 1000.0, abs=4e-6)
+            row = traj.loc[(i, ms)]
+            ref_lat, ref_lon = enu_to_geodetic_reference(DEFAULT_ORIGIN.lat, DEFAULT_ORIGIN.lon, DEFAULT_ORIGIN.alt,
+                                                         row["x"], row["y"], row["z"])
+            assert abs(d["GLOBAL_POSITION_INT.lat"] * 1e-7 - ref_lat) <= 1e-7
+            assert abs(d["GLOBAL_POSITION_INT.lon"] * 1e-7 - ref_lon) <= 1e-7
+            assert abs(d["GLOBAL_POSITION_INT.alt"] - (DEFAULT_ORIGIN.alt + row["z"]) * 1e3) <= 1.0
+
+
+# ------------------------------------------------------------------------ --mavlink-out
+def tlog_packets(data: bytes) -> list[bytes]:
+    """The packets of a .tlog of unsigned MAVLink 2 packets, in order."""
+    out, i = [], 0
+    while i < len(data):
+        assert data[i + 8] == 0xFD and data[i + 10] == 0  # MAVLink 2, unsigned
+        length = 10 + data[i + 9] + 2
+        out.append(data[i + 8:i + 8 + length])
+        i += 8 + length
+    return out
+
+
+def test_the_live_mirror_sends_exactly_the_gcs_tlog(tmp_path: Path) -> None:
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.2)
+    received: list[bytes] = []
+    done = threading.Event()
+
+    def listen() -> None:
+        while True:
+            try:
+                received.append(listener.recv(1024))
+            except TimeoutError:
+                if done.is_set():
+                    return
+
+    thread = threading.Thread(target=listen, daemon=True)
+    thread.start()
+    try:
+        scenario = load_scenario(None, {"run.duration": "2"})
+        outcome = run_scenario(scenario, tmp_path, mavlink_out=listener.getsockname())
+    finally:
+        done.set()
+        thread.join(timeout=10)
+        listener.close()
+    data = (outcome.path / "gcs.tlog").read_bytes()
+    packets = tlog_packets(data)
+    assert len(packets) == 6 * (3 * 3 + 3 * 21)  # at 0, 1, 2 s and at 0.0 .. 2.0 s every 0.1 s
+    assert received == packets  # the same bytes, in the same order
+    assert struct.unpack_from(">Q", data)[0] == MAVLINK_EPOCH_UNIX_S * 1_000_000  # simulation time 0
