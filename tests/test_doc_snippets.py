@@ -22,7 +22,6 @@ checks that none of them looks like a command.
 
 from __future__ import annotations
 
-import json
 import re
 import shlex
 import shutil

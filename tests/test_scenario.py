@@ -479,7 +479,7 @@ def test_docs_list_every_schema_key() -> None:
 
 def test_docs_example_loads(tmp_path: Path) -> None:
     docs = (REPO / "docs" / "scenario.md").read_text(encoding="utf-8")
-    example = re.search(r"```toml\n(.*?)```", docs, re.DOTALL)
+    example = re.search(r"```toml\n(name = \"chain3\".*?)```", docs, re.DOTALL)
     assert example is not None
     s = load_scenario(write(tmp_path, example.group(1), "chain3.toml"))
     assert s.name == "chain3" and s.graph.uavs == 3 and s.formation.groups == (1, 1, 1)

@@ -147,7 +147,7 @@ def test_full_example_resolves_inheritance(tmp_path: Path) -> None:
 
 def test_docs_impaired_example_loads(tmp_path: Path) -> None:
     docs = (REPO / "docs" / "scenario.md").read_text(encoding="utf-8")
-    block = re.search(r"An impaired example.*?```text\n(.*?)```", docs, re.DOTALL)
+    block = re.search(r"An impaired example.*?```toml\n(.*?)```", docs, re.DOTALL)
     assert block is not None
     s = load_scenario(paper_with(tmp_path, block.group(1), seed=42))
     kw = s.network_kwargs()
