@@ -35,6 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
+from uavform.plant.reference import INNER_STEP
+from uavform.plant.tiltrotor import PARAMETERS
 
 __all__ = [
     "AMPLITUDES",
@@ -43,6 +45,7 @@ __all__ = [
     "ResponsePoint",
     "TrackingTargets",
     "describing_function",
+    "linear_response",
     "measure_point",
 ]
 
@@ -156,3 +159,30 @@ def describing_function(fmu: ExtractedFMU, *, axes: Iterable[str] = ("x", "y"),
     """Every point of the table: axes x amplitudes x frequencies (see :func:`measure_point`)."""
     return [measure_point(fmu, axis, A, w, parameters=parameters, h=h)
             for axis in axes for A in amplitudes for w in frequencies]
+
+
+def linear_response(omega: np.ndarray | float, parameters: Mapping[str, float] | None = None, *,
+                    h: float = 0.01, axis: str = "x") -> np.ndarray:
+    """Small-signal prediction of the describing function at ``omega`` (rad/s, >= 0): complex
+    ``P(j omega)``, realised over commanded acceleration, as :func:`measure_point` defines it.
+
+    Horizontal axes (``"x"``, ``"y"``): the tilt-reference filter
+    ``w_f^2 / (s^2 + 2 zeta_f w_f s + w_f^2)`` (``tilt_ref_bandwidth``, ``tilt_ref_damping``
+    from ``parameters``, else the model's defaults) times the hold of the communication step
+    ``h`` (s), ``e^{-s h/2} sin(w h/2) / (w h/2)``, times half an inner step of delay (the inner
+    loop's own sample-and-hold); the tilt loop tracks its filtered reference. Vertical axis
+    (``"z"``, with ``alt_hold`` = 0, as a 3-D formation flies): the thrust follows at once, so
+    only the two holds remain.
+    """
+    if axis not in ("x", "y", "z"):
+        raise ValueError(f"axis must be 'x', 'y' or 'z', got {axis!r}")
+    if not h > 0:
+        raise ValueError(f"the communication step h must be > 0 s, got {h!r}")
+    w = np.asarray(omega, dtype=float)
+    s = 1j * w
+    hold = np.exp(-s * h / 2) * np.sinc(w * h / (2 * math.pi)) * np.exp(-s * INNER_STEP / 2)
+    if axis == "z":
+        return hold
+    values = {p.name: p.default for p in PARAMETERS} | dict(parameters or {})
+    wf, zeta = float(values["tilt_ref_bandwidth"]), float(values["tilt_ref_damping"])
+    return wf**2 / (s**2 + 2 * zeta * wf * s + wf**2) * hold

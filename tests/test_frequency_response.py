@@ -10,12 +10,8 @@ import pytest
 from uavform.plant.checks import check_acceleration_tracking
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
-from uavform.plant.frequency_response import TARGETS, measure_point
-from uavform.plant.reference import INNER_STEP
-from uavform.plant.tiltrotor import PARAMETERS
+from uavform.plant.frequency_response import TARGETS, linear_response, measure_point
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
-
-DEFAULT = {p.name: p.default for p in PARAMETERS}
 
 
 @pytest.fixture(scope="module")
@@ -25,20 +21,13 @@ def fmu(tmp_path_factory):
         yield extracted
 
 
-def predicted(omega: float, h: float, wf: float, zeta: float) -> complex:
-    """Small-signal prediction: the tilt-reference filter, the hold's half step and the inner
-    loop's own sample-and-hold (half an inner step); the tilt loop tracks its filtered reference."""
-    s = 1j * omega
-    filt = wf**2 / (s**2 + 2 * zeta * wf * s + wf**2)
-    hold = cmath.exp(-s * h / 2) * math.sin(omega * h / 2) / (omega * h / 2)
-    return filt * hold * cmath.exp(-s * INNER_STEP / 2)
-
-
 @pytest.mark.parametrize("axis", ["x", "y"])
 @pytest.mark.parametrize("omega", [3.0, 10.0, 20.0])
 def test_small_signal_point_matches_the_linear_prediction(fmu, axis, omega) -> None:
+    """The small-signal prediction (linear_response: the tilt-reference filter, the hold's half
+    step and the inner loop's own sample-and-hold; the tilt loop tracks its filtered reference)."""
     point = measure_point(fmu, axis, 0.05, omega)
-    G = predicted(omega, 0.01, DEFAULT["tilt_ref_bandwidth"], DEFAULT["tilt_ref_damping"])
+    G = complex(linear_response(omega, h=0.01))
     assert abs(point.gain - abs(G)) < 0.02
     assert abs(point.phase_deg - math.degrees(cmath.phase(G))) < 2.0
     assert point.residual < TARGETS.max_residual and point.distortion < 0.01
