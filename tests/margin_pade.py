@@ -1,0 +1,64 @@
+"""Pade models of the delayed formation loop with python-control (the cross-check of
+controller/margin.py; used by tests/test_margin_control.py and docs/experiments/delay_margin.py).
+
+One formation axis: every UAV is ``P(s) / s^2`` from commanded acceleration to position, with
+the outputs ``[p_i; v_i]``; ``P`` is 1 or the lag ``w_f^2 / (s^2 + 2 zeta w_f s + w_f^2)`` with a
+pure delay ``T`` (s). The law feeds the own state back undelayed and the received states through
+a Pade approximation of ``e^{-s tau}`` on each channel.
+"""
+
+from __future__ import annotations
+
+import control as ct
+import numpy as np
+
+from uavform.controller.margin import AxisLoop
+
+
+def _gain(K: np.ndarray) -> ct.StateSpace:
+    """A static gain as a state-space system without states."""
+    p, m = K.shape
+    return ct.ss(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((p, 0)), K)
+
+
+def closed_loop(loop: AxisLoop, tau: float, order: int, lag: tuple[float, float, float] | None = None) -> ct.StateSpace:
+    """The closed loop of ``loop`` with delay ``tau`` (s) as a Pade model of ``order``;
+    ``lag = (w_f rad/s, zeta, T s)`` or None for the double integrator."""
+    N, W = loop.size, loop.W
+    uav = ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0]], np.eye(2), np.zeros((2, 1)))
+    if lag is not None:
+        wf, zeta, T = lag
+        front = ct.tf([wf**2], [1.0, 2 * zeta * wf, wf**2])
+        if T > 0:
+            front = front * ct.tf(*ct.pade(T, order))
+        uav = uav * ct.ss(front)
+    plant = ct.append(*[uav] * N)  # inputs u_1..u_N, outputs p_1, v_1, ..., p_N, v_N
+    own_p = loop.theta * loop.kr[0] + W.sum(axis=1) * loop.kc[0]
+    own_v = loop.theta * loop.kr[1] + W.sum(axis=1) * loop.kc[1]
+    K_own, K_recv = np.zeros((N, 2 * N)), np.zeros((N, 2 * N))
+    for i in range(N):
+        K_own[i, 2 * i], K_own[i, 2 * i + 1] = own_p[i], own_v[i]
+        K_recv[i, 0::2], K_recv[i, 1::2] = W[i] * loop.kc[0], W[i] * loop.kc[1]
+    if tau > 0:
+        delay = ct.append(*[ct.ss(ct.tf(*ct.pade(tau, order)))] * (2 * N))
+        law = _gain(K_own) - _gain(K_recv) * delay
+    else:
+        law = _gain(K_own - K_recv)
+    return ct.feedback(plant, law, sign=+1)
+
+
+def abscissa(loop: AxisLoop, tau: float, order: int, lag: tuple[float, float, float] | None = None) -> float:
+    """Largest real part of the Pade model's poles (1/s)."""
+    return float(np.max(closed_loop(loop, tau, order, lag).poles().real))
+
+
+def pade_margin(loop: AxisLoop, order: int, low: float, high: float,
+                lag: tuple[float, float, float] | None = None, iterations: int = 40) -> float:
+    """The delay (s) in ``[low, high]`` where the Pade model of ``order`` turns unstable, by
+    bisection (stable at ``low``, unstable at ``high``: checked)."""
+    if abscissa(loop, low, order, lag) >= 0 or abscissa(loop, high, order, lag) < 0:
+        raise ValueError(f"order {order}: no stability change in [{low}, {high}] s")
+    for _ in range(iterations):
+        mid = (low + high) / 2
+        low, high = (mid, high) if abscissa(loop, mid, order, lag) < 0 else (low, mid)
+    return (low + high) / 2
