@@ -391,7 +391,8 @@ def delay_margin(graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray,
         raise ValueError(f"give one plant response or one per axis ({len(loops)}), got {len(responses)}")
     groups: dict[tuple, list[int]] = {}
     for a, (loop, r) in enumerate(zip(loops, responses)):
-        groups.setdefault((loop.kr, loop.kc, id(r)), []).append(a)
+        key = (tuple(np.round(loop.kr + loop.kc, 12)), id(r))  # equal to rounding: analysed once
+        groups.setdefault(key, []).append(a)
     unstable, found, limit = 0, [], 0.0
     for axes in groups.values():
         loop, r = loops[axes[0]], responses[axes[0]]
