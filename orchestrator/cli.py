@@ -148,6 +148,26 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("path", nargs="?", default=None, help="FMU file (default: build it)")
     check.set_defaults(handler=_check_fmu)
+
+    margin = add(
+        "margin", help="predict the delay margin and the steady lag under a uniform communication delay",
+        description="Predict, from the linearised closed loop of a scenario's graph and flight gains "
+        "with one delay on every received state (own state undelayed), the delay margin (exact "
+        "frequency-domain method; 'none' when stability does not depend on the delay) and its "
+        "crossing frequency for each plant acceleration response, and each UAV's steady lag per "
+        "second of delay at its leader's speed (docs/analysis.md).",
+    )
+    margin.add_argument("scenario", nargs="?", default=None,
+                        help="scenario TOML file or bundled scenario name (default: the paper's)")
+    margin.add_argument("--plant", choices=("ideal", "model", "measured", "both"), default="both",
+                        help="plant acceleration response: ideal (double integrator), model (linear "
+                        "prediction of the inner loops), measured (describing functions on the FMU), "
+                        "both (default: ideal, model and measured)")
+    margin.add_argument("--amplitude", type=float, default=None, metavar="A",
+                        help="command amplitude of the measured describing functions, m/s^2 "
+                        "(default 0.05)")
+    margin.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    margin.set_defaults(handler=_margin)
     return parser
 
 
@@ -402,6 +422,42 @@ def _check_fmu(args: argparse.Namespace) -> int:
     failed = sum(not r.passed for r in results)
     print(f"{len(results) - failed} passed, {failed} failed")
     return EXIT_OK if failed == 0 else EXIT_FAILED
+
+
+def _margin(args: argparse.Namespace) -> int:
+    from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
+    from uavform.orchestrator.margin_report import (
+        MEASUREMENT_AMPLITUDE,
+        PLANT_RESPONSES,
+        check_amplitude,
+        margin_report,
+    )
+    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
+    from uavform.plant.fmu_build import FmuBuildError
+
+    try:
+        amplitude = check_amplitude(MEASUREMENT_AMPLITUDE if args.amplitude is None else args.amplitude)
+    except ValueError as exc:
+        return _fail(f"--amplitude: {exc}", EXIT_USAGE)
+    try:
+        scenario = load_scenario(resolve_scenario(args.scenario))
+        scenario.comm_graph()
+    except ScenarioError as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    plants = PLANT_RESPONSES if args.plant == "both" else (args.plant,)
+    try:
+        report = margin_report(scenario, plants, amplitude)
+    except InfeasibleSynthesis as exc:
+        return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
+    except (SynthesisError, FmuBuildError) as exc:
+        return _fail(f"{scenario.name}: {exc}", EXIT_FAILED)
+    except ValueError as exc:  # gains the per-axis analysis cannot take, an unresolved root count
+        return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
+    if args.json:
+        print(json.dumps(report.as_dict()))
+    else:
+        print("\n".join(report.lines()))
+    return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
