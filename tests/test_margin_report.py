@@ -58,7 +58,8 @@ def test_measured_plant_gives_a_smaller_margin_and_a_slowed_one_smaller_still(pa
         model = margin_report_model(scenario)
         assert result.margin == pytest.approx(model, rel=0.01)
         loop = axis_loops(paper_graph, KR, KC)[0]
-        assert unstable_roots(loop, response, 0.9 * result.margin) == 0 < unstable_roots(loop, response, 1.1 * result.margin)
+        assert unstable_roots(loop, response, 0.9 * result.margin) == 0
+        assert unstable_roots(loop, response, 1.1 * result.margin) == 2  # a complex pair
         margins.append(result.margin)
     assert ideal > margins[0] > margins[1] > 0
     assert ideal - margins[0] > 0.05 and margins[0] - margins[1] > 0.05  # not rounding
