@@ -47,6 +47,7 @@ from uavform.controller.margin import (
     tabulated_response,
 )
 from uavform.orchestrator.scenario import Scenario
+from uavform.plant.frequency_response import AMPLITUDES, FREQUENCIES, linear_response, measure_point
 
 __all__ = [
     "LOWEST_FREQUENCY",
@@ -55,17 +56,18 @@ __all__ = [
     "MarginReport",
     "check_amplitude",
     "margin_report",
+    "measured_response",
 ]
 
 log = logging.getLogger(__name__)
 
 #: The plant responses a report can use, in the order they are reported.
 PLANT_RESPONSES = ("ideal", "model", "measured")
-#: Command amplitude of the measured describing functions, m/s^2 (the smallest of the plant's
-#: acceptance table, plant/frequency_response.AMPLITUDES).
-MEASUREMENT_AMPLITUDE = 0.05
-#: Lowest measured frequency, rad/s (that of the acceptance table).
-LOWEST_FREQUENCY = 0.1
+#: Command amplitude of the measured describing functions, m/s^2: the smallest of the plant's
+#: acceptance table (0.05).
+MEASUREMENT_AMPLITUDE = AMPLITUDES[0]
+#: Lowest measured frequency, rad/s: that of the acceptance table (0.1).
+LOWEST_FREQUENCY = FREQUENCIES[0]
 #: Frequencies of the first measurement pass.
 BASE_POINTS = 12
 #: Extra measured frequencies around a crossing, as factors of its frequency.
@@ -170,7 +172,6 @@ def measured_response(scenario: Scenario, graph: CommGraph, Kr: np.ndarray, Kc: 
     (rad/s, gain, deg) and the wall time (s)."""
     from uavform.plant.fmu_build import build_fmu
     from uavform.plant.fmu_runner import ExtractedFMU
-    from uavform.plant.frequency_response import measure_point
     from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     amplitude = check_amplitude(amplitude)
@@ -236,7 +237,6 @@ def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
     :data:`PLANT_RESPONSES`) and the steady lag for ``scenario`` (module docstring).
     ``amplitude``: the measured describing functions' command amplitude (m/s^2)."""
     from uavform.orchestrator.run import flight_gains
-    from uavform.plant.frequency_response import linear_response
 
     unknown = [p for p in plants if p not in PLANT_RESPONSES]
     if unknown or not plants:

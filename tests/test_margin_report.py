@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from uavform.controller.margin import IDEAL, axis_loops, delay_margin, unstable_roots
+from uavform.controller.margin import axis_loops, delay_margin, unstable_roots
 from uavform.orchestrator.margin_report import margin_report, measured_response
 from uavform.orchestrator.scenario import PAPER_SCENARIO, load_scenario
 
@@ -131,4 +131,3 @@ def test_cli_bad_input_is_one_line_exit_2(cli, tmp_path) -> None:
 def test_library_rejects_unknown_plant_responses() -> None:
     with pytest.raises(ValueError, match="allowed: ideal, model, measured"):
         margin_report(load_scenario(), ("ideal", "fast"))
-    assert IDEAL.name == "ideal"
