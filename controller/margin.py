@@ -238,8 +238,9 @@ def axis_loops(graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray) -> tuple[AxisLo
 @dataclass(frozen=True)
 class Crossing:
     """A root on the imaginary axis at ``j omega`` (rad/s) for delay ``tau`` (s, the smallest
-    positive; it repeats every ``2 pi / omega``); ``destabilizing``: the root moves into the
-    right half plane as the delay grows; ``axes``: where it occurs."""
+    positive; it repeats every ``2 pi / omega``, ``repeats_every`` in the JSON form);
+    ``destabilizing``: the root moves into the right half plane as the delay grows; ``axes``:
+    where it occurs."""
 
     omega: float
     tau: float
@@ -249,7 +250,7 @@ class Crossing:
     def as_dict(self) -> dict:
         """Plain-JSON form."""
         return {"omega": self.omega, "tau": self.tau, "destabilizing": self.destabilizing,
-                "period": 2 * math.pi / self.omega, "axes": list(self.axes)}
+                "repeats_every": 2 * math.pi / self.omega, "axes": list(self.axes)}
 
 
 def _grid(top: float) -> np.ndarray:
