@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.closed_loop import closed_loop
 from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.margin import (

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from margin_pade import abscissa, closed_loop, pade_margin
-from uavform.controller.certificate import PAPER_KC, PAPER_KR
+from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.closed_loop import closed_loop as eq6
 from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.margin import PlantResponse, axis_loops, delay_margin
