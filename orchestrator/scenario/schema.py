@@ -1645,7 +1645,7 @@ def _describe(node: NodeId) -> str:
 PLANT_DOCS_BEGIN = ("<!-- [plant] keys: generated from uavform.plant.tiltrotor.PARAMETERS by "
                     "`python -m uavform.orchestrator.scenario`; do not edit -->")
 PLANT_DOCS_END = "<!-- end of the generated [plant] keys -->"
-SCENARIO_DOCS: Path = Path(__file__).resolve().parent.parent / "docs" / "scenario.md"
+SCENARIO_DOCS: Path = Path(__file__).resolve().parents[2] / "docs" / "scenario.md"
 
 
 def docs_row(spec: KeySpec) -> str:
@@ -1672,6 +1672,3 @@ def update_plant_docs(path: Path = SCENARIO_DOCS) -> bool:
         logger.info("updated the [plant] keys in %s", path)
     return new != text
 
-
-if __name__ == "__main__":
-    update_plant_docs()
