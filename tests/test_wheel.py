@@ -73,7 +73,8 @@ def test_wheel_contents(wheel) -> None:
                      "uavform/scenarios/paper3d.toml", "uavform/plant/fmu_build.py",
                      "uavform/plant/c/fmi2_cosimulation.c", "uavform/plant/c/model_interface.h",
                      "uavform/controller/backends/clarabel_sdp.py", "uavform/comms/network.py",
-                     "uavform/orchestrator/cli.py"):
+                     "uavform/orchestrator/cli.py", "uavform/orchestrator/scenario/schema.py",
+                     "uavform/orchestrator/scenario/__main__.py"):
         assert required in names, required
     # One import name: no generic top-level package of the repository's folder names.
     assert {n.split("/")[0] for n in names if not n.startswith("uavform-")} == {"uavform"}

@@ -1,0 +1,48 @@
+"""Bounds of the scenario's keys (docs/scenario.md, "Bounds", gives the reasons)."""
+
+from __future__ import annotations
+
+# Every bound is far beyond a real formation flight; they exist so that a typo or a hostile
+# file fails here, in one line, instead of overflowing a float32 MAVLink field, the FMU or a
+# loop downstream.
+#: Largest scenario file read, bytes (the paper's is 5 kB).
+MAX_FILE_BYTES: int = 1 << 20
+#: Longest scenario name (it names the run directory, ``<name>-seed<seed>``).
+MAX_NAME_LENGTH: int = 64
+#: |position|, |offset|, |start| per axis, m (ENU): float32 keeps 8 mm resolution there.
+MAX_POSITION: float = 1e5
+#: Distance of every planned position from the origin over the flight, m (norm, ENU).
+MAX_PLANNED_DISTANCE: float = 1e6
+#: |leader velocity| per axis, m/s.
+MAX_SPEED: float = 100.0
+#: run.altitude, m.
+MAX_ALTITUDE: float = 1e4
+#: run.max_distance and run.tolerance, m.
+MAX_DISTANCE: float = 1e6
+#: run.duration, run.verdict_window and outage instants, s (27.8 h).
+MAX_DURATION: float = 1e5
+#: run.step range, s.
+MIN_STEP: float = 1e-4
+MAX_STEP: float = 1.0
+#: Communication steps of one flight (duration / step).
+MAX_STEPS: int = 10**7
+#: run.initial_spread, m.
+MAX_SPREAD: float = 1e3
+#: run.oscillation_tolerance, m/s^2.
+MAX_ACCELERATION: float = 1e4
+#: Link latencies (delay, jitter, duplicate_delay, reorder_delay) and comms.stale_timeout, s.
+MAX_DELAY: float = 60.0
+#: comms.rate and comms.heartbeat_rate, Hz (time_boot_ms has 1 ms resolution).
+MAX_RATE: float = 1000.0
+#: Upper propeller force limit, N.
+MAX_FORCE: float = 1e4
+#: Tilt torque limit, N.m.
+MAX_TORQUE: float = 1e3
+#: graph.edges[].weight (dimensionless).
+MAX_WEIGHT: float = 1e3
+#: |synthesis.gain_scale| (dimensionless).
+MAX_GAIN_SCALE: float = 100.0
+#: seed: the largest TOML integer.
+MAX_SEED: int = 2**63 - 1
+#: Relative tolerance of "run.duration is a whole number of run.step" (float rounding).
+WHOLE_STEPS_RTOL: float = 1e-9

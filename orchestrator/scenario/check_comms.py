@@ -1,0 +1,174 @@
+"""The rules of [comms]: rates, signing key, and the link impairments with their inheritance."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
+from uavform.comms.messages import NodeId
+from uavform.orchestrator.scenario.model import CommsSpec, FormationSpec, GraphSpec
+from uavform.orchestrator.scenario.checker import Checker
+
+
+def check_comms(c: Checker, raw: dict[str, Any], graph: GraphSpec, formation: FormationSpec,
+                n_leaders: int) -> CommsSpec:
+    """``[comms]``: rates, key, and every override resolved (link over sender over default)."""
+    for name, unit in (("rate", "Hz"), ("heartbeat_rate", "Hz"), ("stale_timeout", "s")):
+        if not raw[name] > 0:
+            raise c.fail(f"comms.{name}", f"must be > 0 {unit}, got {raw[name]!r}")
+    key: bytes | None = None
+    if raw["key"] is not None:
+        text = raw["key"]
+        if re.fullmatch(r"[0-9A-Fa-f]{64}", text) is None:
+            # The value is a secret (or nearly one): never echo it.
+            raise c.fail("comms.key", f"expected 64 hex digits (a 32-byte key), got a "
+                                      f"string of {len(text)} characters (not shown)")
+        key = bytes.fromhex(text)
+
+    n_uavs = graph.uavs
+    from uavform.comms.messages import SystemIdError, check_system_ids
+
+    try:  # UAVs 1..N and leaders 254 downward must not share a MAVLink system id
+        check_system_ids(n_uavs, n_leaders)
+    except SystemIdError as exc:
+        raise c.fail("graph.uavs", str(exc)) from exc
+    leader_of = {i + 1: g for i, (t, g) in enumerate(zip(graph.theta, formation.groups))
+                 if t}
+    senders_of: dict[NodeId, list[NodeId]] = {NodeId.uav(i): [] for i in range(1, n_uavs + 1)}
+    for e in graph.edges:
+        senders_of[NodeId.uav(e.receiver)].append(NodeId.uav(e.sender))
+    for i, k in leader_of.items():
+        senders_of[NodeId.uav(i)].append(NodeId.leader(k))
+    informed_leaders = set(leader_of.values())
+
+    default = _impairment(c, raw["default"], "comms.default", LinkImpairment())
+
+    senders: dict[NodeId, LinkImpairment] = {}
+    where_sender: dict[NodeId, str] = {}
+    for k, entry in enumerate(raw["senders"]):
+        key_k = f"comms.senders[{k}]"
+        node = _node(c, entry, key_k, "sender", "sender_leader", n_uavs, n_leaders,
+                         informed_leaders)
+        if node in senders:
+            raise c.fail(key_k, f"{node.label} already has an override "
+                                f"({where_sender[node]})")
+        where_sender[node] = key_k
+        senders[node] = _impairment(c, entry, key_k, default)
+
+    links: dict[tuple[NodeId, NodeId], LinkImpairment] = {}
+    where_link: dict[tuple[NodeId, NodeId], str] = {}
+    for k, entry in enumerate(raw["links"]):
+        key_k = f"comms.links[{k}]"
+        receiver_id = entry["receiver"]
+        if not 1 <= receiver_id <= n_uavs:
+            raise c.fail(f"{key_k}.receiver", f"must be a UAV id in 1..{n_uavs} "
+                                              f"(graph.uavs = {n_uavs}), got {receiver_id}")
+        sender = _node(c, entry, key_k, "sender", "sender_leader", n_uavs, n_leaders, None)
+        receiver = NodeId.uav(receiver_id)
+        if sender not in senders_of[receiver]:
+            existing = ", ".join(f"{_describe(s)} -> UAV {receiver_id}"
+                                 for s in senders_of[receiver]) or "none"
+            raise c.fail(key_k, f"no link {_describe(sender)} -> UAV {receiver_id} in the "
+                                f"routing (graph.edges, graph.theta, formation.groups); "
+                                f"links to UAV {receiver_id}: {existing}")
+        pair = (sender, receiver)
+        if pair in links:
+            raise c.fail(key_k, f"link {_describe(sender)} -> UAV {receiver_id} already has "
+                                f"an override ({where_link[pair]})")
+        where_link[pair] = key_k
+        links[pair] = _impairment(c, entry, key_k, senders.get(sender, default))
+
+    outages: dict[NodeId, list[Outage]] = {}
+    for k, entry in enumerate(raw["node_outages"]):
+        key_k = f"comms.node_outages[{k}]"
+        node = _node(c, entry, key_k, "node", "leader", n_uavs, n_leaders, informed_leaders)
+        outages.setdefault(node, []).append(_outage(c, entry, key_k))
+
+    return CommsSpec(
+        rate=raw["rate"], heartbeat_rate=raw["heartbeat_rate"], signing=raw["signing"],
+        key=key, stale_policy=raw["stale_policy"], stale_timeout=raw["stale_timeout"],
+        default=default,
+        links=tuple((s, r, imp) for (s, r), imp in links.items()),
+        senders=tuple(senders.items()),
+        node_outages=tuple((n, tuple(o)) for n, o in outages.items()),
+    )
+
+
+def _node(c: Checker, entry: dict[str, Any], key: str, uav_key: str, leader_key: str, n_uavs: int,
+          n_leaders: int, informed_leaders: set[int] | None) -> NodeId:
+    """The node named by exactly one of ``entry[uav_key]`` (UAV id), ``entry[leader_key]``.
+
+    With ``informed_leaders``, a leader must be followed by a UAV with theta = 1 (otherwise
+    it is not a node of the network).
+    """
+    uav, leader = entry[uav_key], entry[leader_key]
+    if (uav is None) == (leader is None):
+        given = "both" if uav is not None else "neither"
+        raise c.fail(key, f"give exactly one of {uav_key} (UAV id) and {leader_key} "
+                          f"(leader number), got {given}")
+    if uav is not None:
+        if not 1 <= uav <= n_uavs:
+            raise c.fail(f"{key}.{uav_key}", f"must be a UAV id in 1..{n_uavs} "
+                                             f"(graph.uavs = {n_uavs}), got {uav}")
+        return NodeId.uav(uav)
+    if not 1 <= leader <= n_leaders:
+        raise c.fail(f"{key}.{leader_key}", f"leader {leader} does not exist (there are "
+                                            f"{n_leaders} [[leaders]], numbered "
+                                            f"1..{n_leaders})")
+    if informed_leaders is not None and leader not in informed_leaders:
+        raise c.fail(f"{key}.{leader_key}", f"leader {leader} sends to no UAV (no UAV with "
+                                            f"theta = 1 follows it), so it is not a node "
+                                            f"of the network")
+    return NodeId.leader(leader)
+
+
+def _outage(c: Checker, entry: dict[str, Any], key: str) -> Outage:
+    """The outage ``[start, end)`` (s) of ``entry``."""
+    start, end = entry["start"], entry["end"]
+    if not start < end:
+        raise c.fail(key, f"start must be < end, got start = {start!r} s, end = {end!r} s")
+    return Outage(start, end)
+
+
+def _impairment(c: Checker, entry: dict[str, Any], key: str, base: LinkImpairment) -> LinkImpairment:
+    """``base`` with the impairment keys given in ``entry`` (checked) replaced."""
+    changes: dict[str, Any] = {}
+    for name in ("loss", "duplicate", "reorder"):
+        if name in entry:
+            changes[name] = _probability(c, entry[name], f"{key}.{name}")
+    for name in ("delay", "jitter", "duplicate_delay", "reorder_delay"):
+        if name in entry:
+            value = entry[name]
+            if not value >= 0:
+                raise c.fail(f"{key}.{name}", f"must be >= 0 s, got {value!r}")
+            changes[name] = value
+    if entry.get("gilbert_elliott") is not None:
+        ge_key = f"{key}.gilbert_elliott"
+        ge = entry["gilbert_elliott"]
+        changes["gilbert_elliott"] = GilbertElliott(**{
+            name: _probability(c, ge[name], f"{ge_key}.{name}")
+            for name in ("p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad")})
+    if "outages" in entry:
+        changes["outages"] = tuple(_outage(c, o, f"{key}.outages[{k}]")
+                                   for k, o in enumerate(entry["outages"]))
+    values = {name: getattr(base, name) for name in (
+        "delay", "jitter", "loss", "gilbert_elliott", "outages", "duplicate",
+        "duplicate_delay", "reorder", "reorder_delay")}
+    values.update(changes)
+    try:
+        return LinkImpairment(**values)
+    except (TypeError, ValueError) as exc:  # not expected after the checks above
+        raise c.fail(key, str(exc)) from exc
+
+
+def _probability(c: Checker, value: float, key: str) -> float:
+    """``value`` if it is a probability (in [0, 1])."""
+    if not 0.0 <= value <= 1.0:
+        raise c.fail(key, f"must be in [0, 1], got {value!r}")
+    return value
+
+
+def _describe(node: NodeId) -> str:
+    """``"UAV 3"`` or ``"leader 1"``, as in messages."""
+    return f"UAV {node.number}" if node.kind == "uav" else f"leader {node.number}"

@@ -1,0 +1,137 @@
+"""The rules of [run], [plant], [saturation] and [synthesis]."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from uavform.orchestrator.scenario.bounds import MAX_FORCE, MAX_STEP, MAX_STEPS, MAX_TORQUE, MIN_STEP, WHOLE_STEPS_RTOL
+from uavform.orchestrator.scenario.errors import bound
+from uavform.orchestrator.scenario.model import RunSpec, SaturationSpec, SynthesisSpec
+from uavform.orchestrator.scenario.schema import PLANT_KEYS
+from uavform.orchestrator.scenario.checker import Checker
+
+
+def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
+    """``[run]``: positive settings, a step that divides the duration, the starts (m, ENU)."""
+    for name in ("duration", "step", "altitude", "max_distance", "verdict_window", "tolerance",
+                 "oscillation_tolerance"):
+        if not raw[name] > 0:
+            raise c.fail(f"run.{name}", f"must be > 0, got {raw[name]!r}")
+    duration, step = raw["duration"], raw["step"]
+    if not MIN_STEP <= step <= MAX_STEP:
+        side = f">= {bound(MIN_STEP)} s" if step < MIN_STEP else f"<= {bound(MAX_STEP)} s"
+        raise c.fail("run.step", f"must be {side} (allowed: in [{bound(MIN_STEP)}, "
+                                 f"{bound(MAX_STEP)}] s), got {step!r}")
+    if step > duration:
+        raise c.fail("run.step", f"must be <= run.duration ({duration!r} s), got {step!r}")
+    steps = duration / step  # <= 1e5 / 1e-4 = 1e9: no overflow
+    if round(steps) > MAX_STEPS:
+        raise c.fail("run.step", f"run.duration / run.step = {duration:g} s / {step:g} s = "
+                                 f"{steps:.4g} steps; a flight takes at most "
+                                 f"{bound(MAX_STEPS)} steps (raise run.step or lower "
+                                 f"run.duration)")
+    if abs(steps - round(steps)) > WHOLE_STEPS_RTOL * steps:
+        below, above = math.floor(steps) * step, math.ceil(steps) * step
+        nearest = " and ".join(f"{t:.6g} s" for t in (below, above) if t > 0)
+        raise c.fail("run.duration", f"must be a whole number of run.step ({step:g} s): "
+                                     f"{duration:g} s is {steps:.4g} steps (the flight "
+                                     f"would stop short); the nearest are {nearest}")
+    positions = raw.get("initial_positions")
+    if positions is not None:
+        c.per_uav(positions, "run.initial_positions", n_uavs)
+        names = "(x, y)" if n == 2 else "(x, y, z)"
+        for i, row in enumerate(positions):
+            key, who = f"run.initial_positions[{i}]", f"UAV {i + 1}"
+            if len(row) != n:
+                raise c.fail(key, f"expected {n} numbers {names} (formation.dimension = {n}), "
+                                  f"got {len(row)}", who)
+            if n == 3 and not row[2] > 0:
+                raise c.fail(key, f"start at or below the ground: z must be > 0 m, "
+                                  f"got {row[2]!r}", who)
+    return RunSpec(**{f.name: raw.get(f.name) for f in dataclasses.fields(RunSpec)})
+
+
+def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec) -> Mapping[str, float]:
+    """``[plant]``: each parameter in the model's range, and a plant that can hover."""
+    values: dict[str, float] = {}
+    for name, parameter in PLANT_KEYS.items():
+        value = raw[name]
+        if not parameter.in_range(value):
+            unit = f" ({parameter.unit})" if parameter.unit not in ("", "1") else ""
+            raise c.fail(f"plant.{name}", f"must be {parameter.range_text()}{unit}, "
+                                          f"got {value!r}")
+        values[name] = value
+    if "mass" in values and "gravity" in values:
+        per_propeller = values["mass"] * values["gravity"] / 4
+        f_max = saturation.propeller_force[1]
+        if per_propeller >= f_max:
+            changed = [k for k in ("mass", "gravity") if values[k] != PLANT_KEYS[k].default]
+            key = f"plant.{changed[0]}" if changed else "saturation.propeller_force"
+            raise c.fail(key, f"the plant cannot hover: mass * gravity / 4 = "
+                              f"{per_propeller:.4g} N per propeller >= the upper propeller "
+                              f"force limit {f_max:g} N (saturation.propeller_force)")
+    return MappingProxyType(values)
+
+
+def check_saturation(c: Checker, raw: dict[str, Any]) -> SaturationSpec:
+    """``[saturation]``: ordered pairs, forces >= 0 N, a symmetric tilt torque range (N.m)."""
+    bounds: dict[str, tuple[float, float]] = {}
+    for name, unit in (("propeller_force", "N"), ("tilt_torque", "N.m")):
+        key = f"saturation.{name}"
+        pair = tuple(raw[name])
+        if len(pair) != 2:
+            raise c.fail(key, f"expected [lower, upper] ({unit}), got {len(pair)} numbers")
+        lower, upper = pair
+        if not lower < upper:
+            raise c.fail(key, f"lower bound must be < upper bound, got "
+                              f"[{lower!r}, {upper!r}] {unit}")
+        bounds[name] = (lower, upper)
+    lower, upper = bounds["propeller_force"]
+    if lower < 0:
+        raise c.fail("saturation.propeller_force",
+                     f"lower bound must be >= 0 N (propellers only push), got {lower!r}")
+    if upper > MAX_FORCE:
+        raise c.fail("saturation.propeller_force", f"upper bound must be <= "
+                                                   f"{bound(MAX_FORCE)} N, got {upper!r}")
+    lower, upper = bounds["tilt_torque"]
+    if lower != -upper:
+        # The plant takes one limit, tau_max, and clamps to [-tau_max, tau_max] (the
+        # paper's limits are symmetric too); an asymmetric range would fly one range and
+        # plot another.
+        raise c.fail("saturation.tilt_torque",
+                     f"must be symmetric, [-t, t] (the plant takes one limit, tau_max), "
+                     f"got [{lower!r}, {upper!r}] N.m")
+    if upper > MAX_TORQUE:
+        raise c.fail("saturation.tilt_torque", f"upper bound must be <= "
+                                               f"{bound(MAX_TORQUE)} N.m, got {upper!r}")
+    return SaturationSpec(**bounds)
+
+
+def check_synthesis(c: Checker, raw: dict[str, Any], n: int) -> SynthesisSpec:
+    """``[synthesis]``: weight matrices of the formation's dimension ``n``, max_gamma > 0."""
+    shapes = {"C": (2 * n, 2 * n, "2n x 2n"), "D": (2 * n, n, "2n x n"),
+              "Dd": (2 * n, n, "2n x n")}
+    matrices: dict[str, np.ndarray | None] = {}
+    for name, (rows, cols, text) in shapes.items():
+        value = raw[name]
+        if value is None:
+            matrices[name] = None
+            continue
+        got = (len(value), len(value[0]))
+        if got != (rows, cols):
+            raise c.fail(f"synthesis.{name}", f"expected a {rows} x {cols} matrix "
+                                              f"({text}, n = {n}), got {got[0]} x {got[1]}")
+        array = np.array(value, dtype=float)
+        array.setflags(write=False)
+        matrices[name] = array
+    max_gamma = raw["max_gamma"]
+    if max_gamma is not None and not max_gamma > 0:
+        raise c.fail("synthesis.max_gamma", f"must be > 0, got {max_gamma!r}")
+    return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
+                         gain_scale=raw["gain_scale"], **matrices)

@@ -1,0 +1,299 @@
+"""The validated scenario (:class:`Scenario`) and what the run builds from it."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from uavform.comms.emulation import LinkImpairment, Outage
+from uavform.comms.messages import NodeId
+from uavform.orchestrator.scenario.errors import ScenarioError
+from uavform.orchestrator.scenario.schema import PLANT_KEYS, schema_default
+
+if TYPE_CHECKING:
+    from uavform.controller.graph import CommGraph
+    from uavform.controller.law import FormationPlan
+    from uavform.controller.model import DesignWeights
+
+@dataclass(frozen=True)
+class EdgeSpec:
+    """Link ``receiver <- sender``: UAV ``receiver`` receives from UAV ``sender`` (w_ij > 0)."""
+
+    receiver: int
+    sender: int
+    weight: float = 1.0
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """Communication graph: N UAVs (ids 1..N), leader-informed flags theta (0/1), edges."""
+
+    uavs: int
+    theta: tuple[int, ...]
+    edges: tuple[EdgeSpec, ...]
+
+
+@dataclass(frozen=True)
+class FormationSpec:
+    """Formation plan: dimension n, 1-based leader number per UAV, offsets h_i (m, ENU)."""
+
+    dimension: int
+    groups: tuple[int, ...]
+    offsets: tuple[tuple[float, ...], ...]
+
+
+@dataclass(frozen=True)
+class LeaderSpec:
+    """Virtual leader ``p_vl(t) = position + velocity * t`` (m, m/s, ENU world frame)."""
+
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+
+    def at(self, t: float) -> np.ndarray:
+        """Leader position (m, ENU) at time ``t`` (s)."""
+        return np.asarray(self.position) + np.asarray(self.velocity) * t
+
+
+@dataclass(frozen=True)
+class SaturationSpec:
+    """Actuator ranges (lower, upper): propeller force (N), rotor-tilt torque (N.m)."""
+
+    propeller_force: tuple[float, float] = (0.0, 20.0)
+    tilt_torque: tuple[float, float] = (-5.0, 5.0)
+
+
+@dataclass(frozen=True, eq=False)
+class SynthesisSpec:
+    """Synthesis settings; ``C``, ``D``, ``Dd`` are read-only arrays or None (model defaults)."""
+
+    solver: str = "auto"
+    C: np.ndarray | None = None
+    D: np.ndarray | None = None
+    Dd: np.ndarray | None = None
+    gains: str = "synthesize"
+    max_gamma: float | None = None
+    gain_scale: float = 1.0
+
+    def _matrices(self) -> tuple[np.ndarray | None, ...]:
+        return (self.C, self.D, self.Dd)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SynthesisSpec):
+            return NotImplemented
+        return (self.solver, self.gains, self.max_gamma, self.gain_scale) == (
+            other.solver, other.gains, other.max_gamma, other.gain_scale) and all(
+            (a is None and b is None)
+            or (a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b))
+            for a, b in zip(self._matrices(), other._matrices(), strict=True)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.solver, self.gains, self.max_gamma, self.gain_scale) + tuple(
+            None if m is None else (m.shape, m.tobytes()) for m in self._matrices()
+        ))
+
+
+@dataclass(frozen=True)
+class CommsSpec:
+    """The ``[comms]`` settings, with every per-link and per-sender override fully resolved.
+
+    Nodes are :class:`uavform.comms.messages.NodeId`. ``links`` holds ``(sender, receiver, impairment)``
+    for each ``[[comms.links]]`` entry (inheriting from the sender's override, then from
+    ``default``); ``senders`` holds ``(sender, impairment)`` for each ``[[comms.senders]]`` entry
+    (inheriting from ``default``); ``node_outages`` holds ``(node, outages)``. ``key`` is the
+    signing key (None: a fresh random key per run, never written); it is left out of ``repr``.
+    """
+
+    rate: float = 100.0
+    """Hz, state publication rate (simulation time)."""
+    heartbeat_rate: float = 1.0
+    """Hz, HEARTBEAT rate (simulation time)."""
+    signing: bool = True
+    key: bytes | None = field(default=None, repr=False)
+    stale_policy: str = "hold"
+    stale_timeout: float = 0.5
+    """s, age after which a neighbour is stale (``stale_policy = "drop"``)."""
+    default: LinkImpairment = field(default_factory=LinkImpairment)
+    links: tuple[tuple[NodeId, NodeId, LinkImpairment], ...] = ()
+    senders: tuple[tuple[NodeId, LinkImpairment], ...] = ()
+    node_outages: tuple[tuple[NodeId, tuple[Outage, ...]], ...] = ()
+
+    @property
+    def ideal(self) -> bool:
+        """True when no link is impaired and no node has an outage."""
+        return (self.default.ideal and all(imp.ideal for *_, imp in self.links)
+                and all(imp.ideal for _, imp in self.senders) and not self.node_outages)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Co-simulation settings (s, m, m/s^2, ENU); defaults: :data:`SCHEMA` (:meth:`default`).
+
+    ``initial_positions`` is None for the default starts (rows of n numbers otherwise).
+    """
+
+    duration: float
+    step: float
+    altitude: float
+    initial_positions: tuple[tuple[float, ...], ...] | None
+    initial_spread: float
+    max_distance: float
+    verdict_window: float
+    tolerance: float
+    oscillation_tolerance: float
+
+    @classmethod
+    def default(cls) -> RunSpec:
+        """Every ``[run]`` key at its default from :data:`SCHEMA`."""
+        return cls(**{f.name: schema_default(f"run.{f.name}") for f in dataclasses.fields(cls)})
+
+
+
+
+def _default_plant() -> Mapping[str, float]:
+    return MappingProxyType({name: float(p.default) for name, p in PLANT_KEYS.items()})
+
+
+#: Stream of the seed that draws ``run.initial_spread``: ``SeedSequence(seed, spawn_key=(1,))``,
+#: apart from the link streams of ``uavform.comms.emulation`` (``SeedSequence([seed, sender, receiver])``).
+INITIAL_SPREAD_STREAM: int = 1
+#: Default start relative to the planned position at t = 0 (m, ENU x, y, z).
+DEFAULT_START_SHIFT: tuple[float, float, float] = (-2.0, 0.5, 0.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``source`` is the file it was loaded from (None if built in code)."""
+
+    name: str
+    description: str
+    graph: GraphSpec
+    formation: FormationSpec
+    leaders: tuple[LeaderSpec, ...]
+    saturation: SaturationSpec
+    synthesis: SynthesisSpec
+    source: Path | None = None
+    comms: CommsSpec = field(default_factory=CommsSpec)
+    seed: int = 0
+    """The run's seed: every random choice derives from it."""
+    run: RunSpec = field(default_factory=RunSpec.default)
+    plant: Mapping[str, float] = field(default_factory=_default_plant, hash=False)
+    """Every ``[plant]`` parameter (defaults filled in), by name, SI units."""
+
+    def leader_of(self) -> dict[int, int]:
+        """UAV id -> number of its virtual leader, for the leader-informed UAVs (theta = 1)."""
+        return {i + 1: group for i, (theta, group)
+                in enumerate(zip(self.graph.theta, self.formation.groups, strict=True)) if theta}
+
+    def network_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.
+
+        Everything but ``tlog_path`` and ``trace``: ``CommsNetwork(**s.network_kwargs())``.
+        ``link_impairments`` and ``sender_impairments`` are fully resolved (inheritance applied).
+        """
+        c = self.comms
+        return {
+            "uav_ids": list(range(1, self.graph.uavs + 1)),
+            "edges": [(e.receiver, e.sender) for e in self.graph.edges],
+            "leader_of": self.leader_of(),
+            "seed": self.seed,
+            "impairment": c.default,
+            "link_impairments": {(s, r): imp for s, r, imp in c.links},
+            "sender_impairments": dict(c.senders),
+            "node_outages": dict(c.node_outages),
+            "rate_hz": c.rate,
+            "heartbeat_hz": c.heartbeat_rate,
+            "signing": c.signing,
+            "key": c.key,
+            "stale_policy": c.stale_policy,
+            "stale_timeout": c.stale_timeout,
+        }
+
+    def formation_plan(self) -> FormationPlan:
+        """What every UAV knows before flight: offsets, groups and the leaders' trajectories."""
+        from uavform.controller.law import FormationPlan, LeaderPlan
+
+        return FormationPlan(self.formation.offsets, self.formation.groups,
+                             tuple(LeaderPlan(l.position, l.velocity) for l in self.leaders))
+
+    def plant_parameters(self) -> dict[str, float]:
+        """Every FMU parameter the scenario sets (SI): ``[plant]``, the saturations (N, N.m)
+        and ``alt_hold`` (1: the plant holds run.altitude, n = 2; 0: the law commands z, n = 3).
+        The master adds each UAV's start (x0, y0, z0)."""
+        sat = self.saturation
+        return {**self.plant,
+                "f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
+                "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1]),
+                "alt_hold": 1.0 if self.formation.dimension == 2 else 0.0}
+
+    def base_positions(self) -> dict[int, tuple[float, float, float]]:
+        """UAV id -> (x, y, z) start before the spread (m, ENU): ``run.initial_positions``
+        (z = run.altitude for n = 2), else the planned position at t = 0 shifted by
+        :data:`DEFAULT_START_SHIFT` (z = run.altitude for n = 2)."""
+        n = self.formation.dimension
+        altitude = self.run.altitude
+        if self.run.initial_positions is not None:
+            rows = [tuple(float(v) for v in r) for r in self.run.initial_positions]
+        else:
+            rows = [tuple(float(v) for v in np.asarray(self.leaders[g - 1].position) + np.asarray(h)
+                          + np.asarray(DEFAULT_START_SHIFT[:n]))
+                    for g, h in zip(self.formation.groups, self.formation.offsets, strict=True)]
+        return {i + 1: (r[0], r[1], r[2] if n == 3 else altitude) for i, r in enumerate(rows)}
+
+    def spread_offsets(self) -> np.ndarray:
+        """(N, 3) offsets of the starts (m, ENU x, y, z), drawn in UAV order from the seed's own
+        stream (:data:`INITIAL_SPREAD_STREAM`), uniform in a disc (n = 2, horizontal, z = 0:
+        r = R sqrt(U1), phi = 2 pi U2) or in a ball (n = 3: r = R U1^(1/3), cos(polar) =
+        1 - 2 U3, phi = 2 pi U2) of radius R = ``run.initial_spread``."""
+        n_uavs, radius = self.graph.uavs, self.run.initial_spread
+        if radius == 0.0:
+            return np.zeros((n_uavs, 3))
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(INITIAL_SPREAD_STREAM,)))
+        if self.formation.dimension == 2:
+            u = rng.random((n_uavs, 2))
+            r, phi = radius * np.sqrt(u[:, 0]), 2.0 * np.pi * u[:, 1]
+            return np.column_stack([r * np.cos(phi), r * np.sin(phi), np.zeros(n_uavs)])
+        u = rng.random((n_uavs, 3))
+        r, phi, cos_polar = radius * np.cbrt(u[:, 0]), 2.0 * np.pi * u[:, 1], 1.0 - 2.0 * u[:, 2]
+        sin_polar = np.sqrt(1.0 - cos_polar**2)
+        return np.column_stack([r * sin_polar * np.cos(phi), r * sin_polar * np.sin(phi), r * cos_polar])
+
+    def initial_positions(self) -> dict[int, tuple[float, float, float]]:
+        """UAV id -> (x, y, z) at t = 0 (m, ENU), at rest: :meth:`base_positions` plus
+        :meth:`spread_offsets`."""
+        offsets = self.spread_offsets()
+        return {i: tuple(float(c) for c in np.asarray(base) + offsets[i - 1])
+                for i, base in self.base_positions().items()}
+
+    def design_weights(self) -> DesignWeights:
+        """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults."""
+        from uavform.controller.model import DesignWeights
+
+        defaults = DesignWeights.default(self.formation.dimension)
+        spec = self.synthesis
+        return DesignWeights(
+            C=defaults.C if spec.C is None else spec.C,
+            D=defaults.D if spec.D is None else spec.D,
+            Dd=defaults.Dd if spec.Dd is None else spec.Dd,
+        )
+
+    def comm_graph(self) -> CommGraph:
+        """The graph as a :class:`uavform.controller.graph.CommGraph` (checks reachability).
+
+        Raises :class:`ScenarioError` (prefixed with the file and ``graph:``) when
+        ``uavform.controller.graph`` rejects it.
+        """
+        from uavform.controller.graph import CommGraph, Edge, GraphError
+
+        edges = [Edge(e.receiver, e.sender, e.weight) for e in self.graph.edges]
+        try:
+            return CommGraph(n_uavs=self.graph.uavs, edges=edges, theta=self.graph.theta)
+        except GraphError as exc:
+            label = str(self.source) if self.source is not None else "<scenario>"
+            raise ScenarioError(f"{label}: graph: {exc}") from exc
