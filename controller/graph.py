@@ -19,11 +19,19 @@ from functools import cached_property
 
 import numpy as np
 
+from uavform.errors import KeyedError
+
 __all__ = ["CommGraph", "Edge", "GraphError", "chain_graph", "formation_graph", "tree_graph"]
 
 
-class GraphError(ValueError):
-    """A communication graph that the formation law cannot use (one-line message)."""
+class GraphError(KeyedError):
+    """A communication graph that the formation law cannot use (one line, keyed by the input:
+    ``n_uavs``, ``theta``, ``theta[k]``, ``edges[k]``, ``edges[k].sender``, ...)."""
+
+    INPUTS = ("n_uavs", "edges", "theta")
+
+    def __init__(self, key: str, problem: str, owner: str = "CommGraph") -> None:
+        super().__init__(owner, key, problem)
 
 
 @dataclass(frozen=True)
@@ -50,9 +58,10 @@ class CommGraph:
     Raises
     ------
     GraphError
-        Unknown UAV ids, self-loops, duplicate edges, non-positive or non-finite weights,
-        theta of the wrong length or with values other than 0/1, no leader-informed UAV,
-        or UAVs that no leader-informed UAV reaches.
+        A number of UAVs that is not an integer >= 1; theta of the wrong length, with values
+        other than 0/1 or no 1; unknown UAV ids, self-loops, duplicate edges, non-positive or
+        non-finite weights; or UAVs that no leader-informed UAV reaches. In this order: the
+        first problem found is the one reported.
     """
 
     def __init__(
@@ -61,61 +70,69 @@ class CommGraph:
         edges: Sequence[Edge | tuple[int, int] | tuple[int, int, float]],
         theta: Sequence[int | bool],
     ) -> None:
-        if isinstance(n_uavs, bool) or not isinstance(n_uavs, (int, np.integer)) or n_uavs < 1:
-            raise GraphError(f"number of UAVs must be a positive integer, got {n_uavs!r}")
+        if isinstance(n_uavs, bool) or not isinstance(n_uavs, (int, np.integer)):
+            raise GraphError("n_uavs", f"must be an integer, got {n_uavs!r}")
+        if n_uavs < 1:
+            raise GraphError("n_uavs", f"must be >= 1, got {n_uavs!r}")
         self.n_uavs = int(n_uavs)
-        self.edges: tuple[Edge, ...] = tuple(self._checked_edges(edges))
         self.theta: np.ndarray = self._checked_theta(theta)
+        self.edges: tuple[Edge, ...] = tuple(self._checked_edges(edges))
         unreachable = self.unreachable()
         if unreachable:
             ids = ", ".join(str(i) for i in unreachable)
             informed = ", ".join(str(i) for i in self.leader_informed)
             raise GraphError(
-                f"UAV(s) {ids} cannot be reached from a leader-informed UAV ({informed}) along "
+                "", f"UAV(s) {ids} cannot be reached from a leader-informed UAV ({informed}) along "
                 "the graph's edges: the formation cannot converge"
             )
 
+    def _checked_theta(self, theta: Sequence[int | bool]) -> np.ndarray:
+        values = list(theta)
+        n = self.n_uavs
+        if len(values) != n:
+            raise GraphError("theta", f"expected {n} entries (one per UAV, {{n_uavs}} = {n}), "
+                                      f"got {len(values)} entries")
+        for k, value in enumerate(values):
+            if value not in (0, 1):
+                raise GraphError(f"theta[{k}]", f"must be 0 or 1 (UAV {k + 1}), got {value!r}")
+        arr = np.array([float(v) for v in values])
+        if not arr.any():
+            raise GraphError(
+                "", "theta is all zero: no UAV receives a virtual leader, so the formation has no "
+                "reference to track; set theta = 1 for at least one UAV"
+            )
+        return arr
+
     def _checked_edges(self, edges: Sequence) -> list[Edge]:
         checked: list[Edge] = []
-        seen: set[tuple[int, int]] = set()
+        seen: dict[tuple[int, int], int] = {}
+        n = self.n_uavs
         for k, raw in enumerate(edges):
             edge = raw if isinstance(raw, Edge) else Edge(*raw)
             for role, uav in (("receiver", edge.receiver), ("sender", edge.sender)):
                 if isinstance(uav, bool) or not isinstance(uav, (int, np.integer)):
-                    raise GraphError(f"edge {k}: {role} must be a UAV id (integer), got {uav!r}")
-                if not 1 <= uav <= self.n_uavs:
-                    raise GraphError(
-                        f"edge {k}: unknown UAV id {uav} as {role}; allowed ids are 1..{self.n_uavs}"
-                    )
+                    raise GraphError(f"edges[{k}].{role}", f"must be a UAV id (an integer), got {uav!r}")
+                if not 1 <= uav <= n:
+                    raise GraphError(f"edges[{k}].{role}",
+                                     f"must be a UAV id in 1..{n} ({{n_uavs}} = {n}), got {uav}")
+            pair = f"{edge.receiver} <- {edge.sender}"
             if edge.receiver == edge.sender:
-                raise GraphError(f"edge {k}: self-loop {edge.receiver} <- {edge.sender} is not allowed")
+                raise GraphError(f"edges[{k}]", f"self-loop {pair} is not allowed (receiver and "
+                                                "sender must differ)")
             weight = edge.weight
-            if isinstance(weight, bool) or not np.isfinite(weight) or weight <= 0:
-                raise GraphError(
-                    f"edge {k} ({edge.receiver} <- {edge.sender}): weight must be a finite "
-                    f"number > 0, got {weight!r}"
-                )
+            if isinstance(weight, bool) or not isinstance(weight, (int, float, np.number)):
+                raise GraphError(f"edges[{k}].weight", f"must be a number, got {weight!r} (edge {pair})")
+            if not np.isfinite(weight):
+                raise GraphError(f"edges[{k}].weight", f"must be a finite number, got {weight!r} "
+                                                       f"(edge {pair})")
+            if not weight > 0:
+                raise GraphError(f"edges[{k}].weight", f"must be > 0, got {weight!r} (edge {pair})")
             key = (int(edge.receiver), int(edge.sender))
             if key in seen:
-                raise GraphError(f"edge {k}: duplicate edge {key[0]} <- {key[1]}")
-            seen.add(key)
+                raise GraphError(f"edges[{k}]", f"duplicate edge {pair} (also {{edges}}[{seen[key]}])")
+            seen[key] = k
             checked.append(Edge(key[0], key[1], float(weight)))
         return checked
-
-    def _checked_theta(self, theta: Sequence[int | bool]) -> np.ndarray:
-        values = list(theta)
-        if len(values) != self.n_uavs:
-            raise GraphError(f"theta has {len(values)} entries, expected one per UAV ({self.n_uavs})")
-        for k, value in enumerate(values):
-            if value not in (0, 1):
-                raise GraphError(f"theta[{k}] (UAV {k + 1}) must be 0 or 1, got {value!r}")
-        arr = np.array([float(v) for v in values])
-        if not arr.any():
-            raise GraphError(
-                "theta is all zero: no UAV receives a virtual leader, so the formation has no "
-                "reference to track; set theta = 1 for at least one UAV"
-            )
-        return arr
 
     @property
     def N(self) -> int:  # noqa: N802 - the paper's symbol
@@ -165,6 +182,14 @@ class CommGraph:
                     queue.append(i)
         return [i for i in range(1, self.n_uavs + 1) if i not in reached]
 
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, CommGraph):
+            return NotImplemented
+        return (self.n_uavs, self.edges) == (other.n_uavs, other.edges) and np.array_equal(self.theta, other.theta)
+
+    def __hash__(self) -> int:
+        return hash((self.n_uavs, self.edges, tuple(self.theta.tolist())))
+
     def __repr__(self) -> str:
         edges = ", ".join(f"{e.receiver}<-{e.sender}" for e in self.edges)
         return f"CommGraph(N={self.n_uavs}, theta={self.theta.astype(int).tolist()}, edges=[{edges}])"
@@ -195,7 +220,7 @@ def formation_graph(n_uavs: int, group_size: int = 3) -> CommGraph:
     the paper's graph with UAVs renumbered (heads 1 and 4 instead of 1 and 2).
     """
     if group_size < 1:
-        raise GraphError(f"group_size must be >= 1, got {group_size}")
+        raise GraphError("group_size", f"must be >= 1, got {group_size}", owner="formation_graph")
     heads = list(range(1, n_uavs + 1, group_size))
     edges = []
     for a, b in zip(heads, heads[1:]):

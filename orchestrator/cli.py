@@ -173,9 +173,9 @@ def _synthesize(args: argparse.Namespace) -> int:
 
     try:
         scenario = load_scenario(resolve_scenario(args.scenario))
-        graph = scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
+    graph = scenario.graph
     spec = scenario.synthesis
     n = scenario.formation.dimension
     weights = scenario.design_weights()
@@ -253,7 +253,6 @@ def _run(args: argparse.Namespace) -> int:
         overrides[key.strip()] = value.strip()
     try:
         scenario = load_scenario(resolve_scenario(args.scenario), overrides)
-        scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
     out_root = Path(args.out) if args.out else Path("results")

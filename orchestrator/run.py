@@ -95,6 +95,8 @@ def _plain(value: Any) -> Any:
         return value.value
     if isinstance(value, Path):
         return str(value)
+    if isinstance(value, CommGraph):  # as in the scenario file's [graph]
+        return {"uavs": value.n_uavs, "theta": [int(t) for t in value.theta], "edges": _plain(value.edges)}
     return value
 
 
@@ -139,7 +141,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
     error or an interrupt removes the partial directory: nothing was flown.
     """
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
     try:
         Kr, Kc, gains_info = flight_gains(scenario, graph)

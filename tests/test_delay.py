@@ -12,7 +12,7 @@ from uavform.orchestrator.scenario import load_scenario
 
 
 def paper_graph() -> CommGraph:
-    return load_scenario().comm_graph()
+    return load_scenario().graph
 
 
 def test_paper_ratios() -> None:

@@ -346,3 +346,15 @@ def test_laplacian_plus_theta_singular_when_a_uav_is_unreachable():
         # and CommGraph refuses exactly these graphs, naming the cut-off UAVs
         msg = _raises(4, edges, [1, 0, 0, 0])
         assert _named_unreachable(msg) == set(cut_off)
+
+
+def test_errors_are_keyed_by_the_input():
+    """A GraphError names the input at fault; a caller writes it in its own keys (KeyedError)."""
+    with pytest.raises(GraphError) as info:
+        CommGraph(3, [Edge(2, 1), Edge(3, 1), Edge(2, 1)], [1, 0, 0])
+    assert info.value.key == "edges[2]"
+    assert str(info.value) == "CommGraph.edges[2]: duplicate edge 2 <- 1 (also edges[0])"
+    assert info.value.under(lambda path: f"g.{path}") == ("g.edges[2]", "duplicate edge 2 <- 1 (also g.edges[0])")
+    with pytest.raises(GraphError) as info:
+        CommGraph(2, [Edge(2, 5)], [1, 0])
+    assert info.value.under(str.upper) == ("EDGES[0].SENDER", "must be a UAV id in 1..2 (N_UAVS = 2), got 5")

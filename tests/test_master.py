@@ -18,7 +18,7 @@ from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory):
     scenario = load_scenario()
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     gains = synthesize(graph, scenario.design_weights())
     plan = scenario.formation_plan()
     path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")

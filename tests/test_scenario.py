@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from uavform.controller.graph import Edge
 from uavform.orchestrator.scenario import (
     PAPER_SCENARIO,
     SCHEMA,
-    EdgeSpec,
     LeaderSpec,
     SaturationSpec,
     load_scenario,
@@ -60,8 +60,8 @@ def test_paper_scenario_values() -> None:
     assert s.source == PAPER_SCENARIO
     assert PAPER_SCENARIO == REPO / "uavform" / "scenarios" / "paper.toml"
     assert s.name == "paper"
-    assert s.graph.uavs == 6
-    assert s.graph.theta == (1, 1, 0, 0, 0, 0)
+    assert s.graph.n_uavs == 6
+    assert s.graph.theta.tolist() == [1, 1, 0, 0, 0, 0]
     pairs = [(e.receiver, e.sender) for e in s.graph.edges]
     assert pairs == [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
     assert all(e.weight == 1.0 for e in s.graph.edges)
@@ -82,7 +82,7 @@ def test_paper_scenario_same_as_explicit_path() -> None:
 
 
 def test_paper_comm_graph() -> None:
-    graph = load_scenario().comm_graph()
+    graph = load_scenario().graph
     assert graph.n_uavs == 6
     assert graph.leader_informed == [1, 2]
     expected_L = np.array([
@@ -117,7 +117,7 @@ def test_base_values_and_defaults(tmp_path: Path) -> None:
     s = load_scenario(write(tmp_path, BASE))
     assert s.name == "small"
     assert s.description == ""
-    assert s.graph.edges == (EdgeSpec(2, 1, 2.0), EdgeSpec(3, 1, 1.0))
+    assert s.graph.edges == (Edge(2, 1, 2.0), Edge(3, 1, 1.0))
     assert s.formation.dimension == 2
     assert s.leaders[1] == LeaderSpec((5.0, 0.0), (0.0, 0.0))
     assert isinstance(s.leaders[1].position[1], float)
@@ -290,11 +290,11 @@ ERRORS = {
     ),
     "non-positive weight": (
         (None, ("weight = 2.0", "weight = -1.0")),
-        ["graph.edges[0].weight: must be > 0, got -1.0"],
+        ["graph.edges[0].weight: must be > 0, got -1.0 (edge 2 <- 1)"],
     ),
     "zero weight": (
         (None, ("weight = 2.0", "weight = 0")),
-        ["graph.edges[0].weight: must be > 0, got 0.0"],
+        ["graph.edges[0].weight: must be > 0, got 0.0 (edge 2 <- 1)"],
     ),
     "group names a nonexistent leader": (
         (None, ("groups = [1, 2, 1]", "groups = [1, 2, 3]")),
@@ -399,7 +399,7 @@ def test_overrides_change_values() -> None:
     })
     assert s.synthesis.solver == "clarabel"
     assert s.synthesis.gains == "paper"
-    assert s.graph.edges[2] == EdgeSpec(3, 1, 2.5)
+    assert s.graph.edges[2] == Edge(3, 1, 2.5)
     assert s.leaders[1].velocity == (0.5, 0.0)
     assert s.formation.offsets[3] == (2.0, -2.0)
     assert s.saturation.tilt_torque == (-1.0, 1.0)
@@ -453,7 +453,7 @@ def test_override_of_unknown_or_bad_key(key: str, value: str, fragments: list[st
          "formation.offsets[2] (UAV 3, set by override): expected 2 numbers"),
         ("synthesis.D", "[[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]",
          "synthesis.D (set by override): expected a 4 x 2 matrix (2n x n, n = 2), got 4 x 4"),
-        ("graph.theta", "[0, 0, 0, 0, 0, 0]", "graph: theta is all zero"),
+        ("graph.theta", "[0, 0, 0, 0, 0, 0]", "graph (set by override): theta is all zero"),
     ],
 )
 def test_overrides_are_validated(key: str, value: str, fragment: str) -> None:
@@ -482,4 +482,4 @@ def test_docs_example_loads(tmp_path: Path) -> None:
     example = re.search(r"```toml\n(.*?)```", docs, re.DOTALL)
     assert example is not None
     s = load_scenario(write(tmp_path, example.group(1), "chain3.toml"))
-    assert s.name == "chain3" and s.graph.uavs == 3 and s.formation.groups == (1, 1, 1)
+    assert s.name == "chain3" and s.graph.n_uavs == 3 and s.formation.groups == (1, 1, 1)

@@ -74,7 +74,7 @@ def overrides(n: int) -> dict[str, str]:
 
 def test_scenarios_beyond_100_uavs_load_and_beyond_254_ids_fail_in_one_line() -> None:
     s = load_scenario(None, overrides(150))
-    assert s.graph.uavs == 150 and len(s.network_kwargs()["uav_ids"]) == 150
+    assert s.graph.n_uavs == 150 and len(s.network_kwargs()["uav_ids"]) == 150
     with pytest.raises(ScenarioError) as err:
         load_scenario(None, overrides(253))
     message = str(err.value)

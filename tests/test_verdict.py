@@ -29,7 +29,7 @@ def limit_cycle(tmp_path_factory):
     within the first seconds. Flown with the master directly (no result files or figures: the
     files of a not converged run are checked by tests/test_run.py)."""
     scenario = load_scenario(None, {**SHORT, "synthesis.gain_scale": "6"})
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     Kr, Kc, _ = flight_gains(scenario, graph)
     r = scenario.run
     path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")

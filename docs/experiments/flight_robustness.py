@@ -56,7 +56,7 @@ def fly(args: tuple[str, dict[str, str], str]) -> dict:
     }
     delay = float(overrides.get("comms.default.delay", "0") or 0)
     if delay > 0 and "comms.default.jitter" not in overrides:
-        graph = scenario.comm_graph()
+        graph = scenario.graph
         Kr, Kc, _ = flight_gains(scenario, graph)
         v = np.array([scenario.leaders[g - 1].velocity for g in scenario.formation.groups])
         lag = np.linalg.norm(steady_delay_lag(graph, Kr, Kc, v, delay), axis=1)

@@ -7,11 +7,12 @@ from typing import Any
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId
-from uavform.orchestrator.scenario.model import CommsSpec, FormationSpec, GraphSpec
+from uavform.controller.graph import CommGraph
+from uavform.orchestrator.scenario.model import CommsSpec, FormationSpec
 from uavform.orchestrator.scenario.checker import Checker
 
 
-def check_comms(c: Checker, raw: dict[str, Any], graph: GraphSpec, formation: FormationSpec,
+def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationSpec,
                 n_leaders: int) -> CommsSpec:
     """``[comms]``: rates, key, and every override resolved (link over sender over default)."""
     for name, unit in (("rate", "Hz"), ("heartbeat_rate", "Hz"), ("stale_timeout", "s")):
@@ -26,7 +27,7 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: GraphSpec, formation: Fo
                                       f"string of {len(text)} characters (not shown)")
         key = bytes.fromhex(text)
 
-    n_uavs = graph.uavs
+    n_uavs = graph.n_uavs
     from uavform.comms.messages import SystemIdError, check_system_ids
 
     try:  # UAVs 1..N and leaders 254 downward must not share a MAVLink system id

@@ -2,38 +2,31 @@
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
+from uavform.controller.graph import CommGraph, Edge, GraphError
+
 from uavform.orchestrator.scenario.errors import toml_literal
-from uavform.orchestrator.scenario.model import EdgeSpec, FormationSpec, GraphSpec, LeaderSpec
+from uavform.orchestrator.scenario.model import FormationSpec, LeaderSpec
 from uavform.orchestrator.scenario.checker import Checker
 
 
-def check_graph(c: Checker, raw: dict[str, Any]) -> GraphSpec:
-    """``[graph]``: theta per UAV, edges between known UAVs, no self-loop or duplicate."""
-    n_uavs: int = raw["uavs"]
-    theta: tuple[int, ...] = raw["theta"]
-    c.per_uav(theta, "graph.theta", n_uavs)
-    edges: list[EdgeSpec] = []
-    seen: dict[tuple[int, int], int] = {}
-    for k, edge in enumerate(raw["edges"]):
-        key = f"graph.edges[{k}]"
-        for role in ("receiver", "sender"):
-            if not 1 <= edge[role] <= n_uavs:
-                raise c.fail(f"{key}.{role}", f"must be a UAV id in 1..{n_uavs} "
-                                              f"(graph.uavs = {n_uavs}), got {edge[role]}")
-        pair = (edge["receiver"], edge["sender"])
-        if pair[0] == pair[1]:
-            raise c.fail(key, f"self-loop {pair[0]} <- {pair[1]} is not allowed "
-                              "(receiver and sender must differ)")
-        if pair in seen:
-            raise c.fail(key, f"duplicate edge {pair[0]} <- {pair[1]} "
-                              f"(also graph.edges[{seen[pair]}])")
-        seen[pair] = k
-        if not edge["weight"] > 0:
-            raise c.fail(f"{key}.weight", f"must be > 0, got {edge['weight']!r}")
-        edges.append(EdgeSpec(edge["receiver"], edge["sender"], edge["weight"]))
-    return GraphSpec(uavs=n_uavs, theta=theta, edges=tuple(edges))
+def check_graph(c: Checker, raw: dict[str, Any]) -> CommGraph:
+    """``[graph]`` as the :class:`CommGraph` it describes; the graph checks theta, the edges
+    and that every UAV is reached from a leader-informed one."""
+    edges = [Edge(e["receiver"], e["sender"], e["weight"]) for e in raw["edges"]]
+    try:
+        return CommGraph(raw["uavs"], edges, raw["theta"])
+    except GraphError as exc:
+        raise c.keyed(exc, _graph_key) from exc
+
+
+def _graph_key(path: str) -> str:
+    """The scenario key of a :class:`CommGraph` input: ``edges[1].sender`` ->
+    ``graph.edges[1].sender``, ``n_uavs`` -> ``graph.uavs``, "" -> ``graph``."""
+    path = re.sub(r"^n_uavs\b", "uavs", path)
+    return f"graph.{path}" if path else "graph"
 
 
 def check_leaders(c: Checker, raw: tuple[dict[str, Any], ...], n: int) -> tuple[LeaderSpec, ...]:

@@ -4,8 +4,10 @@ errors every rule raises (:class:`Checker`)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
+from uavform.errors import KeyedError
 from uavform.orchestrator.scenario.errors import ScenarioError, bound, given, short, toml_literal
 from uavform.orchestrator.scenario.schema import DERIVED, REQUIRED, Kind, KeySpec, children, set_elsewhere, suggestion
 
@@ -33,6 +35,12 @@ class Checker:
             notes.append("set by override")
         note = f" ({', '.join(notes)})" if notes else ""
         return ScenarioError(f"{self.label}: {key}{note}: {problem}")
+
+    def keyed(self, exc: KeyedError, key: Callable[[str], str], who: str = "") -> ScenarioError:
+        """A domain object's refusal ``exc`` as the error of a scenario key: ``key(path)`` is
+        the scenario key of the object's input ``path`` ("" for the whole object)."""
+        where, problem = exc.under(key)
+        return self.fail(where, problem, who)
 
     # -- generic pass: keys, types, simple ranges -----------------------------------------
 

@@ -92,7 +92,6 @@ def load_scenario(
         logger.info("scenario %s: overrides %s", label, ", ".join(overridden))
 
     scenario = validate(raw, label, overridden, default_name=source.stem, source=source)
-    scenario.comm_graph()
     logger.debug("loaded scenario %r from %s", scenario.name, label)
     return scenario
 

@@ -13,30 +13,12 @@ import numpy as np
 
 from uavform.comms.emulation import LinkImpairment, Outage
 from uavform.comms.messages import NodeId
-from uavform.orchestrator.scenario.errors import ScenarioError
 from uavform.orchestrator.scenario.schema import PLANT_KEYS, schema_default
 
 if TYPE_CHECKING:
     from uavform.controller.graph import CommGraph
     from uavform.controller.law import FormationPlan
     from uavform.controller.model import DesignWeights
-
-@dataclass(frozen=True)
-class EdgeSpec:
-    """Link ``receiver <- sender``: UAV ``receiver`` receives from UAV ``sender`` (w_ij > 0)."""
-
-    receiver: int
-    sender: int
-    weight: float = 1.0
-
-
-@dataclass(frozen=True)
-class GraphSpec:
-    """Communication graph: N UAVs (ids 1..N), leader-informed flags theta (0/1), edges."""
-
-    uavs: int
-    theta: tuple[int, ...]
-    edges: tuple[EdgeSpec, ...]
 
 
 @dataclass(frozen=True)
@@ -173,7 +155,8 @@ class Scenario:
 
     name: str
     description: str
-    graph: GraphSpec
+    graph: CommGraph
+    """The communication graph (UAV ids 1..N, theta, edges), as the formation law uses it."""
     formation: FormationSpec
     leaders: tuple[LeaderSpec, ...]
     saturation: SaturationSpec
@@ -199,7 +182,7 @@ class Scenario:
         """
         c = self.comms
         return {
-            "uav_ids": list(range(1, self.graph.uavs + 1)),
+            "uav_ids": list(range(1, self.graph.n_uavs + 1)),
             "edges": [(e.receiver, e.sender) for e in self.graph.edges],
             "leader_of": self.leader_of(),
             "seed": self.seed,
@@ -251,7 +234,7 @@ class Scenario:
         stream (:data:`INITIAL_SPREAD_STREAM`), uniform in a disc (n = 2, horizontal, z = 0:
         r = R sqrt(U1), phi = 2 pi U2) or in a ball (n = 3: r = R U1^(1/3), cos(polar) =
         1 - 2 U3, phi = 2 pi U2) of radius R = ``run.initial_spread``."""
-        n_uavs, radius = self.graph.uavs, self.run.initial_spread
+        n_uavs, radius = self.graph.n_uavs, self.run.initial_spread
         if radius == 0.0:
             return np.zeros((n_uavs, 3))
         rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(INITIAL_SPREAD_STREAM,)))
@@ -282,18 +265,3 @@ class Scenario:
             D=defaults.D if spec.D is None else spec.D,
             Dd=defaults.Dd if spec.Dd is None else spec.Dd,
         )
-
-    def comm_graph(self) -> CommGraph:
-        """The graph as a :class:`uavform.controller.graph.CommGraph` (checks reachability).
-
-        Raises :class:`ScenarioError` (prefixed with the file and ``graph:``) when
-        ``uavform.controller.graph`` rejects it.
-        """
-        from uavform.controller.graph import CommGraph, Edge, GraphError
-
-        edges = [Edge(e.receiver, e.sender, e.weight) for e in self.graph.edges]
-        try:
-            return CommGraph(n_uavs=self.graph.uavs, edges=edges, theta=self.graph.theta)
-        except GraphError as exc:
-            label = str(self.source) if self.source is not None else "<scenario>"
-            raise ScenarioError(f"{label}: graph: {exc}") from exc

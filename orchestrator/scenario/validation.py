@@ -25,7 +25,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
     doc = c.table(raw, "", "")
     name = _name(c, doc.get("name"), default_name)
     graph = check_graph(c, doc["graph"])
-    n_uavs = graph.uavs
+    n_uavs = graph.n_uavs
     formation_raw = doc["formation"]
     n = formation_raw["dimension"]
     leaders = check_leaders(c, doc["leaders"], n)
