@@ -31,9 +31,12 @@ from enum import Enum
 import numpy as np
 from scipy.special import erfinv
 
+from uavform.errors import KeyedError
+
 __all__ = [
     "DRAWS_PER_PACKET",
     "GilbertElliott",
+    "ImpairmentError",
     "LinkCounters",
     "LinkEmulator",
     "LinkImpairment",
@@ -52,14 +55,21 @@ DRAWS_PER_PACKET = 6
 _UINT32_LIMIT = 2**32
 
 
+class ImpairmentError(KeyedError):
+    """An impairment setting out of its range, keyed by the field (``loss``, ``p_bad_to_good``;
+    "" for an :class:`Outage` as a whole)."""
+
+
 def _check_probability(owner: str, name: str, value: float) -> None:
     if not 0.0 <= value <= 1.0:  # also rejects NaN
-        raise ValueError(f"{owner}.{name} must be in [0, 1], got {value!r}")
+        raise ImpairmentError(owner, name, f"must be in [0, 1], got {value!r}")
 
 
 def _check_duration(owner: str, name: str, value: float) -> None:
-    if not (math.isfinite(value) and value >= 0.0):
-        raise ValueError(f"{owner}.{name} must be finite and >= 0 s, got {value!r}")
+    if not math.isfinite(value):
+        raise ImpairmentError(owner, name, f"must be finite, got {value!r}")
+    if not value >= 0.0:
+        raise ImpairmentError(owner, name, f"must be >= 0 s, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -130,9 +140,8 @@ class Outage:
 
     def __post_init__(self) -> None:
         if not self.start < self.end:  # also rejects NaN
-            raise ValueError(
-                f"Outage.start must be < Outage.end, got start={self.start!r}, end={self.end!r}"
-            )
+            raise ImpairmentError("Outage", "", f"start must be < end, got start = {self.start!r} s, "
+                                                f"end = {self.end!r} s")
 
 
 @dataclass(frozen=True)

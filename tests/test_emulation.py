@@ -11,6 +11,7 @@ from scipy import stats
 
 from uavform.comms.emulation import (
     GilbertElliott,
+    ImpairmentError,
     LinkEmulator,
     LinkImpairment,
     Outage,
@@ -285,6 +286,16 @@ def test_validation_errors_name_the_field(build: Callable[[], object], field: st
     with pytest.raises(ValueError, match=rf"\b{field}\b") as info:
         build()
     assert "\n" not in str(info.value)
+
+
+def test_validation_errors_are_keyed_by_the_field() -> None:
+    with pytest.raises(ImpairmentError) as info:
+        LinkImpairment(reorder_delay=-0.5)
+    assert (info.value.key, str(info.value)) == ("reorder_delay", "LinkImpairment.reorder_delay: must be >= 0 s, got -0.5")
+    with pytest.raises(ImpairmentError) as info:
+        Outage(3.0, 1.0)
+    assert info.value.under(lambda path: f"x.outages[0]{'.' + path if path else ''}") == (
+        "x.outages[0]", "start must be < end, got start = 3.0 s, end = 1.0 s")
 
 
 def test_transmit_rejects_non_finite_send_time() -> None:

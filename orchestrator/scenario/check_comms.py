@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from typing import Any
 
@@ -125,49 +126,25 @@ def _node(c: Checker, entry: dict[str, Any], key: str, uav_key: str, leader_key:
 
 
 def _outage(c: Checker, entry: dict[str, Any], key: str) -> Outage:
-    """The outage ``[start, end)`` (s) of ``entry``."""
-    start, end = entry["start"], entry["end"]
-    if not start < end:
-        raise c.fail(key, f"start must be < end, got start = {start!r} s, end = {end!r} s")
-    return Outage(start, end)
+    """The outage ``[start, end)`` (s) of ``entry`` (:class:`Outage` checks start < end)."""
+    return c.build(key, Outage, entry["start"], entry["end"])
+
+
+#: The keys of an impairment table that are plain :class:`LinkImpairment` fields.
+_SCALARS = ("delay", "jitter", "loss", "duplicate", "duplicate_delay", "reorder", "reorder_delay")
 
 
 def _impairment(c: Checker, entry: dict[str, Any], key: str, base: LinkImpairment) -> LinkImpairment:
-    """``base`` with the impairment keys given in ``entry`` (checked) replaced."""
-    changes: dict[str, Any] = {}
-    for name in ("loss", "duplicate", "reorder"):
-        if name in entry:
-            changes[name] = _probability(c, entry[name], f"{key}.{name}")
-    for name in ("delay", "jitter", "duplicate_delay", "reorder_delay"):
-        if name in entry:
-            value = entry[name]
-            if not value >= 0:
-                raise c.fail(f"{key}.{name}", f"must be >= 0 s, got {value!r}")
-            changes[name] = value
+    """``base`` with the impairment keys given in ``entry`` replaced; the
+    :class:`LinkImpairment` (and its :class:`GilbertElliott`, :class:`Outage` s) check them."""
+    changes: dict[str, Any] = {name: entry[name] for name in _SCALARS if name in entry}
     if entry.get("gilbert_elliott") is not None:
-        ge_key = f"{key}.gilbert_elliott"
-        ge = entry["gilbert_elliott"]
-        changes["gilbert_elliott"] = GilbertElliott(**{
-            name: _probability(c, ge[name], f"{ge_key}.{name}")
-            for name in ("p_good_to_bad", "p_bad_to_good", "loss_good", "loss_bad")})
+        changes["gilbert_elliott"] = c.build(f"{key}.gilbert_elliott", GilbertElliott,
+                                             **entry["gilbert_elliott"])
     if "outages" in entry:
         changes["outages"] = tuple(_outage(c, o, f"{key}.outages[{k}]")
                                    for k, o in enumerate(entry["outages"]))
-    values = {name: getattr(base, name) for name in (
-        "delay", "jitter", "loss", "gilbert_elliott", "outages", "duplicate",
-        "duplicate_delay", "reorder", "reorder_delay")}
-    values.update(changes)
-    try:
-        return LinkImpairment(**values)
-    except (TypeError, ValueError) as exc:  # not expected after the checks above
-        raise c.fail(key, str(exc)) from exc
-
-
-def _probability(c: Checker, value: float, key: str) -> float:
-    """``value`` if it is a probability (in [0, 1])."""
-    if not 0.0 <= value <= 1.0:
-        raise c.fail(key, f"must be in [0, 1], got {value!r}")
-    return value
+    return c.build(key, dataclasses.replace, base, **changes)
 
 
 def _describe(node: NodeId) -> str:

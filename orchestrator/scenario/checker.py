@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Any
+from typing import Any, TypeVar
 
 from uavform.errors import KeyedError
 from uavform.orchestrator.scenario.errors import ScenarioError, bound, given, short, toml_literal
 from uavform.orchestrator.scenario.schema import DERIVED, REQUIRED, Kind, KeySpec, children, set_elsewhere, suggestion
+
+T = TypeVar("T")
 
 
 def is_number(value: Any) -> bool:
@@ -41,6 +43,14 @@ class Checker:
         the scenario key of the object's input ``path`` ("" for the whole object)."""
         where, problem = exc.under(key)
         return self.fail(where, problem, who)
+
+    def build(self, key: str, factory: Callable[..., T], *args: Any, **kwargs: Any) -> T:
+        """``factory(*args, **kwargs)``: a domain object, which checks its inputs itself; its
+        :class:`KeyedError` becomes the error of the scenario key ``key`` (inputs below it)."""
+        try:
+            return factory(*args, **kwargs)
+        except KeyedError as exc:
+            raise self.keyed(exc, lambda path: f"{key}.{path}" if path else key) from exc
 
     # -- generic pass: keys, types, simple ranges -----------------------------------------
 
