@@ -42,7 +42,7 @@ def paper_case(scenario):
     graph = scenario.graph
     Kr, Kc, info = flight_gains(scenario, graph)
     gains = "paper Eqs. 25-26" if info["source"] != "synthesized" else f"synthesized on paper graph ({info['backend']})"
-    plan = scenario.formation_plan()
+    plan = scenario.formation
     net_kwargs = scenario.network_kwargs()
     return graph, Kr, Kc, plan, net_kwargs, scenario.initial_positions(), gains
 
@@ -59,7 +59,7 @@ def generated_case(n, fallback, altitude):
     leaders = tuple(LeaderPlan((SPACING * k, 0.0), VELOCITY) for k in range(n_groups))
     groups = tuple((i - 1) // GROUP + 1 for i in range(1, n + 1))
     offsets = tuple(OFFSETS[(i - 1) % GROUP] for i in range(1, n + 1))
-    plan = FormationPlan(offsets, groups, leaders)
+    plan = FormationPlan(offsets, groups, leaders, dimension=2)
     initial = {}
     for i in range(1, n + 1):
         p, _ = leaders[groups[i - 1] - 1].state(0.0)

@@ -26,8 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavform.controller.graph import CommGraph
+from uavform.errors import KeyedError
 
-__all__ = ["FormationLaw", "FormationPlan", "LeaderPlan"]
+__all__ = ["FormationLaw", "FormationPlan", "LeaderPlan", "PlanError"]
 
 State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), the n formation axes
 
@@ -45,34 +46,52 @@ class LeaderPlan:
         return np.asarray(self.position, dtype=float) + v * t, v
 
 
+class PlanError(KeyedError):
+    """A formation plan whose parts do not fit together (keyed: ``dimension``, ``groups[i]``,
+    ``offsets[i]``, ``leaders[k].position``, ...)."""
+
+    INPUTS = ("dimension", "offsets", "groups", "leaders")
+
+    def __init__(self, key: str, problem: str) -> None:
+        super().__init__("FormationPlan", key, problem)
+
+
 @dataclass(frozen=True)
 class FormationPlan:
     """What every UAV knows before flight: offsets ``h_i`` (m), groups, and the leaders' plan.
 
-    ``offsets[i-1]`` and ``groups[i-1]`` (1-based leader number) belong to UAV i. Only the
-    relative motion of the leaders (:meth:`leader_relative`) is used by the law.
+    ``offsets[i-1]`` and ``groups[i-1]`` (1-based leader number) belong to UAV i; ``dimension``
+    n is the number of formation axes (2: ENU x, y; 3: x, y, z), the length of every offset
+    and of every leader's position and velocity. Only the relative motion of the leaders
+    (:meth:`leader_relative`) is used by the law.
+
+    Raises :class:`PlanError` for another dimension, a vector of another length, a group per
+    offset missing, or a group naming no leader.
     """
 
     offsets: tuple[tuple[float, ...], ...]
     groups: tuple[int, ...]
     leaders: tuple[LeaderPlan, ...]
+    dimension: int
 
     def __post_init__(self) -> None:
-        if not self.leaders:
-            raise ValueError("a formation plan needs at least one leader")
-        n = len(self.leaders[0].position)
+        n = self.dimension
         if n not in (2, 3):
-            raise ValueError(f"the formation dimension must be 2 or 3, got {n}")
-        vectors = [*self.offsets, *(l.position for l in self.leaders), *(l.velocity for l in self.leaders)]
-        if any(len(v) != n for v in vectors):
-            raise ValueError(f"offsets and leader positions and velocities must all have {n} entries")
+            raise PlanError("dimension", f"must be 2 or 3, got {n!r}")
+        vectors = [*((f"leaders[{k}].{part}", getattr(leader, part)) for k, leader in enumerate(self.leaders)
+                     for part in ("position", "velocity")),
+                   *((f"offsets[{i}]", offset) for i, offset in enumerate(self.offsets))]
         if len(self.groups) != len(self.offsets):
-            raise ValueError(f"one group per offset: {len(self.groups)} groups, {len(self.offsets)} offsets")
-
-    @property
-    def dimension(self) -> int:
-        """n: the number of formation axes (2: ENU x, y; 3: x, y, z)."""
-        return len(self.leaders[0].position)
+            raise PlanError("groups", f"expected {len(self.offsets)} entries (one per offset), "
+                                      f"got {len(self.groups)}")
+        count = len(self.leaders)
+        for i, group in enumerate(self.groups):
+            if not 1 <= group <= count:
+                raise PlanError(f"groups[{i}]", f"leader {group} does not exist (there are {count} "
+                                                f"leaders, numbered 1..{count})")
+        for key, vector in vectors:
+            if len(vector) != n:
+                raise PlanError(key, f"expected {n} numbers ({{dimension}} = {n}), got {len(vector)}")
 
     def offset(self, uav: int) -> np.ndarray:
         """``h_p,i`` of UAV ``uav`` (m)."""

@@ -150,7 +150,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     except BaseException:
         run_dir.abandon()
         raise
-    plan = scenario.formation_plan()
+    plan = scenario.formation
     n = scenario.formation.dimension
     sat = scenario.saturation
     plant_parameters = scenario.plant_parameters()

@@ -74,7 +74,7 @@ def test_values_at_the_bounds_are_accepted() -> None:
         "comms.rate": "1000", "comms.default.delay": "60", "saturation.tilt_torque": "[-1000, 1000]",
         "saturation.propeller_force": "[0, 1e4]", "seed": str(2**63 - 1),
     })
-    assert s.leaders[0].velocity == (100.0, -100.0) and s.seed == 2**63 - 1
+    assert s.formation.leaders[0].velocity == (100.0, -100.0) and s.seed == 2**63 - 1
     # 1e7 steps, the most a flight may take; the paper's leaders (1 m/s) stay within 1e6 m
     s = load_scenario(None, {"run.duration": "1e5", "run.step": "0.01"})
     assert s.run.duration == 1e5

@@ -12,6 +12,7 @@ PLAN = FormationPlan(
     offsets=((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1)),
     groups=(1, 2, 1, 1, 2, 2),
     leaders=(LeaderPlan((0.0, 0.0), (1.0, 0.2)), LeaderPlan((7.0, -1.0), (1.0, 0.2))),
+    dimension=2,
 )
 
 
@@ -74,3 +75,20 @@ def test_missing_neighbour_contributes_nothing(paper_graph) -> None:
 def test_gain_shape_checked(paper_graph) -> None:
     with pytest.raises(ValueError, match="n x 2n"):
         FormationLaw(1, paper_graph, PAPER_KR[:, :3], PAPER_KC, PLAN)
+
+
+@pytest.mark.parametrize(("change", "key", "problem"), [
+    ({"dimension": 3}, "leaders[0].position", "expected 3 numbers (dimension = 3), got 2"),
+    ({"offsets": PLAN.offsets[:5] + ((1.0, 2.0, 3.0),)}, "offsets[5]", "expected 2 numbers (dimension = 2), got 3"),
+    ({"groups": (1, 2, 1, 1, 3, 2)}, "groups[4]", "leader 3 does not exist (there are 2 leaders, numbered 1..2)"),
+    ({"groups": (1, 2)}, "groups", "expected 6 entries (one per offset), got 2"),
+    ({"dimension": 4}, "dimension", "must be 2 or 3, got 4"),
+])
+def test_plan_errors_are_keyed(change: dict, key: str, problem: str) -> None:
+    import dataclasses
+
+    from uavform.controller.law import PlanError
+
+    with pytest.raises(PlanError) as info:
+        dataclasses.replace(PLAN, **change)
+    assert (info.value.key, info.value.problem()) == (key, problem)

@@ -20,7 +20,7 @@ def setup(tmp_path_factory):
     scenario = load_scenario()
     graph = scenario.graph
     gains = synthesize(graph, scenario.design_weights())
-    plan = scenario.formation_plan()
+    plan = scenario.formation
     path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
     with ExtractedFMU(path) as fmu:
         yield scenario, graph, gains, plan, fmu
@@ -75,7 +75,8 @@ def test_inconsistent_dimension_is_rejected_before_flight(setup) -> None:
     with pytest.raises(ValueError, match="must be 2 x 4"):
         run(setup, 1.0, Kr=np.zeros((3, 6)), Kc=np.zeros((3, 6)))
     plan3 = FormationPlan(tuple((*h, 0.0) for h in scenario.formation.offsets), scenario.formation.groups,
-                          tuple(LeaderPlan((*l.position, 2.0), (*l.velocity, 0.0)) for l in scenario.leaders))
+                          tuple(LeaderPlan((*l.position, 2.0), (*l.velocity, 0.0)) for l in scenario.formation.leaders),
+                          dimension=3)
     with pytest.raises(ValueError, match="alt_hold = 0"):
         run((*setup[:3], plan3, setup[4]), 1.0, Kr=np.zeros((3, 6)), Kc=np.zeros((3, 6)))
 

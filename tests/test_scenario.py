@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from uavform.controller.graph import Edge
+from uavform.controller.law import LeaderPlan
 from uavform.orchestrator.scenario import (
     PAPER_SCENARIO,
     SCHEMA,
-    LeaderSpec,
     SaturationSpec,
     load_scenario,
 )
@@ -68,9 +68,9 @@ def test_paper_scenario_values() -> None:
     assert s.formation.dimension == 2
     assert s.formation.groups == (1, 2, 1, 1, 2, 2)
     assert s.formation.offsets == ((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1))
-    assert s.leaders == (LeaderSpec((0.0, 0.0), (1.0, 0.2)), LeaderSpec((7.0, -1.0), (1.0, 0.2)))
+    assert s.formation.leaders == (LeaderPlan((0.0, 0.0), (1.0, 0.2)), LeaderPlan((7.0, -1.0), (1.0, 0.2)))
     # p_vl2 = [t + 7, 0.2 t - 1]
-    np.testing.assert_allclose(s.leaders[1].at(10.0), [17.0, 1.0])
+    np.testing.assert_allclose(s.formation.leaders[1].state(10.0)[0], [17.0, 1.0])
     assert s.saturation == SaturationSpec((0.0, 20.0), (-5.0, 5.0))
     assert s.synthesis.solver == "auto"
     assert s.synthesis.gains == "synthesize"
@@ -119,8 +119,8 @@ def test_base_values_and_defaults(tmp_path: Path) -> None:
     assert s.description == ""
     assert s.graph.edges == (Edge(2, 1, 2.0), Edge(3, 1, 1.0))
     assert s.formation.dimension == 2
-    assert s.leaders[1] == LeaderSpec((5.0, 0.0), (0.0, 0.0))
-    assert isinstance(s.leaders[1].position[1], float)
+    assert s.formation.leaders[1] == LeaderPlan((5.0, 0.0), (0.0, 0.0))
+    assert isinstance(s.formation.leaders[1].position[1], float)
     assert s.saturation == SaturationSpec((0.0, 20.0), (-5.0, 5.0))
     assert (s.synthesis.solver, s.synthesis.gains) == ("auto", "synthesize")
     assert s.synthesis.C is None and s.synthesis.D is None and s.synthesis.Dd is None
@@ -143,7 +143,7 @@ position = [0, 0]
     assert s.graph.edges == ()
     assert s.formation.groups == (1, 1)
     assert s.formation.offsets == ((0.0, 0.0), (1.0, 0.0))
-    assert s.leaders == (LeaderSpec((0.0, 0.0), (0.0, 0.0)),)
+    assert s.formation.leaders == (LeaderPlan((0.0, 0.0), (0.0, 0.0)),)
 
 
 def test_partial_tables_keep_other_defaults(tmp_path: Path) -> None:
@@ -175,7 +175,7 @@ def test_three_dimensional_formation(tmp_path: Path) -> None:
     assert s.formation.dimension == 3
     assert s.plant_parameters()["alt_hold"] == 0.0
     assert s.initial_positions() == {1: (-2.0, 0.5, 2.0), 2: (3.0, 0.5, 10.0), 3: (-1.0, 1.5, 3.0)}
-    assert s.leaders[1] == LeaderSpec((5.0, 0.0, 10.0), (0.0, 0.0, 0.0))
+    assert s.formation.leaders[1] == LeaderPlan((5.0, 0.0, 10.0), (0.0, 0.0, 0.0))
     bad = text + "\n[synthesis]\nC = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]\n"
     message = error_of(write(tmp_path, bad, "bad.toml"))
     assert "synthesis.C: expected a 6 x 6 matrix (2n x 2n, n = 3), got 4 x 4" in message
@@ -400,7 +400,7 @@ def test_overrides_change_values() -> None:
     assert s.synthesis.solver == "clarabel"
     assert s.synthesis.gains == "paper"
     assert s.graph.edges[2] == Edge(3, 1, 2.5)
-    assert s.leaders[1].velocity == (0.5, 0.0)
+    assert s.formation.leaders[1].velocity == (0.5, 0.0)
     assert s.formation.offsets[3] == (2.0, -2.0)
     assert s.saturation.tilt_torque == (-1.0, 1.0)
     assert s.description == "overridden text"
@@ -418,7 +418,7 @@ def test_override_creates_absent_table(tmp_path: Path) -> None:
 def test_override_replaces_whole_array_of_tables() -> None:
     s = load_scenario(overrides={"leaders": "[{position = [1.0, 2.0]}]",
                                  "formation.groups": "[1, 1, 1, 1, 1, 1]"})
-    assert s.leaders == (LeaderSpec((1.0, 2.0), (0.0, 0.0)),)
+    assert s.formation.leaders == (LeaderPlan((1.0, 2.0), (0.0, 0.0)),)
 
 
 @pytest.mark.parametrize(

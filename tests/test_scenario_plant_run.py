@@ -223,7 +223,7 @@ def test_run_defaults() -> None:
 def test_paper3d_scenario() -> None:
     s = load_scenario(PAPER3D)
     assert s.formation.dimension == 3 and s.run.initial_spread == 1.0
-    plan = s.formation_plan()
+    plan = s.formation
     assert plan.dimension == 3
     base = load_scenario(PAPER3D, {"run.initial_spread": "0"}).initial_positions()
     for i, (x, y, z) in base.items():

@@ -34,7 +34,7 @@ def limit_cycle(tmp_path_factory):
     r = scenario.run
     path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
     with ExtractedFMU(path) as fmu, CommsNetwork(**scenario.network_kwargs()) as net:
-        flight = fly(fmu, graph, Kr, Kc, scenario.formation_plan(), net, scenario.initial_positions(),
+        flight = fly(fmu, graph, Kr, Kc, scenario.formation, net, scenario.initial_positions(),
                      duration=r.duration, step=r.step, altitude=r.altitude, max_distance=r.max_distance,
                      plant_parameters=scenario.plant_parameters())
         records = net.records()

@@ -9,12 +9,12 @@ from typing import Any
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId
 from uavform.controller.graph import CommGraph
-from uavform.orchestrator.scenario.model import CommsSpec, FormationSpec
+from uavform.controller.law import FormationPlan
+from uavform.orchestrator.scenario.model import CommsSpec
 from uavform.orchestrator.scenario.checker import Checker
 
 
-def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationSpec,
-                n_leaders: int) -> CommsSpec:
+def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationPlan) -> CommsSpec:
     """``[comms]``: rates, key, and every override resolved (link over sender over default)."""
     for name, unit in (("rate", "Hz"), ("heartbeat_rate", "Hz"), ("stale_timeout", "s")):
         if not raw[name] > 0:
@@ -28,7 +28,7 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
                                       f"string of {len(text)} characters (not shown)")
         key = bytes.fromhex(text)
 
-    n_uavs = graph.n_uavs
+    n_uavs, n_leaders = graph.n_uavs, len(formation.leaders)
     from uavform.comms.messages import SystemIdError, check_system_ids
 
     try:  # UAVs 1..N and leaders 254 downward must not share a MAVLink system id

@@ -1,4 +1,4 @@
-"""The rules of [graph], [formation] and [[leaders]]."""
+"""The rules of [graph], [formation] and [[leaders]], built into a CommGraph and a FormationPlan."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import re
 from typing import Any
 
 from uavform.controller.graph import CommGraph, Edge, GraphError
+from uavform.controller.law import FormationPlan, LeaderPlan, PlanError
 
 from uavform.orchestrator.scenario.errors import toml_literal
-from uavform.orchestrator.scenario.model import FormationSpec, LeaderSpec
 from uavform.orchestrator.scenario.checker import Checker
 
 
@@ -29,36 +29,42 @@ def _graph_key(path: str) -> str:
     return f"graph.{path}" if path else "graph"
 
 
-def check_leaders(c: Checker, raw: tuple[dict[str, Any], ...], n: int) -> tuple[LeaderSpec, ...]:
-    """``[[leaders]]``: at least one, positions (m) and velocities (m/s) of ``n`` numbers."""
-    if not raw:
+def check_formation(c: Checker, formation: dict[str, Any], leaders: tuple[dict[str, Any], ...],
+                    n_uavs: int) -> FormationPlan:
+    """``[formation]`` and ``[[leaders]]`` as the :class:`FormationPlan` they describe: a group
+    and an offset (m, ENU) per UAV, at least one leader and each used by a group; the plan
+    checks the dimension of every vector and that each group names a leader."""
+    if not leaders:
         raise c.fail("leaders", "at least one [[leaders]] table is required, got none")
-    out = []
-    for k, leader in enumerate(raw):
-        key, who = f"leaders[{k}]", f"leader {k + 1}"
-        position = c.vector(leader["position"], f"{key}.position", n, who)
-        velocity = c.vector(leader.get("velocity", (0.0,) * n), f"{key}.velocity", n, who)
-        out.append(LeaderSpec(position=position, velocity=velocity))
-    return tuple(out)
-
-
-def check_formation(c: Checker, raw: dict[str, Any], n_uavs: int, n_leaders: int) -> FormationSpec:
-    """``[formation]``: a group per UAV naming a leader, every leader used, offsets (m, ENU)."""
-    n: int = raw["dimension"]
-    groups: tuple[int, ...] = raw.get("groups", (1,) * n_uavs)
+    n: int = formation["dimension"]
+    groups: tuple[int, ...] = formation.get("groups", (1,) * n_uavs)
+    offsets: tuple[tuple[float, ...], ...] = formation["offsets"]
     c.per_uav(groups, "formation.groups", n_uavs)
-    for i, group in enumerate(groups):
-        if group > n_leaders:
-            raise c.fail(f"formation.groups[{i}]",
-                         f"leader {group} does not exist (there are {n_leaders} "
-                         f"[[leaders]], numbered 1..{n_leaders})", f"UAV {i + 1}")
-    for k in range(1, n_leaders + 1):
-        if k not in groups:
-            raise c.fail(f"leaders[{k - 1}]",
-                         f"not used by any group (formation.groups = "
-                         f"{toml_literal(groups)})", f"leader {k}")
-    offsets: tuple[tuple[float, ...], ...] = raw["offsets"]
     c.per_uav(offsets, "formation.offsets", n_uavs)
-    for i, offset in enumerate(offsets):
-        c.vector(offset, f"formation.offsets[{i}]", n, f"UAV {i + 1}")
-    return FormationSpec(dimension=n, groups=groups, offsets=offsets)
+    plans = tuple(LeaderPlan(leader["position"], leader.get("velocity", (0.0,) * n)) for leader in leaders)
+    try:
+        plan = FormationPlan(offsets, groups, plans, n)
+    except PlanError as exc:
+        raise c.keyed(exc, _plan_key, _who(exc.key)) from exc
+    for k in range(1, len(plans) + 1):
+        if k not in groups:
+            raise c.fail(f"leaders[{k - 1}]", f"not used by any group (formation.groups = "
+                                              f"{toml_literal(groups)})", f"leader {k}")
+    return plan
+
+
+def _plan_key(path: str) -> str:
+    """The scenario key of a :class:`FormationPlan` input: ``offsets[2]`` ->
+    ``formation.offsets[2]``, ``leaders[1].position`` as it is, "" -> ``formation``."""
+    if path.startswith("leaders"):
+        return path
+    return f"formation.{path}" if path else "formation"
+
+
+def _who(path: str) -> str:
+    """The UAV or leader a :class:`FormationPlan` input belongs to (``offsets[2]``: UAV 3)."""
+    match = re.match(r"(offsets|groups|leaders)\[(\d+)\]", path)
+    if match is None:
+        return ""
+    number = int(match.group(2)) + 1
+    return f"leader {number}" if match.group(1) == "leaders" else f"UAV {number}"

@@ -22,27 +22,6 @@ if TYPE_CHECKING:
 
 
 @dataclass(frozen=True)
-class FormationSpec:
-    """Formation plan: dimension n, 1-based leader number per UAV, offsets h_i (m, ENU)."""
-
-    dimension: int
-    groups: tuple[int, ...]
-    offsets: tuple[tuple[float, ...], ...]
-
-
-@dataclass(frozen=True)
-class LeaderSpec:
-    """Virtual leader ``p_vl(t) = position + velocity * t`` (m, m/s, ENU world frame)."""
-
-    position: tuple[float, ...]
-    velocity: tuple[float, ...]
-
-    def at(self, t: float) -> np.ndarray:
-        """Leader position (m, ENU) at time ``t`` (s)."""
-        return np.asarray(self.position) + np.asarray(self.velocity) * t
-
-
-@dataclass(frozen=True)
 class SaturationSpec:
     """Actuator ranges (lower, upper): propeller force (N), rotor-tilt torque (N.m)."""
 
@@ -157,8 +136,8 @@ class Scenario:
     description: str
     graph: CommGraph
     """The communication graph (UAV ids 1..N, theta, edges), as the formation law uses it."""
-    formation: FormationSpec
-    leaders: tuple[LeaderSpec, ...]
+    formation: FormationPlan
+    """Dimension n, groups, offsets h_i (m, ENU) and the virtual leaders' trajectories."""
     saturation: SaturationSpec
     synthesis: SynthesisSpec
     source: Path | None = None
@@ -198,13 +177,6 @@ class Scenario:
             "stale_timeout": c.stale_timeout,
         }
 
-    def formation_plan(self) -> FormationPlan:
-        """What every UAV knows before flight: offsets, groups and the leaders' trajectories."""
-        from uavform.controller.law import FormationPlan, LeaderPlan
-
-        return FormationPlan(self.formation.offsets, self.formation.groups,
-                             tuple(LeaderPlan(l.position, l.velocity) for l in self.leaders))
-
     def plant_parameters(self) -> dict[str, float]:
         """Every FMU parameter the scenario sets (SI): ``[plant]``, the saturations (N, N.m)
         and ``alt_hold`` (1: the plant holds run.altitude, n = 2; 0: the law commands z, n = 3).
@@ -224,7 +196,7 @@ class Scenario:
         if self.run.initial_positions is not None:
             rows = [tuple(float(v) for v in r) for r in self.run.initial_positions]
         else:
-            rows = [tuple(float(v) for v in np.asarray(self.leaders[g - 1].position) + np.asarray(h)
+            rows = [tuple(float(v) for v in np.asarray(self.formation.leaders[g - 1].position) + np.asarray(h)
                           + np.asarray(DEFAULT_START_SHIFT[:n]))
                     for g, h in zip(self.formation.groups, self.formation.offsets, strict=True)]
         return {i + 1: (r[0], r[1], r[2] if n == 3 else altitude) for i, r in enumerate(rows)}

@@ -11,7 +11,7 @@ import numpy as np
 from uavform.orchestrator.scenario.bounds import MAX_PLANNED_DISTANCE
 from uavform.orchestrator.scenario.check_comms import check_comms
 from uavform.orchestrator.scenario.check_flight import check_plant, check_run, check_saturation, check_synthesis
-from uavform.orchestrator.scenario.check_formation import check_formation, check_graph, check_leaders
+from uavform.orchestrator.scenario.check_formation import check_formation, check_graph
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
 from uavform.orchestrator.scenario.model import Scenario
@@ -26,11 +26,9 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
     name = _name(c, doc.get("name"), default_name)
     graph = check_graph(c, doc["graph"])
     n_uavs = graph.n_uavs
-    formation_raw = doc["formation"]
-    n = formation_raw["dimension"]
-    leaders = check_leaders(c, doc["leaders"], n)
-    formation = check_formation(c, formation_raw, n_uavs, len(leaders))
-    comms = check_comms(c, doc["comms"], graph, formation, len(leaders))
+    formation = check_formation(c, doc["formation"], doc["leaders"], n_uavs)
+    n = formation.dimension
+    comms = check_comms(c, doc["comms"], graph, formation)
     saturation = check_saturation(c, doc["saturation"])
     run = check_run(c, doc["run"], n_uavs, n)
     scenario = Scenario(
@@ -38,7 +36,6 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         description=doc["description"],
         graph=graph,
         formation=formation,
-        leaders=leaders,
         saturation=saturation,
         synthesis=check_synthesis(c, doc["synthesis"], n),
         source=source,
@@ -65,9 +62,9 @@ def _planned_extent(c: Checker, scenario: Scenario) -> None:
     run, n = scenario.run, scenario.formation.dimension
     for i, (group, offset) in enumerate(zip(scenario.formation.groups,
                                             scenario.formation.offsets, strict=True)):
-        leader = scenario.leaders[group - 1]
+        leader = scenario.formation.leaders[group - 1]
         for t in (0.0, run.duration):
-            planned = leader.at(t) + np.asarray(offset)
+            planned = leader.state(t)[0] + np.asarray(offset)
             distance = float(np.linalg.norm(planned if n == 3 else (*planned, run.altitude)))
             if distance > MAX_PLANNED_DISTANCE:
                 raise c.fail("run.duration", f"UAV {i + 1}'s planned position (leader "
