@@ -29,6 +29,7 @@ import pymavlink
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph
 
 TARGET = 50_000.0
 STEP = 0.01  # s, communication step of the master
@@ -36,24 +37,26 @@ PAPER_EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 IMPAIRED = LinkImpairment(delay=0.02, jitter=0.005, loss=0.05)
 
 
-def graph(n: int, seed: int = 7) -> tuple[list[tuple[int, int]], dict[int, int]]:
-    """(receiver, sender) edges and the leader map: the paper's for n = 6, else generated."""
+def graph(n: int, seed: int = 7) -> tuple[CommGraph, dict[int, int]]:
+    """The graph (UAVs 1 and 2 leader-informed) and the leader map: the paper's for n = 6,
+    else generated."""
+    theta = [1, 1] + [0] * (n - 2)
     if n == 6:
-        return PAPER_EDGES, {1: 1, 2: 2}
+        return CommGraph(n, PAPER_EDGES, theta), {1: 1, 2: 2}
     rng = np.random.default_rng(seed)
     edges = []
     for i in range(1, n + 1):
         others = [j for j in range(1, n + 1) if j != i]
         for j in rng.choice(others, size=int(rng.integers(2, 4)), replace=False):
             edges.append((i, int(j)))
-    return edges, {1: 1, 2: 2}
+    return CommGraph(n, edges, theta), {1: 1, 2: 2}
 
 
 def one_run(n: int, signing: bool, impairment: LinkImpairment, seconds: float) -> tuple[float, int, int]:
     """(wall time s, accepted messages, links) of ``seconds`` of simulated traffic."""
-    edges, leader_of = graph(n)
+    comm_graph, leader_of = graph(n)
     steps = int(round(seconds / STEP))
-    with CommsNetwork(range(1, n + 1), edges, leader_of, seed=1, signing=signing, impairment=impairment) as net:
+    with CommsNetwork(comm_graph, leader_of, seed=1, signing=signing, impairment=impairment) as net:
         positions = [np.array([float(i), 0.5 * i, 10.0]) for i in range(n + 1)]
         velocity = np.array([1.0, 0.2, 0.0])
         start = time.perf_counter()

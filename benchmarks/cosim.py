@@ -64,10 +64,7 @@ def generated_case(n, fallback, altitude):
     for i in range(1, n + 1):
         p, _ = leaders[groups[i - 1] - 1].state(0.0)
         initial[i] = (p[0] + offsets[i - 1][0] + SHIFT[0], p[1] + offsets[i - 1][1] + SHIFT[1], altitude)
-    net_kwargs = {"uav_ids": list(range(1, n + 1)),
-                  "edges": [(e.receiver, e.sender) for e in graph.edges],
-                  "leader_of": {i: groups[i - 1] for i in graph.leader_informed},
-                  "seed": 0}
+    net_kwargs = {"graph": graph, "leader_of": {i: groups[i - 1] for i in graph.leader_informed}, "seed": 0}
     return graph, Kr, Kc, plan, net_kwargs, initial, gains
 
 

@@ -2,7 +2,7 @@
 
 Lockstep use by the co-simulation master, at every step ``t`` (s, simulation time)::
 
-    with CommsNetwork(uav_ids, edges, leader_of, seed=seed) as net:
+    with CommsNetwork(graph, leader_of, seed=seed) as net:
         for t in steps:
             for i in uavs:    net.publish_uav_state(t, i, p_enu[i], v_enu[i])
             for k in leaders: net.publish_leader_state(t, k, p_vl[k], v_vl[k])
@@ -10,10 +10,10 @@ Lockstep use by the co-simulation master, at every step ``t`` (s, simulation tim
             for i in uavs:    neighbours = net.view(i, t)   # what controller i may use
         records = net.records()
 
-Routing: UAV ``j``'s state goes to every UAV ``i`` with an edge ``(i, j)`` (``i <- j``);
-virtual leader ``k``'s state goes only to the UAVs ``i`` with ``leader_of[i] == k``
-(theta_i = 1). Nothing else is ever sent, and a receiver accepts only from its own senders, so a
-view holds only in-neighbours (and the UAV's leader).
+Routing (:func:`routes`): UAV ``j``'s state goes to every UAV ``i`` with an edge ``i <- j`` of
+the :class:`uavform.controller.graph.CommGraph`; virtual leader ``k``'s state goes only to the
+UAVs ``i`` with ``leader_of[i] == k`` (theta_i = 1). Nothing else is ever sent, and a receiver
+accepts only from its own senders, so a view holds only in-neighbours (and the UAV's leader).
 
 Publishing: the master may call ``publish_*`` every step; a state sample is taken when one is
 due at ``rate_hz`` (sample k is due at ``k / rate_hz``), a HEARTBEAT when one is due at
@@ -50,7 +50,7 @@ import math
 import os
 import selectors
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -85,8 +85,9 @@ from uavform.comms.records import (
 )
 from uavform.comms.signing import Rejection, key_fingerprint, link_id, new_key
 from uavform.comms.tlog import TlogWriter
+from uavform.controller.graph import CommGraph
 
-__all__ = ["CommsNetwork", "NodeLike", "receive_buffer_bytes"]
+__all__ = ["CommsNetwork", "NodeLike", "receive_buffer_bytes", "routes"]
 
 logger = logging.getLogger(__name__)
 
@@ -122,6 +123,15 @@ def receive_buffer_bytes(n_senders: int, rate_hz: float, heartbeat_hz: float, du
 def _order(n: NodeId) -> tuple[int, int]:
     """UAVs by number, then leaders by number."""
     return (0 if n.kind == "uav" else 1, n.number)
+
+
+def routes(graph: CommGraph, leader_of: Mapping[int, int] | None = None) -> tuple[tuple[NodeId, NodeId], ...]:
+    """Every directed link ``(sender, receiver)`` of the network, senders then receivers in
+    node order (UAVs, then leaders): UAV j -> UAV i for each edge ``i <- j`` of ``graph``, and
+    leader k -> UAV i for each ``leader_of[i] == k``."""
+    links = {(NodeId.uav(e.sender), NodeId.uav(e.receiver)) for e in graph.edges}
+    links |= {(NodeId.leader(k), NodeId.uav(i)) for i, k in (leader_of or {}).items()}
+    return tuple(sorted(links, key=lambda r: (_order(r[0]), _order(r[1]))))
 
 
 def _node(n: NodeLike) -> NodeId:
@@ -173,14 +183,16 @@ class CommsNetwork:
 
     Parameters
     ----------
-    uav_ids:
-        UAV numbers (UAV i has system id i; with the leaders, at most 254 ids:
-        :func:`uavform.comms.messages.check_system_ids`, else :class:`uavform.comms.messages.SystemIdError`).
-    edges:
-        ``(receiver, sender)`` UAV pairs: ``receiver`` receives ``sender``'s state.
+    graph:
+        The communication graph, validated by :class:`uavform.controller.graph.CommGraph`: UAVs
+        1..N (UAV i has system id i; with the leaders, at most 254 ids:
+        :func:`uavform.comms.messages.check_system_ids`, else
+        :class:`uavform.comms.messages.SystemIdError`), and its edges ``receiver <- sender``:
+        ``receiver`` receives ``sender``'s state.
     leader_of:
-        ``uav -> leader number`` for the leader-informed UAVs (theta_i = 1). Leader k has
-        system id 255 - k.
+        ``uav -> leader number`` for leader-informed UAVs (theta_i = 1 in ``graph``); leader k
+        has system id 255 - k. A leader-informed UAV left out receives no leader; None: no
+        leader nodes at all.
     seed:
         Seeds every link's random stream (never the signing key).
     impairment, link_impairments, sender_impairments:
@@ -209,8 +221,7 @@ class CommsNetwork:
 
     def __init__(
         self,
-        uav_ids: Iterable[int],
-        edges: Iterable[tuple[int, int]],
+        graph: CommGraph,
         leader_of: Mapping[int, int] | None = None,
         *,
         seed: int,
@@ -248,40 +259,25 @@ class CommsNetwork:
                                            or receive_buffer < 1):
             raise ValueError(f"receive_buffer must be an int >= 1 (bytes), got {receive_buffer!r}")
 
-        uavs = [NodeId.uav(i) for i in uav_ids]
-        if len(set(uavs)) != len(uavs):
-            raise ValueError("uav_ids must be distinct")
-        uav_set = set(uavs)
-        routes: set[tuple[NodeId, NodeId]] = set()  # (sender, receiver)
-        for pair in edges:
-            receiver, sender = (NodeId.uav(x) for x in pair)
-            for u in (receiver, sender):
-                if u not in uav_set:
-                    raise ValueError(f"edge {pair!r} names unknown UAV {u.number}")
-            if receiver == sender:
-                raise ValueError(f"edge {pair!r} is a self-loop")
-            if (sender, receiver) in routes:
-                raise ValueError(f"duplicate edge {pair!r}")
-            routes.add((sender, receiver))
-        leaders: set[NodeId] = set()
-        for i, k in (leader_of or {}).items():
-            receiver = NodeId.uav(i)
-            if receiver not in uav_set:
-                raise ValueError(f"leader_of names unknown UAV {i}")
-            leader = NodeId.leader(k)
-            leaders.add(leader)
-            routes.add((leader, receiver))
-        check_system_ids(max((u.number for u in uavs), default=0), max((k.number for k in leaders), default=0))
+        informed = graph.leader_informed
+        for i in leader_of or {}:
+            if i not in informed:
+                raise ValueError(f"leader_of: UAV {i!r} is not leader-informed (theta = 1: UAVs "
+                                 f"{', '.join(map(str, informed))})")
+        ordered = routes(graph, leader_of)
+        routes_set = set(ordered)
+        uavs = [NodeId.uav(i) for i in range(1, graph.n_uavs + 1)]
+        leaders = {s for s, _ in ordered if s.kind == "leader"}
+        check_system_ids(graph.n_uavs, max((k.number for k in leaders), default=0))
         self.uavs: tuple[NodeId, ...] = tuple(sorted(uavs, key=lambda n: n.system_id))
         self.leaders: tuple[NodeId, ...] = tuple(sorted(leaders, key=lambda n: n.number))
         self.nodes: tuple[NodeId, ...] = self.uavs + self.leaders
-        ordered = sorted(routes, key=lambda r: (_order(r[0]), _order(r[1])))
 
         default = impairment if impairment is not None else LinkImpairment()
         per_link = {(_node(s), _node(r)): imp for (s, r), imp in (link_impairments or {}).items()}
         per_sender = {_node(s): imp for s, imp in (sender_impairments or {}).items()}
         for s, r in per_link:
-            if (s, r) not in routes:
+            if (s, r) not in routes_set:
                 raise ValueError(f"link_impairments: no link {s.label} -> {r.label}")
         for s in per_sender:
             if s not in self.nodes:

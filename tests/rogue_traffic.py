@@ -7,9 +7,11 @@ import time
 
 from uavform.comms.network import CommsNetwork
 from uavform.comms.records import CommsRecords
+from uavform.controller.graph import CommGraph
 
 EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 LEADERS = {1: 1, 2: 2}
+GRAPH = CommGraph(6, EDGES, [1, 1, 0, 0, 0, 0])  # UAVs 1 and 2 receive their leaders
 H = 0.01  # s, the step of the traffic
 
 

@@ -16,10 +16,13 @@ from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId, sampling_time_s, time_boot_ms
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import key_fingerprint
+from uavform.controller.graph import CommGraph
 
 H = 0.01  # s, communication step of the master
 PAPER_EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]  # (receiver, sender)
 PAPER_LEADERS = {1: 1, 2: 2}  # uav -> leader (theta = diag(1, 1, 0, 0, 0, 0))
+PAPER_GRAPH = CommGraph(6, PAPER_EDGES, [1, 1, 0, 0, 0, 0])
+PAIR = CommGraph(2, [(2, 1)], [1, 0])  # 1 -> 2, no leader nodes
 
 
 def uav_state(i: int, k: int) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
@@ -62,7 +65,7 @@ def expected_value(sender: NodeId, k: int) -> tuple[tuple[float, ...], tuple[flo
 # ------------------------------------------------------------------------------- (1) ideal links
 def test_ideal_links_deliver_every_state_once_in_the_same_step() -> None:
     steps = 150
-    with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=3) as net:
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=3) as net:
 
         def look(k: int, t: float) -> None:
             for i in range(1, 7):
@@ -102,7 +105,7 @@ def test_ideal_links_deliver_every_state_once_in_the_same_step() -> None:
 def test_delay_makes_a_sample_usable_at_t_plus_d(delay: float) -> None:
     first_seen: dict[float, float] = {}
     impaired = {(1, 3): LinkImpairment(delay=delay)}  # (sender, receiver): link 1 -> 3 only
-    with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=3, link_impairments=impaired) as net:
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=3, link_impairments=impaired) as net:
 
         def look(k: int, t: float) -> None:
             view = net.view(3, t)
@@ -125,7 +128,7 @@ def test_loss_on_one_link_matches_p_and_spares_the_others() -> None:
     p, n = 0.2, 10_000
     edges = [(2, 1), (3, 1), (1, 2)]  # 2 <- 1, 3 <- 1, 1 <- 2
     lossy = {(1, 2): LinkImpairment(loss=p)}
-    with CommsNetwork([1, 2, 3], edges, seed=11, link_impairments=lossy) as net:
+    with CommsNetwork(CommGraph(3, edges, [1, 0, 0]), seed=11, link_impairments=lossy) as net:
         for k in range(n):
             t = k * H
             net.publish_uav_state(t, 1, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0))
@@ -147,7 +150,7 @@ def test_loss_on_one_link_matches_p_and_spares_the_others() -> None:
 def test_override_precedence_link_over_sender_over_default() -> None:
     drop_all = LinkImpairment(loss=1.0)
     with CommsNetwork(
-        range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=1,
+        PAPER_GRAPH, PAPER_LEADERS, seed=1,
         impairment=LinkImpairment(delay=0.02),
         sender_impairments={2: drop_all},
         link_impairments={(2, 1): LinkImpairment()},
@@ -161,7 +164,7 @@ def test_override_precedence_link_over_sender_over_default() -> None:
 
 
 def test_publication_rate_and_heartbeats_follow_simulation_time() -> None:
-    with CommsNetwork([1, 2], [(2, 1)], seed=0, rate_hz=25.0) as net:
+    with CommsNetwork(PAIR, seed=0, rate_hz=25.0) as net:
         published = [net.publish_uav_state(k * H, 1, (0, 0, 0), (0, 0, 0)) for k in range(300)]
         net.deliver(3.0)
         link = net.records().link("uav1", "uav2")
@@ -182,7 +185,7 @@ KEY = bytes(range(32))  # explicit: byte-identical .tlog files (random keys: tes
 
 def fingerprint_of_run(seed: int, tlog: Path) -> tuple[object, ...]:
     views: list[tuple[object, ...]] = []
-    with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=seed, impairment=RICH,
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=seed, impairment=RICH,
                       tlog_path=tlog, trace=True, key=KEY) as net:
 
         def look(k: int, t: float) -> None:
@@ -210,7 +213,7 @@ def test_same_seed_same_network_different_seed_different(tmp_path: Path) -> None
 
 
 def test_signing_key_random_or_given_and_only_its_fingerprint_in_records() -> None:
-    with CommsNetwork([1, 2], [(2, 1)], seed=5) as net:
+    with CommsNetwork(PAIR, seed=5) as net:
         run(net, 3)
         rec = net.records()
         key = net._key  # the random key, read here only to show that records never hold it
@@ -218,9 +221,9 @@ def test_signing_key_random_or_given_and_only_its_fingerprint_in_records() -> No
     dump = repr(rec) + repr(rec.link_rows()) + repr(rec.node_rows()) + repr(rec.os_losses())
     assert key.hex() not in dump and repr(key)[2:-1] not in dump
     explicit = bytes(range(32))
-    with CommsNetwork([1, 2], [(2, 1)], seed=5, key=explicit) as net:
+    with CommsNetwork(PAIR, seed=5, key=explicit) as net:
         assert net.key_fingerprint == key_fingerprint(explicit)
-    with CommsNetwork([1, 2], [(2, 1)], seed=5, signing=False) as net:
+    with CommsNetwork(PAIR, seed=5, signing=False) as net:
         run(net, 3)
         assert net.records().key_fingerprint is None and net.records().link("uav1", "uav2").accepted == 4
 
@@ -238,7 +241,8 @@ def test_views_hold_only_in_neighbours_and_own_leader(graph: str) -> None:
         leader_of = {1: 1, 5: 2, 9: 3}
     allowed = {i: expected_senders(edges, leader_of, i) for i in range(1, n + 1)}
     impairment = LinkImpairment(delay=0.01, jitter=0.01, loss=0.3)
-    with CommsNetwork(range(1, n + 1), edges, leader_of, seed=2, impairment=impairment) as net:
+    graph = CommGraph(n, edges, [1 if i in leader_of else 0 for i in range(1, n + 1)])
+    with CommsNetwork(graph, leader_of, seed=2, impairment=impairment) as net:
         for i in range(1, n + 1):
             assert set(net.senders_of(i)) == allowed[i]
 
@@ -265,7 +269,7 @@ def test_stale_policy_during_a_link_outage(policy: str) -> None:
     cut = {(1, 3): LinkImpairment(outages=(Outage(0.5, 1.0),))}
     present: dict[int, bool] = {}
     ages: dict[int, float] = {}
-    with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=1, link_impairments=cut,
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=1, link_impairments=cut,
                       stale_policy=policy, stale_timeout=0.2) as net:
 
         def look(k: int, t: float) -> None:
@@ -286,7 +290,7 @@ def test_stale_policy_during_a_link_outage(policy: str) -> None:
 
 
 def test_a_down_node_neither_publishes_nor_receives() -> None:
-    with CommsNetwork(range(1, 7), PAPER_EDGES, PAPER_LEADERS, seed=1,
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=1,
                       node_outages={1: [Outage(0.2, 0.4)]}) as net:
         run(net, 60)
         rec = net.records()
@@ -298,22 +302,21 @@ def test_a_down_node_neither_publishes_nor_receives() -> None:
 
 # ------------------------------------------------------------------------------- validation
 def test_bad_configurations_are_refused() -> None:
-    with pytest.raises(ValueError, match="unknown UAV"):
-        CommsNetwork([1, 2], [(1, 3)], seed=0)
-    with pytest.raises(ValueError, match="self-loop"):
-        CommsNetwork([1, 2], [(1, 1)], seed=0)
-    with pytest.raises(ValueError, match="duplicate"):
-        CommsNetwork([1, 2], [(1, 2), (1, 2)], seed=0)
+    """What no domain type guarantees (the graph's ids, edges and theta are CommGraph's)."""
     with pytest.raises(ValueError, match="no link"):
-        CommsNetwork([1, 2], [(1, 2)], seed=0, link_impairments={(1, 2): LinkImpairment()})  # 2 -> 1 only
+        CommsNetwork(PAIR, seed=0, link_impairments={(2, 1): LinkImpairment()})  # 1 -> 2 only
+    with pytest.raises(ValueError, match="leader_of: UAV 2 is not leader-informed"):
+        CommsNetwork(PAIR, {2: 1}, seed=0)
+    with pytest.raises(ValueError, match="unknown node uav3"):
+        CommsNetwork(PAIR, seed=0, node_outages={3: [Outage(0.0, 1.0)]})
     with pytest.raises(ValueError):
-        CommsNetwork([1, 2], [(1, 2)], seed=-1)
+        CommsNetwork(PAIR, seed=-1)
     with pytest.raises(ValueError):
-        CommsNetwork([1, 2], [(1, 2)], seed=0, key=b"too short")
+        CommsNetwork(PAIR, seed=0, key=b"too short")
 
 
 def test_lockstep_misuse_is_refused_and_close_is_final() -> None:
-    net = CommsNetwork([1, 2], [(2, 1)], seed=0)
+    net = CommsNetwork(PAIR, seed=0)
     with net:
         net.publish_uav_state(1.0, 1, (0, 0, 0), (0, 0, 0))
         with pytest.raises(ValueError, match="backwards"):

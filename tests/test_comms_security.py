@@ -17,7 +17,8 @@ from pymavlink.dialects.v20 import common as mavlink
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.messages import NodeId, heartbeat_message, uav_state_message
 from uavform.comms.network import CommsNetwork
-from rogue_traffic import EDGES, H, LEADERS, publish_all, settle
+from uavform.controller.graph import CommGraph
+from rogue_traffic import GRAPH, H, LEADERS, publish_all, settle
 
 KEY = bytes(range(50, 82))  # an explicit key, known to the attacker of the replay test below
 
@@ -68,7 +69,7 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
     # the same bytes, so its packets are exactly those of the run attacked below (with the
     # default random key they would all be bad signatures: tests/test_security_live.py).
     tlog = tmp_path / "capture.tlog"
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, tlog_path=tlog, key=KEY) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=9, tlog_path=tlog, key=KEY) as net:
         for k in range(20):
             publish_all(net, k)
     packets = captured_packets(tlog)
@@ -76,7 +77,7 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
     to_uav5 = [p for p in packets if p[5] == 2 and p[-13] == 5 and p[7] == 32]  # uav2 -> uav5 states
     assert len(to_uav1) == len(to_uav5) == 20
 
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, key=KEY) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=9, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_as_tuples(net, 1, t)
@@ -115,7 +116,7 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
 
 def test_garbage_is_counted_and_nothing_raises(rogue: socket.socket) -> None:
     rng = np.random.default_rng(1)
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=9) as net:
         for k in range(5):
             t = publish_all(net, k)
         before = view_as_tuples(net, 3, t)
@@ -159,7 +160,7 @@ def test_garbage_is_counted_and_nothing_raises(rogue: socket.socket) -> None:
 def test_duplicates_and_reordering_never_reach_the_table_twice() -> None:
     dup = LinkImpairment(duplicate=1.0, reorder=0.3, reorder_delay=0.025)
     for signing in (True, False):
-        with CommsNetwork([1, 2], [(2, 1)], seed=4, impairment=dup, signing=signing) as net:
+        with CommsNetwork(CommGraph(2, [(2, 1)], [1, 0]), seed=4, impairment=dup, signing=signing) as net:
             for k in range(200):
                 net.publish_uav_state(k * H, 1, (float(k), 0.0, 0.0), (0.0, 0.0, 0.0))
                 net.deliver(k * H)
@@ -183,7 +184,7 @@ def test_duplicates_and_reordering_never_reach_the_table_twice() -> None:
 def test_without_signing_the_same_forgery_would_get_through(rogue: socket.socket) -> None:
     """Contrast: the protection above is the signature, not the test set-up. (Sampled 5 ms
     ahead: within one period, so not refused as from the future.)"""
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=9, signing=False) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=9, signing=False) as net:
         for k in range(20):
             t = publish_all(net, k)
         received = net.records().node("uav1").packets_received

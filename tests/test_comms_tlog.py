@@ -11,10 +11,11 @@ from pymavlink import mavutil
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph
 from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
 from uavform.comms.tlog import TlogWriter, tlog_timestamp_us
 
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
 LEADERS = {1: 1, 2: 2}
 H = 0.01
 
@@ -36,7 +37,7 @@ def read_tlog(path: Path) -> tuple[Counter[str], list[float], list[int]]:
 def test_tlog_counts_match_records(tmp_path: Path, signing: bool) -> None:
     path = tmp_path / "run.tlog"
     impairment = LinkImpairment(delay=0.02, jitter=0.005, loss=0.1, duplicate=0.05)
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=8, impairment=impairment,
+    with CommsNetwork(GRAPH, LEADERS, seed=8, impairment=impairment,
                       signing=signing, tlog_path=path) as net:
         for k in range(250):
             t = k * H

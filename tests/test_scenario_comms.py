@@ -45,11 +45,11 @@ def test_defaults_are_the_ideal_network() -> None:
     assert (c.stale_policy, c.stale_timeout) == ("hold", 0.5)
     assert c.default == LinkImpairment() and c.default.ideal and c.ideal
     kw = s.network_kwargs()
-    assert set(kw) == {"uav_ids", "edges", "leader_of", "seed", "impairment", "link_impairments",
+    assert set(kw) == {"graph", "leader_of", "seed", "impairment", "link_impairments",
                        "sender_impairments", "node_outages", "rate_hz", "heartbeat_hz", "signing",
                        "key", "stale_policy", "stale_timeout"}
-    assert kw["uav_ids"] == [1, 2, 3, 4, 5, 6]
-    assert sorted(kw["edges"]) == [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+    assert kw["graph"] is s.graph and s.graph.n_uavs == 6
+    assert sorted((e.receiver, e.sender) for e in kw["graph"].edges) == [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
     assert kw["leader_of"] == {1: 1, 2: 2}
     assert kw["seed"] == 0 and kw["rate_hz"] == 100.0 and kw["heartbeat_hz"] == 1.0
     assert kw["signing"] is True and kw["key"] is None

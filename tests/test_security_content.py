@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from uavform.comms.messages import NodeId, frame_packet, payload_of
 from uavform.comms.network import CommsNetwork
-from rogue_traffic import EDGES, H, LEADERS, publish_all, settle
+from rogue_traffic import GRAPH, H, LEADERS, publish_all, settle
 from uavform.comms.signing import sign_packet, signing_timestamp
 
 KEY = bytes(range(100, 132))
@@ -58,7 +58,7 @@ CONTENT_ATTACKS = {  # reason -> NED values
 
 
 def test_signed_absurd_or_future_packets_are_rejected_and_never_block_genuine_ones(rogue: socket.socket) -> None:
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=3, key=KEY) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=3, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_of(net, 1, t)
@@ -97,7 +97,7 @@ def test_signed_absurd_or_future_packets_are_rejected_and_never_block_genuine_on
 
 
 def test_without_signing_absurd_and_future_states_are_rejected_too(rogue: socket.socket) -> None:
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=3, signing=False) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=3, signing=False) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_of(net, 1, t)
@@ -122,7 +122,7 @@ def test_preplayed_tlog_of_a_run_with_the_same_explicit_key_is_rejected(rogue: s
     """With a known key (comms.key in a public scenario) an earlier run's .tlog is valid traffic;
     sent ahead of its time it is still refused: only packets at most one period ahead could pass."""
     tlog = tmp_path / "earlier.tlog"
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=3, key=KEY, tlog_path=tlog) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=3, key=KEY, tlog_path=tlog) as net:
         for k in range(80):
             publish_all(net, k)
     log = mavutil.mavlink_connection(str(tlog))
@@ -132,7 +132,7 @@ def test_preplayed_tlog_of_a_run_with_the_same_explicit_key_is_rejected(rogue: s
     log.close()
     ahead = [p for ts, p in packets if ts > 0.3 and p[-13] == 1 and p[5] == 2]  # uav2 -> uav1, t > 0.3 s
     assert len(ahead) >= 40
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=3, key=KEY) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=3, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_of(net, 1, t)

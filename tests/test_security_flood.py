@@ -22,10 +22,11 @@ import pytest
 
 from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph
 from uavform.comms.records import CommsRecords
 from uavform.orchestrator.results import Criterion, Limits, summary_table, verdict
 
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
 LEADERS = {1: 1, 2: 2}
 H = 0.01
 NOTE = "genuine datagrams were lost by the OS (not by the emulated links): the results are not the scenario's"
@@ -51,7 +52,7 @@ def udp_rcvbuf_errors() -> int:
 def lossy_records(caplog: pytest.LogCaptureFixture) -> CommsRecords:
     """A real loss: 8 kB receive queues (about 9 small datagrams) and 40 steps delivered at once."""
     with (caplog.at_level(logging.WARNING, logger="uavform.comms"),
-          CommsNetwork(range(1, 7), EDGES, LEADERS, seed=1, receive_buffer=4096) as net):
+          CommsNetwork(GRAPH, LEADERS, seed=1, receive_buffer=4096) as net):
         for k in range(40):
             t = publish_all(net, k, deliver=False)
         started = time.monotonic()
@@ -82,7 +83,7 @@ def test_datagrams_dropped_by_the_kernel_are_counted_per_link(caplog: pytest.Log
 
 def test_a_flood_of_a_uav_port_never_loses_genuine_datagrams_silently(caplog: pytest.LogCaptureFixture) -> None:
     caplog.set_level(logging.WARNING, logger="uavform.comms")
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=1) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=1) as net:
         target = net.address(1)
         stop, sent = threading.Event(), [0]
 

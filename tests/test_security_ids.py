@@ -14,6 +14,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from uavform.comms.messages import MAX_SYSTEM_ID, NodeId, SystemIdError, check_system_ids
 from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph, chain_graph
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
 
@@ -30,7 +31,8 @@ def test_150_uavs_and_two_leaders_fly_on_distinct_ids(tmp_path: Path) -> None:
     n = 150
     edges = [(i, i - 1) for i in range(2, n + 1)] + [(1, n)]  # a ring: i <- i - 1
     tlog = tmp_path / "big.tlog"
-    with CommsNetwork(range(1, n + 1), edges, {1: 1, 76: 2}, seed=0, tlog_path=tlog) as net:
+    graph = CommGraph(n, edges, [1 if i in (1, 76) else 0 for i in range(1, n + 1)])
+    with CommsNetwork(graph, {1: 1, 76: 2}, seed=0, tlog_path=tlog) as net:
         ids = [node.system_id for node in net.nodes]
         assert len(set(ids)) == len(ids) == n + 2 and max(ids) == 254
         for k in range(3):
@@ -55,9 +57,9 @@ def test_150_uavs_and_two_leaders_fly_on_distinct_ids(tmp_path: Path) -> None:
 
 def test_too_many_nodes_are_refused_by_the_network() -> None:
     with pytest.raises(SystemIdError, match="N \\+ leaders <= 254"):
-        CommsNetwork(range(1, 254), [(2, 1)], {1: 1, 2: 2}, seed=0)
+        CommsNetwork(CommGraph(253, [(i, i - 1) for i in range(3, 254)], [1, 1] + [0] * 251), {1: 1, 2: 2}, seed=0)
     with pytest.raises(SystemIdError):
-        CommsNetwork([1, 250], [(250, 1)], {1: 5}, seed=0)  # leader 5 would be 250
+        CommsNetwork(chain_graph(250), {1: 5}, seed=0)  # leader 5 would be 250, UAV 250's id
     assert issubclass(SystemIdError, ValueError)
 
 
@@ -74,7 +76,7 @@ def overrides(n: int) -> dict[str, str]:
 
 def test_scenarios_beyond_100_uavs_load_and_beyond_254_ids_fail_in_one_line() -> None:
     s = load_scenario(None, overrides(150))
-    assert s.graph.n_uavs == 150 and len(s.network_kwargs()["uav_ids"]) == 150
+    assert s.graph.n_uavs == 150 and s.network_kwargs()["graph"] is s.graph
     with pytest.raises(ScenarioError) as err:
         load_scenario(None, overrides(253))
     message = str(err.value)

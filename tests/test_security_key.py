@@ -14,9 +14,10 @@ from pathlib import Path
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph
 from uavform.comms.signing import KEY_LEN, key_fingerprint
 
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
 LEADERS = {1: 1, 2: 2}
 H = 0.01
 RICH = LinkImpairment(delay=0.02, jitter=0.01, loss=0.1, gilbert_elliott=GilbertElliott(0.05, 0.3),
@@ -44,7 +45,7 @@ def fly(net: CommsNetwork, steps: int) -> list[tuple[object, ...]]:
 
 
 def run(seed: int, tlog: Path, key: bytes | None = None) -> tuple[object, ...]:
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=seed, impairment=RICH, key=key, tlog_path=tlog,
+    with CommsNetwork(GRAPH, LEADERS, seed=seed, impairment=RICH, key=key, tlog_path=tlog,
                       trace=True) as net:
         views = fly(net, 300)
         rec = net.records()
@@ -66,7 +67,7 @@ def tlog_packets(data: bytes) -> list[tuple[int, bytes]]:
 def test_default_key_is_fresh_per_network_and_not_the_seed_derived_one() -> None:
     prints = set()
     for _ in range(3):
-        with CommsNetwork([1, 2], [(2, 1)], seed=0) as net:
+        with CommsNetwork(CommGraph(2, [(2, 1)], [1, 0]), seed=0) as net:
             prints.add(net.key_fingerprint)
     assert len(prints) == 3, "two networks with the same seed got the same signing key"
     assert key_fingerprint(seed_derived_key(0)) not in prints

@@ -10,7 +10,8 @@ from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
-from uavform.orchestrator.scenario.model import CommsSpec
+from uavform.comms.network import routes
+from uavform.orchestrator.scenario.model import CommsSpec, leaders_of
 from uavform.orchestrator.scenario.checker import Checker
 
 
@@ -35,13 +36,10 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
         check_system_ids(n_uavs, n_leaders)
     except SystemIdError as exc:
         raise c.fail("graph.uavs", str(exc)) from exc
-    leader_of = {i + 1: g for i, (t, g) in enumerate(zip(graph.theta, formation.groups))
-                 if t}
+    leader_of = leaders_of(graph, formation)
     senders_of: dict[NodeId, list[NodeId]] = {NodeId.uav(i): [] for i in range(1, n_uavs + 1)}
-    for e in graph.edges:
-        senders_of[NodeId.uav(e.receiver)].append(NodeId.uav(e.sender))
-    for i, k in leader_of.items():
-        senders_of[NodeId.uav(i)].append(NodeId.leader(k))
+    for sender, receiver in routes(graph, leader_of):
+        senders_of[receiver].append(sender)
     informed_leaders = set(leader_of.values())
 
     default = _impairment(c, raw["default"], "comms.default", LinkImpairment())

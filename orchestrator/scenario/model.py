@@ -121,6 +121,12 @@ def _default_plant() -> Mapping[str, float]:
     return MappingProxyType({name: float(p.default) for name, p in PLANT_KEYS.items()})
 
 
+def leaders_of(graph: CommGraph, formation: FormationPlan) -> dict[int, int]:
+    """UAV id -> number of the virtual leader it follows, for the leader-informed UAVs of
+    ``graph`` (theta = 1): the leaders' routes of the network."""
+    return {i: formation.groups[i - 1] for i in graph.leader_informed}
+
+
 #: Stream of the seed that draws ``run.initial_spread``: ``SeedSequence(seed, spawn_key=(1,))``,
 #: apart from the link streams of ``uavform.comms.emulation`` (``SeedSequence([seed, sender, receiver])``).
 INITIAL_SPREAD_STREAM: int = 1
@@ -148,11 +154,6 @@ class Scenario:
     plant: Mapping[str, float] = field(default_factory=_default_plant, hash=False)
     """Every ``[plant]`` parameter (defaults filled in), by name, SI units."""
 
-    def leader_of(self) -> dict[int, int]:
-        """UAV id -> number of its virtual leader, for the leader-informed UAVs (theta = 1)."""
-        return {i + 1: group for i, (theta, group)
-                in enumerate(zip(self.graph.theta, self.formation.groups, strict=True)) if theta}
-
     def network_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.
 
@@ -161,9 +162,8 @@ class Scenario:
         """
         c = self.comms
         return {
-            "uav_ids": list(range(1, self.graph.n_uavs + 1)),
-            "edges": [(e.receiver, e.sender) for e in self.graph.edges],
-            "leader_of": self.leader_of(),
+            "graph": self.graph,
+            "leader_of": leaders_of(self.graph, self.formation),
             "seed": self.seed,
             "impairment": c.default,
             "link_impairments": {(s, r): imp for s, r, imp in c.links},
