@@ -22,11 +22,15 @@ import numpy as np
 
 from uavform.comms.messages import NodeId, StateSample
 
-__all__ = ["NeighbourState", "NeighbourTable", "STALE_POLICIES"]
+__all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "STALE_POLICIES"]
 
 _TIME_TOL = 1e-9  # s: an age equal to the timeout (up to rounding) is still usable
 #: Accepted values of the stale-neighbour policy.
 STALE_POLICIES = ("hold", "drop")
+#: The stale-neighbour policy where none is given (a network's, a scenario's).
+DEFAULT_STALE_POLICY = "hold"
+#: s, age after which a neighbour is stale (policy ``"drop"``) where none is given.
+DEFAULT_STALE_TIMEOUT = 0.5
 
 
 class NeighbourState(NamedTuple):
@@ -45,7 +49,7 @@ class NeighbourState(NamedTuple):
 class NeighbourTable:
     """Latest state per neighbour, with the stale policy applied on every :meth:`view`."""
 
-    def __init__(self, policy: str = "hold", timeout: float = 0.5) -> None:
+    def __init__(self, policy: str = DEFAULT_STALE_POLICY, timeout: float = DEFAULT_STALE_TIMEOUT) -> None:
         if policy not in STALE_POLICIES:
             raise ValueError(f"stale policy must be one of {STALE_POLICIES}, got {policy!r}")
         if not (math.isfinite(timeout) and timeout > 0.0):

@@ -74,7 +74,7 @@ from uavform.comms.messages import (
     payload_of,
     uav_state_message,
 )
-from uavform.comms.neighbours import NeighbourState, NeighbourTable
+from uavform.comms.neighbours import DEFAULT_STALE_TIMEOUT, NeighbourState, NeighbourTable
 from uavform.comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
 from uavform.comms.records import (
     MESSAGE_TYPES,
@@ -87,12 +87,20 @@ from uavform.comms.signing import Rejection, key_fingerprint, link_id, new_key
 from uavform.comms.tlog import TlogWriter
 from uavform.controller.graph import CommGraph
 
-__all__ = ["CommsNetwork", "NodeLike", "receive_buffer_bytes", "routes"]
+__all__ = ["DEFAULT_HEARTBEAT_HZ", "DEFAULT_RATE_HZ", "DEFAULT_SIGNING", "CommsNetwork", "NodeLike",
+           "receive_buffer_bytes", "routes"]
 
 logger = logging.getLogger(__name__)
 
 #: A node, or an int for the UAV of that number.
 NodeLike = NodeId | int
+
+#: Hz, state publication rate of every node where none is given (a network's, a scenario's).
+DEFAULT_RATE_HZ = 100.0
+#: Hz, HEARTBEAT rate of every node where none is given.
+DEFAULT_HEARTBEAT_HZ = 1.0
+#: MAVLink 2 signing on every link (and rejection of unsigned packets) where not turned off.
+DEFAULT_SIGNING = True
 
 _TIME_TOL = 1e-9  # s: "due by t" and time monotonicity tolerance
 _DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
@@ -229,13 +237,13 @@ class CommsNetwork:
         link_impairments: Mapping[tuple[NodeLike, NodeLike], LinkImpairment] | None = None,
         sender_impairments: Mapping[NodeLike, LinkImpairment] | None = None,
         node_outages: Mapping[NodeLike, Sequence[Outage]] | None = None,
-        rate_hz: float = 100.0,
-        heartbeat_hz: float = 1.0,
-        signing: bool = True,
+        rate_hz: float = DEFAULT_RATE_HZ,
+        heartbeat_hz: float = DEFAULT_HEARTBEAT_HZ,
+        signing: bool = DEFAULT_SIGNING,
         key: bytes | None = None,
         tlog_path: str | os.PathLike[str] | None = None,
         stale_policy: str = "hold",
-        stale_timeout: float = 0.5,
+        stale_timeout: float = DEFAULT_STALE_TIMEOUT,
         trace: bool = False,
         receive_buffer: int | None = None,
     ) -> None:

@@ -30,11 +30,14 @@ from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights
 
-__all__ = ["SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "synthesize"]
+__all__ = ["DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "synthesize"]
 
 log = logging.getLogger(__name__)
 
+#: Accepted values of ``solver``.
 SOLVERS = ("auto", "casadi", "clarabel")
+#: The backend choice where none is given (a call's, a scenario's).
+DEFAULT_SOLVER = "auto"
 
 
 class SynthesisError(RuntimeError):
@@ -106,7 +109,7 @@ def synthesize(
     graph: CommGraph,
     weights: DesignWeights | None = None,
     *,
-    solver: str = "auto",
+    solver: str = DEFAULT_SOLVER,
     max_gamma: float | None = None,
     eps: float = 1e-6,
 ) -> SynthesisResult:

@@ -11,7 +11,7 @@ from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import derive_key, key_fingerprint
-from uavform.orchestrator.scenario import PAPER_SCENARIO, CommsSpec, load_scenario
+from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, load_scenario
 from scenario_errors import error_of
 
 REPO = Path(__file__).resolve().parent.parent
@@ -39,8 +39,8 @@ def paper_with(tmp_path: Path, comms: str, seed: int | None = None) -> Path:
 def test_defaults_are_the_ideal_network() -> None:
     s = load_scenario()
     assert s.seed == 0
-    assert s.comms == CommsSpec()
     c = s.comms
+    assert (c.links, c.senders, c.node_outages) == ((), (), ())
     assert (c.rate, c.heartbeat_rate, c.signing, c.key) == (100.0, 1.0, True, None)
     assert (c.stale_policy, c.stale_timeout) == ("hold", 0.5)
     assert c.default == LinkImpairment() and c.default.ideal and c.ideal
@@ -56,6 +56,27 @@ def test_defaults_are_the_ideal_network() -> None:
     assert kw["impairment"] == LinkImpairment()
     assert kw["link_impairments"] == {} and kw["sender_impairments"] == {}
     assert kw["node_outages"] == {}
+
+
+def test_defaults_have_one_home() -> None:
+    """The [comms] defaults are the network's and the link emulation's, not copies."""
+    import inspect
+
+    from uavform.comms.neighbours import NeighbourTable
+
+    default = {spec.path: spec.default for spec in SCHEMA}
+    network = {name: p.default for name, p in inspect.signature(CommsNetwork).parameters.items()}
+    table = {name: p.default for name, p in inspect.signature(NeighbourTable).parameters.items()}
+    assert (default["comms.rate"], default["comms.heartbeat_rate"], default["comms.signing"]) == (
+        network["rate_hz"], network["heartbeat_hz"], network["signing"])
+    assert (default["comms.stale_policy"], default["comms.stale_timeout"]) == (
+        network["stale_policy"], network["stale_timeout"]) == (table["policy"], table["timeout"])
+    ideal = LinkImpairment()
+    for name in ("delay", "jitter", "loss", "duplicate", "duplicate_delay", "reorder", "reorder_delay"):
+        assert default[f"comms.default.{name}"] == getattr(ideal, name), name
+    ge = GilbertElliott(0.1, 0.2)
+    assert (default["comms.default.gilbert_elliott.loss_good"], default["comms.default.gilbert_elliott.loss_bad"]) == (
+        ge.loss_good, ge.loss_bad)
 
 
 def test_seed_and_top_level_settings(tmp_path: Path) -> None:

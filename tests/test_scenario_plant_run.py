@@ -57,6 +57,7 @@ def test_plant_defaults_and_derived_parameters() -> None:
     params = s.plant_parameters()
     assert {k: params[k] for k in PLANT_KEYS} == {k: DEFAULTS[k] for k in PLANT_KEYS}
     assert (params["f_min"], params["f_max"], params["tau_max"]) == (0.0, 20.0, 5.0)
+    assert (params["f_min"], params["f_max"], params["tau_max"]) == tuple(DEFAULTS[k] for k in ("f_min", "f_max", "tau_max"))
     assert params["alt_hold"] == 1.0
     assert not set(params) & {"x0", "y0", "z0", "yaw0"}
     assert load_scenario(PAPER3D).plant_parameters()["alt_hold"] == 0.0

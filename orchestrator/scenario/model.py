@@ -2,18 +2,15 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from uavform.comms.emulation import LinkImpairment, Outage
 from uavform.comms.messages import NodeId
-from uavform.orchestrator.scenario.schema import PLANT_KEYS, schema_default
 
 if TYPE_CHECKING:
     from uavform.controller.graph import CommGraph
@@ -23,23 +20,24 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class SaturationSpec:
-    """Actuator ranges (lower, upper): propeller force (N), rotor-tilt torque (N.m)."""
+    """Actuator ranges (lower, upper): propeller force (N), rotor-tilt torque (N.m); the
+    defaults are the plant's (``f_min``, ``f_max``, ``tau_max``), through :data:`SCHEMA`."""
 
-    propeller_force: tuple[float, float] = (0.0, 20.0)
-    tilt_torque: tuple[float, float] = (-5.0, 5.0)
+    propeller_force: tuple[float, float]
+    tilt_torque: tuple[float, float]
 
 
 @dataclass(frozen=True, eq=False)
 class SynthesisSpec:
     """Synthesis settings; ``C``, ``D``, ``Dd`` are read-only arrays or None (model defaults)."""
 
-    solver: str = "auto"
-    C: np.ndarray | None = None
-    D: np.ndarray | None = None
-    Dd: np.ndarray | None = None
-    gains: str = "synthesize"
-    max_gamma: float | None = None
-    gain_scale: float = 1.0
+    solver: str
+    C: np.ndarray | None
+    D: np.ndarray | None
+    Dd: np.ndarray | None
+    gains: str
+    max_gamma: float | None
+    gain_scale: float
 
     def _matrices(self) -> tuple[np.ndarray | None, ...]:
         return (self.C, self.D, self.Dd)
@@ -71,19 +69,19 @@ class CommsSpec:
     signing key (None: a fresh random key per run, never written); it is left out of ``repr``.
     """
 
-    rate: float = 100.0
+    rate: float
     """Hz, state publication rate (simulation time)."""
-    heartbeat_rate: float = 1.0
+    heartbeat_rate: float
     """Hz, HEARTBEAT rate (simulation time)."""
-    signing: bool = True
-    key: bytes | None = field(default=None, repr=False)
-    stale_policy: str = "hold"
-    stale_timeout: float = 0.5
+    signing: bool
+    key: bytes | None = field(repr=False)
+    stale_policy: str
+    stale_timeout: float
     """s, age after which a neighbour is stale (``stale_policy = "drop"``)."""
-    default: LinkImpairment = field(default_factory=LinkImpairment)
-    links: tuple[tuple[NodeId, NodeId, LinkImpairment], ...] = ()
-    senders: tuple[tuple[NodeId, LinkImpairment], ...] = ()
-    node_outages: tuple[tuple[NodeId, tuple[Outage, ...]], ...] = ()
+    default: LinkImpairment
+    links: tuple[tuple[NodeId, NodeId, LinkImpairment], ...]
+    senders: tuple[tuple[NodeId, LinkImpairment], ...]
+    node_outages: tuple[tuple[NodeId, tuple[Outage, ...]], ...]
 
     @property
     def ideal(self) -> bool:
@@ -94,7 +92,7 @@ class CommsSpec:
 
 @dataclass(frozen=True)
 class RunSpec:
-    """Co-simulation settings (s, m, m/s^2, ENU); defaults: :data:`SCHEMA` (:meth:`default`).
+    """Co-simulation settings (s, m, m/s^2, ENU); their defaults are in :data:`SCHEMA`.
 
     ``initial_positions`` is None for the default starts (rows of n numbers otherwise).
     """
@@ -109,16 +107,6 @@ class RunSpec:
     tolerance: float
     oscillation_tolerance: float
 
-    @classmethod
-    def default(cls) -> RunSpec:
-        """Every ``[run]`` key at its default from :data:`SCHEMA`."""
-        return cls(**{f.name: schema_default(f"run.{f.name}") for f in dataclasses.fields(cls)})
-
-
-
-
-def _default_plant() -> Mapping[str, float]:
-    return MappingProxyType({name: float(p.default) for name, p in PLANT_KEYS.items()})
 
 
 def leaders_of(graph: CommGraph, formation: FormationPlan) -> dict[int, int]:
@@ -136,7 +124,8 @@ DEFAULT_START_SHIFT: tuple[float, float, float] = (-2.0, 0.5, 0.0)
 
 @dataclass(frozen=True)
 class Scenario:
-    """A validated scenario; ``source`` is the file it was loaded from (None if built in code)."""
+    """A validated scenario (:func:`load_scenario` fills in every default); ``source`` is the
+    file it was loaded from."""
 
     name: str
     description: str
@@ -146,12 +135,12 @@ class Scenario:
     """Dimension n, groups, offsets h_i (m, ENU) and the virtual leaders' trajectories."""
     saturation: SaturationSpec
     synthesis: SynthesisSpec
-    source: Path | None = None
-    comms: CommsSpec = field(default_factory=CommsSpec)
-    seed: int = 0
+    source: Path | None
+    comms: CommsSpec
+    seed: int
     """The run's seed: every random choice derives from it."""
-    run: RunSpec = field(default_factory=RunSpec.default)
-    plant: Mapping[str, float] = field(default_factory=_default_plant, hash=False)
+    run: RunSpec
+    plant: Mapping[str, float] = field(hash=False)
     """Every ``[plant]`` parameter (defaults filled in), by name, SI units."""
 
     def network_kwargs(self) -> dict[str, Any]:

@@ -3,6 +3,7 @@ units, defaults and allowed values, and the lookups the validation and the overr
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import re
 from collections.abc import Mapping
@@ -10,6 +11,11 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
+from uavform.comms.emulation import GilbertElliott, LinkImpairment
+from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, STALE_POLICIES
+from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT_SIGNING
+from uavform.controller.graph import Edge
+from uavform.controller.synthesis import DEFAULT_SOLVER, SOLVERS
 from uavform.orchestrator.scenario.bounds import (
     MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
     MAX_GAIN_SCALE, MAX_NAME_LENGTH, MAX_POSITION, MAX_RATE, MAX_SEED, MAX_SPEED, MAX_SPREAD,
@@ -95,6 +101,20 @@ _INSTANT = {"unit": "s", "maximum": MAX_DURATION}
 _START = f"in [0, {bound(MAX_DURATION)}]"
 _END = f"> start, <= {bound(MAX_DURATION)}"
 _INHERIT = "inherited (per-sender override, else comms.default)"
+# Defaults of the domain (one home each: the module the concept belongs to).
+_IDEAL = LinkImpairment()
+_PLANT = {p.name: p for p in PARAMETERS}
+
+
+def _field_default(cls: type, name: str) -> Any:
+    """The default of the dataclass field ``cls.name``, its one home."""
+    return next(f.default for f in dataclasses.fields(cls) if f.name == name)
+
+
+def _either(choices: tuple[str, ...]) -> str:
+    """``'"a", "b" or "c"'``: the allowed text of a string key with these choices."""
+    literals = [toml_literal(c) for c in choices]
+    return f"{', '.join(literals[:-1])} or {literals[-1]}"
 
 
 def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
@@ -111,28 +131,28 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
 
     p = prefix
     return (
-        KeySpec(f"{p}.delay", Kind.NUMBER, **default(0.0), unit="s", allowed=_DURATION,
+        KeySpec(f"{p}.delay", Kind.NUMBER, **default(_IDEAL.delay), unit="s", allowed=_DURATION,
                 maximum=MAX_DELAY, doc="Constant one-way latency (simulation time)."),
-        KeySpec(f"{p}.jitter", Kind.NUMBER, **default(0.0), unit="s", allowed=_DURATION,
+        KeySpec(f"{p}.jitter", Kind.NUMBER, **default(_IDEAL.jitter), unit="s", allowed=_DURATION,
                 maximum=MAX_DELAY,
                 doc="Extra latency abs(N(0, jitter)): jitter is the std. dev. of the normal whose "
                     "absolute value is added."),
-        KeySpec(f"{p}.loss", Kind.NUMBER, **default(0.0), unit="probability",
+        KeySpec(f"{p}.loss", Kind.NUMBER, **default(_IDEAL.loss), unit="probability",
                 allowed=_PROBABILITY,
                 doc="Bernoulli loss probability per packet (on top of gilbert_elliott)."),
-        KeySpec(f"{p}.duplicate", Kind.NUMBER, **default(0.0), unit="probability",
+        KeySpec(f"{p}.duplicate", Kind.NUMBER, **default(_IDEAL.duplicate), unit="probability",
                 allowed=_PROBABILITY,
                 doc="Probability that a delivered packet is delivered twice."),
-        KeySpec(f"{p}.duplicate_delay", Kind.NUMBER, **default(0.001), unit="s",
+        KeySpec(f"{p}.duplicate_delay", Kind.NUMBER, **default(_IDEAL.duplicate_delay), unit="s",
                 allowed=_DURATION, maximum=MAX_DELAY,
                 doc="Delay of the duplicate copy after the original."),
-        KeySpec(f"{p}.reorder", Kind.NUMBER, **default(0.0), unit="probability",
+        KeySpec(f"{p}.reorder", Kind.NUMBER, **default(_IDEAL.reorder), unit="probability",
                 allowed=_PROBABILITY,
                 doc="Probability that a delivered packet gets the extra latency reorder_delay."),
-        KeySpec(f"{p}.reorder_delay", Kind.NUMBER, **default(0.02), unit="s", allowed=_DURATION,
+        KeySpec(f"{p}.reorder_delay", Kind.NUMBER, **default(_IDEAL.reorder_delay), unit="s", allowed=_DURATION,
                 maximum=MAX_DELAY,
                 doc="Extra latency of a reordered packet (later packets can overtake it)."),
-        KeySpec(f"{p}.gilbert_elliott", Kind.TABLE, **default(None, "absent: no bursty loss"),
+        KeySpec(f"{p}.gilbert_elliott", Kind.TABLE, **default(_IDEAL.gilbert_elliott, "absent: no bursty loss"),
                 doc="Bursty loss: a good/bad Markov chain stepped once per packet, starting "
                     "good (inline table; replaces the inherited one as a whole)."),
         KeySpec(f"{p}.gilbert_elliott.p_good_to_bad", Kind.NUMBER, REQUIRED,
@@ -141,11 +161,11 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
         KeySpec(f"{p}.gilbert_elliott.p_bad_to_good", Kind.NUMBER, REQUIRED,
                 unit="probability", allowed=_PROBABILITY,
                 doc="Probability per packet of moving bad -> good."),
-        KeySpec(f"{p}.gilbert_elliott.loss_good", Kind.NUMBER, 0.0, unit="probability",
+        KeySpec(f"{p}.gilbert_elliott.loss_good", Kind.NUMBER, _field_default(GilbertElliott, "loss_good"), unit="probability",
                 allowed=_PROBABILITY, doc="Loss probability in the good state."),
-        KeySpec(f"{p}.gilbert_elliott.loss_bad", Kind.NUMBER, 1.0, unit="probability",
+        KeySpec(f"{p}.gilbert_elliott.loss_bad", Kind.NUMBER, _field_default(GilbertElliott, "loss_bad"), unit="probability",
                 allowed=_PROBABILITY, doc="Loss probability in the bad state."),
-        KeySpec(f"{p}.outages", Kind.TABLES, **default((), "[] (none)"),
+        KeySpec(f"{p}.outages", Kind.TABLES, **default(_IDEAL.outages, "[] (none)"),
                 doc="Link outages: packets sent in [start, end) on the link are lost (an array "
                     "replaces the inherited one; [] clears it)."),
         KeySpec(f"{p}.outages[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0,
@@ -210,7 +230,7 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="UAV i of w_ij: the UAV that receives."),
     KeySpec("graph.edges[].sender", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N, != receiver",
             doc="UAV j of w_ij: the UAV that sends."),
-    KeySpec("graph.edges[].weight", Kind.NUMBER, 1.0, allowed=f"> 0, <= {bound(MAX_WEIGHT)}",
+    KeySpec("graph.edges[].weight", Kind.NUMBER, _field_default(Edge, "weight"), allowed=f"> 0, <= {bound(MAX_WEIGHT)}",
             maximum=MAX_WEIGHT,
             doc="Weight w_ij of the link in the Laplacian."),
     # [formation]
@@ -239,10 +259,12 @@ SCHEMA: tuple[KeySpec, ...] = (
     # [saturation]
     KeySpec("saturation", Kind.TABLE, {}, default_text="all defaults",
             doc="Actuator limits of every UAV's inner loop."),
-    KeySpec("saturation.propeller_force", Kind.NUMBERS, (0.0, 20.0), unit="N",
+    KeySpec("saturation.propeller_force", Kind.NUMBERS, (_PLANT["f_min"].default, _PLANT["f_max"].default),
+            unit="N",
             allowed=f"[lower, upper], 0 <= lower < upper <= {bound(MAX_FORCE)}",
             doc="Thrust range of each propeller (rotor frame, along the rotor axis)."),
-    KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-5.0, 5.0), unit="N.m",
+    KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-_PLANT["tau_max"].default, _PLANT["tau_max"].default),
+            unit="N.m",
             allowed=f"[-t, t] (symmetric), 0 < t <= {bound(MAX_TORQUE)}",
             doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
     # [plant]: generated from the model's parameter list
@@ -250,8 +272,8 @@ SCHEMA: tuple[KeySpec, ...] = (
     # [synthesis]
     KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
             doc="H-infinity gain synthesis (Theorem 1)."),
-    KeySpec("synthesis.solver", Kind.STRING, "auto", allowed='"auto", "casadi" or "clarabel"',
-            choices=("auto", "casadi", "clarabel"), doc="SDP solver for the LMI of Theorem 1."),
+    KeySpec("synthesis.solver", Kind.STRING, DEFAULT_SOLVER, allowed=_either(SOLVERS), choices=SOLVERS,
+            doc="SDP solver for the LMI of Theorem 1."),
     KeySpec("synthesis.C", Kind.MATRIX, None, allowed="2n x 2n, finite",
             default_text="absent: controller.model defaults (diag(I_n, 1.75 I_n), docs/synthesis.md)",
             doc="Weight of the error state in z = C xi~ + D u + Dd Omega."),
@@ -319,24 +341,24 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
             doc="The MAVLink network between the UAVs and the virtual leaders "
                 "(uavform.comms.network.CommsNetwork)."),
-    KeySpec("comms.rate", Kind.NUMBER, 100.0, unit="Hz", allowed=f"> 0, <= {bound(MAX_RATE)}",
+    KeySpec("comms.rate", Kind.NUMBER, DEFAULT_RATE_HZ, unit="Hz", allowed=f"> 0, <= {bound(MAX_RATE)}",
             maximum=MAX_RATE, reason="time_boot_ms has 1 ms resolution",
             doc="State publication rate of every node, in simulation time."),
-    KeySpec("comms.heartbeat_rate", Kind.NUMBER, 1.0, unit="Hz",
+    KeySpec("comms.heartbeat_rate", Kind.NUMBER, DEFAULT_HEARTBEAT_HZ, unit="Hz",
             allowed=f"> 0, <= {bound(MAX_RATE)}", maximum=MAX_RATE,
             doc="HEARTBEAT rate of every node, in simulation time."),
-    KeySpec("comms.signing", Kind.BOOLEAN, True, allowed="true or false",
+    KeySpec("comms.signing", Kind.BOOLEAN, DEFAULT_SIGNING, allowed="true or false",
             doc="MAVLink 2 signing on every link, and rejection of unauthenticated packets."),
     KeySpec("comms.key", Kind.STRING, None, allowed="64 hex digits (32 bytes)",
             default_text="absent: a fresh random key per run",
             doc="The 32-byte MAVLink 2 signing key, only for byte-identical .tlog files: anyone who "
                 "has the scenario file can then forge packets (docs/security.md). Never written to "
                 "results in clear (only its sha256 fingerprint)."),
-    KeySpec("comms.stale_policy", Kind.STRING, "hold", allowed='"hold" or "drop"',
-            choices=("hold", "drop"),
+    KeySpec("comms.stale_policy", Kind.STRING, DEFAULT_STALE_POLICY, allowed=_either(STALE_POLICIES),
+            choices=STALE_POLICIES,
             doc='"hold": keep the last state of a neighbour, however old; "drop": leave it out '
                 "of the view once older than stale_timeout."),
-    KeySpec("comms.stale_timeout", Kind.NUMBER, 0.5, unit="s",
+    KeySpec("comms.stale_timeout", Kind.NUMBER, DEFAULT_STALE_TIMEOUT, unit="s",
             allowed=f"> 0, <= {bound(MAX_DELAY)}", maximum=MAX_DELAY,
             doc='Age after which a neighbour is stale (used by stale_policy = "drop").'),
     KeySpec("comms.default", Kind.TABLE, {}, default_text="all defaults (ideal links)",
@@ -381,9 +403,6 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="End of the outage (excluded)."),
 )
 
-BY_PATH: dict[str, KeySpec] = {spec.path: spec for spec in SCHEMA}
-
-
 def children(pattern: str) -> dict[str, KeySpec]:
     """The keys directly inside the table ``pattern`` ("" for the top level)."""
     prefix = f"{pattern}." if pattern else ""
@@ -392,12 +411,6 @@ def children(pattern: str) -> dict[str, KeySpec]:
         for spec in SCHEMA
         if spec.path.startswith(prefix) and "." not in spec.path[len(prefix):]
     }
-
-
-def schema_default(path: str) -> Any:
-    """The default of ``path`` in :data:`SCHEMA` (None for a derived default)."""
-    default = BY_PATH[path].default
-    return None if default is DERIVED else default
 
 
 def set_elsewhere(pattern: str, name: str) -> str:
