@@ -33,24 +33,18 @@ import numpy as np
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationLaw, FormationPlan
+from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
-__all__ = ["COMMANDS", "LOG_COLUMNS", "FlightLog", "fly"]
+__all__ = ["FlightLog", "fly"]
 
 log = logging.getLogger(__name__)
-
-#: Plant outputs logged per UAV per step (SI, ENU world frame).
-PLANT_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "f1", "f2", "f3", "f4",
-                 "tau1", "tau2", "tau3", "tau4", "alpha1", "alpha2", "alpha3", "alpha4")
-#: Commanded accelerations (m/s^2, ENU), one per axis; n = 2 sets the first two.
-COMMANDS = ("ax_cmd", "ay_cmd", "az_cmd")
-#: Columns of one log row: time, UAV, plant outputs, commands, ground-truth errors (3-D).
-LOG_COLUMNS = ("time", "uav", *PLANT_OUTPUTS, *COMMANDS, "ex", "ey", "ez", "evx", "evy", "evz")
 
 
 @dataclass
 class FlightLog:
-    """How the flight ended, and its rows of :data:`LOG_COLUMNS` (one per UAV per logged step).
+    """How the flight ended, and its rows of :data:`uavform.orchestrator.columns.LOG_COLUMNS`
+    (one per UAV per logged step).
 
     With a ``sink``, each logged step's rows go to it (for example a file writer) and none is
     kept, so a long flight's memory stays flat; without one they are kept in ``rows``.

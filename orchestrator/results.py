@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uavform.orchestrator.master import COMMANDS, LOG_COLUMNS
+from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS
 from uavform.orchestrator.scenario import RunSpec
 
 __all__ = ["CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError", "TrajectoryWriter", "Verdict",

@@ -28,6 +28,7 @@ from uavform.controller.certificate import PAPER_KC, PAPER_KR
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
 from uavform.controller.synthesis import synthesize
+from uavform.orchestrator.columns import LEADER_COLUMNS
 from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.master import fly
 from uavform.orchestrator.plots import plot_run
@@ -245,10 +246,6 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             run_dir.write_json("run.json", {**meta, "files_missing": pending})
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flight.status, flight.message, summary, judged, tuple(pending))
-
-
-#: Columns of ``leaders.csv`` (s, leader number, m and m/s in the ENU world frame).
-LEADER_COLUMNS = ("time", "leader", "x", "y", "z", "vx", "vy", "vz")
 
 
 def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, step: float, steps: int) -> None:

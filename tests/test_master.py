@@ -8,7 +8,8 @@ import pytest
 from uavform.comms.network import CommsNetwork
 from uavform.controller.law import FormationPlan, LeaderPlan
 from uavform.controller.synthesis import synthesize
-from uavform.orchestrator.master import LOG_COLUMNS, fly
+from uavform.orchestrator.columns import LOG_COLUMNS
+from uavform.orchestrator.master import fly
 from uavform.orchestrator.scenario import load_scenario
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uavform.orchestrator.master import LOG_COLUMNS
+from uavform.orchestrator.columns import LOG_COLUMNS
 from uavform.orchestrator.results import (
     PERIODIC_SHARE,
     Criterion,
@@ -156,3 +156,15 @@ def test_verdict_converged_and_reasons() -> None:
     assert not v.converged and v.reason == message
     s = summary(frame(uav1=settled), completed=False)
     assert not s["converged"].any()  # an unfinished flight converges for no UAV
+
+
+def test_the_result_format_does_not_import_the_loop() -> None:
+    """results.py takes the log's columns from orchestrator.columns, not from the master."""
+    import subprocess
+    import sys
+
+    code = ("import sys, uavform.orchestrator.results; "
+            "print('uavform.orchestrator.master' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "False"

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from uavform.orchestrator.master import LOG_COLUMNS
+from uavform.orchestrator.columns import LOG_COLUMNS
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "results.md"
 
