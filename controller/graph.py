@@ -162,10 +162,6 @@ class CommGraph:
         """``Theta_N = diag(theta_1, ..., theta_N)`` (N x N), Eq. 5."""
         return np.diag(self.theta)
 
-    def senders_to(self, uav: int) -> list[int]:
-        """Ids of the UAVs that ``uav`` receives from (its in-neighbours), ascending."""
-        return sorted(e.sender for e in self.edges if e.receiver == uav)
-
     def receivers_of(self, uav: int) -> list[int]:
         """Ids of the UAVs that receive from ``uav``, ascending."""
         return sorted(e.receiver for e in self.edges if e.sender == uav)

@@ -20,7 +20,7 @@ state is needed for the consensus term. A neighbour or leader missing from what 
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -121,11 +121,6 @@ class FormationLaw:
         # The plan is fixed before flight: offsets h_j and "same group?" looked up once.
         self._h = {j: plan.offset(j) for j in (uav, *self.weights)}
         self._other_group = {j: plan.groups[j - 1] != plan.groups[uav - 1] for j in self.weights}
-
-    @property
-    def senders(self) -> Sequence[int]:
-        """The UAVs whose states this law uses (its in-neighbours)."""
-        return tuple(sorted(self.weights))
 
     def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None) -> np.ndarray:
         """``u_i`` (m/s^2, n entries) from the own state, received neighbour states and the

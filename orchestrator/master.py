@@ -75,7 +75,6 @@ def fly(
     altitude: float,
     max_distance: float,
     plant_parameters: Mapping[str, float] | None = None,
-    log_every: int = 1,
     log_sink: Callable[[list[list[float]]], None] | None = None,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
@@ -149,8 +148,7 @@ def fly(
             planned = {i: (references[group[i]][0] + offset[i], references[group[i]][1])
                        for i in uav_ids}  # ground truth, logging only
             status = _check(t, Y, planned, max_distance, n)
-            if k % log_every == 0 or status:
-                _log_rows(flight, t, Y, commands, planned)
+            _log_rows(flight, t, Y, commands, planned)
             t4 = now()
             clock["plant"] += t1 - t0
             clock["links"] += t2 - t1

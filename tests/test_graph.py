@@ -51,6 +51,11 @@ def _named_unreachable(message: str) -> set[int]:
     return {int(s) for s in re.findall(r"\d+", head)}
 
 
+def in_neighbours(g: CommGraph, uav: int) -> list[int]:
+    """The UAVs that ``uav`` receives from, ascending, read from the adjacency matrix W."""
+    return [int(j) + 1 for j in np.flatnonzero(g.W[uav - 1])]
+
+
 def _raises(n_uavs, edges, theta) -> str:
     with pytest.raises(GraphError) as info:
         CommGraph(n_uavs, edges, theta)
@@ -81,10 +86,10 @@ def test_paper_graph_laplacian_row_sums_zero():
 
 def test_paper_graph_neighbours():
     g = paper_graph()
-    assert g.senders_to(1) == [2]
-    assert g.senders_to(2) == [1]
-    assert g.senders_to(3) == [1]
-    assert g.senders_to(6) == [2]
+    assert in_neighbours(g, 1) == [2]
+    assert in_neighbours(g, 2) == [1]
+    assert in_neighbours(g, 3) == [1]
+    assert in_neighbours(g, 6) == [2]
     assert g.receivers_of(1) == [2, 3, 4]
     assert g.receivers_of(2) == [1, 5, 6]
     assert g.receivers_of(5) == []
@@ -243,9 +248,9 @@ def test_chain_graph():
     assert g.N == 5
     assert g.leader_informed == [1]
     assert g.unreachable() == []
-    assert g.senders_to(1) == []
+    assert in_neighbours(g, 1) == []
     for k in range(2, 6):
-        assert g.senders_to(k) == [k - 1]
+        assert in_neighbours(g, k) == [k - 1]
     L = np.array(
         [
             [0, 0, 0, 0, 0],
@@ -273,9 +278,9 @@ def test_tree_graph_parents(n_uavs, branching, parents):
     assert g.N == n_uavs
     assert g.leader_informed == [1]
     assert g.unreachable() == []
-    assert g.senders_to(1) == []
+    assert in_neighbours(g, 1) == []
     for k, parent in parents.items():
-        assert g.senders_to(k) == [parent]
+        assert in_neighbours(g, k) == [parent]
     assert len(g.edges) == n_uavs - 1
 
 

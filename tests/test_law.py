@@ -32,7 +32,7 @@ def test_per_uav_law_equals_eq5(paper_graph) -> None:
     u_stacked = (np.kron(paper_graph.Theta, PAPER_KR) + np.kron(paper_graph.L, PAPER_KC)) @ stacked_errors(t, P, V)
     for i in range(1, 7):
         law = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN)
-        neighbours = {j: (P[j - 1], V[j - 1]) for j in law.senders}
+        neighbours = {j: (P[j - 1], V[j - 1]) for j in law.weights}
         leader = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t) if law.theta else None
         u = law.command(t, (P[i - 1], V[i - 1]), neighbours, leader)
         assert u == pytest.approx(u_stacked[2 * (i - 1): 2 * i], abs=1e-12)
@@ -41,7 +41,7 @@ def test_per_uav_law_equals_eq5(paper_graph) -> None:
 def test_information_structure(paper_graph) -> None:
     """UAV 3 uses only UAV 1; UAVs without theta ignore a leader state even if given one."""
     law3 = FormationLaw(3, paper_graph, PAPER_KR, PAPER_KC, PLAN)
-    assert law3.senders == (1,) and not law3.theta
+    assert list(law3.weights) == [1] and not law3.theta
     own = (np.array([-1.0, -1.0]), np.zeros(2))
     u1 = law3.command(0.0, own, {1: (np.zeros(2), np.zeros(2))}, None)
     u2 = law3.command(0.0, own, {1: (np.zeros(2), np.zeros(2)), 5: (np.ones(2), np.ones(2))},
@@ -60,7 +60,7 @@ def test_formation_at_rest_in_the_plan_needs_no_command(paper_graph) -> None:
             return p + PLAN.offset(k), v
 
         leader = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t)
-        u = law.command(t, state(i), {j: state(j) for j in law.senders}, leader)
+        u = law.command(t, state(i), {j: state(j) for j in law.weights}, leader)
         assert np.allclose(u, 0.0, atol=1e-12)
 
 

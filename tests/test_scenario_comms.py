@@ -43,7 +43,7 @@ def test_defaults_are_the_ideal_network() -> None:
     assert (c.links, c.senders, c.node_outages) == ((), (), ())
     assert (c.rate, c.heartbeat_rate, c.signing, c.key) == (100.0, 1.0, True, None)
     assert (c.stale_policy, c.stale_timeout) == ("hold", 0.5)
-    assert c.default == LinkImpairment() and c.default.ideal and c.ideal
+    assert c.default == LinkImpairment() and c.default.ideal
     kw = s.network_kwargs()
     assert set(kw) == {"graph", "leader_of", "seed", "impairment", "link_impairments",
                        "sender_impairments", "node_outages", "rate_hz", "heartbeat_hz", "signing",
@@ -163,7 +163,7 @@ def test_full_example_resolves_inheritance(tmp_path: Path) -> None:
         (L(2), U(2)): LinkImpairment(delay=0.5, jitter=0.005, loss=0.2, duplicate=0.01,
                                      reorder=0.02),
     }
-    assert not s.comms.ideal
+    assert not s.comms.default.ideal
 
 
 def test_docs_impaired_example_loads(tmp_path: Path) -> None:
@@ -202,7 +202,7 @@ end = 5.0
         U(3): (Outage(1.0, 2.5), Outage(4.0, 5.0)),
         L(1): (Outage(0.0, 1.0),),
     }
-    assert not s.comms.ideal
+    assert s.comms.default.ideal and len(s.comms.node_outages) == 2
 
 
 def test_gilbert_elliott_defaults_and_override_is_whole(tmp_path: Path) -> None:

@@ -83,12 +83,6 @@ class CommsSpec:
     senders: tuple[tuple[NodeId, LinkImpairment], ...]
     node_outages: tuple[tuple[NodeId, tuple[Outage, ...]], ...]
 
-    @property
-    def ideal(self) -> bool:
-        """True when no link is impaired and no node has an outage."""
-        return (self.default.ideal and all(imp.ideal for *_, imp in self.links)
-                and all(imp.ideal for _, imp in self.senders) and not self.node_outages)
-
 
 @dataclass(frozen=True)
 class RunSpec:
