@@ -7,12 +7,12 @@ import re
 from typing import Any
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
-from uavform.comms.messages import NodeId
+from uavform.comms.messages import NodeId, SystemIdError, check_system_ids
+from uavform.comms.network import routes
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
-from uavform.comms.network import routes
-from uavform.orchestrator.scenario.model import CommsSpec, leaders_of
 from uavform.orchestrator.scenario.checker import Checker
+from uavform.orchestrator.scenario.model import CommsSpec, leaders_of
 
 
 def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationPlan) -> CommsSpec:
@@ -30,8 +30,6 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
         key = bytes.fromhex(text)
 
     n_uavs, n_leaders = graph.n_uavs, len(formation.leaders)
-    from uavform.comms.messages import SystemIdError, check_system_ids
-
     try:  # UAVs 1..N and leaders 254 downward must not share a MAVLink system id
         check_system_ids(n_uavs, n_leaders)
     except SystemIdError as exc:
@@ -49,7 +47,7 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
     for k, entry in enumerate(raw["senders"]):
         key_k = f"comms.senders[{k}]"
         node = _node(c, entry, key_k, "sender", "sender_leader", n_uavs, n_leaders,
-                         informed_leaders)
+                     informed_leaders)
         if node in senders:
             raise c.fail(key_k, f"{node.label} already has an override "
                                 f"({where_sender[node]})")

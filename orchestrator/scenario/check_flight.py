@@ -12,9 +12,9 @@ import numpy as np
 
 from uavform.orchestrator.scenario.bounds import MAX_FORCE, MAX_STEP, MAX_STEPS, MAX_TORQUE, MIN_STEP, WHOLE_STEPS_RTOL
 from uavform.orchestrator.scenario.errors import bound
+from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.model import RunSpec, SaturationSpec, SynthesisSpec
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
-from uavform.orchestrator.scenario.checker import Checker
 
 
 def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:

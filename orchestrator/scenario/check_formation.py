@@ -8,8 +8,8 @@ from typing import Any
 from uavform.controller.graph import CommGraph, Edge, GraphError
 from uavform.controller.law import FormationPlan, LeaderPlan, PlanError
 
-from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.scenario.checker import Checker
+from uavform.orchestrator.scenario.errors import toml_literal
 
 
 def check_graph(c: Checker, raw: dict[str, Any]) -> CommGraph:
