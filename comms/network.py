@@ -267,6 +267,8 @@ class CommsNetwork:
                                            or receive_buffer < 1):
             raise ValueError(f"receive_buffer must be an int >= 1 (bytes), got {receive_buffer!r}")
 
+        if not isinstance(graph, CommGraph):
+            raise TypeError(f"graph must be a uavform.controller.graph.CommGraph, got {graph!r}")
         informed = graph.leader_informed
         for i in leader_of or {}:
             if i not in informed:

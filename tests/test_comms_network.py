@@ -303,6 +303,8 @@ def test_a_down_node_neither_publishes_nor_receives() -> None:
 # ------------------------------------------------------------------------------- validation
 def test_bad_configurations_are_refused() -> None:
     """What no domain type guarantees (the graph's ids, edges and theta are CommGraph's)."""
+    with pytest.raises(TypeError, match="graph must be a uavform.controller.graph.CommGraph, got range"):
+        CommsNetwork(range(1, 3), [(2, 1)], seed=0)  # the former (uav_ids, edges) call
     with pytest.raises(ValueError, match="no link"):
         CommsNetwork(PAIR, seed=0, link_impairments={(2, 1): LinkImpairment()})  # 1 -> 2 only
     with pytest.raises(ValueError, match="leader_of: UAV 2 is not leader-informed"):
