@@ -21,8 +21,10 @@ from typing import NamedTuple
 import numpy as np
 
 from uavform.comms.messages import NodeId, StateSample
+from uavform.errors import KeyedError
 
-__all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "STALE_POLICIES"]
+__all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "STALE_POLICIES",
+           "check_stale"]
 
 _TIME_TOL = 1e-9  # s: an age equal to the timeout (up to rounding) is still usable
 #: Accepted values of the stale-neighbour policy.
@@ -46,14 +48,23 @@ class NeighbourState(NamedTuple):
     """s, query time minus sampling time."""
 
 
+def check_stale(policy: str, timeout: float) -> None:
+    """Raise :class:`uavform.errors.KeyedError` (keyed ``policy`` or ``timeout``) unless
+    ``policy`` is one of :data:`STALE_POLICIES` and ``timeout`` (s) is finite and > 0."""
+    if policy not in STALE_POLICIES:
+        raise KeyedError("NeighbourTable", "policy", f"must be {' or '.join(repr(p) for p in STALE_POLICIES)}, "
+                                                     f"got {policy!r}")
+    if not math.isfinite(timeout):
+        raise KeyedError("NeighbourTable", "timeout", f"must be finite, got {timeout!r}")
+    if not timeout > 0.0:
+        raise KeyedError("NeighbourTable", "timeout", f"must be > 0 s, got {timeout!r}")
+
+
 class NeighbourTable:
     """Latest state per neighbour, with the stale policy applied on every :meth:`view`."""
 
     def __init__(self, policy: str = DEFAULT_STALE_POLICY, timeout: float = DEFAULT_STALE_TIMEOUT) -> None:
-        if policy not in STALE_POLICIES:
-            raise ValueError(f"stale policy must be one of {STALE_POLICIES}, got {policy!r}")
-        if not (math.isfinite(timeout) and timeout > 0.0):
-            raise ValueError(f"stale timeout must be finite and > 0 s, got {timeout!r}")
+        check_stale(policy, timeout)
         self.policy = policy
         self.timeout = timeout
         self._latest: dict[NodeId, StateSample] = {}

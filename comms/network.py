@@ -86,9 +86,10 @@ from uavform.comms.records import (
 from uavform.comms.signing import Rejection, key_fingerprint, link_id, new_key
 from uavform.comms.tlog import TlogWriter
 from uavform.controller.graph import CommGraph
+from uavform.errors import KeyedError
 
 __all__ = ["DEFAULT_HEARTBEAT_HZ", "DEFAULT_RATE_HZ", "DEFAULT_SIGNING", "CommsNetwork", "NodeLike",
-           "receive_buffer_bytes", "routes"]
+           "check_rates", "receive_buffer_bytes", "routes"]
 
 logger = logging.getLogger(__name__)
 
@@ -140,6 +141,16 @@ def routes(graph: CommGraph, leader_of: Mapping[int, int] | None = None) -> tupl
     links = {(NodeId.uav(e.sender), NodeId.uav(e.receiver)) for e in graph.edges}
     links |= {(NodeId.leader(k), NodeId.uav(i)) for i, k in (leader_of or {}).items()}
     return tuple(sorted(links, key=lambda r: (_order(r[0]), _order(r[1]))))
+
+
+def check_rates(rate_hz: float, heartbeat_hz: float) -> None:
+    """Raise :class:`uavform.errors.KeyedError` (keyed ``rate_hz`` or ``heartbeat_hz``) unless
+    both rates (Hz) are finite and > 0."""
+    for name, hz in (("rate_hz", rate_hz), ("heartbeat_hz", heartbeat_hz)):
+        if not math.isfinite(hz):
+            raise KeyedError("CommsNetwork", name, f"must be finite, got {hz!r}")
+        if not hz > 0.0:
+            raise KeyedError("CommsNetwork", name, f"must be > 0 Hz, got {hz!r}")
 
 
 def _node(n: NodeLike) -> NodeId:
@@ -249,9 +260,7 @@ class CommsNetwork:
     ) -> None:
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-        for name, hz in (("rate_hz", rate_hz), ("heartbeat_hz", heartbeat_hz)):
-            if not (math.isfinite(hz) and hz > 0.0):
-                raise ValueError(f"{name} must be finite and > 0, got {hz!r}")
+        check_rates(rate_hz, heartbeat_hz)
         self.seed = seed
         self.rate_hz = float(rate_hz)
         self.heartbeat_hz = float(heartbeat_hz)

@@ -311,6 +311,10 @@ def test_bad_configurations_are_refused() -> None:
         CommsNetwork(PAIR, {2: 1}, seed=0)
     with pytest.raises(ValueError, match="unknown node uav3"):
         CommsNetwork(PAIR, seed=0, node_outages={3: [Outage(0.0, 1.0)]})
+    with pytest.raises(ValueError, match=r"^CommsNetwork\.rate_hz: must be > 0 Hz, got 0\.0$"):
+        CommsNetwork(PAIR, seed=0, rate_hz=0.0)
+    with pytest.raises(ValueError, match=r"^NeighbourTable\.timeout: must be finite, got inf$"):
+        CommsNetwork(PAIR, seed=0, stale_timeout=float("inf"))
     with pytest.raises(ValueError):
         CommsNetwork(PAIR, seed=-1)
     with pytest.raises(ValueError):

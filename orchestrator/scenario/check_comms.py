@@ -8,18 +8,27 @@ from typing import Any
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId, SystemIdError, check_system_ids
-from uavform.comms.network import routes
+from uavform.comms.neighbours import check_stale
+from uavform.comms.network import check_rates, routes
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
+from uavform.errors import KeyedError
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.model import CommsSpec, leaders_of
 
 
+#: The scenario keys of the network settings that comms.network and comms.neighbours check.
+_SETTING_KEYS = {"rate_hz": "comms.rate", "heartbeat_hz": "comms.heartbeat_rate",
+                 "policy": "comms.stale_policy", "timeout": "comms.stale_timeout"}
+
+
 def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationPlan) -> CommsSpec:
     """``[comms]``: rates, key, and every override resolved (link over sender over default)."""
-    for name, unit in (("rate", "Hz"), ("heartbeat_rate", "Hz"), ("stale_timeout", "s")):
-        if not raw[name] > 0:
-            raise c.fail(f"comms.{name}", f"must be > 0 {unit}, got {raw[name]!r}")
+    try:  # the rules of the network and of its neighbour tables
+        check_rates(raw["rate"], raw["heartbeat_rate"])
+        check_stale(raw["stale_policy"], raw["stale_timeout"])
+    except KeyedError as exc:
+        raise c.keyed(exc, _SETTING_KEYS.__getitem__) from exc
     key: bytes | None = None
     if raw["key"] is not None:
         text = raw["key"]
