@@ -29,8 +29,10 @@ from uavform.controller.certificate import Certificate, certify
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights
+from uavform.errors import KeyedError
 
-__all__ = ["DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "synthesize"]
+__all__ = ["DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma",
+           "synthesize"]
 
 log = logging.getLogger(__name__)
 
@@ -105,6 +107,17 @@ def _run_backend(name: str, lmi: Theorem1LMI, eps: float, mu_max: float | None) 
     return clarabel_sdp.solve(lmi, eps=eps, mu_max=mu_max)
 
 
+def check_max_gamma(max_gamma: float | None) -> None:
+    """Raise :class:`uavform.errors.KeyedError` (keyed ``max_gamma``) unless ``max_gamma`` is
+    None (no bound) or finite and > 0."""
+    if max_gamma is None:
+        return
+    if not np.isfinite(max_gamma):
+        raise KeyedError("synthesize", "max_gamma", f"must be finite, got {max_gamma!r}")
+    if not max_gamma > 0:
+        raise KeyedError("synthesize", "max_gamma", f"must be > 0, got {max_gamma!r}")
+
+
 def synthesize(
     graph: CommGraph,
     weights: DesignWeights | None = None,
@@ -123,8 +136,7 @@ def synthesize(
     """
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; allowed: {', '.join(SOLVERS)}")
-    if max_gamma is not None and not (np.isfinite(max_gamma) and max_gamma > 0):
-        raise ValueError(f"max_gamma must be a finite number > 0, got {max_gamma!r}")
+    check_max_gamma(max_gamma)
     weights = weights if weights is not None else DesignWeights.default()
     mu_max = None if max_gamma is None else float(max_gamma) ** 2
     start = time.perf_counter()

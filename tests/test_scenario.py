@@ -454,6 +454,7 @@ def test_override_of_unknown_or_bad_key(key: str, value: str, fragments: list[st
         ("synthesis.D", "[[1.0, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]",
          "synthesis.D (set by override): expected a 4 x 2 matrix (2n x n, n = 2), got 4 x 4"),
         ("graph.theta", "[0, 0, 0, 0, 0, 0]", "graph (set by override): theta is all zero"),
+        ("synthesis.max_gamma", "-1", "synthesis.max_gamma (set by override): must be > 0, got -1.0"),
     ],
 )
 def test_overrides_are_validated(key: str, value: str, fragment: str) -> None:

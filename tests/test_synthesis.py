@@ -147,3 +147,9 @@ def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weig
     M = lmi.evaluate(out.x)
     assert np.linalg.eigvalsh(M)[-1] <= -1e-6 * (1 - 1e-6)
     assert certify(lmi, lmi.point(out.x)).passed
+
+
+@pytest.mark.parametrize(("max_gamma", "message"), [(0.0, "must be > 0, got 0.0"), (float("nan"), "must be finite, got nan")])
+def test_bad_max_gamma(paper_graph, max_gamma, message) -> None:
+    with pytest.raises(ValueError, match=f"^synthesize.max_gamma: {message}$"):
+        synthesize(paper_graph, max_gamma=max_gamma)

@@ -10,9 +10,11 @@ from typing import Any
 
 import numpy as np
 
+from uavform.controller.synthesis import check_max_gamma
+
 from uavform.orchestrator.scenario.bounds import MAX_FORCE, MAX_STEP, MAX_STEPS, MAX_TORQUE, MIN_STEP, WHOLE_STEPS_RTOL
-from uavform.orchestrator.scenario.errors import bound
 from uavform.orchestrator.scenario.checker import Checker
+from uavform.orchestrator.scenario.errors import bound
 from uavform.orchestrator.scenario.model import RunSpec, SaturationSpec, SynthesisSpec
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
 
@@ -131,7 +133,6 @@ def check_synthesis(c: Checker, raw: dict[str, Any], n: int) -> SynthesisSpec:
         array.setflags(write=False)
         matrices[name] = array
     max_gamma = raw["max_gamma"]
-    if max_gamma is not None and not max_gamma > 0:
-        raise c.fail("synthesis.max_gamma", f"must be > 0, got {max_gamma!r}")
+    c.build("synthesis", check_max_gamma, max_gamma)  # the rule synthesize() applies
     return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
                          gain_scale=raw["gain_scale"], **matrices)
