@@ -39,10 +39,10 @@ SHIFT = (-2.0, 0.5)
 
 
 def paper_case(scenario):
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     Kr, Kc, info = flight_gains(scenario, graph)
     gains = "paper Eqs. 25-26" if info["source"] != "synthesized" else f"synthesized on paper graph ({info['backend']})"
-    plan = scenario.formation_plan()
+    plan = scenario.formation
     net_kwargs = scenario.network_kwargs()
     return graph, Kr, Kc, plan, net_kwargs, scenario.initial_positions(), gains
 
@@ -59,15 +59,12 @@ def generated_case(n, fallback, altitude):
     leaders = tuple(LeaderPlan((SPACING * k, 0.0), VELOCITY) for k in range(n_groups))
     groups = tuple((i - 1) // GROUP + 1 for i in range(1, n + 1))
     offsets = tuple(OFFSETS[(i - 1) % GROUP] for i in range(1, n + 1))
-    plan = FormationPlan(offsets, groups, leaders)
+    plan = FormationPlan(offsets, groups, leaders, dimension=2)
     initial = {}
     for i in range(1, n + 1):
         p, _ = leaders[groups[i - 1] - 1].state(0.0)
         initial[i] = (p[0] + offsets[i - 1][0] + SHIFT[0], p[1] + offsets[i - 1][1] + SHIFT[1], altitude)
-    net_kwargs = {"uav_ids": list(range(1, n + 1)),
-                  "edges": [(e.receiver, e.sender) for e in graph.edges],
-                  "leader_of": {i: groups[i - 1] for i in graph.leader_informed},
-                  "seed": 0}
+    net_kwargs = {"graph": graph, "leader_of": {i: groups[i - 1] for i in graph.leader_informed}, "seed": 0}
     return graph, Kr, Kc, plan, net_kwargs, initial, gains
 
 

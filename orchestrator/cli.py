@@ -204,9 +204,9 @@ def _synthesize(args: argparse.Namespace) -> int:
 
     try:
         scenario = load_scenario(resolve_scenario(args.scenario))
-        graph = scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
+    graph = scenario.graph
     spec = scenario.synthesis
     n = scenario.formation.dimension
     weights = scenario.design_weights()
@@ -284,7 +284,6 @@ def _run(args: argparse.Namespace) -> int:
         overrides[key.strip()] = value.strip()
     try:
         scenario = load_scenario(resolve_scenario(args.scenario), overrides)
-        scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
     out_root = Path(args.out) if args.out else Path("results")
@@ -451,7 +450,6 @@ def _margin(args: argparse.Namespace) -> int:
         return _fail(f"--amplitude: {exc}", EXIT_USAGE)
     try:
         scenario = load_scenario(resolve_scenario(args.scenario))
-        scenario.comm_graph()
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
     plants = PLANT_RESPONSES if args.plant == "both" else (args.plant,)

@@ -244,7 +244,7 @@ def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
                          f"{', '.join(PLANT_RESPONSES)}")
     amplitude = check_amplitude(amplitude)
     started = time.perf_counter()
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     Kr, Kc, info = flight_gains(scenario, graph)
     n = scenario.formation.dimension
     h = scenario.run.step
@@ -273,7 +273,7 @@ def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
                 record["vertical_axis"] = vertical.info["model"]
         margins.append(dataclasses.replace(delay_margin(graph, Kr, Kc, per_axis), response=name))
         records.append({"response": name, **record})
-    plan = scenario.formation_plan()
+    plan = scenario.formation
     velocities = np.array([plan.leaders[g - 1].velocity for g in plan.groups], dtype=float)
     lag = steady_delay_lag(graph, Kr, Kc, velocities, 1.0)
     gains = {"source": info["source"], "gain_scale": info["gain_scale"],

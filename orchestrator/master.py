@@ -33,24 +33,18 @@ import numpy as np
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationLaw, FormationPlan
+from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
-__all__ = ["COMMANDS", "LOG_COLUMNS", "FlightLog", "fly"]
+__all__ = ["FlightLog", "fly"]
 
 log = logging.getLogger(__name__)
-
-#: Plant outputs logged per UAV per step (SI, ENU world frame).
-PLANT_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "f1", "f2", "f3", "f4",
-                 "tau1", "tau2", "tau3", "tau4", "alpha1", "alpha2", "alpha3", "alpha4")
-#: Commanded accelerations (m/s^2, ENU), one per axis; n = 2 sets the first two.
-COMMANDS = ("ax_cmd", "ay_cmd", "az_cmd")
-#: Columns of one log row: time, UAV, plant outputs, commands, ground-truth errors (3-D).
-LOG_COLUMNS = ("time", "uav", *PLANT_OUTPUTS, *COMMANDS, "ex", "ey", "ez", "evx", "evy", "evz")
 
 
 @dataclass
 class FlightLog:
-    """How the flight ended, and its rows of :data:`LOG_COLUMNS` (one per UAV per logged step).
+    """How the flight ended, and its rows of :data:`uavform.orchestrator.columns.LOG_COLUMNS`
+    (one per UAV per logged step).
 
     With a ``sink``, each logged step's rows go to it (for example a file writer) and none is
     kept, so a long flight's memory stays flat; without one they are kept in ``rows``.
@@ -81,7 +75,6 @@ def fly(
     altitude: float,
     max_distance: float,
     plant_parameters: Mapping[str, float] | None = None,
-    log_every: int = 1,
     log_sink: Callable[[list[list[float]]], None] | None = None,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
@@ -161,8 +154,7 @@ def fly(
             planned = {i: (references[group[i]][0] + offset[i], references[group[i]][1])
                        for i in uav_ids}  # ground truth, logging only
             status = _check(t, Y, planned, max_distance, n)
-            if k % log_every == 0 or status:
-                _log_rows(flight, t, Y, commands, planned)
+            _log_rows(flight, t, Y, commands, planned)
             t4 = now()
             clock["plant"] += t1 - t0
             clock["links"] += t2 - t1

@@ -32,6 +32,7 @@ from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
 from uavform.controller.synthesis import synthesize
+from uavform.orchestrator.columns import LEADER_COLUMNS
 from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.master import fly
 from uavform.orchestrator.plots import plot_run
@@ -98,6 +99,8 @@ def _plain(value: Any) -> Any:
         return value.value
     if isinstance(value, Path):
         return str(value)
+    if isinstance(value, CommGraph):  # as in the scenario file's [graph]
+        return {"uavs": value.n_uavs, "theta": [int(t) for t in value.theta], "edges": _plain(value.edges)}
     return value
 
 
@@ -132,7 +135,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
     error or an interrupt removes the partial directory: nothing was flown.
     """
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
     try:
         Kr, Kc, gains_info = flight_gains(scenario, graph)
@@ -141,7 +144,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     except BaseException:
         run_dir.abandon()
         raise
-    plan = scenario.formation_plan()
+    plan = scenario.formation
     n = scenario.formation.dimension
     sat = scenario.saturation
     plant_parameters = scenario.plant_parameters()
@@ -253,10 +256,6 @@ def open_ground_station(path: Path, uav_ids: Iterable[int], mavlink_out: tuple[s
         for sink in sinks:
             sink.close()
         raise
-
-
-#: Columns of ``leaders.csv`` (s, leader number, m and m/s in the ENU world frame).
-LEADER_COLUMNS = ("time", "leader", "x", "y", "z", "vx", "vy", "vz")
 
 
 def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, step: float, steps: int) -> None:

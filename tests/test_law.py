@@ -12,6 +12,7 @@ PLAN = FormationPlan(
     offsets=((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1)),
     groups=(1, 2, 1, 1, 2, 2),
     leaders=(LeaderPlan((0.0, 0.0), (1.0, 0.2)), LeaderPlan((7.0, -1.0), (1.0, 0.2))),
+    dimension=2,
 )
 
 
@@ -31,7 +32,7 @@ def test_per_uav_law_equals_eq5(paper_graph) -> None:
     u_stacked = (np.kron(paper_graph.Theta, PAPER_KR) + np.kron(paper_graph.L, PAPER_KC)) @ stacked_errors(t, P, V)
     for i in range(1, 7):
         law = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN)
-        neighbours = {j: (P[j - 1], V[j - 1]) for j in law.senders}
+        neighbours = {j: (P[j - 1], V[j - 1]) for j in law.weights}
         leader = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t) if law.theta else None
         u = law.command(t, (P[i - 1], V[i - 1]), neighbours, leader)
         assert u == pytest.approx(u_stacked[2 * (i - 1): 2 * i], abs=1e-12)
@@ -40,7 +41,7 @@ def test_per_uav_law_equals_eq5(paper_graph) -> None:
 def test_information_structure(paper_graph) -> None:
     """UAV 3 uses only UAV 1; UAVs without theta ignore a leader state even if given one."""
     law3 = FormationLaw(3, paper_graph, PAPER_KR, PAPER_KC, PLAN)
-    assert law3.senders == (1,) and not law3.theta
+    assert list(law3.weights) == [1] and not law3.theta
     own = (np.array([-1.0, -1.0]), np.zeros(2))
     u1 = law3.command(0.0, own, {1: (np.zeros(2), np.zeros(2))}, None)
     u2 = law3.command(0.0, own, {1: (np.zeros(2), np.zeros(2)), 5: (np.ones(2), np.ones(2))},
@@ -59,7 +60,7 @@ def test_formation_at_rest_in_the_plan_needs_no_command(paper_graph) -> None:
             return p + PLAN.offset(k), v
 
         leader = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t)
-        u = law.command(t, state(i), {j: state(j) for j in law.senders}, leader)
+        u = law.command(t, state(i), {j: state(j) for j in law.weights}, leader)
         assert np.allclose(u, 0.0, atol=1e-12)
 
 
@@ -74,3 +75,20 @@ def test_missing_neighbour_contributes_nothing(paper_graph) -> None:
 def test_gain_shape_checked(paper_graph) -> None:
     with pytest.raises(ValueError, match="n x 2n"):
         FormationLaw(1, paper_graph, PAPER_KR[:, :3], PAPER_KC, PLAN)
+
+
+@pytest.mark.parametrize(("change", "key", "problem"), [
+    ({"dimension": 3}, "leaders[0].position", "expected 3 numbers (dimension = 3), got 2"),
+    ({"offsets": PLAN.offsets[:5] + ((1.0, 2.0, 3.0),)}, "offsets[5]", "expected 2 numbers (dimension = 2), got 3"),
+    ({"groups": (1, 2, 1, 1, 3, 2)}, "groups[4]", "leader 3 does not exist (there are 2 leaders, numbered 1..2)"),
+    ({"groups": (1, 2)}, "groups", "expected 6 entries (one per offset), got 2"),
+    ({"dimension": 4}, "dimension", "must be 2 or 3, got 4"),
+])
+def test_plan_errors_are_keyed(change: dict, key: str, problem: str) -> None:
+    import dataclasses
+
+    from uavform.controller.law import PlanError
+
+    with pytest.raises(PlanError) as info:
+        dataclasses.replace(PLAN, **change)
+    assert (info.value.key, info.value.problem()) == (key, problem)

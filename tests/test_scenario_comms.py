@@ -11,7 +11,7 @@ from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import derive_key, key_fingerprint
-from uavform.orchestrator.scenario import PAPER_SCENARIO, CommsSpec, load_scenario
+from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, load_scenario
 from scenario_errors import error_of
 
 REPO = Path(__file__).resolve().parent.parent
@@ -39,23 +39,44 @@ def paper_with(tmp_path: Path, comms: str, seed: int | None = None) -> Path:
 def test_defaults_are_the_ideal_network() -> None:
     s = load_scenario()
     assert s.seed == 0
-    assert s.comms == CommsSpec()
     c = s.comms
+    assert (c.links, c.senders, c.node_outages) == ((), (), ())
     assert (c.rate, c.heartbeat_rate, c.signing, c.key) == (100.0, 1.0, True, None)
     assert (c.stale_policy, c.stale_timeout) == ("hold", 0.5)
-    assert c.default == LinkImpairment() and c.default.ideal and c.ideal
+    assert c.default == LinkImpairment() and c.default.ideal
     kw = s.network_kwargs()
-    assert set(kw) == {"uav_ids", "edges", "leader_of", "seed", "impairment", "link_impairments",
+    assert set(kw) == {"graph", "leader_of", "seed", "impairment", "link_impairments",
                        "sender_impairments", "node_outages", "rate_hz", "heartbeat_hz", "signing",
                        "key", "stale_policy", "stale_timeout"}
-    assert kw["uav_ids"] == [1, 2, 3, 4, 5, 6]
-    assert sorted(kw["edges"]) == [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+    assert kw["graph"] is s.graph and s.graph.n_uavs == 6
+    assert sorted((e.receiver, e.sender) for e in kw["graph"].edges) == [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
     assert kw["leader_of"] == {1: 1, 2: 2}
     assert kw["seed"] == 0 and kw["rate_hz"] == 100.0 and kw["heartbeat_hz"] == 1.0
     assert kw["signing"] is True and kw["key"] is None
     assert kw["impairment"] == LinkImpairment()
     assert kw["link_impairments"] == {} and kw["sender_impairments"] == {}
     assert kw["node_outages"] == {}
+
+
+def test_defaults_have_one_home() -> None:
+    """The [comms] defaults are the network's and the link emulation's, not copies."""
+    import inspect
+
+    from uavform.comms.neighbours import NeighbourTable
+
+    default = {spec.path: spec.default for spec in SCHEMA}
+    network = {name: p.default for name, p in inspect.signature(CommsNetwork).parameters.items()}
+    table = {name: p.default for name, p in inspect.signature(NeighbourTable).parameters.items()}
+    assert (default["comms.rate"], default["comms.heartbeat_rate"], default["comms.signing"]) == (
+        network["rate_hz"], network["heartbeat_hz"], network["signing"])
+    assert (default["comms.stale_policy"], default["comms.stale_timeout"]) == (
+        network["stale_policy"], network["stale_timeout"]) == (table["policy"], table["timeout"])
+    ideal = LinkImpairment()
+    for name in ("delay", "jitter", "loss", "duplicate", "duplicate_delay", "reorder", "reorder_delay"):
+        assert default[f"comms.default.{name}"] == getattr(ideal, name), name
+    ge = GilbertElliott(0.1, 0.2)
+    assert (default["comms.default.gilbert_elliott.loss_good"], default["comms.default.gilbert_elliott.loss_bad"]) == (
+        ge.loss_good, ge.loss_bad)
 
 
 def test_seed_and_top_level_settings(tmp_path: Path) -> None:
@@ -142,7 +163,7 @@ def test_full_example_resolves_inheritance(tmp_path: Path) -> None:
         (L(2), U(2)): LinkImpairment(delay=0.5, jitter=0.005, loss=0.2, duplicate=0.01,
                                      reorder=0.02),
     }
-    assert not s.comms.ideal
+    assert not s.comms.default.ideal
 
 
 def test_docs_impaired_example_loads(tmp_path: Path) -> None:
@@ -181,7 +202,7 @@ end = 5.0
         U(3): (Outage(1.0, 2.5), Outage(4.0, 5.0)),
         L(1): (Outage(0.0, 1.0),),
     }
-    assert not s.comms.ideal
+    assert s.comms.default.ideal and len(s.comms.node_outages) == 2
 
 
 def test_gilbert_elliott_defaults_and_override_is_whole(tmp_path: Path) -> None:

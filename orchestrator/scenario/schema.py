@@ -1,0 +1,431 @@
+"""The key schema: the single list of allowed scenario keys (:data:`SCHEMA`), with their types,
+units, defaults and allowed values, and the lookups the validation and the overrides share."""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+from uavform.comms.emulation import GilbertElliott, LinkImpairment
+from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, STALE_POLICIES
+from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT_SIGNING
+from uavform.controller.graph import Edge
+from uavform.controller.synthesis import DEFAULT_SOLVER, SOLVERS
+from uavform.orchestrator.scenario.bounds import (
+    MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
+    MAX_GAIN_SCALE, MAX_NAME_LENGTH, MAX_POSITION, MAX_RATE, MAX_SEED, MAX_SPEED, MAX_SPREAD,
+    MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MIN_STEP,
+)
+from uavform.orchestrator.scenario.errors import bound, toml_literal
+from uavform.plant.tiltrotor import PARAMETERS, Parameter
+
+
+class Kind(Enum):
+    """The TOML type a key must have."""
+
+    STRING = "string"
+    BOOLEAN = "boolean"
+    INTEGER = "integer"
+    NUMBER = "number"
+    INTEGERS = "array of integers"
+    NUMBERS = "array of numbers"
+    ROWS = "array of arrays of numbers"
+    MATRIX = "matrix (array of rows of numbers)"
+    TABLE = "table"
+    TABLES = "array of tables"
+
+
+class _Marker(Enum):
+    REQUIRED = "required"
+    DERIVED = "derived"
+
+
+#: Default of a key that must be present.
+REQUIRED = _Marker.REQUIRED
+#: Default of a key whose default depends on other keys (described in ``KeySpec.default_text``).
+DERIVED = _Marker.DERIVED
+
+
+@dataclass(frozen=True)
+class KeySpec:
+    """One allowed scenario key.
+
+    ``path`` is dotted; ``[]`` marks the elements of an array of tables (``graph.edges[]``).
+    ``choices``, ``minimum``, ``maximum`` (both inclusive) and ``magnitude`` (|value| <=
+    magnitude) apply to a scalar or to each element of an array; ``reason`` is added to the
+    message of a value above ``maximum``. ``allowed`` is the human-readable range, including
+    checks that involve other keys.
+    """
+
+    path: str
+    kind: Kind
+    default: Any = REQUIRED
+    unit: str = ""
+    allowed: str = ""
+    doc: str = ""
+    choices: tuple[Any, ...] | None = None
+    minimum: int | float | None = None
+    default_text: str = ""
+    maximum: int | float | None = None
+    magnitude: float | None = None
+    reason: str = ""
+
+    @property
+    def default_repr(self) -> str:
+        """The default as written in the docs."""
+        if self.default_text:
+            return self.default_text
+        if self.default is REQUIRED:
+            return "required"
+        if self.default is None:
+            return "absent"
+        return toml_literal(self.default)
+
+
+_ENU = "ENU world frame"
+NAME_RULE = (f"1 to {MAX_NAME_LENGTH} characters: ASCII letters, digits, '.', '_', '-'; "
+              "not starting with '.'")
+#: A scenario name is one plain path component: :data:`NAME_RULE` (the leading '.' is checked
+#: apart; it also rules out "." and "..").
+NAME = re.compile(rf"[A-Za-z0-9._-]{{1,{MAX_NAME_LENGTH}}}", re.ASCII)
+
+_PROBABILITY = "in [0, 1]"
+_DURATION = f"in [0, {bound(MAX_DELAY)}]"
+_POSITIONS = f"each in [-{bound(MAX_POSITION)}, {bound(MAX_POSITION)}]"
+_INSTANT = {"unit": "s", "maximum": MAX_DURATION}
+_START = f"in [0, {bound(MAX_DURATION)}]"
+_END = f"> start, <= {bound(MAX_DURATION)}"
+_INHERIT = "inherited (per-sender override, else comms.default)"
+# Defaults of the domain (one home each: the module the concept belongs to).
+_IDEAL = LinkImpairment()
+_PLANT = {p.name: p for p in PARAMETERS}
+
+
+def _field_default(cls: type, name: str) -> Any:
+    """The default of the dataclass field ``cls.name``, its one home."""
+    return next(f.default for f in dataclasses.fields(cls) if f.name == name)
+
+
+def _either(choices: tuple[str, ...]) -> str:
+    """``'"a", "b" or "c"'``: the allowed text of a string key with these choices."""
+    literals = [toml_literal(c) for c in choices]
+    return f"{', '.join(literals[:-1])} or {literals[-1]}"
+
+
+def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
+    """The link-impairment keys (``uavform.comms.emulation.LinkImpairment``) of the table ``prefix``.
+
+    In ``[comms.default]`` every key has the ideal link's default; in a per-link or per-sender
+    override an absent key is inherited (:data:`DERIVED`).
+    """
+
+    def default(value: Any, text: str = "") -> dict[str, Any]:
+        if inherited:
+            return {"default": DERIVED, "default_text": _INHERIT}
+        return {"default": value, "default_text": text}
+
+    p = prefix
+    return (
+        KeySpec(f"{p}.delay", Kind.NUMBER, **default(_IDEAL.delay), unit="s", allowed=_DURATION,
+                maximum=MAX_DELAY, doc="Constant one-way latency (simulation time)."),
+        KeySpec(f"{p}.jitter", Kind.NUMBER, **default(_IDEAL.jitter), unit="s", allowed=_DURATION,
+                maximum=MAX_DELAY,
+                doc="Extra latency abs(N(0, jitter)): jitter is the std. dev. of the normal whose "
+                    "absolute value is added."),
+        KeySpec(f"{p}.loss", Kind.NUMBER, **default(_IDEAL.loss), unit="probability",
+                allowed=_PROBABILITY,
+                doc="Bernoulli loss probability per packet (on top of gilbert_elliott)."),
+        KeySpec(f"{p}.duplicate", Kind.NUMBER, **default(_IDEAL.duplicate), unit="probability",
+                allowed=_PROBABILITY,
+                doc="Probability that a delivered packet is delivered twice."),
+        KeySpec(f"{p}.duplicate_delay", Kind.NUMBER, **default(_IDEAL.duplicate_delay), unit="s",
+                allowed=_DURATION, maximum=MAX_DELAY,
+                doc="Delay of the duplicate copy after the original."),
+        KeySpec(f"{p}.reorder", Kind.NUMBER, **default(_IDEAL.reorder), unit="probability",
+                allowed=_PROBABILITY,
+                doc="Probability that a delivered packet gets the extra latency reorder_delay."),
+        KeySpec(f"{p}.reorder_delay", Kind.NUMBER, **default(_IDEAL.reorder_delay), unit="s", allowed=_DURATION,
+                maximum=MAX_DELAY,
+                doc="Extra latency of a reordered packet (later packets can overtake it)."),
+        KeySpec(f"{p}.gilbert_elliott", Kind.TABLE, **default(_IDEAL.gilbert_elliott, "absent: no bursty loss"),
+                doc="Bursty loss: a good/bad Markov chain stepped once per packet, starting "
+                    "good (inline table; replaces the inherited one as a whole)."),
+        KeySpec(f"{p}.gilbert_elliott.p_good_to_bad", Kind.NUMBER, REQUIRED,
+                unit="probability", allowed=_PROBABILITY,
+                doc="Probability per packet of moving good -> bad."),
+        KeySpec(f"{p}.gilbert_elliott.p_bad_to_good", Kind.NUMBER, REQUIRED,
+                unit="probability", allowed=_PROBABILITY,
+                doc="Probability per packet of moving bad -> good."),
+        KeySpec(f"{p}.gilbert_elliott.loss_good", Kind.NUMBER, _field_default(GilbertElliott, "loss_good"), unit="probability",
+                allowed=_PROBABILITY, doc="Loss probability in the good state."),
+        KeySpec(f"{p}.gilbert_elliott.loss_bad", Kind.NUMBER, _field_default(GilbertElliott, "loss_bad"), unit="probability",
+                allowed=_PROBABILITY, doc="Loss probability in the bad state."),
+        KeySpec(f"{p}.outages", Kind.TABLES, **default(_IDEAL.outages, "[] (none)"),
+                doc="Link outages: packets sent in [start, end) on the link are lost (an array "
+                    "replaces the inherited one; [] clears it)."),
+        KeySpec(f"{p}.outages[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0,
+                **_INSTANT, doc="First instant of the outage (simulation time)."),
+        KeySpec(f"{p}.outages[].end", Kind.NUMBER, REQUIRED, allowed=_END, **_INSTANT,
+                doc="End of the outage (excluded)."),
+    )
+
+
+#: FMU parameters (``uavform.plant.tiltrotor.PARAMETERS``) that a scenario sets somewhere else than in
+#: ``[plant]``: name -> where they belong (quoted in the error for ``plant.<name>``).
+PLANT_SET_ELSEWHERE: Mapping[str, str] = {
+    "x0": "each UAV's start is run.initial_positions (and run.initial_spread), set by the master",
+    "y0": "each UAV's start is run.initial_positions (and run.initial_spread), set by the master",
+    "z0": "each UAV's start is run.initial_positions (n = 3) or run.altitude (n = 2), set by the "
+          "master",
+    "yaw0": "the initial yaw is set by the master (every UAV starts at yaw 0)",
+    "f_min": "the propeller force range is saturation.propeller_force",
+    "f_max": "the propeller force range is saturation.propeller_force",
+    "tau_max": "the tilt torque range is saturation.tilt_torque",
+    "alt_hold": "it is derived from formation.dimension (1 for n = 2, 0 for n = 3)",
+}
+#: The plant parameters ``[plant]`` can set, by name, as the model declares them.
+PLANT_KEYS: Mapping[str, Parameter] = {p.name: p for p in PARAMETERS
+                                       if p.name not in PLANT_SET_ELSEWHERE}
+
+
+def _plant_keys() -> tuple[KeySpec, ...]:
+    """``[plant]``: one number key per entry of ``uavform.plant.tiltrotor.PARAMETERS`` not set elsewhere."""
+    return (
+        KeySpec("plant", Kind.TABLE, {}, default_text="all defaults (the model's)",
+                doc="Parameters of every UAV's plant FMU (uavform.plant.tiltrotor.PARAMETERS, docs/plant.md)."),
+        *(KeySpec(f"plant.{p.name}", Kind.NUMBER, float(p.default), unit=p.unit,
+                  allowed=", ".join(filter(None, (p.range_text(), "finite"))),
+                  doc=p.description[:1].upper() + p.description[1:]
+                  + ("; assumed value." if p.assumed else "."))
+          for p in PLANT_KEYS.values()),
+    )
+
+
+SCHEMA: tuple[KeySpec, ...] = (
+    KeySpec("name", Kind.STRING, DERIVED, allowed=NAME_RULE,
+            doc="Short name of the scenario, used in result directory names.",
+            default_text="the file name without .toml"),
+    KeySpec("description", Kind.STRING, "", doc="Free text describing the scenario."),
+    KeySpec("seed", Kind.INTEGER, 0, allowed=f">= 0, <= {bound(MAX_SEED)}", minimum=0,
+            maximum=MAX_SEED, reason="the largest TOML integer",
+            doc="Seed of the run: every random choice (link emulation, initial spread) "
+                "derives from it."),
+    # [graph]
+    KeySpec("graph", Kind.TABLE, REQUIRED, doc="Communication graph between the UAVs."),
+    KeySpec("graph.uavs", Kind.INTEGER, REQUIRED, allowed=">= 1", minimum=1,
+            doc="Number of UAVs N; UAV ids are 1..N."),
+    KeySpec("graph.theta", Kind.INTEGERS, REQUIRED, allowed="N entries, each 0 or 1",
+            choices=(0, 1),
+            doc="theta[i-1] = 1 when UAV i receives its virtual leader's state (Theta_N, Eq. 5)."),
+    KeySpec("graph.edges", Kind.TABLES, (), default_text="[] (no links)",
+            allowed="no duplicate receiver/sender pairs; every UAV reachable from a UAV with "
+                    "theta = 1",
+            doc="Directed links: UAV `receiver` receives information from UAV `sender`."),
+    KeySpec("graph.edges[].receiver", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N",
+            doc="UAV i of w_ij: the UAV that receives."),
+    KeySpec("graph.edges[].sender", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N, != receiver",
+            doc="UAV j of w_ij: the UAV that sends."),
+    KeySpec("graph.edges[].weight", Kind.NUMBER, _field_default(Edge, "weight"), allowed=f"> 0, <= {bound(MAX_WEIGHT)}",
+            maximum=MAX_WEIGHT,
+            doc="Weight w_ij of the link in the Laplacian."),
+    # [formation]
+    KeySpec("formation", Kind.TABLE, REQUIRED,
+            doc="Groups and geometric offsets of the formation."),
+    KeySpec("formation.dimension", Kind.INTEGER, 2, allowed="2 or 3", choices=(2, 3),
+            doc="Dimension n of the formation law (2: planar x, y, the plant holds "
+                "run.altitude; 3: x, y, z, the law commands the altitude too)."),
+    KeySpec("formation.groups", Kind.INTEGERS, DERIVED, allowed="N entries, each a leader number "
+            "1..L", minimum=1, default_text="every UAV in group 1",
+            doc="groups[i-1] = number of the virtual leader UAV i follows."),
+    KeySpec("formation.offsets", Kind.ROWS, REQUIRED, unit="m",
+            allowed=f"N rows of n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
+            doc=f"offsets[i-1] = h_i, UAV i's desired position relative to its group's virtual "
+                f"leader ({_ENU})."),
+    # [[leaders]]
+    KeySpec("leaders", Kind.TABLES, REQUIRED, allowed="at least one; each used by a group",
+            doc="Virtual leaders, numbered 1..L in file order: p_vl(t) = position + velocity * t."),
+    KeySpec("leaders[].position", Kind.NUMBERS, REQUIRED, unit="m",
+            allowed=f"n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
+            doc=f"Leader position at t = 0 ({_ENU})."),
+    KeySpec("leaders[].velocity", Kind.NUMBERS, DERIVED, unit="m/s",
+            allowed=f"n numbers, each in [-{bound(MAX_SPEED)}, {bound(MAX_SPEED)}]",
+            magnitude=MAX_SPEED,
+            default_text="zeros (a fixed leader)", doc=f"Constant leader velocity ({_ENU})."),
+    # [saturation]
+    KeySpec("saturation", Kind.TABLE, {}, default_text="all defaults",
+            doc="Actuator limits of every UAV's inner loop."),
+    KeySpec("saturation.propeller_force", Kind.NUMBERS, (_PLANT["f_min"].default, _PLANT["f_max"].default),
+            unit="N",
+            allowed=f"[lower, upper], 0 <= lower < upper <= {bound(MAX_FORCE)}",
+            doc="Thrust range of each propeller (rotor frame, along the rotor axis)."),
+    KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-_PLANT["tau_max"].default, _PLANT["tau_max"].default),
+            unit="N.m",
+            allowed=f"[-t, t] (symmetric), 0 < t <= {bound(MAX_TORQUE)}",
+            doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
+    # [plant]: generated from the model's parameter list
+    *_plant_keys(),
+    # [synthesis]
+    KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
+            doc="H-infinity gain synthesis (Theorem 1)."),
+    KeySpec("synthesis.solver", Kind.STRING, DEFAULT_SOLVER, allowed=_either(SOLVERS), choices=SOLVERS,
+            doc="SDP solver for the LMI of Theorem 1."),
+    KeySpec("synthesis.C", Kind.MATRIX, None, allowed="2n x 2n, finite",
+            default_text="absent: controller.model defaults (diag(I_n, 1.75 I_n), docs/synthesis.md)",
+            doc="Weight of the error state in z = C xi~ + D u + Dd Omega."),
+    KeySpec("synthesis.D", Kind.MATRIX, None, allowed="2n x n, finite",
+            default_text="absent: controller.model defaults ([I_n; 1.5 I_n], docs/synthesis.md)",
+            doc="Weight of the command u in z."),
+    KeySpec("synthesis.Dd", Kind.MATRIX, None, allowed="2n x n, finite",
+            default_text="absent: controller.model defaults (0, docs/synthesis.md)",
+            doc="Weight of the disturbance Omega in z."),
+    KeySpec("synthesis.gains", Kind.STRING, "synthesize", allowed='"synthesize" or "paper"',
+            choices=("synthesize", "paper"),
+            doc='"synthesize": solve Theorem 1; "paper": use the published Kr, Kc (Eqs. 25-26).'),
+    KeySpec("synthesis.gain_scale", Kind.NUMBER, 1.0,
+            allowed=f"in [-{bound(MAX_GAIN_SCALE)}, {bound(MAX_GAIN_SCALE)}]",
+            magnitude=MAX_GAIN_SCALE,
+            doc="Factor applied to Kr and Kc before flight (1: as designed; for robustness "
+                "studies, e.g. -1 to check that a destabilised run is caught)."),
+    KeySpec("synthesis.max_gamma", Kind.NUMBER, None, allowed="> 0, finite",
+            default_text="absent: no bound (gamma < 1000)",
+            doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
+                "gamma <= max_gamma."),
+    # [run]
+    KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
+            doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "
+                "verdict."),
+    KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s",
+            allowed=f"> 0, <= {bound(MAX_DURATION)}; a whole number of run.step",
+            maximum=MAX_DURATION,
+            doc="Simulated time of the flight."),
+    KeySpec("run.step", Kind.NUMBER, 0.01, unit="s",
+            allowed=f"in [{bound(MIN_STEP)}, {bound(MAX_STEP)}], <= duration; at most "
+                    f"{bound(MAX_STEPS)} steps (duration / step)",
+            doc="Communication step of the master (publish, deliver, control, step every FMU)."),
+    KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed=f"> 0, <= {bound(MAX_ALTITUDE)}",
+            maximum=MAX_ALTITUDE,
+            doc="n = 2: altitude reference z_ref of every UAV (ENU up), held by the plant's "
+                "altitude loop; the UAVs start at rest at it. Not used for n = 3."),
+    KeySpec("run.initial_positions", Kind.ROWS, DERIVED, unit="m",
+            allowed=f"N rows of n numbers, {_POSITIONS}; z > 0 for n = 3",
+            magnitude=MAX_POSITION,
+            default_text="each UAV's planned position at t = 0 shifted by (-2, +0.5) m",
+            doc=f"initial_positions[i-1] = (x, y) (n = 2, at run.altitude) or (x, y, z) (n = 3) "
+                f"of UAV i at t = 0 ({_ENU}), at rest; run.initial_spread is added."),
+    KeySpec("run.initial_spread", Kind.NUMBER, 0.0, unit="m",
+            allowed=f"in [0, {bound(MAX_SPREAD)}]", minimum=0, maximum=MAX_SPREAD,
+            doc="Radius of a seeded random offset added to every UAV's start: uniform in a "
+                "horizontal disc for n = 2 (altitudes not spread), in a ball for n = 3."),
+    KeySpec("run.max_distance", Kind.NUMBER, 1000.0, unit="m",
+            allowed=f"> 0, <= {bound(MAX_DISTANCE)}", maximum=MAX_DISTANCE,
+            doc="A UAV farther than this from its planned position (norm over the n formation "
+                "axes) stops the run as diverged."),
+    KeySpec("run.verdict_window", Kind.NUMBER, 10.0, unit="s",
+            allowed=f"> 0, <= {bound(MAX_DURATION)}", maximum=MAX_DURATION,
+            doc="The verdict judges the last verdict_window seconds of the flight (the whole "
+                "flight when it is shorter)."),
+    KeySpec("run.tolerance", Kind.NUMBER, 0.05, unit="m",
+            allowed=f"> 0, <= {bound(MAX_DISTANCE)}", maximum=MAX_DISTANCE,
+            doc="Converged needs every UAV's position error below this over the verdict window; "
+                "also the band of the settling time."),
+    KeySpec("run.oscillation_tolerance", Kind.NUMBER, 0.1, unit="m/s^2",
+            allowed=f"> 0, <= {bound(MAX_ACCELERATION)}", maximum=MAX_ACCELERATION,
+            doc="Converged needs every UAV's command std. dev. over the verdict window below "
+                "this (no sustained oscillation)."),
+    # [comms]
+    KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
+            doc="The MAVLink network between the UAVs and the virtual leaders "
+                "(uavform.comms.network.CommsNetwork)."),
+    KeySpec("comms.rate", Kind.NUMBER, DEFAULT_RATE_HZ, unit="Hz", allowed=f"> 0, <= {bound(MAX_RATE)}",
+            maximum=MAX_RATE, reason="time_boot_ms has 1 ms resolution",
+            doc="State publication rate of every node, in simulation time."),
+    KeySpec("comms.heartbeat_rate", Kind.NUMBER, DEFAULT_HEARTBEAT_HZ, unit="Hz",
+            allowed=f"> 0, <= {bound(MAX_RATE)}", maximum=MAX_RATE,
+            doc="HEARTBEAT rate of every node, in simulation time."),
+    KeySpec("comms.signing", Kind.BOOLEAN, DEFAULT_SIGNING, allowed="true or false",
+            doc="MAVLink 2 signing on every link, and rejection of unauthenticated packets."),
+    KeySpec("comms.key", Kind.STRING, None, allowed="64 hex digits (32 bytes)",
+            default_text="absent: a fresh random key per run",
+            doc="The 32-byte MAVLink 2 signing key, only for byte-identical .tlog files: anyone who "
+                "has the scenario file can then forge packets (docs/security.md). Never written to "
+                "results in clear (only its sha256 fingerprint)."),
+    KeySpec("comms.stale_policy", Kind.STRING, DEFAULT_STALE_POLICY, allowed=_either(STALE_POLICIES),
+            choices=STALE_POLICIES,
+            doc='"hold": keep the last state of a neighbour, however old; "drop": leave it out '
+                "of the view once older than stale_timeout."),
+    KeySpec("comms.stale_timeout", Kind.NUMBER, DEFAULT_STALE_TIMEOUT, unit="s",
+            allowed=f"> 0, <= {bound(MAX_DELAY)}", maximum=MAX_DELAY,
+            doc='Age after which a neighbour is stale (used by stale_policy = "drop").'),
+    KeySpec("comms.default", Kind.TABLE, {}, default_text="all defaults (ideal links)",
+            doc="Impairment of every link without an override."),
+    *_impairment_keys("comms.default", inherited=False),
+    KeySpec("comms.links", Kind.TABLES, (), default_text="[] (none)",
+            allowed="each an existing link; no link twice",
+            doc="Per-link overrides; absent keys inherit from the sender's override, else from "
+                "comms.default."),
+    KeySpec("comms.links[].sender", Kind.INTEGER, None, allowed="UAV id in 1..N; exactly one of "
+            "sender, sender_leader", doc="UAV that sends on the link."),
+    KeySpec("comms.links[].sender_leader", Kind.INTEGER, None, allowed="leader number in 1..L",
+            doc="Virtual leader that sends on the link (a leader -> UAV link)."),
+    KeySpec("comms.links[].receiver", Kind.INTEGER, REQUIRED,
+            allowed="UAV id in 1..N that receives from the sender",
+            doc="UAV that receives: it has a graph.edges entry from sender, or theta = 1 and "
+                "follows sender_leader."),
+    *_impairment_keys("comms.links[]", inherited=True),
+    KeySpec("comms.senders", Kind.TABLES, (), default_text="[] (none)",
+            allowed="no sender twice",
+            doc="Per-sender overrides: for every link out of the sender; absent keys inherit "
+                "from comms.default."),
+    KeySpec("comms.senders[].sender", Kind.INTEGER, None, allowed="UAV id in 1..N; exactly one "
+            "of sender, sender_leader", doc="UAV whose outgoing links are overridden."),
+    KeySpec("comms.senders[].sender_leader", Kind.INTEGER, None,
+            allowed="leader number in 1..L, followed by a UAV with theta = 1",
+            doc="Virtual leader whose outgoing links are overridden."),
+    *(KeySpec(spec.path, spec.kind, spec.default, unit=spec.unit, allowed=spec.allowed,
+              doc=spec.doc, default_text="inherited (comms.default)" if spec.default is DERIVED
+              else spec.default_text)
+      for spec in _impairment_keys("comms.senders[]", inherited=True)),
+    KeySpec("comms.node_outages", Kind.TABLES, (), default_text="[] (none)",
+            doc="Node outages: during [start, end) the node neither sends nor receives."),
+    KeySpec("comms.node_outages[].node", Kind.INTEGER, None, allowed="UAV id in 1..N; exactly "
+            "one of node, leader", doc="UAV that is down."),
+    KeySpec("comms.node_outages[].leader", Kind.INTEGER, None,
+            allowed="leader number in 1..L, followed by a UAV with theta = 1",
+            doc="Virtual leader that is down."),
+    KeySpec("comms.node_outages[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0,
+            **_INSTANT, doc="First instant of the outage (simulation time)."),
+    KeySpec("comms.node_outages[].end", Kind.NUMBER, REQUIRED, allowed=_END, **_INSTANT,
+            doc="End of the outage (excluded)."),
+)
+
+def children(pattern: str) -> dict[str, KeySpec]:
+    """The keys directly inside the table ``pattern`` ("" for the top level)."""
+    prefix = f"{pattern}." if pattern else ""
+    return {
+        spec.path[len(prefix):]: spec
+        for spec in SCHEMA
+        if spec.path.startswith(prefix) and "." not in spec.path[len(prefix):]
+    }
+
+
+def set_elsewhere(pattern: str, name: str) -> str:
+    """Why ``name`` is no key of the table ``pattern`` although the plant has it ("" if not)."""
+    if pattern == "plant" and name in PLANT_SET_ELSEWHERE:
+        return f"not a [plant] key: {PLANT_SET_ELSEWHERE[name]}"
+    return ""
+
+
+def suggestion(name: str, candidates: Mapping[str, KeySpec], pattern: str) -> str:
+    """The tail of an unknown-key message: the keys allowed in ``pattern``, and the closest one."""
+    if pattern.endswith("[]"):
+        where = f"in each {pattern[:-2]} entry"
+    else:
+        where = f"in [{pattern}]" if pattern else "at the top level"
+    close = difflib.get_close_matches(name, list(candidates), n=1)
+    hint = f"; did you mean {close[0]!r}?" if close else ""
+    return f" (allowed {where}: {', '.join(candidates)}){hint}"
