@@ -72,7 +72,7 @@ def margin_report_model(scenario) -> float:
 
     parameters = scenario.plant_parameters()
     model = PlantResponse("model", lambda w: linear_response(w, parameters, h=scenario.run.step))
-    return delay_margin(scenario.comm_graph(), KR, KC, model).margin
+    return delay_margin(scenario.graph, KR, KC, model).margin
 
 
 def test_slowed_inner_loops_give_the_paper_scenario_a_finite_margin() -> None:

@@ -17,11 +17,12 @@ import pandas as pd
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
+from uavform.controller.graph import CommGraph
 from uavform.orchestrator.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 MAVLOSS = Path(sysconfig.get_path("scripts")) / "mavloss.py"
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
 LEADERS = {1: 1, 2: 2}
 _ROW = re.compile(r"^\s+(\d+)\s+(\d+)\s+(\d+)\s+(\d+)\s+[\d.]+%$")
 _TOTAL = re.compile(r"^Total: (\d+) packets, (\d+) lost ([\d.]+)%$")
@@ -90,7 +91,7 @@ def test_a_duplicated_delivery_reads_as_255_lost(tmp_path: Path) -> None:
     """A log holds every datagram the node received, duplicates included; mavloss expects seq + 1
     and reads a repeated seq as 255 packets lost (mod 256). Documented in docs/comms.md."""
     impairment = LinkImpairment(duplicate=0.1, duplicate_delay=0.001)  # the copy 1 ms later: no reordering
-    with CommsNetwork(range(1, 7), EDGES, LEADERS, seed=5, impairment=impairment, tlog_dir=tmp_path) as net:
+    with CommsNetwork(GRAPH, LEADERS, seed=5, impairment=impairment, tlog_dir=tmp_path) as net:
         for k in range(200):
             t = 0.01 * k
             for i in range(1, 7):

@@ -74,7 +74,7 @@ def amplitude_table() -> None:
 
 def control_tables() -> None:
     scenario = load_scenario()
-    graph = scenario.comm_graph()
+    graph = scenario.graph
     Kr, Kc, _ = flight_gains(scenario, graph)
     loop = axis_loops(graph, Kr, Kc)[0]
     poles = closed_loop(loop, 0.0, 1).poles()
