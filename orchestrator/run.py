@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uavform.comms.ground_station import DEFAULT_ORIGIN, GeoOrigin, GroundStationStream, PacketSink
+from uavform.comms.ground_station import GeoOrigin, GroundStationStream, PacketSink
 from uavform.comms.network import CommsNetwork
 from uavform.comms.tlog import TlogWriter
 from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
@@ -160,7 +160,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                        desc=f"{scenario.name}", leave=False)
         pacer = WallClockPacer() if realtime else None
         ground = open_ground_station(run_dir.path / "gcs.tlog", range(1, graph.N + 1), mavlink_out,
-                                     origin=DEFAULT_ORIGIN)
+                                     origin=scenario.origin)
 
         def after_step(t: float) -> None:
             if bar is not None:
@@ -244,7 +244,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
 
 
 def open_ground_station(path: Path, uav_ids: Iterable[int], mavlink_out: tuple[str, int] | None,
-                        origin: GeoOrigin = DEFAULT_ORIGIN) -> GroundStationStream:
+                        origin: GeoOrigin) -> GroundStationStream:
     """The ground-station stream of a run around ``origin``: to the new ``.tlog`` ``path`` and,
     with ``mavlink_out`` = (host, port), live to that UDP address, the same packets in the
     same order (:mod:`uavform.comms.ground_station`). ValueError for a bad destination."""

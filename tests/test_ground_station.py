@@ -291,3 +291,26 @@ def test_the_live_mirror_sends_exactly_the_gcs_tlog(tmp_path: Path) -> None:
     assert len(packets) == 6 * (3 * 3 + 3 * 21)  # at 0, 1, 2 s and at 0.0 .. 2.0 s every 0.1 s
     assert received == packets  # the same bytes, in the same order
     assert struct.unpack_from(">Q", data)[0] == MAVLINK_EPOCH_UNIX_S * 1_000_000  # simulation time 0
+
+
+def test_the_scenario_origin_places_the_formation(tmp_path: Path) -> None:
+    """`origin = {lat, lon, alt}` in the scenario (here by --set: Sydney, southern and eastern
+    hemisphere) is what GPS_GLOBAL_ORIGIN, HOME_POSITION and GLOBAL_POSITION_INT use."""
+    from uavform.orchestrator.run import run_scenario
+    from uavform.orchestrator.scenario import load_scenario
+
+    scenario = load_scenario(None, {"run.duration": "0.5", "origin.lat": "-33.8568", "origin.lon": "151.2153",
+                                    "origin.alt": "5.0"})
+    assert scenario.origin == GeoOrigin(-33.8568, 151.2153, 5.0)
+    run = run_scenario(scenario, tmp_path)
+    found, lost = read_gcs(run.path / "gcs.tlog")
+    traj = pd.read_csv(run.path / "trajectories.csv")
+    assert lost == 0
+    for i in UAVS:
+        o = found[(i, "GPS_GLOBAL_ORIGIN")][0]
+        assert (o.latitude, o.longitude, o.altitude) == (-338568000, 1512153000, 5000)
+        gpi = found[(i, "GLOBAL_POSITION_INT")][-1]
+        row = traj[(traj["uav"] == i) & ((traj["time"] * 1000).round() == gpi.time_boot_ms)].iloc[0]
+        ref_lat, ref_lon = enu_to_geodetic_reference(-33.8568, 151.2153, 5.0, row["x"], row["y"], row["z"])
+        assert abs(gpi.lat * 1e-7 - ref_lat) <= 1e-7 and abs(gpi.lon * 1e-7 - ref_lon) <= 1e-7
+        assert abs(gpi.alt - (5.0 + row["z"]) * 1e3) <= 1.0

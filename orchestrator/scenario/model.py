@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from uavform.comms.emulation import LinkImpairment, Outage
+from uavform.comms.ground_station import GeoOrigin
 from uavform.comms.messages import NodeId
 
 if TYPE_CHECKING:
@@ -136,6 +137,8 @@ class Scenario:
     run: RunSpec
     plant: Mapping[str, float] = field(hash=False)
     """Every ``[plant]`` parameter (defaults filled in), by name, SI units."""
+    origin: GeoOrigin
+    """Where the ENU origin is on Earth (WGS-84), for the ground-station stream only."""
 
     def network_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.

@@ -12,6 +12,7 @@ from enum import Enum
 from typing import Any
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment
+from uavform.comms.ground_station import DEFAULT_ORIGIN
 from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, STALE_POLICIES
 from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT_SIGNING
 from uavform.controller.graph import Edge
@@ -215,6 +216,18 @@ SCHEMA: tuple[KeySpec, ...] = (
             maximum=MAX_SEED, reason="the largest TOML integer",
             doc="Seed of the run: every random choice (link emulation, initial spread) "
                 "derives from it."),
+    # [origin]
+    KeySpec("origin", Kind.TABLE, {}, default_text="PX4 SITL's home (Zurich)",
+            doc="Where the ENU origin (0, 0, 0) is on Earth, for the ground-station stream "
+                "(gcs.tlog, --mavlink-out: GLOBAL_POSITION_INT, GPS_GLOBAL_ORIGIN, HOME_POSITION); "
+                "the flight itself is in local ENU coordinates and does not depend on it."),
+    KeySpec("origin.lat", Kind.NUMBER, DEFAULT_ORIGIN.lat, unit="deg", allowed="in [-90, 90]",
+            minimum=-90.0, maximum=90.0, doc="WGS-84 latitude of the ENU origin."),
+    KeySpec("origin.lon", Kind.NUMBER, DEFAULT_ORIGIN.lon, unit="deg", allowed="in [-180, 180]",
+            minimum=-180.0, maximum=180.0, doc="WGS-84 longitude of the ENU origin."),
+    KeySpec("origin.alt", Kind.NUMBER, DEFAULT_ORIGIN.alt, unit="m", allowed="in [-11000, 100000]",
+            minimum=-11000.0, maximum=100000.0,
+            doc="Altitude of the ENU origin above mean sea level (z = 0 m; gcs.tlog's alt = origin.alt + z)."),
     # [graph]
     KeySpec("graph", Kind.TABLE, REQUIRED, doc="Communication graph between the UAVs."),
     KeySpec("graph.uavs", Kind.INTEGER, REQUIRED, allowed=">= 1", minimum=1,

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from uavform.comms.ground_station import GeoOrigin
 from uavform.orchestrator.scenario.bounds import MAX_PLANNED_DISTANCE
 from uavform.orchestrator.scenario.check_comms import check_comms
 from uavform.orchestrator.scenario.check_flight import check_plant, check_run, check_saturation, check_synthesis
@@ -43,6 +44,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         seed=doc["seed"],
         run=run,
         plant=check_plant(c, doc["plant"], saturation),
+        origin=GeoOrigin(**doc["origin"]),  # its ranges are the schema's (checked above)
     )
     _planned_extent(c, scenario)
     if n == 3:
