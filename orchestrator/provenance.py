@@ -20,7 +20,7 @@ __all__ = ["PACKAGES", "source_revision", "versions"]
 log = logging.getLogger(__name__)
 
 #: The packages whose versions decide a result (besides Python and uavform itself).
-PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "pymap3d", "clarabel", "matplotlib")
+PACKAGES = ("numpy", "scipy", "pandas", "casadi", "fmpy", "pymavlink", "pymap3d", "clarabel", "control", "matplotlib")
 
 _GIT_TIMEOUT_S = 5.0
 

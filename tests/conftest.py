@@ -1,14 +1,27 @@
-"""Shared fixtures: the paper's communication graph (Section 4) and default design weights."""
+"""Shared fixtures and helpers of the test suite (import the helpers with ``from conftest import ...``).
+
+Fixtures: the paper's communication graph (Section 4), the default design weights, a short real
+flight, a rogue UDP socket, the command line in process. Helpers: ``REPO`` (the checkout),
+``error_of`` (the one-line ScenarioError of a rejected scenario) and the paper's network for
+the attack tests (``GRAPH``, ``LEADERS``, ``H``, ``publish_all``, ``settle``)."""
 
 from __future__ import annotations
 
 import socket
+import time
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
+from uavform.comms.network import CommsNetwork
+from uavform.comms.records import CommsRecords
 from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.model import DesignWeights
+from uavform.orchestrator.scenario import ScenarioError, load_scenario
+
+#: The repository checkout the tests run from.
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
@@ -63,3 +76,42 @@ def cli(capsys: pytest.CaptureFixture[str]):
         return code, out, err
 
     return call
+
+
+def error_of(path: Path | None, overrides: dict[str, str] | None = None) -> str:
+    """The message of the ScenarioError that loading ``path`` with ``overrides`` raises; it
+    must be one line."""
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path, overrides)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+# The paper's network for the attack tests: its routes, one step of genuine traffic, and
+# delivering until the rogue's datagrams have been read.
+EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
+LEADERS = {1: 1, 2: 2}
+GRAPH = CommGraph(6, EDGES, [1, 1, 0, 0, 0, 0])  # UAVs 1 and 2 receive their leaders
+H = 0.01  # s, the step of the traffic
+
+
+def publish_all(net: CommsNetwork, k: int) -> float:
+    """Step k's genuine states of every UAV and leader (ENU), delivered; returns t (s)."""
+    t = k * H
+    for i in range(1, 7):
+        net.publish_uav_state(t, i, (float(i), float(k), 1.0), (0.5, 0.0, 0.0))
+    for leader in (1, 2):
+        net.publish_leader_state(t, leader, (float(k), 0.0, 0.0), (1.0, 0.0, 0.0))
+    net.deliver(t)
+    return t
+
+
+def settle(net: CommsNetwork, t: float, uav: str, received: int) -> CommsRecords:
+    """Deliver at t until ``uav`` has read ``received`` datagrams (the rogue's are in flight)."""
+    deadline = time.monotonic() + 2.0
+    while True:
+        net.deliver(t)
+        rec = net.records()
+        if rec.node(uav).packets_received >= received or time.monotonic() > deadline:
+            return rec

@@ -26,7 +26,8 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from conftest import REPO
+
 #: Not copied into the build tree: outputs, caches, virtual environments, version control.
 IGNORED = ("build", "dist", "results", ".git", "*.egg-info", ".ci-venv", ".venv", "venv", "__pycache__",
            ".pytest_cache", ".ruff_cache", "*.fmu", "*.so", "*.o")

@@ -6,27 +6,22 @@ Prints Markdown tables: the paper's scenario (synthesized and published gains) w
 model and measured plant responses and the wall times; the inner loops slowed through
 ``[plant] tilt_ref_bandwidth``; the measured margin's dependence on the describing function's
 amplitude; and the python-control cross-check (closed-loop poles at tau = 0, Pade models of
-increasing order against the exact margin; the models are built by tests/margin_pade.py).
+increasing order against the exact margin; the models are built by uavform.controller.margin_pade).
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))  # the Pade models of the tests
-
-from margin_pade import closed_loop, pade_margin  # noqa: E402
-from uavform.controller.closed_loop import closed_loop as eq6  # noqa: E402
-from uavform.controller.graph import CommGraph, Edge  # noqa: E402
-from uavform.controller.margin import PlantResponse, axis_loops, delay_margin  # noqa: E402
-from uavform.controller.model import DesignWeights  # noqa: E402
-from uavform.orchestrator.margin_report import margin_report  # noqa: E402
-from uavform.orchestrator.run import flight_gains  # noqa: E402
-from uavform.orchestrator.scenario import load_scenario  # noqa: E402
+from uavform.controller.closed_loop import closed_loop as eq6
+from uavform.controller.graph import CommGraph, Edge
+from uavform.controller.margin import PlantResponse, axis_loops, delay_margin
+from uavform.controller.margin_pade import closed_loop, pade_margin
+from uavform.controller.model import DesignWeights
+from uavform.orchestrator.margin_report import margin_report
+from uavform.orchestrator.run import flight_gains
+from uavform.orchestrator.scenario import load_scenario
 
 GAINS = {"synthesized": "synthesize", "published": "paper"}
 

@@ -4,13 +4,13 @@ every field of run.json (and of its verdict)."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pandas as pd
 
+from conftest import REPO
 from uavform.orchestrator.columns import LOG_COLUMNS
 
-DOC = Path(__file__).resolve().parents[1] / "docs" / "results.md"
+DOC = REPO / "docs" / "results.md"
 
 
 def test_every_column_and_field_is_documented(short_run) -> None:

@@ -4,16 +4,16 @@ the law commands x, y and z, the plant holds no altitude, and the z columns are 
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import REPO
 from uavform.orchestrator.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
-PAPER3D = Path(__file__).resolve().parents[1] / "uavform" / "scenarios" / "paper3d.toml"
+PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
 
 
 @pytest.fixture(scope="module")

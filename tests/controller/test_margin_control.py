@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from margin_pade import abscissa, closed_loop, pade_margin
+from uavform.controller.margin_pade import abscissa, closed_loop, pade_margin
 from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.closed_loop import closed_loop as eq6
 from uavform.controller.graph import CommGraph, Edge
@@ -33,7 +33,7 @@ def test_poles_at_zero_delay_equal_the_eigenvalues_of_eq6(paper_graph) -> None:
 
 
 def test_pade_converges_to_the_exact_margin_of_the_pair() -> None:
-    """Two coupled UAVs on double integrators (hand-solvable, tests/test_margin.py): the Pade
+    """Two coupled UAVs on double integrators (hand-solvable, tests/controller/test_margin.py): the Pade
     margins approach the exact one as the order grows, to 1e-6 at order 6."""
     Kr, Kc = np.array([[-1.0, -1.0]]), np.array([[-2.0, 0.0]])
     exact = delay_margin(PAIR, Kr, Kc).margin

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, ScenarioError, load_scenario
-from scenario_errors import error_of
+from conftest import error_of
 
 SIX = 6  # UAVs of the paper's scenario
 

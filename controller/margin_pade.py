@@ -1,5 +1,6 @@
 """Pade models of the delayed formation loop with python-control (the cross-check of
-controller/margin.py; used by tests/test_margin_control.py and docs/experiments/delay_margin.py).
+controller/margin.py, used by tests/controller/test_margin_control.py and
+docs/experiments/delay_margin.py).
 
 One formation axis: every UAV is ``P(s) / s^2`` from commanded acceleration to position, with
 the outputs ``[p_i; v_i]``; ``P`` is 1 or the lag ``w_f^2 / (s^2 + 2 zeta w_f s + w_f^2)`` with a

@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 from importlib import metadata
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from fmpy import read_model_description, simulate_fmu
 
 import uavform
 
+from conftest import REPO
 from uavform.plant.checks import CHECKS, OUT, simulate
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
@@ -88,7 +88,7 @@ def test_model_description_metadata(fmu_path) -> None:
     md = read_model_description(str(fmu_path), validate_model_structure=True)
     assert md.version == uavform.__version__ and md.generationTool == f"uavform {uavform.__version__}"
     assert md.license == "MIT" == metadata.metadata("uavform")["License-Expression"]
-    license_lines = (Path(__file__).parents[1] / "LICENSE").read_text().splitlines()
+    license_lines = (REPO / "LICENSE").read_text().splitlines()
     assert md.copyright in license_lines and md.author == "the uavform authors"
     assert [(u.variable.name, u.dependencies) for u in md.outputs] == [(o.name, []) for o in OUTPUTS]
 
@@ -159,12 +159,11 @@ def test_cli_check_fmu_bad_path(tmp_path) -> None:
 
 def test_model_card_lists_every_parameter() -> None:
     """docs/plant.md's parameter table matches uavform.plant.tiltrotor.PARAMETERS (name, default, unit)."""
-    from pathlib import Path
 
     from uavform.plant.tiltrotor import PARAMETERS
 
     rows = {}
-    for line in (Path(__file__).parents[1] / "docs" / "plant.md").read_text().splitlines():
+    for line in (REPO / "docs" / "plant.md").read_text().splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
         if len(cells) == 6 and cells[0].startswith("`"):
             rows[cells[0].strip("`")] = cells

@@ -12,9 +12,8 @@ from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import derive_key, key_fingerprint
 from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, load_scenario
-from scenario_errors import error_of
+from conftest import REPO, error_of
 
-REPO = Path(__file__).resolve().parent.parent
 PAPER = PAPER_SCENARIO.read_text(encoding="utf-8")
 KEY = "00112233445566778899aabbccddeeff00112233445566778899AABBCCDDEEFF"
 

@@ -27,7 +27,7 @@ def limit_cycle(tmp_path_factory):
     """Six times the designed gains, 20 s judged over the last 5 s: the fast outer loop against
     the inner loops' lag (tilt, attitude) settles into a sustained oscillation of the commands
     within the first seconds. Flown with the master directly (no result files or figures: the
-    files of a not converged run are checked by tests/test_run.py)."""
+    files of a not converged run are checked by tests/orchestrator/test_run.py)."""
     scenario = load_scenario(None, {**SHORT, "synthesis.gain_scale": "6"})
     graph = scenario.graph
     Kr, Kc, _ = flight_gains(scenario, graph)

@@ -23,9 +23,8 @@ from uavform.orchestrator.scenario import (
     plant_docs_table,
 )
 from uavform.plant.tiltrotor import PARAMETERS
-from scenario_errors import error_of
+from conftest import REPO, error_of
 
-REPO = Path(__file__).resolve().parent.parent
 PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
 

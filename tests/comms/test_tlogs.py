@@ -58,7 +58,7 @@ def test_mavloss_reports_no_loss_on_ideal_links(short_run) -> None:
     logs = sorted((short_run.path / "tlogs").glob("*.tlog"))
     assert [p.name for p in logs] == [f"uav{i}.tlog" for i in range(1, 7)]
     per_sender, totals, out = mavloss(*logs, short_run.path / "gcs.tlog")
-    # The ground-station log: every UAV, one seq counter each (tests/test_ground_station.py).
+    # The ground-station log: every UAV, one seq counter each (tests/comms/test_ground_station.py).
     assert per_sender["gcs.tlog"] == {i: (3 * 21 + 3 * 201, 0) for i in range(1, 7)}
     comms = pd.read_csv(short_run.path / "comms.csv")
     for log in logs:

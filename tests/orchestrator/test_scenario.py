@@ -16,9 +16,8 @@ from uavform.orchestrator.scenario import (
     SaturationSpec,
     load_scenario,
 )
-from scenario_errors import error_of
+from conftest import REPO, error_of
 
-REPO = Path(__file__).resolve().parent.parent
 
 # A small valid scenario: 3 UAVs, 2 leaders; each error case edits it (append text and/or
 # (old, new) replacements) so that exactly one thing is wrong.

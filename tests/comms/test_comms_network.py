@@ -180,7 +180,7 @@ RICH = LinkImpairment(
 )
 
 
-KEY = bytes(range(32))  # explicit: byte-identical .tlog files (random keys: tests/test_security_key.py)
+KEY = bytes(range(32))  # explicit: byte-identical .tlog files (random keys: tests/comms/test_security_key.py)
 
 
 def fingerprint_of_run(seed: int, tlogs: Path) -> tuple[object, ...]:

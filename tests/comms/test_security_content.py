@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from uavform.comms.messages import NodeId, frame_packet, payload_of
 from uavform.comms.network import CommsNetwork
-from rogue_traffic import GRAPH, H, LEADERS, publish_all, settle
+from conftest import GRAPH, H, LEADERS, publish_all, settle
 from uavform.comms.signing import sign_packet, signing_timestamp
 
 KEY = bytes(range(100, 132))

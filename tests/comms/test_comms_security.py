@@ -18,7 +18,7 @@ from uavform.comms.emulation import LinkImpairment
 from uavform.comms.messages import NodeId, heartbeat_message, uav_state_message
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
-from rogue_traffic import GRAPH, H, LEADERS, publish_all, settle
+from conftest import GRAPH, H, LEADERS, publish_all, settle
 
 KEY = bytes(range(50, 82))  # an explicit key, known to the attacker of the replay test below
 
@@ -67,7 +67,7 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
 ) -> None:
     # Capture genuine traffic: a first run's .tlog. The same seed and the same explicit key give
     # the same bytes, so its packets are exactly those of the run attacked below (with the
-    # default random key they would all be bad signatures: tests/test_security_live.py).
+    # default random key they would all be bad signatures: tests/orchestrator/test_security_live.py).
     tlogs = tmp_path / "capture"
     with CommsNetwork(GRAPH, LEADERS, seed=9, tlog_dir=tlogs, key=KEY) as net:
         for k in range(20):
