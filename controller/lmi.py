@@ -135,7 +135,7 @@ class Theorem1LMI:
         return np.array(order)
 
     def matrix_in_paper_order(self, x: ca.SX) -> ca.SX:
-        """The LMI matrix of Theorem 1 in the paper's block order (Eq. 10-11 with NOTES.md)."""
+        """The LMI matrix of Theorem 1 in the paper's block order (Eqs. 10-11 as corrected in docs/paper.md)."""
         mu, J, Yr, Yc = self.split(x)
         A, B, Bd = self.A, self.B, self.Bd
         C, D, Dd = self.weights.C, self.weights.D, self.weights.Dd

@@ -1,6 +1,6 @@
 """Tests for controller.graph: the paper's graph, Laplacian convention, validation, reachability.
 
-Conventions under test (shared/paper/NOTES.md): an edge ``i <- j`` means UAV i receives from
+Conventions under test (docs/paper.md, "Information structure"): an edge ``i <- j`` means UAV i receives from
 UAV j, ``w_ij > 0``; the Laplacian is ``l_ii = sum_j w_ij``, ``l_ij = -w_ij`` (row i collects
 what UAV i receives); ``Theta = diag(theta_i)``.
 """

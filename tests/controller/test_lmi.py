@@ -1,6 +1,6 @@
 """Tests for controller.lmi (Theorem 1's LMI) and the matrices of controller.model.
 
-The reference formula is the one of shared/paper/NOTES.md, in the paper's block order
+The reference formula is the one of docs/paper.md ("Theorem 1"), in the paper's block order
 (rows: N*2n state, N*n disturbance, N*2n output)::
 
     [ He(I(x)AJ + Th(x)B Yr + L(x)B Yc)   I(x)Bd     (I(x)CJ + Th(x)D Yr + L(x)D Yc)^T ]
@@ -57,7 +57,7 @@ def _random_point(rng: np.random.Generator, n: int):
 
 
 def _kron_reference(graph: CommGraph, weights: DesignWeights, mu, J, Yr, Yc) -> np.ndarray:
-    """NOTES.md's formula in the paper's block order, with plain numpy."""
+    """docs/paper.md's formula in the paper's block order, with plain numpy."""
     n, N = weights.n, graph.N
     In, Z = np.eye(n), np.zeros((n, n))
     A = np.block([[Z, In], [Z, Z]])
@@ -244,7 +244,7 @@ def test_affine_basis_constant_part_is_structural(paper_lmi):
 
 
 def test_single_uav_by_hand():
-    """N = 1, n = 1, theta = [1], L = 0: the 5x5 matrix written out from NOTES.md."""
+    """N = 1, n = 1, theta = [1], L = 0: the 5x5 matrix written out from docs/paper.md."""
     graph = CommGraph(1, [], [1])
     np.testing.assert_array_equal(graph.L, [[0.0]])
     C = np.array([[1.0, 0.5], [-0.3, 2.0]])
