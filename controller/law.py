@@ -16,6 +16,16 @@ leader's state only when theta_i = 1. For two UAVs of different groups,
 where the last term, the relative motion of the two leaders, is part of the plan; so no leader
 state is needed for the consensus term. A neighbour or leader missing from what was received
 (for example dropped as stale by the link layer) contributes nothing.
+
+Delay compensation (beyond the paper; ``compensation = "predict"``): every received state is
+``age`` seconds old when it is used (the sender's sampling time travels in the message), so the
+law may extrapolate it at constant velocity to the time of use,
+
+    p_j(t) ~ p_j(t - age) + v_j(t - age) age,      v_j(t) ~ v_j(t - age),
+
+which is exact for a UAV or leader in steady flight (constant velocity) and removes the steady
+lag a delay causes (``controller/delay.py``); the own state is measured, never extrapolated.
+With ``"none"`` (the paper's law) received states are used as they are.
 """
 
 from __future__ import annotations
@@ -28,9 +38,19 @@ import numpy as np
 from uavform.controller.graph import CommGraph
 from uavform.errors import KeyedError
 
-__all__ = ["FormationLaw", "FormationPlan", "LeaderPlan", "PlanError"]
+__all__ = ["COMPENSATIONS", "FormationLaw", "FormationPlan", "LeaderPlan", "PlanError", "predicted"]
 
 State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), the n formation axes
+
+#: How a law uses a received state of a given age: "none" as received (the paper's law, the
+#: default), "predict" extrapolated at constant velocity to the time of use (module docstring).
+COMPENSATIONS = ("none", "predict")
+
+
+def predicted(state: State, age: float) -> State:
+    """``state`` (m, m/s) sampled ``age`` s ago, extrapolated at constant velocity to now."""
+    p, v = np.asarray(state[0], dtype=float), np.asarray(state[1], dtype=float)
+    return p + v * age, v
 
 
 @dataclass(frozen=True)
@@ -107,7 +127,11 @@ class FormationPlan:
 class FormationLaw:
     """Eq. 4 for UAV ``uav`` with gains ``Kr``, ``Kc`` (n x 2n) on ``graph`` with ``plan``."""
 
-    def __init__(self, uav: int, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan) -> None:
+    def __init__(self, uav: int, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan,
+                 compensation: str = COMPENSATIONS[0]) -> None:
+        if compensation not in COMPENSATIONS:
+            raise ValueError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {compensation!r}")
+        self.compensation = compensation
         self.uav = uav
         self.Kr = np.asarray(Kr, dtype=float)
         self.Kc = np.asarray(Kc, dtype=float)
@@ -122,9 +146,16 @@ class FormationLaw:
         self._h = {j: plan.offset(j) for j in (uav, *self.weights)}
         self._other_group = {j: plan.groups[j - 1] != plan.groups[uav - 1] for j in self.weights}
 
-    def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None) -> np.ndarray:
+    def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None, *,
+                ages: Mapping[int, float] | None = None, leader_age: float = 0.0) -> np.ndarray:
         """``u_i`` (m/s^2, n entries) from the own state, received neighbour states and the
-        received leader state (``None`` when not received; ignored unless theta_i = 1)."""
+        received leader state (``None`` when not received; ignored unless theta_i = 1).
+
+        ``ages`` (s, per neighbour) and ``leader_age`` (s): how old the received states are;
+        used only with ``compensation = "predict"`` (a missing age counts as 0)."""
+        if self.compensation == "predict":
+            neighbours = {j: predicted(x, (ages or {}).get(j, 0.0)) for j, x in neighbours.items()}
+            leader = None if leader is None else predicted(leader, leader_age)
         i = self.uav
         e_i = np.concatenate([np.asarray(own[0], float)[: self.n] - self._h[i],
                               np.asarray(own[1], float)[: self.n]])  # xi_i - h_i

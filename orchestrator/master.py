@@ -32,7 +32,7 @@ import numpy as np
 
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
-from uavform.controller.law import FormationLaw, FormationPlan
+from uavform.controller.law import COMPENSATIONS, FormationLaw, FormationPlan
 from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
@@ -79,6 +79,7 @@ def fly(
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
     mirror: Callable[[float, Callable[[Sequence[str]], dict[int, np.ndarray]]], None] | None = None,
+    compensation: str = COMPENSATIONS[0],
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -97,6 +98,8 @@ def fly(
     ``gcs.tlog`` and live MAVLink output); ``read(names)`` returns every UAV's FMU outputs
     ``names`` at ``t`` (UAV -> array; SI, ENU world frame, FLU body rates), read only if called.
     ``log_sink(rows)``, if given, receives every logged step's rows instead of the returned log.
+    ``compensation``: how the laws use the received states' ages (``controller/law.py``,
+    ``COMPENSATIONS``; the scenario's ``controller.compensation``).
     """
     n = plan.dimension
     if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
@@ -110,7 +113,7 @@ def fly(
         clock.setdefault(phase, 0.0)
     now = time.perf_counter
     uav_ids = list(range(1, graph.N + 1))
-    laws = {i: FormationLaw(i, graph, Kr, Kc, plan) for i in uav_ids}
+    laws = {i: FormationLaw(i, graph, Kr, Kc, plan, compensation) for i in uav_ids}
     commanded = COMMANDS[:n]
     uavs = {}
     for i in uav_ids:
@@ -147,9 +150,12 @@ def fly(
                 received = network.view(i, t)
                 neighbours = {node.number: (s.position_enu, s.velocity_enu) for node, s in received.items()
                               if node.kind == "uav"}
-                leader_state = next(((s.position_enu, s.velocity_enu) for node, s in received.items()
-                                     if node.kind == "leader"), None)
-                commands[i] = laws[i].command(t, (Y[i][0:n], Y[i][3:3 + n]), neighbours, leader_state)
+                leader = next(((s.position_enu, s.velocity_enu, s.age) for node, s in received.items()
+                               if node.kind == "leader"), None)
+                ages = {node.number: s.age for node, s in received.items() if node.kind == "uav"}
+                commands[i] = laws[i].command(t, (Y[i][0:n], Y[i][3:3 + n]), neighbours,
+                                              None if leader is None else leader[:2], ages=ages,
+                                              leader_age=0.0 if leader is None else leader[2])
             t3 = now()
             planned = {i: (references[group[i]][0] + offset[i], references[group[i]][1])
                        for i in uav_ids}  # ground truth, logging only

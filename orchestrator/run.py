@@ -174,7 +174,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                          duration=scenario.run.duration, step=scenario.run.step,
                          altitude=scenario.run.altitude, plant_parameters=plant_parameters,
                          max_distance=scenario.run.max_distance, on_step=after_step,
-                         mirror=ground.publish, log_sink=writer)
+                         mirror=ground.publish, log_sink=writer,
+                         compensation=scenario.controller.compensation)
             flight_wall = time.perf_counter() - started
             records = net.records()
     except BaseException:

@@ -28,6 +28,14 @@ class SaturationSpec:
     tilt_torque: tuple[float, float]
 
 
+@dataclass(frozen=True)
+class ControllerSpec:
+    """The ``[controller]`` settings: ``compensation``, one of
+    :data:`uavform.controller.law.COMPENSATIONS` (its default is in :data:`SCHEMA`)."""
+
+    compensation: str
+
+
 @dataclass(frozen=True, eq=False)
 class SynthesisSpec:
     """Synthesis settings; ``C``, ``D``, ``Dd`` are read-only arrays or None (model defaults)."""
@@ -139,6 +147,8 @@ class Scenario:
     """Every ``[plant]`` parameter (defaults filled in), by name, SI units."""
     origin: GeoOrigin
     """Where the ENU origin is on Earth (WGS-84), for the ground-station stream only."""
+    controller: ControllerSpec
+    """How the formation laws use what they receive."""
 
     def network_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.

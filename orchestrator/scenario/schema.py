@@ -16,6 +16,7 @@ from uavform.comms.ground_station import DEFAULT_ORIGIN
 from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, STALE_POLICIES
 from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT_SIGNING
 from uavform.controller.graph import Edge
+from uavform.controller.law import COMPENSATIONS
 from uavform.controller.synthesis import DEFAULT_SOLVER, SOLVERS
 from uavform.orchestrator.scenario.bounds import (
     MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
@@ -282,6 +283,15 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
     # [plant]: generated from the model's parameter list
     *_plant_keys(),
+    # [controller]
+    KeySpec("controller", Kind.TABLE, {}, default_text="all defaults",
+            doc="How each UAV's formation law (Eq. 4) uses what it receives."),
+    KeySpec("controller.compensation", Kind.STRING, COMPENSATIONS[0],
+            allowed=", ".join(f'"{c}"' for c in COMPENSATIONS), choices=COMPENSATIONS,
+            doc='"none": received neighbour and leader states are used as they are (the paper\'s '
+                'law); "predict": each is extrapolated at constant velocity by its age (the '
+                "sender's sampling time travels in the message), which removes the steady lag "
+                "of a communication delay (beyond the paper)."),
     # [synthesis]
     KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
             doc="H-infinity gain synthesis (Theorem 1)."),

@@ -15,7 +15,7 @@ from uavform.orchestrator.scenario.check_flight import check_plant, check_run, c
 from uavform.orchestrator.scenario.check_formation import check_formation, check_graph
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
-from uavform.orchestrator.scenario.model import Scenario
+from uavform.orchestrator.scenario.model import ControllerSpec, Scenario
 from uavform.orchestrator.scenario.schema import NAME, NAME_RULE
 
 
@@ -45,6 +45,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         run=run,
         plant=check_plant(c, doc["plant"], saturation),
         origin=GeoOrigin(**doc["origin"]),  # its ranges are the schema's (checked above)
+        controller=ControllerSpec(**doc["controller"]),  # its choices are the schema's
     )
     _planned_extent(c, scenario)
     if n == 3:

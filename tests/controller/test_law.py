@@ -92,3 +92,31 @@ def test_plan_errors_are_keyed(change: dict, key: str, problem: str) -> None:
     with pytest.raises(PlanError) as info:
         dataclasses.replace(PLAN, **change)
     assert (info.value.key, info.value.problem()) == (key, problem)
+
+
+def test_predict_uses_states_extrapolated_by_their_age(paper_graph) -> None:
+    """compensation = "predict" equals the paper's law fed the states at the time of use, for
+    neighbours and leaders moving at constant velocity; "none" ignores the ages."""
+    rng = np.random.default_rng(11)
+    t, tau = 6.0, 0.15
+    P, V = rng.normal(size=(6, 2)) * 2, rng.normal(size=(6, 2))
+    for i in range(1, 7):
+        exact = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN)
+        predict = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation="predict")
+        none = FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation="none")
+        own = (P[i - 1], V[i - 1])
+        now = {j: (P[j - 1], V[j - 1]) for j in exact.weights}
+        old = {j: (P[j - 1] - V[j - 1] * tau, V[j - 1]) for j in exact.weights}  # sampled tau ago
+        leader_now = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t) if exact.theta else None
+        leader_old = PLAN.leaders[PLAN.groups[i - 1] - 1].state(t - tau) if exact.theta else None
+        ages = dict.fromkeys(exact.weights, tau)
+        u_exact = exact.command(t, own, now, leader_now)
+        assert predict.command(t, own, old, leader_old, ages=ages, leader_age=tau) == pytest.approx(u_exact, abs=1e-12)
+        lagging = none.command(t, own, old, leader_old, ages=ages, leader_age=tau)
+        assert lagging == pytest.approx(exact.command(t, own, old, leader_old), abs=0)
+        assert np.abs(lagging - u_exact).max() > 1e-3  # the delay matters without compensation
+
+
+def test_unknown_compensation_is_refused(paper_graph) -> None:
+    with pytest.raises(ValueError, match="compensation must be one of none, predict, got 'smith'"):
+        FormationLaw(1, paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation="smith")
