@@ -613,7 +613,7 @@ class CommsNetwork:
                 rejected={r.value: rc.rejected[sid].get(r.value, 0) for r in Rejection},
                 sent_by_type=dict(link.sent_by_type), delivered_by_type=dict(link.delivered_by_type),
                 accepted_by_type={k: accepted.get(k, 0) for k in MESSAGE_TYPES},
-                latency=latency_stats(link.latencies),
+                latency=latency_stats(link.latencies), latencies=dict(link.latencies),
             ))
         return links
 

@@ -110,6 +110,9 @@ class LinkRecord:
     delivered_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
     accepted_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
     latency: LatencyStats = field(default_factory=lambda: latency_stats([]))
+    latencies: dict[float, int] = field(default_factory=dict)
+    """The full latency histogram behind ``latency``: latency (s) -> count of delivered first
+    copies. Not part of :meth:`as_row` (``latencies.csv`` holds it, one row per latency)."""
 
     @property
     def dropped(self) -> int:
@@ -117,8 +120,10 @@ class LinkRecord:
         return self.dropped_bernoulli + self.dropped_burst + self.dropped_outage + self.dropped_receiver_down
 
     def as_row(self) -> dict[str, Any]:
-        """One flat dict (CSV row)."""
-        return _flatten(asdict(self))
+        """One flat dict (CSV row), without the latency histogram."""
+        row = asdict(self)
+        del row["latencies"]
+        return _flatten(row)
 
 
 @dataclass
@@ -208,6 +213,13 @@ class CommsRecords:
     def link_rows(self) -> list[dict[str, Any]]:
         """One flat dict per link."""
         return [r.as_row() for r in self.links]
+
+    def latency_rows(self) -> list[dict[str, Any]]:
+        """The latency histogram of every link: one dict per (link, latency) with ``sender``,
+        ``receiver``, ``latency_s`` (s, simulation time) and ``count``, links in record order,
+        latencies ascending; a link that delivered nothing has no row."""
+        return [{"sender": r.sender, "receiver": r.receiver, "latency_s": latency, "count": count}
+                for r in self.links for latency, count in sorted(r.latencies.items()) if count > 0]
 
     def node_rows(self) -> list[dict[str, Any]]:
         """One flat dict per node."""

@@ -26,8 +26,9 @@ import pandas as pd
 from uavform.orchestrator.master import COMMANDS, LOG_COLUMNS
 from uavform.orchestrator.scenario import RunSpec
 
-__all__ = ["CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError", "TrajectoryWriter", "Verdict",
-           "read_trajectories", "summary_table", "trajectories_frame", "verdict"]
+__all__ = ["LATENCY_COLUMNS", "CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError",
+           "TrajectoryWriter", "Verdict", "latency_table", "read_trajectories", "summary_table", "trajectories_frame",
+           "verdict"]
 
 log = logging.getLogger(__name__)
 
@@ -287,6 +288,24 @@ def read_trajectories(path: Path, steps_per_chunk: int = 2000) -> tuple[float, I
             yield part
 
     return float(t_end), chunks()
+
+
+#: Columns of ``latencies.csv``: link, latency (s, simulation time), delivered first copies.
+LATENCY_COLUMNS = ("sender", "receiver", "latency_s", "count")
+
+
+def latency_table(rows: Iterable[Mapping[str, Any]]) -> pd.DataFrame:
+    """``latencies.csv`` from the links' latency histograms
+    (:meth:`uavform.comms.records.CommsRecords.latency_rows`): one row per link and latency, in
+    link order and ascending latency. Latencies that print alike at the CSV's precision
+    (:data:`FLOAT_FORMAT`; arrival minus sampling time carries float noise) are one row, their
+    counts summed, so that each link's counts still sum to its ``latency_count``."""
+    frame = pd.DataFrame(list(rows), columns=list(LATENCY_COLUMNS))
+    if frame.empty:
+        return frame
+    frame["latency_s"] = [float(FLOAT_FORMAT % v) for v in frame["latency_s"]]
+    frame["count"] = frame["count"].astype(np.int64)
+    return frame.groupby(["sender", "receiver", "latency_s"], sort=False, as_index=False)["count"].sum()
 
 
 def trajectories_frame(rows: np.ndarray) -> pd.DataFrame:

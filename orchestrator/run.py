@@ -3,8 +3,8 @@
 ``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
 formation with :func:`uavform.orchestrator.master.fly` over the MAVLink network, and writes the run
 directory (:mod:`uavform.orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
-``comms.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, the figures, and two kinds of
-MAVLink telemetry logs: ``tlogs/<node>.tlog``, what each receiving node of the formation's
+``comms.csv``, ``latencies.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, the figures, and
+two kinds of MAVLink telemetry logs: ``tlogs/<node>.tlog``, what each receiving node of the formation's
 network received (:class:`uavform.comms.network.CommsNetwork`), and ``gcs.tlog``, the
 ground-station stream of every UAV (:mod:`uavform.comms.ground_station`; the same packets go
 live to ``--mavlink-out``).
@@ -43,6 +43,7 @@ from uavform.orchestrator.results import (
     CsvStreamWriter,
     TrajectoryWriter,
     Verdict,
+    latency_table,
     read_trajectories,
     summary_table,
     verdict,
@@ -204,7 +205,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         "versions": versions(),
         "git": source_revision(),
     }
-    pending = ["leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "figures"]
+    pending = ["leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "figures"]
     with deferred():  # the flight's data is safe before anything else is attempted
         writer.close()
         run_dir.write_json("run.json", {**meta, "files_missing": pending})
@@ -218,6 +219,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         pending.remove("leaders.csv")
         run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
         pending.remove("comms.csv")
+        run_dir.write_csv("latencies.csv", latency_table(records.latency_rows()))
+        pending.remove("latencies.csv")
         run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
         pending.remove("nodes.csv")
         criterion = Criterion.of(scenario.run)

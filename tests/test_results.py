@@ -156,3 +156,19 @@ def test_verdict_converged_and_reasons() -> None:
     assert not v.converged and v.reason == message
     s = summary(frame(uav1=settled), completed=False)
     assert not s["converged"].any()  # an unfinished flight converges for no UAV
+
+
+def test_latency_table_merges_latencies_that_print_alike() -> None:
+    """Arrival minus sampling time carries float noise: 0.05 s twice, computed two ways, is one
+    row of latencies.csv, and a link's counts still sum to its number of samples."""
+    from uavform.orchestrator.results import LATENCY_COLUMNS, latency_table
+
+    noisy = 0.35 - 0.3  # 0.04999999999999999
+    assert noisy != 0.05
+    rows = [{"sender": "uav1", "receiver": "uav2", "latency_s": v, "count": c}
+            for v, c in ((noisy, 2), (0.05, 3), (0.07, 1))]
+    rows.append({"sender": "leader1", "receiver": "uav1", "latency_s": 0.0, "count": 4})
+    table = latency_table(rows)
+    assert list(table.columns) == list(LATENCY_COLUMNS)
+    assert table.values.tolist() == [["uav1", "uav2", 0.05, 5], ["uav1", "uav2", 0.07, 1], ["leader1", "uav1", 0.0, 4]]
+    assert list(latency_table([]).columns) == list(LATENCY_COLUMNS)
