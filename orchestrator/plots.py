@@ -29,21 +29,25 @@ LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
 MAX_PLOTTED_STEPS = 20_000
 
 
-def _read(path: Path, required: Sequence[str]) -> pd.DataFrame:
-    """Read a CSV with a ``time`` column, check the required columns, and keep every k-th time
-    step so that at most :data:`MAX_PLOTTED_STEPS` are drawn; read in chunks, so a long run
-    never has all its rows in memory."""
+def read_decimated(path: Path, required: Sequence[str], *, columns: Sequence[str] | None = None,
+                   max_steps: int | None = MAX_PLOTTED_STEPS) -> pd.DataFrame:
+    """Read a CSV with a ``time`` column (s), check the ``required`` columns, and keep every k-th
+    time step so that at most ``max_steps`` are left (None: every step); read in chunks, so a
+    long run never has all its rows in memory. ``columns``: read only these (default: all)."""
     header = pd.read_csv(path, nrows=0).columns
     for col in required:
         if col not in header:
             raise ValueError(f"{path.name}: missing required column '{col}'")
+    usecols = None if columns is None else list(dict.fromkeys(["time", *columns]))
+    if max_steps is None:
+        return pd.concat(pd.read_csv(path, usecols=usecols, chunksize=500_000), ignore_index=True)
     times = pd.concat(c["time"].drop_duplicates() for c in pd.read_csv(path, usecols=["time"], chunksize=500_000))
     kept = times.drop_duplicates().to_numpy()
-    kept = kept[:: max(1, -(-len(kept) // MAX_PLOTTED_STEPS))]
-    return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, chunksize=500_000))
+    kept = kept[:: max(1, -(-len(kept) // max(1, max_steps)))]
+    return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, usecols=usecols, chunksize=500_000))
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     """Write a figure atomically: temporary file, then os.replace."""
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
     try:
@@ -162,26 +166,26 @@ def plot_run(
     """Write fig4..fig7 PNGs (and ``altitude.png`` for ``dimension`` 3) into ``run_dir`` and
     return their paths in order; ``force_limits`` in N, ``torque_limits`` in N.m."""
     run_dir = Path(run_dir)
-    traj = _read(run_dir / "trajectories.csv", TRAJ_COLUMNS)
+    traj = read_decimated(run_dir / "trajectories.csv", TRAJ_COLUMNS)
     leaders_path = run_dir / "leaders.csv"
-    leaders = _read(leaders_path, LEADER_COLUMNS) if leaders_path.exists() else None
+    leaders = read_decimated(leaders_path, LEADER_COLUMNS) if leaders_path.exists() else None
     if leaders is None:
         logger.warning("%s not found: leaders not drawn", leaders_path)
 
     out = [
-        _save(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
-        _save(_fig_errors(traj, dimension), run_dir / "fig5_errors.png"),
-        _save(
+        save_figure(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
+        save_figure(_fig_errors(traj, dimension), run_dir / "fig5_errors.png"),
+        save_figure(
             _fig_actuators(traj, "f", force_limits, "Propeller forces",
                            "force [N]"),
             run_dir / "fig6_forces.png",
         ),
-        _save(
+        save_figure(
             _fig_actuators(traj, "tau", torque_limits, "Rotor tilt torques",
                            "torque [N.m]"),
             run_dir / "fig7_torques.png",
         ),
     ]
     if dimension == 3:
-        out.append(_save(_fig_altitude(traj), run_dir / "altitude.png"))
+        out.append(save_figure(_fig_altitude(traj), run_dir / "altitude.png"))
     return out
