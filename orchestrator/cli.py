@@ -132,6 +132,40 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="bundled scenario to copy (default: paper)")
     init.set_defaults(handler=_init)
 
+    analyze = add(
+        "analyze", help="metrics table and plots of a run or sweep directory",
+        description="Print the metrics of a run directory (one row per UAV) or of a sweep directory "
+        "(one row per grid point: median [min, max] over the seeds, the non-convergence rate) and "
+        "write the plots next to the data: a sweep's heatmaps and metrics against each swept key, a "
+        "run's figures if they are missing (docs/analysis.md). Exit 2 when PATH is neither.",
+    )
+    analyze.add_argument("path", metavar="PATH", help="a run directory (run.json) or a sweep directory (sweep.json)")
+    analyze.add_argument("--csv", action="store_true", help="print the table as CSV (every column, full names)")
+    analyze.add_argument("--no-plots", action="store_true", help="write no plots")
+    analyze.set_defaults(handler=_analyze)
+
+    compare = add(
+        "compare", help="runs side by side: differing scenario keys, metrics, overlaid errors",
+        description="Print the scenario keys in which the runs differ and their worst-case metrics "
+        "side by side, and plot their position errors overlaid (docs/analysis.md).",
+    )
+    compare.add_argument("runs", nargs="+", metavar="RUN", help="two or more run directories")
+    compare.add_argument("--csv", action="store_true", help="print the table as CSV (one row per run)")
+    compare.add_argument("--plot", default="compare_errors.png", metavar="PATH",
+                         help="where to write the overlaid error plot (default: compare_errors.png here)")
+    compare.add_argument("--no-plots", action="store_true", help="write no plot")
+    compare.set_defaults(handler=_compare)
+
+    runs = add(
+        "runs", help="index of the run and sweep directories under results/",
+        description="List the run and sweep directories directly under DIR (default: results): name, "
+        "date (UTC), scenario, overrides, status and verdict (docs/analysis.md).",
+    )
+    runs.add_argument("root", nargs="?", default="results", metavar="DIR",
+                      help="the output root to index (default: results)")
+    runs.add_argument("--csv", action="store_true", help="print the index as CSV (cells in full)")
+    runs.set_defaults(handler=_runs)
+
     build = add(
         "build-fmu", help="build the tilt-rotor plant FMU (FMI 2.0 Co-Simulation)",
         description="Generate the plant's C code from its CasADi model, compile it with the "
@@ -288,15 +322,144 @@ def _run(args: argparse.Namespace) -> int:
     except (SynthesisError, FmuBuildError) as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_FAILED)
     if not args.quiet and outcome.verdict is not None:
-        c = outcome.verdict.criterion
-        print(f"W = the last {c.window:g} s; converged: max_W_m < {c.tolerance:g} m and u_std_W < "
-              f"{c.oscillation_tolerance:g} m/s^2 (columns: docs/results.md)")
-        table = outcome.summary[list(SUMMARY_COLUMNS)].rename(columns=SUMMARY_COLUMNS)
-        print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+        _print_run_table(outcome.summary, outcome.verdict.as_dict())
     print(outcome.line)
     if outcome.status == "interrupted" or outcome.files_missing:
         return signals.exit_code(EXIT_INTERRUPTED)
     return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
+
+
+def _print_run_table(summary: Any, verdict: dict[str, Any]) -> None:
+    """The per-UAV table with short headers (:data:`SUMMARY_COLUMNS`), after a line with the
+    verdict's criterion (``verdict``: run.json's)."""
+    print(f"W = the last {verdict['window']:g} s; converged: max_W_m < {verdict['tolerance']:g} m and u_std_W < "
+          f"{verdict['oscillation_tolerance']:g} m/s^2 (columns: docs/results.md)")
+    table = summary[[c for c in SUMMARY_COLUMNS if c in summary]].rename(columns=SUMMARY_COLUMNS)
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+
+
+#: Sweep metrics that ``uavform analyze`` prints for a sweep, and their short headers.
+SWEEP_TABLE_METRICS = {
+    "max_rms_position_error": "rms_m", "max_position_error_window": "max_W_m",
+    "max_command_std_window": "u_std_W", "max_settling_time": "settle_s", "min_separation": "min_sep_m",
+}
+#: Longest cell ``uavform runs`` and ``compare`` print (``--csv`` prints them whole).
+MAX_CELL = 60
+
+
+def _cell(value: Any) -> str:
+    """A table cell: whole floats (counts) as integers, other floats to 4 significant digits,
+    long text cut to :data:`MAX_CELL`."""
+    if isinstance(value, float):
+        text = f"{value:.0f}" if value.is_integer() and abs(value) < 1e15 else f"{value:.4g}"
+    else:
+        text = str(value)
+    return text if len(text) <= MAX_CELL else text[:MAX_CELL - 3] + "..."
+
+
+def _spread(median: float, low: float, high: float) -> str:
+    """``median [min, max]`` (just the median when they are all one value)."""
+    if low == high or np.isnan(median):
+        return f"{median:.3g}"
+    return f"{median:.3g} [{low:.3g}, {high:.3g}]"
+
+
+def _analyze(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from uavform.orchestrator import analysis
+    from uavform.orchestrator.results import FLOAT_FORMAT  # --csv floats as in the run directories
+
+    try:
+        kind = analysis.directory_kind(args.path)
+        if kind == "run":
+            run = analysis.load_run(args.path)
+            if run.summary is None:
+                analysis.run_metrics(args.path)  # raises: names the missing summary.csv
+        else:
+            sweep = analysis.load_sweep(args.path)
+            table = analysis.sweep_metrics(sweep)
+    except ValueError as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    plots: list[Path] = []
+    if not args.no_plots:
+        from uavform.orchestrator import analysis_plots
+
+        try:
+            plots = (analysis_plots.ensure_run_figures(run) if kind == "run"
+                     else analysis_plots.plot_sweep(sweep))
+        except ValueError as exc:
+            return _fail(str(exc), EXIT_USAGE)
+    if args.csv:
+        (run.summary if kind == "run" else table).to_csv(sys.stdout, index=False, float_format=FLOAT_FORMAT,
+                                                         lineterminator="\n")
+        return EXIT_OK
+    if kind == "run":
+        verdict = run.verdict
+        judged = ("no verdict" if verdict is None else "converged" if verdict["converged"]
+                  else f"NOT converged ({verdict['reason']})")
+        print(f"{run.path}: {run.status}, {judged}")
+        if verdict is not None:
+            _print_run_table(run.summary, verdict)
+    else:
+        a = sweep.attrs
+        print(f"{args.path}: {len(sweep)}/{a['runs']} runs, {len(a['seeds'])} seed(s) per grid point; cells: median "
+              f"[min, max] over the seeds (columns: docs/analysis.md)")
+        keys = list(table.attrs["by"])
+        rows = {**{k: table[k] for k in keys}, "conv": table["converged"].astype(str) + "/" + table["runs"].astype(str)}
+        for metric, short in SWEEP_TABLE_METRICS.items():
+            rows[short] = [_spread(*v) for v in zip(table[f"{metric}_median"], table[f"{metric}_min"],
+                                                    table[f"{metric}_max"], strict=True)]
+        print(pd.DataFrame(rows).to_string(index=False))
+    if plots:
+        print(f"plots: {', '.join(str(p) for p in plots)}")
+    return EXIT_OK
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from uavform.orchestrator import analysis
+    from uavform.orchestrator.results import FLOAT_FORMAT  # --csv floats as in the run directories
+
+    try:
+        table = analysis.compare_runs(args.runs)
+    except ValueError as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    plot = None
+    if not args.no_plots:
+        from uavform.orchestrator.analysis_plots import plot_compare_errors
+
+        try:
+            plot = plot_compare_errors(args.runs, Path(args.plot))
+        except (ValueError, OSError) as exc:
+            return _fail(f"--plot {args.plot}: {exc}", EXIT_USAGE)
+    if args.csv:
+        table.to_csv(sys.stdout, float_format=FLOAT_FORMAT, lineterminator="\n")
+        return EXIT_OK
+    differing = table.attrs["differing"]
+    print(f"{len(table)} runs; scenario keys that differ: {', '.join(differing) or 'none'}")
+    print(table.T.map(_cell).to_string())
+    if plot is not None:
+        print(f"plot: {plot}")
+    return EXIT_OK
+
+
+def _runs(args: argparse.Namespace) -> int:
+    from uavform.orchestrator import analysis
+    from uavform.orchestrator.results import FLOAT_FORMAT  # --csv floats as in the run directories
+
+    try:
+        index = analysis.run_index(args.root)
+    except ValueError as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    if args.csv:
+        index.to_csv(sys.stdout, index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
+        return EXIT_OK
+    if index.empty:
+        print(f"{args.root}: no run or sweep directories")
+        return EXIT_OK
+    shown = index.drop(columns=["path"]).map(_cell)
+    print(shown.to_string(index=False))
+    return EXIT_OK
 
 
 def _scenarios(args: argparse.Namespace) -> int:

@@ -1,0 +1,315 @@
+"""Figures of the analysis (docs/analysis.md): a sweep's heatmaps over two swept keys and its
+metrics against one key (median and min-max band over the seeds), with the predicted delay
+margin and steady lag drawn in against a delay; runs' errors overlaid for ``uavform compare``;
+a run's paper figures when missing (:func:`uavform.orchestrator.plots.plot_run`).
+
+matplotlib's Agg backend, constrained layout, lines decimated to what a figure shows; every
+figure written atomically next to the data (:func:`uavform.orchestrator.plots.save_figure`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.colors import LogNorm, Normalize  # noqa: E402
+
+from uavform.orchestrator.analysis import RunData, load_run, load_sweep, sweep_metrics  # noqa: E402
+from uavform.orchestrator.plots import plot_run, save_figure  # noqa: E402
+
+__all__ = ["HEATMAP_METRICS", "LINE_METRICS", "Prediction", "ensure_run_figures", "plot_compare_errors",
+           "plot_heatmap", "plot_metric_vs_key", "plot_sweep"]
+
+log = logging.getLogger(__name__)
+
+#: Heatmaps of a sweep (over two swept keys): ``heatmap_<metric>.png``.
+HEATMAP_METRICS = ("max_rms_position_error", "non_convergence_rate")
+#: Metrics drawn against each swept key: ``<metric>_vs_<key>.png``.
+LINE_METRICS = ("max_rms_position_error", "max_position_error_window")
+#: The steady lag is drawn on this metric's plot (the error over the verdict window).
+LAG_METRIC = "max_position_error_window"
+#: Against one key, the other keys' combinations get a line each up to this many; beyond, aggregated.
+MAX_LINES = 6
+#: Cells of a heatmap annotated with their value up to this many.
+MAX_ANNOTATED_CELLS = 225
+#: Time steps drawn per run in the compare figure (a figure is about 1000 pixels wide).
+MAX_COMPARE_STEPS = 2_000
+#: Metric labels (units as in docs/results.md).
+LABELS = {
+    "max_rms_position_error": "RMS position error, worst UAV [m]",
+    "max_position_error_window": "max position error over the window, worst UAV [m]",
+    "non_convergence_rate": "non-convergence rate",
+}
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """What the linear model predicts for a scenario (``controller/margin.py``): ``margin_s``,
+    label -> delay margin in s (e.g. ``{"ideal plant": 0.21, "measured plant": 0.16}``), and
+    ``lag_per_s``, the worst UAV's steady position lag per second of delay (m/s: m of lag per s
+    of delay; None if not known). Drawn in on plots against a delay key."""
+
+    margin_s: Mapping[str, float] = field(default_factory=dict)
+    lag_per_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for label, value in self.margin_s.items():
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"prediction: margin_s[{label!r}] = {value!r}; expected a finite delay >= 0 s")
+        lag = self.lag_per_s
+        if lag is not None and not (isinstance(lag, (int, float)) and math.isfinite(lag)):
+            raise ValueError(f"prediction: lag_per_s = {lag!r}; expected a finite number (m per s of delay) or None")
+
+    @classmethod
+    def of(cls, value: Prediction | Mapping[str, Any]) -> Prediction:
+        """A Prediction from itself or a dict ``{"margin_s": s | {label: s}, "lag_per_s": m/s}``."""
+        if isinstance(value, Prediction):
+            return value
+        if not isinstance(value, Mapping) or set(value) - {"margin_s", "lag_per_s"}:
+            raise ValueError(f"prediction: {value!r}; expected a Prediction or a dict with margin_s and lag_per_s")
+        margin = value.get("margin_s") or {}
+        margins = dict(margin) if isinstance(margin, Mapping) else {"predicted": margin}
+        return cls(margins, value.get("lag_per_s"))
+
+
+def _is_delay(key: str) -> bool:
+    """A swept key is a link delay (s): its last part is ``delay`` (``comms.default.delay``)."""
+    return key.rsplit(".", 1)[-1] == "delay"
+
+
+def _file_part(key: str) -> str:
+    """A dotted key as part of a file name: ``leaders[1].velocity`` -> ``leaders_1_.velocity``."""
+    return re.sub(r"[^A-Za-z0-9._-]", "_", key)
+
+
+def _ordered(values: pd.Series) -> list[Any]:
+    """A swept key's distinct values: ascending if numbers, else in sweep order."""
+    distinct = list(dict.fromkeys(values.tolist()))
+    return sorted(distinct) if pd.api.types.is_numeric_dtype(values) else distinct
+
+
+def _tick(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, (int, float, np.number)) else str(value)[:14]
+
+
+def _positions(values: Sequence[Any], order: Sequence[Any], numeric: bool) -> np.ndarray:
+    """x coordinates: the values themselves for a numeric key, else their index in ``order``."""
+    return np.asarray(values, dtype=float) if numeric else np.array([order.index(v) for v in values], dtype=float)
+
+
+def _margins_on(ax: Any, prediction: Prediction | None, *, vertical: bool = True,
+                scale: Any = None) -> None:
+    """The predicted delay margins as dashed lines (``scale`` maps s to the axis' coordinate)."""
+    if prediction is None:
+        return
+    for (label, margin), style in zip(prediction.margin_s.items(), ("--", ":", "-.", (0, (5, 1))), strict=False):
+        where = margin if scale is None else scale(margin)
+        if where is None:
+            continue
+        line = ax.axvline if vertical else ax.axhline
+        line(where, color="crimson", ls=style, lw=1.4, label=f"delay margin, {label}: {margin:.3g} s")
+
+
+def plot_heatmap(sweep: pd.DataFrame, x_key: str, y_key: str, metric: str, path: Path,
+                 prediction: Prediction | None = None) -> Path:
+    """``metric`` (a sweep metric's median over the seeds, or ``non_convergence_rate``) over the
+    grid of ``x_key`` x ``y_key``, aggregated over any other swept key (said in the title);
+    grey: no run. Against a delay key the predicted margins are drawn in."""
+    column = metric if metric == "non_convergence_rate" else f"{metric}_median"
+    agg = sweep_metrics(sweep, by=[x_key, y_key], metrics=[] if metric == "non_convergence_rate" else [metric])
+    xs, ys = _ordered(agg[x_key]), _ordered(agg[y_key])
+    grid = np.full((len(ys), len(xs)), np.nan)
+    for x, y, v in zip(agg[x_key], agg[y_key], agg[column], strict=True):
+        grid[ys.index(y), xs.index(x)] = v
+    finite = grid[np.isfinite(grid)]
+    if metric == "non_convergence_rate":
+        norm: Normalize = Normalize(0.0, 1.0)
+    elif finite.size and finite.min() > 0 and finite.max() / finite.min() > 20:
+        norm = LogNorm(finite.min(), finite.max())
+    elif finite.size:
+        norm = Normalize(finite.min(), finite.max())
+    else:
+        norm = Normalize(0.0, 1.0)
+    fig, ax = plt.subplots(figsize=(max(5.0, 0.55 * len(xs) + 3), max(4.0, 0.45 * len(ys) + 2.5)),
+                           layout="constrained")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.8")
+    mesh = ax.pcolormesh(np.arange(len(xs) + 1) - 0.5, np.arange(len(ys) + 1) - 0.5,
+                         np.ma.masked_invalid(grid), cmap=cmap, norm=norm)
+    fig.colorbar(mesh, ax=ax, label=LABELS.get(metric, metric) + ("" if metric == "non_convergence_rate"
+                                                                   else " (median over seeds)"))
+    if grid.size <= MAX_ANNOTATED_CELLS:
+        for (j, i), v in np.ndenumerate(grid):
+            if not np.isnan(v):
+                dark = np.isfinite(v) and norm(v) < 0.5
+                ax.text(i, j, f"{v:.2g}", ha="center", va="center", fontsize="x-small",
+                        color="white" if dark else "black")
+    for axis, values, set_ticks in ((ax.xaxis, xs, ax.set_xticks), (ax.yaxis, ys, ax.set_yticks)):
+        step = max(1, -(-len(values) // 20))
+        set_ticks(range(0, len(values), step), [_tick(v) for v in values[::step]])
+    ax.set_xlabel(x_key)
+    ax.set_ylabel(y_key)
+    for key, values, vertical in ((x_key, xs, True), (y_key, ys, False)):
+        if _is_delay(key) and pd.api.types.is_numeric_dtype(agg[key]) and len(values) > 1:
+            def scale(s: float, values: list[Any] = values) -> float | None:
+                return float(np.interp(s, values, np.arange(len(values)))) if values[0] <= s <= values[-1] else None
+            _margins_on(ax, prediction, vertical=vertical, scale=scale)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", fontsize="x-small")
+    others = [k for k in sweep.attrs.get("swept", []) if k not in (x_key, y_key)]
+    note = f"; aggregated over {', '.join(others)}" if others else ""
+    ax.set_title(f"{LABELS.get(metric, metric)}\nover {len(sweep.attrs.get('seeds', [])) or '?'} seeds{note}",
+                 fontsize="medium")
+    return save_figure(fig, path)
+
+
+def plot_metric_vs_key(sweep: pd.DataFrame, key: str, metric: str, path: Path,
+                       prediction: Prediction | None = None, group_by: Sequence[str] = ()) -> Path:
+    """``metric`` against the swept ``key``: the median over the seeds (line) and its min-max
+    band, one line per combination of ``group_by`` keys (the rest aggregated, said in the
+    title), and below the non-convergence rate. Against a delay key: the predicted margins
+    (vertical lines) and, on :data:`LAG_METRIC`, the steady lag ``lag_per_s * delay``."""
+    agg = sweep_metrics(sweep, by=[key, *group_by], metrics=[metric])
+    numeric = pd.api.types.is_numeric_dtype(agg[key])
+    order = _ordered(agg[key])
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True, height_ratios=(3, 1),
+                                      layout="constrained")
+    groups = agg.groupby(list(group_by), sort=False) if group_by else [((), agg)]
+    for label, g in groups:
+        g = g.assign(_x=_positions(g[key].tolist(), order, numeric)).sort_values("_x")
+        name = ", ".join(f"{k}={_tick(v)}" for k, v in zip(group_by, label if isinstance(label, tuple) else (label,),
+                                                          strict=True)) or "median"
+        (line,) = top.plot(g["_x"], g[f"{metric}_median"], "o-", ms=3, label=name)
+        top.fill_between(g["_x"], g[f"{metric}_min"], g[f"{metric}_max"], color=line.get_color(), alpha=0.2,
+                         lw=0)
+        bottom.plot(g["_x"], g["non_convergence_rate"], "o-", ms=3, color=line.get_color())
+    delay = _is_delay(key) and numeric
+    if delay and prediction is not None:
+        _margins_on(top, prediction)
+        _margins_on(bottom, prediction)
+        if metric == LAG_METRIC and prediction.lag_per_s is not None:
+            d = np.linspace(0.0, max(order), 50)
+            top.plot(d, abs(prediction.lag_per_s) * d, color="k", ls="--", lw=1.0,
+                     label=f"predicted steady lag: {abs(prediction.lag_per_s):.3g} m per s of delay")
+    if not numeric:
+        bottom.set_xticks(range(len(order)), [_tick(v) for v in order])
+    top.set_ylabel(LABELS.get(metric, metric))
+    top.grid(True, alpha=0.3)
+    top.legend(loc="best", fontsize="x-small")
+    bottom.set_ylabel("non-converged")
+    bottom.set_ylim(-0.05, 1.05)
+    bottom.set_xlabel(key + (" [s]" if delay else ""))
+    bottom.grid(True, alpha=0.3)
+    others = [k for k in sweep.attrs.get("swept", []) if k != key and k not in group_by]
+    note = f"; aggregated over {', '.join(others)}" if others else ""
+    top.set_title(f"{metric} against {key}\nmedian and min-max band over {len(sweep.attrs.get('seeds', [])) or '?'} "
+                  f"seeds{note}", fontsize="medium")
+    return save_figure(fig, path)
+
+
+def plot_sweep(sweep: pd.DataFrame | str | Path, out_dir: str | Path | None = None,
+               prediction: Prediction | Mapping[str, Any] | None = None) -> list[Path]:
+    """Every figure of a sweep (:func:`~uavform.orchestrator.analysis.load_sweep`, or its path)
+    into ``out_dir`` (default: the sweep directory): with two or more varying axes,
+    ``heatmap_<metric>.png`` of :data:`HEATMAP_METRICS` over the first two (the first key of
+    each; further axes aggregated); for each varying axis, ``<metric>_vs_<key>.png`` of
+    :data:`LINE_METRICS` (a line per combination of the other axes' values up to
+    :data:`MAX_LINES`, else aggregated). ``prediction``: see :class:`Prediction`."""
+    frame = sweep if isinstance(sweep, pd.DataFrame) else load_sweep(sweep)
+    out = Path(out_dir if out_dir is not None else frame.attrs["path"])
+    predicted = None if prediction is None else Prediction.of(prediction)
+    if frame.empty:
+        log.warning("%s: no finished run to plot", out)
+        return []
+    varying = [a["keys"][0] for a in frame.attrs.get("axes", []) if frame[a["keys"][0]].nunique() > 1]
+    paths = []
+    if len(varying) >= 2:
+        for metric in HEATMAP_METRICS:
+            paths.append(plot_heatmap(frame, varying[0], varying[1], metric, out / f"heatmap_{metric}.png", predicted))
+    else:
+        log.info("%s: fewer than two varying swept keys (%s): no heatmap", out, ", ".join(varying) or "none")
+    for key in varying:
+        others = [k for k in varying if k != key]
+        combos = len(frame[others].drop_duplicates()) if others else 1
+        group_by = others if combos <= MAX_LINES else []
+        for metric in LINE_METRICS:
+            paths.append(plot_metric_vs_key(frame, key, metric, out / f"{metric}_vs_{_file_part(key)}.png",
+                                            predicted, group_by))
+    return paths
+
+
+def _error_norms(run: RunData) -> pd.DataFrame:
+    """Per logged time (decimated): the worst UAV's and the RMS over the UAVs of the position
+    error (m, the formation's n axes)."""
+    n = int(run.scenario.get("formation", {}).get("dimension", 2))
+    axes = [f"e{a}" for a in ("x", "y", "z")[:n]]
+    traj = run.trajectories(["uav", *axes], max_steps=MAX_COMPARE_STEPS)
+    squared = (traj[axes].to_numpy(dtype=float) ** 2).sum(axis=1)
+    by_time = pd.Series(squared, index=traj["time"].to_numpy()).groupby(level=0, sort=True)
+    return pd.DataFrame({"worst": np.sqrt(by_time.max()), "rms": np.sqrt(by_time.mean())})
+
+
+def plot_compare_errors(paths: Sequence[str | Path], out: str | Path,
+                        labels: Sequence[str] | None = None) -> Path | None:
+    """Position errors of several runs overlaid (``uavform compare``): the worst UAV's and the
+    RMS over the UAVs against time, one line per run (``labels``, default the paths as given),
+    log scale; runs without ``trajectories.csv`` are left out (None if none has one)."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, layout="constrained")
+    drawn = 0
+    for i, path in enumerate(paths):
+        run = load_run(path)
+        if not (run.path / "trajectories.csv").is_file():
+            log.warning("%s: no trajectories.csv; left out of the error plot", run.path)
+            continue
+        errors = _error_norms(run)
+        label = labels[i] if labels is not None else str(path)
+        top.plot(errors.index, errors["worst"], lw=1.0, label=label)
+        bottom.plot(errors.index, errors["rms"], lw=1.0, label=label)
+        drawn += 1
+    if not drawn:
+        plt.close(fig)
+        return None
+    for ax, what in ((top, "worst UAV"), (bottom, "RMS over the UAVs")):
+        ax.set_yscale("log")
+        ax.set_ylabel(f"position error, {what} [m]")
+        ax.grid(True, which="both", alpha=0.3)
+    top.legend(loc="best", fontsize="x-small")
+    bottom.set_xlabel("time [s]")
+    top.set_title("Formation position errors")
+    return save_figure(fig, Path(out))
+
+
+#: The figures of a run (docs/results.md) and, for n = 3, the altitude figure.
+RUN_FIGURES = ("fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
+
+
+def ensure_run_figures(run: RunData) -> list[Path]:
+    """Write a run's figures (:func:`~uavform.orchestrator.plots.plot_run`, with the dimension
+    and the saturation limits from ``run.json``) if any is missing; the paths written (none if
+    all are there or the run has no ``trajectories.csv``)."""
+    scenario = run.scenario
+    n = int(scenario.get("formation", {}).get("dimension", 2))
+    names = [*RUN_FIGURES, *(["altitude.png"] if n == 3 else [])]
+    if all((run.path / name).is_file() for name in names):
+        return []
+    if not (run.path / "trajectories.csv").is_file():
+        log.warning("%s: no trajectories.csv: the figures cannot be drawn", run.path)
+        return []
+    try:
+        sat = scenario["saturation"]
+        force, torque = tuple(map(float, sat["propeller_force"])), tuple(map(float, sat["tilt_torque"]))
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{run.path / 'run.json'}: no saturation.propeller_force and tilt_torque pairs "
+                         "in its scenario") from None
+    return plot_run(run.path, dimension=n, force_limits=force, torque_limits=torque)
