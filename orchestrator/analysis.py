@@ -526,7 +526,9 @@ def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = N
             row[f"{metric}_min"] = float(present.min()) if present.size else math.nan
             row[f"{metric}_max"] = float(present.max()) if present.size else math.nan
         rows.append(row)
-    out = pd.DataFrame(rows)
+    columns = [*keys, "runs", "converged", "failed", "non_convergence_rate",
+               *(f"{m}_{s}" for m in metrics for s in ("median", "min", "max"))]
+    out = pd.DataFrame(rows, columns=columns)
     out.attrs.update(frame.attrs, by=keys)
     return out
 

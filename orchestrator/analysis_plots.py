@@ -84,6 +84,12 @@ class Prediction:
         return cls(margins, value.get("lag_per_s"))
 
 
+def _varying(sweep: pd.DataFrame) -> list[str]:
+    """The first key of each axis whose values vary in ``sweep`` (an axis of several keys sets
+    them together: its first key stands for it)."""
+    return [a["keys"][0] for a in sweep.attrs.get("axes", []) if sweep[a["keys"][0]].nunique() > 1]
+
+
 def _is_delay(key: str) -> bool:
     """A swept key is a link delay (s): its last part is ``delay`` (``comms.default.delay``)."""
     return key.rsplit(".", 1)[-1] == "delay"
@@ -167,7 +173,7 @@ def plot_heatmap(sweep: pd.DataFrame, x_key: str, y_key: str, metric: str, path:
             _margins_on(ax, prediction, vertical=vertical, scale=scale)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(loc="upper left", fontsize="x-small")
-    others = [k for k in sweep.attrs.get("swept", []) if k not in (x_key, y_key)]
+    others = [k for k in _varying(sweep) if k not in (x_key, y_key)]
     note = f"; aggregated over {', '.join(others)}" if others else ""
     ax.set_title(f"{LABELS.get(metric, metric)}\nover {len(sweep.attrs.get('seeds', [])) or '?'} seeds{note}",
                  fontsize="medium")
@@ -211,7 +217,7 @@ def plot_metric_vs_key(sweep: pd.DataFrame, key: str, metric: str, path: Path,
     bottom.set_ylim(-0.05, 1.05)
     bottom.set_xlabel(key + (" [s]" if delay else ""))
     bottom.grid(True, alpha=0.3)
-    others = [k for k in sweep.attrs.get("swept", []) if k != key and k not in group_by]
+    others = [k for k in _varying(sweep) if k != key and k not in group_by]
     note = f"; aggregated over {', '.join(others)}" if others else ""
     top.set_title(f"{metric} against {key}\nmedian and min-max band over {len(sweep.attrs.get('seeds', [])) or '?'} "
                   f"seeds{note}", fontsize="medium")
@@ -232,7 +238,7 @@ def plot_sweep(sweep: pd.DataFrame | str | Path, out_dir: str | Path | None = No
     if frame.empty:
         log.warning("%s: no finished run to plot", out)
         return []
-    varying = [a["keys"][0] for a in frame.attrs.get("axes", []) if frame[a["keys"][0]].nunique() > 1]
+    varying = _varying(frame)
     paths = []
     if len(varying) >= 2:
         for metric in HEATMAP_METRICS:

@@ -390,6 +390,8 @@ def _analyze(args: argparse.Namespace) -> int:
                      else analysis_plots.plot_sweep(sweep))
         except ValueError as exc:
             return _fail(str(exc), EXIT_USAGE)
+        except OSError as exc:
+            return _fail(f"{args.path}: cannot write the plots: {exc.strerror or exc}", EXIT_USAGE)
     if args.csv:
         (run.summary if kind == "run" else table).to_csv(sys.stdout, index=False, float_format=FLOAT_FORMAT,
                                                          lineterminator="\n")
@@ -410,7 +412,7 @@ def _analyze(args: argparse.Namespace) -> int:
         for metric, short in SWEEP_TABLE_METRICS.items():
             rows[short] = [_spread(*v) for v in zip(table[f"{metric}_median"], table[f"{metric}_min"],
                                                     table[f"{metric}_max"], strict=True)]
-        print(pd.DataFrame(rows).to_string(index=False))
+        print(pd.DataFrame(rows).to_string(index=False) if len(table) else "no run has finished yet")
     if plots:
         print(f"plots: {', '.join(str(p) for p in plots)}")
     return EXIT_OK
@@ -430,8 +432,10 @@ def _compare(args: argparse.Namespace) -> int:
 
         try:
             plot = plot_compare_errors(args.runs, Path(args.plot))
-        except (ValueError, OSError) as exc:
-            return _fail(f"--plot {args.plot}: {exc}", EXIT_USAGE)
+        except ValueError as exc:
+            return _fail(str(exc), EXIT_USAGE)
+        except OSError as exc:
+            return _fail(f"--plot {args.plot}: cannot write: {exc.strerror or exc}", EXIT_USAGE)
     if args.csv:
         table.to_csv(sys.stdout, float_format=FLOAT_FORMAT, lineterminator="\n")
         return EXIT_OK

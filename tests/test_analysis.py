@@ -171,6 +171,17 @@ def test_load_sweep_without_summary_rebuilds_it_from_the_runs(sweep_dir, tmp_pat
                                   rtol=1e-9)
 
 
+def test_a_sweep_before_its_first_run_finished_has_an_empty_table(cli, sweep_dir, tmp_path) -> None:
+    copy = tmp_path / "sweep"
+    copy.mkdir()
+    shutil.copy(sweep_dir[0] / "sweep.json", copy / "sweep.json")
+    code, out, err = cli("analyze", str(copy))
+    assert code == 0, err
+    assert out.startswith(f"{copy}: 0/4 runs") and out.endswith("\nno run has finished yet\n")
+    assert not list(copy.glob("*.png"))
+    assert list(sweep_metrics(copy).columns[:4]) == ["comms.default.delay", "comms.default.loss", "runs", "converged"]
+
+
 def test_sweep_metrics_aggregate_over_the_other_runs(sweep_dir) -> None:
     sweep = load_sweep(sweep_dir[0])
     per_point = sweep_metrics(sweep)
