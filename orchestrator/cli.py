@@ -202,6 +202,8 @@ def _build_parser() -> argparse.ArgumentParser:
     margin.add_argument("--amplitude", type=float, default=None, metavar="A",
                         help="command amplitude of the measured describing functions, m/s^2 "
                         "(default 0.05)")
+    margin.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a scenario key (TOML value), as for run, e.g. --set plant.tilt_ref_bandwidth=20")
     margin.add_argument("--json", action="store_true", help="print exactly one JSON object")
     margin.set_defaults(handler=_margin)
     return parser
@@ -302,6 +304,17 @@ def _synthesize(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _overrides(items: Sequence[str]) -> dict[str, str] | str:
+    """``--set KEY=VALUE`` items as {key: TOML value text}, or the one-line error."""
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            return f"--set expects KEY=VALUE, got {item!r}"
+        overrides[key.strip()] = value.strip()
+    return overrides
+
+
 def _run(args: argparse.Namespace) -> int:
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
     from uavform.orchestrator import signals
@@ -310,12 +323,9 @@ def _run(args: argparse.Namespace) -> int:
     from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
     from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
-    overrides = {}
-    for item in args.overrides:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            return _fail(f"--set expects KEY=VALUE, got {item!r}", EXIT_USAGE)
-        overrides[key.strip()] = value.strip()
+    overrides = _overrides(args.overrides)
+    if isinstance(overrides, str):
+        return _fail(overrides, EXIT_USAGE)
     try:
         scenario = load_scenario(resolve_scenario(args.scenario), overrides)
     except ScenarioError as exc:
@@ -615,8 +625,11 @@ def _margin(args: argparse.Namespace) -> int:
         amplitude = check_amplitude(MEASUREMENT_AMPLITUDE if args.amplitude is None else args.amplitude)
     except ValueError as exc:
         return _fail(f"--amplitude: {exc}", EXIT_USAGE)
+    overrides = _overrides(args.overrides)
+    if isinstance(overrides, str):
+        return _fail(overrides, EXIT_USAGE)
     try:
-        scenario = load_scenario(resolve_scenario(args.scenario))
+        scenario = load_scenario(resolve_scenario(args.scenario), overrides)
     except ScenarioError as exc:
         return _fail(str(exc), EXIT_USAGE)
     plants = PLANT_RESPONSES if args.plant == "both" else (args.plant,)

@@ -126,6 +126,16 @@ def test_cli_bad_input_is_one_line_exit_2(cli, tmp_path) -> None:
     with pytest.raises(SystemExit) as exc:
         cli("margin", "--plant", "bogus")
     assert exc.value.code == 2
+    assert_one_line_error(*cli("margin", "--set", "plant.tilt_ref_bandwidth"), "--set expects KEY=VALUE")
+    assert_one_line_error(*cli("margin", "--set", "plant.tilt_ref_bandwidth=-1"), "plant.tilt_ref_bandwidth")
+
+
+def test_cli_set_overrides_like_run(cli) -> None:
+    """--set slows the plant as a [plant] table would: the same finite model margin."""
+    code, out, err = cli("margin", "--plant", "model", "--json", "--set", "plant.tilt_ref_bandwidth=20")
+    assert code == 0, err
+    (model,) = json.loads(out)["responses"]
+    assert model["margin"] == pytest.approx(0.01472, rel=2e-3)
 
 
 def test_library_rejects_unknown_plant_responses() -> None:
