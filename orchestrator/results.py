@@ -26,7 +26,8 @@ import pandas as pd
 from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS
 from uavform.orchestrator.scenario import RunSpec
 
-__all__ = ["CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError", "TrajectoryWriter", "Verdict",
+__all__ = ["CsvStreamWriter", "Criterion", "Limits", "RunDirectory", "RunDirectoryError", "StreamingSummary",
+           "TrajectoryWriter", "Verdict",
            "read_trajectories", "summary_table", "trajectories_frame", "verdict"]
 
 log = logging.getLogger(__name__)
@@ -338,7 +339,7 @@ class _RunStatistics:
     counts and the settling time as the chunks pass, the last ``window`` seconds (the verdict's)
     kept whole."""
 
-    def __init__(self, dimension: int, criterion: Criterion, limits: Limits, t_end: float) -> None:
+    def __init__(self, dimension: int, criterion: Criterion, limits: Limits) -> None:
         axes = ("x", "y", "z")[:dimension]
         self.axes = axes
         self.e_cols, self.ev_cols = [f"e{a}" for a in axes], [f"ev{a}" for a in axes]
@@ -346,8 +347,8 @@ class _RunStatistics:
         self.f_cols, self.tau_cols = [f"f{k}" for k in range(1, 5)], [f"tau{k}" for k in range(1, 5)]
         self.alpha_cols = [f"alpha{k}" for k in range(1, 5)]
         self.criterion, self.limits = criterion, limits
-        self.window_start = t_end - criterion.window - 1e-9
-        self.window: list[pd.DataFrame] = []
+        self.window: list[pd.DataFrame] = []  # the last ``window`` s seen so far (trailing)
+        self.t_end = -np.inf
         self.uav: dict[int, dict[str, float]] = {}
 
     def add(self, chunk: pd.DataFrame) -> None:
@@ -355,7 +356,10 @@ class _RunStatistics:
         chunk before."""
         if chunk.empty:
             return
-        self.window.append(chunk[chunk["time"].to_numpy() >= self.window_start])
+        self.t_end = max(self.t_end, float(chunk["time"].to_numpy().max()))
+        start = self.t_end - self.criterion.window - 1e-9
+        self.window = [w[w["time"].to_numpy() >= start] for w in self.window]
+        self.window.append(chunk[chunk["time"].to_numpy() >= start])
         positions = chunk.pivot(index="time", columns="uav", values=list(self.axes))
         ids = sorted(chunk["uav"].unique())
         f_min, f_max = self.limits.force
@@ -405,23 +409,54 @@ def summary_table(traj: pd.DataFrame | Iterable[pd.DataFrame], link_rows: Sequen
     """``summary.csv``: one row per UAV (errors in m and m/s, commands in m/s^2, times in s,
     forces in N, angles in rad); columns in ``docs/results.md``.
 
-    ``traj``: the trajectory frame, or chunks of it covering whole logged steps in time order
-    (then ``t_end``, the last logged time in s, is required), as :func:`read_trajectories`
-    gives. Errors, separations and command deviations use the ``dimension`` formation axes
+    ``traj``: the trajectory frame, or chunks of it covering whole logged steps in time order,
+    as :func:`read_trajectories` gives; ``t_end`` (s) defaults to the last logged time. Errors, separations and command deviations use the ``dimension`` formation axes
     (ENU x, y; x, y, z for 3). ``converged`` is False for every UAV unless the flight
     ``completed``.
     """
-    if isinstance(traj, pd.DataFrame):
-        t_end = float(traj["time"].max()) if t_end is None else t_end
-        chunks: Iterable[pd.DataFrame] = (traj,)
-    else:
-        if t_end is None:
-            raise ValueError("summary_table over chunks needs t_end")
-        chunks = traj
-    stats = _RunStatistics(dimension, criterion, limits, t_end)
+    chunks: Iterable[pd.DataFrame] = (traj,) if isinstance(traj, pd.DataFrame) else traj
+    stats = _RunStatistics(dimension, criterion, limits)
     for chunk in chunks:
         stats.add(chunk)
-    window = pd.concat(stats.window, ignore_index=True)
+    return _summary_rows(stats, link_rows, completed, stats.t_end if t_end is None else t_end)
+
+
+class StreamingSummary:
+    """The :func:`summary_table` of a flight, fed with the master's log rows step by step (a
+    ``log_sink`` of :func:`uavform.orchestrator.master.fly`): every step counts, whatever part
+    of them is written to ``trajectories.csv`` (``run.log_rate``). Rows are folded in by
+    chunks of ``steps_per_chunk`` steps, so that a long flight's memory stays flat."""
+
+    def __init__(self, *, dimension: int, criterion: Criterion, limits: Limits, steps_per_chunk: int = 2000) -> None:
+        self._stats = _RunStatistics(dimension, criterion, limits)
+        self._rows: list[list[float]] = []
+        self._steps, self._per_chunk = 0, max(1, steps_per_chunk)
+
+    def __call__(self, rows: list[list[float]]) -> None:
+        """Take one logged step's rows (:data:`LOG_COLUMNS`)."""
+        self._rows.extend(rows)
+        self._steps += 1
+        if self._steps % self._per_chunk == 0:
+            self._flush()
+
+    def _flush(self) -> None:
+        if self._rows:
+            self._stats.add(trajectories_frame(np.asarray(self._rows, dtype=float)))
+            self._rows = []
+
+    def table(self, link_rows: Sequence[Mapping[str, Any]], *, completed: bool) -> pd.DataFrame:
+        """``summary.csv`` of the steps taken so far (columns as :func:`summary_table`)."""
+        self._flush()
+        return _summary_rows(self._stats, link_rows, completed, self._stats.t_end)
+
+
+def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]], completed: bool,
+                  t_end: float) -> pd.DataFrame:
+    """The per-UAV rows of ``summary.csv`` from the accumulated ``stats``; the verdict window
+    is the last ``criterion.window`` s before ``t_end`` (s)."""
+    criterion = stats.criterion
+    window = pd.concat(stats.window, ignore_index=True) if stats.window else pd.DataFrame(columns=list(LOG_COLUMNS))
+    window = window[window["time"].to_numpy() >= t_end - criterion.window - 1e-9]
     rows = []
     for i, acc in sorted(stats.uav.items()):
         w = window[window["uav"].to_numpy() == i]

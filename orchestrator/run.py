@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import hashlib
+import json
 import logging
 import time
 from collections.abc import Iterable, Mapping
@@ -42,19 +43,19 @@ from uavform.orchestrator.results import (
     Limits,
     RunDirectory,
     CsvStreamWriter,
+    StreamingSummary,
     TrajectoryWriter,
     Verdict,
-    read_trajectories,
-    summary_table,
     verdict,
 )
 from uavform.orchestrator.signals import deferred
 from uavform.orchestrator.scenario import Scenario
-from uavform.plant.fmu_build import build_fmu, fmu_sha256
+from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
-__all__ = ["RunOutcome", "flight_gains", "open_ground_station", "run_scenario"]
+__all__ = ["RUN_FILES", "DesignedGains", "RunOutcome", "design_gains", "flight_gains", "open_ground_station",
+           "run_scenario", "synthesis_key"]
 
 log = logging.getLogger(__name__)
 
@@ -104,28 +105,59 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def flight_gains(scenario: Scenario, graph: CommGraph) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-    """``(Kr, Kc, info)`` the UAVs fly with: synthesized (or the paper's), times ``gain_scale``."""
+#: The files of a run directory that :func:`run_scenario` can leave out (``keep``); ``run.json``
+#: and ``summary.csv`` are always written. ``TiltRotorUAV.fmu`` is the copy of the plant flown.
+RUN_FILES: tuple[str, ...] = ("trajectories.csv", "leaders.csv", "comms.csv", "nodes.csv", "tlogs", "gcs.tlog",
+                              "TiltRotorUAV.fmu")
+
+#: Gains as :func:`design_gains` gives them: ``(Kr, Kc, info)``, before ``gain_scale``.
+DesignedGains = tuple[np.ndarray, np.ndarray, dict[str, Any]]
+
+
+def design_gains(scenario: Scenario) -> DesignedGains:
+    """``(Kr, Kc, info)`` as designed for ``scenario``: synthesized on its graph and weights
+    (or the paper's), before ``synthesis.gain_scale``. Depends on :func:`synthesis_key` only."""
     if scenario.synthesis.gains == "paper":
-        Kr, Kc, info = PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
-    else:
-        result = synthesize(graph, scenario.design_weights(), solver=scenario.synthesis.solver,
-                            max_gamma=scenario.synthesis.max_gamma)
-        Kr, Kc = result.Kr, result.Kc
-        info = {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
-                "backend": result.solver, "fallback_reason": result.fallback_reason,
-                "certificate": result.certificate.as_dict()}
+        return PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
+    result = synthesize(scenario.graph, scenario.design_weights(), solver=scenario.synthesis.solver,
+                        max_gamma=scenario.synthesis.max_gamma)
+    return result.Kr, result.Kc, {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
+                                  "backend": result.solver, "fallback_reason": result.fallback_reason,
+                                  "certificate": result.certificate.as_dict()}
+
+
+def synthesis_key(scenario: Scenario) -> str:
+    """Everything :func:`design_gains` reads, as one string: the graph, the ``[synthesis]``
+    table but ``gain_scale``, and the formation's dimension. Equal keys, equal gains."""
+    spec = {k: v for k, v in _plain(scenario.synthesis).items() if k != "gain_scale"}
+    return json.dumps({"graph": _plain(scenario.graph), "synthesis": spec,
+                       "dimension": scenario.formation.dimension}, sort_keys=True)
+
+
+def flight_gains(scenario: Scenario, graph: CommGraph | None = None,
+                 designed: DesignedGains | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """``(Kr, Kc, info)`` the UAVs fly with: ``designed`` (default :func:`design_gains`),
+    times ``gain_scale``. ``graph`` is the scenario's (kept for callers that pass it)."""
+    Kr, Kc, info = design_gains(scenario) if designed is None else designed
     scale = scenario.synthesis.gain_scale
     return scale * np.asarray(Kr), scale * np.asarray(Kc), {**info, "gain_scale": scale}
 
 
 def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, realtime: bool = False,
-                 mavlink_out: tuple[str, int] | None = None, keep_partial: bool = False) -> RunOutcome:
+                 mavlink_out: tuple[str, int] | None = None, keep_partial: bool = False,
+                 designed: DesignedGains | None = None, figures: bool = True,
+                 keep: Iterable[str] = RUN_FILES, name: str | None = None, fmu: Path | None = None) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
 
     ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving the
     ground-station stream live (the packets of ``gcs.tlog``); ``keep_partial``: keep (only
     report) stale partial run directories of processes that are gone, instead of removing them.
+    For sweeps: ``designed``: the gains as designed (:func:`design_gains`, computed once for
+    many runs; ``gain_scale`` is applied here); ``figures``: draw the PNGs; ``keep``: which of
+    :data:`RUN_FILES` to write; ``name``: the run directory's name (default
+    ``<scenario>-seed<seed>``); ``fmu``: the plant FMU to fly (default: from the build cache,
+    copied into the run directory if ``keep`` has it). The summary and the verdict are computed
+    from every step of the flight, whatever ``run.log_rate`` and ``keep``.
 
     Nothing a flight produced is ever deleted. The flight streams its log into
     ``<out_root>/.<name>.partial``; once it has ended (completed, diverged or interrupted) the
@@ -135,12 +167,23 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
     error or an interrupt removes the partial directory: nothing was flown.
     """
+    keep = frozenset(keep)
+    if unknown := sorted(keep - set(RUN_FILES)):
+        raise ValueError(f"keep: unknown run files {unknown} (allowed: {', '.join(RUN_FILES)})")
+    if figures and not {"trajectories.csv", "leaders.csv"} <= keep:
+        raise ValueError("figures need trajectories.csv and leaders.csv in keep")
     graph = scenario.graph
-    run_dir = RunDirectory(out_root, f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
+    run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
     try:
-        Kr, Kc, gains_info = flight_gains(scenario, graph)
-        fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
-        network = CommsNetwork(**scenario.network_kwargs(), tlog_dir=run_dir.path / "tlogs")
+        Kr, Kc, gains_info = flight_gains(scenario, graph, designed)
+        if fmu is not None:
+            fmu_path = Path(fmu)
+        elif "TiltRotorUAV.fmu" in keep:
+            fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
+        else:
+            fmu_path = cached_fmu(tiltrotor_spec())
+        network = CommsNetwork(**scenario.network_kwargs(),
+                               tlog_dir=run_dir.path / "tlogs" if "tlogs" in keep else None)
     except BaseException:
         run_dir.abandon()
         raise
@@ -148,7 +191,19 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     n = scenario.formation.dimension
     sat = scenario.saturation
     plant_parameters = scenario.plant_parameters()
-    writer = TrajectoryWriter(run_dir.path / "trajectories.csv")
+    criterion = Criterion.of(scenario.run)
+    statistics = StreamingSummary(dimension=n, criterion=criterion,
+                                  limits=Limits(force=sat.propeller_force, tilt=plant_parameters["tilt_ref_limit"]))
+    writer = TrajectoryWriter(run_dir.path / "trajectories.csv") if "trajectories.csv" in keep else None
+    every = scenario.run.log_every
+    steps_seen = [0]
+
+    def log_sink(rows: list[list[float]]) -> None:
+        statistics(rows)
+        if writer is not None and steps_seen[0] % every == 0:
+            writer(rows)
+        steps_seen[0] += 1
+
     bar = None
     ground = None
     flight, records, flight_wall = None, None, float("nan")
@@ -159,8 +214,9 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             bar = tqdm(total=int(round(scenario.run.duration / scenario.run.step)), unit="step",
                        desc=f"{scenario.name}", leave=False)
         pacer = WallClockPacer() if realtime else None
-        ground = open_ground_station(run_dir.path / "gcs.tlog", range(1, graph.N + 1), mavlink_out,
-                                     origin=DEFAULT_ORIGIN)
+        if "gcs.tlog" in keep or mavlink_out:
+            ground = open_ground_station(run_dir.path / "gcs.tlog" if "gcs.tlog" in keep else None,
+                                         range(1, graph.N + 1), mavlink_out, origin=DEFAULT_ORIGIN)
 
         def after_step(t: float) -> None:
             if bar is not None:
@@ -168,18 +224,19 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             if pacer is not None:
                 pacer(t + scenario.run.step)
 
-        with ExtractedFMU(fmu_path) as fmu, network as net:
+        with ExtractedFMU(fmu_path) as plant_fmu, network as net:
             started = time.perf_counter()
-            flight = fly(fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
+            flight = fly(plant_fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
                          duration=scenario.run.duration, step=scenario.run.step,
                          altitude=scenario.run.altitude, plant_parameters=plant_parameters,
                          max_distance=scenario.run.max_distance, on_step=after_step,
-                         mirror=ground.publish, log_sink=writer)
+                         mirror=ground.publish if ground is not None else None, log_sink=log_sink)
             flight_wall = time.perf_counter() - started
             records = net.records()
     except BaseException:
         if flight is None:  # failed or interrupted before the flight loop ran: nothing to keep
-            writer.discard()
+            if writer is not None:
+                writer.discard()
             run_dir.abandon()
             raise
         # Interrupted just after the flight (taking the records, closing sockets and files):
@@ -207,9 +264,14 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         "versions": versions(),
         "git": source_revision(),
     }
-    pending = ["leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "figures"]
+    omitted = [f for f in RUN_FILES if f not in keep] + ([] if figures else ["figures"])
+    if omitted:
+        meta["files_omitted"] = omitted
+    pending = [f for f in ("leaders.csv", "comms.csv", "nodes.csv", "summary.csv", "figures")
+               if f in keep or f == "summary.csv" or (f == "figures" and figures)]
     with deferred():  # the flight's data is safe before anything else is attempted
-        writer.close()
+        if writer is not None:
+            writer.close()
         run_dir.write_json("run.json", {**meta, "files_missing": pending})
         path = run_dir.finish()
     summary, judged = None, None
@@ -217,23 +279,24 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         if records is None:
             raise KeyboardInterrupt("the network's records were lost to an interrupt")
         link_rows = records.link_rows()
-        _write_leaders(path / "leaders.csv", plan, n, scenario.run.altitude, scenario.run.step, flight.steps_logged)
-        pending.remove("leaders.csv")
-        run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
-        pending.remove("comms.csv")
-        run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
-        pending.remove("nodes.csv")
-        criterion = Criterion.of(scenario.run)
-        t_end, chunks = read_trajectories(path / "trajectories.csv")
-        summary = summary_table(chunks, link_rows, dimension=n, criterion=criterion, t_end=t_end,
-                                limits=Limits(force=sat.propeller_force, tilt=plant_parameters["tilt_ref_limit"]),
-                                completed=flight.status == "completed")
+        if "leaders.csv" in pending:
+            _write_leaders(path / "leaders.csv", plan, n, scenario.run.altitude, scenario.run.step,
+                           flight.steps_logged, every)
+            pending.remove("leaders.csv")
+        if "comms.csv" in pending:
+            run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
+            pending.remove("comms.csv")
+        if "nodes.csv" in pending:
+            run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
+            pending.remove("nodes.csv")
+        summary = statistics.table(link_rows, completed=flight.status == "completed")
         judged = verdict(summary, flight.status, flight.message, criterion)
         run_dir.write_csv("summary.csv", summary)
         pending.remove("summary.csv")
         meta["verdict"] = judged.as_dict()
-        plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
-        pending.remove("figures")
+        if "figures" in pending:
+            plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
+            pending.remove("figures")
     except KeyboardInterrupt:
         log.warning("%s: interrupted while writing the results; not written: %s", path, ", ".join(pending))
     finally:
@@ -243,14 +306,16 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     return RunOutcome(path, flight.status, flight.message, summary, judged, tuple(pending))
 
 
-def open_ground_station(path: Path, uav_ids: Iterable[int], mavlink_out: tuple[str, int] | None,
+def open_ground_station(path: Path | None, uav_ids: Iterable[int], mavlink_out: tuple[str, int] | None,
                         origin: GeoOrigin = DEFAULT_ORIGIN) -> GroundStationStream:
-    """The ground-station stream of a run around ``origin``: to the new ``.tlog`` ``path`` and,
-    with ``mavlink_out`` = (host, port), live to that UDP address, the same packets in the
-    same order (:mod:`uavform.comms.ground_station`). ValueError for a bad destination."""
+    """The ground-station stream of a run around ``origin``: to the new ``.tlog`` ``path`` (None:
+    no file) and, with ``mavlink_out`` = (host, port), live to that UDP address, the same
+    packets in the same order (:mod:`uavform.comms.ground_station`). ValueError for a bad
+    destination."""
     sinks: list[PacketSink] = [MavlinkMirror(*mavlink_out)] if mavlink_out else []
     try:
-        sinks.insert(0, TlogWriter(path))
+        if path is not None:
+            sinks.insert(0, TlogWriter(path))
         return GroundStationStream(uav_ids, sinks, origin=origin)
     except BaseException:
         for sink in sinks:
@@ -258,15 +323,17 @@ def open_ground_station(path: Path, uav_ids: Iterable[int], mavlink_out: tuple[s
         raise
 
 
-def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, step: float, steps: int) -> None:
-    """``leaders.csv``: every virtual leader's reference at the logged times ``k step`` (for
-    n = 2 at the altitude reference, with no vertical speed), streamed."""
+def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, step: float, steps: int,
+                   every: int = 1) -> None:
+    """``leaders.csv``: every virtual leader's reference at the logged times ``k step`` (k of
+    the ``steps`` flown, every ``every``-th; for n = 2 at the altitude reference, with no
+    vertical speed), streamed."""
     writer = CsvStreamWriter(path, LEADER_COLUMNS, ("leader",))
     try:
         for number, leader in enumerate(plan.leaders, start=1):
-            for first in range(0, steps, 10_000):
+            for first in range(0, steps, 10_000 * every):
                 rows = []
-                for k in range(first, min(first + 10_000, steps)):
+                for k in range(first, min(first + 10_000 * every, steps), every):
                     t = k * step
                     p, v = leader.state(t)
                     if n == 2:

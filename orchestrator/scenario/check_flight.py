@@ -44,6 +44,16 @@ def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
         raise c.fail("run.duration", f"must be a whole number of run.step ({step:g} s): "
                                      f"{duration:g} s is {steps:.4g} steps (the flight "
                                      f"would stop short); the nearest are {nearest}")
+    log_rate = raw.get("log_rate")
+    if log_rate is not None:
+        every = 1.0 / (log_rate * step) if log_rate > 0 else math.inf
+        if not (math.isfinite(every) and every >= 1.0 - WHOLE_STEPS_RTOL
+                and abs(every - round(every)) <= WHOLE_STEPS_RTOL * every):
+            step_rate = 1.0 / step
+            raise c.fail("run.log_rate", f"must be > 0 and divide the step rate 1 / run.step = "
+                                         f"{step_rate:g} Hz into a whole number of steps (e.g. "
+                                         f"{step_rate:g}, {step_rate / 2:g}, {step_rate / 10:g} Hz), "
+                                         f"got {log_rate!r}")
     positions = raw.get("initial_positions")
     if positions is not None:
         c.per_uav(positions, "run.initial_positions", n_uavs)

@@ -100,6 +100,13 @@ class RunSpec:
     verdict_window: float
     tolerance: float
     oscillation_tolerance: float
+    log_rate: float | None = None
+    """Hz, rate of the logged trajectory rows (None: every step)."""
+
+    @property
+    def log_every(self) -> int:
+        """Steps between two logged rows: round(1 / (log_rate * step)) (1: every step)."""
+        return 1 if self.log_rate is None else max(1, int(round(1.0 / (self.log_rate * self.step))))
 
 
 

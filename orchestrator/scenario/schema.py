@@ -307,6 +307,12 @@ SCHEMA: tuple[KeySpec, ...] = (
             allowed=f"in [{bound(MIN_STEP)}, {bound(MAX_STEP)}], <= duration; at most "
                     f"{bound(MAX_STEPS)} steps (duration / step)",
             doc="Communication step of the master (publish, deliver, control, step every FMU)."),
+    KeySpec("run.log_rate", Kind.NUMBER, None, unit="Hz",
+            allowed="> 0, <= 1 / run.step; 1 / (log_rate * run.step) a whole number of steps",
+            default_text="absent: every step",
+            doc="Rate of the rows of trajectories.csv (and leaders.csv): every k-th step is logged, "
+                "k = 1 / (log_rate * run.step), from t = 0. The summary and the verdict are "
+                "computed from every step whatever the rate."),
     KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed=f"> 0, <= {bound(MAX_ALTITUDE)}",
             maximum=MAX_ALTITUDE,
             doc="n = 2: altitude reference z_ref of every UAV (ENU up), held by the plant's "

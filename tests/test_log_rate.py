@@ -1,0 +1,54 @@
+"""``run.log_rate``: the trajectory is logged every k-th step, the metrics still use every step."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+import pytest
+
+from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.scenario import ScenarioError, load_scenario
+
+SHORT = {"run.duration": "2", "run.verdict_window": "1", "run.tolerance": "5"}
+
+
+def test_log_rate_decimates_the_files_not_the_metrics(tmp_path) -> None:
+    full = run_scenario(load_scenario(None, SHORT), tmp_path / "full", figures=False)
+    thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10"}), tmp_path / "thin", figures=False)
+    rows_full = pd.read_csv(full.path / "trajectories.csv")
+    rows_thin = pd.read_csv(thin.path / "trajectories.csv")
+    assert sorted(rows_full["time"].unique())[:3] == pytest.approx([0.0, 0.01, 0.02])
+    times = sorted(rows_thin["time"].unique())
+    assert times == pytest.approx([0.1 * k for k in range(21)])  # 10 Hz from t = 0 to 2 s
+    # the decimated rows are exactly the full log's rows at those times
+    same = rows_full[rows_full["time"].round(6).isin([round(t, 6) for t in times])].reset_index(drop=True)
+    pd.testing.assert_frame_equal(same, rows_thin)
+    leaders = pd.read_csv(thin.path / "leaders.csv")
+    assert sorted(leaders["time"].unique()) == pytest.approx(times)
+    # metrics and verdict from every step: identical whatever the rate
+    assert (full.path / "summary.csv").read_bytes() == (thin.path / "summary.csv").read_bytes()
+    verdicts = [json.loads((o.path / "run.json").read_text())["verdict"] for o in (full, thin)]
+    assert verdicts[0] == verdicts[1]
+
+
+def test_a_decimated_summary_differs_from_one_of_the_decimated_file(tmp_path) -> None:
+    """The summary is not recomputed from the 10 Hz file: its settling time has 10 ms
+    resolution, which a 10 Hz log cannot give."""
+    thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10", "run.tolerance": "2.2"}),
+                        tmp_path, figures=False)
+    settle = pd.read_csv(thin.path / "summary.csv")["settling_time"].dropna()
+    assert not settle.empty
+    assert any(abs(s * 10 - round(s * 10)) > 1e-6 for s in settle), settle.tolist()
+
+
+@pytest.mark.parametrize("value", ["3", "0", "-10", "200", "1000"])
+def test_log_rate_must_divide_the_step_rate(value: str) -> None:
+    with pytest.raises(ScenarioError, match=r"run\.log_rate .*divide the step rate 1 / run\.step = 100 Hz"):
+        load_scenario(None, {"run.log_rate": value})
+
+
+def test_log_rate_default_logs_every_step() -> None:
+    s = load_scenario(None)
+    assert s.run.log_rate is None and s.run.log_every == 1
+    assert load_scenario(None, {"run.log_rate": "25"}).run.log_every == 4
