@@ -5,7 +5,7 @@ designs (or, with ``--gains paper``, evaluates) the formation gains of Theorem 1
 scenario (default: the paper's, the bundled ``paper``).
 
 ``uavform run [SCENARIO] [--set KEY=VALUE ...] [--out DIR] [--realtime] [--mavlink-out HOST:PORT]
-[--quiet]`` flies a scenario into a new run directory and prints a summary table and one line
+[--quiet] [--no-figures]`` flies a scenario into a new run directory and prints a summary table and one line
 with how the flight ended and its verdict (``completed, converged: <dir>`` or
 ``<status>, NOT converged (<reason>): <dir>``).
 
@@ -105,6 +105,7 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="send the ground-station stream (gcs.tlog: every UAV's HEARTBEAT, origin, home, "
                      "positions and attitude) live to this UDP address")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table (the bar draws only when stderr is a terminal)")
+    run.add_argument("--no-figures", action="store_true", help="do not draw the four PNG figures (faster)")
     run.add_argument("--keep-partial", action="store_true",
                      help="keep stale partial run directories left by processes that are gone "
                      "(by default they are reported and removed)")
@@ -297,7 +298,7 @@ def _run(args: argparse.Namespace) -> int:
             return _fail(str(exc), EXIT_USAGE)
     try:
         outcome = run_scenario(scenario, out_root, progress=not args.quiet and sys.stderr.isatty(), realtime=args.realtime,
-                               mavlink_out=mavlink_out, keep_partial=args.keep_partial)
+                               mavlink_out=mavlink_out, keep_partial=args.keep_partial, figures=not args.no_figures)
     except InfeasibleSynthesis as exc:
         return _fail(f"{scenario.name}: {exc}", EXIT_USAGE)
     except RunDirectoryError as exc:
