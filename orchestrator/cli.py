@@ -9,6 +9,10 @@ scenario (default: the paper's, the bundled ``paper``).
 with how the flight ended and its verdict (``completed, converged: <dir>`` or
 ``<status>, NOT converged (<reason>): <dir>``).
 
+``uavform sweep [SCENARIO] --grid KEY=V1,V2,... [--zip ...] [--file SWEEP.toml] [--seeds K |
+--seed-list ...] [--workers W | --dask ADDRESS|local] [--out DIR] [--keep-runs] [--name LABEL]``
+flies the points of a grid (docs/sweeps.md) and prints one line with the runs done by outcome.
+
 ``uavform scenarios`` lists the bundled scenarios (name and description), ``uavform scenarios
 show NAME`` prints one, ``uavform init NAME [--from SCENARIO]`` writes an editable copy ``NAME.toml``
 of one (default: the paper's) into the current directory, never overwriting a file. Wherever a
@@ -110,6 +114,42 @@ def _build_parser() -> argparse.ArgumentParser:
                      help="keep stale partial run directories left by processes that are gone "
                      "(by default they are reported and removed)")
     run.set_defaults(handler=_run)
+
+    sweep = add(
+        "sweep", help="fly a scenario over a grid of keys and seeds, on local workers or a Dask cluster",
+        description="Run the cartesian product of the grids (times the seeds), each point a full "
+        "co-simulation as 'uavform run' flies it, and write summary.csv (one row per run), "
+        "timings.csv and sweep.json (docs/sweeps.md). Every point is validated before any run "
+        "starts. The same command with the same --out resumes an interrupted sweep. Exit code 0 "
+        "when every run has its row, 1 when a run failed, 130/143 when interrupted, 2 on bad input.",
+    )
+    sweep.add_argument("scenario", nargs="?", default=None,
+                       help="scenario TOML file or bundled scenario name (default: the paper's)")
+    sweep.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="one axis: a scenario key and its values (TOML literals, as for run --set), "
+                       "e.g. --grid comms.default.delay=0,0.05,0.1; several --grid multiply")
+    sweep.add_argument("--zip", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="keys varied together: all --zip options form one axis (as many values each)")
+    sweep.add_argument("--file", default=None, metavar="SWEEP.toml",
+                       help="a sweep file with a [sweep] table (grid, zip, seeds) instead of --grid/--zip")
+    seeds = sweep.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", type=int, default=None, metavar="K", help="seeds 0..K-1 for every point")
+    seeds.add_argument("--seed-list", default=None, metavar="S1,S2,...", help="these seeds for every point")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="local worker processes (default: the number of cores)")
+    where.add_argument("--dask", default=None, metavar="ADDRESS|local",
+                       help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
+                       "LocalCluster of W workers (needs uavform[cluster])")
+    sweep.add_argument("--out", default=None, metavar="DIR",
+                       help="the sweep directory, or its parent (default: a new results/<label>); "
+                       "an existing sweep there is resumed")
+    sweep.add_argument("--keep-runs", action="store_true",
+                       help="keep every run's full directory (CSV files, tlogs; figures are never drawn)")
+    sweep.add_argument("--name", default=None, metavar="LABEL",
+                       help="the sweep's label (default: <scenario name>-sweep)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar (drawn only when stderr is a terminal)")
+    sweep.set_defaults(handler=_sweep)
 
     scen = add(
         "scenarios", help="list the bundled scenarios, or print one (scenarios show NAME)",
@@ -317,6 +357,39 @@ def _run(args: argparse.Namespace) -> int:
     if outcome.status == "interrupted" or outcome.files_missing:
         return signals.exit_code(EXIT_INTERRUPTED)
     return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from uavform.orchestrator import signals
+    from uavform.orchestrator.results import RunDirectoryError
+    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
+    from uavform.orchestrator.sweep import SweepError, plan_sweep, run_sweep
+    from uavform.orchestrator.sweep_spec import SweepSpecError, sweep_spec
+    from uavform.plant.fmu_build import BuildHostError, FmuBuildError
+
+    if args.dask is not None and args.workers is not None:  # pragma: no cover - argparse refuses it
+        return _fail("--workers and --dask are alternatives", EXIT_USAGE)
+    workers = args.workers
+    if args.dask is not None and args.dask != "local":
+        workers = None
+    try:
+        source = resolve_scenario(args.scenario)
+        spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,
+                          default_seed=load_scenario(source).seed)
+        plan = plan_sweep(source, spec, out=args.out, label=args.name, workers=workers, dask=args.dask,
+                          keep_runs=args.keep_runs)
+    except (ScenarioError, SweepSpecError, SweepError) as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    try:
+        result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
+    except (SweepError, RunDirectoryError, BuildHostError) as exc:
+        return _fail(str(exc), EXIT_USAGE)
+    except FmuBuildError as exc:
+        return _fail(str(exc), EXIT_FAILED)
+    print(result.line)
+    if result.interrupted:
+        return signals.exit_code(EXIT_INTERRUPTED)
+    return EXIT_FAILED if result.statuses.get("failed") else EXIT_OK
 
 
 def _scenarios(args: argparse.Namespace) -> int:

@@ -54,7 +54,7 @@ from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
-__all__ = ["RUN_FILES", "DesignedGains", "RunOutcome", "design_gains", "flight_gains", "open_ground_station",
+__all__ = ["RUN_FILES", "DesignedGains", "RunOutcome", "design_gains", "flight_gains", "open_ground_station", "plain_data",
            "run_scenario", "synthesis_key"]
 
 log = logging.getLogger(__name__)
@@ -84,16 +84,16 @@ class RunOutcome:
         return f"{self.status}, {judged}{missing}: {self.path}"
 
 
-def _plain(value: Any) -> Any:
+def plain_data(value: Any) -> Any:
     """JSON-ready form of scenario values; the signing key is never written in clear."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return {f.name: plain_data(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, bytes):
         return {"sha256": hashlib.sha256(value).hexdigest()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain_data(v) for v in value]
     if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain_data(v) for k, v in value.items()}
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, enum.Enum):
@@ -101,7 +101,7 @@ def _plain(value: Any) -> Any:
     if isinstance(value, Path):
         return str(value)
     if isinstance(value, CommGraph):  # as in the scenario file's [graph]
-        return {"uavs": value.n_uavs, "theta": [int(t) for t in value.theta], "edges": _plain(value.edges)}
+        return {"uavs": value.n_uavs, "theta": [int(t) for t in value.theta], "edges": plain_data(value.edges)}
     return value
 
 
@@ -129,8 +129,8 @@ def design_gains(scenario: Scenario) -> DesignedGains:
 def synthesis_key(scenario: Scenario) -> str:
     """Everything :func:`design_gains` reads, as one string: the graph, the ``[synthesis]``
     table but ``gain_scale``, and the formation's dimension. Equal keys, equal gains."""
-    spec = {k: v for k, v in _plain(scenario.synthesis).items() if k != "gain_scale"}
-    return json.dumps({"graph": _plain(scenario.graph), "synthesis": spec,
+    spec = {k: v for k, v in plain_data(scenario.synthesis).items() if k != "gain_scale"}
+    return json.dumps({"graph": plain_data(scenario.graph), "synthesis": spec,
                        "dimension": scenario.formation.dimension}, sort_keys=True)
 
 
@@ -249,7 +249,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             ground.close()
 
     meta: dict[str, Any] = {
-        "scenario": _plain(scenario),
+        "scenario": plain_data(scenario),
         "seed": scenario.seed,
         "gains": {"Kr": np.asarray(Kr).tolist(), "Kc": np.asarray(Kc).tolist(), **gains_info},
         "fmu_sha256": fmu_sha256(fmu_path),
