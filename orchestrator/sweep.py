@@ -50,7 +50,7 @@ WORK_DIR = ".work"
 #: Written into each run directory last: the run's wall time and its worker.
 TIMING_FILE = "timing.json"
 #: How long ``--dask ADDRESS`` may take to connect (s).
-DASK_CONNECT_TIMEOUT = 5.0
+DASK_CONNECT_TIMEOUT = 3.0
 TIMING_COLUMNS = ("run", "wall_seconds", "flight_wall_seconds", "worker")
 
 
@@ -105,10 +105,11 @@ class SweepResult:
 
     @property
     def line(self) -> str:
-        """One line: ``75 of 75 runs: 60 converged, 10 not converged, 4 diverged, 1 failed: <dir>``."""
+        """One line: ``75 of 75 runs: 60 converged, 10 not converged, 4 diverged, 1 failed: <dir>``
+        (not converged: completed, but not by the verdict)."""
         c = dict(self.statuses)
-        parts = [f"{self.converged} converged", f"{self.done - self.converged - c.get('failed', 0)} not converged"]
-        parts += [f"{c[s]} {s}" for s in ("diverged", "failed") if c.get(s)]
+        parts = [f"{self.converged} converged", f"{c.get('completed', 0) - self.converged} not converged"]
+        parts += [f"{c[s]} {s}" for s in ("diverged", "interrupted", "failed") if c.get(s)]
         head = f"{self.done} of {self.runs} runs" + (" (interrupted; rerun the same command to resume)"
                                                       if self.interrupted else "")
         return f"{head}: {', '.join(parts)}: {self.directory}"
@@ -453,6 +454,9 @@ def run_sweep(plan: SweepPlan, *, progress: bool = False,
         finally:
             if bar is not None:
                 bar.close()
+            for point in todo:  # finished by a worker, not yet collected (an interrupt came first)
+                if point.run not in tables.rows and (runs_dir / f"{point.run:05d}").is_dir():
+                    tables.add(point)
             tables.write()
             if plan.client is not None:
                 plan.client.close()

@@ -1,0 +1,116 @@
+"""Sweeps flown for real (short flights): the same summary.csv on 1 or 2 local workers and on
+a Dask LocalCluster, resume after an interrupt, a failed run as a row."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from uavform.orchestrator.sweep_format import sweep_columns
+
+# 4 runs of 1 s with the paper's gains (no synthesis): 2 delays x 2 seeds.
+GRID = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--grid", 'synthesis.gains="paper"',
+        "--seeds", "2", "--quiet"]
+
+
+def _sweep(cli, out: Path, *extra: str) -> Path:
+    code, stdout, err = cli("sweep", *GRID, *extra, "--out", str(out))
+    assert code == 0, err
+    assert "4 of 4 runs" in stdout
+    return out / "paper-sweep"
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory) -> Path:
+    """The 4-run sweep on one local worker."""
+    from uavform.orchestrator.cli import main
+
+    out = tmp_path_factory.mktemp("sweep1")
+    assert main(["sweep", *GRID, "--workers", "1", "--out", str(out)]) == 0
+    return out / "paper-sweep"
+
+
+def test_the_sweep_directory(reference: Path) -> None:
+    summary = pd.read_csv(reference / "summary.csv")
+    assert list(summary.columns) == sweep_columns(["comms.default.delay", "run.duration", "synthesis.gains"])
+    assert summary["run"].tolist() == [0, 1, 2, 3] and summary["seed"].tolist() == [0, 1, 0, 1]
+    assert summary["comms.default.delay"].tolist() == [0, 0, 0.05, 0.05]
+    assert (summary["status"] == "completed").all()
+    # a delay drops nothing but delivers fewer messages within the 1 s flight
+    assert (summary["messages_delivered"][2:] < summary["messages_delivered"][:2].values).all()
+    meta = json.loads((reference / "sweep.json").read_text())
+    assert meta["runs"] == 4 and meta["seeds"] == [0, 1] and meta["backend"] == "processes"
+    assert meta["axes"][0] == {"keys": ["comms.default.delay"], "values": [[0], [0.05]]}
+    assert meta["points"][3] == {"run": 3, "overrides": {"comms.default.delay": 0.05, "run.duration": 1,
+                                                         "synthesis.gains": "paper"}, "seed": 1}
+    runs = sorted(p.name for p in (reference / "runs").iterdir() if not p.name.startswith("."))
+    assert runs == ["00000", "00001", "00002", "00003"]
+    assert sorted(p.name for p in (reference / "runs" / "00002").iterdir()) == ["run.json", "summary.csv",
+                                                                                 "timing.json"]
+    timings = pd.read_csv(reference / "timings.csv")
+    assert list(timings.columns) == ["run", "wall_seconds", "flight_wall_seconds", "worker"]
+    assert (timings["wall_seconds"] > timings["flight_wall_seconds"]).all()
+
+
+def test_two_workers_and_dask_give_the_same_summary(reference: Path, cli, tmp_path) -> None:
+    two = _sweep(cli, tmp_path / "two", "--workers", "2")
+    assert (two / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+    assert len(set(pd.read_csv(two / "timings.csv")["worker"])) == 2  # both workers flew
+    dask = _sweep(cli, tmp_path / "dask", "--dask", "local")
+    assert (dask / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+    assert json.loads((dask / "sweep.json").read_text())["backend"] == "dask"
+
+
+def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, tmp_path) -> None:
+    out = tmp_path / "sw"
+    argv = [sys.executable, "-c", "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))",
+            "sweep", *GRID, "--workers", "1", "--out", str(out)]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    runs = out / "paper-sweep" / "runs"
+    deadline = time.monotonic() + 60
+    while not (runs / "00000").is_dir():
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    stdout, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted" in stdout
+    first = {p.name: (p / "run.json").stat().st_mtime_ns for p in runs.iterdir() if not p.name.startswith(".")}
+    assert 1 <= len(first) < 4, first  # stopped midway
+    partial = pd.read_csv(out / "paper-sweep" / "summary.csv")
+    assert partial["run"].tolist() == sorted(int(r) for r in first)
+    resumed = subprocess.run(proc.args, env=env, capture_output=True, text=True, timeout=120)
+    assert resumed.returncode == 0, resumed.stderr
+    after = {p.name: (p / "run.json").stat().st_mtime_ns for p in runs.iterdir() if not p.name.startswith(".")}
+    assert sorted(after) == ["00000", "00001", "00002", "00003"]
+    assert all(after[r] == t for r, t in first.items())  # no finished run was flown again
+    assert (out / "paper-sweep" / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+
+
+def test_resume_refuses_another_grid(reference: Path, cli) -> None:
+    code, _, err = cli("sweep", "--grid", "comms.default.delay=0,0.1", "--grid", "run.duration=1",
+                       "--out", str(reference))
+    assert code == 2 and "holds another sweep (the grid" in err, err
+
+
+def test_a_failed_and_a_diverged_run_are_rows(tmp_path, cli) -> None:
+    code, stdout, err = cli("sweep", "--grid", "synthesis.max_gamma=1e-6,1000", "--grid", "run.duration=1",
+                            "--grid", "run.max_distance=2,1000",
+                            "--quiet", "--workers", "2", "--out", str(tmp_path))
+    assert code == 1, err  # a run failed
+    summary = pd.read_csv(tmp_path / "paper-sweep" / "summary.csv")
+    assert summary["status"].tolist()[:2] == ["failed", "failed"]
+    assert summary["reason"][0].startswith("synthesis failed: InfeasibleSynthesis")
+    assert summary["max_rms_position_error"][:2].isna().all()
+    assert summary["status"][2] == "diverged" and "planned position" in summary["reason"][2]
+    assert summary["status"][3] == "completed"
+    assert "1 not converged, 1 diverged, 2 failed" in stdout
