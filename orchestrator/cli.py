@@ -135,10 +135,9 @@ def _build_parser() -> argparse.ArgumentParser:
     seeds = sweep.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=int, default=None, metavar="K", help="seeds 0..K-1 for every point")
     seeds.add_argument("--seed-list", default=None, metavar="S1,S2,...", help="these seeds for every point")
-    where = sweep.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, default=None, metavar="W",
-                       help="local worker processes (default: the number of cores)")
-    where.add_argument("--dask", default=None, metavar="ADDRESS|local",
+    sweep.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="local worker processes, or the workers of --dask local (default: the number of cores)")
+    sweep.add_argument("--dask", default=None, metavar="ADDRESS|local",
                        help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
                        "LocalCluster of W workers (needs uavform[cluster])")
     sweep.add_argument("--out", default=None, metavar="DIR",
@@ -367,11 +366,10 @@ def _sweep(args: argparse.Namespace) -> int:
     from uavform.orchestrator.sweep_spec import SweepSpecError, sweep_spec
     from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
-    if args.dask is not None and args.workers is not None:  # pragma: no cover - argparse refuses it
-        return _fail("--workers and --dask are alternatives", EXIT_USAGE)
+    if args.dask not in (None, "local") and args.workers is not None:
+        return _fail(f"--workers is for local workers or --dask local; the cluster at --dask {args.dask} "
+                     f"has its own workers", EXIT_USAGE)
     workers = args.workers
-    if args.dask is not None and args.dask != "local":
-        workers = None
     try:
         source = resolve_scenario(args.scenario)
         spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,

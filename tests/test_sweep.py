@@ -64,7 +64,7 @@ def test_two_workers_and_dask_give_the_same_summary(reference: Path, cli, tmp_pa
     two = _sweep(cli, tmp_path / "two", "--workers", "2")
     assert (two / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
     assert len(set(pd.read_csv(two / "timings.csv")["worker"])) == 2  # both workers flew
-    dask = _sweep(cli, tmp_path / "dask", "--dask", "local")
+    dask = _sweep(cli, tmp_path / "dask", "--dask", "local", "--workers", "2")
     assert (dask / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
     assert json.loads((dask / "sweep.json").read_text())["backend"] == "dask"
 

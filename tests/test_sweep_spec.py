@@ -93,6 +93,12 @@ def test_unreachable_dask_address(cli, tmp_path) -> None:
     assert err.count("\n") == 1 and not list(tmp_path.iterdir())
 
 
+def test_workers_with_a_dask_address(cli, tmp_path) -> None:
+    code, _, err = cli("sweep", "--grid", "run.tolerance=1", "--dask", "tcp://127.0.0.1:9", "--workers", "2",
+                       "--out", str(tmp_path))
+    assert code == 2 and "has its own workers" in err and err.count("\n") == 1, err
+
+
 def test_dask_without_the_extra(cli, tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if dask.distributed were not installed
     code, _, err = cli("sweep", "--grid", "run.tolerance=1", "--dask", "local", "--out", str(tmp_path))
