@@ -361,11 +361,11 @@ def _source_keys(source: str, cache: dict[str, dict[str, Any] | None]) -> dict[s
     """The flattened plain form of the scenario file ``source`` as it loads now (None if it
     does not), as ``run.json`` would hold it."""
     if source not in cache:
-        from uavform.orchestrator.run import _plain  # run.json's own conversion of a scenario
+        from uavform.orchestrator.run import plain_data  # run.json's own conversion of a scenario
         from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
         try:
-            cache[source] = scenario_keys(json.loads(json.dumps(_plain(load_scenario(source)))))
+            cache[source] = scenario_keys(json.loads(json.dumps(plain_data(load_scenario(source)))))
         except (ScenarioError, OSError, TypeError, ValueError) as exc:
             log.info("%s: not loadable (%s); its runs' overrides are unknown", source, exc)
             cache[source] = None
