@@ -45,7 +45,7 @@ def build_sweep_directory(root: Path, axes: list[dict], seeds: list[int], base: 
     here from REAL runs (``run_scenario`` on each point of the product of ``axes`` and
     ``seeds``) with :mod:`uavform.orchestrator.sweep_format`; and the directory holding the
     full run directories (the sweep keeps only run.json and summary.csv of each)."""
-    from uavform.orchestrator.run import _plain, run_scenario
+    from uavform.orchestrator.run import plain_data, run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
     out, flown = root / "paper-sweep", root / "flown"
@@ -71,7 +71,7 @@ def build_sweep_directory(root: Path, axes: list[dict], seeds: list[int], base: 
     table = pd.DataFrame(summary_rows, columns=sweep_columns(keys))
     table.to_csv(out / "summary.csv", index=False, float_format=FLOAT_FORMAT, lineterminator="\n")
     pd.DataFrame(timing_rows).to_csv(out / "timings.csv", index=False, lineterminator="\n")
-    base_scenario = _plain(load_scenario(None, base))
+    base_scenario = plain_data(load_scenario(None, base))
     (out / "sweep.json").write_text(json.dumps({
         "label": out.name, "scenario": json.loads(json.dumps(base_scenario)), "axes": axes, "seeds": seeds,
         "runs": len(points), "points": points, "versions": {}, "git": None, "workers": 1,
