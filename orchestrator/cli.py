@@ -125,6 +125,8 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument("scenario", nargs="?", default=None,
                        help="scenario TOML file or bundled scenario name (default: the paper's)")
+    sweep.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario key for every run (as for run), e.g. --set run.duration=30")
     sweep.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
                        help="one axis: a scenario key and its values (TOML literals, as for run --set), "
                        "e.g. --grid comms.default.delay=0,0.05,0.1; several --grid multiply")
@@ -547,12 +549,15 @@ def _sweep(args: argparse.Namespace) -> int:
         return _fail(f"--workers is for local workers or --dask local; the cluster at --dask {args.dask} "
                      f"has its own workers", EXIT_USAGE)
     workers = args.workers
+    fixed = _overrides(args.overrides)
+    if isinstance(fixed, str):
+        return _fail(fixed, EXIT_USAGE)
     try:
         source = resolve_scenario(args.scenario)
         spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,
-                          default_seed=load_scenario(source).seed)
+                          default_seed=load_scenario(source, fixed).seed)
         plan = plan_sweep(source, spec, out=args.out, label=args.name, workers=workers, dask=args.dask,
-                          keep_runs=args.keep_runs)
+                          keep_runs=args.keep_runs, fixed=fixed)
     except (ScenarioError, SweepSpecError, SweepError) as exc:
         return _fail(str(exc), EXIT_USAGE)
     try:

@@ -75,6 +75,8 @@ class SweepPlan:
     workers: int
     dask: str | None
     keep_runs: bool
+    fixed: Mapping[str, str] = field(default_factory=dict)
+    """``--set`` overrides (key -> TOML value text) applied to every point; no swept key among them."""
     client: Any = field(default=None, repr=False)
     cluster: Any = field(default=None, repr=False)
 
@@ -82,9 +84,13 @@ class SweepPlan:
     def runs_dir(self) -> Path:
         return self.directory / "runs"
 
+    def overrides_of(self, point: Point) -> dict[str, str]:
+        """Every override of ``point``'s run: the fixed ones, then its swept values."""
+        return {**self.fixed, **point.override_texts()}
+
     def description(self) -> dict[str, Any]:
         """``sweep.json``."""
-        return {"label": self.directory.name, "scenario": plain_data(self.base),
+        return {"label": self.directory.name, "scenario": plain_data(self.base), "set": dict(self.fixed),
                 "axes": [a.as_dict() for a in self.spec.axes], "seeds": list(self.spec.seeds),
                 "runs": len(self.points), "points": [p.as_dict() for p in self.points],
                 "versions": versions(), "git": source_revision(), "workers": self.workers,
@@ -153,20 +159,25 @@ def _sweep_directory(base: Scenario, out: str | Path | None, label: str | None) 
 
 
 def plan_sweep(source: Path | None, spec: SweepSpec, *, out: str | Path | None = None, label: str | None = None,
-               workers: int | None = None, dask: str | None = None, keep_runs: bool = False) -> SweepPlan:
-    """Validate every point of ``spec`` on the scenario ``source`` and prepare the sweep
+               workers: int | None = None, dask: str | None = None, keep_runs: bool = False,
+               fixed: Mapping[str, str] | None = None) -> SweepPlan:
+    """Validate every point of ``spec`` on the scenario ``source`` (with the ``fixed``
+    overrides, key -> TOML value text, applied to every point) and prepare the sweep
     directory; connect to Dask if asked. Raises :class:`SweepError` or ``ScenarioError`` (one
     line) before anything runs."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise SweepError(f"--workers: must be an integer >= 1, got {workers!r}")
     workers = workers or os.cpu_count() or 1
-    base = load_scenario(source)
+    fixed = dict(fixed or {})
+    if both := sorted(set(fixed) & {k for axis in spec.axes for k in axis.keys}):
+        raise SweepError(f"--set {both[0]}: the key is also swept; set it in one place")
+    base = load_scenario(source, fixed)
     points = spec.points
     synthesis: dict[int, str] = {}
     representative: dict[str, int] = {}
     for point in points:
         try:
-            scenario = load_scenario(source, point.override_texts())
+            scenario = load_scenario(source, {**fixed, **point.override_texts()})
         except ValueError as exc:  # ScenarioError: the scenario's own message, naming the key
             shown = ", ".join(f"{k}={toml_literal(v)}" for k, v in point.overrides.items())
             raise type(exc)(f"{exc} (sweep run {point.run}: {shown}, seed {point.seed})") from None
@@ -175,7 +186,7 @@ def plan_sweep(source: Path | None, spec: SweepSpec, *, out: str | Path | None =
         representative.setdefault(key, point.run)
     directory, resumed = _sweep_directory(base, out, label)
     plan = SweepPlan(source, base, spec, points, synthesis, representative, directory, resumed, workers, dask,
-                     keep_runs)
+                     keep_runs, fixed)
     if resumed:
         _check_resumable(plan)
     if dask is not None:
@@ -382,7 +393,7 @@ def _design(plan: SweepPlan, keys: set[str]) -> dict[str, dict[str, Any]]:
     for key in sorted(keys, key=plan.representative.__getitem__):
         point = plan.points[plan.representative[key]]
         try:
-            Kr, Kc, info = design_gains(load_scenario(plan.source, point.override_texts()))
+            Kr, Kc, info = design_gains(load_scenario(plan.source, plan.overrides_of(point)))
             designed[key] = {"designed": (np.asarray(Kr).tolist(), np.asarray(Kc).tolist(), info)}
         except Exception as exc:  # noqa: BLE001 - infeasible or failed synthesis: those runs fail
             message = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
@@ -424,7 +435,7 @@ def run_sweep(plan: SweepPlan, *, progress: bool = False,
                 designed = _design(plan, {plan.synthesis[p.run] for p in todo})
                 keep = _kept_files(plan)
                 tasks = [{"run": p.run, "source": None if plan.source is None else str(plan.source),
-                          "overrides": p.override_texts(), "runs_dir": str(runs_dir), "keep": keep,
+                          "overrides": plan.overrides_of(p), "runs_dir": str(runs_dir), "keep": keep,
                           **designed[plan.synthesis[p.run]]} for p in todo]
                 if progress:
                     from tqdm import tqdm

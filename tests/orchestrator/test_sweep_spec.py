@@ -74,6 +74,9 @@ def test_bad_specs_are_one_line_errors(grids, zips, kwargs, fragment) -> None:
     (["--grid", "comms.default.delay=0,x"], "comms.default.delay: values of mixed types"),
     (["--grid", "run.log_rate=3"], "run.log_rate"),
     (["--grid", "run.tolerance=1", "--name", "../x"], "--name: must be"),
+    (["--set", "comms.default.delay=0.1", "--grid", "comms.default.delay=0,0.2"], "--set comms.default.delay: the key is also swept"),
+    (["--set", "run.duration", "--grid", "comms.default.loss=0"], "--set expects KEY=VALUE"),
+    (["--set", "run.duraton=1", "--grid", "comms.default.loss=0"], "unknown key run.duraton"),
 ])
 def test_bad_grids_fail_before_any_run(cli, tmp_path, argv, fragment) -> None:
     code, out, err = cli("sweep", *argv, "--out", str(tmp_path / "sw"))
@@ -103,3 +106,16 @@ def test_dask_without_the_extra(cli, tmp_path, monkeypatch) -> None:
     monkeypatch.setitem(sys.modules, "distributed", None)  # as if dask.distributed were not installed
     code, _, err = cli("sweep", "--grid", "run.tolerance=1", "--dask", "local", "--out", str(tmp_path))
     assert code == 2 and "install uavform[cluster]" in err and err.count("\n") == 1, err
+
+
+def test_set_applies_to_every_point(tmp_path) -> None:
+    """--set fixes a key for the whole sweep: the base scenario and every run's overrides."""
+    from uavform.orchestrator.sweep import plan_sweep
+    from uavform.orchestrator.sweep_spec import sweep_spec
+
+    spec = sweep_spec(["comms.default.loss=0,0.1"], [], seeds=2, default_seed=0)
+    plan = plan_sweep(None, spec, out=tmp_path / "sw", fixed={"run.duration": "7", "plant.tilt_ref_bandwidth": "50"})
+    assert plan.base.run.duration == 7.0 and plan.base.plant["tilt_ref_bandwidth"] == 50.0
+    assert [plan.overrides_of(p) for p in plan.points][-1] == {"run.duration": "7", "plant.tilt_ref_bandwidth": "50",
+                                                               "comms.default.loss": "0.1", "seed": "1"}
+    assert plan.description()["set"] == {"run.duration": "7", "plant.tilt_ref_bandwidth": "50"}
