@@ -486,7 +486,14 @@ def load_sweep(path: str | Path) -> pd.DataFrame:
         raise ValueError(f"{csv_path}: seeds differ from sweep.json's points")
     frame.attrs.update(swept=swept, axes=meta["axes"], seeds=list(meta["seeds"]), runs=meta["runs"],
                        label=str(meta.get("label", path.name)), path=str(path))
+    if (path / PREDICTION_FILE).is_file():  # what the linear model predicts, drawn on the plots
+        frame.attrs["prediction"] = _read_json(path / PREDICTION_FILE)
     return frame
+
+
+#: A sweep's prediction (``uavform margin`` of its base scenario, when a delay is swept):
+#: ``{"margin_s": {label: s}, "lag_per_s": m/s}``, written by ``uavform sweep``.
+PREDICTION_FILE = "prediction.json"
 
 
 def _as_sweep(sweep: pd.DataFrame | str | Path) -> pd.DataFrame:

@@ -231,9 +231,12 @@ def plot_sweep(sweep: pd.DataFrame | str | Path, out_dir: str | Path | None = No
     ``heatmap_<metric>.png`` of :data:`HEATMAP_METRICS` over the first two (the first key of
     each; further axes aggregated); for each varying axis, ``<metric>_vs_<key>.png`` of
     :data:`LINE_METRICS` (a line per combination of the other axes' values up to
-    :data:`MAX_LINES`, else aggregated). ``prediction``: see :class:`Prediction`."""
+    :data:`MAX_LINES`, else aggregated). ``prediction``: see :class:`Prediction` (default: the
+    sweep's ``prediction.json``, if it has one)."""
     frame = sweep if isinstance(sweep, pd.DataFrame) else load_sweep(sweep)
     out = Path(out_dir if out_dir is not None else frame.attrs["path"])
+    if prediction is None:
+        prediction = frame.attrs.get("prediction")  # the sweep's prediction.json, if any
     predicted = None if prediction is None else Prediction.of(prediction)
     if frame.empty:
         log.warning("%s: no finished run to plot", out)

@@ -541,7 +541,7 @@ def _sweep(args: argparse.Namespace) -> int:
     from uavform.orchestrator import signals
     from uavform.orchestrator.results import RunDirectoryError
     from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
-    from uavform.orchestrator.sweep import SweepError, plan_sweep, run_sweep
+    from uavform.orchestrator.sweep import SweepError, plan_sweep, run_sweep, sweep_figures
     from uavform.orchestrator.sweep_spec import SweepSpecError, sweep_spec
     from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
@@ -566,6 +566,11 @@ def _sweep(args: argparse.Namespace) -> int:
         return _fail(str(exc), EXIT_USAGE)
     except FmuBuildError as exc:
         return _fail(str(exc), EXIT_FAILED)
+    if not result.interrupted and result.done:
+        try:
+            sweep_figures(plan)
+        except (OSError, ValueError) as exc:
+            logging.getLogger(__name__).warning("%s: figures not written: %s", plan.directory, exc)
     print(result.line)
     if result.interrupted:
         return signals.exit_code(EXIT_INTERRUPTED)

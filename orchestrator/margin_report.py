@@ -104,6 +104,14 @@ class MarginReport:
         """|lag| per UAV, m per s of delay."""
         return np.linalg.norm(self.lag, axis=1)
 
+    def prediction(self) -> dict[str, Any]:
+        """What a plot against a delay draws (``analysis_plots.Prediction``): the finite margins
+        by plant response (s; a delay-independent response has none to draw) and the worst
+        UAV's steady lag per second of delay (m/s)."""
+        margins = {f"{m.response} plant": float(m.margin) for m in self.margins
+                   if m.margin is not None and np.isfinite(m.margin)}
+        return {"margin_s": margins, "lag_per_s": float(self.lag_magnitude().max())}
+
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON form (one object)."""
         return {

@@ -41,7 +41,7 @@ from uavform.orchestrator.scenario.schema import NAME, NAME_RULE
 from uavform.orchestrator.sweep_format import failed_row, sweep_columns, sweep_row
 from uavform.orchestrator.sweep_spec import Point, SweepSpec
 
-__all__ = ["SweepError", "SweepPlan", "SweepResult", "execute_run", "plan_sweep", "run_sweep"]
+__all__ = ["SweepError", "SweepPlan", "SweepResult", "execute_run", "plan_sweep", "run_sweep", "sweep_figures"]
 
 log = logging.getLogger(__name__)
 
@@ -522,3 +522,27 @@ def _run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callabl
     except BaseException:
         client.cancel(futures, force=True)
         raise
+
+
+def sweep_figures(plan: SweepPlan) -> list[Path]:
+    """The sweep's figures (``analysis_plots.plot_sweep``), after it ran. When a delay is swept
+    (a key whose last part is ``delay``), first the prediction for the scenario of its first
+    point, the delay margins of the ideal and the measured plant and the steady lag per second
+    of delay (``uavform margin``), into ``prediction.json``, so that the figures draw it in.
+    Link impairments do not enter the prediction; another swept key that does (gains, the
+    plant) is taken at its first value. A prediction that cannot be made (e.g. an infeasible
+    synthesis) is logged and left out."""
+    from uavform.orchestrator.analysis import PREDICTION_FILE
+    from uavform.orchestrator.analysis_plots import plot_sweep
+    from uavform.orchestrator.margin_report import margin_report
+
+    if any(key.split(".")[-1] == "delay" for axis in plan.spec.axes for key in axis.keys):
+        try:
+            first = load_scenario(plan.source, plan.overrides_of(plan.points[0]))
+            report = margin_report(first, ("ideal", "measured"))
+        except Exception as exc:  # noqa: BLE001 - the figures do without the prediction
+            log.warning("%s: no delay prediction for the figures: %s", plan.directory, exc)
+        else:
+            _atomic_write(plan.directory / PREDICTION_FILE,
+                          json.dumps(report.prediction(), indent=2, sort_keys=True) + "\n")
+    return plot_sweep(plan.directory)

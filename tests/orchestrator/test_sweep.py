@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -55,6 +56,10 @@ def test_the_sweep_directory(reference: Path) -> None:
     assert runs == ["00000", "00001", "00002", "00003"]
     assert sorted(p.name for p in (reference / "runs" / "00002").iterdir()) == ["run.json", "summary.csv",
                                                                                  "timing.json"]
+    # a delay is swept: the prediction of `uavform margin` (paper gains: delay-independent) and the figures
+    prediction = json.loads((reference / "prediction.json").read_text())
+    assert prediction["margin_s"] == {} and prediction["lag_per_s"] == pytest.approx(2.392 * np.hypot(1.0, 0.2), rel=5e-3)
+    assert (reference / "max_position_error_window_vs_comms.default.delay.png").is_file()
     timings = pd.read_csv(reference / "timings.csv")
     assert list(timings.columns) == ["run", "wall_seconds", "flight_wall_seconds", "worker"]
     assert (timings["wall_seconds"] > timings["flight_wall_seconds"]).all()
