@@ -37,7 +37,7 @@ log = logging.getLogger(__name__)
 #: Heatmaps of a sweep (over two swept keys): ``heatmap_<metric>.png``.
 HEATMAP_METRICS = ("max_rms_position_error", "non_convergence_rate")
 #: Metrics drawn against each swept key: ``<metric>_vs_<key>.png``.
-LINE_METRICS = ("max_rms_position_error", "max_position_error_window")
+LINE_METRICS = ("max_rms_position_error", "max_position_error_window", "max_command_std_window")
 #: The steady lag is drawn on this metric's plot (the error over the verdict window).
 LAG_METRIC = "max_position_error_window"
 #: Against one key, the other keys' combinations get a line each up to this many; beyond, aggregated.
@@ -50,6 +50,7 @@ MAX_COMPARE_STEPS = 2_000
 LABELS = {
     "max_rms_position_error": "RMS position error, worst UAV [m]",
     "max_position_error_window": "max position error over the window, worst UAV [m]",
+    "max_command_std_window": "command std over the window (oscillation), worst UAV [m/s^2]",
     "non_convergence_rate": "non-convergence rate",
 }
 

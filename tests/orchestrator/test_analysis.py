@@ -230,7 +230,8 @@ def test_the_prediction_is_drawn_against_a_delay(sweep_dir, tmp_path) -> None:
     # drawn on the plots against the delay and on the heatmaps (delay on x); not against the loss
     assert changed == {"heatmap_max_rms_position_error.png", "heatmap_non_convergence_rate.png",
                        "max_rms_position_error_vs_comms.default.delay.png",
-                       "max_position_error_window_vs_comms.default.delay.png"}
+                       "max_position_error_window_vs_comms.default.delay.png",
+                       "max_command_std_window_vs_comms.default.delay.png"}
 
 
 @pytest.mark.parametrize("value, needle", [
