@@ -8,8 +8,18 @@ followers receive from their head), one virtual leader per group at the paper's 
 (1.0, 0.2) m/s, leaders 7 m apart in x, offsets head (0, 0), followers (-1, -1) and (1, -1),
 initial positions = planned position at t = 0 shifted by (-2, +0.5) m. Their gains are
 synthesized once on the generated graph (clarabel), or the N = 6 gains are reused if that fails.
-Links are ideal, signing on, seed 0. Only `fly` is timed (FMU build, synthesis and network set-up
-are not); `fly`'s own timers split the wall time into plant, controllers, links and logging.
+Links are ideal, signing on, seed 0. The flight is fed as `uavform run` feeds it: per-receiver
+tlogs, the ground-station stream to gcs.tlog, and the log rows to the streaming summary and a
+trajectories.csv writer (all in a temporary directory). Only `fly` is timed (FMU build,
+synthesis and network set-up are not); `fly`'s own timers split the wall time into plant,
+controllers, links, logging and ground (the ground-station stream).
+
+In the same process and run, before each flight, a bare loop steps the same FMU with the same
+parameters, one instance per UAV, over the same steps, doing only what the plant phase must:
+set the commanded inputs, step, read the logged outputs (through `PlantInstance`, the layer the
+master uses). The ratio flight / bare is target 1 (at most 2.5); the cost per UAV per simulated
+second at the largest N against that at N = 6 is target 2 (at most 1.2, and the largest N
+faster than real time).
 """
 
 from __future__ import annotations
@@ -19,18 +29,22 @@ import tempfile
 import time
 from pathlib import Path
 
+from uavform.comms.ground_station import GroundStationStream
 from uavform.comms.network import CommsNetwork
+from uavform.comms.tlog import TlogWriter
 from uavform.controller.graph import formation_graph
 from uavform.controller.law import FormationPlan, LeaderPlan
 from uavform.controller.synthesis import synthesize
+from uavform.orchestrator.columns import COMMANDS, PLANT_OUTPUTS
 from uavform.orchestrator.master import fly
+from uavform.orchestrator.results import Criterion, Limits, StreamingSummary, TrajectoryWriter
 from uavform.orchestrator.run import flight_gains
 from uavform.orchestrator.scenario import load_scenario
 from uavform.plant.fmu_build import build_fmu
-from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
-PHASES = ("plant", "controllers", "links", "logging")
+PHASES = ("plant", "controllers", "links", "logging", "ground")
 GROUP = 3
 VELOCITY = (1.0, 0.2)
 SPACING = 7.0
@@ -68,15 +82,60 @@ def generated_case(n, fallback, altitude):
     return graph, Kr, Kc, plan, net_kwargs, initial, gains
 
 
-def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters):
+def bare_run(fmu, case, duration, step, altitude, plant_parameters):
+    """Wall time (s) of stepping one FMU instance per UAV over the flight's steps: set the
+    commanded inputs, step, read the logged outputs; nothing else."""
+    graph, _, _, plan, _, initial, _ = case
+    n = plan.dimension
+    commanded = COMMANDS[:n]
+    uavs = []
+    for i in range(1, graph.N + 1):
+        x0, y0, z0 = initial[i]
+        uavs.append(PlantInstance(fmu, f"uav{i}", {**plant_parameters, "x0": x0, "y0": y0, "z0": z0},
+                                  {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0}))
+    zeros = dict.fromkeys(commanded, 0.0)
+    n_steps = int(round(duration / step))
+    start = time.perf_counter()
+    for k in range(n_steps + 1):
+        for uav in uavs:
+            uav.get(PLANT_OUTPUTS)
+        if k == n_steps:
+            break
+        for uav in uavs:
+            uav.set(zeros)
+            uav.step(step)
+    wall = time.perf_counter() - start
+    for uav in uavs:
+        uav.close()
+    return wall
+
+
+def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters, scenario):
+    """(wall s, timers, status) of one flight fed as `uavform run` feeds it (tlogs, gcs.tlog,
+    streaming summary, trajectories.csv), in a temporary directory."""
     graph, Kr, Kc, plan, net_kwargs, initial, _ = case
     timers: dict[str, float] = {}
-    with CommsNetwork(**net_kwargs) as net:
-        start = time.perf_counter()
-        flight = fly(fmu, graph, Kr, Kc, plan, net, initial, duration=duration, step=step,
-                     altitude=altitude, max_distance=max_distance, plant_parameters=plant_parameters,
-                     timers=timers)
-        wall = time.perf_counter() - start
+    with tempfile.TemporaryDirectory() as out:
+        folder = Path(out)
+        summary = StreamingSummary(dimension=plan.dimension, criterion=Criterion.of(scenario.run),
+                                   limits=Limits(force=scenario.saturation.propeller_force,
+                                                 tilt=plant_parameters["tilt_ref_limit"]))
+        writer = TrajectoryWriter(folder / "trajectories.csv")
+
+        def log_sink(rows):
+            summary(rows)
+            writer(rows)
+
+        ground = GroundStationStream(range(1, graph.N + 1), [TlogWriter(folder / "gcs.tlog")],
+                                     origin=scenario.origin)
+        with CommsNetwork(**net_kwargs, tlog_dir=folder / "tlogs") as net:
+            start = time.perf_counter()
+            flight = fly(fmu, graph, Kr, Kc, plan, net, initial, duration=duration, step=step,
+                         altitude=altitude, max_distance=max_distance, plant_parameters=plant_parameters,
+                         timers=timers, log_sink=log_sink, mirror=ground.publish)
+            wall = time.perf_counter() - start
+        ground.close()
+        writer.close()
     return wall, timers, flight.status
 
 
@@ -102,40 +161,44 @@ def main() -> None:
                 label = "paper scenario" if n == 6 else f"formation_graph({n})"
                 print(f"N = {n:>3} ({label}, {len(case[0].edges)} edges, {len(case[3].leaders)} leaders): "
                       f"gains {case[6]}", flush=True)
-                runs = [one_run(fmu, case, args.duration, step, altitude, max_distance, plant_parameters)
-                        for _ in range(args.repeat)]
-                runs.sort(key=lambda r: r[0])
-                wall, timers, status = runs[(len(runs) - 1) // 2]  # the median run (lower median)
-                results[n] = (wall, timers, status)
-                print(f"        wall {wall:.2f} s, status {', '.join(sorted({r[2] for r in runs}))}", flush=True)
+                runs = []
+                for _ in range(args.repeat):
+                    bare = bare_run(fmu, case, args.duration, step, altitude, plant_parameters)
+                    runs.append((*one_run(fmu, case, args.duration, step, altitude, max_distance,
+                                          plant_parameters, scenario), bare))
+                runs.sort(key=lambda r: r[0] / r[3])
+                wall, timers, status, bare = runs[(len(runs) - 1) // 2]  # the median ratio (lower median)
+                results[n] = (wall, timers, status, bare)
+                print(f"        wall {wall:.2f} s, bare {bare:.2f} s, ratio {wall / bare:.2f}, status "
+                      f"{', '.join(sorted({r[2] for r in runs}))}", flush=True)
 
     sim = args.duration
     print()
-    head = (f"{'N':>4}  {'sim s':>6}  {'wall s':>8}  {'x real':>7}  "
+    head = (f"{'N':>4}  {'sim s':>6}  {'wall s':>8}  {'x real':>7}  {'bare s':>7}  {'ratio':>5}  "
             + "  ".join(f"{p + ' s (%)':>18}" for p in PHASES)
             + f"  {'other s':>7}  {'ms/UAV/sim-s':>12}  status")
     print(head)
     print("-" * len(head))
-    for n, (wall, timers, status) in results.items():
+    for n, (wall, timers, status, bare) in results.items():
         cells = "  ".join(f"{timers[p]:>9.2f} ({100 * timers[p] / wall:>4.1f} %)" for p in PHASES)
         other = wall - sum(timers[p] for p in PHASES)
-        print(f"{n:>4}  {sim:>6.0f}  {wall:>8.2f}  {sim / wall:>7.1f}  {cells}  {other:>7.2f}  "
-              f"{1e3 * wall / (n * sim):>12.2f}  {status}")
+        print(f"{n:>4}  {sim:>6.0f}  {wall:>8.2f}  {sim / wall:>7.1f}  {bare:>7.2f}  {wall / bare:>5.2f}  {cells}  "
+              f"{other:>7.2f}  {1e3 * wall / (n * sim):>12.2f}  {status}")
     print()
-    if 6 in results:
-        rtf = sim / results[6][0]
-        print(f"target: paper scenario at least 20x faster than real time: "
-              f"{'PASS' if rtf >= 20 else 'FAIL'} ({rtf:.1f} x)")
+    for n, (wall, _, _, bare) in results.items():
+        ratio = wall / bare
+        print(f"target 1: N = {n}: flight / bare FMU stepping (same process) at most 2.5: "
+              f"{'PASS' if ratio <= 2.5 else 'FAIL'} ({ratio:.2f})")
+    big = max(results)
+    if 6 in results and big > 6:
+        per_uav = {n: results[n][0] / (n * sim) for n in (6, big)}
+        ratio = per_uav[big] / per_uav[6]
+        rtf = sim / results[big][0]
+        print(f"target 2: cost per UAV per sim-s at N = {big} at most 1.2x that at N = 6: "
+              f"{'PASS' if ratio <= 1.2 else 'FAIL'} ({ratio:.2f}); N = {big} faster than real time: "
+              f"{'PASS' if rtf > 1 else 'FAIL'} ({rtf:.2f} x)")
     else:
-        print("target: paper scenario at least 20x faster than real time: NOT RUN (no N = 6)")
-    if 24 in results and 96 in results:
-        ratio = (results[96][0] / 96) / (results[24][0] / 24)
-        print(f"target: cost growing no faster than linearly in the number of UAVs for a fixed neighbour "
-              f"count: {'PASS' if ratio <= 1.25 else 'FAIL'} (wall/N at 96 / wall/N at 24 = {ratio:.2f}, "
-              f"bound 1.25)")
-    else:
-        print("target: cost growing no faster than linearly in the number of UAVs for a fixed neighbour "
-              "count: NOT RUN (needs N = 24 and 96)")
+        print("target 2: NOT RUN (needs N = 6 and a larger N)")
 
 
 if __name__ == "__main__":

@@ -92,7 +92,8 @@ def fly(
     than ``max_distance`` m from its planned position (norm over the n formation axes), or a
     UAV below the ground (z < 0).
     ``timers``, if given, accumulates wall time (s) per phase: ``plant`` (FMU get/set/step),
-    ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``.
+    ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``, ``ground``
+    (the ``mirror``).
     ``on_step(t)`` is called after every step (progress bars, real-time pacing);
     ``mirror(t, read)`` is called at every step after the delivery (the ground-station stream:
     ``gcs.tlog`` and live MAVLink output); ``read(names)`` returns every UAV's FMU outputs
@@ -109,7 +110,7 @@ def fly(
     if n == 3 and params.get("alt_hold") != 0.0:
         raise ValueError("a 3-D formation commands z itself: plant_parameters must set alt_hold = 0")
     clock = timers if timers is not None else {}
-    for phase in ("plant", "links", "controllers", "logging"):
+    for phase in ("plant", "links", "controllers", "logging", "ground"):
         clock.setdefault(phase, 0.0)
     now = time.perf_counter
     uav_ids = list(range(1, graph.N + 1))
@@ -142,9 +143,12 @@ def fly(
             for number, (p, v) in enumerate(references, start=1):
                 network.publish_leader_state(t, number, p, v)
             network.deliver(t)  # 2. links
+            t2 = now()
             if mirror is not None:
                 mirror(t, read_outputs)
-            t2 = now()
+                t2g = now()
+                clock["ground"] += t2g - t2
+                t2 = t2g
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received
                 received = network.view(i, t)
