@@ -144,11 +144,11 @@ def fly(
                 network.publish_leader_state(t, number, p, v)
             network.deliver(t)  # 2. links
             t2 = now()
+            clock["links"] += t2 - t1
             if mirror is not None:
                 mirror(t, read_outputs)
-                t2g = now()
-                clock["ground"] += t2g - t2
-                t2 = t2g
+                t2, t2g = now(), t2
+                clock["ground"] += t2 - t2g
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received
                 received = network.view(i, t)
@@ -167,7 +167,6 @@ def fly(
             _log_rows(flight, t, Y, commands, planned)
             t4 = now()
             clock["plant"] += t1 - t0
-            clock["links"] += t2 - t1
             clock["controllers"] += t3 - t2
             clock["logging"] += t4 - t3
             if status:
