@@ -9,6 +9,7 @@ frames are those of the FMU's model description (ENU world frame, SI units).
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import os
 import shutil
@@ -22,7 +23,6 @@ from typing import Any
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
 __all__ = ["ExtractedFMU", "PlantError", "PlantInstance"]
@@ -30,6 +30,15 @@ __all__ = ["ExtractedFMU", "PlantError", "PlantInstance"]
 log = logging.getLogger(__name__)
 
 _STATUS = ["OK", "WARNING", "DISCARD", "ERROR", "FATAL", "PENDING"]
+_WARNING = 1  # fmi2Warning: a larger status is a failure (FMPy's rule too)
+
+# The per-step calls (fmi2GetReal, fmi2SetReal, fmi2DoStep) go through raw ctypes with buffers
+# preallocated once per list of names: FMPy's getReal builds two ctypes arrays and a list per
+# call and goes through its call-logging wrapper, 7.3 us for 24 values against 1.4 us this way
+# (measured for issue 12). Loading, instantiation and initialization stay FMPy's.
+_GET_REAL = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t,
+                             ctypes.POINTER(ctypes.c_double))
+_DO_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)
 
 
 class PlantError(RuntimeError):
@@ -159,6 +168,8 @@ class PlantInstance:
                  inputs: Mapping[str, float] | None = None) -> None:
         self.fmu = fmu
         self._vr_cache: dict[tuple[str, ...], list[int]] = {}
+        self._reads: dict[tuple[str, ...], tuple[Any, int, np.ndarray, Any]] = {}
+        self._writes: dict[tuple[str, ...], tuple[Any, int, Any]] = {}
         self.messages: list[tuple[str, str]] = []
         md = fmu.model_description
         self._slave = FMU2Slave(guid=md.guid, unzipDirectory=str(fmu.directory),
@@ -170,6 +181,11 @@ class PlantInstance:
         # The project's FMUs send fully formatted messages, so a plain ctypes logger suffices
         # (FMPy's logger proxy keeps one global callback and must not be used per instance).
         self._slave.instantiate(callbacks=self._callbacks, loggingOn=False)
+        dll = self._slave.dll
+        self._component = self._slave.component
+        self._get_real = _GET_REAL(("fmi2GetReal", dll))
+        self._set_real = _GET_REAL(("fmi2SetReal", dll))  # the same signature
+        self._do_step = _DO_STEP(("fmi2DoStep", dll))
         self.time = 0.0
         self._slave.setupExperiment(startTime=0.0)
         self._slave.enterInitializationMode()
@@ -203,23 +219,49 @@ class PlantInstance:
                 raise KeyError(f"the FMU has no variable {exc.args[0]!r}") from None
         return refs
 
+    def _failed(self, function: str, status: int) -> PlantError:
+        """The error for an FMI call that returned ``status`` > fmi2Warning: the FMU's own
+        message when it sent one, else the call and its status."""
+        label = _STATUS[status].lower() if 0 <= status < len(_STATUS) else "illegal return code"
+        return PlantError(self.last_error(default=f"{function} failed with status {status} ({label})."))
+
     def set(self, values: Mapping[str, float]) -> None:
         """Set real variables by name (parameters before initialization, inputs any time)."""
         if not values:
             return
-        self._slave.setReal(self.vrs(list(values)), [float(v) for v in values.values()])
+        key = tuple(values)
+        write = self._writes.get(key)
+        if write is None:
+            refs = self.vrs(key)
+            write = self._writes[key] = ((ctypes.c_uint * len(refs))(*refs), len(refs),
+                                         (ctypes.c_double * len(refs))())
+        vr, count, buffer = write
+        buffer[:] = [float(v) for v in values.values()]
+        status = self._set_real(self._component, vr, count, buffer)
+        if status > _WARNING:
+            raise self._failed("fmi2SetReal", status)
 
     def get(self, names: Sequence[str]) -> np.ndarray:
-        """Current values of the named real variables."""
-        return np.array(self._slave.getReal(self.vrs(names)))
+        """Current values of the named real variables (a new array)."""
+        key = names if type(names) is tuple else tuple(names)
+        read = self._reads.get(key)
+        if read is None:
+            refs = self.vrs(key)
+            out = np.zeros(len(refs))
+            read = self._reads[key] = ((ctypes.c_uint * len(refs))(*refs), len(refs), out,
+                                       out.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        vr, count, out, pointer = read
+        status = self._get_real(self._component, vr, count, pointer)
+        if status > _WARNING:
+            raise self._failed("fmi2GetReal", status)
+        return out.copy()
 
     def step(self, h: float) -> None:
         """Advance by one communication step of ``h`` seconds; :class:`PlantError` with the FMU's
         own message when it refuses (for example a state that became non-finite)."""
-        try:
-            self._slave.doStep(currentCommunicationPoint=self.time, communicationStepSize=h)
-        except FMICallException as exc:
-            raise PlantError(self.last_error(default=str(exc))) from None
+        status = self._do_step(self._component, self.time, h, 1)  # noSetFMUStatePriorToCurrentPoint
+        if status > _WARNING:
+            raise self._failed("fmi2DoStep", status)
         self.time += h
 
     def reset(self, parameters: Mapping[str, float] | None = None) -> None:
