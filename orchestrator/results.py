@@ -242,15 +242,23 @@ class CsvStreamWriter:
         self.path = Path(path)
         self._tmp = self.path.with_name(f".{self.path.name}.tmp")
         self._ints = frozenset(columns.index(c) for c in int_columns)
+        # One %-format per row ("%d" is str(int(v)) for the integer columns) instead of one per
+        # cell: the same text, a third of the time. A row with NaN (which "%.10g" writes as
+        # "nan", the only way the text can hold "nan") is written cell by cell.
+        self._row_format = ",".join("%d" if c in self._ints else FLOAT_FORMAT for c in range(len(columns))) + "\n"
         self._file = self._tmp.open("w", encoding="ascii", newline="\n")
         self._file.write(",".join(columns) + "\n")
 
     def __call__(self, rows: Iterable[Sequence[float]]) -> None:
         """Append rows."""
-        ints = self._ints
-        self._file.write("".join(
-            ",".join(str(int(v)) if c in ints else ("" if v != v else FLOAT_FORMAT % v) for c, v in enumerate(row))
-            + "\n" for row in rows))
+        rows = rows if isinstance(rows, list) else list(rows)
+        fmt = self._row_format
+        text = "".join([fmt % tuple(row) for row in rows])
+        if "nan" in text:
+            ints = self._ints
+            text = "".join(",".join(str(int(v)) if c in ints else ("" if v != v else FLOAT_FORMAT % v)
+                                    for c, v in enumerate(row)) + "\n" for row in rows)
+        self._file.write(text)
 
     def close(self) -> Path:
         """Flush and rename the file into place; returns its path."""
