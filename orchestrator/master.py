@@ -53,7 +53,7 @@ class FlightLog:
     rows: list[list[float]] = field(default_factory=list)
     status: str = "running"
     message: str = ""
-    sink: Callable[[list[list[float]]], None] | None = None
+    sink: Callable[[np.ndarray], None] | None = None
     steps_logged: int = 0
 
     def array(self) -> np.ndarray:
@@ -75,7 +75,7 @@ def fly(
     altitude: float,
     max_distance: float,
     plant_parameters: Mapping[str, float] | None = None,
-    log_sink: Callable[[list[list[float]]], None] | None = None,
+    log_sink: Callable[[np.ndarray], None] | None = None,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
     mirror: Callable[[float, Callable[[Sequence[str]], dict[int, np.ndarray]]], None] | None = None,
@@ -98,7 +98,8 @@ def fly(
     ``mirror(t, read)`` is called at every step after the delivery (the ground-station stream:
     ``gcs.tlog`` and live MAVLink output); ``read(names)`` returns every UAV's FMU outputs
     ``names`` at ``t`` (UAV -> array; SI, ENU world frame, FLU body rates), read only if called.
-    ``log_sink(rows)``, if given, receives every logged step's rows instead of the returned log.
+    ``log_sink(rows)``, if given, receives every logged step's rows instead of the returned log,
+    as an array (UAVs, len(LOG_COLUMNS)) that it may keep.
     ``compensation``: how the laws use the received states' ages (``controller/law.py``,
     ``COMPENSATIONS``; the scenario's ``controller.compensation``).
     """
@@ -127,6 +128,9 @@ def fly(
     # The plan in 3-D, looked up once: each UAV's leader and offset (n = 2: at zero height).
     group = {i: plan.groups[i - 1] - 1 for i in uav_ids}
     offset = {i: np.array([*plan.offset(i), 0.0][:3]) for i in uav_ids}
+    leader_index = np.array([group[i] for i in uav_ids])
+    offsets = np.array([offset[i] for i in uav_ids])  # (UAVs, 3), m
+    layout = _LogLayout(uav_ids, n)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
         return {i: uavs[i].get(names) for i in uav_ids}
@@ -161,10 +165,12 @@ def fly(
                                               None if leader is None else leader[:2], ages=ages,
                                               leader_age=0.0 if leader is None else leader[2])
             t3 = now()
-            planned = {i: (references[group[i]][0] + offset[i], references[group[i]][1])
-                       for i in uav_ids}  # ground truth, logging only
-            status = _check(t, Y, planned, max_distance, n)
-            _log_rows(flight, t, Y, commands, planned)
+            outputs = np.array([Y[i] for i in uav_ids])  # (UAVs, PLANT_OUTPUTS)
+            # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
+            planned_p = np.array([r[0] for r in references])[leader_index] + offsets
+            planned_v = np.array([r[1] for r in references])[leader_index]
+            status = _check(t, uav_ids, outputs, planned_p, max_distance, n)
+            _log_rows(flight, layout.rows(t, outputs, [commands[i] for i in uav_ids], planned_p, planned_v))
             t4 = now()
             clock["plant"] += t1 - t0
             clock["controllers"] += t3 - t2
@@ -206,29 +212,52 @@ def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.nd
     return np.array([p[0], p[1], altitude]), np.array([v[0], v[1], 0.0])
 
 
-def _check(t: float, Y: Mapping[int, np.ndarray], planned: Mapping[int, tuple[np.ndarray, np.ndarray]],
-           max_distance: float, n: int) -> str:
-    for i, y in Y.items():
-        if not np.all(np.isfinite(y)):
-            return f"UAV {i}: non-finite plant output at t = {t:.2f} s"
-        if y[2] < 0.0:
-            return f"UAV {i}: below the ground (z = {y[2]:.2f} m) at t = {t:.2f} s"
-        p, _ = planned[i]
-        distance = float(np.linalg.norm(y[0:n] - p[0:n]))
-        if distance > max_distance:
-            return f"UAV {i}: {distance:.1f} m from its planned position (bound {max_distance:g} m) at t = {t:.2f} s"
-    return ""
+def _check(t: float, uav_ids: Sequence[int], outputs: np.ndarray, planned_p: np.ndarray, max_distance: float,
+           n: int) -> str:
+    """Why the flight must stop at ``t`` (the first UAV at fault), or "": a non-finite output,
+    a UAV below the ground, or farther than ``max_distance`` m from its planned position."""
+    distance = np.sqrt(np.sum((outputs[:, 0:n] - planned_p[:, 0:n]) ** 2, axis=1))
+    bad = ~np.isfinite(outputs).all(axis=1) | (outputs[:, 2] < 0.0) | (distance > max_distance)
+    if not bad.any():
+        return ""
+    k = int(np.flatnonzero(bad)[0])
+    i, y = uav_ids[k], outputs[k]
+    if not np.all(np.isfinite(y)):
+        return f"UAV {i}: non-finite plant output at t = {t:.2f} s"
+    if y[2] < 0.0:
+        return f"UAV {i}: below the ground (z = {y[2]:.2f} m) at t = {t:.2f} s"
+    return f"UAV {i}: {distance[k]:.1f} m from its planned position (bound {max_distance:g} m) at t = {t:.2f} s"
 
 
-def _log_rows(flight: FlightLog, t: float, Y: Mapping[int, np.ndarray], commands: Mapping[int, np.ndarray],
-              planned: Mapping[int, tuple[np.ndarray, np.ndarray]]) -> None:
-    rows = []
-    for i, y in Y.items():
-        p, v = planned[i]
-        u = commands[i]
-        rows.append([t, i, *y, *u, *([0.0] * (3 - len(u))), *(y[0:3] - p), *(y[3:6] - v)])
+class _LogLayout:
+    """Where each part of a step's log rows goes (:data:`LOG_COLUMNS`), for one flight."""
+
+    def __init__(self, uav_ids: Sequence[int], n: int) -> None:
+        self.ids = np.array(uav_ids, dtype=float)
+        self.n = n
+        self.y = LOG_COLUMNS.index(PLANT_OUTPUTS[0])
+        self.u = LOG_COLUMNS.index(COMMANDS[0])
+        self.e = LOG_COLUMNS.index("ex")
+
+    def rows(self, t: float, outputs: np.ndarray, commands: Sequence[np.ndarray], planned_p: np.ndarray,
+             planned_v: np.ndarray) -> np.ndarray:
+        """The step's rows (UAVs, len(LOG_COLUMNS)): t, UAV, outputs, commands (0 beyond the
+        formation's n axes), ground-truth errors of position (m) and velocity (m/s), ENU."""
+        block = np.empty((len(self.ids), len(LOG_COLUMNS)))
+        y, u, e = self.y, self.u, self.e
+        block[:, 0] = t
+        block[:, 1] = self.ids
+        block[:, y:y + outputs.shape[1]] = outputs
+        block[:, u:u + self.n] = commands
+        block[:, u + self.n:u + len(COMMANDS)] = 0.0
+        block[:, e:e + 3] = outputs[:, 0:3] - planned_p
+        block[:, e + 3:e + 6] = outputs[:, 3:6] - planned_v
+        return block
+
+
+def _log_rows(flight: FlightLog, rows: np.ndarray) -> None:
     flight.steps_logged += 1
     if flight.sink is not None:
         flight.sink(rows)
     else:
-        flight.rows.extend(rows)
+        flight.rows.extend(rows.tolist())
