@@ -15,6 +15,7 @@ import logging
 import os
 import shutil
 import socket
+import warnings
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -249,11 +250,14 @@ class CsvStreamWriter:
         self._file = self._tmp.open("w", encoding="ascii", newline="\n")
         self._file.write(",".join(columns) + "\n")
 
-    def __call__(self, rows: Iterable[Sequence[float]]) -> None:
-        """Append rows."""
-        rows = rows if isinstance(rows, list) else list(rows)
+    def __call__(self, rows: Iterable[Sequence[float]] | np.ndarray) -> None:
+        """Append rows (a sequence of rows, or a 2-D array of them)."""
         fmt = self._row_format
-        text = "".join([fmt % tuple(row) for row in rows])
+        if isinstance(rows, np.ndarray):  # a block (rows, columns): one format for all of it
+            text = (fmt * len(rows)) % tuple(rows.ravel().tolist())
+        else:
+            rows = rows if isinstance(rows, list) else list(rows)
+            text = "".join([fmt % tuple(row) for row in rows])
         if "nan" in text:
             ints = self._ints
             text = "".join(",".join(str(int(v)) if c in ints else ("" if v != v else FLOAT_FORMAT % v)
@@ -388,6 +392,7 @@ class _RunStatistics:
         self.window.append(chunk[chunk["time"].to_numpy() >= start])
         positions = chunk.pivot(index="time", columns="uav", values=list(self.axes))
         ids = sorted(chunk["uav"].unique())
+        grid = np.stack([positions[a][ids].to_numpy() for a in self.axes])  # (axes, steps, UAVs)
         f_min, f_max = self.limits.force
         for i in ids:
             u = chunk[chunk["uav"].to_numpy() == i]
@@ -398,8 +403,7 @@ class _RunStatistics:
                                    | (np.abs(forces - f_max) <= FORCE_AT_LIMIT), axis=1)
             tilt_limited = np.any(np.abs(u[self.alpha_cols].to_numpy()) >= TILT_AT_LIMIT * self.limits.tilt, axis=1)
             late = t >= SATURATION_AFTER
-            gaps = [np.sqrt(sum((positions[(a, i)] - positions[(a, j)]) ** 2 for a in self.axes)).min()
-                    for j in ids if j != i]
+            gaps = _min_gaps(grid, ids.index(i))
             acc = self.uav.setdefault(i, {
                 "n": 0, "late": 0, "sum_err2": 0.0, "settled": 0.0, "min_separation": np.inf,
                 "max_force": -np.inf, "min_force": np.inf, "max_abs_torque": 0.0, "max_abs_tilt": 0.0,
@@ -423,6 +427,17 @@ class _RunStatistics:
             acc["tilt_limited_late"] += int(tilt_limited[late].sum())
             acc["final_position_error"] = float(err[-1])
             acc["final_velocity_error"] = float(_norm(u.iloc[[-1]], self.ev_cols)[0])
+
+
+def _min_gaps(grid: np.ndarray, k: int) -> list[float]:
+    """Per other UAV (in order), the smallest distance (m) of UAV ``k`` to it over the steps of
+    ``grid`` (axes, steps, UAVs), steps where either is unknown (NaN) skipped (NaN if all are):
+    ``sqrt(sum over axes of d**2).min()`` of pandas, in numpy for all the others at once."""
+    d2 = sum((grid[a, :, k:k + 1] - grid[a]) ** 2 for a in range(grid.shape[0]))
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: NaN, as pandas gives
+        gaps = np.nanmin(np.sqrt(d2), axis=0)
+    return [float(g) for m, g in enumerate(gaps) if m != k]
 
 
 def _ratio(count: float, total: float) -> float:
@@ -455,20 +470,22 @@ class StreamingSummary:
 
     def __init__(self, *, dimension: int, criterion: Criterion, limits: Limits, steps_per_chunk: int = 2000) -> None:
         self._stats = _RunStatistics(dimension, criterion, limits)
-        self._rows: list[list[float]] = []
+        self._blocks: list[np.ndarray] = []
         self._steps, self._per_chunk = 0, max(1, steps_per_chunk)
 
-    def __call__(self, rows: list[list[float]]) -> None:
-        """Take one logged step's rows (:data:`LOG_COLUMNS`)."""
-        self._rows.extend(rows)
+    def __call__(self, rows: Sequence[Sequence[float]] | np.ndarray) -> None:
+        """Take one logged step's rows (:data:`LOG_COLUMNS`; a list of rows or an array)."""
+        block = np.asarray(rows, dtype=float)
+        if block.size:
+            self._blocks.append(block.reshape(-1, len(LOG_COLUMNS)))
         self._steps += 1
         if self._steps % self._per_chunk == 0:
             self._flush()
 
     def _flush(self) -> None:
-        if self._rows:
-            self._stats.add(trajectories_frame(np.asarray(self._rows, dtype=float)))
-            self._rows = []
+        if self._blocks:
+            self._stats.add(trajectories_frame(np.concatenate(self._blocks)))
+            self._blocks = []
 
     def table(self, link_rows: Sequence[Mapping[str, Any]], *, completed: bool) -> pd.DataFrame:
         """``summary.csv`` of the steps taken so far (columns as :func:`summary_table`)."""
