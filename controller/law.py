@@ -142,19 +142,9 @@ class FormationLaw:
         self.theta = bool(graph.theta[uav - 1])
         self.weights: dict[int, float] = {e.sender: e.weight for e in graph.edges if e.receiver == uav}
         self.plan = plan
-        # The plan is fixed before flight: offsets h_j and "same group?" looked up once, and
-        # per neighbour of another group the leaders' relative start and velocity, so that
-        # xi_vl(i) - xi_vl(j) at t costs a few float operations (plan.leader_relative's values).
+        # The plan is fixed before flight: offsets h_j and "same group?" looked up once.
         self._h = {j: plan.offset(j) for j in (uav, *self.weights)}
         self._other_group = {j: plan.groups[j - 1] != plan.groups[uav - 1] for j in self.weights}
-        self._hf = {j: [float(x) for x in h] for j, h in self._h.items()}
-        leader_i = plan.leaders[plan.groups[uav - 1] - 1]
-        self._relative = {
-            j: ([float(x) for x in leader_i.position], [float(x) for x in leader_i.velocity],
-                [float(x) for x in plan.leaders[plan.groups[j - 1] - 1].position],
-                [float(x) for x in plan.leaders[plan.groups[j - 1] - 1].velocity])
-            for j in self.weights if self._other_group[j]}
-        self._terms = tuple((j, float(w)) for j, w in self.weights.items())
 
     def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None, *,
                 ages: Mapping[int, float] | None = None, leader_age: float = 0.0) -> np.ndarray:
@@ -163,41 +153,23 @@ class FormationLaw:
 
         ``ages`` (s, per neighbour) and ``leader_age`` (s): how old the received states are;
         used only with ``compensation = "predict"`` (a missing age counts as 0)."""
-        # Element-wise arithmetic in Python floats, in numpy's order of operations (so the same
-        # IEEE results); the n x 2n products stay numpy's matmul, whose summation order is its
-        # BLAS's. About a third of the time of the all-numpy version on 2-vectors (issue 12).
-        n = self.n
-        predict = self.compensation == "predict"
-        if predict:
-            ages = ages or {}
-        h = self._hf[self.uav]
-        p_own, v_own = own[0], own[1]
-        e_i = [float(p_own[k]) - h[k] for k in range(n)] + [float(v_own[k]) for k in range(n)]  # xi_i - h_i
-        u = [0.0] * n
+        if self.compensation == "predict":
+            neighbours = {j: predicted(x, (ages or {}).get(j, 0.0)) for j, x in neighbours.items()}
+            leader = None if leader is None else predicted(leader, leader_age)
+        i = self.uav
+        e_i = np.concatenate([np.asarray(own[0], float)[: self.n] - self._h[i],
+                              np.asarray(own[1], float)[: self.n]])  # xi_i - h_i
+        u = np.zeros(self.n)
         if self.theta and leader is not None:
-            lp, lv = [float(x) for x in leader[0][:n]], [float(x) for x in leader[1][:n]]
-            if predict:
-                lp = [lp[k] + lv[k] * leader_age for k in range(n)]
-            d = [e_i[k] - lp[k] for k in range(n)] + [e_i[n + k] - lv[k] for k in range(n)]
-            m = (self.Kr @ np.array(d)).tolist()
-            u = [u[k] + m[k] for k in range(n)]  # theta_i Kr xi~_i
-        relative = self._relative
-        for j, w in self._terms:
-            x = neighbours.get(j)
-            if x is None:
+            xi_vl = np.concatenate([np.asarray(leader[0], float)[: self.n], np.asarray(leader[1], float)[: self.n]])
+            u += self.Kr @ (e_i - xi_vl)  # theta_i Kr xi~_i
+        for j, w in self.weights.items():
+            if j not in neighbours:
                 continue
-            pj, vj = [float(c) for c in x[0][:n]], [float(c) for c in x[1][:n]]
-            if predict:
-                age = ages.get(j, 0.0)
-                pj = [pj[k] + vj[k] * age for k in range(n)]
-            hj = self._hf[j]
-            rel = [pj[k] - hj[k] for k in range(n)] + vj
-            lead = relative.get(j)
-            if lead is not None:  # xi~_i - xi~_j also removes the leaders' relative motion
-                pi0, vi, pj0, vjl = lead
-                rel = ([rel[k] + ((pi0[k] + vi[k] * t) - (pj0[k] + vjl[k] * t)) for k in range(n)]
-                       + [rel[n + k] + (vi[k] - vjl[k]) for k in range(n)])
-            d = [e_i[k] - rel[k] for k in range(2 * n)]
-            m = (self.Kc @ np.array(d)).tolist()
-            u = [u[k] + w * m[k] for k in range(n)]  # w_ij Kc (xi~_i - xi~_j)
-        return np.array(u)
+            pj, vj = neighbours[j]
+            rel = np.concatenate([np.asarray(pj, float)[: self.n] - self._h[j], np.asarray(vj, float)[: self.n]])
+            if self._other_group[j]:  # xi~_i - xi~_j also removes the leaders' relative motion
+                dp, dv = self.plan.leader_relative(i, j, t)
+                rel = rel + np.concatenate([dp, dv])
+            u += w * (self.Kc @ (e_i - rel))  # w_ij Kc (xi~_i - xi~_j)
+        return u
