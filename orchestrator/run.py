@@ -36,6 +36,7 @@ from uavform.controller.synthesis import synthesize
 from uavform.orchestrator.columns import LEADER_COLUMNS
 from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.master import fly
+from uavform.orchestrator.phases import PhaseTimer
 from uavform.orchestrator.plots import plot_run
 from uavform.orchestrator.provenance import source_revision, versions
 from uavform.orchestrator.results import (
@@ -174,17 +175,21 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     if figures and not {"trajectories.csv", "leaders.csv"} <= keep:
         raise ValueError("figures need trajectories.csv and leaders.csv in keep")
     graph = scenario.graph
+    timings = PhaseTimer()
     run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
     try:
-        Kr, Kc, gains_info = flight_gains(scenario, graph, designed)
-        if fmu is not None:
-            fmu_path = Path(fmu)
-        elif "TiltRotorUAV.fmu" in keep:
-            fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
-        else:
-            fmu_path = cached_fmu(tiltrotor_spec())
-        network = CommsNetwork(**scenario.network_kwargs(),
-                               tlog_dir=run_dir.path / "tlogs" if "tlogs" in keep else None)
+        with timings("synthesis"):
+            Kr, Kc, gains_info = flight_gains(scenario, graph, designed)
+        with timings("fmu"):
+            if fmu is not None:
+                fmu_path = Path(fmu)
+            elif "TiltRotorUAV.fmu" in keep:
+                fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
+            else:
+                fmu_path = cached_fmu(tiltrotor_spec())
+        with timings("network"):
+            network = CommsNetwork(**scenario.network_kwargs(),
+                                   tlog_dir=run_dir.path / "tlogs" if "tlogs" in keep else None)
     except BaseException:
         run_dir.abandon()
         raise
@@ -215,9 +220,10 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             bar = tqdm(total=int(round(scenario.run.duration / scenario.run.step)), unit="step",
                        desc=f"{scenario.name}", leave=False)
         pacer = WallClockPacer() if realtime else None
-        if "gcs.tlog" in keep or mavlink_out:
-            ground = open_ground_station(run_dir.path / "gcs.tlog" if "gcs.tlog" in keep else None,
-                                         range(1, graph.N + 1), mavlink_out, origin=scenario.origin)
+        with timings("network"):
+            if "gcs.tlog" in keep or mavlink_out:
+                ground = open_ground_station(run_dir.path / "gcs.tlog" if "gcs.tlog" in keep else None,
+                                             range(1, graph.N + 1), mavlink_out, origin=scenario.origin)
 
         def after_step(t: float) -> None:
             if bar is not None:
@@ -225,8 +231,10 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             if pacer is not None:
                 pacer(t + scenario.run.step)
 
+        entered = time.perf_counter()
         with ExtractedFMU(fmu_path) as plant_fmu, network as net:
             started = time.perf_counter()
+            timings.add("network", started - entered)  # FMU extraction, sockets bound
             flight = fly(plant_fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
                          duration=scenario.run.duration, step=scenario.run.step,
                          altitude=scenario.run.altitude, plant_parameters=plant_parameters,
@@ -234,7 +242,10 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                          mirror=ground.publish if ground is not None else None, log_sink=log_sink,
                          compensation=scenario.controller.compensation)
             flight_wall = time.perf_counter() - started
-            records = net.records()
+            with timings("records"):
+                records = net.records()
+            left = time.perf_counter()
+        timings.add("network", time.perf_counter() - left)  # FMU instances freed, sockets closed
     except BaseException:
         if flight is None:  # failed or interrupted before the flight loop ran: nothing to keep
             if writer is not None:
@@ -250,6 +261,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         if ground is not None:
             ground.close()
 
+    timings.start("metadata")
     meta: dict[str, Any] = {
         "scenario": plain_data(scenario),
         "seed": scenario.seed,
@@ -265,48 +277,62 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         "message": flight.message,
         "versions": versions(),
         "git": source_revision(),
+        "timings_seconds": timings.seconds,
     }
     omitted = [f for f in RUN_FILES if f not in keep] + ([] if figures else ["figures"])
     if omitted:
         meta["files_omitted"] = omitted
     pending = [f for f in ("leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "figures")
                if f in keep or f == "summary.csv" or (f == "figures" and figures)]
+    timings.stop()
     with deferred():  # the flight's data is safe before anything else is attempted
-        if writer is not None:
-            writer.close()
-        run_dir.write_json("run.json", {**meta, "files_missing": pending})
-        path = run_dir.finish()
+        with timings("trajectories.csv"):
+            if writer is not None:
+                writer.close()
+        with timings("run.json"):
+            run_dir.write_json("run.json", {**meta, "files_missing": pending})
+            path = run_dir.finish()
     summary, judged = None, None
     try:
         if records is None:
             raise KeyboardInterrupt("the network's records were lost to an interrupt")
+        timings.start("records")
         link_rows = records.link_rows()
         if "leaders.csv" in pending:
+            timings.start("leaders.csv")
             _write_leaders(path / "leaders.csv", plan, n, scenario.run.altitude, scenario.run.step,
                            flight.steps_logged, every)
             pending.remove("leaders.csv")
         if "comms.csv" in pending:
+            timings.start("comms.csv")
             run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
             pending.remove("comms.csv")
         if "latencies.csv" in pending:
+            timings.start("latencies.csv")
             run_dir.write_csv("latencies.csv", latency_table(records.latency_rows()))
             pending.remove("latencies.csv")
         if "nodes.csv" in pending:
+            timings.start("nodes.csv")
             run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
             pending.remove("nodes.csv")
+        timings.start("summary.csv")
         summary = statistics.table(link_rows, completed=flight.status == "completed")
         judged = verdict(summary, flight.status, flight.message, criterion)
         run_dir.write_csv("summary.csv", summary)
         pending.remove("summary.csv")
         meta["verdict"] = judged.as_dict()
         if "figures" in pending:
+            timings.start("figures")
             plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
             pending.remove("figures")
+        timings.stop()
     except KeyboardInterrupt:
         log.warning("%s: interrupted while writing the results; not written: %s", path, ", ".join(pending))
     finally:
         with deferred():
-            run_dir.write_json("run.json", {**meta, "files_missing": pending})
+            timings.stop()
+            with timings("run.json"):
+                run_dir.write_json("run.json", {**meta, "timings_seconds": timings.seconds, "files_missing": pending})
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flight.status, flight.message, summary, judged, tuple(pending))
 
