@@ -37,7 +37,6 @@ from uavform.orchestrator.columns import LEADER_COLUMNS
 from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.master import fly
 from uavform.orchestrator.phases import PhaseTimer
-from uavform.orchestrator.plots import plot_run
 from uavform.orchestrator.provenance import source_revision, versions
 from uavform.orchestrator.results import (
     Criterion,
@@ -323,6 +322,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         meta["verdict"] = judged.as_dict()
         if "figures" in pending:
             timings.start("figures")
+            from uavform.orchestrator.plots import plot_run  # matplotlib only when drawing
+
             plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
             pending.remove("figures")
         timings.stop()
