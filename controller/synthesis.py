@@ -31,7 +31,7 @@ from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights
 from uavform.errors import KeyedError
 
-__all__ = ["DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma",
+__all__ = ["DEFAULT_EPS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
            "synthesize"]
 
 log = logging.getLogger(__name__)
@@ -40,6 +40,8 @@ log = logging.getLogger(__name__)
 SOLVERS = ("auto", "casadi", "clarabel")
 #: The backend choice where none is given (a call's, a scenario's).
 DEFAULT_SOLVER = "auto"
+#: Strictness margin of the LMI where none is given: ``M(x) <= -eps I``, ``J >= eps I``.
+DEFAULT_EPS = 1e-6
 
 
 class SynthesisError(RuntimeError):
@@ -107,6 +109,12 @@ def _run_backend(name: str, lmi: Theorem1LMI, eps: float, mu_max: float | None) 
     return clarabel_sdp.solve(lmi, eps=eps, mu_max=mu_max)
 
 
+def check_solver(solver: str) -> None:
+    """Raise ``ValueError`` unless ``solver`` is one of :data:`SOLVERS`."""
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; allowed: {', '.join(SOLVERS)}")
+
+
 def check_max_gamma(max_gamma: float | None) -> None:
     """Raise :class:`uavform.errors.KeyedError` (keyed ``max_gamma``) unless ``max_gamma`` is
     None (no bound) or finite and > 0."""
@@ -124,7 +132,7 @@ def synthesize(
     *,
     solver: str = DEFAULT_SOLVER,
     max_gamma: float | None = None,
-    eps: float = 1e-6,
+    eps: float = DEFAULT_EPS,
 ) -> SynthesisResult:
     """Minimise the H-infinity bound of Theorem 1 and return certified gains.
 
@@ -134,8 +142,7 @@ def synthesize(
     Raises :class:`InfeasibleSynthesis` when the LMI has no solution, :class:`SynthesisError`
     when no backend returns a certified point, ``ValueError`` for a bad ``solver`` name.
     """
-    if solver not in SOLVERS:
-        raise ValueError(f"unknown solver {solver!r}; allowed: {', '.join(SOLVERS)}")
+    check_solver(solver)
     check_max_gamma(max_gamma)
     weights = weights if weights is not None else DesignWeights.default()
     mu_max = None if max_gamma is None else float(max_gamma) ** 2

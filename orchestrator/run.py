@@ -32,7 +32,7 @@ from uavform.comms.tlog import TlogWriter
 from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
-from uavform.controller.synthesis import synthesize
+from uavform.controller.synthesis_cache import cached_synthesize
 from uavform.orchestrator.columns import LEADER_COLUMNS
 from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.master import fly
@@ -117,11 +117,12 @@ DesignedGains = tuple[np.ndarray, np.ndarray, dict[str, Any]]
 
 def design_gains(scenario: Scenario) -> DesignedGains:
     """``(Kr, Kc, info)`` as designed for ``scenario``: synthesized on its graph and weights
-    (or the paper's), before ``synthesis.gain_scale``. Depends on :func:`synthesis_key` only."""
+    (or the paper's), before ``synthesis.gain_scale``, through the synthesis cache
+    (:mod:`uavform.controller.synthesis_cache`). Depends on :func:`synthesis_key` only."""
     if scenario.synthesis.gains == "paper":
         return PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
-    result = synthesize(scenario.graph, scenario.design_weights(), solver=scenario.synthesis.solver,
-                        max_gamma=scenario.synthesis.max_gamma)
+    result = cached_synthesize(scenario.graph, scenario.design_weights(), solver=scenario.synthesis.solver,
+                               max_gamma=scenario.synthesis.max_gamma)
     return result.Kr, result.Kc, {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
                                   "backend": result.solver, "fallback_reason": result.fallback_reason,
                                   "certificate": result.certificate.as_dict()}

@@ -1,0 +1,142 @@
+"""The synthesis cache: a hit is bit-identical to a fresh solve; a bad file is never trusted."""
+
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from uavform.controller.graph import CommGraph
+from uavform.controller.model import DesignWeights
+from uavform.controller.synthesis import SynthesisResult, synthesize
+from uavform.controller.synthesis_cache import MAX_FILE_BYTES, cached_synthesize, default_cache_dir
+
+GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
+
+
+def _same(a: SynthesisResult, b: SynthesisResult) -> None:
+    assert a.Kr.tobytes() == b.Kr.tobytes() and a.Kc.tobytes() == b.Kc.tobytes()
+    assert a.mu == b.mu and a.certificate == b.certificate
+    assert (a.solver, a.status, a.iterations, a.fallback_reason) == (b.solver, b.status, b.iterations, b.fallback_reason)
+
+
+@pytest.fixture(scope="module")
+def fresh() -> SynthesisResult:
+    return synthesize(GRAPH)
+
+
+@pytest.fixture(scope="module")
+def filled(tmp_path_factory: pytest.TempPathFactory, fresh: SynthesisResult) -> Path:
+    """A cache directory with the entry of the paper's graph (written by a miss)."""
+    cache = tmp_path_factory.mktemp("filled")
+    _same(cached_synthesize(GRAPH, cache_dir=cache), fresh)
+    return cache
+
+
+@pytest.fixture
+def cache(tmp_path: Path, filled: Path) -> Path:
+    """A copy of ``filled`` for one test to spoil."""
+    return Path(shutil.copytree(filled, tmp_path / "cache"))
+
+
+def _entry(cache: Path) -> Path:
+    (path,) = cache.glob("*.json")
+    return path
+
+
+def test_a_hit_is_bit_identical_to_a_fresh_solve(cache: Path, fresh: SynthesisResult,
+                                                 caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.INFO, logger="uavform.controller.synthesis_cache"):
+        hit = cached_synthesize(GRAPH, cache_dir=cache)
+    assert "synthesis cache hit" in caplog.text
+    _same(hit, fresh)
+    assert hit.certificate.passed and list(cache.iterdir()) == [_entry(cache)]  # no temporary left
+
+
+def test_the_key_holds_what_synthesis_reads(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
+    weights = DesignWeights(np.diag([1.0, 1.0, 2.0, 2.0]), DesignWeights.default().D, DesignWeights.default().Dd)
+    with caplog.at_level(logging.INFO, logger="uavform.controller.synthesis_cache"):
+        other = cached_synthesize(GRAPH, weights, cache_dir=cache)
+        cached_synthesize(GRAPH, solver="clarabel", cache_dir=cache)
+    assert caplog.text.count("synthesis cache miss") == 2 and "hit" not in caplog.text
+    assert len(list(cache.glob("*.json"))) == 3
+    _same(other, synthesize(GRAPH, weights))
+
+
+def _spoil_and_check(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture, content: bytes,
+                     why: str) -> None:
+    path = _entry(cache)
+    path.write_bytes(content)
+    with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
+        result = cached_synthesize(GRAPH, cache_dir=cache)
+    assert f"ignoring {path}" in caplog.text and why in caplog.text
+    _same(result, fresh)
+    assert path.read_bytes() != content and json.loads(path.read_text())["solver"] == fresh.solver  # replaced
+
+
+def _tampered(path: Path, **changes: object) -> bytes:
+    data = json.loads(path.read_text())
+    data.update(changes)
+    return json.dumps(data).encode()
+
+
+def test_an_oversized_file_is_not_read(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
+    _spoil_and_check(cache, fresh, caplog, b" " * (MAX_FILE_BYTES + 1), "larger than")
+
+
+def test_garbage_is_solved_again(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
+    _spoil_and_check(cache, fresh, caplog, b"\xff not json", "not JSON")
+
+
+def test_a_non_finite_entry_is_rejected(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
+    content = _entry(cache).read_text().replace('"x": [', '"x": [NaN, ', 1).encode()
+    _spoil_and_check(cache, fresh, caplog, content, "non-finite")
+
+
+def test_a_vector_of_the_wrong_length_is_rejected(cache: Path, fresh: SynthesisResult,
+                                                  caplog: pytest.LogCaptureFixture) -> None:
+    x = json.loads(_entry(cache).read_text())["x"]
+    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), x=x[:-1]), "27 finite floats")
+
+
+def test_another_problems_entry_is_rejected(cache: Path, fresh: SynthesisResult,
+                                            caplog: pytest.LogCaptureFixture) -> None:
+    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), key={"format": 1}), "key differs")
+
+
+def test_gains_that_fail_the_certificate_are_rejected(cache: Path, fresh: SynthesisResult,
+                                                      caplog: pytest.LogCaptureFixture) -> None:
+    x = json.loads(_entry(cache).read_text())["x"]
+    x[0] = 1.0  # mu far below the optimum: the LMI cannot hold
+    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), x=x), "certificate fails")
+
+
+def test_a_bad_solver_name_is_rejected(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
+    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), solver="auto"), "solver 'auto'")
+
+
+def test_an_unwritable_cache_still_gives_the_result(tmp_path: Path, fresh: SynthesisResult,
+                                                    caplog: pytest.LogCaptureFixture) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
+        result = cached_synthesize(GRAPH, cache_dir=blocker / "synthesis")
+    assert "cannot write" in caplog.text
+    _same(result, fresh)
+
+
+def test_bad_arguments_fail_before_the_cache(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown solver 'ipopt'; allowed: auto, casadi, clarabel"):
+        cached_synthesize(GRAPH, solver="ipopt", cache_dir=tmp_path)
+    with pytest.raises(ValueError, match="max_gamma"):
+        cached_synthesize(GRAPH, max_gamma=float("nan"), cache_dir=tmp_path)
+    assert not list(tmp_path.iterdir())
+
+
+def test_the_default_directory_follows_xdg_cache_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    assert default_cache_dir() == tmp_path / "uavform" / "synthesis"
