@@ -47,6 +47,19 @@ def read_decimated(path: Path, required: Sequence[str], *, columns: Sequence[str
     return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, usecols=usecols, chunksize=500_000))
 
 
+def fixed_margins(fig: Figure, *, left: float = 0.9, right: float = 0.25, bottom: float = 0.6, top: float = 0.45,
+                  wgap: float = 0.9, hgap: float = 0.45) -> None:
+    """Place the subplot grid of ``fig`` with fixed margins and gaps, in inches: no layout
+    engine measures the drawn text (``tight_layout`` took more time than drawing). The defaults
+    leave room for tick labels of up to about 8 characters, an axis label and a title."""
+    width, height = fig.get_size_inches()
+    nrows, ncols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry() if fig.axes else (1, 1)
+    axes_w = (width - left - right - (ncols - 1) * wgap) / ncols
+    axes_h = (height - bottom - top - (nrows - 1) * hgap) / nrows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
+                        wspace=wgap / axes_w, hspace=hgap / axes_h)
+
+
 def save_figure(fig: Figure, path: Path) -> Path:
     """Write a figure atomically: temporary file, then os.replace."""
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
@@ -85,7 +98,7 @@ def _fig_trajectories(traj: pd.DataFrame, leaders: pd.DataFrame | None) -> Figur
     ax.set_title("UAV trajectories in the x-y plane (o start, \u25a0 end)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    fig.tight_layout()
+    fixed_margins(fig)
     return fig
 
 
@@ -108,7 +121,7 @@ def _fig_errors(traj: pd.DataFrame, dimension: int) -> Figure:
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize="small")
     fig.suptitle("Formation tracking errors")
-    fig.tight_layout()
+    fixed_margins(fig, top=0.8)
     return fig
 
 
@@ -124,7 +137,7 @@ def _fig_altitude(traj: pd.DataFrame) -> Figure:
     ax.set_title("Altitudes (dashed: planned)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    fig.tight_layout()
+    fixed_margins(fig)
     return fig
 
 
@@ -152,7 +165,7 @@ def _fig_actuators(
     axes[0, 0].legend(loc="upper right", fontsize="small", ncol=4)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"{title} (dashed: saturation limits)")
-    fig.tight_layout()
+    fixed_margins(fig, top=0.75, hgap=0.35)
     return fig
 
 
