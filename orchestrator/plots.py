@@ -185,6 +185,14 @@ def plot_run(
     if leaders is None:
         logger.warning("%s not found: leaders not drawn", leaders_path)
 
+    # Titles at a fixed height (axes.titley): matplotlib otherwise measures every axis's tick
+    # labels to place them, about a third of the drawing time; these axes have none on top.
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        return _draw_run(run_dir, traj, leaders, dimension, force_limits, torque_limits)
+
+
+def _draw_run(run_dir: Path, traj: pd.DataFrame, leaders: pd.DataFrame | None, dimension: int,
+              force_limits: tuple[float, float], torque_limits: tuple[float, float]) -> list[Path]:
     out = [
         save_figure(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
         save_figure(_fig_errors(traj, dimension), run_dir / "fig5_errors.png"),
