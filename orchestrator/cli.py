@@ -32,14 +32,18 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
+# Every subcommand imports what it needs when it runs (numpy, pandas, scipy, casadi, matplotlib,
+# dask...): `uavform --help` and the start of every command stay light (tests/orchestrator/test_cli_imports.py).
 __all__ = ["main"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -257,6 +261,8 @@ def _fail(message: str, code: int) -> int:
 
 
 def _matrix_rows(K: np.ndarray) -> list[str]:
+    import numpy as np
+
     K = np.where(np.abs(K) < 5e-5, 0.0, K)  # print solver round-off as 0, not -0.0000
     return ["[" + "  ".join(f"{v:9.4f}" for v in row) + " ]" for row in K]
 
@@ -430,7 +436,7 @@ def _cell(value: Any) -> str:
 
 def _spread(median: float, low: float, high: float) -> str:
     """``median [min, max]`` (just the median when they are all one value)."""
-    if low == high or np.isnan(median):
+    if low == high or math.isnan(median):
         return f"{median:.3g}"
     return f"{median:.3g} [{low:.3g}, {high:.3g}]"
 
