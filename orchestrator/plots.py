@@ -25,6 +25,9 @@ TRAJ_COLUMNS: tuple[str, ...] = (
 LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
 
 
+#: zlib level of the PNGs: 1 encodes these line plots about twice as fast as the default 6, files ~30 % larger.
+PNG_COMPRESS_LEVEL = 1
+
 #: At most this many time steps are drawn; longer runs are decimated (every k-th step).
 MAX_PLOTTED_STEPS = 20_000
 
@@ -41,6 +44,18 @@ def read_decimated(path: Path, required: Sequence[str], *, columns: Sequence[str
     usecols = None if columns is None else list(dict.fromkeys(["time", *columns]))
     if max_steps is None:
         return pd.concat(pd.read_csv(path, usecols=usecols, chunksize=500_000), ignore_index=True)
+    # One pass while every step is kept (the usual case); a second pass only to decimate.
+    chunks: list[pd.DataFrame] = []
+    seen: set[float] = set()
+    for chunk in pd.read_csv(path, usecols=usecols, chunksize=500_000):
+        seen.update(chunk["time"].unique().tolist())
+        if len(seen) > max(1, max_steps):
+            break
+        chunks.append(chunk)
+    else:
+        if chunks:
+            return pd.concat(chunks)
+    chunks.clear()
     times = pd.concat(c["time"].drop_duplicates() for c in pd.read_csv(path, usecols=["time"], chunksize=500_000))
     kept = times.drop_duplicates().to_numpy()
     kept = kept[:: max(1, -(-len(kept) // max(1, max_steps)))]
@@ -64,7 +79,7 @@ def save_figure(fig: Figure, path: Path) -> Path:
     """Write a figure atomically: temporary file, then os.replace."""
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
     try:
-        fig.savefig(tmp, format="png", dpi=120)
+        fig.savefig(tmp, format="png", dpi=120, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
         os.replace(tmp, path)
     finally:
         plt.close(fig)
