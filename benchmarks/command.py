@@ -42,7 +42,8 @@ from pathlib import Path
 
 #: The phases of ``timings_seconds`` in the order ``run_scenario`` runs them.
 PHASES = ("synthesis", "fmu", "network", "records", "metadata", "trajectories.csv", "run.json", "leaders.csv",
-          "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "figures")
+          "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "matplotlib",
+          "figures")
 #: Targets of issue 12 (target 3) for everything outside the flight, s.
 TARGETS = {"no-figures": 1.5, "figures": 3.0}
 

@@ -322,9 +322,10 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         pending.remove("summary.csv")
         meta["verdict"] = judged.as_dict()
         if "figures" in pending:
-            timings.start("figures")
+            timings.start("matplotlib")
             from uavform.orchestrator.plots import plot_run  # matplotlib only when drawing
 
+            timings.start("figures")
             plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
             pending.remove("figures")
         timings.stop()
