@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from uavform import __version__
+from uavform.caches import cache_root
 from uavform.controller.certificate import certify
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI
@@ -60,8 +61,7 @@ class _Invalid(ValueError):
 
 def default_cache_dir() -> Path:
     """``$XDG_CACHE_HOME/uavform/synthesis``, or ``~/.cache/uavform/synthesis`` if XDG_CACHE_HOME is unset."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "uavform" / "synthesis"
+    return cache_root() / "synthesis"
 
 
 def _version(package: str) -> str | None:

@@ -36,6 +36,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
+from uavform.caches import cache_root
 from uavform.plant.fmu_codegen import CONFIG_HEADER, WRAPPER_FILES, c_sources, translation_units
 from uavform.plant.fmu_description import model_description
 from uavform.plant.fmu_errors import BuildHostError, FmuBuildError
@@ -66,8 +67,7 @@ _COMPILE_TIMEOUT_S = 900.0
 
 def default_cache_dir() -> Path:
     """``$XDG_CACHE_HOME/uavform/fmu``, or ``~/.cache/uavform/fmu`` if XDG_CACHE_HOME is unset."""
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "uavform" / "fmu"
+    return cache_root() / "fmu"
 
 
 def fmu_sha256(path: Path | str) -> str:
