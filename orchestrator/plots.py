@@ -25,6 +25,9 @@ TRAJ_COLUMNS: tuple[str, ...] = (
 LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
 
 
+#: zlib level of the PNGs: 1 encodes these line plots about twice as fast as the default 6, files ~30 % larger.
+PNG_COMPRESS_LEVEL = 1
+
 #: At most this many time steps are drawn; longer runs are decimated (every k-th step).
 MAX_PLOTTED_STEPS = 20_000
 
@@ -41,17 +44,42 @@ def read_decimated(path: Path, required: Sequence[str], *, columns: Sequence[str
     usecols = None if columns is None else list(dict.fromkeys(["time", *columns]))
     if max_steps is None:
         return pd.concat(pd.read_csv(path, usecols=usecols, chunksize=500_000), ignore_index=True)
+    # One pass while every step is kept (the usual case); a second pass only to decimate.
+    chunks: list[pd.DataFrame] = []
+    seen: set[float] = set()
+    for chunk in pd.read_csv(path, usecols=usecols, chunksize=500_000):
+        seen.update(chunk["time"].unique().tolist())
+        if len(seen) > max(1, max_steps):
+            break
+        chunks.append(chunk)
+    else:
+        if chunks:
+            return pd.concat(chunks)
+    chunks.clear()
     times = pd.concat(c["time"].drop_duplicates() for c in pd.read_csv(path, usecols=["time"], chunksize=500_000))
     kept = times.drop_duplicates().to_numpy()
     kept = kept[:: max(1, -(-len(kept) // max(1, max_steps)))]
     return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, usecols=usecols, chunksize=500_000))
 
 
+def fixed_margins(fig: Figure, *, left: float = 0.9, right: float = 0.25, bottom: float = 0.6, top: float = 0.45,
+                  wgap: float = 0.9, hgap: float = 0.45) -> None:
+    """Place the subplot grid of ``fig`` with fixed margins and gaps, in inches: no layout
+    engine measures the drawn text (``tight_layout`` took more time than drawing). The defaults
+    leave room for tick labels of up to about 8 characters, an axis label and a title."""
+    width, height = fig.get_size_inches()
+    nrows, ncols = fig.axes[0].get_subplotspec().get_gridspec().get_geometry() if fig.axes else (1, 1)
+    axes_w = (width - left - right - (ncols - 1) * wgap) / ncols
+    axes_h = (height - bottom - top - (nrows - 1) * hgap) / nrows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height, top=1 - top / height,
+                        wspace=wgap / axes_w, hspace=hgap / axes_h)
+
+
 def save_figure(fig: Figure, path: Path) -> Path:
     """Write a figure atomically: temporary file, then os.replace."""
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
     try:
-        fig.savefig(tmp, format="png", dpi=120)
+        fig.savefig(tmp, format="png", dpi=120, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
         os.replace(tmp, path)
     finally:
         plt.close(fig)
@@ -85,7 +113,7 @@ def _fig_trajectories(traj: pd.DataFrame, leaders: pd.DataFrame | None) -> Figur
     ax.set_title("UAV trajectories in the x-y plane (o start, \u25a0 end)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    fig.tight_layout()
+    fixed_margins(fig)
     return fig
 
 
@@ -108,7 +136,7 @@ def _fig_errors(traj: pd.DataFrame, dimension: int) -> Figure:
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize="small")
     fig.suptitle("Formation tracking errors")
-    fig.tight_layout()
+    fixed_margins(fig, top=0.8)
     return fig
 
 
@@ -124,7 +152,7 @@ def _fig_altitude(traj: pd.DataFrame) -> Figure:
     ax.set_title("Altitudes (dashed: planned)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
-    fig.tight_layout()
+    fixed_margins(fig)
     return fig
 
 
@@ -152,7 +180,7 @@ def _fig_actuators(
     axes[0, 0].legend(loc="upper right", fontsize="small", ncol=4)
     axes[-1, 0].set_xlabel("time [s]")
     fig.suptitle(f"{title} (dashed: saturation limits)")
-    fig.tight_layout()
+    fixed_margins(fig, top=0.75, hgap=0.35)
     return fig
 
 
@@ -172,6 +200,14 @@ def plot_run(
     if leaders is None:
         logger.warning("%s not found: leaders not drawn", leaders_path)
 
+    # Titles at a fixed height (axes.titley): matplotlib otherwise measures every axis's tick
+    # labels to place them, about a third of the drawing time; these axes have none on top.
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        return _draw_run(run_dir, traj, leaders, dimension, force_limits, torque_limits)
+
+
+def _draw_run(run_dir: Path, traj: pd.DataFrame, leaders: pd.DataFrame | None, dimension: int,
+              force_limits: tuple[float, float], torque_limits: tuple[float, float]) -> list[Path]:
     out = [
         save_figure(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
         save_figure(_fig_errors(traj, dimension), run_dir / "fig5_errors.png"),
