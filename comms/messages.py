@@ -69,6 +69,7 @@ __all__ = [
     "check_system_ids",
     "heartbeat_message",
     "leader_state_message",
+    "leader_state_payload",
     "frame_packet",
     "parse_datagram",
     "payload_of",
@@ -76,6 +77,7 @@ __all__ = [
     "state_from_frame",
     "time_boot_ms",
     "uav_state_message",
+    "uav_state_payload",
 ]
 
 #: Largest MAVLink 2 packet, bytes: 10 header + 255 payload + 2 CRC + 13 signature.
@@ -204,7 +206,9 @@ def sampling_time_s(ms: int) -> float:
 
 def _ned(v: ArrayLike, name: str) -> tuple[float, float, float]:
     """ENU (2 or 3 components; 2 means z = 0) to an NED tuple of floats."""
-    if isinstance(v, list | tuple) and len(v) == 3 or isinstance(v, np.ndarray) and v.shape == (3,):
+    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (3,):
+        x, y, z = v.tolist()  # the loop's case: 0.4 us against 1.1 us for three float() calls
+    elif isinstance(v, list | tuple) and len(v) == 3 or isinstance(v, np.ndarray) and v.shape == (3,):
         x, y, z = float(v[0]), float(v[1]), float(v[2])
     else:
         comps = [float(c) for c in np.asarray(v, dtype=float).reshape(-1)]
@@ -261,6 +265,9 @@ _PTL = operator.itemgetter(*_wire_index(mavlink.MAVLink_position_target_local_ne
 _PTL_FRAME, _PTL_MASK = _wire_index(
     mavlink.MAVLink_position_target_local_ned_message, "coordinate_frame", "type_mask"
 )
+_LPN_ID = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
+_PTL_ID = mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
+_FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
 
 
 def state_from_frame(frame: Frame) -> StateSample:
@@ -270,10 +277,11 @@ def state_from_frame(frame: Frame) -> StateSample:
     set-point not in MAV_FRAME_LOCAL_NED or whose type_mask ignores position or velocity.
     """
     v = frame.values
-    if frame.msg_id == mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED:
+    msg_id = frame.msg_id
+    if msg_id == _LPN_ID:
         fields = _LPN
-    elif frame.msg_id == mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED:
-        if v[_PTL_FRAME] != mavlink.MAV_FRAME_LOCAL_NED or v[_PTL_MASK] & _POS_VEL_BITS:
+    elif msg_id == _PTL_ID:
+        if v[_PTL_FRAME] != _FRAME_LOCAL_NED or v[_PTL_MASK] & _POS_VEL_BITS:
             raise PacketError(BadPacket.UNEXPECTED_MESSAGE)
         fields = _PTL
     else:
@@ -336,9 +344,48 @@ def payload_of(msg: mavlink.MAVLink_message) -> Payload:
     return Payload(cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1])
 
 
+# The two state payloads packed straight from their fields, without a pymavlink message object:
+# 1.3 us against 3.8 us for uav_state_message + payload_of (measured, 6-UAV loop). The fields
+# must be in the wire order assumed here; the tests check the bytes against pymavlink's.
+_LPN_CLS = mavlink.MAVLink_local_position_ned_message
+_PTL_CLS = mavlink.MAVLink_position_target_local_ned_message
+if (tuple(_LPN_CLS.ordered_fieldnames) != _STATE_FIELDS
+        or tuple(_PTL_CLS.ordered_fieldnames) != (*_STATE_FIELDS, "afx", "afy", "afz", "yaw", "yaw_rate",
+                                                  "type_mask", "coordinate_frame")):
+    raise ImportError("pymavlink's LOCAL_POSITION_NED / POSITION_TARGET_LOCAL_NED wire order changed")
+_LPN_PACK = _LPN_CLS.unpacker.pack
+_PTL_PACK = _PTL_CLS.unpacker.pack
+
+
+def _payload(cls: type[mavlink.MAVLink_message], body: bytes) -> Payload:
+    return Payload(cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1])
+
+
+def uav_state_payload(t_sample: float, position_enu: ArrayLike, velocity_enu: ArrayLike) -> Payload:
+    """``payload_of(uav_state_message(...))``, packed directly (same bytes, same checks)."""
+    x, y, z = _ned(position_enu, "position_enu")
+    vx, vy, vz = _ned(velocity_enu, "velocity_enu")
+    return _payload(_LPN_CLS, _LPN_PACK(time_boot_ms(t_sample), x, y, z, vx, vy, vz))
+
+
+def leader_state_payload(t_sample: float, position_enu: ArrayLike, velocity_enu: ArrayLike) -> Payload:
+    """``payload_of(leader_state_message(...))``, packed directly (same bytes, same checks)."""
+    x, y, z = _ned(position_enu, "position_enu")
+    vx, vy, vz = _ned(velocity_enu, "velocity_enu")
+    return _payload(_PTL_CLS, _PTL_PACK(time_boot_ms(t_sample), x, y, z, vx, vy, vz, 0.0, 0.0, 0.0, 0.0, 0.0,
+                                        TARGET_TYPE_MASK, mavlink.MAV_FRAME_LOCAL_NED))
+
+
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _V1_HEADER = struct.Struct("<BBBBBB")
 _CRC = mavlink.mcrf4xx if mavlink.mcrf4xx is not None else None
+# The dialect's constants as module globals, and one byte per value: the framing and parsing run
+# for every datagram (looking them up on the pymavlink module cost ~0.3 us per packet).
+_MARKER_V2, _MARKER_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
+_IFLAG_SIGNED = mavlink.MAVLINK_IFLAG_SIGNED
+_HEADER_LEN_V2, _HEADER_LEN_V1 = mavlink.HEADER_LEN_V2, mavlink.HEADER_LEN_V1
+_SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
+_BYTE = tuple(bytes((i,)) for i in range(256))
 
 
 def _crc16(data: bytes) -> int:
@@ -354,10 +401,10 @@ def frame_packet(payload: Payload, seq: int, system_id: int, component_id: int, 
     msg_id = payload.msg_id
     body = payload.body
     head = _V2_HEADER.pack(
-        mavlink.PROTOCOL_MARKER_V2, len(body), mavlink.MAVLINK_IFLAG_SIGNED if signed else 0, 0,
+        _MARKER_V2, len(body), _IFLAG_SIGNED if signed else 0, 0,
         seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16,
     ) + body
-    crc = _crc16(head[1:] + bytes((payload.crc_extra,)))
+    crc = _crc16(head[1:] + _BYTE[payload.crc_extra])
     return head + crc.to_bytes(2, "little")
 
 
@@ -378,6 +425,26 @@ class Frame(NamedTuple):
     """Payload fields in WIRE order (the dialect's ``ordered_fieldnames``)."""
 
 
+class _Dialect(NamedTuple):
+    """What parsing needs of one message class of the dialect."""
+
+    name: str
+    crc_extra: bytes
+    size: int
+    unpack: Any
+
+
+_DIALECT: dict[int, _Dialect] = {}  # msg id -> its class's facts, filled on first use
+
+
+def _dialect(msg_id: int) -> _Dialect | None:
+    cls = mavlink.mavlink_map.get(msg_id)
+    if cls is None:
+        return None
+    entry = _DIALECT[msg_id] = _Dialect(cls.msgname, _BYTE[cls.crc_extra], cls.unpacker.size, cls.unpacker.unpack)
+    return entry
+
+
 def parse_datagram(data: bytes) -> Frame:
     """Frame-check, CRC-check and unpack one datagram holding exactly one MAVLink packet.
 
@@ -390,36 +457,36 @@ def parse_datagram(data: bytes) -> Frame:
     if n == 0:
         raise PacketError(BadPacket.TRUNCATED)
     magic = data[0]
-    if magic == mavlink.PROTOCOL_MARKER_V2:
-        if n < mavlink.HEADER_LEN_V2 + 2:
+    if magic == _MARKER_V2:
+        if n < _HEADER_LEN_V2 + 2:
             raise PacketError(BadPacket.TRUNCATED)
         _, mlen, incompat, _, seq, sysid, compid, id_low, id_high = _V2_HEADER.unpack_from(data)
-        if incompat & ~mavlink.MAVLINK_IFLAG_SIGNED:
+        if incompat & ~_IFLAG_SIGNED:
             raise PacketError(BadPacket.MALFORMED)
         signed = bool(incompat)
-        start, version, msg_id = mavlink.HEADER_LEN_V2, 2, id_low | id_high << 16
-    elif magic == mavlink.PROTOCOL_MARKER_V1:
-        if n < mavlink.HEADER_LEN_V1 + 2:
+        start, version, msg_id = _HEADER_LEN_V2, 2, id_low | id_high << 16
+    elif magic == _MARKER_V1:
+        if n < _HEADER_LEN_V1 + 2:
             raise PacketError(BadPacket.TRUNCATED)
         _, mlen, seq, sysid, compid, msg_id = _V1_HEADER.unpack_from(data)
-        signed, start, version = False, mavlink.HEADER_LEN_V1, 1
+        signed, start, version = False, _HEADER_LEN_V1, 1
     else:
         raise PacketError(BadPacket.MALFORMED)
     end = start + mlen
-    expected = end + 2 + (mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
+    expected = end + 2 + (_SIGNATURE_LEN if signed else 0)
     if n < expected:
         raise PacketError(BadPacket.TRUNCATED)
     if n > expected:
         raise PacketError(BadPacket.MALFORMED)
-    cls = mavlink.mavlink_map.get(msg_id)
+    cls = _DIALECT.get(msg_id) or _dialect(msg_id)
     if cls is None:
         raise PacketError(BadPacket.UNKNOWN_MESSAGE)
-    if _crc16(data[1:end] + bytes((cls.crc_extra,))) != int.from_bytes(data[end : end + 2], "little"):
+    if _crc16(data[1:end] + cls.crc_extra) != int.from_bytes(data[end : end + 2], "little"):
         raise PacketError(BadPacket.BAD_CRC)
-    unpacker = cls.unpacker
+    size = cls.size
     body = data[start:end]
-    if mlen < unpacker.size:  # MAVLink 2 trailing-zero truncation
-        body += bytes(unpacker.size - mlen)
-    elif mlen > unpacker.size:  # longer than the dialect knows (newer extensions): ignore the rest
-        body = body[: unpacker.size]
-    return Frame(version, signed, seq, sysid, compid, msg_id, cls.msgname, unpacker.unpack(body))
+    if mlen < size:  # MAVLink 2 trailing-zero truncation
+        body += bytes(size - mlen)
+    elif mlen > size:  # longer than the dialect knows (newer extensions): ignore the rest
+        body = body[:size]
+    return Frame(version, signed, seq, sysid, compid, msg_id, cls.name, cls.unpack(body))

@@ -55,8 +55,6 @@ from dataclasses import dataclass, field
 from types import TracebackType
 
 from numpy.typing import ArrayLike
-from pymavlink.dialects.v20.common import MAVLink_message as mavlink_message
-
 from uavform.comms.emulation import (
     LinkEmulator,
     LinkImpairment,
@@ -68,11 +66,12 @@ from uavform.comms.emulation import (
 from uavform.comms.messages import (
     BadPacket,
     NodeId,
+    Payload,
     check_system_ids,
     heartbeat_message,
-    leader_state_message,
+    leader_state_payload,
     payload_of,
-    uav_state_message,
+    uav_state_payload,
 )
 from uavform.comms.neighbours import DEFAULT_STALE_TIMEOUT, NeighbourState, NeighbourTable
 from uavform.comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
@@ -192,9 +191,14 @@ class _Sender:
     mav: MavlinkNode
     outages: tuple[Outage, ...]
     links: list[_Link] = field(default_factory=list)
+    heartbeat: Payload = field(init=False)
+    """Its HEARTBEAT's payload (constant: packed once)."""
     next_sample: int = 0
     next_heartbeat: int = 0
     last_t: float = -math.inf
+
+    def __post_init__(self) -> None:
+        self.heartbeat = payload_of(heartbeat_message(self.node))
 
 
 class CommsNetwork:
@@ -409,8 +413,7 @@ class CommsNetwork:
         if not self._heartbeat_and_due(sender, t):
             return False
         if sender.links:
-            msg = uav_state_message(t, position_enu, velocity_enu)
-            self._send_all(sender, t, "LOCAL_POSITION_NED", msg)
+            self._send_all(sender, t, "LOCAL_POSITION_NED", uav_state_payload(t, position_enu, velocity_enu))
         return True
 
     def publish_leader_state(self, t: float, leader: int, position_enu: ArrayLike, velocity_enu: ArrayLike) -> bool:
@@ -424,8 +427,7 @@ class CommsNetwork:
         if not self._heartbeat_and_due(sender, t):
             return False
         if sender.links:
-            msg = leader_state_message(t, position_enu, velocity_enu)
-            self._send_all(sender, t, "POSITION_TARGET_LOCAL_NED", msg)
+            self._send_all(sender, t, "POSITION_TARGET_LOCAL_NED", leader_state_payload(t, position_enu, velocity_enu))
         return True
 
     def _heartbeat_and_due(self, sender: _Sender, t: float) -> bool:
@@ -441,14 +443,13 @@ class CommsNetwork:
         if t * self.heartbeat_hz + _DUE_TOL >= sender.next_heartbeat:
             sender.next_heartbeat = math.floor(t * self.heartbeat_hz + _DUE_TOL) + 1
             if sender.links:
-                self._send_all(sender, t, "HEARTBEAT", heartbeat_message(sender.node))
+                self._send_all(sender, t, "HEARTBEAT", sender.heartbeat)
         if t * self.rate_hz + _DUE_TOL >= sender.next_sample:
             sender.next_sample = math.floor(t * self.rate_hz + _DUE_TOL) + 1
             return True
         return False
 
-    def _send_all(self, sender: _Sender, t: float, msg_type: str, msg: mavlink_message) -> None:
-        payload = payload_of(msg)
+    def _send_all(self, sender: _Sender, t: float, msg_type: str, payload: Payload) -> None:
         pack = sender.mav.pack
         queue = self._queue
         trace = self._trace

@@ -20,12 +20,14 @@ from uavform.comms.messages import (
     frame_packet,
     heartbeat_message,
     leader_state_message,
+    leader_state_payload,
     parse_datagram,
     payload_of,
     sampling_time_s,
     state_from_frame,
     time_boot_ms,
     uav_state_message,
+    uav_state_payload,
 )
 from uavform.comms.signing import sign_packet
 
@@ -108,6 +110,55 @@ def test_framing_is_byte_identical_to_pymavlink(signed: bool) -> None:
         if signed:
             ours = sign_packet(ours, KEY, 7, ts)
         assert ours == expected
+
+
+STATES = [
+    (12.34, (1.0, -2.5, 30.125), (0.1, 0.2, -0.3)),
+    (0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),  # all-zero payload: truncated to 1 byte
+    (7.0, np.array([7.0, -1.0, 0.0]), np.array([1.0, 0.2, -0.0])),  # float64 arrays (the loop's case)
+    (0.5, np.array([1, 2, 3]), np.array([0, 0, 0])),  # int arrays: z = 0 negated stays +0.0 as pymavlink's
+    (1.5, (3.0, 4.0), [0.5, -0.5]),  # 2 components: z = 0
+    (2.0, np.array([1e30, -3.4e38, 1e-45]), np.array([-0.0, 0.0, 5e-324])),
+]
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_direct_state_payloads_are_pymavlinks(signed: bool) -> None:
+    """uav_state_payload / leader_state_payload (packed without pymavlink objects) give the
+    payload of the pymavlink message, and the signed datagram is pymavlink's byte for byte and
+    parsed by pymavlink."""
+    enc = pymavlink_encoder(5, 1, key=KEY if signed else None, link=7)
+    dec = mavlink.MAVLink(None)
+    for direct, reference in ((uav_state_payload, uav_state_message), (leader_state_payload, leader_state_message)):
+        for k, (t, p, v) in enumerate(STATES):
+            ours = direct(t, p, v)
+            assert ours == payload_of(reference(t, p, v))
+            seq, ts = enc.seq, 1_000 + k
+            enc.signing.timestamp = ts
+            expected = reference(t, p, v).pack(enc)
+            enc.seq = (enc.seq + 1) % 256
+            packet = frame_packet(ours, seq, 5, 1, signed)
+            if signed:
+                packet = sign_packet(packet, KEY, 7, ts)
+            assert packet == expected
+            decoded = dec.decode(bytearray(packet))
+            assert decoded.get_type() == ours.name and decoded.time_boot_ms == time_boot_ms(t)
+    for bad in (float("nan"), float("inf"), 1e39):
+        for direct in (uav_state_payload, leader_state_payload):
+            with pytest.raises(ValueError, match="float32"):
+                direct(0.0, np.array([bad, 0.0, 0.0]), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="2 or 3 components"):
+        leader_state_payload(0.0, (1.0, 2.0, 3.0, 4.0), (0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="sampling time"):
+        uav_state_payload(-1.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+
+
+def test_sign_packet_refuses_timestamps_beyond_48_bits() -> None:
+    frame = frame_packet(uav_state_payload(1.0, (1.0, 2.0, 3.0), (0.0, 0.0, 0.0)), 0, 1, 1, True)
+    assert len(sign_packet(frame, KEY, 2, (1 << 48) - 1)) == len(frame) + 13
+    for bad in (1 << 48, -1):
+        with pytest.raises(ValueError, match="48 bits"):
+            sign_packet(frame, KEY, 2, bad)
 
 
 @pytest.mark.parametrize("signed", [False, True])
