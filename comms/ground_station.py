@@ -9,7 +9,8 @@ Identity: UAV ``i`` is MAVLink system ``i``, component ``MAV_COMP_ID_AUTOPILOT1`
 HEARTBEAT that of :func:`uavform.comms.messages.heartbeat_message` (``MAV_TYPE_QUADROTOR``,
 ``MAV_AUTOPILOT_GENERIC``): QGroundControl creates a vehicle for a HEARTBEAT of component 1
 from a non-zero system id whose type is a vehicle. MAVLink 2, **unsigned**, one seq counter
-per system (so ``mavloss.py`` on ``gcs.tlog`` reports 0 %), packed by pymavlink.
+per system (so ``mavloss.py`` on ``gcs.tlog`` reports 0 %), pymavlink's messages framed by
+:func:`uavform.comms.messages.frame_packet` (byte-identical to pymavlink's ``pack``).
 
 Messages and rates (Hz of simulation time; sample ``k`` is due at ``k / rate``, at the first
 master step at or after it), per UAV in this order at a step:
@@ -56,7 +57,9 @@ from uavform.comms.messages import (
     MAX_SPEED_M_S,
     UAV_COMPONENT_ID,
     NodeId,
+    frame_packet,
     heartbeat_message,
+    payload_of,
     time_boot_ms,
     uav_state_message,
 )
@@ -176,7 +179,7 @@ class GroundStationStream:
         self.sinks = tuple(sinks)
         self.counts: Counter[tuple[int, str]] = Counter()
         """Packets sent so far per (system id, message name)."""
-        self._encoders = {i: mavlink.MAVLink(None, srcSystem=i, srcComponent=UAV_COMPONENT_ID) for i in self.uavs}
+        self._seq = dict.fromkeys(self.uavs, 0)  # next MAVLink seq per system
         self._next_announce = 0
         self._next_state = 0
         self._origin_int = (_deg_e7(origin.lat), _deg_e7(origin.lon), _mm(origin.alt))
@@ -241,10 +244,13 @@ class GroundStationStream:
         return out
 
     def _send(self, t: float, i: int, msg: mavlink.MAVLink_message) -> None:
-        encoder = self._encoders[i]
-        packet = msg.pack(encoder)
-        encoder.seq = (encoder.seq + 1) % 256  # pack() does not advance it; send() would
-        self.counts[(i, msg.get_type())] += 1
+        # Framed by frame_packet (the network's framing, pinned to pymavlink's MAVLink_message.pack
+        # byte for byte by the tests): 2.5 us per packet against 14 us for pack() with an encoder.
+        payload = payload_of(msg)
+        seq = self._seq[i]
+        packet = frame_packet(payload, seq, i, UAV_COMPONENT_ID, False)
+        self._seq[i] = (seq + 1) & 0xFF
+        self.counts[(i, payload.name)] += 1
         for sink in self.sinks:
             sink.write(t, packet)
 

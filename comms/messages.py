@@ -330,17 +330,39 @@ class Payload(NamedTuple):
     """Payload in wire order, trailing zero bytes removed (at least one byte kept)."""
 
 
-_SCALAR_ONLY: set[type[mavlink.MAVLink_message]] = set()  # message classes checked to have no arrays
+# Per message class: None if every field is a scalar, else each wire field's array length (0:
+# scalar). Numeric arrays (HOME_POSITION.q) are packed element by element, as pymavlink does.
+_ARRAYS: dict[type[mavlink.MAVLink_message], tuple[int, ...] | None] = {}
+
+
+def _array_lengths(cls: type[mavlink.MAVLink_message]) -> tuple[int, ...] | None:
+    lengths = tuple(cls.array_lengths)
+    for name, n, kind in zip(cls.ordered_fieldnames, lengths, cls.fieldtypes, strict=True):
+        if n and kind == "char":
+            raise ValueError(f"{cls.msgname}.{name}: char array fields are not supported")
+    result = lengths if any(lengths) else None
+    _ARRAYS[cls] = result
+    return result
 
 
 def payload_of(msg: mavlink.MAVLink_message) -> Payload:
-    """Pack a pymavlink message's payload with its dialect layout (no array fields)."""
+    """Pack a pymavlink message's payload with its dialect layout (numeric arrays flattened;
+    char arrays are not supported: ValueError)."""
     cls = type(msg)
-    if cls not in _SCALAR_ONLY:
-        if any(n != 1 for n in cls.lengths):
-            raise ValueError(f"{cls.msgname}: array fields are not supported")
-        _SCALAR_ONLY.add(cls)
-    body = cls.unpacker.pack(*[getattr(msg, name) for name in cls.ordered_fieldnames])
+    lengths = _ARRAYS[cls] if cls in _ARRAYS else _array_lengths(cls)
+    if lengths is None:
+        values = [getattr(msg, name) for name in cls.ordered_fieldnames]
+    else:
+        values = []
+        for name, n in zip(cls.ordered_fieldnames, lengths):
+            value = getattr(msg, name)
+            if not n:
+                values.append(value)
+            elif len(value) != n:
+                raise ValueError(f"{cls.msgname}.{name} must have {n} elements, got {len(value)}")
+            else:
+                values.extend(value)
+    body = cls.unpacker.pack(*values)
     return Payload(cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1])
 
 

@@ -228,3 +228,31 @@ def test_bad_datagrams_have_reasons() -> None:
     # A pymavlink-signed packet with its signature cut off is truncated, not accepted unsigned.
     signed = uav_state_message(1.0, (1, 2, 3), (4, 5, 6)).pack(pymavlink_encoder(2, 1, key=KEY))
     assert reason(signed[:-13]) is BadPacket.TRUNCATED
+
+
+def test_payload_of_numeric_arrays_and_ground_station_messages_frame_as_pymavlink() -> None:
+    """The ground-station stream frames HOME_POSITION (q: float[4]) and its other messages with
+    payload_of + frame_packet: byte-identical to pymavlink's pack, and parsed by it."""
+    enc = pymavlink_encoder(3, 1)
+    dec = mavlink.MAVLink(None)
+    messages = [
+        mavlink.MAVLink_home_position_message(473977420, 85455940, 488000, 0.0, 0.0, 0.0,
+                                              (1.0, 0.0, -0.5, 0.25), 0.0, 0.0, 0.0, 12_340_000),
+        mavlink.MAVLink_home_position_message(1, 2, 3, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0),
+        mavlink.MAVLink_gps_global_origin_message(473977420, 85455940, 488000, 5_000_000),
+        mavlink.MAVLink_global_position_int_message(1234, 473977420, 85455940, 498000, 10000, -5, 7, 0, 9000),
+        mavlink.MAVLink_attitude_message(1234, 0.1, -0.2, 1.5, 0.01, -0.02, 0.03),
+        heartbeat_message(NodeId.uav(3)),
+    ]
+    for msg in messages:
+        seq = enc.seq
+        expected = msg.pack(enc)
+        enc.seq = (enc.seq + 1) % 256
+        ours = frame_packet(payload_of(msg), seq, 3, 1, False)
+        assert ours == expected
+        assert dec.decode(bytearray(ours)).get_type() == msg.get_type()
+    bad = mavlink.MAVLink_home_position_message(1, 2, 3, 0.0, 0.0, 0.0, (1.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0)
+    with pytest.raises(ValueError, match="q must have 4 elements, got 3"):
+        payload_of(bad)
+    with pytest.raises(ValueError, match="char array"):
+        payload_of(mavlink.MAVLink_statustext_message(6, b"hello"))
