@@ -180,6 +180,9 @@ class MavlinkNode:
         self.node = node
         self._key = key
         self._senders = {s.system_id: s for s in senders}
+        # Per sender system id: (node, component id, the state message it may send), looked up
+        # once per datagram (NodeId's properties cost ~0.5 us per packet).
+        self._expect = {sysid: (s, s.component_id, _STATE_MESSAGE[s.kind]) for sysid, s in self._senders.items()}
         self._known = frozenset(known_system_ids)
         self._max_ahead = float(max_ahead)
         self._verifier = (SignatureVerifier(key, link_id(node.system_id), max_ahead=max_ahead)
@@ -376,17 +379,17 @@ class MavlinkNode:
             c.bad[err.reason.value] += 1
             logger.debug("%s: dropped a datagram: %s", self.node.label, err.reason.value)
             return None
-        sysid = frame.system_id
-        sender = self._senders.get(sysid)
-        if sender is None or frame.component_id != sender.component_id:
-            reason = BadPacket.NOT_NEIGHBOUR if sysid in self._known and sender is None else BadPacket.UNKNOWN_SYSTEM
+        sysid, compid = frame.system_id, frame.component_id
+        expect = self._expect.get(sysid)
+        if expect is None or compid != expect[1]:
+            reason = BadPacket.NOT_NEIGHBOUR if sysid in self._known and expect is None else BadPacket.UNKNOWN_SYSTEM
             c.bad[reason.value] += 1
-            logger.debug("%s: dropped a packet from %d/%d: %s", self.node.label, sysid,
-                         frame.component_id, reason.value)
+            logger.debug("%s: dropped a packet from %d/%d: %s", self.node.label, sysid, compid, reason.value)
             return None
+        sender, _, state_message = expect
         verifier = self._verifier
         if verifier is not None:
-            rejection = verifier.verify(data, frame.signed, sysid, frame.component_id, now)
+            rejection = verifier.verify(data, frame.signed, sysid, compid, now)
             if rejection is not None:
                 c.rejected[sysid][rejection.value] += 1
                 logger.debug("%s: rejected a packet claiming %s: %s", self.node.label, sender.label,
@@ -395,7 +398,7 @@ class MavlinkNode:
         name = frame.name
         if name == "HEARTBEAT":
             sample = None
-        elif name == _STATE_MESSAGE[sender.kind]:
+        elif name == state_message:
             try:
                 sample = state_from_frame(frame)
             except PacketError as err:
@@ -414,14 +417,15 @@ class MavlinkNode:
             c.bad[BadPacket.UNEXPECTED_MESSAGE.value] += 1
             return None
         if verifier is not None:
-            verifier.record(data, sysid, frame.component_id)
+            verifier.record(data, sysid, compid)
+        seq = frame.seq
         last = self._last_seq.get(sysid)
         if last is not None:
-            if frame.seq == last:
+            if seq == last:
                 c.seq_repeats[sysid] += 1
             else:
-                c.seq_gaps[sysid] += (frame.seq - last - 1) & 0xFF
-        self._last_seq[sysid] = frame.seq
+                c.seq_gaps[sysid] += (seq - last - 1) & 0xFF
+        self._last_seq[sysid] = seq
         c.accepted += 1
         c.accepted_by_type[sysid][name] += 1
         return Accepted(sender, name, sample)

@@ -19,6 +19,7 @@ same sender, which tools read as ~99 % loss.)
 from __future__ import annotations
 
 import logging
+import math
 import os
 import struct
 from collections.abc import Hashable, Mapping
@@ -48,11 +49,14 @@ class TlogWriter:
         self.path = Path(path)
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close()/__exit__
         self.packets = 0
+        self._t, self._stamp = math.nan, b""  # the last packet's time (s) and its stamp
         logger.debug("tlog %s opened", self.path)
 
     def write(self, t: float, packet: bytes) -> None:
         """Log one packet delivered at simulation time ``t`` (s)."""
-        self._file.write(_STAMP.pack(tlog_timestamp_us(t)) + packet)
+        if t != self._t:  # a deliver call writes many packets of one time: stamp it once
+            self._t, self._stamp = t, _STAMP.pack(tlog_timestamp_us(t))
+        self._file.write(self._stamp + packet)
         self.packets += 1
 
     def close(self) -> None:

@@ -155,15 +155,17 @@ def fly(
                 clock["ground"] += t2 - t2g
             commands = {}
             for i in uav_ids:  # 3. controllers: only what was received
-                received = network.view(i, t)
-                neighbours = {node.number: (s.position_enu, s.velocity_enu) for node, s in received.items()
-                              if node.kind == "uav"}
-                leader = next(((s.position_enu, s.velocity_enu, s.age) for node, s in received.items()
-                               if node.kind == "leader"), None)
-                ages = {node.number: s.age for node, s in received.items() if node.kind == "uav"}
+                neighbours, ages = {}, {}
+                leader = None  # the first leader in the view (a UAV has one at most)
+                for node, s in network.view(i, t).items():  # one pass (three comprehensions cost 2x)
+                    if node.kind == "uav":
+                        neighbours[node.number] = (s.position_enu, s.velocity_enu)
+                        ages[node.number] = s.age
+                    elif leader is None:
+                        leader = s
                 commands[i] = laws[i].command(t, (Y[i][0:n], Y[i][3:3 + n]), neighbours,
-                                              None if leader is None else leader[:2], ages=ages,
-                                              leader_age=0.0 if leader is None else leader[2])
+                                              None if leader is None else (leader.position_enu, leader.velocity_enu),
+                                              ages=ages, leader_age=0.0 if leader is None else leader.age)
             t3 = now()
             outputs = np.array([Y[i] for i in uav_ids])  # (UAVs, PLANT_OUTPUTS)
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
