@@ -25,7 +25,9 @@ Messages, all from pymavlink's common dialect (MAVLink 2):
 the nearest ms). Positions and velocities travel as float32 (the MAVLink field type) in NED; the
 conversion from and to the plant's ENU frame happens here (:mod:`uavform.comms.frames`).
 
-Framing: one MAVLink packet per UDP datagram. Messages are built as pymavlink message objects;
+Framing: one MAVLink packet per UDP datagram. Messages are built as pymavlink message objects
+(the network's two state messages are packed straight from their fields by
+:func:`uav_state_payload` and :func:`leader_state_payload`, the same bytes without the object);
 their payload is packed with the dialect's own ``struct`` layout (wire order, MAVLink 2 trailing
 zeros removed) and framed once per link (:func:`frame_packet`; the signature block is added by
 :func:`uavform.comms.signing.sign_packet`). This is what ``MAVLink_message.pack`` does, byte for byte (the
@@ -336,9 +338,10 @@ _ARRAYS: dict[type[mavlink.MAVLink_message], tuple[int, ...] | None] = {}
 
 
 def _array_lengths(cls: type[mavlink.MAVLink_message]) -> tuple[int, ...] | None:
-    lengths = tuple(cls.array_lengths)
-    for name, n, kind in zip(cls.ordered_fieldnames, lengths, cls.fieldtypes, strict=True):
-        if n and kind == "char":
+    lengths = tuple(cls.array_lengths)  # wire order, as ordered_fieldnames; fieldtypes is not
+    types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))
+    for name, n in zip(cls.ordered_fieldnames, lengths, strict=True):
+        if n and types[name] == "char":
             raise ValueError(f"{cls.msgname}.{name}: char array fields are not supported")
     result = lengths if any(lengths) else None
     _ARRAYS[cls] = result

@@ -55,6 +55,7 @@ from dataclasses import dataclass, field
 from types import TracebackType
 
 from numpy.typing import ArrayLike
+
 from uavform.comms.emulation import (
     LinkEmulator,
     LinkImpairment,

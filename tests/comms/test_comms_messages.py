@@ -254,5 +254,7 @@ def test_payload_of_numeric_arrays_and_ground_station_messages_frame_as_pymavlin
     bad = mavlink.MAVLink_home_position_message(1, 2, 3, 0.0, 0.0, 0.0, (1.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0)
     with pytest.raises(ValueError, match="q must have 4 elements, got 3"):
         payload_of(bad)
-    with pytest.raises(ValueError, match="char array"):
+    with pytest.raises(ValueError, match="STATUSTEXT.text: char array"):
         payload_of(mavlink.MAVLink_statustext_message(6, b"hello"))
+    with pytest.raises(ValueError, match="PARAM_SET.param_id: char array"):  # wire order != field order
+        payload_of(mavlink.MAVLink_param_set_message(1, 1, b"KP", 0.5, 9))
