@@ -50,12 +50,29 @@ def _block_diag(blocks: list[np.ndarray]) -> np.ndarray:
     return out
 
 
+def _sigma_grid(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omegas: np.ndarray
+) -> np.ndarray:
+    """sigma_max(G(j w)) for every finite w in ``omegas`` (rad/s), by dense solves batched over
+    the frequencies (independent of hinf_norm's Schur evaluator), in chunks of bounded memory."""
+    n = A.shape[0]
+    out = np.empty(omegas.size)
+    chunk = max(1, 2_000_000 // (n * n))  # about 32 MB of complex (jw I - A) per chunk
+    eye, Bc = np.eye(n), B.astype(complex)
+    for i in range(0, omegas.size, chunk):
+        w = omegas[i : i + chunk]
+        M = 1j * w[:, None, None] * eye - A  # (k, n, n)
+        G = C @ np.linalg.solve(M, np.broadcast_to(Bc, (w.size, *B.shape))) + D
+        out[i : i + chunk] = np.linalg.svd(G, compute_uv=False)[:, 0]
+    return out
+
+
 def _sweep_max(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> float:
     """max sigma_max(G(jw)) over DC, infinity and a dense log grid, refined locally."""
     poles = np.abs(np.linalg.eigvals(A))
     lo, hi = 1e-3 * poles.min(), 1e3 * poles.max()
     grid = np.logspace(math.log10(lo), math.log10(hi), 6000)
-    vals = np.array([sigma_max(A, B, C, D, float(w)) for w in grid])
+    vals = _sigma_grid(A, B, C, D, grid)
     best = max(float(vals.max()), sigma_max(A, B, C, D, 0.0), sigma_max(A, B, C, D, math.inf))
     k = int(np.argmax(vals))
     a, b = grid[max(k - 1, 0)], grid[min(k + 1, grid.size - 1)]
@@ -66,6 +83,16 @@ def _sweep_max(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> fl
         options={"xatol": 1e-12 * b, "maxiter": 500},
     )
     return max(best, -float(res.fun))
+
+
+def test_sigma_grid_matches_sigma_max() -> None:
+    # The batched oracle agrees with the library's one-frequency sigma_max, chunk edges included.
+    rng = np.random.default_rng(5)
+    A, B, C, D = _random_stable(rng, 30, 3, 4, feedthrough=True, resonant=True)
+    grid = np.logspace(-2, 2, 2300)  # more than one chunk for n = 30
+    vals = _sigma_grid(A, B, C, D, grid)
+    for k in (0, 1, 2221, 2222, 2223, 2299):
+        assert vals[k] == pytest.approx(sigma_max(A, B, C, D, float(grid[k])), rel=1e-12)
 
 
 # ---------------------------------------------------------------------------- closed forms
@@ -195,7 +222,7 @@ def test_medium_size_runs_and_is_attained() -> None:
     res = hinf_norm(A, B, C, D)
     assert sigma_max(A, B, C, D, res.peak_frequency) == pytest.approx(res.norm, rel=1e-10)
     grid = np.logspace(-3, 3, 200)
-    assert max(sigma_max(A, B, C, D, float(w)) for w in grid) <= res.norm * (1 + 2 * RTOL)
+    assert float(_sigma_grid(A, B, C, D, grid).max()) <= res.norm * (1 + 2 * RTOL)
 
 
 @pytest.mark.parametrize("feedthrough", [False, True])
