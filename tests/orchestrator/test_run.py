@@ -71,9 +71,9 @@ def test_bad_scenarios_fail_before_anything_starts(tmp_path, capsys, setting, ne
     assert not any(tmp_path.iterdir())
 
 
-def test_bad_set_syntax(tmp_path) -> None:
-    proc = uavform("run", "--set", "run.duration", "--out", str(tmp_path))
-    assert proc.returncode == 2 and "KEY=VALUE" in proc.stderr
+def test_bad_set_syntax(tmp_path, cli) -> None:
+    code, _, err = cli("run", "--set", "run.duration", "--out", str(tmp_path))
+    assert code == 2 and "KEY=VALUE" in err
 
 
 @pytest.mark.slow

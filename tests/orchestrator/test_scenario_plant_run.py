@@ -4,8 +4,6 @@ verdict keys of scenario files (orchestrator.scenario)."""
 from __future__ import annotations
 
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -121,13 +119,12 @@ def test_plant_rows_in_docs_are_generated_from_the_model() -> None:
     assert plant_docs_table() in text, "docs/scenario.md is stale: run python -m uavform.orchestrator.scenario"
 
 
-def test_cli_rejects_bad_plant_values(tmp_path: Path) -> None:
-    proc = subprocess.run([sys.executable, "-m", "uavform", "run", "--set", "plant.mass=-1", "--out",
-                           str(tmp_path)], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
+def test_cli_rejects_bad_plant_values(tmp_path: Path, cli) -> None:
+    code, _, err = cli("run", "--set", "plant.mass=-1", "--out", str(tmp_path))
+    assert code == 2, err
+    lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0] == (f"uavform: error: {PAPER_SCENARIO}: plant.mass (set by override): "
-                                            "must be > 0 (kg), got -1.0"), proc.stderr
+                                            "must be > 0 (kg), got -1.0"), err
     assert not any(tmp_path.iterdir())
 
 

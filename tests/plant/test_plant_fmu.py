@@ -103,10 +103,10 @@ def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
                           timeout=600, env=env)
 
 
-def test_cli_check_fmu(fmu_path) -> None:
-    proc = _cli("check-fmu", str(fmu_path))
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stdout.count("PASS") == len(CHECKS) and "FAIL" not in proc.stdout
+def test_cli_check_fmu(fmu_path, cli) -> None:
+    code, out, err = cli("check-fmu", str(fmu_path))
+    assert code == 0, out + err
+    assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
 
 
 def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli) -> None:
@@ -136,11 +136,11 @@ def test_cli_run_without_compiler(tmp_path, monkeypatch, cli) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_build_fmu(tmp_path) -> None:
+def test_cli_build_fmu(tmp_path, cli) -> None:
     out = tmp_path / "plant.fmu"
-    proc = _cli("build-fmu", "--out", str(out))
-    assert proc.returncode == 0, proc.stderr
-    assert out.is_file() and "sha256" in proc.stdout
+    code, stdout, err = cli("build-fmu", "--out", str(out))
+    assert code == 0, err
+    assert out.is_file() and "sha256" in stdout
 
 
 def test_cli_missing_compiler(tmp_path) -> None:
@@ -152,9 +152,9 @@ def test_cli_missing_compiler(tmp_path) -> None:
     assert not (tmp_path / "x.fmu").exists()
 
 
-def test_cli_check_fmu_bad_path(tmp_path) -> None:
-    proc = _cli("check-fmu", str(tmp_path / "missing.fmu"))
-    assert proc.returncode == 2 and "no FMU at" in proc.stderr
+def test_cli_check_fmu_bad_path(tmp_path, cli) -> None:
+    code, _, err = cli("check-fmu", str(tmp_path / "missing.fmu"))
+    assert code == 2 and "no FMU at" in err
 
 
 def test_model_card_lists_every_parameter() -> None:
