@@ -137,6 +137,7 @@ def test_indented_blocks_are_not_commands() -> None:
     assert not offenders, "untested commands in indented blocks:\n" + "\n".join(offenders)
 
 
+@pytest.mark.slow  # the workspace holds the shared short flight
 @pytest.mark.parametrize("path", [p for p in DOCS if any(s.lang == "python" for s in snippets(p))],
                          ids=lambda p: p.name)
 def test_python_snippets_run(path: Path, workspace: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -169,6 +170,7 @@ def _commands(text: str) -> list[str]:
     return out
 
 
+@pytest.mark.slow  # the workspace holds the shared short flight
 @pytest.mark.parametrize("snippet", [s for s in ALL if s.lang == "sh"], ids=_ids([s for s in ALL if s.lang == "sh"]))
 def test_shell_snippets_run(snippet: Snippet, workspace: Path, cli, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(workspace)

@@ -68,6 +68,7 @@ def wheel(source_copy, tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_wheel_contents(wheel) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     for required in ("uavform/__init__.py", "uavform/__main__.py", "uavform/scenarios/paper.toml",

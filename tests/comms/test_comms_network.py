@@ -124,6 +124,7 @@ def test_delay_makes_a_sample_usable_at_t_plus_d(delay: float) -> None:
     assert link.latency.p95 == pytest.approx(delay)
 
 
+@pytest.mark.slow
 def test_loss_on_one_link_matches_p_and_spares_the_others() -> None:
     p, n = 0.2, 10_000
     edges = [(2, 1), (3, 1), (1, 2)]  # 2 <- 1, 3 <- 1, 1 <- 2

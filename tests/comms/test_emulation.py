@@ -123,6 +123,7 @@ def test_loss_settings_do_not_shift_latency_draws(changed: dict[str, object]) ->
     assert all(a == b for a, b in both)
 
 
+@pytest.mark.slow
 def test_gilbert_elliott_bursts_and_mean_loss() -> None:
     p_gb, p_bg, n = 0.05, 0.25, 100_000
     ge = GilbertElliott(p_gb, p_bg)  # loss_good = 0, loss_bad = 1

@@ -176,6 +176,7 @@ def flight(short_run) -> tuple[Path, dict[tuple[int, str], list], pd.DataFrame]:
     return short_run.path, found, traj.set_index(["uav", "ms"])
 
 
+@pytest.mark.slow
 def test_every_uav_appears_with_every_message(flight) -> None:
     _, found, _ = flight
     counts = Counter({key: len(ms) for key, ms in found.items()})
@@ -190,6 +191,7 @@ def test_every_uav_appears_with_every_message(flight) -> None:
     assert sum(counts.values()) == 6 * (3 * 21 + 3 * 201)
 
 
+@pytest.mark.slow
 def test_origin_and_home_carry_the_origin(flight) -> None:
     _, found, _ = flight
     lat, lon, alt = round(DEFAULT_ORIGIN.lat * 1e7), round(DEFAULT_ORIGIN.lon * 1e7), round(DEFAULT_ORIGIN.alt * 1e3)
@@ -202,6 +204,7 @@ def test_origin_and_home_carry_the_origin(flight) -> None:
             assert o._timestamp - MAVLINK_EPOCH_UNIX_S == pytest.approx(k, abs=4e-6)
 
 
+@pytest.mark.slow
 def test_positions_and_attitude_match_the_trajectories(flight) -> None:
     _, found, traj = flight
     for i in UAVS:
@@ -227,6 +230,7 @@ def test_positions_and_attitude_match_the_trajectories(flight) -> None:
     assert all(abs(ms[-1].lat - ms[0].lat) + abs(ms[-1].lon - ms[0].lon) > 100 for ms in moved)  # > ~1 m
 
 
+@pytest.mark.slow
 def test_mavlogdump_csv_gives_the_same_positions(flight) -> None:
     """pymavlink's mavlogdump.py --format csv, one UAV per --source-system."""
     path, _, traj = flight
@@ -261,6 +265,7 @@ def tlog_packets(data: bytes) -> list[bytes]:
     return out
 
 
+@pytest.mark.slow
 def test_the_live_mirror_sends_exactly_the_gcs_tlog(tmp_path: Path) -> None:
     listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     listener.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
@@ -293,6 +298,7 @@ def test_the_live_mirror_sends_exactly_the_gcs_tlog(tmp_path: Path) -> None:
     assert struct.unpack_from(">Q", data)[0] == MAVLINK_EPOCH_UNIX_S * 1_000_000  # simulation time 0
 
 
+@pytest.mark.slow
 def test_the_scenario_origin_places_the_formation(tmp_path: Path) -> None:
     """`origin = {lat, lon, alt}` in the scenario (here by --set: Sydney, southern and eastern
     hemisphere) is what GPS_GLOBAL_ORIGIN, HOME_POSITION and GLOBAL_POSITION_INT use."""

@@ -136,6 +136,7 @@ def test_a_flood_of_a_uav_port_never_loses_genuine_datagrams_silently(caplog: py
             assert other.lost_by_os == 0
 
 
+@pytest.mark.slow
 def test_os_losses_reach_summary_verdict_and_run_json(short_run, caplog: pytest.LogCaptureFixture) -> None:
     meta = json.loads((short_run.path / "run.json").read_text())
     assert meta["os_losses"]["lost_by_os"] == 0 and meta["verdict"]["converged"] is True

@@ -14,6 +14,7 @@ import sysconfig
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
@@ -53,6 +54,7 @@ def links_into(comms: pd.DataFrame, receiver: str) -> pd.DataFrame:
     return comms[comms["receiver"] == receiver].set_index("sender_system_id")
 
 
+@pytest.mark.slow
 def test_mavloss_reports_no_loss_on_ideal_links(short_run) -> None:
     """The paper's scenario (ideal links): every receiver's log, 0 lost, every packet there."""
     logs = sorted((short_run.path / "tlogs").glob("*.tlog"))
@@ -68,6 +70,7 @@ def test_mavloss_reports_no_loss_on_ideal_links(short_run) -> None:
     assert set(per_sender["uav1.tlog"]) == {2, 254} and set(per_sender["uav6.tlog"]) == {2}
 
 
+@pytest.mark.slow
 def test_mavloss_reports_the_emulated_loss(tmp_path: Path) -> None:
     """20 % Bernoulli loss on every link, 3 s of flight: mavloss counts exactly the gaps the
     receivers counted, and each log's loss is within 3 sigma of 20 %."""

@@ -216,6 +216,7 @@ def test_scaling_and_similarity_invariance() -> None:
     assert hinf_norm(T @ A @ Ti, T @ B, C @ Ti, D).norm == pytest.approx(base, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_medium_size_runs_and_is_attained() -> None:
     rng = np.random.default_rng(3)
     A, B, C, D = _random_stable(rng, 120, 20, 30, feedthrough=True, resonant=False)

@@ -43,6 +43,7 @@ def test_pade_converges_to_the_exact_margin_of_the_pair() -> None:
     assert errors[-1] < 1e-6
 
 
+@pytest.mark.slow
 def test_pade_converges_to_the_exact_margin_with_a_lagging_plant(paper_graph) -> None:
     """The paper's graph and gains behind a 20 rad/s lag with a 5.5 ms delay: both delays as
     Pade models; order 8 agrees with the exact method within 1e-5, and the model is stable at

@@ -81,6 +81,7 @@ def test_feasible_gamma_bound_is_respected(paper_graph, default_weights) -> None
     assert r.gamma < 5.0 and r.certificate.passed
 
 
+@pytest.mark.slow
 def test_larger_formation_backends_agree() -> None:
     graph = formation_graph(12)
     a = synthesize(graph, solver="casadi")

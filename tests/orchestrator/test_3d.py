@@ -13,6 +13,8 @@ from conftest import REPO
 from uavform.orchestrator.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
+pytestmark = pytest.mark.slow  # every test here flies
+
 PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
 
 

@@ -101,6 +101,7 @@ def one_line_error(code: int, out: str, err: str, *needles: str) -> None:
 
 # ------------------------------------------------------------------------------ runs
 
+@pytest.mark.slow
 def test_load_run_and_run_metrics(short_run) -> None:
     run = load_run(short_run.path)
     assert run.status == "completed" and run.converged == short_run.verdict.converged
@@ -112,6 +113,7 @@ def test_load_run_and_run_metrics(short_run) -> None:
     assert list(traj.columns) == ["time", "uav", "ex", "ey"] and traj["time"].nunique() <= 100
 
 
+@pytest.mark.slow
 def test_link_latencies_is_the_full_distribution(short_run) -> None:
     """latencies.csv sums to comms.csv's latency_count, link by link; on the short run's ideal
     links (nothing duplicated) that is every delivered packet."""
@@ -129,6 +131,7 @@ def test_link_latencies_is_the_full_distribution(short_run) -> None:
         assert rows["latency_s"].max() == pytest.approx(link["latency_max"], abs=1e-9)
 
 
+@pytest.mark.slow
 def test_analyze_a_run_prints_its_table_and_redraws_missing_figures(cli, run_copy) -> None:
     (run_copy / "fig5_errors.png").unlink()
     code, out, err = cli("analyze", str(run_copy), "--no-plots")
@@ -146,6 +149,7 @@ def test_analyze_a_run_prints_its_table_and_redraws_missing_figures(cli, run_cop
 
 # ------------------------------------------------------------------------------ sweeps
 
+@pytest.mark.slow
 def test_load_sweep_is_typed(sweep_dir) -> None:
     sweep = load_sweep(sweep_dir[0])
     assert sweep.attrs["swept"] == ["comms.default.delay", "comms.default.loss"]
@@ -160,6 +164,7 @@ def test_load_sweep_is_typed(sweep_dir) -> None:
     assert (sweep["messages_dropped"] > 0).tolist() == [False, True, False, True]
 
 
+@pytest.mark.slow
 def test_load_sweep_without_summary_rebuilds_it_from_the_runs(sweep_dir, tmp_path) -> None:
     copy = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
     (copy / "summary.csv").unlink()
@@ -171,6 +176,7 @@ def test_load_sweep_without_summary_rebuilds_it_from_the_runs(sweep_dir, tmp_pat
                                   rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_a_sweep_before_its_first_run_finished_has_an_empty_table(cli, sweep_dir, tmp_path) -> None:
     copy = tmp_path / "sweep"
     copy.mkdir()
@@ -182,6 +188,7 @@ def test_a_sweep_before_its_first_run_finished_has_an_empty_table(cli, sweep_dir
     assert list(sweep_metrics(copy).columns[:4]) == ["comms.default.delay", "comms.default.loss", "runs", "converged"]
 
 
+@pytest.mark.slow
 def test_sweep_metrics_aggregate_over_the_other_runs(sweep_dir) -> None:
     sweep = load_sweep(sweep_dir[0])
     per_point = sweep_metrics(sweep)
@@ -198,6 +205,7 @@ def test_sweep_metrics_aggregate_over_the_other_runs(sweep_dir) -> None:
         sweep_metrics(sweep, by=["nonsense"])
 
 
+@pytest.mark.slow
 def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, sweep_dir, tmp_path) -> None:
     copy = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
     code, out, err = cli("analyze", str(copy))
@@ -219,6 +227,7 @@ def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, sweep_dir, t
         load_sweep(copy)["max_rms_position_error"].tolist())
 
 
+@pytest.mark.slow
 def test_the_prediction_is_drawn_against_a_delay(sweep_dir, tmp_path) -> None:
     sweep = load_sweep(sweep_dir[0])
     plain, predicted = tmp_path / "plain", tmp_path / "predicted"
@@ -256,6 +265,7 @@ def test_scenario_keys_and_differences() -> None:
     assert scenario_differences([a, b]) == {"run.duration": [1.0, 2.0], "graph.edges[0].weight": [1.0, 0.5]}
 
 
+@pytest.mark.slow
 def test_compare_names_the_differing_keys_and_overlays_the_errors(cli, short_run, sweep_dir, tmp_path) -> None:
     flown = sorted(p for p in sweep_dir[1].iterdir() if p.is_dir())
     runs = [str(short_run.path), str(flown[3])]
@@ -280,6 +290,7 @@ def test_compare_names_the_differing_keys_and_overlays_the_errors(cli, short_run
     assert not (tmp_path / "none.png").exists()
 
 
+@pytest.mark.slow
 def test_runs_indexes_runs_and_sweeps(cli, run_copy, sweep_dir) -> None:
     root = run_copy.parent
     shutil.copytree(sweep_dir[0], root / "paper-sweep")
@@ -338,12 +349,14 @@ def bad_paths(tmp_path, run_copy, sweep_dir) -> dict[str, Path]:
     ("truncated-run", "summary.csv: does not end with a line end (truncated?)"),
     ("fifo-run", "summary.csv: not a regular file"), ("deep-run", "run.json: not valid JSON"),
 ])
+@pytest.mark.slow
 def test_analyze_a_bad_path_exits_2_with_one_line(cli, bad_paths, case, needle) -> None:
     path = bad_paths[case]
     code, out, err = cli("analyze", str(path))
     one_line_error(code, out, err, str(path), needle)
 
 
+@pytest.mark.slow
 def test_compare_and_runs_bad_paths_exit_2_with_one_line(cli, bad_paths, run_copy) -> None:
     for case in ("missing", "file", "neither", "truncated-run"):
         code, out, err = cli("compare", str(run_copy), str(bad_paths[case]))
@@ -353,6 +366,7 @@ def test_compare_and_runs_bad_paths_exit_2_with_one_line(cli, bad_paths, run_cop
         one_line_error(*cli("runs", str(bad_paths[case])), str(bad_paths[case]), needle)
 
 
+@pytest.mark.slow
 def test_a_cut_row_and_a_foreign_header_are_refused(sweep_dir, tmp_path, monkeypatch) -> None:
     sweep = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
     lines = (sweep / "summary.csv").read_text().splitlines(keepends=True)

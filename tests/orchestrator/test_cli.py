@@ -53,7 +53,7 @@ def assert_clean_error(proc: subprocess.CompletedProcess, *needles: str) -> None
         assert needle in lines[0], lines[0]
 
 
-@pytest.mark.parametrize("solver", ["casadi", "clarabel"])
+@pytest.mark.parametrize("solver", [pytest.param("casadi", marks=pytest.mark.slow), "clarabel"])  # casadi: a real process
 def test_json_output(solver) -> None:
     proc = uavform("synthesize", "--solver", solver, "--json", real_process=solver == "casadi")
     assert proc.returncode == 0, proc.stderr

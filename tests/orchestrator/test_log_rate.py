@@ -13,6 +13,7 @@ from uavform.orchestrator.scenario import ScenarioError, load_scenario
 SHORT = {"run.duration": "2", "run.verdict_window": "1", "run.tolerance": "5"}
 
 
+@pytest.mark.slow
 def test_log_rate_decimates_the_files_not_the_metrics(tmp_path) -> None:
     full = run_scenario(load_scenario(None, SHORT), tmp_path / "full", figures=False)
     thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10"}), tmp_path / "thin", figures=False)
@@ -32,6 +33,7 @@ def test_log_rate_decimates_the_files_not_the_metrics(tmp_path) -> None:
     assert verdicts[0] == verdicts[1]
 
 
+@pytest.mark.slow
 def test_a_decimated_summary_differs_from_one_of_the_decimated_file(tmp_path) -> None:
     """The summary is not recomputed from the 10 Hz file: its settling time has 10 ms
     resolution, which a 10 Hz log cannot give."""

@@ -45,6 +45,7 @@ def test_paper_scenario_is_delay_independent_with_its_steady_lag(gains) -> None:
     assert measurement["band"][1] >= 0.99 * report.margins[2].search_limit  # up to where no crossing can be
 
 
+@pytest.mark.slow
 def test_measured_plant_gives_a_smaller_margin_and_a_slowed_one_smaller_still(paper_graph) -> None:
     """Gains with a finite margin on the double integrator: the measured plant (default inner
     loops) lags, so its margin is smaller; slowing the tilt-reference filter to 30 rad/s makes
@@ -75,6 +76,7 @@ def margin_report_model(scenario) -> float:
     return delay_margin(scenario.graph, KR, KC, model).margin
 
 
+@pytest.mark.slow
 def test_slowed_inner_loops_give_the_paper_scenario_a_finite_margin() -> None:
     """With the synthesized gains the double integrator is delay-independent; at 20 rad/s the
     measured plant has a margin of about 19 ms near the UAV 1-2 mode's crossover (18 rad/s),
@@ -105,6 +107,7 @@ def test_cli_json_is_one_object(cli) -> None:
     assert data["lag_per_second"][2]["lag_m_per_s"] == pytest.approx(2.392 * np.hypot(1.0, 0.2), rel=2e-3)
 
 
+@pytest.mark.slow
 def test_cli_table_with_a_slowed_plant(cli, tmp_path) -> None:
     path = tmp_path / "slow.toml"
     path.write_text(PAPER_SCENARIO.read_text() + "\n[plant]\ntilt_ref_bandwidth = 20.0\n")

@@ -38,6 +38,7 @@ def run(setup, duration: float, Kr=None, Kc=None, plant_parameters=None, max_dis
                    plant_parameters=scenario.plant_parameters() if plant_parameters is None else plant_parameters)
 
 
+@pytest.mark.slow
 def test_short_flight_reduces_the_formation_error(setup) -> None:
     flight = run(setup, 8.0)
     assert flight.status == "completed"

@@ -59,6 +59,7 @@ def planar(tmp_path_factory) -> tuple[Path, list[Path]]:
     return run_dir, plot_run(run_dir, dimension=2, **LIMITS)
 
 
+@pytest.mark.slow
 def test_plot_run_writes_four_pngs(planar) -> None:
     tmp_path, paths = planar
     assert [p.name for p in paths] == NAMES
@@ -80,6 +81,7 @@ def test_plot_run_missing_column(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("*.png"))
 
 
+@pytest.mark.slow
 def test_plot_run_3d_adds_the_altitudes_and_z_errors(tmp_path: Path, planar) -> None:
     _make_run(tmp_path)
     two, _ = planar

@@ -158,6 +158,7 @@ def test_verdict_converged_and_reasons() -> None:
     assert not s["converged"].any()  # an unfinished flight converges for no UAV
 
 
+@pytest.mark.slow
 def test_the_result_format_does_not_import_the_loop() -> None:
     """results.py takes the log's columns from orchestrator.columns, not from the master."""
     import subprocess

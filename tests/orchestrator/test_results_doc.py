@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 
 import pandas as pd
+import pytest
 
 from conftest import REPO
 from uavform.orchestrator.columns import LOG_COLUMNS
@@ -13,6 +14,7 @@ from uavform.orchestrator.columns import LOG_COLUMNS
 DOC = REPO / "docs" / "results.md"
 
 
+@pytest.mark.slow
 def test_every_column_and_field_is_documented(short_run) -> None:
     text = DOC.read_text()
     summary = pd.read_csv(short_run.path / "summary.csv")
@@ -24,6 +26,7 @@ def test_every_column_and_field_is_documented(short_run) -> None:
     assert not missing, f"missing from docs/results.md: {missing}"
 
 
+@pytest.mark.slow
 def test_run_json_section_has_a_bullet_per_key(short_run) -> None:
     """Every top-level key of run.json is a bullet of the run.json section, and every nested key
     (gains, verdict, os_losses, git, versions) is named in that section."""

@@ -55,6 +55,7 @@ def writing_results(out: Path) -> bool:
     return any(out.glob("*/leaders.csv")) or any(out.glob(".*.partial/leaders.csv"))
 
 
+@pytest.mark.slow
 def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
     proc = start_run(tmp_path)
     assert wait_for(lambda: writing_results(tmp_path)), "the run never reached its results"
@@ -69,6 +70,7 @@ def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
     assert "missing" in out and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_two_ctrl_c_during_the_flight_keep_the_interrupted_run(tmp_path) -> None:
     proc = start_run(tmp_path, "--set", "run.duration=60")
     assert wait_for(lambda: flying(tmp_path))
@@ -85,6 +87,7 @@ def test_two_ctrl_c_during_the_flight_keep_the_interrupted_run(tmp_path) -> None
 
 
 @pytest.mark.parametrize("signum, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.slow
 def test_an_interrupted_flight_is_kept_complete(tmp_path, signum, code) -> None:
     """SIGTERM is handled like SIGINT: the flight ends as interrupted, every file is written,
     no partial directory or temporary file is left, exit 128 + the signal number."""
@@ -150,6 +153,7 @@ def test_bad_out_is_a_one_line_error(tmp_path, capsys, out) -> None:
     assert sorted(p.name for p in tmp_path.iterdir()) == ["file"]
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
     """A 20-UAV synthesis (several seconds of IPOPT): Ctrl-C stops the run with 130 and
     nothing is written (IPOPT would otherwise swallow it and the run go on)."""
@@ -175,6 +179,7 @@ def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
     assert not run_dirs(out) and not list(out.glob(".*.partial"))
 
 
+@pytest.mark.slow
 def test_a_streamed_log_keeps_no_rows_and_summarises_by_chunks(short_run) -> None:
     """The run streamed its log (flight rows are not kept), and the summary over chunks of
     whole steps, with chunk boundaries anywhere, equals the summary over the whole frame."""

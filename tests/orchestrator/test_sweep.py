@@ -17,6 +17,8 @@ import pytest
 
 from uavform.orchestrator.sweep_format import sweep_columns
 
+pytestmark = pytest.mark.slow  # every test here sweeps (real flights)
+
 # 4 runs of 1 s with the paper's gains (no synthesis): 2 delays x 2 seeds.
 GRID = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--grid", 'synthesis.gains="paper"',
         "--seeds", "2", "--quiet"]

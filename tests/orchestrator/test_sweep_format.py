@@ -6,10 +6,12 @@ import json
 import math
 
 import pandas as pd
+import pytest
 
 from uavform.orchestrator.sweep_format import METRICS, failed_row, sweep_columns, sweep_row
 
 
+@pytest.mark.slow
 def test_row_from_a_real_run(short_run) -> None:
     summary = pd.read_csv(short_run.path / "summary.csv")
     meta = json.loads((short_run.path / "run.json").read_text())
@@ -23,6 +25,7 @@ def test_row_from_a_real_run(short_run) -> None:
     assert all(source in summary for source, _ in METRICS.values()), "a metric names no summary column"
 
 
+@pytest.mark.slow
 def test_a_uav_that_never_settles_makes_the_settling_time_nan(short_run) -> None:
     summary = pd.read_csv(short_run.path / "summary.csv")
     summary.loc[0, "settling_time"] = math.nan

@@ -90,6 +90,7 @@ def test_did_you_mean_for_an_unknown_grid_key(cli, tmp_path) -> None:
     assert code == 2 and "did you mean 'delay'?" in err
 
 
+@pytest.mark.slow
 def test_unreachable_dask_address(cli, tmp_path) -> None:
     code, _, err = cli("sweep", "--grid", "run.tolerance=1", "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path))
     assert code == 2 and "--dask tcp://127.0.0.1:9: cannot reach the Dask scheduler" in err, err

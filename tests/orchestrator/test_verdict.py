@@ -47,6 +47,7 @@ def limit_cycle(tmp_path_factory):
     return flight, summary, verdict(summary, flight.status, flight.message, criterion)
 
 
+@pytest.mark.slow
 def test_converged_flight(short_run) -> None:
     v = short_run.verdict
     assert short_run.status == "completed" and v.converged and v.reason == ""
@@ -74,6 +75,7 @@ def test_converged_flight(short_run) -> None:
         assert summary[col].between(0.0, 1.0).all(), col
 
 
+@pytest.mark.slow
 def test_limit_cycle_completes_but_is_not_converged(limit_cycle, short_run) -> None:
     flight, summary, v = limit_cycle
     assert flight.status == "completed" and not v.converged

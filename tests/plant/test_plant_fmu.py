@@ -33,7 +33,8 @@ def fmu(fmu_path):
         yield extracted
 
 
-@pytest.mark.parametrize("check", CHECKS, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("check", [pytest.param(c, marks=pytest.mark.slow) if c.__name__ == "check_acceleration_tracking" else c
+                                   for c in CHECKS], ids=lambda c: c.__name__)
 def test_fmu_check(fmu, check) -> None:
     """Every check of ``uavform check-fmu`` (must show 5), run as a test."""
     result = check(fmu)
@@ -93,6 +94,7 @@ def test_model_description_metadata(fmu_path) -> None:
     assert [(u.variable.name, u.dependencies) for u in md.outputs] == [(o.name, []) for o in OUTPUTS]
 
 
+@pytest.mark.slow
 def test_build_is_reproducible(fmu_path, tmp_path) -> None:
     again = build_fmu(tiltrotor_spec(), tmp_path / "again.fmu", cache_dir=tmp_path / "cache")
     assert again.read_bytes() == fmu_path.read_bytes()
@@ -103,12 +105,14 @@ def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
                           timeout=600, env=env)
 
 
+@pytest.mark.slow
 def test_cli_check_fmu(fmu_path, cli) -> None:
     code, out, err = cli("check-fmu", str(fmu_path))
     assert code == 0, out + err
     assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
 
 
+@pytest.mark.slow
 def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli) -> None:
     """Without PATH, check-fmu checks the cached build: the current directory stays empty."""
     monkeypatch.chdir(tmp_path)
