@@ -7,18 +7,29 @@ the attack tests (``GRAPH``, ``LEADERS``, ``H``, ``publish_all``, ``settle``).""
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread in the test processes and the `uavform` processes they start (before numpy is
+# imported): pytest-xdist already runs a worker per core, and a threaded OpenBLAS stalls on
+# thread hand-offs when the other core is busy (controller/hinf.py); on 2 busy cores the
+# controller tests took 14 s with 2 threads and 9 s with 1.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import socket
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 from uavform.comms.network import CommsNetwork
 from uavform.comms.records import CommsRecords
 from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.model import DesignWeights
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
+
+threadpool_limits(limits=1, user_api="blas")  # also if a plugin imported numpy before this file
 
 #: The repository checkout the tests run from.
 REPO = Path(__file__).resolve().parents[1]
