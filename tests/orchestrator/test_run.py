@@ -31,11 +31,13 @@ SHORT = ("--set", "run.duration=3")
 
 
 @pytest.mark.slow
-def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path) -> None:
+def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> None:
     """Also the verdict of a flight that completes but does not converge: 3 s from the spread
-    starts leave errors far above the 5 cm tolerance, so the exit code is 1."""
+    starts leave errors far above the 5 cm tolerance, so the exit code is 1. The first run is
+    a real process, the second this one: the same files from two processes."""
     args = ("run", *SHORT, "--quiet", "--out", str(tmp_path))
-    first, second = uavform(*args), uavform(*args)
+    first = uavform(*args)
+    second = subprocess.CompletedProcess(args, *cli(*args))
     assert first.returncode == 1, first.stderr
     assert second.returncode == 1, second.stderr
     a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
@@ -77,7 +79,7 @@ def test_bad_set_syntax(tmp_path, cli) -> None:
 
 
 @pytest.mark.slow
-def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
+def test_realtime_run_with_live_mavlink_output(tmp_path, cli) -> None:
     """--realtime takes about its duration in wall time; a plain pymavlink listener on
     --mavlink-out receives every UAV's HEARTBEAT, positions and attitude while it runs."""
     import threading
@@ -101,12 +103,12 @@ def test_realtime_run_with_live_mavlink_output(tmp_path) -> None:
 
     thread = threading.Thread(target=listen, daemon=True)
     thread.start()
-    proc = uavform("run", "--realtime", "--mavlink-out", f"127.0.0.1:{port}", *SHORT,
-                   "--quiet", "--out", str(tmp_path))
+    code, stdout, err = cli("run", "--realtime", "--mavlink-out", f"127.0.0.1:{port}", *SHORT,
+                            "--quiet", "--out", str(tmp_path))
     done.set()
     thread.join(timeout=5)
     listener.close()
-    assert proc.returncode == 1 and proc.stdout.startswith("completed, NOT converged"), proc.stderr
+    assert code == 1 and stdout.startswith("completed, NOT converged"), err
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["mode"] == "realtime"
     assert 2.95 <= meta["flight_wall_seconds"] < 4.5  # paced to the wall clock, within a step
@@ -121,12 +123,12 @@ def test_bad_mavlink_out(tmp_path, capsys) -> None:
 
 
 @pytest.mark.slow
-def test_diverging_run_stops_with_its_status(tmp_path) -> None:
+def test_diverging_run_stops_with_its_status(tmp_path, cli) -> None:
     # A 20 m bound (instead of 1000 m) catches the diverging formation within seconds.
-    proc = uavform("run", "--set", "synthesis.gain_scale=-1", "--set", "run.max_distance=20", "--quiet", "--out",
-                   str(tmp_path))
-    assert proc.returncode == 1, proc.stderr
-    assert proc.stdout.startswith("diverged, NOT converged (UAV ")
+    code, stdout, err = cli("run", "--set", "synthesis.gain_scale=-1", "--set", "run.max_distance=20", "--quiet",
+                            "--out", str(tmp_path))
+    assert code == 1, err
+    assert stdout.startswith("diverged, NOT converged (UAV ")
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["status"] == "diverged" and "UAV" in meta["message"]
     assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"] == meta["message"]
