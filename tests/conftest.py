@@ -57,12 +57,28 @@ def short_run(tmp_path_factory):
     a time constant near 9 s (docs/cosim.md), so 20 s from starts 1 to 3 m off the plan leave
     errors of about 0.5 m, inside 1 m but not inside the default 5 cm. The tests check the
     verdict's plumbing on a real flight, not the formation's accuracy.
+
+    Flown once per test session: under pytest-xdist the first worker to need it flies it into
+    the session's shared temporary directory and the others read its outcome (read-only).
     """
+    import fcntl
+    import pickle
+
     from uavform.orchestrator.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
-    scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
-    return run_scenario(scenario, tmp_path_factory.mktemp("short_run"))
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the directory that every worker's basetemp is in
+    outcome_file = root / "short_run.pickle"
+    with open(root / "short_run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if outcome_file.exists():
+            return pickle.loads(outcome_file.read_bytes())
+        scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
+        outcome = run_scenario(scenario, root / "short_run")
+        outcome_file.write_bytes(pickle.dumps(outcome))
+        return outcome
 
 
 @pytest.fixture
