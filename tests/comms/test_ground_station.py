@@ -286,7 +286,7 @@ def test_the_live_mirror_sends_exactly_the_gcs_tlog(tmp_path: Path) -> None:
     thread.start()
     try:
         scenario = load_scenario(None, {"run.duration": "2"})
-        outcome = run_scenario(scenario, tmp_path, mavlink_out=listener.getsockname())
+        outcome = run_scenario(scenario, tmp_path, mavlink_out=listener.getsockname(), figures=False)
     finally:
         done.set()
         thread.join(timeout=10)
@@ -308,7 +308,7 @@ def test_the_scenario_origin_places_the_formation(tmp_path: Path) -> None:
     scenario = load_scenario(None, {"run.duration": "0.5", "origin.lat": "-33.8568", "origin.lon": "151.2153",
                                     "origin.alt": "5.0"})
     assert scenario.origin == GeoOrigin(-33.8568, 151.2153, 5.0)
-    run = run_scenario(scenario, tmp_path)
+    run = run_scenario(scenario, tmp_path, figures=False)
     found, lost = read_gcs(run.path / "gcs.tlog")
     traj = pd.read_csv(run.path / "trajectories.csv")
     assert lost == 0

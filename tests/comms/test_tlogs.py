@@ -75,7 +75,7 @@ def test_mavloss_reports_the_emulated_loss(tmp_path: Path) -> None:
     """20 % Bernoulli loss on every link, 3 s of flight: mavloss counts exactly the gaps the
     receivers counted, and each log's loss is within 3 sigma of 20 %."""
     scenario = load_scenario(None, {"run.duration": "3", "comms.default.loss": "0.2"})
-    outcome = run_scenario(scenario, tmp_path)
+    outcome = run_scenario(scenario, tmp_path, figures=False)
     comms = pd.read_csv(outcome.path / "comms.csv")
     logs = sorted((outcome.path / "tlogs").glob("*.tlog"))
     per_sender, totals, _ = mavloss(*logs)

@@ -58,7 +58,7 @@ def build_sweep_directory(root: Path, axes: list[dict], seeds: list[int], base: 
     for point in points:
         text = {k: json.dumps(v) for k, v in point["overrides"].items()}
         scenario = load_scenario(None, {**base, **text, "seed": str(point["seed"])})
-        outcome = run_scenario(scenario, flown)
+        outcome = run_scenario(scenario, flown, figures=False)  # a sweep keeps no figures
         meta = json.loads((outcome.path / "run.json").read_text())
         summary = pd.read_csv(outcome.path / "summary.csv")
         summary_rows.append(sweep_row(point["run"], point["overrides"], point["seed"], summary, meta))

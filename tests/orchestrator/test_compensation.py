@@ -19,7 +19,7 @@ def steady_errors(tmp_path, compensation: str, seed: int) -> tuple[np.ndarray, n
     lag), N x 2 each, m, ENU."""
     scenario = load_scenario(None, {"run.duration": "30", "comms.default.delay": str(DELAY), "seed": str(seed),
                                     "controller.compensation": f'"{compensation}"'})
-    run = run_scenario(scenario, tmp_path / compensation)
+    run = run_scenario(scenario, tmp_path / compensation, figures=False)
     assert run.status == "completed"
     traj = pd.read_csv(run.path / "trajectories.csv")
     last = traj[traj["time"] >= 25.0].groupby("uav")[["ex", "ey"]].mean()
