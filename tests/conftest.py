@@ -7,18 +7,29 @@ the attack tests (``GRAPH``, ``LEADERS``, ``H``, ``publish_all``, ``settle``).""
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread in the test processes and the `uavform` processes they start (before numpy is
+# imported): pytest-xdist already runs a worker per core, and a threaded OpenBLAS stalls on
+# thread hand-offs when the other core is busy (controller/hinf.py); on 2 busy cores the
+# controller tests took 14 s with 2 threads and 9 s with 1.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import socket
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from threadpoolctl import threadpool_limits
 
 from uavform.comms.network import CommsNetwork
 from uavform.comms.records import CommsRecords
 from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.model import DesignWeights
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
+
+threadpool_limits(limits=1, user_api="blas")  # also if a plugin imported numpy before this file
 
 #: The repository checkout the tests run from.
 REPO = Path(__file__).resolve().parents[1]
@@ -46,12 +57,28 @@ def short_run(tmp_path_factory):
     a time constant near 9 s (docs/cosim.md), so 20 s from starts 1 to 3 m off the plan leave
     errors of about 0.5 m, inside 1 m but not inside the default 5 cm. The tests check the
     verdict's plumbing on a real flight, not the formation's accuracy.
+
+    Flown once per test session: under pytest-xdist the first worker to need it flies it into
+    the session's shared temporary directory and the others read its outcome (read-only).
     """
+    import fcntl
+    import pickle
+
     from uavform.orchestrator.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
-    scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
-    return run_scenario(scenario, tmp_path_factory.mktemp("short_run"))
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the directory that every worker's basetemp is in
+    outcome_file = root / "short_run.pickle"
+    with open(root / "short_run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if outcome_file.exists():
+            return pickle.loads(outcome_file.read_bytes())
+        scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
+        outcome = run_scenario(scenario, root / "short_run")
+        outcome_file.write_bytes(pickle.dumps(outcome))
+        return outcome
 
 
 @pytest.fixture

@@ -33,7 +33,8 @@ def fmu(fmu_path):
         yield extracted
 
 
-@pytest.mark.parametrize("check", CHECKS, ids=lambda c: c.__name__)
+@pytest.mark.parametrize("check", [pytest.param(c, marks=pytest.mark.slow) if c.__name__ == "check_acceleration_tracking" else c
+                                   for c in CHECKS], ids=lambda c: c.__name__)
 def test_fmu_check(fmu, check) -> None:
     """Every check of ``uavform check-fmu`` (must show 5), run as a test."""
     result = check(fmu)
@@ -93,6 +94,7 @@ def test_model_description_metadata(fmu_path) -> None:
     assert [(u.variable.name, u.dependencies) for u in md.outputs] == [(o.name, []) for o in OUTPUTS]
 
 
+@pytest.mark.slow
 def test_build_is_reproducible(fmu_path, tmp_path) -> None:
     again = build_fmu(tiltrotor_spec(), tmp_path / "again.fmu", cache_dir=tmp_path / "cache")
     assert again.read_bytes() == fmu_path.read_bytes()
@@ -103,12 +105,14 @@ def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
                           timeout=600, env=env)
 
 
-def test_cli_check_fmu(fmu_path) -> None:
-    proc = _cli("check-fmu", str(fmu_path))
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stdout.count("PASS") == len(CHECKS) and "FAIL" not in proc.stdout
+@pytest.mark.slow
+def test_cli_check_fmu(fmu_path, cli) -> None:
+    code, out, err = cli("check-fmu", str(fmu_path))
+    assert code == 0, out + err
+    assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
 
 
+@pytest.mark.slow
 def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli) -> None:
     """Without PATH, check-fmu checks the cached build: the current directory stays empty."""
     monkeypatch.chdir(tmp_path)
@@ -136,11 +140,11 @@ def test_cli_run_without_compiler(tmp_path, monkeypatch, cli) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_cli_build_fmu(tmp_path) -> None:
+def test_cli_build_fmu(tmp_path, cli) -> None:
     out = tmp_path / "plant.fmu"
-    proc = _cli("build-fmu", "--out", str(out))
-    assert proc.returncode == 0, proc.stderr
-    assert out.is_file() and "sha256" in proc.stdout
+    code, stdout, err = cli("build-fmu", "--out", str(out))
+    assert code == 0, err
+    assert out.is_file() and "sha256" in stdout
 
 
 def test_cli_missing_compiler(tmp_path) -> None:
@@ -152,9 +156,9 @@ def test_cli_missing_compiler(tmp_path) -> None:
     assert not (tmp_path / "x.fmu").exists()
 
 
-def test_cli_check_fmu_bad_path(tmp_path) -> None:
-    proc = _cli("check-fmu", str(tmp_path / "missing.fmu"))
-    assert proc.returncode == 2 and "no FMU at" in proc.stderr
+def test_cli_check_fmu_bad_path(tmp_path, cli) -> None:
+    code, _, err = cli("check-fmu", str(tmp_path / "missing.fmu"))
+    assert code == 2 and "no FMU at" in err
 
 
 def test_model_card_lists_every_parameter() -> None:
