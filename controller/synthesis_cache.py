@@ -24,7 +24,6 @@ import hashlib
 import json
 import logging
 import math
-import os
 import time
 from importlib import metadata
 from pathlib import Path
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from uavform import __version__
+from uavform.atomic_files import write_atomically
 from uavform.caches import cache_root
 from uavform.controller.certificate import certify
 from uavform.controller.graph import CommGraph
@@ -143,17 +143,12 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
     entry = {"key": key, "x": lmi.join(p.mu, p.J, p.Yr, p.Yc).tolist(), "solver": result.solver,
              "status": result.status, "iterations": int(result.iterations),
              "fallback_reason": result.fallback_reason}
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(json.dumps(entry, allow_nan=False))
-        os.replace(tmp, path)
+        text = json.dumps(entry, allow_nan=False)
+        write_atomically(path, lambda tmp: tmp.write_text(text))
     except (OSError, ValueError) as exc:
         log.warning("synthesis cache: cannot write %s (%s)", path, exc)
-        try:
-            tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
     else:
         log.debug("synthesis cache: wrote %s", path)
 

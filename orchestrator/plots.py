@@ -4,7 +4,6 @@ formation (n = 3) the altitudes of the UAVs against their planned altitudes."""
 from __future__ import annotations
 
 import logging
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -15,6 +14,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+
+from uavform.atomic_files import write_atomically  # noqa: E402
 
 logger = logging.getLogger(__name__)
 
@@ -77,13 +78,11 @@ def fixed_margins(fig: Figure, *, left: float = 0.9, right: float = 0.25, bottom
 
 def save_figure(fig: Figure, path: Path) -> Path:
     """Write a figure atomically: temporary file, then os.replace."""
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}.png")
     try:
-        fig.savefig(tmp, format="png", dpi=120, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
-        os.replace(tmp, path)
+        write_atomically(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120,
+                                                       pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL}))
     finally:
         plt.close(fig)
-        tmp.unlink(missing_ok=True)
     logger.info("wrote %s", path)
     return path
 

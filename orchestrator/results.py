@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from uavform.atomic_files import write_atomically
 from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS
 from uavform.orchestrator.scenario import RunSpec
 
@@ -181,14 +182,7 @@ class RunDirectory:
             shutil.rmtree(entry, ignore_errors=True)
 
     def _atomic(self, name: str, write: Any) -> Path:
-        target = self.path / name
-        tmp = self.path / f".{name}.tmp"
-        try:
-            write(tmp)
-            os.replace(tmp, target)
-        finally:
-            tmp.unlink(missing_ok=True)
-        return target
+        return write_atomically(self.path / name, write)
 
     def write_csv(self, name: str, frame: pd.DataFrame) -> Path:
         """Write ``frame`` as ``name`` (deterministic text: same data, same bytes)."""

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from uavform.atomic_files import write_atomically
 from uavform.orchestrator.provenance import source_revision, versions
 from uavform.orchestrator.results import FLOAT_FORMAT, RunDirectory
 from uavform.orchestrator.run import RUN_FILES, design_gains, plain_data, run_scenario, synthesis_key
@@ -126,12 +127,7 @@ def _json(path: Path) -> Any:
 
 
 def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def _normalised(data: Any) -> Any:

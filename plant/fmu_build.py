@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import logging
-import os
 import re
 import shlex
 import shutil
@@ -32,10 +31,9 @@ import tempfile
 import time
 import uuid
 import zipfile
-from collections.abc import Callable
 from pathlib import Path
-from typing import BinaryIO
 
+from uavform.atomic_files import write_atomically
 from uavform.caches import cache_root
 from uavform.plant.fmu_codegen import CONFIG_HEADER, WRAPPER_FILES, c_sources, translation_units
 from uavform.plant.fmu_description import model_description
@@ -117,8 +115,7 @@ def build_fmu(
         target = target / f"{ident}.fmu"
     cached = cached_fmu(spec, cache_dir=cache_dir, cc=cc)
     target.parent.mkdir(parents=True, exist_ok=True)
-    with open(cached, "rb") as src:
-        _write_atomically(target, lambda fh: shutil.copyfileobj(src, fh))
+    write_atomically(target, lambda tmp: shutil.copyfile(cached, tmp))
     log.info("FMU %s ready: %s", ident, target)
     return target
 
@@ -154,7 +151,7 @@ def cached_fmu(spec: ModelSpec, *, cache_dir: Path | None = None, cc: str | None
         binary = _compile(files, ident, compiler, host)
         binary_name = f"binaries/{host.name}/{ident}{host.library_suffix}"
         cached.parent.mkdir(parents=True, exist_ok=True)
-        _write_atomically(cached, lambda fh: _write_zip(fh, files, binary_name, binary))
+        write_atomically(cached, lambda tmp: _write_zip(tmp, files, binary_name, binary))
         log.info("built %s in %.2f s", cached, time.perf_counter() - t0)
     return cached
 
@@ -206,11 +203,11 @@ def _first_error_line(stderr: str) -> str:
     return lines[0] if lines else "(no compiler output)"
 
 
-def _write_zip(fh: BinaryIO, files: dict[str, bytes], binary_name: str, binary: bytes) -> None:
+def _write_zip(path: Path, files: dict[str, bytes], binary_name: str, binary: bytes) -> None:
     """The FMU archive: sorted entries, fixed timestamps and permissions (the binary 0755)."""
     entries = dict(files)
     entries[binary_name] = binary
-    with zipfile.ZipFile(fh, "w") as zf:
+    with zipfile.ZipFile(path, "w") as zf:
         for name in sorted(entries):
             info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
@@ -218,29 +215,6 @@ def _write_zip(fh: BinaryIO, files: dict[str, bytes], binary_name: str, binary: 
             mode = 0o755 if name == binary_name else 0o644
             info.external_attr = (0o100000 | mode) << 16
             zf.writestr(info, entries[name], compresslevel=9)
-
-
-def _write_atomically(path: Path, write: Callable[[BinaryIO], object]) -> None:
-    """Write a file through ``write(fh)`` to a temporary name next to ``path``, then rename.
-
-    The file gets the usual ``0o666 & ~umask`` permissions (mkstemp alone would leave 0o600).
-    """
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.chmod(tmp_name, 0o666 & ~_umask())
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-
-
-def _umask() -> int:
-    """The process umask (read by setting and restoring it)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _digest(files: dict[str, bytes]) -> str:
