@@ -126,10 +126,8 @@ def fly(
     flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
     # The plan in 3-D, looked up once: each UAV's leader and offset (n = 2: at zero height).
-    group = {i: plan.groups[i - 1] - 1 for i in uav_ids}
-    offset = {i: np.array([*plan.offset(i), 0.0][:3]) for i in uav_ids}
-    leader_index = np.array([group[i] for i in uav_ids])
-    offsets = np.array([offset[i] for i in uav_ids])  # (UAVs, 3), m
+    leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
+    offsets = np.array([[*plan.offset(i), 0.0][:3] for i in uav_ids])  # (UAVs, 3), m
     layout = _LogLayout(uav_ids, n)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
