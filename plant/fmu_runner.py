@@ -17,7 +17,7 @@ import stat
 import tempfile
 import xml.etree.ElementTree as ET
 import zipfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -255,6 +255,39 @@ class PlantInstance:
         if status > _WARNING:
             raise self._failed("fmi2GetReal", status)
         return out.copy()
+
+    def output_reader(self, names: Sequence[str], out: np.ndarray) -> Callable[[], None]:
+        """A call that reads the named real variables into ``out`` (a C-contiguous float64
+        array of ``len(names)`` values, e.g. one row of a preallocated table), bound once: the
+        master reads every UAV's outputs every step without a new array or a name lookup."""
+        return self._bound(self._get_real, "fmi2GetReal", names, out)
+
+    def input_writer(self, names: Sequence[str], values: np.ndarray) -> Callable[[], None]:
+        """A call that sets the named real variables to the current ``values`` (a C-contiguous
+        float64 array of ``len(names)`` values, read at each call), bound once."""
+        return self._bound(self._set_real, "fmi2SetReal", names, values)
+
+    def _bound(self, function: Any, label: str, names: Sequence[str], array: np.ndarray) -> Callable[[], None]:
+        """``function`` (fmi2GetReal or fmi2SetReal) on ``names`` and ``array``, as a call."""
+        vr, count, pointer = self._bind(names, array)
+        component, failed = self._component, self._failed
+
+        def call() -> None:
+            status = function(component, vr, count, pointer)
+            if status > _WARNING:
+                raise failed(label, status)
+
+        return call
+
+    def _bind(self, names: Sequence[str], array: np.ndarray) -> tuple[Any, int, Any]:
+        """(value references, count, pointer to ``array``'s data) for a bound call; ValueError
+        unless ``array`` is a C-contiguous float64 array of one value per name."""
+        refs = self.vrs(names)
+        if (not isinstance(array, np.ndarray) or array.dtype != np.float64 or array.shape != (len(refs),)
+                or not array.flags.c_contiguous):
+            raise ValueError(f"expected a C-contiguous float64 array of shape ({len(refs)},), got "
+                             f"{getattr(array, 'dtype', type(array).__name__)} {getattr(array, 'shape', '')}")
+        return (ctypes.c_uint * len(refs))(*refs), len(refs), array.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
     def step(self, h: float) -> None:
         """Advance by one communication step of ``h`` seconds; :class:`PlantError` with the FMU's

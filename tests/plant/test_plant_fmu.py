@@ -16,7 +16,7 @@ import uavform
 from conftest import REPO
 from uavform.plant.checks import CHECKS, OUT, simulate
 from uavform.plant.fmu_build import build_fmu
-from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
 from uavform.plant.reference import reference_run
 from uavform.plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
@@ -71,6 +71,30 @@ def test_outputs_are_enu(fmu) -> None:
     assert Y[-1, OUT.index("y")] > 0.5 and Y[-1, OUT.index("vy")] > 0.5
     assert Y[-1, OUT.index("z")] > 1.3
     assert abs(Y[-1, OUT.index("x")]) < 1e-3
+
+
+def test_bound_calls_read_and_set_the_same_values_as_by_name(fmu) -> None:
+    """``output_reader``/``input_writer`` (what the master calls every step) read and set what
+    ``get``/``set`` by name do, straight into and out of the given rows; a wrong array is refused."""
+    a, b = PlantInstance(fmu, "by-name", {"x0": 1.0}), PlantInstance(fmu, "bound", {"x0": 1.0})
+    try:
+        outputs, commands = np.zeros((3, len(OUT))), np.zeros((2, 2))
+        read, write = b.output_reader(OUT, outputs[1]), b.input_writer(("ax_cmd", "ay_cmd"), commands[1])
+        for k in range(50):
+            commands[1] = (0.3 * np.sin(0.1 * k), -0.2)
+            a.set({"ax_cmd": commands[1, 0], "ay_cmd": commands[1, 1]})
+            write()
+            a.step(0.01)
+            b.step(0.01)
+            read()
+            assert np.array_equal(outputs[1], a.get(OUT)) and not outputs[[0, 2]].any()
+        assert outputs[1, OUT.index("vx")] > 0.0
+        for bad in (np.zeros(len(OUT) + 1), np.zeros(len(OUT), dtype=np.float32), np.zeros((len(OUT), 2))[:, 0]):
+            with pytest.raises(ValueError, match="C-contiguous float64 array"):
+                b.output_reader(OUT, bad)
+    finally:
+        a.close()
+        b.close()
 
 
 def test_vertical_acceleration_command(fmu) -> None:
