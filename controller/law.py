@@ -60,10 +60,16 @@ class LeaderPlan:
     position: tuple[float, ...]
     velocity: tuple[float, ...]
 
+    def __post_init__(self) -> None:
+        # As arrays once (read-only: state() hands out the velocity itself), not per call.
+        for name, value in (("_p0", self.position), ("_v", self.velocity)):
+            array = np.array(value, dtype=float)
+            array.flags.writeable = False
+            object.__setattr__(self, name, array)
+
     def state(self, t: float) -> State:
-        """``(p_vl(t), v_vl)`` at simulation time ``t`` (s)."""
-        v = np.asarray(self.velocity, dtype=float)
-        return np.asarray(self.position, dtype=float) + v * t, v
+        """``(p_vl(t), v_vl)`` at simulation time ``t`` (s); the velocity array is read-only."""
+        return self._p0 + self._v * t, self._v
 
 
 class PlanError(KeyedError):
@@ -142,9 +148,13 @@ class FormationLaw:
         self.theta = bool(graph.theta[uav - 1])
         self.weights: dict[int, float] = {e.sender: e.weight for e in graph.edges if e.receiver == uav}
         self.plan = plan
-        # The plan is fixed before flight: offsets h_j and "same group?" looked up once.
-        self._h = {j: plan.offset(j) for j in (uav, *self.weights)}
-        self._other_group = {j: plan.groups[j - 1] != plan.groups[uav - 1] for j in self.weights}
+        # The plan is fixed before flight: offsets h_j, and for each in-neighbour the two
+        # leaders whose relative motion its term removes (None: same group), looked up once.
+        self._h_i = plan.offset(uav)
+        self._terms = tuple((j, w, plan.offset(j),
+                             None if plan.groups[j - 1] == plan.groups[uav - 1]
+                             else (plan.leaders[plan.groups[uav - 1] - 1], plan.leaders[plan.groups[j - 1] - 1]))
+                            for j, w in self.weights.items())
 
     def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None, *,
                 ages: Mapping[int, float] | None = None, leader_age: float = 0.0) -> np.ndarray:
@@ -156,20 +166,21 @@ class FormationLaw:
         if self.compensation == "predict":
             neighbours = {j: predicted(x, (ages or {}).get(j, 0.0)) for j, x in neighbours.items()}
             leader = None if leader is None else predicted(leader, leader_age)
-        i = self.uav
-        e_i = np.concatenate([np.asarray(own[0], float)[: self.n] - self._h[i],
-                              np.asarray(own[1], float)[: self.n]])  # xi_i - h_i
-        u = np.zeros(self.n)
+        n = self.n
+        concatenate = np.concatenate
+        e_i = concatenate((np.asarray(own[0], float)[:n] - self._h_i, np.asarray(own[1], float)[:n]))  # xi_i - h_i
+        u = np.zeros(n)
         if self.theta and leader is not None:
-            xi_vl = np.concatenate([np.asarray(leader[0], float)[: self.n], np.asarray(leader[1], float)[: self.n]])
+            xi_vl = concatenate((np.asarray(leader[0], float)[:n], np.asarray(leader[1], float)[:n]))
             u += self.Kr @ (e_i - xi_vl)  # theta_i Kr xi~_i
-        for j, w in self.weights.items():
-            if j not in neighbours:
+        for j, w, h_j, leaders in self._terms:
+            received = neighbours.get(j)
+            if received is None:
                 continue
-            pj, vj = neighbours[j]
-            rel = np.concatenate([np.asarray(pj, float)[: self.n] - self._h[j], np.asarray(vj, float)[: self.n]])
-            if self._other_group[j]:  # xi~_i - xi~_j also removes the leaders' relative motion
-                dp, dv = self.plan.leader_relative(i, j, t)
-                rel = rel + np.concatenate([dp, dv])
+            pj, vj = received
+            rel = concatenate((np.asarray(pj, float)[:n] - h_j, np.asarray(vj, float)[:n]))
+            if leaders is not None:  # xi~_i - xi~_j also removes the leaders' relative motion
+                (pi_vl, vi_vl), (pj_vl, vj_vl) = leaders[0].state(t), leaders[1].state(t)
+                rel = rel + concatenate((pi_vl - pj_vl, vi_vl - vj_vl))  # plan.leader_relative(i, j, t)
             u += w * (self.Kc @ (e_i - rel))  # w_ij Kc (xi~_i - xi~_j)
         return u

@@ -24,6 +24,7 @@ This module holds the loop; scenario wiring and result files build on :func:`fly
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -41,24 +42,32 @@ __all__ = ["FlightLog", "fly"]
 log = logging.getLogger(__name__)
 
 
+#: Logged steps per block handed to a ``log_sink`` (or kept): filling a preallocated block
+#: and handing it over whole costs a fraction of a call and an array per step.
+LOG_BLOCK_STEPS = 250
+
+
 @dataclass
 class FlightLog:
     """How the flight ended, and its rows of :data:`uavform.orchestrator.columns.LOG_COLUMNS`
     (one per UAV per logged step).
 
-    With a ``sink``, each logged step's rows go to it (for example a file writer) and none is
-    kept, so a long flight's memory stays flat; without one they are kept in ``rows``.
+    With a ``sink``, the logged rows go to it in blocks of whole steps (for example a file
+    writer) and none is kept, so a long flight's memory stays flat; without one they are kept
+    in ``blocks``.
     """
 
-    rows: list[list[float]] = field(default_factory=list)
+    blocks: list[np.ndarray] = field(default_factory=list)
     status: str = "running"
     message: str = ""
     sink: Callable[[np.ndarray], None] | None = None
     steps_logged: int = 0
 
     def array(self) -> np.ndarray:
-        """The rows as an array (steps * UAVs, len(LOG_COLUMNS))."""
-        return np.array(self.rows, dtype=float).reshape(-1, len(LOG_COLUMNS))
+        """The kept rows as an array (steps * UAVs, len(LOG_COLUMNS))."""
+        if not self.blocks:
+            return np.empty((0, len(LOG_COLUMNS)))
+        return np.concatenate(self.blocks)
 
 
 def fly(
@@ -98,8 +107,10 @@ def fly(
     ``mirror(t, read)`` is called at every step after the delivery (the ground-station stream:
     ``gcs.tlog`` and live MAVLink output); ``read(names)`` returns every UAV's FMU outputs
     ``names`` at ``t`` (UAV -> array; SI, ENU world frame, FLU body rates), read only if called.
-    ``log_sink(rows)``, if given, receives every logged step's rows instead of the returned log,
-    as an array (UAVs, len(LOG_COLUMNS)) that it may keep.
+    ``log_sink(rows)``, if given, receives the logged rows instead of the returned log, in
+    blocks of whole steps in time order (:data:`LOG_BLOCK_STEPS` steps, the last block
+    shorter; also when the flight stops early or is interrupted), as an array
+    (steps * UAVs, len(LOG_COLUMNS)) that it may keep.
     ``compensation``: how the laws use the received states' ages (``controller/law.py``,
     ``COMPENSATIONS``; the scenario's ``controller.compensation``).
     """
@@ -127,8 +138,20 @@ def fly(
     n_steps = int(round(duration / step))
     # The plan in 3-D, looked up once: each UAV's leader and offset (n = 2: at zero height).
     leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
+    # The leaders' plan in 3-D: p_vl(t) = leader_p0 + leader_v t (n = 2: at the altitude, vz = 0).
+    at_start = [_as_3d((np.array(lp.position, float), np.array(lp.velocity, float)), altitude) for lp in plan.leaders]
+    leader_p0 = np.array([p for p, _ in at_start]).reshape(-1, 3)
+    leader_v = np.array([v for _, v in at_start]).reshape(-1, 3)
+    leader_numbers = range(1, len(plan.leaders) + 1)
     offsets = np.array([[*plan.offset(i), 0.0][:3] for i in uav_ids])  # (UAVs, 3), m
-    layout = _LogLayout(uav_ids, n)
+    # This step's plant outputs (UAVs, PLANT_OUTPUTS; ENU, SI) and commands (UAVs, n; m/s^2),
+    # read and set through calls bound once to their rows.
+    outputs = np.zeros((len(uav_ids), len(PLANT_OUTPUTS)))
+    inputs = np.zeros((len(uav_ids), n))
+    read_plants = [uavs[i].output_reader(PLANT_OUTPUTS, outputs[k]) for k, i in enumerate(uav_ids)]
+    write_plants = [uavs[i].input_writer(commanded, inputs[k]) for k, i in enumerate(uav_ids)]
+    own = [(outputs[k, 0:n], outputs[k, 3:3 + n]) for k in range(len(uav_ids))]  # views: (p, v) of UAV k
+    log_block = _LogBlock(uav_ids, n, flight)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
         return {i: uavs[i].get(names) for i in uav_ids}
@@ -137,12 +160,13 @@ def fly(
         for k in range(n_steps + 1):
             t = k * step
             t0 = now()
-            Y = {i: uavs[i].get(PLANT_OUTPUTS) for i in uav_ids}
+            for read in read_plants:
+                read()
             t1 = now()
-            for i in uav_ids:  # 1. publish
-                network.publish_uav_state(t, i, Y[i][0:3], Y[i][3:6])
-            references = [_as_3d(leader.state(t), altitude) for leader in plan.leaders]
-            for number, (p, v) in enumerate(references, start=1):
+            for row, i in enumerate(uav_ids):  # 1. publish
+                network.publish_uav_state(t, i, outputs[row, 0:3], outputs[row, 3:6])
+            leader_p = leader_p0 + leader_v * t  # (leaders, 3), m, ENU
+            for number, p, v in zip(leader_numbers, leader_p, leader_v):
                 network.publish_leader_state(t, number, p, v)
             network.deliver(t)  # 2. links
             t2 = now()
@@ -151,8 +175,7 @@ def fly(
                 mirror(t, read_outputs)
                 t2, t2g = now(), t2
                 clock["ground"] += t2 - t2g
-            commands = {}
-            for i in uav_ids:  # 3. controllers: only what was received
+            for row, i in enumerate(uav_ids):  # 3. controllers: only what was received
                 neighbours, ages = {}, {}
                 leader = None  # the first leader in the view (a UAV has one at most)
                 for node, s in network.view(i, t).items():  # one pass (three comprehensions cost 2x)
@@ -161,16 +184,15 @@ def fly(
                         ages[node.number] = s.age
                     elif leader is None:
                         leader = s
-                commands[i] = laws[i].command(t, (Y[i][0:n], Y[i][3:3 + n]), neighbours,
+                inputs[row] = laws[i].command(t, own[row], neighbours,
                                               None if leader is None else (leader.position_enu, leader.velocity_enu),
                                               ages=ages, leader_age=0.0 if leader is None else leader.age)
             t3 = now()
-            outputs = np.array([Y[i] for i in uav_ids])  # (UAVs, PLANT_OUTPUTS)
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
-            planned_p = np.array([r[0] for r in references])[leader_index] + offsets
-            planned_v = np.array([r[1] for r in references])[leader_index]
-            status = _check(t, uav_ids, outputs, planned_p, max_distance, n)
-            _log_rows(flight, layout.rows(t, outputs, [commands[i] for i in uav_ids], planned_p, planned_v))
+            error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)
+            error_v = outputs[:, 3:6] - leader_v[leader_index]
+            status = _check(t, uav_ids, outputs, error_p, max_distance, n)
+            log_block.add(t, outputs, inputs, error_p, error_v)
             t4 = now()
             clock["plant"] += t1 - t0
             clock["controllers"] += t3 - t2
@@ -182,9 +204,9 @@ def fly(
             if k == n_steps:
                 break
             t5 = now()
-            for i in uav_ids:  # 4. plants
-                uavs[i].set(dict(zip(commanded, commands[i])))
+            for row, i in enumerate(uav_ids):  # 4. plants
                 try:
+                    write_plants[row]()
                     uavs[i].step(step)
                 except PlantError as exc:  # the FMU refused the step: the run ends here
                     flight.status = "diverged"
@@ -200,8 +222,11 @@ def fly(
         flight.status, flight.message = "interrupted", f"interrupted at t = {t:.2f} s"
         return flight
     finally:
-        for uav in uavs.values():
-            uav.close()
+        try:
+            log_block.flush()  # whatever ended the flight, the steps flown reach the log
+        finally:
+            for uav in uavs.values():
+                uav.close()
 
 
 def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.ndarray, np.ndarray]:
@@ -212,11 +237,17 @@ def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.nd
     return np.array([p[0], p[1], altitude]), np.array([v[0], v[1], 0.0])
 
 
-def _check(t: float, uav_ids: Sequence[int], outputs: np.ndarray, planned_p: np.ndarray, max_distance: float,
+def _check(t: float, uav_ids: Sequence[int], outputs: np.ndarray, error_p: np.ndarray, max_distance: float,
            n: int) -> str:
     """Why the flight must stop at ``t`` (the first UAV at fault), or "": a non-finite output,
-    a UAV below the ground, or farther than ``max_distance`` m from its planned position."""
-    distance = np.sqrt(np.sum((outputs[:, 0:n] - planned_p[:, 0:n]) ** 2, axis=1))
+    a UAV below the ground, or farther than ``max_distance`` m from its planned position
+    (``error_p``: position minus planned position, m, ENU; the norm over the n formation axes)."""
+    # Fast path, every step: a finite sum means every output is finite, and a squared distance
+    # clearly inside the bound means every distance is (the exact test below decides the rest).
+    if (math.isfinite(outputs.sum()) and outputs[:, 2].min() >= 0.0
+            and (error_p[:, 0:n] ** 2).sum(axis=1).max() < max_distance ** 2 * (1.0 - 1e-9)):
+        return ""
+    distance = np.sqrt(np.sum(error_p[:, 0:n] ** 2, axis=1))
     bad = ~np.isfinite(outputs).all(axis=1) | (outputs[:, 2] < 0.0) | (distance > max_distance)
     if not bad.any():
         return ""
@@ -229,35 +260,50 @@ def _check(t: float, uav_ids: Sequence[int], outputs: np.ndarray, planned_p: np.
     return f"UAV {i}: {distance[k]:.1f} m from its planned position (bound {max_distance:g} m) at t = {t:.2f} s"
 
 
-class _LogLayout:
-    """Where each part of a step's log rows goes (:data:`LOG_COLUMNS`), for one flight."""
+class _LogBlock:
+    """Buffers the logged steps' rows (:data:`LOG_COLUMNS`) and hands them to the flight's log
+    in blocks of :data:`LOG_BLOCK_STEPS` whole steps (one array per block, never reused)."""
 
-    def __init__(self, uav_ids: Sequence[int], n: int) -> None:
+    def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog) -> None:
         self.ids = np.array(uav_ids, dtype=float)
         self.n = n
+        self.flight = flight
         self.y = LOG_COLUMNS.index(PLANT_OUTPUTS[0])
         self.u = LOG_COLUMNS.index(COMMANDS[0])
         self.e = LOG_COLUMNS.index("ex")
+        self.rows = self._new()
+        self.used = 0
 
-    def rows(self, t: float, outputs: np.ndarray, commands: Sequence[np.ndarray], planned_p: np.ndarray,
-             planned_v: np.ndarray) -> np.ndarray:
-        """The step's rows (UAVs, len(LOG_COLUMNS)): t, UAV, outputs, commands (0 beyond the
-        formation's n axes), ground-truth errors of position (m) and velocity (m/s), ENU."""
-        block = np.empty((len(self.ids), len(LOG_COLUMNS)))
+    def _new(self) -> np.ndarray:
+        rows = np.empty((LOG_BLOCK_STEPS, len(self.ids), len(LOG_COLUMNS)))
+        rows[:, :, 1] = self.ids
+        rows[:, :, self.u + self.n:self.u + len(COMMANDS)] = 0.0  # commands beyond the n axes
+        return rows
+
+    def add(self, t: float, outputs: np.ndarray, commands: np.ndarray, error_p: np.ndarray,
+            error_v: np.ndarray) -> None:
+        """One step's rows: t, UAV, outputs, commands (0 beyond the formation's n axes),
+        ground-truth errors of position (m) and velocity (m/s), ENU."""
+        block = self.rows[self.used]
         y, u, e = self.y, self.u, self.e
         block[:, 0] = t
-        block[:, 1] = self.ids
         block[:, y:y + outputs.shape[1]] = outputs
         block[:, u:u + self.n] = commands
-        block[:, u + self.n:u + len(COMMANDS)] = 0.0
-        block[:, e:e + 3] = outputs[:, 0:3] - planned_p
-        block[:, e + 3:e + 6] = outputs[:, 3:6] - planned_v
-        return block
+        block[:, e:e + 3] = error_p
+        block[:, e + 3:e + 6] = error_v
+        self.used += 1
+        if self.used == LOG_BLOCK_STEPS:
+            self.flush()
 
-
-def _log_rows(flight: FlightLog, rows: np.ndarray) -> None:
-    flight.steps_logged += 1
-    if flight.sink is not None:
-        flight.sink(rows)
-    else:
-        flight.rows.extend(rows.tolist())
+    def flush(self) -> None:
+        """Hand the buffered steps to the flight's sink (or keep them in its blocks)."""
+        if not self.used:
+            return
+        rows = self.rows[:self.used].reshape(-1, len(LOG_COLUMNS))
+        flight = self.flight
+        flight.steps_logged += self.used
+        self.rows, self.used = self._new(), 0
+        if flight.sink is not None:
+            flight.sink(rows)
+        else:
+            flight.blocks.append(rows)

@@ -457,29 +457,39 @@ def summary_table(traj: pd.DataFrame | Iterable[pd.DataFrame], link_rows: Sequen
 
 
 class StreamingSummary:
-    """The :func:`summary_table` of a flight, fed with the master's log rows step by step (a
-    ``log_sink`` of :func:`uavform.orchestrator.master.fly`): every step counts, whatever part
-    of them is written to ``trajectories.csv`` (``run.log_rate``). Rows are folded in by
-    chunks of ``steps_per_chunk`` steps, so that a long flight's memory stays flat."""
+    """The :func:`summary_table` of a flight, fed with the master's log rows (a ``log_sink`` of
+    :func:`uavform.orchestrator.master.fly`): every step counts, whatever part of them is
+    written to ``trajectories.csv`` (``run.log_rate``). Rows are folded in by chunks of
+    ``steps_per_chunk`` steps, whatever blocks they come in, so that a long flight's memory
+    stays flat and the figures do not depend on the blocks."""
 
     def __init__(self, *, dimension: int, criterion: Criterion, limits: Limits, steps_per_chunk: int = 2000) -> None:
         self._stats = _RunStatistics(dimension, criterion, limits)
         self._blocks: list[np.ndarray] = []
-        self._steps, self._per_chunk = 0, max(1, steps_per_chunk)
+        self._rows, self._per_chunk = 0, max(1, steps_per_chunk)
+        self._uavs = 0  # rows per step, from the first rows seen
 
     def __call__(self, rows: Sequence[Sequence[float]] | np.ndarray) -> None:
-        """Take one logged step's rows (:data:`LOG_COLUMNS`; a list of rows or an array)."""
-        block = np.asarray(rows, dtype=float)
-        if block.size:
-            self._blocks.append(block.reshape(-1, len(LOG_COLUMNS)))
-        self._steps += 1
-        if self._steps % self._per_chunk == 0:
-            self._flush()
+        """Take whole logged steps' rows (:data:`LOG_COLUMNS`, in time order; a list of rows or
+        an array)."""
+        block = np.asarray(rows, dtype=float).reshape(-1, len(LOG_COLUMNS))
+        if not len(block):
+            return
+        if not self._uavs:
+            self._uavs = int(np.count_nonzero(block[:, 0] == block[0, 0]))
+        chunk_rows = self._per_chunk * self._uavs
+        while len(block):
+            take = min(len(block), chunk_rows - self._rows)
+            self._blocks.append(block[:take])
+            self._rows += take
+            block = block[take:]
+            if self._rows == chunk_rows:
+                self._flush()
 
     def _flush(self) -> None:
         if self._blocks:
             self._stats.add(trajectories_frame(np.concatenate(self._blocks)))
-            self._blocks = []
+            self._blocks, self._rows = [], 0
 
     def table(self, link_rows: Sequence[Mapping[str, Any]], *, completed: bool) -> pd.DataFrame:
         """``summary.csv`` of the steps taken so far (columns as :func:`summary_table`)."""

@@ -55,7 +55,7 @@ from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
-__all__ = ["RUN_FILES", "DesignedGains", "RunOutcome", "design_gains", "flight_gains", "open_ground_station", "plain_data",
+__all__ = ["RUN_FILES", "STREAMED_PHASE", "DesignedGains", "RunOutcome", "design_gains", "flight_gains", "open_ground_station", "plain_data",
            "run_scenario", "synthesis_key"]
 
 log = logging.getLogger(__name__)
@@ -110,6 +110,11 @@ def plain_data(value: Any) -> Any:
 #: and ``summary.csv`` are always written. ``TiltRotorUAV.fmu`` is the copy of the plant flown.
 RUN_FILES: tuple[str, ...] = ("trajectories.csv", "leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "tlogs", "gcs.tlog",
                               "TiltRotorUAV.fmu")
+
+#: The phase of ``timings_seconds`` that is spent inside the flight: the log rows folded into the
+#: summary and streamed to ``trajectories.csv`` as the flight goes (part of ``flight_wall_seconds``;
+#: results work, not co-simulation: ``benchmarks/command.py`` counts it as overhead).
+STREAMED_PHASE = "results_streamed"
 
 #: Gains as :func:`design_gains` gives them: ``(Kr, Kc, info)``, before ``gain_scale``.
 DesignedGains = tuple[np.ndarray, np.ndarray, dict[str, Any]]
@@ -203,12 +208,16 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     writer = TrajectoryWriter(run_dir.path / "trajectories.csv") if "trajectories.csv" in keep else None
     every = scenario.run.log_every
     steps_seen = [0]
+    n_uavs = graph.N
 
-    def log_sink(rows: list[list[float]]) -> None:
-        statistics(rows)
-        if writer is not None and steps_seen[0] % every == 0:
-            writer(rows)
-        steps_seen[0] += 1
+    def log_sink(rows: np.ndarray) -> None:  # whole steps' rows (steps * UAVs, LOG_COLUMNS)
+        with timings(STREAMED_PHASE):
+            statistics(rows)
+            steps = len(rows) // n_uavs
+            if writer is not None:
+                logged = (steps_seen[0] + np.arange(steps)) % every == 0  # every ``every``-th step from t = 0
+                writer(rows if every == 1 else rows.reshape(steps, n_uavs, -1)[logged].reshape(-1, rows.shape[1]))
+            steps_seen[0] += steps
 
     bar = None
     ground = None

@@ -9,7 +9,7 @@ from uavform.comms.network import CommsNetwork
 from uavform.controller.law import FormationPlan, LeaderPlan
 from uavform.controller.synthesis import synthesize
 from uavform.orchestrator.columns import LOG_COLUMNS
-from uavform.orchestrator.master import fly
+from uavform.orchestrator.master import LOG_BLOCK_STEPS, fly
 from uavform.orchestrator.scenario import load_scenario
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
@@ -91,4 +91,34 @@ def test_a_plant_that_fails_mid_flight_ends_the_run_as_diverged(setup) -> None:
     flight = run(setup, 2.0, plant_parameters={**scenario.plant_parameters(), "tilt_inertia": 1e-12})
     assert flight.status == "diverged"
     assert flight.message.startswith("UAV ") and "the plant FMU failed" in flight.message
-    assert "non-finite" in flight.message and len(flight.rows) >= 6
+    assert "non-finite" in flight.message and len(flight.array()) >= 6
+
+
+def test_the_log_reaches_the_sink_in_whole_steps_up_to_an_interrupt(setup) -> None:
+    """The master hands its rows over in blocks of whole steps (LOG_BLOCK_STEPS, the last one
+    shorter); an interrupt mid-block still hands over every step flown, the same rows as an
+    uninterrupted flight's first steps."""
+    scenario, graph, gains, plan, fmu = setup
+    r = scenario.run
+    steps_flown = LOG_BLOCK_STEPS + 37  # interrupted in the second block
+
+    def fly_with(sink, stop_after=None):
+        def on_step(t: float) -> None:
+            if stop_after is not None and t >= (stop_after - 0.5) * r.step:
+                raise KeyboardInterrupt
+        with CommsNetwork(**scenario.network_kwargs()) as net:
+            return fly(fmu, graph, gains.Kr, gains.Kc, plan, net, scenario.initial_positions(),
+                       duration=(LOG_BLOCK_STEPS + 50) * r.step, step=r.step, altitude=r.altitude,
+                       max_distance=r.max_distance, plant_parameters=scenario.plant_parameters(),
+                       log_sink=sink, on_step=on_step)
+
+    blocks: list[np.ndarray] = []
+    flight = fly_with(blocks.append, stop_after=steps_flown)
+    assert flight.status == "interrupted" and flight.steps_logged == steps_flown + 1  # t = 0 .. the interrupt
+    assert [len(b) for b in blocks] == [LOG_BLOCK_STEPS * graph.N, (steps_flown + 1 - LOG_BLOCK_STEPS) * graph.N]
+    logged = np.concatenate(blocks)
+    times = logged[:, 0].reshape(-1, graph.N)
+    assert np.all(times == times[:, :1]) and np.allclose(times[:, 0], np.arange(steps_flown + 1) * r.step)
+    whole = fly_with(None)
+    assert whole.status == "completed"
+    assert np.array_equal(logged, whole.array()[:len(logged)])

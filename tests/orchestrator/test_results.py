@@ -12,6 +12,7 @@ from uavform.orchestrator.results import (
     PERIODIC_SHARE,
     Criterion,
     Limits,
+    StreamingSummary,
     command_spectrum_peak,
     summary_table,
     trajectories_frame,
@@ -185,3 +186,26 @@ def test_latency_table_merges_latencies_that_print_alike() -> None:
     assert list(table.columns) == list(LATENCY_COLUMNS)
     assert table.values.tolist() == [["uav1", "uav2", 0.05, 5], ["uav1", "uav2", 0.07, 1], ["leader1", "uav1", 0.0, 4]]
     assert list(latency_table([]).columns) == list(LATENCY_COLUMNS)
+
+
+def test_the_streaming_summary_does_not_depend_on_the_blocks_it_is_fed() -> None:
+    """The master hands its log over in blocks of whole steps: fed step by step, in blocks that
+    straddle the summary's chunks, or all at once, the summary is the same to the bit."""
+    rng = np.random.default_rng(7)
+    steps, uavs = 1234, 3
+    rows = np.zeros((steps, uavs, len(LOG_COLUMNS)))
+    rows[:, :, 0] = np.round(np.arange(steps) * 0.01, 10)[:, None]
+    rows[:, :, 1] = np.arange(1, uavs + 1)
+    rows[:, :, 2:] = rng.normal(size=(steps, uavs, len(LOG_COLUMNS) - 2))
+    flat = rows.reshape(-1, len(LOG_COLUMNS))
+    tables = []
+    for sizes in ([1] * steps, [250] * 4 + [234], [steps], [7, 500, 3, 724]):
+        streaming = StreamingSummary(dimension=2, criterion=CRITERION, limits=LIMITS, steps_per_chunk=300)
+        first = 0
+        for size in sizes:
+            streaming(flat[first * uavs:(first + size) * uavs])
+            first += size
+        assert first == steps
+        tables.append(streaming.table(LINKS, completed=True))
+    for table in tables[1:]:
+        pd.testing.assert_frame_equal(table, tables[0], check_exact=True)
