@@ -20,12 +20,14 @@ The table gives the median (and max) of every part, s:
 * ``start-up + imports``: the ``import uavform.orchestrator.run`` subprocess (interpreter
   start-up included);
 * each phase of ``timings_seconds`` (synthesis, fmu = FMU cache check, network set-up and
-  tear-down, records, metadata, each file written, figures);
-* ``flight``: ``flight_wall_seconds``;
-* ``other``: total wall time minus start-up + imports, flight and the phases (scenario loading,
-  printing the table, interpreter exit);
-* ``overhead``: total minus flight, against the issue's targets (1.5 s with ``--no-figures``,
-  3 s with the figures), each marked PASS or FAIL.
+  tear-down, records, metadata, each file written, figures, and ``results_streamed``: the
+  summary and ``trajectories.csv`` fed during the flight);
+* ``flight``: ``flight_wall_seconds`` (which includes ``results_streamed``);
+* ``other``: total wall time minus start-up + imports, flight and the phases outside it
+  (scenario loading, printing the table, interpreter exit);
+* ``overhead``: total minus flight plus ``results_streamed`` (results work, wherever it runs),
+  against the issue's targets (1.5 s with ``--no-figures``, 3 s with the figures), each marked
+  PASS or FAIL.
 """
 
 from __future__ import annotations
@@ -40,10 +42,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from uavform.orchestrator.run import STREAMED_PHASE
+
 #: The phases of ``timings_seconds`` in the order ``run_scenario`` runs them.
 PHASES = ("synthesis", "fmu", "network", "records", "metadata", "trajectories.csv", "run.json", "leaders.csv",
           "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "matplotlib",
-          "figures")
+          "figures", STREAMED_PHASE)
 #: Targets of issue 12 (target 3) for everything outside the flight, s.
 TARGETS = {"no-figures": 1.5, "figures": 3.0}
 
@@ -122,12 +126,14 @@ def main() -> int:
         print(_row("start-up + imports", startup))
         for phase in phases:
             print(_row(phase, [p.get(phase, 0.0) for p in parts_list]))
-        others = [p["total"] - p["flight"] - s - sum(p.get(k, 0.0) for k in phases) for p, s in zip(parts_list, startup)]
+        outside = [k for k in phases if k != STREAMED_PHASE]  # the streamed phase is inside the flight
+        others = [p["total"] - p["flight"] - s - sum(p.get(k, 0.0) for k in outside) for p, s in zip(parts_list, startup)]
         print(_row("other", others))
         print(_row("flight", [p["flight"] for p in parts_list]))
         print(_row("total", [p["total"] for p in parts_list]))
-        overhead = [p["total"] - p["flight"] for p in parts_list]
-        print(_row("overhead (total-flight)", overhead))
+        # results_streamed is results work done during the flight: overhead, not co-simulation.
+        overhead = [p["total"] - p["flight"] + p.get(STREAMED_PHASE, 0.0) for p in parts_list]
+        print(_row("overhead", overhead))
         ok = statistics.median(overhead) <= TARGETS[case]
         verdicts.append(f"{'PASS' if ok else 'FAIL'}: overhead with {case} {statistics.median(overhead):.3f} s "
                         f"<= {TARGETS[case]:g} s")

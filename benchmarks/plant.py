@@ -1,8 +1,9 @@
-"""Wall time of the plant FMU stepped by FMPy: one simulated minute at 100 Hz (inner 1 kHz).
+"""Wall time of the plant FMU stepped through PlantInstance: one simulated minute at 100 Hz (inner 1 kHz).
 
     python benchmarks/plant.py [--repeat 5] [--instances 1 6]
 
-Builds the FMU with the project's builder (cached), then for each instance count steps that
+PlantInstance is FMPy's loading and initialization with raw ctypes per-step calls
+(plant/fmu_runner.py). Builds the FMU with the project's builder (cached), then for each instance count steps that
 many independent instances in lockstep for 60 s of simulated time (6000 communication steps
 of 10 ms, each 10 inner steps of 1 ms), setting the four inputs and reading all outputs at
 every step, as the co-simulation master does. Prints the median and min wall time over the
