@@ -30,7 +30,7 @@ With ``"none"`` (the paper's law) received states are used as they are.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,19 +38,13 @@ import numpy as np
 from uavform.controller.graph import CommGraph
 from uavform.errors import KeyedError
 
-__all__ = ["COMPENSATIONS", "FormationLaw", "FormationPlan", "LeaderPlan", "PlanError", "predicted"]
+__all__ = ["COMPENSATIONS", "FormationLaw", "FormationLaws", "FormationPlan", "LeaderPlan", "PlanError"]
 
 State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), the n formation axes
 
 #: How a law uses a received state of a given age: "none" as received (the paper's law, the
 #: default), "predict" extrapolated at constant velocity to the time of use (module docstring).
 COMPENSATIONS = ("none", "predict")
-
-
-def predicted(state: State, age: float) -> State:
-    """``state`` (m, m/s) sampled ``age`` s ago, extrapolated at constant velocity to now."""
-    p, v = np.asarray(state[0], dtype=float), np.asarray(state[1], dtype=float)
-    return p + v * age, v
 
 
 @dataclass(frozen=True)
@@ -130,31 +124,108 @@ class FormationPlan:
         return pi - pj, vi - vj
 
 
+class FormationLaws:
+    """Eq. 4 for the UAVs ``uavs`` (default: every UAV of ``graph``) at once, with gains ``Kr``,
+    ``Kc`` (n x 2n) on ``graph`` with ``plan``: one evaluation per step for the whole formation.
+
+    What each UAV receives is laid out in *slots*, one per edge ``i <- j`` of a UAV i of
+    ``uavs`` (:attr:`slots`, by receiver in ``uavs`` order, then in the graph's edge order),
+    and one *leader row* per UAV (its virtual leader's state, used only where theta_i = 1).
+
+    Order of operations, the same for every UAV whatever the size of the formation: the
+    leader's term, then the in-neighbours' in edge order, each gain-vector product a stacked
+    ``numpy.matmul`` (bit for bit the product of one gain and one vector, which the tests
+    check), so that a UAV's command does not depend on how many UAVs are evaluated with it.
+    """
+
+    def __init__(self, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan,
+                 compensation: str = COMPENSATIONS[0], uavs: Sequence[int] | None = None) -> None:
+        if compensation not in COMPENSATIONS:
+            raise ValueError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {compensation!r}")
+        Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
+        n = Kr.shape[0] if Kr.ndim == 2 else 0
+        if n == 0 or Kr.shape != (n, 2 * n) or Kc.shape != (n, 2 * n):
+            raise ValueError(f"Kr and Kc must both be n x 2n, got {Kr.shape} and {Kc.shape}")
+        self.n, self.Kr, self.Kc, self.plan, self.compensation = n, Kr, Kc, plan, compensation
+        self.uavs: tuple[int, ...] = tuple(range(1, graph.N + 1)) if uavs is None else tuple(uavs)
+        row_of = {i: r for r, i in enumerate(self.uavs)}
+        edges = sorted((e for e in graph.edges if e.receiver in row_of), key=lambda e: row_of[e.receiver])
+        self.slots: tuple[tuple[int, int], ...] = tuple((e.receiver, e.sender) for e in edges)
+        """(receiver i, sender j) of each slot."""
+        self.weights = np.array([e.weight for e in edges], dtype=float).reshape(-1, 1)
+        """w_ij of each slot, (slots, 1)."""
+        self._row = np.array([row_of[i] for i, _ in self.slots], dtype=int)  # the receiver's row per slot
+        self._theta = np.array([bool(graph.theta[i - 1]) for i in self.uavs])
+        self._h = np.array([[*plan.offset(i), *np.zeros(n)] for i in self.uavs]).reshape(-1, 2 * n)  # [h_i, 0]
+        self._h_sender = np.array([[*plan.offset(j), *np.zeros(n)] for _, j in self.slots]).reshape(-1, 2 * n)
+        # Slots between groups also remove the leaders' relative motion (module docstring).
+        group = plan.groups
+        self._across = np.array([k for k, (i, j) in enumerate(self.slots) if group[i - 1] != group[j - 1]], dtype=int)
+        self._across_leaders = (np.array([group[self.slots[k][0] - 1] - 1 for k in self._across], dtype=int),
+                                np.array([group[self.slots[k][1] - 1] - 1 for k in self._across], dtype=int))
+        self._leader_p0 = np.array([lp.position for lp in plan.leaders], dtype=float).reshape(-1, n)
+        self._leader_v = np.array([lp.velocity for lp in plan.leaders], dtype=float).reshape(-1, n)
+
+    def commands(self, t: float, own: np.ndarray, received: np.ndarray, present: np.ndarray,
+                 leader: np.ndarray, leader_present: np.ndarray, ages: np.ndarray | None = None,
+                 leader_ages: np.ndarray | None = None) -> np.ndarray:
+        """``u_i`` (m/s^2, n axes) of every UAV of :attr:`uavs` at time ``t`` (s): rows (UAVs, n).
+
+        ``own`` (UAVs, 2n): each UAV's ``[p, v]`` (m, m/s, the n formation axes, ENU);
+        ``received`` (slots, 2n): the sender's state as received in each slot, used where
+        ``present`` (slots,) is True (a missing neighbour contributes nothing); ``leader``
+        (UAVs, 2n): each UAV's received leader state, used where ``leader_present`` and
+        theta_i = 1. ``ages`` (slots,) and ``leader_ages`` (UAVs,) (s): how old the received
+        states are; used only with ``compensation = "predict"`` (None: 0).
+        """
+        n = self.n
+        if self.compensation == "predict":  # p(t) ~ p(t - age) + v(t - age) age
+            received, leader = _extrapolated(received, ages, n), _extrapolated(leader, leader_ages, n)
+        e = own - self._h  # xi_i - h_i
+        u = np.zeros((len(self.uavs), n))
+        informed = np.flatnonzero(self._theta & leader_present)
+        if informed.size:  # theta_i Kr xi~_i
+            u[informed] += _products(self.Kr, e[informed] - leader[informed])
+        rel = received - self._h_sender  # xi_j - h_j, then + xi_vl(i) - xi_vl(j) between groups
+        if self._across.size:
+            gi, gj = self._across_leaders
+            p_vl = self._leader_p0 + self._leader_v * t
+            rel[self._across] = rel[self._across] + np.hstack([p_vl[gi] - p_vl[gj],
+                                                               self._leader_v[gi] - self._leader_v[gj]])
+        used = np.flatnonzero(present)
+        if used.size:  # sum_j w_ij Kc (xi~_i - xi~_j), in slot order
+            terms = self.weights[used] * _products(self.Kc, e[self._row[used]] - rel[used])
+            np.add.at(u, self._row[used], terms)
+        return u
+
+
+def _products(K: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """``K d`` for every row ``d`` of ``d`` (rows, 2n) -> (rows, n): a stacked matmul, which
+    gives each row the bits of ``K @ d_row``."""
+    return np.matmul(K[None], d[:, :, None])[:, :, 0]
+
+
+def _extrapolated(states: np.ndarray, ages: np.ndarray | None, n: int) -> np.ndarray:
+    """Rows ``[p, v]`` sampled ``ages`` s ago, extrapolated at constant velocity to now."""
+    if ages is None:
+        return states
+    out = states.copy()
+    out[:, :n] = states[:, :n] + states[:, n:] * np.asarray(ages, dtype=float).reshape(-1, 1)
+    return out
+
+
 class FormationLaw:
-    """Eq. 4 for UAV ``uav`` with gains ``Kr``, ``Kc`` (n x 2n) on ``graph`` with ``plan``."""
+    """Eq. 4 for UAV ``uav`` with gains ``Kr``, ``Kc`` (n x 2n) on ``graph`` with ``plan``: the
+    per-UAV view of :class:`FormationLaws` (the same arithmetic), for one controller."""
 
     def __init__(self, uav: int, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan,
                  compensation: str = COMPENSATIONS[0]) -> None:
-        if compensation not in COMPENSATIONS:
-            raise ValueError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {compensation!r}")
-        self.compensation = compensation
+        self._laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=(uav,))
         self.uav = uav
-        self.Kr = np.asarray(Kr, dtype=float)
-        self.Kc = np.asarray(Kc, dtype=float)
-        n = self.Kr.shape[0]
-        if self.Kr.shape != (n, 2 * n) or self.Kc.shape != (n, 2 * n):
-            raise ValueError(f"Kr and Kc must both be n x 2n, got {self.Kr.shape} and {self.Kc.shape}")
-        self.n = n
+        self.n = self._laws.n
+        self.Kr, self.Kc, self.plan, self.compensation = self._laws.Kr, self._laws.Kc, plan, compensation
         self.theta = bool(graph.theta[uav - 1])
-        self.weights: dict[int, float] = {e.sender: e.weight for e in graph.edges if e.receiver == uav}
-        self.plan = plan
-        # The plan is fixed before flight: offsets h_j, and for each in-neighbour the two
-        # leaders whose relative motion its term removes (None: same group), looked up once.
-        self._h_i = plan.offset(uav)
-        self._terms = tuple((j, w, plan.offset(j),
-                             None if plan.groups[j - 1] == plan.groups[uav - 1]
-                             else (plan.leaders[plan.groups[uav - 1] - 1], plan.leaders[plan.groups[j - 1] - 1]))
-                            for j, w in self.weights.items())
+        self.weights: dict[int, float] = {j: float(w) for (_, j), w in zip(self._laws.slots, self._laws.weights[:, 0])}
 
     def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None, *,
                 ages: Mapping[int, float] | None = None, leader_age: float = 0.0) -> np.ndarray:
@@ -163,24 +234,18 @@ class FormationLaw:
 
         ``ages`` (s, per neighbour) and ``leader_age`` (s): how old the received states are;
         used only with ``compensation = "predict"`` (a missing age counts as 0)."""
-        if self.compensation == "predict":
-            neighbours = {j: predicted(x, (ages or {}).get(j, 0.0)) for j, x in neighbours.items()}
-            leader = None if leader is None else predicted(leader, leader_age)
         n = self.n
-        concatenate = np.concatenate
-        e_i = concatenate((np.asarray(own[0], float)[:n] - self._h_i, np.asarray(own[1], float)[:n]))  # xi_i - h_i
-        u = np.zeros(n)
-        if self.theta and leader is not None:
-            xi_vl = concatenate((np.asarray(leader[0], float)[:n], np.asarray(leader[1], float)[:n]))
-            u += self.Kr @ (e_i - xi_vl)  # theta_i Kr xi~_i
-        for j, w, h_j, leaders in self._terms:
-            received = neighbours.get(j)
-            if received is None:
-                continue
-            pj, vj = received
-            rel = concatenate((np.asarray(pj, float)[:n] - h_j, np.asarray(vj, float)[:n]))
-            if leaders is not None:  # xi~_i - xi~_j also removes the leaders' relative motion
-                (pi_vl, vi_vl), (pj_vl, vj_vl) = leaders[0].state(t), leaders[1].state(t)
-                rel = rel + concatenate((pi_vl - pj_vl, vi_vl - vj_vl))  # plan.leader_relative(i, j, t)
-            u += w * (self.Kc @ (e_i - rel))  # w_ij Kc (xi~_i - xi~_j)
-        return u
+
+        def row(state: State) -> np.ndarray:
+            return np.concatenate([np.asarray(state[0], float)[:n], np.asarray(state[1], float)[:n]])
+
+        senders = list(self.weights)
+        received = np.zeros((len(senders), 2 * n))
+        present = np.zeros(len(senders), dtype=bool)
+        for k, j in enumerate(senders):
+            if j in neighbours:
+                received[k], present[k] = row(neighbours[j]), True
+        leader_row = np.zeros((1, 2 * n)) if leader is None else row(leader)[None, :]
+        slot_ages = np.array([(ages or {}).get(j, 0.0) for j in senders], dtype=float)
+        return self._laws.commands(t, row(own)[None, :], received, present, leader_row, np.array([leader is not None]),
+                                   ages=slot_ages, leader_ages=np.array([leader_age], dtype=float))[0]

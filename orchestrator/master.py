@@ -33,7 +33,7 @@ import numpy as np
 
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
-from uavform.controller.law import COMPENSATIONS, FormationLaw, FormationPlan
+from uavform.controller.law import COMPENSATIONS, FormationLaws, FormationPlan
 from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
@@ -126,7 +126,7 @@ def fly(
         clock.setdefault(phase, 0.0)
     now = time.perf_counter
     uav_ids = list(range(1, graph.N + 1))
-    laws = {i: FormationLaw(i, graph, Kr, Kc, plan, compensation) for i in uav_ids}
+    laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=uav_ids)
     commanded = COMMANDS[:n]
     uavs = {}
     for i in uav_ids:
@@ -150,7 +150,11 @@ def fly(
     inputs = np.zeros((len(uav_ids), n))
     read_plants = [uavs[i].output_reader(PLANT_OUTPUTS, outputs[k]) for k, i in enumerate(uav_ids)]
     write_plants = [uavs[i].input_writer(commanded, inputs[k]) for k, i in enumerate(uav_ids)]
-    own = [(outputs[k, 0:n], outputs[k, 3:3 + n]) for k in range(len(uav_ids))]  # views: (p, v) of UAV k
+    own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
+    # What the controllers received this step, in the laws' slots (one per edge) and leader rows.
+    slot_of = {edge: k for k, edge in enumerate(laws.slots)}
+    received, present, ages = np.zeros((len(laws.slots), 2 * n)), np.zeros(len(laws.slots), bool), np.zeros(len(laws.slots))
+    leader_rx, leader_present, leader_ages = np.zeros((len(uav_ids), 2 * n)), np.zeros(len(uav_ids), bool), np.zeros(len(uav_ids))
     log_block = _LogBlock(uav_ids, n, flight)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
@@ -175,18 +179,19 @@ def fly(
                 mirror(t, read_outputs)
                 t2, t2g = now(), t2
                 clock["ground"] += t2 - t2g
-            for row, i in enumerate(uav_ids):  # 3. controllers: only what was received
-                neighbours, ages = {}, {}
-                leader = None  # the first leader in the view (a UAV has one at most)
-                for node, s in network.view(i, t).items():  # one pass (three comprehensions cost 2x)
+            present[:] = False  # 3. controllers: only what was received
+            leader_present[:] = False
+            for row, i in enumerate(uav_ids):
+                for node, state in network.view(i, t).items():
                     if node.kind == "uav":
-                        neighbours[node.number] = (s.position_enu, s.velocity_enu)
-                        ages[node.number] = s.age
-                    elif leader is None:
-                        leader = s
-                inputs[row] = laws[i].command(t, own[row], neighbours,
-                                              None if leader is None else (leader.position_enu, leader.velocity_enu),
-                                              ages=ages, leader_age=0.0 if leader is None else leader.age)
+                        k = slot_of[(i, node.number)]
+                        received[k, :n], received[k, n:] = state.position_enu[:n], state.velocity_enu[:n]
+                        ages[k], present[k] = state.age, True
+                    elif not leader_present[row]:  # the first leader in the view (a UAV has one at most)
+                        leader_rx[row, :n], leader_rx[row, n:] = state.position_enu[:n], state.velocity_enu[:n]
+                        leader_ages[row], leader_present[row] = state.age, True
+            inputs[:] = laws.commands(t, outputs[:, own_columns], received, present, leader_rx, leader_present,
+                                      ages=ages, leader_ages=leader_ages)
             t3 = now()
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
             error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
-from uavform.controller.law import FormationLaw, FormationPlan, LeaderPlan
+from uavform.controller.law import FormationLaw, FormationLaws, FormationPlan, LeaderPlan, _products
 
 PLAN = FormationPlan(
     offsets=((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1)),
@@ -120,3 +120,41 @@ def test_predict_uses_states_extrapolated_by_their_age(paper_graph) -> None:
 def test_unknown_compensation_is_refused(paper_graph) -> None:
     with pytest.raises(ValueError, match="compensation must be one of none, predict, got 'smith'"):
         FormationLaw(1, paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation="smith")
+
+
+def test_stacked_products_have_the_bits_of_single_products() -> None:
+    """The formation's law evaluates every gain-vector product of a step in one stacked matmul;
+    each must be bit for bit the product of one gain and one vector (what a per-UAV law
+    computes), else a UAV's command would depend on the size of the formation."""
+    rng = np.random.default_rng(5)
+    for n in (2, 3):
+        K, d = rng.normal(size=(n, 2 * n)), rng.normal(size=(500, 2 * n)) * 10.0 ** rng.integers(-8, 4, size=(500, 1))
+        single = np.array([K @ row for row in d])
+        assert np.array_equal(_products(K, d), single)
+        assert np.array_equal(_products(K, d[:1]), single[:1])
+
+
+@pytest.mark.parametrize("compensation", ["none", "predict"])
+def test_the_formation_law_is_every_uav_law_at_once(paper_graph, compensation) -> None:
+    """FormationLaws (all UAVs, one evaluation) gives every UAV's FormationLaw command bit for
+    bit, with neighbours and the leader missing at random and random ages."""
+    rng = np.random.default_rng(17)
+    laws = FormationLaws(paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation)
+    single = {i: FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation) for i in range(1, 7)}
+    assert laws.slots == tuple((i, j) for i in range(1, 7) for j in single[i].weights)
+    for trial in range(20):
+        t = float(rng.uniform(0.0, 30.0))
+        own = rng.normal(size=(6, 4)) * 3
+        received, ages = rng.normal(size=(len(laws.slots), 4)) * 3, rng.uniform(0.0, 0.3, len(laws.slots))
+        present = rng.random(len(laws.slots)) < 0.7
+        leader, leader_ages = rng.normal(size=(6, 4)) * 3, rng.uniform(0.0, 0.3, 6)
+        leader_present = rng.random(6) < 0.7
+        u = laws.commands(t, own, received, present, leader, leader_present, ages=ages, leader_ages=leader_ages)
+        for row, i in enumerate(laws.uavs):
+            slots = [k for k, (r, _) in enumerate(laws.slots) if r == i]
+            neighbours = {laws.slots[k][1]: (received[k, :2], received[k, 2:]) for k in slots if present[k]}
+            expected = single[i].command(t, (own[row, :2], own[row, 2:]), neighbours,
+                                         (leader[row, :2], leader[row, 2:]) if leader_present[row] else None,
+                                         ages={laws.slots[k][1]: ages[k] for k in slots},
+                                         leader_age=float(leader_ages[row]))
+            assert np.array_equal(u[row], expected), (trial, i)
