@@ -16,6 +16,7 @@ Stale-neighbour policy, chosen per network:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -23,8 +24,8 @@ import numpy as np
 from uavform.comms.messages import NodeId, StateSample
 from uavform.errors import KeyedError
 
-__all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "STALE_POLICIES",
-           "check_stale"]
+__all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "ReceivedStates",
+           "STALE_POLICIES", "check_stale"]
 
 _TIME_TOL = 1e-9  # s: an age equal to the timeout (up to rounding) is still usable
 #: Accepted values of the stale-neighbour policy.
@@ -60,6 +61,34 @@ def check_stale(policy: str, timeout: float) -> None:
         raise KeyedError("NeighbourTable", "timeout", f"must be > 0 s, got {timeout!r}")
 
 
+class ReceivedStates:
+    """The latest states received on chosen links, as arrays kept up to date by the receivers'
+    :class:`NeighbourTable` (:meth:`NeighbourTable.attach`) as each state is accepted: what a
+    controller evaluated for the whole formation at once reads every step, without a view.
+
+    Row k is link ``pairs[k]`` = (receiver, sender): :attr:`states` ``[p, v]`` (m, m/s, ENU) of
+    the sender's latest accepted state there, :attr:`sampling_time` its sampling time (s;
+    -inf while nothing was received).
+    """
+
+    def __init__(self, pairs: Sequence[tuple[NodeId, NodeId]], policy: str = DEFAULT_STALE_POLICY,
+                 timeout: float = DEFAULT_STALE_TIMEOUT) -> None:
+        check_stale(policy, timeout)
+        self.pairs = tuple(pairs)
+        self.policy, self.timeout = policy, timeout
+        self.states = np.zeros((len(self.pairs), 6))
+        self.sampling_time = np.full(len(self.pairs), -np.inf)
+
+    def usable(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(present, ages)`` per row at sim time ``t`` (s): whether the row may be used under
+        the stale policy (as :meth:`NeighbourTable.view` decides), and its age (s)."""
+        ages = t - self.sampling_time
+        present = self.sampling_time > -np.inf
+        if self.policy == "drop":
+            present &= ~(ages > self.timeout + _TIME_TOL)
+        return present, ages
+
+
 class NeighbourTable:
     """Latest state per neighbour, with the stale policy applied on every :meth:`view`."""
 
@@ -68,6 +97,7 @@ class NeighbourTable:
         self.policy = policy
         self.timeout = timeout
         self._latest: dict[NodeId, StateSample] = {}
+        self._rows: dict[NodeId, list[tuple[ReceivedStates, int]]] = {}  # sender -> rows it fills
         self.updates = 0
         """Messages that replaced an entry (or created one)."""
         self.ignored_old = 0
@@ -87,7 +117,21 @@ class NeighbourTable:
                 return False
         self._latest[sender] = sample
         self.updates += 1
+        rows = self._rows.get(sender)
+        if rows is not None:
+            for store, k in rows:
+                store.states[k] = (*sample.position_enu, *sample.velocity_enu)
+                store.sampling_time[k] = sample.sampling_time
         return True
+
+    def attach(self, sender: NodeId, store: ReceivedStates, row: int) -> None:
+        """Keep ``store``'s row ``row`` equal to ``sender``'s entry from now on (filled now if
+        there is one)."""
+        self._rows.setdefault(sender, []).append((store, row))
+        sample = self._latest.get(sender)
+        if sample is not None:
+            store.states[row] = (*sample.position_enu, *sample.velocity_enu)
+            store.sampling_time[row] = sample.sampling_time
 
     def age(self, sender: NodeId, t: float) -> float:
         """Age (s) of ``sender``'s entry at sim time ``t``; inf if nothing was received."""

@@ -74,7 +74,7 @@ from uavform.comms.messages import (
     payload_of,
     uav_state_payload,
 )
-from uavform.comms.neighbours import DEFAULT_STALE_TIMEOUT, NeighbourState, NeighbourTable
+from uavform.comms.neighbours import DEFAULT_STALE_TIMEOUT, NeighbourState, NeighbourTable, ReceivedStates
 from uavform.comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
 from uavform.comms.records import (
     MESSAGE_TYPES,
@@ -578,6 +578,21 @@ class CommsNetwork:
         if table is None:
             raise KeyError(f"{node.label} is not a UAV of this network")
         return table.view(t)
+
+    def received_states(self, pairs: Sequence[tuple[NodeLike, NodeLike]]) -> ReceivedStates:
+        """Arrays of the latest states received on the links ``pairs`` = (receiver UAV,
+        sender), kept up to date from now on as states are accepted (see
+        :class:`uavform.comms.neighbours.ReceivedStates`; the network's stale policy). Each
+        pair must be a link of the network."""
+        nodes = [(_node(r), _node(s)) for r, s in pairs]
+        for r, s in nodes:
+            if r not in self._tables or s not in set(self.senders_of(r)):
+                raise ValueError(f"received_states: no link {s.label} -> {r.label}")
+        any_table = self._tables[self.uavs[0]]  # every UAV's table has the network's stale policy
+        store = ReceivedStates(nodes, any_table.policy, any_table.timeout)
+        for k, (r, s) in enumerate(nodes):
+            self._tables[r].attach(s, store, k)
+        return store
 
     # ------------------------------------------------------------------ records
     def records(self) -> CommsRecords:

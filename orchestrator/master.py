@@ -151,9 +151,13 @@ def fly(
     read_plants = [uavs[i].output_reader(PLANT_OUTPUTS, outputs[k]) for k, i in enumerate(uav_ids)]
     write_plants = [uavs[i].input_writer(commanded, inputs[k]) for k, i in enumerate(uav_ids)]
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
-    # What the controllers received this step, in the laws' slots (one per edge) and leader rows.
-    slot_of = {edge: k for k, edge in enumerate(laws.slots)}
-    received, present, ages = np.zeros((len(laws.slots), 2 * n)), np.zeros(len(laws.slots), bool), np.zeros(len(laws.slots))
+    # What the controllers may use, kept by the network as states are accepted: one row per
+    # slot of the laws (edge i <- j), then one per UAV that has a leader link.
+    leader_of = {i: next((s for s in network.senders_of(i) if s.kind == "leader"), None) for i in uav_ids}
+    informed = [row for row, i in enumerate(uav_ids) if leader_of[i] is not None]
+    store = network.received_states([*((i, j) for i, j in laws.slots),
+                                     *((uav_ids[row], leader_of[uav_ids[row]]) for row in informed)])
+    slots = len(laws.slots)
     leader_rx, leader_present, leader_ages = np.zeros((len(uav_ids), 2 * n)), np.zeros(len(uav_ids), bool), np.zeros(len(uav_ids))
     log_block = _LogBlock(uav_ids, n, flight)
 
@@ -179,19 +183,12 @@ def fly(
                 mirror(t, read_outputs)
                 t2, t2g = now(), t2
                 clock["ground"] += t2 - t2g
-            present[:] = False  # 3. controllers: only what was received
-            leader_present[:] = False
-            for row, i in enumerate(uav_ids):
-                for node, state in network.view(i, t).items():
-                    if node.kind == "uav":
-                        k = slot_of[(i, node.number)]
-                        received[k, :n], received[k, n:] = state.position_enu[:n], state.velocity_enu[:n]
-                        ages[k], present[k] = state.age, True
-                    elif not leader_present[row]:  # the first leader in the view (a UAV has one at most)
-                        leader_rx[row, :n], leader_rx[row, n:] = state.position_enu[:n], state.velocity_enu[:n]
-                        leader_ages[row], leader_present[row] = state.age, True
-            inputs[:] = laws.commands(t, outputs[:, own_columns], received, present, leader_rx, leader_present,
-                                      ages=ages, leader_ages=leader_ages)
+            present, ages = store.usable(t)  # 3. controllers: only what was received
+            received = store.states[:, own_columns]
+            leader_rx[informed], leader_present[informed], leader_ages[informed] = (
+                received[slots:], present[slots:], ages[slots:])
+            inputs[:] = laws.commands(t, outputs[:, own_columns], received[:slots], present[:slots], leader_rx,
+                                      leader_present, ages=ages[:slots], leader_ages=leader_ages)
             t3 = now()
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
             error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from uavform.comms.messages import NodeId, StateSample
-from uavform.comms.neighbours import NeighbourTable
+from uavform.comms.neighbours import NeighbourTable, ReceivedStates
 
 A, B = NodeId.uav(2), NodeId.leader(1)
 
@@ -61,3 +61,29 @@ def test_rejects_bad_policy() -> None:
         NeighbourTable("forget")
     with pytest.raises(ValueError):
         NeighbourTable("drop", timeout=0.0)
+
+
+@pytest.mark.parametrize("policy", ["hold", "drop"])
+def test_received_states_follow_the_table_and_its_policy(policy: str) -> None:
+    """Rows attached to a table hold its accepted entries (not the refused ones) and are usable
+    exactly when the table's view has the entry, with the view's age."""
+    rng = np.random.default_rng(2)
+    table = NeighbourTable(policy, 0.05)
+    store = ReceivedStates([(NodeId.uav(1), A), (NodeId.uav(1), B)], policy, 0.05)
+    table.update(B, s(0.01, 7.0))
+    table.attach(A, store, 0)
+    table.attach(B, store, 1)  # an entry before attaching is copied at once
+    assert store.sampling_time.tolist() == [-math.inf, 0.01] and store.states[1, 0] == 7.0
+    t = 0.0
+    for _ in range(300):
+        t += 0.01
+        sender = A if rng.random() < 0.5 else B
+        if rng.random() < 0.4:  # a state sampled up to 0.12 s ago, sometimes older than the entry
+            table.update(sender, s(max(0.0, t - rng.uniform(0.0, 0.12)), float(rng.normal())))
+        present, ages = store.usable(t)
+        view = table.view(t)
+        for k, node in enumerate((A, B)):
+            assert present[k] == (node in view)
+            if node in view:
+                assert ages[k] == view[node].age
+                assert np.array_equal(store.states[k], [*view[node].position_enu, *view[node].velocity_enu])

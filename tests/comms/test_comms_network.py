@@ -124,6 +124,32 @@ def test_delay_makes_a_sample_usable_at_t_plus_d(delay: float) -> None:
     assert link.latency.p95 == pytest.approx(delay)
 
 
+def test_received_states_are_the_views_over_real_links() -> None:
+    """network.received_states: rows for chosen links equal what view() gives, every step of a
+    lossy, delayed flight of datagrams; a pair that is not a link is refused."""
+    lossy = LinkImpairment(delay=0.02, jitter=0.01, loss=0.3)
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=4, impairment=lossy, stale_policy="drop",
+                      stale_timeout=0.03) as net:
+        pairs = [(3, NodeId.uav(1)), (1, NodeId.uav(2)), (1, NodeId.leader(1))]
+        store = net.received_states(pairs)
+        seen = [0, 0]
+
+        def look(k: int, t: float) -> None:
+            present, ages = store.usable(t)
+            for row, (receiver, sender) in enumerate(pairs):
+                view = net.view(receiver, t)
+                assert present[row] == (sender in view)
+                seen[bool(present[row])] += 1
+                if sender in view:
+                    assert ages[row] == view[sender].age
+                    assert np.array_equal(store.states[row], [*view[sender].position_enu, *view[sender].velocity_enu])
+
+        run(net, 100, look)
+        with pytest.raises(ValueError, match="no link uav4 -> uav3"):
+            net.received_states([(3, 4)])
+    assert min(seen) > 20  # both usable and dropped rows were checked
+
+
 @pytest.mark.slow
 def test_loss_on_one_link_matches_p_and_spares_the_others() -> None:
     p, n = 0.2, 10_000
