@@ -9,8 +9,10 @@ Identity: UAV ``i`` is MAVLink system ``i``, component ``MAV_COMP_ID_AUTOPILOT1`
 HEARTBEAT that of :func:`uavform.comms.messages.heartbeat_message` (``MAV_TYPE_QUADROTOR``,
 ``MAV_AUTOPILOT_GENERIC``): QGroundControl creates a vehicle for a HEARTBEAT of component 1
 from a non-zero system id whose type is a vehicle. MAVLink 2, **unsigned**, one seq counter
-per system (so ``mavloss.py`` on ``gcs.tlog`` reports 0 %), pymavlink's messages framed by
-:func:`uavform.comms.messages.frame_packet` (byte-identical to pymavlink's ``pack``).
+per system (so ``mavloss.py`` on ``gcs.tlog`` reports 0 %). The payloads are packed here with
+the dialect's layouts, the states of all UAVs at once, and framed by
+:func:`uavform.comms.messages.frame_packet`: byte-identical to pymavlink's ``pack`` of its message
+objects (the tests check it), without building them.
 
 Messages and rates (Hz of simulation time; sample ``k`` is due at ``k / rate``, at the first
 master step at or after it), per UAV in this order at a step:
@@ -39,29 +41,29 @@ master stops such a flight as diverged.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Protocol, TypeVar
 
 import numpy as np
 import pymap3d
 from numpy.typing import ArrayLike
 from pymavlink.dialects.v20 import common as mavlink
 
-from uavform.comms.frames import enu_to_ned_xyz
 from uavform.comms.messages import (
     MAX_POSITION_M,
     MAX_SPEED_M_S,
     UAV_COMPONENT_ID,
     NodeId,
+    Payload,
     frame_packet,
     heartbeat_message,
     payload_of,
     time_boot_ms,
-    uav_state_message,
 )
 
 __all__ = [
@@ -87,9 +89,8 @@ STATE_RATE_HZ = 10.0
 GROUND_STATION_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 
 _DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
-_INT16 = (-32768, 32767)
+_INT16 = (-32768.0, 32767.0)
 _IDENTITY_Q = (1.0, 0.0, 0.0, 0.0)
-
 
 @dataclass(frozen=True)
 class GeoOrigin:
@@ -117,26 +118,83 @@ class GeoOrigin:
 DEFAULT_ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 
 
+class _TangentPlane:
+    """``pymap3d.enu2geodetic``'s lat/lon around one origin, operation for operation (WGS-84;
+    ENU -> ECEF, then You (2000) as in ``pymap3d.ecef2geodetic``), with the origin's terms
+    computed once: the same numpy operations on the same operands, so bit-identical (the tests
+    compare with pymap3d), in 27 us against 94 us per call (6 UAVs, measured). Near the
+    Earth's axis or a pole, where pymap3d takes special branches, pymap3d itself is called."""
+
+    def __init__(self, origin: GeoOrigin) -> None:
+        ell = pymap3d.Ellipsoid.from_name("wgs84")
+        self.origin = origin
+        a, b = ell.semimajor_axis, ell.semiminor_axis
+        lat0, lon0 = np.radians(origin.lat), np.radians(origin.lon)
+        e = np.sqrt(a**2 - b**2)
+        x0, y0, z0 = pymap3d.geodetic2ecef(origin.lat, origin.lon, origin.alt)
+        # Python floats of pymap3d's values (a scalar times an array costs 0.5 us so, 0.7 as numpy's).
+        self.a, self.b, self.e, self.e_sq, self.two_e, self.a_over_b = (
+            float(v) for v in (a, b, e, e**2, 2 * e, a / b))
+        self.cos_lat0, self.sin_lat0 = float(np.cos(lat0)), float(np.sin(lat0))
+        self.cos_lon0, self.sin_lon0 = float(np.cos(lon0)), float(np.sin(lon0))
+        self.x0, self.y0, self.z0 = float(x0), float(y0), float(z0)
+
+    def lat_lon(self, east: np.ndarray, north: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """WGS-84 (lat, lon) deg of ENU float arrays (m) around the origin."""
+        t = self.cos_lat0 * up - self.sin_lat0 * north  # enu2uvw
+        w = self.sin_lat0 * up + self.cos_lat0 * north
+        x = self.x0 + (self.cos_lon0 * t - self.sin_lon0 * east)
+        y = self.y0 + (self.sin_lon0 * t + self.cos_lon0 * east)
+        z = self.z0 + w
+        r = np.sqrt(x**2 + y**2 + z**2)  # ecef2geodetic, eqn. 4a
+        r2_e2 = r**2 - self.e_sq
+        u = np.sqrt(0.5 * r2_e2 + 0.5 * np.hypot(r2_e2, self.two_e * z))
+        hxy = np.hypot(x, y)
+        # pymap3d branches where u or hxy is 0 (isclose); hxy >= 1 m also keeps beta 1e-7 rad
+        # or more from +-pi/2, far from its patch at the poles (pi/2 - 2.2e-16).
+        if not np.minimum(hxy, u).min() >= 1.0:
+            return self._pymap3d(east, north, up)
+        hue = np.hypot(u, self.e)
+        beta = np.arctan(hue / u * z / hxy)  # eqn. 4b
+        a_hue = self.a * hue  # pymap3d: a * huE * 1 / cos(Beta); * 1 is exact
+        cos_beta = np.cos(beta)
+        beta = beta + ((self.b * u - a_hue + self.e_sq) * np.sin(beta)) / (a_hue / cos_beta - self.e_sq * cos_beta)
+        lat = np.arctan(self.a_over_b * np.tan(beta))  # eqn. 4c
+        return np.degrees(lat), np.degrees(np.arctan2(y, x))
+
+    def _pymap3d(self, east: np.ndarray, north: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        o = self.origin
+        lat, lon, _ = pymap3d.enu2geodetic(east, north, up, o.lat, o.lon, o.alt)
+        return lat, lon
+
+
+@functools.lru_cache(maxsize=16)
+def _tangent_plane(origin: GeoOrigin) -> _TangentPlane:
+    return _TangentPlane(origin)
+
+
 def enu_to_geodetic(origin: GeoOrigin, east: ArrayLike, north: ArrayLike, up: ArrayLike
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """WGS-84 (lat deg, lon deg, alt m MSL) of ENU positions (m) around ``origin``.
 
-    lat/lon: ``pymap3d.enu2geodetic`` (ENU -> ECEF -> geodetic on WGS-84, the tangent plane at
-    the origin, whose altitude is taken as its ellipsoidal height: the geoid's separation moves
-    lat/lon by less than 1e-8 deg within 1 km). alt = ``origin.alt + up``: the altitude above
-    the origin's mean sea level (the curvature drop below the tangent plane, 0.08 m at 1 km, is
-    not applied).
+    lat/lon: those of ``pymap3d.enu2geodetic``, bit for bit (ENU -> ECEF -> geodetic on WGS-84,
+    the tangent plane at the origin, whose altitude is taken as its ellipsoidal height: the
+    geoid's separation moves lat/lon by less than 1e-8 deg within 1 km). alt = ``origin.alt +
+    up``: the altitude above the origin's mean sea level (the curvature drop below the tangent
+    plane, 0.08 m at 1 km, is not applied).
     """
-    lat, lon, _ = pymap3d.enu2geodetic(np.asarray(east, dtype=float), np.asarray(north, dtype=float),
-                                       np.asarray(up, dtype=float), origin.lat, origin.lon, origin.alt)
-    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), origin.alt + np.asarray(up, dtype=float)
+    up = np.asarray(up, dtype=float)
+    lat, lon = _tangent_plane(origin).lat_lon(np.asarray(east, dtype=float), np.asarray(north, dtype=float), up)
+    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), origin.alt + up
 
 
-def attitude_ned_frd(roll: float, pitch: float, yaw: float, p: float, q: float, r: float
-                     ) -> tuple[float, float, float, float, float, float]:
+_A = TypeVar("_A", float, np.ndarray)
+
+
+def attitude_ned_frd(roll: _A, pitch: _A, yaw: _A, p: _A, q: _A, r: _A) -> tuple[_A, _A, _A, _A, _A, _A]:
     """MAVLink ATTITUDE (FRD body in NED, ZYX, rad and rad/s) of the plant's attitude (FLU body
     in ENU, ZYX Euler angles rad, body rates rad/s): ``(roll, -pitch, pi/2 - yaw, p, -q, -r)``,
-    yaw wrapped to [-pi, pi)."""
+    yaw wrapped to [-pi, pi). Floats, or numpy arrays (element-wise, the same values)."""
     yaw_ned = (math.pi / 2.0 - yaw + math.pi) % (2.0 * math.pi) - math.pi
     return roll, -pitch, yaw_ned, p, -q, -r
 
@@ -154,6 +212,37 @@ class PacketSink(Protocol):
 
 #: ``read(names)``: every UAV's plant outputs ``names`` at the current step, UAV -> array.
 OutputReader = Callable[[Sequence[str]], Mapping[int, np.ndarray]]
+
+# The payloads are packed here straight from their fields, with the dialect's own layouts:
+# the three announcements with its struct, the three states of all UAVs at once as one numpy
+# record per UAV (the three payloads back to back, in wire order). Same bytes as pymavlink's
+# message objects and payload_of (the tests check it on random and edge values), without them.
+_LPN = mavlink.MAVLink_local_position_ned_message
+_GPI = mavlink.MAVLink_global_position_int_message
+_ATT = mavlink.MAVLink_attitude_message
+_GGO = mavlink.MAVLink_gps_global_origin_message
+_HOME = mavlink.MAVLink_home_position_message
+if (_LPN.unpacker.format, _GPI.unpacker.format, _ATT.unpacker.format, _GGO.unpacker.format,
+        _HOME.unpacker.format) != ("<Iffffff", "<IiiiihhhH", "<Iffffff", "<iiiQ", "<iiifff4ffffQ"):
+    raise ImportError("pymavlink's LOCAL_POSITION_NED / GLOBAL_POSITION_INT / ATTITUDE / GPS_GLOBAL_ORIGIN / "
+                      "HOME_POSITION layout changed")
+_STATE_RECORD = np.dtype([
+    ("lpn_ms", "<u4"), ("lpn", "<f4", (6,)),  # x, y, z, vx, vy, vz (NED)
+    ("gpi_ms", "<u4"), ("gpi_pos", "<i4", (4,)), ("gpi_vel", "<i2", (3,)), ("gpi_hdg", "<u2"),
+    ("att_ms", "<u4"), ("att", "<f4", (6,)),  # roll, pitch, yaw, rollspeed, pitchspeed, yawspeed
+])
+_STATE_SIZES = (_LPN.unpacker.size, _GPI.unpacker.size, _ATT.unpacker.size)
+assert _STATE_RECORD.itemsize == sum(_STATE_SIZES)
+_STATE_CLASSES = (_LPN, _GPI, _ATT)
+_ANNOUNCE_CLASSES = (mavlink.MAVLink_heartbeat_message, _GGO, _HOME)
+_ENU_TO_NED = [1, 0, 2, 4, 3, 5]  # plant outputs x..vz -> NED position, velocity (with _NED_SIGN)
+_NED_SIGN = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
+_GPI_SCALE = np.array([1e7, 1e7, 1000.0, 1000.0])  # lat, lon (degE7), alt, relative_alt (mm)
+
+
+def _payload(cls: type[mavlink.MAVLink_message], body: bytes) -> Payload:
+    """A payload of ``cls`` from its full packed body (MAVLink 2: trailing zeros removed)."""
+    return Payload(cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1])
 
 
 class GroundStationStream:
@@ -182,8 +271,14 @@ class GroundStationStream:
         self._seq = dict.fromkeys(self.uavs, 0)  # next MAVLink seq per system
         self._next_announce = 0
         self._next_state = 0
-        self._origin_int = (_deg_e7(origin.lat), _deg_e7(origin.lon), _mm(origin.alt))
         self._skipped: set[int] = set()
+        self._plane = _tangent_plane(origin)
+        self._heartbeats = {i: payload_of(heartbeat_message(NodeId.uav(i))) for i in self.uavs}
+        lat, lon, alt = _deg_e7(origin.lat), _deg_e7(origin.lon), _mm(origin.alt)
+        self._origin_fields = (lat, lon, alt)  # GPS_GLOBAL_ORIGIN's, then time_usec
+        self._home_fields = (lat, lon, alt, 0.0, 0.0, 0.0, *_IDENTITY_Q, 0.0, 0.0, 0.0)  # then time_usec
+        self._keys = {i: (tuple((i, cls.msgname) for cls in _ANNOUNCE_CLASSES),
+                          tuple((i, cls.msgname) for cls in _STATE_CLASSES)) for i in self.uavs}
 
     def publish(self, t: float, read: OutputReader) -> int:
         """Send what is due at simulation time ``t`` (s); ``read`` gives the UAVs' plant outputs
@@ -191,68 +286,88 @@ class GroundStationStream:
         announce = t * ANNOUNCE_RATE_HZ + _DUE_TOL >= self._next_announce
         if announce:
             self._next_announce = math.floor(t * ANNOUNCE_RATE_HZ + _DUE_TOL) + 1
-        states: dict[int, list[mavlink.MAVLink_message]] = {}
+            usec = round(t * 1e6)
+            origin = _payload(_GGO, _GGO.unpacker.pack(*self._origin_fields, usec))
+            home = _payload(_HOME, _HOME.unpacker.pack(*self._home_fields, usec))
+        states: dict[int, tuple[Payload, Payload, Payload]] = {}
         if t * self.state_rate_hz + _DUE_TOL >= self._next_state:
             self._next_state = math.floor(t * self.state_rate_hz + _DUE_TOL) + 1
-            states = self._state_messages(t, read(GROUND_STATION_OUTPUTS))
-        sent = 0
+            states = self._state_payloads(t, read(GROUND_STATION_OUTPUTS))
+        if not announce and not states:
+            return 0
+        packets: list[bytes] = []
+        keys: list[tuple[int, str]] = []
+        seqs = self._seq
         for i in self.uavs:
-            messages = self._announcements(t, i) if announce else []
-            messages += states.get(i, [])
-            for msg in messages:
-                self._send(t, i, msg)
-            sent += len(messages)
-        return sent
+            announce_keys, state_keys = self._keys[i]
+            payloads: tuple[Payload, ...] = (self._heartbeats[i], origin, home) if announce else ()
+            if i in states:
+                payloads += states[i]
+                keys += announce_keys + state_keys if announce else state_keys
+            elif announce:
+                keys += announce_keys
+            seq = seqs[i]
+            for payload in payloads:
+                packets.append(frame_packet(payload, seq, i, UAV_COMPONENT_ID, False))
+                seq = (seq + 1) & 0xFF
+            seqs[i] = seq
+        self.counts.update(keys)
+        for sink in self.sinks:
+            write = sink.write
+            for packet in packets:
+                write(t, packet)
+        return len(packets)
 
-    def _announcements(self, t: float, i: int) -> list[mavlink.MAVLink_message]:
-        lat, lon, alt = self._origin_int
-        usec = round(t * 1e6)
-        return [
-            heartbeat_message(NodeId.uav(i)),
-            mavlink.MAVLink_gps_global_origin_message(lat, lon, alt, usec),
-            mavlink.MAVLink_home_position_message(lat, lon, alt, 0.0, 0.0, 0.0, _IDENTITY_Q, 0.0, 0.0, 0.0, usec),
-        ]
-
-    def _state_messages(self, t: float, outputs: Mapping[int, np.ndarray]) -> dict[int, list[mavlink.MAVLink_message]]:
-        ok: list[int] = []
-        for i in self.uavs:
-            y = np.asarray(outputs[i], dtype=float)
-            if (np.all(np.isfinite(y)) and float(np.max(np.abs(y[0:3]))) <= MAX_POSITION_M
-                    and float(np.linalg.norm(y[3:6])) <= MAX_SPEED_M_S):
-                ok.append(i)
-            elif i not in self._skipped:
-                self._skipped.add(i)
-                logger.debug("ground station: UAV %d's state at t = %.3f s is not plausible; not sent", i, t)
-        if not ok:
-            return {}
-        pos = np.array([np.asarray(outputs[i], dtype=float)[0:3] for i in ok])
-        lat, lon, alt = enu_to_geodetic(self.origin, pos[:, 0], pos[:, 1], pos[:, 2])
+    def _state_payloads(self, t: float, outputs: Mapping[int, np.ndarray]) -> dict[int, tuple[Payload, Payload, Payload]]:
+        """LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE of every UAV whose state is
+        plausible, all UAVs at once (``outputs``: :data:`GROUND_STATION_OUTPUTS`, SI, ENU, FLU)."""
+        y = np.array([outputs[i] for i in self.uavs], dtype=float)  # (UAVs, outputs)
+        plausible = (np.isfinite(y).all(axis=1) & (np.abs(y[:, 0:3]).max(axis=1) <= MAX_POSITION_M)
+                     & self._slow_enough(y[:, 3:6]))
+        if not plausible.all():
+            for i, good in zip(self.uavs, plausible.tolist()):
+                if not good and i not in self._skipped:
+                    self._skipped.add(i)
+                    logger.debug("ground station: UAV %d's state at t = %.3f s is not plausible; not sent", i, t)
+            if not plausible.any():
+                return {}
+            y = y[plausible]
         ms = time_boot_ms(t)
-        out: dict[int, list[mavlink.MAVLink_message]] = {}
-        for k, i in enumerate(ok):
-            x, y, z, vx, vy, vz, roll, pitch, yaw, p, q, r = (float(v) for v in outputs[i][:12])
-            v_north, v_east, v_down = enu_to_ned_xyz(vx, vy, vz)
-            att = attitude_ned_frd(roll, pitch, yaw, p, q, r)
-            heading = round(math.degrees(att[2]) * 100.0) % 36000
-            out[i] = [
-                uav_state_message(t, (x, y, z), (vx, vy, vz)),
-                mavlink.MAVLink_global_position_int_message(
-                    ms, _deg_e7(lat[k]), _deg_e7(lon[k]), _mm(alt[k]), _mm(z),
-                    _cm_s(v_north), _cm_s(v_east), _cm_s(v_down), heading),
-                mavlink.MAVLink_attitude_message(ms, *att),
-            ]
+        rec = np.empty(len(y), dtype=_STATE_RECORD)
+        rec["lpn_ms"] = rec["gpi_ms"] = rec["att_ms"] = ms
+        ned = y[:, _ENU_TO_NED] * _NED_SIGN  # (x, y, z, vx, vy, vz) NED, m and m/s
+        rec["lpn"] = ned
+        pos = np.empty((len(y), 4))
+        pos[:, 0], pos[:, 1] = self._plane.lat_lon(y[:, 0], y[:, 1], y[:, 2])
+        pos[:, 2] = self.origin.alt + y[:, 2]  # alt (MSL), as enu_to_geodetic
+        pos[:, 3] = y[:, 2]  # relative_alt
+        rec["gpi_pos"] = np.rint(pos * _GPI_SCALE)  # round half to even, as round()
+        rec["gpi_vel"] = np.clip(np.rint(ned[:, 3:6] * 100.0), *_INT16)  # cm/s, saturated
+        att = np.array(attitude_ned_frd(*y[:, 6:12].T))  # (6, UAVs)
+        rec["att"] = att.T
+        rec["gpi_hdg"] = np.rint(np.degrees(att[2]) * 100.0) % 36000.0  # cdeg from north, clockwise
+        data = rec.tobytes()
+        n_lpn, n_gpi, n_att = _STATE_SIZES
+        ids = [i for i, good in zip(self.uavs, plausible.tolist()) if good]
+        out = {}
+        for k, i in enumerate(ids):
+            start = k * _STATE_RECORD.itemsize
+            gpi = start + n_lpn
+            att_start = gpi + n_gpi
+            out[i] = (_payload(_LPN, data[start:gpi]), _payload(_GPI, data[gpi:att_start]),
+                      _payload(_ATT, data[att_start:att_start + n_att]))
         return out
 
-    def _send(self, t: float, i: int, msg: mavlink.MAVLink_message) -> None:
-        # Framed by frame_packet (the network's framing, pinned to pymavlink's MAVLink_message.pack
-        # byte for byte by the tests): 2.5 us per packet against 14 us for pack() with an encoder.
-        payload = payload_of(msg)
-        seq = self._seq[i]
-        packet = frame_packet(payload, seq, i, UAV_COMPONENT_ID, False)
-        self._seq[i] = (seq + 1) & 0xFF
-        self.counts[(i, payload.name)] += 1
-        for sink in self.sinks:
-            sink.write(t, packet)
+    @staticmethod
+    def _slow_enough(velocity: np.ndarray) -> np.ndarray:
+        """Per row: speed (norm, m/s) <= MAX_SPEED_M_S, decided by ``np.linalg.norm`` of the row
+        where the vectorised norm is within 1e-9 of the limit (the two may differ by an ulp)."""
+        speed = np.sqrt((velocity * velocity).sum(axis=1))
+        near = np.abs(speed - MAX_SPEED_M_S) <= 1e-9 * MAX_SPEED_M_S
+        if near.any():
+            for k in np.flatnonzero(near):
+                speed[k] = np.linalg.norm(velocity[k])
+        return speed <= MAX_SPEED_M_S
 
     def close(self) -> None:
         """Close every sink (idempotent)."""
@@ -266,7 +381,3 @@ def _deg_e7(deg: float) -> int:
 
 def _mm(m: float) -> int:
     return round(float(m) * 1000.0)
-
-
-def _cm_s(m_s: float) -> int:
-    return min(max(round(m_s * 100.0), _INT16[0]), _INT16[1])

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pymap3d
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink
@@ -103,6 +104,29 @@ def test_enu_to_geodetic_matches_the_closed_form(origin: GeoOrigin) -> None:
     assert enu_to_geodetic_reference(45.0, 0.0, 0.0, 0.0, 1000.0, 0.0)[0] == pytest.approx(45.0 + 1000.0 / 111132.0, abs=1e-5)
 
 
+@pytest.mark.parametrize("origin", [DEFAULT_ORIGIN, GeoOrigin(-33.86, 151.21, 10.0), GeoOrigin(0.0, 180.0, -11000.0),
+                                    GeoOrigin(89.999, -180.0, 100000.0), GeoOrigin(-89.99999, 0.0, 0.0),
+                                    GeoOrigin(90.0, 8.5, 400.0), GeoOrigin(-90.0, 0.0, 0.0)])
+def test_enu_to_geodetic_is_pymap3d_bit_for_bit(origin: GeoOrigin) -> None:
+    """The conversion with the origin's terms computed once (and pymap3d's own call at the
+    poles, where it branches) gives pymap3d.enu2geodetic's lat/lon to the last bit, on arrays
+    (contiguous or columns of one, as the stream passes them) and on scalars."""
+    rng = np.random.default_rng(3)
+    for scale in (1.0, 1e3, 1e6):
+        enu = rng.uniform(-scale, scale, size=(2000, 3))
+        enu[:5] = [[0.0, 0.0, 0.0], [-0.0, 0.0, -0.0], [scale, scale, scale], [-scale, -scale, -scale], [0.0, 0.0, -scale]]
+        ref_lat, ref_lon, _ = pymap3d.enu2geodetic(enu[:, 0].copy(), enu[:, 1].copy(), enu[:, 2].copy(),
+                                                   origin.lat, origin.lon, origin.alt)
+        for e, n, u in ((enu[:, 0], enu[:, 1], enu[:, 2]), tuple(np.ascontiguousarray(enu.T))):
+            lat, lon, alt = enu_to_geodetic(origin, e, n, u)
+            assert lat.tobytes() == np.asarray(ref_lat).tobytes() and lon.tobytes() == np.asarray(ref_lon).tobytes()
+            assert alt.tobytes() == (origin.alt + enu[:, 2]).tobytes()
+    for e, n, u in enu[:20]:
+        lat, lon, _ = enu_to_geodetic(origin, e, n, u)
+        ref_lat, ref_lon, _ = pymap3d.enu2geodetic(e, n, u, origin.lat, origin.lon, origin.alt)
+        assert (lat.shape, float(lat), float(lon)) == ((), float(ref_lat), float(ref_lon))
+
+
 def test_attitude_is_frd_in_ned() -> None:
     """The plant's FLU body in ENU (ZYX) against MAVLink's FRD body in NED (ZYX), through
     rotation matrices: R_ned_frd = T R_enu_flu F with T: ENU -> NED and F: FRD -> FLU."""
@@ -145,6 +169,148 @@ def test_a_state_that_is_not_finite_is_not_sent(tmp_path: Path) -> None:
     stream.close()
     assert stream.counts[(1, "GLOBAL_POSITION_INT")] == 1 and stream.counts[(2, "HEARTBEAT")] == 1
     assert not any(stream.counts[(2, m)] for m in STATES)
+
+
+# ------------------------------------------------------------------------ packets
+class Capture:
+    """A packet sink that keeps what it is given."""
+
+    def __init__(self) -> None:
+        self.packets: list[tuple[float, bytes]] = []
+
+    def write(self, t: float, packet: bytes) -> None:
+        self.packets.append((t, packet))
+
+    def close(self) -> None:
+        pass
+
+
+def pymavlink_frames(t: float, states: dict[int, np.ndarray], origin: GeoOrigin, announce: bool,
+                     seqs: dict[int, int]) -> list[bytes]:
+    """What the stream must send at ``t``: pymavlink's message objects from the documented
+    formulas (Python's round, half to even; int16 saturation; heading in [0, 36000)), packed
+    by pymavlink's own MAVLink.pack, per UAV in order (``seqs`` updated)."""
+    lat_e7, lon_e7, alt_mm = round(origin.lat * 1e7), round(origin.lon * 1e7), round(origin.alt * 1e3)
+    usec, ms = round(t * 1e6), round(t * 1e3)
+    plausible = [i for i, y in states.items() if np.all(np.isfinite(y)) and np.max(np.abs(y[0:3])) <= 1e6
+                 and np.linalg.norm(y[3:6]) <= 1e3]
+    pos = np.array([states[i][0:3] for i in plausible]).reshape(-1, 3)
+    lat, lon, _ = pymap3d.enu2geodetic(pos[:, 0], pos[:, 1], pos[:, 2], origin.lat, origin.lon, origin.alt)
+    geo = {i: (float(a), float(b)) for i, a, b in zip(plausible, np.atleast_1d(lat), np.atleast_1d(lon))}
+
+    def cm_s(v: float) -> int:
+        return min(max(round(v * 100.0), -32768), 32767)
+
+    frames = []
+    for i, y in states.items():
+        msgs = []
+        if announce:
+            msgs += [mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
+                                                       mavlink.MAV_MODE_FLAG_GUIDED_ENABLED
+                                                       | mavlink.MAV_MODE_FLAG_SAFETY_ARMED,
+                                                       0, mavlink.MAV_STATE_ACTIVE, 3),
+                     mavlink.MAVLink_gps_global_origin_message(lat_e7, lon_e7, alt_mm, usec),
+                     mavlink.MAVLink_home_position_message(lat_e7, lon_e7, alt_mm, 0.0, 0.0, 0.0, (1.0, 0.0, 0.0, 0.0),
+                                                           0.0, 0.0, 0.0, usec)]
+        if i in geo:
+            x, yy, z, vx, vy, vz, roll, pitch, yaw, p, q, r = (float(v) for v in y)
+            yaw_ned = (math.pi / 2.0 - yaw + math.pi) % (2.0 * math.pi) - math.pi
+            msgs += [mavlink.MAVLink_local_position_ned_message(ms, yy, x, -z, vy, vx, -vz),
+                     mavlink.MAVLink_global_position_int_message(
+                         ms, round(geo[i][0] * 1e7), round(geo[i][1] * 1e7), round((origin.alt + z) * 1e3),
+                         round(z * 1e3), cm_s(vy), cm_s(vx), cm_s(-vz), round(math.degrees(yaw_ned) * 100.0) % 36000),
+                     mavlink.MAVLink_attitude_message(ms, roll, -pitch, yaw_ned, p, -q, -r)]
+        encoder = mavlink.MAVLink(None, srcSystem=i, srcComponent=1)
+        for msg in msgs:
+            encoder.seq = seqs[i]
+            frames.append(msg.pack(encoder))
+            seqs[i] = (seqs[i] + 1) % 256
+    return frames
+
+
+def edge_states(rng: np.random.Generator, n: int) -> dict[int, np.ndarray]:
+    """Random plant outputs of UAVs 1..n, with the edges of packing drawn in: mm and cm/s
+    halves (round half to even), int16 saturation, -0.0, heading at 0 / 360 and +-180 deg,
+    float32 rounding, the plausibility limits (position 1e6 m, speed 1e3 m/s) and beyond."""
+    states = {}
+    for i in range(1, n + 1):
+        y = np.concatenate([rng.uniform(-2000.0, 2000.0, 3), rng.uniform(-30.0, 30.0, 3),
+                            rng.uniform(-1.0, 1.0, 2), rng.uniform(-7.0, 7.0, 1), rng.uniform(-5.0, 5.0, 3)])
+        match int(rng.integers(14)):
+            case 0:
+                y[0:3] = rng.choice([0.0625, -0.0625, 0.1875, 2.5e-4 * 2, 1024.0625], 3)  # x.5 mm
+            case 1:
+                y[3:6] = rng.choice([0.125, -0.125, 0.375, -0.005 * 2, 0.625], 3)  # x.5 cm/s
+            case 2:
+                y[3:6] = rng.choice([400.0, -400.0, 327.67, -327.68, 327.675], 3)  # int16 saturation
+            case 3:
+                y[[0, 1, 2, 3, 4, 5, 6, 7, 9, 10, 11]] = 0.0  # -0.0 after negation
+            case 4:
+                y[8] = rng.choice([math.pi / 2.0, math.pi / 2.0 + 1e-12, math.pi / 2.0 - 1e-12, -math.pi / 2.0,
+                                   math.pi / 2.0 + 2.0 * math.pi, 3.0 * math.pi / 2.0])  # hdg 0 / 360 / 180
+            case 5:
+                y[0:3] = rng.choice([1e6, -1e6, 999999.999]) * np.array([1.0, -1.0, 0.5])  # position limit
+            case 6:
+                y[3:6] = np.array([600.0, 800.0, 0.0]) * rng.choice([1.0, -1.0])  # speed exactly 1e3 m/s
+            case 7:
+                y[3:6] = [600.0, 800.0, rng.choice([1e-3, 1e-6])]  # speed beyond, and rounding to the limit
+            case 8:
+                y[int(rng.integers(12))] = rng.choice([np.nan, np.inf, -np.inf])
+            case 9:
+                y[0:3] = [1e6 + 1e-3, 0.0, 0.0]  # beyond the position limit
+            case 10:
+                y[:] = rng.uniform(-1e6, 1e6, 12) * [1, 1, 1, 5e-4, 5e-4, 5e-4, 1, 1, 1, 1, 1, 1]
+            case 11:
+                y[6:12] = rng.choice([1.0 + 2.0**-24, 1.0 + 2.0**-23 + 2.0**-25, 3.4e38, 1e-46], 6)  # float32 ties
+        states[i] = y
+    return states
+
+
+@pytest.mark.parametrize("origin", [DEFAULT_ORIGIN, GeoOrigin(-33.86, 151.21, 10.0), GeoOrigin(0.0, -180.0, 0.0),
+                                    GeoOrigin(90.0, 0.0, 0.0)])
+def test_every_packet_is_pymavlinks_pack_of_the_documented_message(origin: GeoOrigin) -> None:
+    """The six payloads, packed by hand, framed and sent per UAV in order, equal pymavlink's
+    MAVLink_message.pack of the messages the module documents, on random and edge values."""
+    rng = np.random.default_rng(7)
+    sink = Capture()
+    uavs = list(range(1, 10))
+    stream = GroundStationStream(uavs, [sink], origin=origin)
+    seqs = dict.fromkeys(uavs, 0)
+    expected: list[bytes] = []
+    sent = 0
+    for k in range(1300):  # the master's 10 ms steps for 13 s: every seq wraps past 255
+        t = k * 0.01
+        if k % 10:  # no state due: nothing is read or sent
+            assert stream.publish(t, lambda names: pytest.fail("read although no state is due")) == 0
+            continue
+        states = edge_states(rng, len(uavs))
+        step = pymavlink_frames(t, states, origin, k % 100 == 0, seqs)
+        assert stream.publish(t, lambda names, states=states: {i: y[:len(names)] for i, y in states.items()}) == len(step)
+        expected += step
+        sent += len(step)
+    got = [p for _, p in sink.packets]
+    assert len(got) == len(expected) == sent
+    for k, (ours, theirs) in enumerate(zip(got, expected)):
+        assert ours == theirs, (k, ours.hex(), theirs.hex())
+    per_uav = Counter()
+    for (i, _), n in stream.counts.items():
+        per_uav[i] += n
+    assert min(per_uav.values()) > 256 and sum(per_uav.values()) == sent
+    skipped = sum(1 for i in uavs if stream.counts[(i, "ATTITUDE")] < 130)
+    assert skipped == len(uavs)  # every UAV had implausible states drawn, and skipped them
+
+
+def test_speed_and_position_limits_decide_what_is_sent() -> None:
+    """A speed of exactly 1e3 m/s and a position of exactly 1e6 m are sent; just beyond is not."""
+    sink = Capture()
+    stream = GroundStationStream([1, 2, 3, 4], [sink])
+    base = np.zeros(12)
+    states = {1: base.copy(), 2: base.copy(), 3: base.copy(), 4: base.copy()}
+    states[1][3:6], states[2][3:6] = [600.0, 800.0, 0.0], [600.0, 800.0, 1e-3]
+    states[3][0], states[4][1] = -1e6, np.nextafter(1e6, 2e6)
+    stream.publish(0.0, lambda names: states)
+    assert [stream.counts[(i, "ATTITUDE")] for i in (1, 2, 3, 4)] == [1, 0, 1, 0]
+    assert [stream.counts[(i, "HEARTBEAT")] for i in (1, 2, 3, 4)] == [1, 1, 1, 1]
 
 
 # ------------------------------------------------------------------------ the flight's gcs.tlog
