@@ -54,6 +54,7 @@ import pymap3d
 from numpy.typing import ArrayLike
 from pymavlink.dialects.v20 import common as mavlink
 
+from uavform.comms.frames import enu_to_ned_xyz
 from uavform.comms.messages import (
     MAX_POSITION_M,
     MAX_SPEED_M_S,
@@ -122,7 +123,7 @@ class _TangentPlane:
     """``pymap3d.enu2geodetic``'s lat/lon around one origin, operation for operation (WGS-84;
     ENU -> ECEF, then You (2000) as in ``pymap3d.ecef2geodetic``), with the origin's terms
     computed once: the same numpy operations on the same operands, so bit-identical (the tests
-    compare with pymap3d), in 27 us against 94 us per call (6 UAVs, measured). Near the
+    compare with pymap3d), in 22 us against 95 us per call (6 UAVs, measured). Near the
     Earth's axis or a pole, where pymap3d takes special branches, pymap3d itself is called."""
 
     def __init__(self, origin: GeoOrigin) -> None:
@@ -235,9 +236,18 @@ _STATE_SIZES = (_LPN.unpacker.size, _GPI.unpacker.size, _ATT.unpacker.size)
 assert _STATE_RECORD.itemsize == sum(_STATE_SIZES)
 _STATE_CLASSES = (_LPN, _GPI, _ATT)
 _ANNOUNCE_CLASSES = (mavlink.MAVLink_heartbeat_message, _GGO, _HOME)
-_ENU_TO_NED = [1, 0, 2, 4, 3, 5]  # plant outputs x..vz -> NED position, velocity (with _NED_SIGN)
-_NED_SIGN = np.array([1.0, 1.0, -1.0, 1.0, 1.0, -1.0])
-_GPI_SCALE = np.array([1e7, 1e7, 1000.0, 1000.0])  # lat, lon (degE7), alt, relative_alt (mm)
+# One product of the plant outputs gives LOCAL_POSITION_NED's six (NED m, m/s) and ATTITUDE's
+# six (yaw set after): columns and signs read off enu_to_ned_xyz and attitude_ned_frd, their homes.
+_NED = enu_to_ned_xyz(1.0, 2.0, 3.0)
+_NED_COLS = [round(abs(v)) - 1 for v in _NED]
+_NED_SIGN = [math.copysign(1.0, v) for v in _NED]
+_ATT_SIGN = [math.copysign(1.0, v) if v else 0.0 for v in attitude_ned_frd(1.0, 1.0, math.pi / 2.0, 1.0, 1.0, 1.0)]
+_STATE_COLS = [*_NED_COLS, *(3 + c for c in _NED_COLS), 6, 7, 8, 9, 10, 11]
+_STATE_SIGN = np.array([*_NED_SIGN, *_NED_SIGN, *_ATT_SIGN])
+# GLOBAL_POSITION_INT before rounding: lat, lon (deg), alt, relative_alt (m), NED velocity (m/s),
+# heading (deg), times these scales: degE7, mm, cm/s, cdeg.
+_GPI_SCALE = np.array([1e7, 1e7, 1000.0, 1000.0, 100.0, 100.0, 100.0, 100.0])
+_SURELY_SLOW = MAX_SPEED_M_S / 2.0  # m/s: no velocity component above it, the speed is below the limit
 
 
 def _payload(cls: type[mavlink.MAVLink_message], body: bytes) -> Payload:
@@ -273,6 +283,7 @@ class GroundStationStream:
         self._next_state = 0
         self._skipped: set[int] = set()
         self._plane = _tangent_plane(origin)
+        self._records: dict[int, np.ndarray] = {}  # the state record array per number of UAVs
         self._heartbeats = {i: payload_of(heartbeat_message(NodeId.uav(i))) for i in self.uavs}
         lat, lon, alt = _deg_e7(origin.lat), _deg_e7(origin.lon), _mm(origin.alt)
         self._origin_fields = (lat, lon, alt)  # GPS_GLOBAL_ORIGIN's, then time_usec
@@ -322,41 +333,57 @@ class GroundStationStream:
         """LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE of every UAV whose state is
         plausible, all UAVs at once (``outputs``: :data:`GROUND_STATION_OUTPUTS`, SI, ENU, FLU)."""
         y = np.array([outputs[i] for i in self.uavs], dtype=float)  # (UAVs, outputs)
-        plausible = (np.isfinite(y).all(axis=1) & (np.abs(y[:, 0:3]).max(axis=1) <= MAX_POSITION_M)
-                     & self._slow_enough(y[:, 3:6]))
-        if not plausible.all():
-            for i, good in zip(self.uavs, plausible.tolist()):
-                if not good and i not in self._skipped:
-                    self._skipped.add(i)
-                    logger.debug("ground station: UAV %d's state at t = %.3f s is not plausible; not sent", i, t)
-            if not plausible.any():
+        ids = self._plausible(t, y)
+        if len(ids) < len(self.uavs):
+            if not ids:
                 return {}
-            y = y[plausible]
+            y = y[[i in ids for i in self.uavs]]
+        n = len(ids)
         ms = time_boot_ms(t)
-        rec = np.empty(len(y), dtype=_STATE_RECORD)
+        w = y[:, _STATE_COLS] * _STATE_SIGN  # LOCAL_POSITION_NED's x..vz, ATTITUDE's roll..yawspeed
+        yaw = attitude_ned_frd(0.0, 0.0, y[:, 8], 0.0, 0.0, 0.0)[2]
+        w[:, 8] = yaw
+        g = np.empty((n, 8))
+        g[:, 0], g[:, 1] = self._plane.lat_lon(y[:, 0], y[:, 1], y[:, 2])
+        g[:, 2] = self.origin.alt + y[:, 2]  # alt (MSL), as enu_to_geodetic
+        g[:, 3] = y[:, 2]  # relative_alt
+        g[:, 4:7] = w[:, 3:6]  # NED velocity
+        g[:, 7] = np.degrees(yaw)  # heading from north, clockwise
+        g *= _GPI_SCALE
+        np.rint(g, out=g)  # round half to even, as round()
+        rec = self._records.get(n)
+        if rec is None:
+            rec = self._records[n] = np.empty(n, dtype=_STATE_RECORD)
         rec["lpn_ms"] = rec["gpi_ms"] = rec["att_ms"] = ms
-        ned = y[:, _ENU_TO_NED] * _NED_SIGN  # (x, y, z, vx, vy, vz) NED, m and m/s
-        rec["lpn"] = ned
-        pos = np.empty((len(y), 4))
-        pos[:, 0], pos[:, 1] = self._plane.lat_lon(y[:, 0], y[:, 1], y[:, 2])
-        pos[:, 2] = self.origin.alt + y[:, 2]  # alt (MSL), as enu_to_geodetic
-        pos[:, 3] = y[:, 2]  # relative_alt
-        rec["gpi_pos"] = np.rint(pos * _GPI_SCALE)  # round half to even, as round()
-        rec["gpi_vel"] = np.clip(np.rint(ned[:, 3:6] * 100.0), *_INT16)  # cm/s, saturated
-        att = np.array(attitude_ned_frd(*y[:, 6:12].T))  # (6, UAVs)
-        rec["att"] = att.T
-        rec["gpi_hdg"] = np.rint(np.degrees(att[2]) * 100.0) % 36000.0  # cdeg from north, clockwise
+        rec["lpn"] = w[:, 0:6]
+        rec["att"] = w[:, 6:12]
+        rec["gpi_pos"] = g[:, 0:4]
+        rec["gpi_vel"] = np.clip(g[:, 4:7], *_INT16)  # saturated
+        rec["gpi_hdg"] = g[:, 7] % 36000.0
         data = rec.tobytes()
         n_lpn, n_gpi, n_att = _STATE_SIZES
-        ids = [i for i, good in zip(self.uavs, plausible.tolist()) if good]
         out = {}
         for k, i in enumerate(ids):
             start = k * _STATE_RECORD.itemsize
             gpi = start + n_lpn
-            att_start = gpi + n_gpi
-            out[i] = (_payload(_LPN, data[start:gpi]), _payload(_GPI, data[gpi:att_start]),
-                      _payload(_ATT, data[att_start:att_start + n_att]))
+            att = gpi + n_gpi
+            out[i] = (_payload(_LPN, data[start:gpi]), _payload(_GPI, data[gpi:att]), _payload(_ATT, data[att:att + n_att]))
         return out
+
+    def _plausible(self, t: float, y: np.ndarray) -> list[int]:
+        """The UAVs whose state (rows of ``y``) is finite, within MAX_POSITION_M per axis and
+        MAX_SPEED_M_S; the first implausible state of a UAV is logged (debug)."""
+        largest = np.abs(y).max(axis=0).tolist()  # per output, over the UAVs (nan if any is)
+        if (math.isfinite(sum(largest)) and max(largest[0:3]) <= MAX_POSITION_M
+                and max(largest[3:6]) <= _SURELY_SLOW):
+            return list(self.uavs)
+        plausible = (np.isfinite(y).all(axis=1) & (np.abs(y[:, 0:3]).max(axis=1) <= MAX_POSITION_M)
+                     & self._slow_enough(y[:, 3:6]))
+        for i, good in zip(self.uavs, plausible.tolist()):
+            if not good and i not in self._skipped:
+                self._skipped.add(i)
+                logger.debug("ground station: UAV %d's state at t = %.3f s is not plausible; not sent", i, t)
+        return [i for i, good in zip(self.uavs, plausible.tolist()) if good]
 
     @staticmethod
     def _slow_enough(velocity: np.ndarray) -> np.ndarray:
