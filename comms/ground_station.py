@@ -10,9 +10,8 @@ HEARTBEAT that of :func:`uavform.comms.messages.heartbeat_message` (``MAV_TYPE_Q
 ``MAV_AUTOPILOT_GENERIC``): QGroundControl creates a vehicle for a HEARTBEAT of component 1
 from a non-zero system id whose type is a vehicle. MAVLink 2, **unsigned**, one seq counter
 per system (so ``mavloss.py`` on ``gcs.tlog`` reports 0 %). The payloads are packed here with
-the dialect's layouts, the states of all UAVs at once, and framed by
-:func:`uavform.comms.messages.frame_packet`: byte-identical to pymavlink's ``pack`` of its message
-objects (the tests check it), without building them.
+the dialect's layouts and framed by :func:`uavform.comms.messages.frame_packet`: byte-identical
+to pymavlink's ``pack`` of its message objects (the tests check it), without building them.
 
 Messages and rates (Hz of simulation time; sample ``k`` is due at ``k / rate``, at the first
 master step at or after it), per UAV in this order at a step:
@@ -41,13 +40,12 @@ master stops such a flight as diverged.
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 from collections import Counter
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Protocol, TypeVar
+from typing import Protocol
 
 import numpy as np
 import pymap3d
@@ -90,7 +88,7 @@ STATE_RATE_HZ = 10.0
 GROUND_STATION_OUTPUTS = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "p", "q", "r")
 
 _DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
-_INT16 = (-32768.0, 32767.0)
+_INT16 = (-32768, 32767)
 _IDENTITY_Q = (1.0, 0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
@@ -119,12 +117,19 @@ class GeoOrigin:
 DEFAULT_ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 
 
-class _TangentPlane:
-    """``pymap3d.enu2geodetic``'s lat/lon around one origin, operation for operation (WGS-84;
-    ENU -> ECEF, then You (2000) as in ``pymap3d.ecef2geodetic``), with the origin's terms
-    computed once: the same numpy operations on the same operands, so bit-identical (the tests
-    compare with pymap3d), in 22 us against 95 us per call (6 UAVs, measured). Near the
-    Earth's axis or a pole, where pymap3d takes special branches, pymap3d itself is called."""
+class _GeodeticE7:
+    """WGS-84 (lat, lon) in degE7 of ENU positions around one origin, for GLOBAL_POSITION_INT.
+
+    ``pymap3d.enu2geodetic``'s arithmetic (ENU -> ECEF, then You (2000) as in
+    ``pymap3d.ecef2geodetic``) operation for operation in Python floats, with the origin's
+    terms computed once: 2 us per position, against 95 us per pymap3d call for 6 UAVs (measured;
+    numpy's overhead on 6-element arrays, not the arithmetic). Python's ``math`` may differ from
+    numpy's in the last bits (measured: 3 ulps, 2e-14 deg, over 400,000 positions), which moves
+    a rounded value only at a rounding boundary: where a value lies within 1e-5 (1e-12 deg) of
+    one, or a position is near the Earth's axis (pymap3d's special branches), the rounding is
+    that of :func:`enu_to_geodetic` (pymap3d) for all the positions. The result is therefore
+    always ``round(enu_to_geodetic(...) * 1e7)``; the tests check it.
+    """
 
     def __init__(self, origin: GeoOrigin) -> None:
         ell = pymap3d.Ellipsoid.from_name("wgs84")
@@ -133,69 +138,70 @@ class _TangentPlane:
         lat0, lon0 = np.radians(origin.lat), np.radians(origin.lon)
         e = np.sqrt(a**2 - b**2)
         x0, y0, z0 = pymap3d.geodetic2ecef(origin.lat, origin.lon, origin.alt)
-        # Python floats of pymap3d's values (a scalar times an array costs 0.5 us so, 0.7 as numpy's).
-        self.a, self.b, self.e, self.e_sq, self.two_e, self.a_over_b = (
-            float(v) for v in (a, b, e, e**2, 2 * e, a / b))
-        self.cos_lat0, self.sin_lat0 = float(np.cos(lat0)), float(np.sin(lat0))
-        self.cos_lon0, self.sin_lon0 = float(np.cos(lon0)), float(np.sin(lon0))
-        self.x0, self.y0, self.z0 = float(x0), float(y0), float(z0)
+        self.constants = tuple(float(v) for v in (
+            np.cos(lat0), np.sin(lat0), np.cos(lon0), np.sin(lon0), x0, y0, z0, a, b, e, e**2, 2 * e, a / b))
+        self.exact_calls = 0
+        """Calls answered by pymap3d's rounding (a value near a rounding boundary)."""
 
-    def lat_lon(self, east: np.ndarray, north: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """WGS-84 (lat, lon) deg of ENU float arrays (m) around the origin."""
-        t = self.cos_lat0 * up - self.sin_lat0 * north  # enu2uvw
-        w = self.sin_lat0 * up + self.cos_lat0 * north
-        x = self.x0 + (self.cos_lon0 * t - self.sin_lon0 * east)
-        y = self.y0 + (self.sin_lon0 * t + self.cos_lon0 * east)
-        z = self.z0 + w
-        r = np.sqrt(x**2 + y**2 + z**2)  # ecef2geodetic, eqn. 4a
-        r2_e2 = r**2 - self.e_sq
-        u = np.sqrt(0.5 * r2_e2 + 0.5 * np.hypot(r2_e2, self.two_e * z))
-        hxy = np.hypot(x, y)
-        # pymap3d branches where u or hxy is 0 (isclose); hxy >= 1 m also keeps beta 1e-7 rad
-        # or more from +-pi/2, far from its patch at the poles (pi/2 - 2.2e-16).
-        if not np.minimum(hxy, u).min() >= 1.0:
-            return self._pymap3d(east, north, up)
-        hue = np.hypot(u, self.e)
-        beta = np.arctan(hue / u * z / hxy)  # eqn. 4b
-        a_hue = self.a * hue  # pymap3d: a * huE * 1 / cos(Beta); * 1 is exact
-        cos_beta = np.cos(beta)
-        beta = beta + ((self.b * u - a_hue + self.e_sq) * np.sin(beta)) / (a_hue / cos_beta - self.e_sq * cos_beta)
-        lat = np.arctan(self.a_over_b * np.tan(beta))  # eqn. 4c
-        return np.degrees(lat), np.degrees(np.arctan2(y, x))
+    def __call__(self, positions: Iterable[Sequence[float]]) -> list[tuple[int, int]]:
+        """(lat, lon) degE7 (rounded half to even) of ENU positions ``[east, north, up, ...]`` (m)."""
+        c1, s1, c2, s2, x0, y0, z0, a, b, e, e_sq, two_e, a_over_b = self.constants
+        sqrt, hypot, atan, floor = math.sqrt, math.hypot, math.atan, math.floor
+        positions = list(positions)
+        out = []
+        for east, north, up, *_ in positions:
+            t = c1 * up - s1 * north  # enu2uvw
+            w = s1 * up + c1 * north
+            x = x0 + (c2 * t - s2 * east)
+            y = y0 + (s2 * t + c2 * east)
+            z = z0 + w
+            r = sqrt(x * x + y * y + z * z)  # ecef2geodetic, eqn. 4a
+            r2_e2 = r * r - e_sq
+            u = sqrt(0.5 * r2_e2 + 0.5 * hypot(r2_e2, two_e * z))
+            hxy = hypot(x, y)
+            # pymap3d branches where u or hxy is 0 (isclose); hxy >= 1 m also keeps beta 1e-7
+            # rad or more from +-pi/2, far from its patch at the poles (pi/2 - 2.2e-16).
+            if not (hxy >= 1.0 and u >= 1.0):
+                return self._exact(positions)
+            hue = hypot(u, e)
+            beta = atan(hue / u * z / hxy)  # eqn. 4b
+            a_hue = a * hue  # pymap3d: a * huE * 1 / cos(Beta); * 1 is exact
+            cos_beta = math.cos(beta)
+            beta = beta + ((b * u - a_hue + e_sq) * math.sin(beta)) / (a_hue / cos_beta - e_sq * cos_beta)
+            lat = math.degrees(atan(a_over_b * math.tan(beta))) * 1e7  # eqn. 4c
+            lon = math.degrees(math.atan2(y, x)) * 1e7
+            if abs(lat - floor(lat) - 0.5) < 1e-5 or abs(lon - floor(lon) - 0.5) < 1e-5:
+                return self._exact(positions)
+            out.append((round(lat), round(lon)))
+        return out
 
-    def _pymap3d(self, east: np.ndarray, north: np.ndarray, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        o = self.origin
-        lat, lon, _ = pymap3d.enu2geodetic(east, north, up, o.lat, o.lon, o.alt)
-        return lat, lon
-
-
-@functools.lru_cache(maxsize=16)
-def _tangent_plane(origin: GeoOrigin) -> _TangentPlane:
-    return _TangentPlane(origin)
+    def _exact(self, positions: list[Sequence[float]]) -> list[tuple[int, int]]:
+        self.exact_calls += 1
+        enu = np.array([p[0:3] for p in positions], dtype=float).reshape(-1, 3)
+        lat, lon, _ = enu_to_geodetic(self.origin, enu[:, 0], enu[:, 1], enu[:, 2])
+        return [(_deg_e7(v), _deg_e7(w)) for v, w in zip(lat.tolist(), lon.tolist())]
 
 
 def enu_to_geodetic(origin: GeoOrigin, east: ArrayLike, north: ArrayLike, up: ArrayLike
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """WGS-84 (lat deg, lon deg, alt m MSL) of ENU positions (m) around ``origin``.
 
-    lat/lon: those of ``pymap3d.enu2geodetic``, bit for bit (ENU -> ECEF -> geodetic on WGS-84,
-    the tangent plane at the origin, whose altitude is taken as its ellipsoidal height: the
-    geoid's separation moves lat/lon by less than 1e-8 deg within 1 km). alt = ``origin.alt +
-    up``: the altitude above the origin's mean sea level (the curvature drop below the tangent
-    plane, 0.08 m at 1 km, is not applied).
+    lat/lon: ``pymap3d.enu2geodetic`` (ENU -> ECEF -> geodetic on WGS-84, the tangent plane at
+    the origin, whose altitude is taken as its ellipsoidal height: the geoid's separation moves
+    lat/lon by less than 1e-8 deg within 1 km). alt = ``origin.alt + up``: the altitude above
+    the origin's mean sea level (the curvature drop below the tangent plane, 0.08 m at 1 km, is
+    not applied).
     """
-    up = np.asarray(up, dtype=float)
-    lat, lon = _tangent_plane(origin).lat_lon(np.asarray(east, dtype=float), np.asarray(north, dtype=float), up)
-    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), origin.alt + up
+    lat, lon, _ = pymap3d.enu2geodetic(np.asarray(east, dtype=float), np.asarray(north, dtype=float),
+                                       np.asarray(up, dtype=float), origin.lat, origin.lon, origin.alt)
+    return np.asarray(lat, dtype=float), np.asarray(lon, dtype=float), origin.alt + np.asarray(up, dtype=float)
 
 
-_A = TypeVar("_A", float, np.ndarray)
-
-
-def attitude_ned_frd(roll: _A, pitch: _A, yaw: _A, p: _A, q: _A, r: _A) -> tuple[_A, _A, _A, _A, _A, _A]:
+def attitude_ned_frd(roll: float, pitch: float, yaw: float, p: float, q: float, r: float
+                     ) -> tuple[float, float, float, float, float, float]:
     """MAVLink ATTITUDE (FRD body in NED, ZYX, rad and rad/s) of the plant's attitude (FLU body
     in ENU, ZYX Euler angles rad, body rates rad/s): ``(roll, -pitch, pi/2 - yaw, p, -q, -r)``,
-    yaw wrapped to [-pi, pi). Floats, or numpy arrays (element-wise, the same values)."""
+    yaw wrapped to [-pi, pi)."""
     yaw_ned = (math.pi / 2.0 - yaw + math.pi) % (2.0 * math.pi) - math.pi
     return roll, -pitch, yaw_ned, p, -q, -r
 
@@ -214,39 +220,27 @@ class PacketSink(Protocol):
 #: ``read(names)``: every UAV's plant outputs ``names`` at the current step, UAV -> array.
 OutputReader = Callable[[Sequence[str]], Mapping[int, np.ndarray]]
 
-# The payloads are packed here straight from their fields, with the dialect's own layouts:
-# the three announcements with its struct, the three states of all UAVs at once as one numpy
-# record per UAV (the three payloads back to back, in wire order). Same bytes as pymavlink's
-# message objects and payload_of (the tests check it on random and edge values), without them.
+# The payloads are packed here straight from their fields with the dialect's own layouts
+# (struct), without pymavlink's message objects: the same bytes (the tests check them against
+# pymavlink's pack on random and edge values).
 _LPN = mavlink.MAVLink_local_position_ned_message
 _GPI = mavlink.MAVLink_global_position_int_message
 _ATT = mavlink.MAVLink_attitude_message
 _GGO = mavlink.MAVLink_gps_global_origin_message
 _HOME = mavlink.MAVLink_home_position_message
-if (_LPN.unpacker.format, _GPI.unpacker.format, _ATT.unpacker.format, _GGO.unpacker.format,
-        _HOME.unpacker.format) != ("<Iffffff", "<IiiiihhhH", "<Iffffff", "<iiiQ", "<iiifff4ffffQ"):
+if (_LPN.ordered_fieldnames, _GPI.ordered_fieldnames, _ATT.ordered_fieldnames, _GGO.ordered_fieldnames,
+        _HOME.ordered_fieldnames) != (
+        ["time_boot_ms", "x", "y", "z", "vx", "vy", "vz"],
+        ["time_boot_ms", "lat", "lon", "alt", "relative_alt", "vx", "vy", "vz", "hdg"],
+        ["time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed", "yawspeed"],
+        ["latitude", "longitude", "altitude", "time_usec"],
+        ["latitude", "longitude", "altitude", "x", "y", "z", "q", "approach_x", "approach_y", "approach_z",
+         "time_usec"]):
     raise ImportError("pymavlink's LOCAL_POSITION_NED / GLOBAL_POSITION_INT / ATTITUDE / GPS_GLOBAL_ORIGIN / "
-                      "HOME_POSITION layout changed")
-_STATE_RECORD = np.dtype([
-    ("lpn_ms", "<u4"), ("lpn", "<f4", (6,)),  # x, y, z, vx, vy, vz (NED)
-    ("gpi_ms", "<u4"), ("gpi_pos", "<i4", (4,)), ("gpi_vel", "<i2", (3,)), ("gpi_hdg", "<u2"),
-    ("att_ms", "<u4"), ("att", "<f4", (6,)),  # roll, pitch, yaw, rollspeed, pitchspeed, yawspeed
-])
-_STATE_SIZES = (_LPN.unpacker.size, _GPI.unpacker.size, _ATT.unpacker.size)
-assert _STATE_RECORD.itemsize == sum(_STATE_SIZES)
+                      "HOME_POSITION wire order changed")
+_LPN_PACK, _GPI_PACK, _ATT_PACK = _LPN.unpacker.pack, _GPI.unpacker.pack, _ATT.unpacker.pack
 _STATE_CLASSES = (_LPN, _GPI, _ATT)
 _ANNOUNCE_CLASSES = (mavlink.MAVLink_heartbeat_message, _GGO, _HOME)
-# One product of the plant outputs gives LOCAL_POSITION_NED's six (NED m, m/s) and ATTITUDE's
-# six (yaw set after): columns and signs read off enu_to_ned_xyz and attitude_ned_frd, their homes.
-_NED = enu_to_ned_xyz(1.0, 2.0, 3.0)
-_NED_COLS = [round(abs(v)) - 1 for v in _NED]
-_NED_SIGN = [math.copysign(1.0, v) for v in _NED]
-_ATT_SIGN = [math.copysign(1.0, v) if v else 0.0 for v in attitude_ned_frd(1.0, 1.0, math.pi / 2.0, 1.0, 1.0, 1.0)]
-_STATE_COLS = [*_NED_COLS, *(3 + c for c in _NED_COLS), 6, 7, 8, 9, 10, 11]
-_STATE_SIGN = np.array([*_NED_SIGN, *_NED_SIGN, *_ATT_SIGN])
-# GLOBAL_POSITION_INT before rounding: lat, lon (deg), alt, relative_alt (m), NED velocity (m/s),
-# heading (deg), times these scales: degE7, mm, cm/s, cdeg.
-_GPI_SCALE = np.array([1e7, 1e7, 1000.0, 1000.0, 100.0, 100.0, 100.0, 100.0])
 _SURELY_SLOW = MAX_SPEED_M_S / 2.0  # m/s: no velocity component above it, the speed is below the limit
 
 
@@ -282,8 +276,7 @@ class GroundStationStream:
         self._next_announce = 0
         self._next_state = 0
         self._skipped: set[int] = set()
-        self._plane = _tangent_plane(origin)
-        self._records: dict[int, np.ndarray] = {}  # the state record array per number of UAVs
+        self._geodetic = _GeodeticE7(origin)
         self._heartbeats = {i: payload_of(heartbeat_message(NodeId.uav(i))) for i in self.uavs}
         lat, lon, alt = _deg_e7(origin.lat), _deg_e7(origin.lon), _mm(origin.alt)
         self._origin_fields = (lat, lon, alt)  # GPS_GLOBAL_ORIGIN's, then time_usec
@@ -331,70 +324,43 @@ class GroundStationStream:
 
     def _state_payloads(self, t: float, outputs: Mapping[int, np.ndarray]) -> dict[int, tuple[Payload, Payload, Payload]]:
         """LOCAL_POSITION_NED, GLOBAL_POSITION_INT and ATTITUDE of every UAV whose state is
-        plausible, all UAVs at once (``outputs``: :data:`GROUND_STATION_OUTPUTS`, SI, ENU, FLU)."""
+        plausible (``outputs``: :data:`GROUND_STATION_OUTPUTS`, SI, ENU, FLU)."""
         y = np.array([outputs[i] for i in self.uavs], dtype=float)  # (UAVs, outputs)
-        ids = self._plausible(t, y)
-        if len(ids) < len(self.uavs):
-            if not ids:
-                return {}
-            y = y[[i in ids for i in self.uavs]]
-        n = len(ids)
+        rows = dict(zip(self.uavs, y.tolist())) if self._all_plausible(y) else self._plausible_rows(t, y)
         ms = time_boot_ms(t)
-        w = y[:, _STATE_COLS] * _STATE_SIGN  # LOCAL_POSITION_NED's x..vz, ATTITUDE's roll..yawspeed
-        yaw = attitude_ned_frd(0.0, 0.0, y[:, 8], 0.0, 0.0, 0.0)[2]
-        w[:, 8] = yaw
-        g = np.empty((n, 8))
-        g[:, 0], g[:, 1] = self._plane.lat_lon(y[:, 0], y[:, 1], y[:, 2])
-        g[:, 2] = self.origin.alt + y[:, 2]  # alt (MSL), as enu_to_geodetic
-        g[:, 3] = y[:, 2]  # relative_alt
-        g[:, 4:7] = w[:, 3:6]  # NED velocity
-        g[:, 7] = np.degrees(yaw)  # heading from north, clockwise
-        g *= _GPI_SCALE
-        np.rint(g, out=g)  # round half to even, as round()
-        rec = self._records.get(n)
-        if rec is None:
-            rec = self._records[n] = np.empty(n, dtype=_STATE_RECORD)
-        rec["lpn_ms"] = rec["gpi_ms"] = rec["att_ms"] = ms
-        rec["lpn"] = w[:, 0:6]
-        rec["att"] = w[:, 6:12]
-        rec["gpi_pos"] = g[:, 0:4]
-        rec["gpi_vel"] = np.clip(g[:, 4:7], *_INT16)  # saturated
-        rec["gpi_hdg"] = g[:, 7] % 36000.0
-        data = rec.tobytes()
-        n_lpn, n_gpi, n_att = _STATE_SIZES
+        alt0 = self.origin.alt
         out = {}
-        for k, i in enumerate(ids):
-            start = k * _STATE_RECORD.itemsize
-            gpi = start + n_lpn
-            att = gpi + n_gpi
-            out[i] = (_payload(_LPN, data[start:gpi]), _payload(_GPI, data[gpi:att]), _payload(_ATT, data[att:att + n_att]))
+        for (i, row), (lat, lon) in zip(rows.items(), self._geodetic(rows.values())):
+            x, yy, z, vx, vy, vz, roll, pitch, yaw, p, q, r = row[:12]
+            n, e, d = enu_to_ned_xyz(x, yy, z)
+            vn, ve, vd = enu_to_ned_xyz(vx, vy, vz)
+            att = attitude_ned_frd(roll, pitch, yaw, p, q, r)
+            hdg = round(math.degrees(att[2]) * 100.0) % 36000  # cdeg from north, clockwise
+            out[i] = (_payload(_LPN, _LPN_PACK(ms, n, e, d, vn, ve, vd)),
+                      _payload(_GPI, _GPI_PACK(ms, lat, lon, _mm(alt0 + z), _mm(z), _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)),
+                      _payload(_ATT, _ATT_PACK(ms, *att)))
         return out
 
-    def _plausible(self, t: float, y: np.ndarray) -> list[int]:
-        """The UAVs whose state (rows of ``y``) is finite, within MAX_POSITION_M per axis and
-        MAX_SPEED_M_S; the first implausible state of a UAV is logged (debug)."""
+    @staticmethod
+    def _all_plausible(y: np.ndarray) -> bool:
+        """Every row of ``y`` surely plausible, in one pass: all finite, every position axis
+        within MAX_POSITION_M and every velocity axis within MAX_SPEED_M_S / 2 (so the speed is
+        below the limit). False does not mean implausible: :meth:`_plausible_rows` decides."""
         largest = np.abs(y).max(axis=0).tolist()  # per output, over the UAVs (nan if any is)
-        if (math.isfinite(sum(largest)) and max(largest[0:3]) <= MAX_POSITION_M
-                and max(largest[3:6]) <= _SURELY_SLOW):
-            return list(self.uavs)
-        plausible = (np.isfinite(y).all(axis=1) & (np.abs(y[:, 0:3]).max(axis=1) <= MAX_POSITION_M)
-                     & self._slow_enough(y[:, 3:6]))
-        for i, good in zip(self.uavs, plausible.tolist()):
-            if not good and i not in self._skipped:
+        return math.isfinite(sum(largest)) and max(largest[0:3]) <= MAX_POSITION_M and max(largest[3:6]) <= _SURELY_SLOW
+
+    def _plausible_rows(self, t: float, y: np.ndarray) -> dict[int, list[float]]:
+        """UAV -> its row of ``y`` (as floats) where finite, within MAX_POSITION_M per axis and
+        MAX_SPEED_M_S (norm); the first implausible state of a UAV is logged (debug)."""
+        rows = {}
+        for i, row in zip(self.uavs, y):
+            if (np.all(np.isfinite(row)) and float(np.max(np.abs(row[0:3]))) <= MAX_POSITION_M
+                    and float(np.linalg.norm(row[3:6])) <= MAX_SPEED_M_S):
+                rows[i] = row.tolist()
+            elif i not in self._skipped:
                 self._skipped.add(i)
                 logger.debug("ground station: UAV %d's state at t = %.3f s is not plausible; not sent", i, t)
-        return [i for i, good in zip(self.uavs, plausible.tolist()) if good]
-
-    @staticmethod
-    def _slow_enough(velocity: np.ndarray) -> np.ndarray:
-        """Per row: speed (norm, m/s) <= MAX_SPEED_M_S, decided by ``np.linalg.norm`` of the row
-        where the vectorised norm is within 1e-9 of the limit (the two may differ by an ulp)."""
-        speed = np.sqrt((velocity * velocity).sum(axis=1))
-        near = np.abs(speed - MAX_SPEED_M_S) <= 1e-9 * MAX_SPEED_M_S
-        if near.any():
-            for k in np.flatnonzero(near):
-                speed[k] = np.linalg.norm(velocity[k])
-        return speed <= MAX_SPEED_M_S
+        return rows
 
     def close(self) -> None:
         """Close every sink (idempotent)."""
@@ -408,3 +374,7 @@ def _deg_e7(deg: float) -> int:
 
 def _mm(m: float) -> int:
     return round(float(m) * 1000.0)
+
+
+def _cm_s(m_s: float) -> int:
+    return min(max(round(m_s * 100.0), _INT16[0]), _INT16[1])
