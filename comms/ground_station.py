@@ -91,6 +91,7 @@ _DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
 _INT16 = (-32768, 32767)
 _IDENTITY_Q = (1.0, 0.0, 0.0, 0.0)
 
+
 @dataclass(frozen=True)
 class GeoOrigin:
     """Where the ENU origin (0, 0, 0) is on Earth: WGS-84 latitude and longitude (deg), and
@@ -147,9 +148,9 @@ class _GeodeticE7:
         """(lat, lon) degE7 (rounded half to even) of ENU positions ``[east, north, up, ...]`` (m)."""
         c1, s1, c2, s2, x0, y0, z0, a, b, e, e_sq, two_e, a_over_b = self.constants
         sqrt, hypot, atan, floor = math.sqrt, math.hypot, math.atan, math.floor
-        positions = list(positions)
+        rows = list(positions)
         out = []
-        for east, north, up, *_ in positions:
+        for east, north, up, *_ in rows:
             t = c1 * up - s1 * north  # enu2uvw
             w = s1 * up + c1 * north
             x = x0 + (c2 * t - s2 * east)
@@ -162,7 +163,7 @@ class _GeodeticE7:
             # pymap3d branches where u or hxy is 0 (isclose); hxy >= 1 m also keeps beta 1e-7
             # rad or more from +-pi/2, far from its patch at the poles (pi/2 - 2.2e-16).
             if not (hxy >= 1.0 and u >= 1.0):
-                return self._exact(positions)
+                return self._exact(rows)
             hue = hypot(u, e)
             beta = atan(hue / u * z / hxy)  # eqn. 4b
             a_hue = a * hue  # pymap3d: a * huE * 1 / cos(Beta); * 1 is exact
@@ -171,7 +172,7 @@ class _GeodeticE7:
             lat = math.degrees(atan(a_over_b * math.tan(beta))) * 1e7  # eqn. 4c
             lon = math.degrees(math.atan2(y, x)) * 1e7
             if abs(lat - floor(lat) - 0.5) < 1e-5 or abs(lon - floor(lon) - 0.5) < 1e-5:
-                return self._exact(positions)
+                return self._exact(rows)
             out.append((round(lat), round(lon)))
         return out
 
@@ -336,8 +337,8 @@ class GroundStationStream:
             vn, ve, vd = enu_to_ned_xyz(vx, vy, vz)
             att = attitude_ned_frd(roll, pitch, yaw, p, q, r)
             hdg = round(math.degrees(att[2]) * 100.0) % 36000  # cdeg from north, clockwise
-            out[i] = (_payload(_LPN, _LPN_PACK(ms, n, e, d, vn, ve, vd)),
-                      _payload(_GPI, _GPI_PACK(ms, lat, lon, _mm(alt0 + z), _mm(z), _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)),
+            gpi = _GPI_PACK(ms, lat, lon, _mm(alt0 + z), _mm(z), _cm_s(vn), _cm_s(ve), _cm_s(vd), hdg)
+            out[i] = (_payload(_LPN, _LPN_PACK(ms, n, e, d, vn, ve, vd)), _payload(_GPI, gpi),
                       _payload(_ATT, _ATT_PACK(ms, *att)))
         return out
 
@@ -347,7 +348,8 @@ class GroundStationStream:
         within MAX_POSITION_M and every velocity axis within MAX_SPEED_M_S / 2 (so the speed is
         below the limit). False does not mean implausible: :meth:`_plausible_rows` decides."""
         largest = np.abs(y).max(axis=0).tolist()  # per output, over the UAVs (nan if any is)
-        return math.isfinite(sum(largest)) and max(largest[0:3]) <= MAX_POSITION_M and max(largest[3:6]) <= _SURELY_SLOW
+        return (math.isfinite(sum(largest)) and max(largest[0:3]) <= MAX_POSITION_M
+                and max(largest[3:6]) <= _SURELY_SLOW)
 
     def _plausible_rows(self, t: float, y: np.ndarray) -> dict[int, list[float]]:
         """UAV -> its row of ``y`` (as floats) where finite, within MAX_POSITION_M per axis and
