@@ -118,69 +118,14 @@ class GeoOrigin:
 DEFAULT_ORIGIN = GeoOrigin(47.397742, 8.545594, 488.0)
 
 
-class _GeodeticE7:
-    """WGS-84 (lat, lon) in degE7 of ENU positions around one origin, for GLOBAL_POSITION_INT.
-
-    ``pymap3d.enu2geodetic``'s arithmetic (ENU -> ECEF, then You (2000) as in
-    ``pymap3d.ecef2geodetic``) operation for operation in Python floats, with the origin's
-    terms computed once: 2 us per position, against 95 us per pymap3d call for 6 UAVs (measured;
-    numpy's overhead on 6-element arrays, not the arithmetic). Python's ``math`` may differ from
-    numpy's in the last bits (measured: 3 ulps, 2e-14 deg, over 400,000 positions), which moves
-    a rounded value only at a rounding boundary: where a value lies within 1e-5 (1e-12 deg) of
-    one, or a position is near the Earth's axis (pymap3d's special branches), the rounding is
-    that of :func:`enu_to_geodetic` (pymap3d) for all the positions. The result is therefore
-    always ``round(enu_to_geodetic(...) * 1e7)``; the tests check it.
-    """
-
-    def __init__(self, origin: GeoOrigin) -> None:
-        ell = pymap3d.Ellipsoid.from_name("wgs84")
-        self.origin = origin
-        a, b = ell.semimajor_axis, ell.semiminor_axis
-        lat0, lon0 = np.radians(origin.lat), np.radians(origin.lon)
-        e = np.sqrt(a**2 - b**2)
-        x0, y0, z0 = pymap3d.geodetic2ecef(origin.lat, origin.lon, origin.alt)
-        self.constants = tuple(float(v) for v in (
-            np.cos(lat0), np.sin(lat0), np.cos(lon0), np.sin(lon0), x0, y0, z0, a, b, e, e**2, 2 * e, a / b))
-        self.exact_calls = 0
-        """Calls answered by pymap3d's rounding (a value near a rounding boundary)."""
-
-    def __call__(self, positions: Iterable[Sequence[float]]) -> list[tuple[int, int]]:
-        """(lat, lon) degE7 (rounded half to even) of ENU positions ``[east, north, up, ...]`` (m)."""
-        c1, s1, c2, s2, x0, y0, z0, a, b, e, e_sq, two_e, a_over_b = self.constants
-        sqrt, hypot, atan, floor = math.sqrt, math.hypot, math.atan, math.floor
-        rows = list(positions)
-        out = []
-        for east, north, up, *_ in rows:
-            t = c1 * up - s1 * north  # enu2uvw
-            w = s1 * up + c1 * north
-            x = x0 + (c2 * t - s2 * east)
-            y = y0 + (s2 * t + c2 * east)
-            z = z0 + w
-            r = sqrt(x * x + y * y + z * z)  # ecef2geodetic, eqn. 4a
-            r2_e2 = r * r - e_sq
-            u = sqrt(0.5 * r2_e2 + 0.5 * hypot(r2_e2, two_e * z))
-            hxy = hypot(x, y)
-            # pymap3d branches where u or hxy is 0 (isclose); hxy >= 1 m also keeps beta 1e-7
-            # rad or more from +-pi/2, far from its patch at the poles (pi/2 - 2.2e-16).
-            if not (hxy >= 1.0 and u >= 1.0):
-                return self._exact(rows)
-            hue = hypot(u, e)
-            beta = atan(hue / u * z / hxy)  # eqn. 4b
-            a_hue = a * hue  # pymap3d: a * huE * 1 / cos(Beta); * 1 is exact
-            cos_beta = math.cos(beta)
-            beta = beta + ((b * u - a_hue + e_sq) * math.sin(beta)) / (a_hue / cos_beta - e_sq * cos_beta)
-            lat = math.degrees(atan(a_over_b * math.tan(beta))) * 1e7  # eqn. 4c
-            lon = math.degrees(math.atan2(y, x)) * 1e7
-            if abs(lat - floor(lat) - 0.5) < 1e-5 or abs(lon - floor(lon) - 0.5) < 1e-5:
-                return self._exact(rows)
-            out.append((round(lat), round(lon)))
-        return out
-
-    def _exact(self, positions: list[Sequence[float]]) -> list[tuple[int, int]]:
-        self.exact_calls += 1
-        enu = np.array([p[0:3] for p in positions], dtype=float).reshape(-1, 3)
-        lat, lon, _ = enu_to_geodetic(self.origin, enu[:, 0], enu[:, 1], enu[:, 2])
-        return [(_deg_e7(v), _deg_e7(w)) for v, w in zip(lat.tolist(), lon.tolist())]
+def _lat_lon_e7(origin: GeoOrigin, rows: Iterable[Sequence[float]]) -> list[tuple[int, int]]:
+    """(lat, lon) in degE7 (rounded half to even) of the ENU positions ``[east, north, up, ...]``
+    (m) around ``origin``: :func:`enu_to_geodetic` (pymap3d), one call for all of them."""
+    enu = np.array([row[0:3] for row in rows], dtype=float).reshape(-1, 3)
+    if not len(enu):
+        return []
+    lat, lon, _ = enu_to_geodetic(origin, enu[:, 0], enu[:, 1], enu[:, 2])
+    return [(_deg_e7(v), _deg_e7(w)) for v, w in zip(lat.tolist(), lon.tolist())]
 
 
 def enu_to_geodetic(origin: GeoOrigin, east: ArrayLike, north: ArrayLike, up: ArrayLike
@@ -277,7 +222,6 @@ class GroundStationStream:
         self._next_announce = 0
         self._next_state = 0
         self._skipped: set[int] = set()
-        self._geodetic = _GeodeticE7(origin)
         self._heartbeats = {i: payload_of(heartbeat_message(NodeId.uav(i))) for i in self.uavs}
         lat, lon, alt = _deg_e7(origin.lat), _deg_e7(origin.lon), _mm(origin.alt)
         self._origin_fields = (lat, lon, alt)  # GPS_GLOBAL_ORIGIN's, then time_usec
@@ -331,7 +275,7 @@ class GroundStationStream:
         ms = time_boot_ms(t)
         alt0 = self.origin.alt
         out = {}
-        for (i, row), (lat, lon) in zip(rows.items(), self._geodetic(rows.values())):
+        for (i, row), (lat, lon) in zip(rows.items(), _lat_lon_e7(self.origin, rows.values())):
             x, yy, z, vx, vy, vz, roll, pitch, yaw, p, q, r = row[:12]
             n, e, d = enu_to_ned_xyz(x, yy, z)
             vn, ve, vd = enu_to_ned_xyz(vx, vy, vz)

@@ -31,7 +31,6 @@ from uavform.comms.ground_station import (
     DEFAULT_ORIGIN,
     GeoOrigin,
     GroundStationStream,
-    _GeodeticE7,
     attitude_ned_frd,
     enu_to_geodetic,
 )
@@ -103,57 +102,6 @@ def test_enu_to_geodetic_matches_the_closed_form(origin: GeoOrigin) -> None:
         assert alt[k] == origin.alt + u  # MSL: the origin's altitude plus up
     # Sanity of the reference itself: 1 km north is about 1/111 deg of latitude.
     assert enu_to_geodetic_reference(45.0, 0.0, 0.0, 0.0, 1000.0, 0.0)[0] == pytest.approx(45.0 + 1000.0 / 111132.0, abs=1e-5)
-
-
-def pymap3d_e7(origin: GeoOrigin, enu: np.ndarray) -> list[tuple[int, int]]:
-    lat, lon, _ = pymap3d.enu2geodetic(enu[:, 0], enu[:, 1], enu[:, 2], origin.lat, origin.lon, origin.alt)
-    return [(round(a * 1e7), round(b * 1e7)) for a, b in zip(np.atleast_1d(lat).tolist(), np.atleast_1d(lon).tolist())]
-
-
-@pytest.mark.parametrize("origin", [DEFAULT_ORIGIN, GeoOrigin(-33.86, 151.21, 10.0), GeoOrigin(0.0, 180.0, -11000.0),
-                                    GeoOrigin(89.999, -180.0, 100000.0), GeoOrigin(-89.99999, 0.0, 0.0),
-                                    GeoOrigin(90.0, 8.5, 400.0), GeoOrigin(-90.0, 0.0, 0.0)])
-def test_global_position_degE7_is_pymap3ds_rounded(origin: GeoOrigin) -> None:
-    """GLOBAL_POSITION_INT's lat/lon (pymap3d's arithmetic in Python floats, pymap3d itself
-    near a rounding boundary or the Earth's axis) is round(pymap3d.enu2geodetic * 1e7) exactly."""
-    rng = np.random.default_rng(3)
-    geodetic = _GeodeticE7(origin)
-    for scale in (1.0, 1e3, 1e6):
-        enu = rng.uniform(-scale, scale, size=(3000, 3))
-        enu[:4] = [[0.0, 0.0, 0.0], [-0.0, 0.0, -0.0], [scale, scale, scale], [-scale, -scale, -scale]]
-        expected = pymap3d_e7(origin, enu)
-        got = [pair for k in range(0, len(enu), 6) for pair in geodetic(enu[k:k + 6].tolist())]  # 6 UAVs a step
-        assert got == expected
-    if abs(origin.lat) < 89.0:  # away from the poles the fast path answers (nearly) always
-        assert geodetic.exact_calls <= 3
-
-
-def test_a_value_at_a_rounding_boundary_is_pymap3ds() -> None:
-    """Positions whose lat (then lon) x 1e7 is within 1e-9 of k + 0.5 (found by bisection on
-    pymap3d): the rounding is taken from pymap3d itself, and equals pymap3d's."""
-    origin = DEFAULT_ORIGIN
-    geodetic = _GeodeticE7(origin)
-    for axis, which in ((1, 0), (0, 1)):  # north moves lat, east moves lon
-        enu = np.array([[12.3, 45.6, 7.8]])
-        target = math.floor(pymap3d_value(origin, enu, which)) + 0.5
-        low, high = enu[0, axis], enu[0, axis] + 0.05  # ~ 4.5 E7 units of lat or 6.6 of lon
-        for _ in range(80):
-            mid = 0.5 * (low + high)
-            enu[0, axis] = mid
-            low, high = (mid, high) if pymap3d_value(origin, enu, which) < target else (low, mid)
-        assert abs(pymap3d_value(origin, enu, which) - target) < 1e-6
-        before = geodetic.exact_calls
-        positions = np.vstack([np.random.default_rng(which).uniform(-500.0, 500.0, (5, 3)), enu])  # 6 UAVs
-        assert geodetic(positions.tolist()) == pymap3d_e7(origin, positions)
-        assert geodetic.exact_calls == before + 1
-    assert geodetic([[12.3, 45.6, 7.8]]) == pymap3d_e7(origin, np.array([[12.3, 45.6, 7.8]]))
-    assert geodetic.exact_calls == 2
-
-
-def pymap3d_value(origin: GeoOrigin, enu: np.ndarray, which: int) -> float:
-    """lat (which = 0) or lon (1) x 1e7 of the one position ``enu`` by pymap3d."""
-    values = pymap3d.enu2geodetic(enu[:, 0], enu[:, 1], enu[:, 2], origin.lat, origin.lon, origin.alt)
-    return float(np.atleast_1d(values[which])[0]) * 1e7
 
 
 def test_attitude_is_frd_in_ned() -> None:
