@@ -32,6 +32,9 @@ time).
 from __future__ import annotations
 
 import argparse
+import hashlib
+import os
+import socket
 import tempfile
 import time
 from pathlib import Path
@@ -182,9 +185,33 @@ def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters,
                          altitude=altitude, max_distance=max_distance, plant_parameters=plant_parameters,
                          timers=timers, log_sink=log_sink, mirror=ground.publish)
             wall = time.perf_counter() - start
+            timers["datagrams"] = float(sum(link.delivered for link in net.records().links))
         ground.close()
         writer.close()
     return wall, timers, flight.status
+
+
+def links_floor(datagrams: int) -> float:
+    """Wall time (s) of what no implementation of the links can skip, for ``datagrams`` signed
+    MAVLink-sized datagrams over loopback: sign (sha256 of key + frame), sendto, recv, verify
+    (sha256 again); no header, CRC, counters, tlog or neighbour table."""
+    key, frame = os.urandom(32), os.urandom(40)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    receiver = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sender.bind(("127.0.0.1", 0))
+        receiver.bind(("127.0.0.1", 0))
+        address, sha256 = receiver.getsockname(), hashlib.sha256
+        started = time.perf_counter()
+        for _ in range(datagrams):
+            sender.sendto(frame + sha256(key + frame).digest()[:6], address)
+            data = receiver.recv(512)
+            if sha256(key + data[:-6]).digest()[:6] != data[-6:]:
+                raise RuntimeError("signature mismatch on loopback")
+        return time.perf_counter() - started
+    finally:
+        sender.close()
+        receiver.close()
 
 
 def main() -> None:
@@ -215,6 +242,7 @@ def main() -> None:
                     bare_fmpy = bare_fmpy_run(fmu, case, args.duration, step, altitude, plant_parameters)
                     wall, timers, status = one_run(fmu, case, args.duration, step, altitude, max_distance,
                                                    plant_parameters, scenario)
+                    timers["links floor"] = links_floor(int(timers["datagrams"]))
                     runs.append((wall, timers, status, bare, bare_fmpy))
                 runs.sort(key=lambda r: (r[0] - r[1].get("results", 0.0)) / r[3])
                 results[n] = runs[(len(runs) - 1) // 2]  # the median loop ratio (lower median)
@@ -239,6 +267,11 @@ def main() -> None:
               f"{loop / bare:>9.2f}  {wall / bare:>9.2f}  {loop / bare_fmpy:>9.2f}  {cells}  "
               f"{other:>7.2f}  {1e3 * wall / (n * sim):>12.2f}  {status}")
     print("(results = the log sink: streaming summary and trajectories.csv text, part of logging; loop = wall - results)")
+    for n, (_, timers, _, bare, _) in results.items():
+        print(f"N = {n}: {timers['datagrams']:.0f} datagrams; links {timers['links']:.2f} s against a floor of "
+              f"{timers['links floor']:.2f} s ({1e6 * timers['links floor'] / timers['datagrams']:.1f} us each: sign, "
+              f"sendto, recv, verify, nothing else); a loop of bare stepping plus that floor would be "
+              f"{(bare + timers['links floor']) / bare:.2f} x bare")
     print()
     for n, (wall, timers, _, bare, bare_fmpy) in results.items():
         ratio = (wall - timers.get("results", 0.0)) / bare
