@@ -326,16 +326,17 @@ class CommsNetwork:
                 senders = [s for s, r in ordered if r == n]
                 duplicates = any(per_link.get((s, n), per_sender.get(s, default)).duplicate > 0 for s in senders)
                 needed = receive_buffer_bytes(len(senders), self.rate_hz, self.heartbeat_hz, duplicates)
+                if n.kind == "uav":
+                    self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
                 mav = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known,
                                   max_ahead=self.max_ahead,
-                                  receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER))
+                                  receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER),
+                                  table=self._tables.get(n))
                 self._mav[n] = mav
                 if senders and mav.receive_buffer < needed:
                     logger.warning("%s: the OS granted %d bytes of receive buffer, less than the %d bytes its "
                                    "traffic needs (raise net.core.rmem_max); genuine datagrams may be lost by the "
                                    "OS (counted as lost_by_os)", n.label, mav.receive_buffer, needed)
-                if n.kind == "uav":
-                    self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
             self._links: list[_Link] = []
             self._senders: dict[NodeId, _Sender] = {
                 n: _Sender(n, self._mav[n], self._outages.get(n, ())) for n in self.nodes
@@ -534,15 +535,11 @@ class CommsNetwork:
         return sent
 
     def _drain(self, mav: MavlinkNode, t: float, expected: int) -> None:
-        accepted = mav.receive(t, expected)
+        """Read ``mav``'s socket (its accepted states go into its neighbour table), then book
+        what did not arrive."""
+        mav.receive(t, expected)
         if mav.missing:
             self._count_lost(mav)
-        table = self._tables.get(mav.node)
-        if table is None:
-            return
-        for a in accepted:
-            if a.sample is not None:
-                table.update(a.sender, a.sample)
 
     def _count_lost(self, mav: MavlinkNode) -> None:
         """After a receive call that missed datagrams: book, per link into ``mav``, what was

@@ -199,6 +199,31 @@ class SignatureVerifier:
         self._verified = (packet, stream, timestamp)
         return None
 
+    def accepts(self, packet: bytes, stream: tuple[int, int, int], now: float) -> bool:
+        """True if :meth:`verify` passes a signed ``packet`` of ``stream`` = (this verifier's link
+        id, the system and component ids it claims), ``now`` the receiver's simulation time (s).
+
+        The receive path's one-pass check: the same conditions as :meth:`verify`, without the
+        reason (call :meth:`verify` for it when this is False). Records nothing but, like
+        :meth:`verify`, remembers a passed packet for :meth:`record`.
+        """
+        if packet[-13] != self._link_id:
+            return False
+        timestamp = int.from_bytes(packet[-12:-6], "little")
+        clock = round(now * _TICKS_PER_S)
+        if timestamp > clock + self._ahead:
+            return False
+        accepted = self._accepted.get(stream)
+        if accepted is None:
+            if timestamp + NEW_STREAM_WINDOW < clock:
+                return False
+        elif timestamp <= accepted[-1]:
+            return False
+        if _sha256(self._key + packet[:-6]).digest()[:6] != packet[-6:]:
+            return False
+        self._verified = (packet, stream, timestamp)
+        return True
+
     def record(self, packet: bytes, system_id: int, component_id: int) -> None:
         """Record the timestamp of ``packet``, verified by :meth:`verify`, as accepted on its stream."""
         verified = self._verified
