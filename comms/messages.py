@@ -43,6 +43,7 @@ import math
 import operator
 import struct
 from enum import Enum
+from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -75,6 +76,7 @@ __all__ = [
     "leader_state_message",
     "leader_state_payload",
     "frame_packet",
+    "frame_packets",
     "message_spec",
     "parse_datagram",
     "payload_of",
@@ -413,7 +415,6 @@ def leader_state_payload(t_sample: float, position_enu: ArrayLike, velocity_enu:
 
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _V1_HEADER = struct.Struct("<BBBBBB")
-_CRC = mavlink.mcrf4xx if mavlink.mcrf4xx is not None else None
 # The dialect's constants as module globals, and one byte per value: the framing and parsing run
 # for every datagram (looking them up on the pymavlink module cost ~0.3 us per packet).
 _MARKER_V2, _MARKER_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
@@ -423,26 +424,39 @@ _SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 _BYTE = tuple(bytes((i,)) for i in range(256))
 
 
-def crc16(data: bytes) -> int:
-    """CRC-16/MCRF4XX (X.25) of ``data`` as MAVLink uses it (CRC_EXTRA included by the caller),
-    through pymavlink's implementation (fastcrc's, in C: 0.13 us for a 37-byte frame, against
-    0.23 us for ``binascii.crc_hqx`` on bit-reversed bytes)."""
-    if _CRC is not None:
-        return _CRC(data, 0xFFFF)
+def _x25_python(data: bytes) -> int:
     return mavlink.x25crc(data).crc
+
+
+#: CRC-16/MCRF4XX (X.25, initial value 0xFFFF) of ``data`` as MAVLink uses it (the caller appends
+#: CRC_EXTRA): pymavlink's own, fastcrc's C function called directly (0.14 us for 40 bytes;
+#: through a Python wrapper 0.22 us; ``binascii.crc_hqx`` on bit-reversed bytes 0.23 us), or
+#: pymavlink's pure-Python x25crc where fastcrc is missing.
+crc16: Callable[[bytes], int] = mavlink.mcrf4xx if mavlink.mcrf4xx is not None else _x25_python
 
 
 def frame_packet(payload: Payload, seq: int, system_id: int, component_id: int, signed: bool) -> bytes:
     """A MAVLink 2 frame: header, payload, CRC. With ``signed`` the header's signed flag is set
     and the caller must append the 13-byte signature block (:func:`uavform.comms.signing.sign_packet`)."""
+    return frame_packets(payload, (seq,), system_id, component_id, signed)[0]
+
+
+def frame_packets(payload: Payload, seqs: Iterable[int], system_id: int, component_id: int,
+                  signed: bool) -> list[bytes]:
+    """:func:`frame_packet` of one payload for each sequence number of ``seqs`` (one per link),
+    the bytes common to all of them built once. ValueError for an id or seq outside 0..255."""
     msg_id = payload.msg_id
     body = payload.body
-    head = _V2_HEADER.pack(
-        _MARKER_V2, len(body), _IFLAG_SIGNED if signed else 0, 0,
-        seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16,
-    ) + body
-    crc = crc16(head[1:] + _BYTE[payload.crc_extra])
-    return head + crc.to_bytes(2, "little")
+    head = bytes((_MARKER_V2, len(body), _IFLAG_SIGNED if signed else 0, 0))
+    tail = bytes((system_id, component_id, msg_id & 0xFF, msg_id >> 8 & 0xFF, msg_id >> 16)) + body
+    crc_head, crc_tail = head[1:], tail + _BYTE[payload.crc_extra]
+    frames = []
+    for seq in seqs:
+        if not 0 <= seq <= 0xFF:
+            raise ValueError(f"a MAVLink seq is 0..255, got {seq!r}")
+        b = _BYTE[seq]
+        frames.append(head + b + tail + crc16(crc_head + b + crc_tail).to_bytes(2, "little"))
+    return frames
 
 
 class Frame(NamedTuple):

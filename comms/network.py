@@ -452,11 +452,10 @@ class CommsNetwork:
         return False
 
     def _send_all(self, sender: _Sender, t: float, msg_type: str, payload: Payload) -> None:
-        pack = sender.mav.pack
         queue = self._queue
         trace = self._trace
-        for link in sender.links:
-            data = pack(payload, link.receiver.system_id, t)
+        # The node's out-links were added in the order of sender.links (construction).
+        for link, data in zip(sender.links, sender.mav.pack_all(payload, t), strict=True):
             link.sent += 1
             link.sent_by_type[msg_type] += 1
             if trace:

@@ -17,7 +17,9 @@ from uavform.comms.messages import (
     BadPacket,
     NodeId,
     PacketError,
+    crc16,
     frame_packet,
+    frame_packets,
     heartbeat_message,
     leader_state_message,
     leader_state_payload,
@@ -258,3 +260,19 @@ def test_payload_of_numeric_arrays_and_ground_station_messages_frame_as_pymavlin
         payload_of(mavlink.MAVLink_statustext_message(6, b"hello"))
     with pytest.raises(ValueError, match="PARAM_SET.param_id: char array"):  # wire order != field order
         payload_of(mavlink.MAVLink_param_set_message(1, 1, b"KP", 0.5, 9))
+
+
+def test_crc16_is_pymavlinks_x25_on_random_data() -> None:
+    rng = np.random.default_rng(12)
+    for n in (0, 1, 2, 9, 37, 280):
+        data = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        assert crc16(data) == mavlink.x25crc(data).crc
+
+
+def test_frame_packets_is_frame_packet_per_seq() -> None:
+    payload = uav_state_payload(1.25, (1.0, -2.0, 3.5), (0.5, 0.25, -0.125))
+    seqs = [0, 1, 7, 255]
+    for signed in (True, False):
+        assert frame_packets(payload, seqs, 3, 1, signed) == [frame_packet(payload, s, 3, 1, signed) for s in seqs]
+    with pytest.raises(ValueError, match=r"^a MAVLink seq is 0\.\.255, got 256$"):
+        frame_packets(payload, [256], 3, 1, True)

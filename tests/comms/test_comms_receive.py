@@ -168,3 +168,21 @@ def test_a_truncated_payload_is_decoded_as_the_full_one() -> None:
         assert (s.sampling_time, s.position_enu, s.velocity_enu) == (0.5, (1.0, 2.0, 0.0), (0.0, 0.0, 0.0))
     finally:
         rx.close()
+
+
+def test_pack_all_is_pack_per_link_in_link_order() -> None:
+    """One payload framed and signed for every out-link equals per-link packing (seq, stamps bumped)."""
+    for key in (KEY, None):
+        nodes = [MavlinkNode(NodeId.uav(1), key=key, senders=[], known_system_ids=[1, 2, 3, 254], max_ahead=MAX_AHEAD,
+                             receive_buffer=1 << 16) for _ in range(2)]
+        try:
+            for node in nodes:
+                for r in (UAV3, UAV2, LEADER1):
+                    node.add_link(r)
+            for t in (0.0, 0.0, 0.01, 0.01, 0.5, 0.50001):
+                payload = uav_state_payload(t, (1.0, 2.0, 3.0), (0.1, 0.2, 0.3))
+                expected = [nodes[1].pack(payload, r.system_id, t) for r in (UAV3, UAV2, LEADER1)]
+                assert nodes[0].pack_all(payload, t) == expected
+        finally:
+            for node in nodes:
+                node.close()
