@@ -182,6 +182,14 @@ class _Link:
     delivered_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
     latencies: Counter[float] = field(default_factory=Counter)  # latency (s) -> count: bounded memory
     """s: delivery minus sampling time of each delivered packet's first copy."""
+    tlog: TlogWriter | None = None
+    """The receiver's .tlog, if any."""
+
+    def __post_init__(self) -> None:
+        self.sendto = self.sender_mav.sendto
+        """The sender's socket's ``sendto``, bound once (a method call less per datagram)."""
+        self.address = self.receiver_mav.address
+        """The receiver's (host, port)."""
 
 
 @dataclass(eq=False)
@@ -362,12 +370,17 @@ class CommsNetwork:
                 self._selector.register(m, selectors.EVENT_READ, m)
             if tlog_dir is not None:
                 self._tlogs = receiver_tlogs(tlog_dir, {self._mav[n]: n.label for n in self.nodes if self._in_links[n]})
+                for link in self._links:
+                    link.tlog = self._tlogs[link.receiver_mav]
         except BaseException:
             self.close()
             raise
         self._closed = False
-        # (delivery time s, queue seq, link, message name, datagram, first copy?, sampling time s)
+        # (delivery time s, queue seq, link, message name, datagram, first copy?, sampling time s),
+        # delivered in (time, queue seq) order: a heap, and for ideal links (delivered at their
+        # send time, which rarely goes down) a FIFO in that order, merged by deliver().
         self._queue: list[tuple[float, int, _Link, str, bytes, bool, float]] = []
+        self._fifo: list[tuple[float, int, _Link, str, bytes, bool, float]] = []
         self._qseq = 0
         self._last_deliver = -math.inf
         self.events: list[tuple[str, float, str, str, str]] = []
@@ -401,7 +414,7 @@ class CommsNetwork:
     @property
     def pending(self) -> int:
         """Datagrams queued for a future delivery."""
-        return len(self._queue)
+        return len(self._queue) + len(self._fifo)
 
     # --------------------------------------------------------------- publishing
     def publish_uav_state(self, t: float, uav: int, position_enu: ArrayLike, velocity_enu: ArrayLike) -> bool:
@@ -452,7 +465,7 @@ class CommsNetwork:
         return False
 
     def _send_all(self, sender: _Sender, t: float, msg_type: str, payload: Payload) -> None:
-        queue = self._queue
+        queue, fifo = self._queue, self._fifo
         trace = self._trace
         # The node's out-links were added in the order of sender.links (construction).
         for link, data in zip(sender.links, sender.mav.pack_all(payload, t), strict=True):
@@ -462,7 +475,11 @@ class CommsNetwork:
                 self.events.append(("sent", t, link.sender.label, link.receiver.label, msg_type))
             if link.ideal:  # surely delivered once at t: no random draws needed
                 self._qseq += 1
-                heapq.heappush(queue, (t, self._qseq, link, msg_type, data, True, t))
+                item = (t, self._qseq, link, msg_type, data, True, t)
+                if not fifo or t >= fifo[-1][0]:  # keeps the FIFO in (time, queue seq) order
+                    fifo.append(item)
+                else:
+                    heapq.heappush(queue, item)
                 continue
             tx = link.emulator.transmit(t)
             if tx.verdict is not Verdict.DELIVERED:
@@ -491,7 +508,7 @@ class CommsNetwork:
         if t < self._last_deliver - _TIME_TOL:
             raise ValueError(f"deliver: time went backwards ({t} s after {self._last_deliver} s)")
         self._last_deliver = t
-        queue, tlogs, trace = self._queue, self._tlogs, self._trace
+        queue, fifo, trace = self._queue, self._fifo, self._trace
         lost_before = self._lost_by_os
         # First, whatever is readable (foreign traffic, or late datagrams) since the last call,
         # at most one receive queue's worth per socket: it must not take the room of the
@@ -503,29 +520,43 @@ class CommsNetwork:
         sent = 0
         horizon = t + _TIME_TOL
         heappop = heapq.heappop
-        while queue and queue[0][0] <= horizon:
-            t_arrival, _, link, msg_type, data, first, t_sample = heappop(queue)
-            if link.receiver_outages and node_down(link.receiver_outages, t_arrival):
-                link.dropped_receiver_down += 1
+        n_fifo = len(fifo)
+        taken = 0  # FIFO items taken
+        try:
+            while True:
+                # The next item in (time, queue seq) order of the heap and the FIFO, if due.
+                if taken < n_fifo and fifo[taken][0] <= horizon and not (queue and queue[0] < fifo[taken]):
+                    item = fifo[taken]
+                    taken += 1
+                elif queue and queue[0][0] <= horizon:
+                    item = heappop(queue)
+                else:
+                    break
+                t_arrival, _, link, msg_type, data, first, t_sample = item
+                if link.receiver_outages and node_down(link.receiver_outages, t_arrival):
+                    link.dropped_receiver_down += 1
+                    if trace:
+                        self.events.append(("receiver_down", t_arrival, link.sender.label, link.receiver.label,
+                                            msg_type))
+                    continue
+                link.sendto(data, link.address)
+                sent += 1
+                if link.tlog is not None:
+                    link.tlog.write(t_arrival, data)
+                link.delivered += 1
+                link.delivered_by_type[msg_type] += 1
+                if first:
+                    link.latencies[t_arrival - t_sample] += 1
                 if trace:
-                    self.events.append(("receiver_down", t_arrival, link.sender.label, link.receiver.label, msg_type))
-                continue
-            receiver = link.receiver_mav
-            link.sender_mav.send(data, receiver.address)
-            sent += 1
-            if tlogs:
-                tlogs[receiver].write(t_arrival, data)
-            link.delivered += 1
-            link.delivered_by_type[msg_type] += 1
-            if first:
-                link.latencies[t_arrival - t_sample] += 1
-            if trace:
-                self.events.append(("delivered", t_arrival, link.sender.label, link.receiver.label, msg_type))
-            count = pending.get(receiver, 0) + 1
-            if count >= _DRAIN_EVERY:
-                self._drain(receiver, t, count)
-                count = 0
-            pending[receiver] = count
+                    self.events.append(("delivered", t_arrival, link.sender.label, link.receiver.label, msg_type))
+                receiver = link.receiver_mav
+                count = pending.get(receiver, 0) + 1
+                if count >= _DRAIN_EVERY:
+                    self._drain(receiver, t, count)
+                    count = 0
+                pending[receiver] = count
+        finally:
+            del fifo[:taken]
         for receiver, expected in pending.items():
             if expected:
                 self._drain(receiver, t, expected)

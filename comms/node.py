@@ -242,6 +242,8 @@ class MavlinkNode:
         except OSError:
             self._sock.close()
             raise
+        self.sendto = self._sock.sendto
+        """``sendto(datagram, address)`` of this node's socket (what :meth:`send` calls)."""
         self.receive_buffer: int = self._sock.getsockopt(_SOL_SOCKET, socket.SO_RCVBUF)
         """Bytes of receive queue the OS granted (queued datagrams are charged their kernel size)."""
         self.capacity: int = max(1, self.receive_buffer // _MIN_DATAGRAM_CHARGE)

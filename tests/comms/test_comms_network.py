@@ -340,3 +340,28 @@ def test_lockstep_misuse_is_refused_and_close_is_final() -> None:
     with pytest.raises(RuntimeError, match="closed"):
         net.deliver(2.0)
     assert net.records().link("uav1", "uav2").delivered == 2  # records outlive the sockets
+
+
+def test_datagrams_are_delivered_in_time_order_across_ideal_and_delayed_links() -> None:
+    """Ideal links (a FIFO) and impaired ones (a heap) share one delivery order, by delivery
+    time, also when senders publish at times that go down across senders."""
+    delayed = LinkImpairment(delay=0.005, jitter=0.004)
+    with CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=3, trace=True,
+                      link_impairments={(1, 3): delayed, (2, 6): delayed}) as net:
+        for k in range(40):
+            t = k * H
+            # UAV 2 publishes first, UAV 1 a little earlier in time (each sender's time still rises).
+            net.publish_uav_state(t, 2, *uav_state(2, k))
+            net.publish_uav_state(max(0.0, t - 0.003), 1, *uav_state(1, k))
+            for leader in net.leaders:
+                net.publish_leader_state(t, leader.number, *leader_state(leader.number, k))
+            net.deliver(t + 0.002 if k % 3 else t)
+        calls: list[list[float]] = [[]]  # delivery times, per deliver call
+        for event, t, *_ in net.events:
+            if event == "delivered":
+                calls[-1].append(t)
+            elif event == "sent" and calls[-1]:
+                calls.append([])
+        assert sum(map(len, calls)) > 300
+        assert any(len(set(c)) > 2 for c in calls)  # calls that mix delivery times
+        assert all(c == sorted(c) for c in calls)
