@@ -209,6 +209,11 @@ class MavlinkNode:
             self._sources[sysid] = _Source(s, s.component_id, state.name,
                                            {heartbeat.msg_id: heartbeat, state.msg_id: state},
                                            (link_id(node.system_id), sysid, s.component_id))
+        # (system id, component id, msg id: 3 bytes) of what the senders may send -> (sender, spec).
+        self._expected: dict[bytes, tuple[_Source, MessageSpec]] = {
+            bytes((sysid, src.component_id)) + spec.msg_id.to_bytes(3, "little"): (src, spec)
+            for sysid, src in self._sources.items() for spec in src.messages.values()
+        }
         self._table = table
         # The fast path's frame shape: incompat flags and the bytes after the payload (CRC, signature).
         self._iflags = 1 if key is not None else 0
@@ -420,7 +425,7 @@ class MavlinkNode:
                 self._drops_seen = max(self._drops_seen, int.from_bytes(value[:4], sys.byteorder))
 
     def _process(self, data: bytes, now: float) -> None:
-        """Check one datagram; accept it (:meth:`_accept`) or count why not.
+        """Check one datagram; accept it (:meth:`_book`) or count why not.
 
         One pass for a packet shaped as this network's own: MAVLink 2 with the flags this node
         expects, from an allowed sender, its HEARTBEAT or state message, of exact length, with a
@@ -436,18 +441,20 @@ class MavlinkNode:
         n = len(data)
         if n < _HEADER_LEN + 2 or data[0] != _MARKER_V2 or data[2] != self._iflags:
             return self._classify(data, now)
-        source = self._sources.get(data[5])
-        if source is None or data[6] != source.component_id or data[8] or data[9]:
+        expected = self._expected.get(data[5:10])  # system, component and message ids at once
+        if expected is None:
             return self._classify(data, now)
-        spec = source.messages.get(data[7])
+        source, spec = expected
         mlen = data[1]
         end = _HEADER_LEN + mlen
-        if (spec is None or n != end + self._trailer or mlen > spec.size
+        if (n != end + self._trailer or mlen > spec.size
                 or crc16(data[1:end] + spec.crc_extra) != data[end] | data[end + 1] << 8):
             return self._classify(data, now)
         verifier = self._verifier
-        if verifier is not None and not verifier.accepts(data, source.stream, now):
-            return self._classify(data, now)
+        if verifier is not None:
+            timestamp = verifier.fresh_timestamp(data, source.stream, now)
+            if timestamp < 0:
+                return self._classify(data, now)
         if spec.msg_id == _HEARTBEAT_ID:
             sample = None
         else:
@@ -459,7 +466,9 @@ class MavlinkNode:
             if not (x * x + y * y + z * z <= _MAX_POSITION2 and vx * vx + vy * vy + vz * vz <= _MAX_SPEED2
                     and sample[0] <= now + self._max_ahead):  # as _content_problem; NaN compares false
                 return self._classify(data, now)
-        self._accept(source, data[4], spec.name, sample, data)
+        if verifier is not None:
+            verifier.commit(source.stream, timestamp)
+        self._book(source, data[4], spec.name, sample)
 
     def _classify(self, data: bytes, now: float) -> None:
         """The full receive check of the module docstring: count the first failure, or accept."""
@@ -506,15 +515,15 @@ class MavlinkNode:
         else:
             c.bad[BadPacket.UNEXPECTED_MESSAGE.value] += 1
             return
-        self._accept(source, frame.seq, name, sample, data)
+        if verifier is not None:
+            verifier.record(data, sysid, compid)
+        self._book(source, frame.seq, name, sample)
 
-    def _accept(self, source: _Source, seq: int, name: str, sample: StateSample | None, data: bytes) -> None:
-        """Book a packet that passed every check: its signing timestamp, its seq, the counters,
-        and its state (if any) into the neighbour table."""
+    def _book(self, source: _Source, seq: int, name: str, sample: StateSample | None) -> None:
+        """Book a packet that passed every check (its signing timestamp already recorded): its
+        seq, the counters, and its state (if any) into the neighbour table."""
         c = self.counters
         sysid = source.stream[1]
-        if self._verifier is not None:
-            self._verifier.record(data, sysid, source.component_id)
         last_seq = self._last_seq
         last = last_seq.get(sysid)
         if last is not None:

@@ -199,30 +199,30 @@ class SignatureVerifier:
         self._verified = (packet, stream, timestamp)
         return None
 
-    def accepts(self, packet: bytes, stream: tuple[int, int, int], now: float) -> bool:
-        """True if :meth:`verify` passes a signed ``packet`` of ``stream`` = (this verifier's link
-        id, the system and component ids it claims), ``now`` the receiver's simulation time (s).
+    def fresh_timestamp(self, packet: bytes, stream: tuple[int, int, int], now: float) -> int:
+        """The signing timestamp of a signed ``packet`` of ``stream`` = (this verifier's link id,
+        the system and component ids it claims) if :meth:`verify` passes it, else -1; ``now`` is
+        the receiver's simulation time (s).
 
         The receive path's one-pass check: the same conditions as :meth:`verify`, without the
-        reason (call :meth:`verify` for it when this is False). Records nothing but, like
-        :meth:`verify`, remembers a passed packet for :meth:`record`.
+        reason (call :meth:`verify` for it when this is -1). Records nothing: :meth:`commit`
+        the timestamp once the packet is accepted.
         """
         if packet[-13] != self._link_id:
-            return False
+            return -1
         timestamp = int.from_bytes(packet[-12:-6], "little")
         clock = round(now * _TICKS_PER_S)
         if timestamp > clock + self._ahead:
-            return False
+            return -1
         accepted = self._accepted.get(stream)
         if accepted is None:
             if timestamp + NEW_STREAM_WINDOW < clock:
-                return False
+                return -1
         elif timestamp <= accepted[-1]:
-            return False
+            return -1
         if _sha256(self._key + packet[:-6]).digest()[:6] != packet[-6:]:
-            return False
-        self._verified = (packet, stream, timestamp)
-        return True
+            return -1
+        return timestamp
 
     def record(self, packet: bytes, system_id: int, component_id: int) -> None:
         """Record the timestamp of ``packet``, verified by :meth:`verify`, as accepted on its stream."""
@@ -233,6 +233,10 @@ class SignatureVerifier:
             timestamp = int.from_bytes(packet[-12:-6], "little")
             stream = (packet[-13], system_id, component_id)
         self._verified = None
+        self.commit(stream, timestamp)
+
+    def commit(self, stream: tuple[int, int, int], timestamp: int) -> None:
+        """Record ``timestamp`` as accepted on ``stream`` (link id, system id, component id)."""
         accepted = self._accepted.get(stream)
         if accepted is None:
             self._accepted[stream] = [timestamp]
