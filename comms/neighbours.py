@@ -26,6 +26,8 @@ from uavform.errors import KeyedError
 __all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "STALE_POLICIES",
            "check_stale"]
 
+_new_tuple = tuple.__new__
+_array = np.array
 _TIME_TOL = 1e-9  # s: an age equal to the timeout (up to rounding) is still usable
 #: Accepted values of the stale-neighbour policy.
 STALE_POLICIES = ("hold", "drop")
@@ -102,7 +104,7 @@ class NeighbourTable:
             age = t - s.sampling_time
             if drop and age > self.timeout + _TIME_TOL:
                 continue
-            out[sender] = NeighbourState(
-                s.sampling_time, np.array(s.position_enu), np.array(s.velocity_enu), age
-            )
+            # NeighbourState without NamedTuple's Python-level __new__ (0.14 against 0.23 us)
+            out[sender] = _new_tuple(NeighbourState, (s.sampling_time, _array(s.position_enu), _array(s.velocity_enu),
+                                                      age))
         return out

@@ -50,7 +50,7 @@ import math
 import os
 import selectors
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -159,7 +159,7 @@ def _node(n: NodeLike) -> NodeId:
     return NodeId.uav(n)
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _Link:
     """One directed link and its sender-side counts (receive-side counts live in the node)."""
 
@@ -184,15 +184,17 @@ class _Link:
     """s: delivery minus sampling time of each delivered packet's first copy."""
     tlog: TlogWriter | None = None
     """The receiver's .tlog, if any."""
+    sendto: Callable[[bytes, tuple[str, int]], int] = field(init=False)
+    """The sender's socket's ``sendto``, bound once (a method call less per datagram)."""
+    address: tuple[str, int] = field(init=False)
+    """The receiver's (host, port)."""
 
     def __post_init__(self) -> None:
         self.sendto = self.sender_mav.sendto
-        """The sender's socket's ``sendto``, bound once (a method call less per datagram)."""
         self.address = self.receiver_mav.address
-        """The receiver's (host, port)."""
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _Sender:
     """Publication state of one node: its out-links, next due indices, last publish time."""
 
@@ -360,6 +362,7 @@ class CommsNetwork:
             self._in_links: dict[NodeId, list[_Link]] = {n: [lk for lk in self._links if lk.receiver == n]
                                                          for n in self.nodes}
             self._by_uav = {n.number: self._senders[n] for n in self.uavs}
+            self._tables_by_number = {n.number: self._tables[n] for n in self.uavs}
             self._by_leader = {n.number: self._senders[n] for n in self.leaders}
             self._addresses = frozenset(m.address for m in self._mav.values())
             by_address = {m.address: m.node.system_id for m in self._mav.values()}
@@ -600,10 +603,12 @@ class CommsNetwork:
         Keys are the senders (in-neighbour UAVs, and the UAV's leader when theta_i = 1); values
         ``(sampling_time s, position_enu m, velocity_enu m/s, age s)``, the stale policy applied.
         """
-        node = _node(uav)
-        table = self._tables.get(node)
+        table = self._tables_by_number.get(uav) if type(uav) is int else None  # the master's case
         if table is None:
-            raise KeyError(f"{node.label} is not a UAV of this network")
+            node = _node(uav)
+            table = self._tables.get(node)
+            if table is None:
+                raise KeyError(f"{node.label} is not a UAV of this network")
         return table.view(t)
 
     # ------------------------------------------------------------------ records

@@ -117,7 +117,7 @@ _ANC_SIZE = socket.CMSG_SPACE(4)
 _SOL_SOCKET = socket.SOL_SOCKET
 
 
-@dataclass
+@dataclass(slots=True)
 class _OutLink:
     """Sending state of one outgoing link."""
 
@@ -141,7 +141,7 @@ class _Source(NamedTuple):
     """Its signing stream at this receiver: (link id, system id, component id)."""
 
 
-@dataclass
+@dataclass(slots=True)
 class NodeCounters:
     """Receive-side counts of one node (keys: sender system ids, reasons as strings)."""
 
