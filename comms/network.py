@@ -561,8 +561,10 @@ class CommsNetwork:
         finally:
             del fifo[:taken]
         for receiver, expected in pending.items():
-            if expected:
-                self._drain(receiver, t, expected)
+            if expected:  # self._drain(receiver, t, expected), written out: it runs per node per step
+                receiver.receive(t, expected)
+                if receiver.missing:
+                    self._count_lost(receiver)
         if self._lost_by_os > lost_before:
             self._warn_lost(t, self._lost_by_os - lost_before)
         return sent

@@ -248,6 +248,7 @@ class MavlinkNode:
             self._sock.close()
             raise
         self.sendto = self._sock.sendto
+        self._recvfrom = self._sock.recvfrom  # bound once: receive() runs per node per step
         """``sendto(datagram, address)`` of this node's socket (what :meth:`send` calls)."""
         self.receive_buffer: int = self._sock.getsockopt(_SOL_SOCKET, socket.SO_RCVBUF)
         """Bytes of receive queue the OS granted (queued datagrams are charged their kernel size)."""
@@ -358,9 +359,9 @@ class MavlinkNode:
         network are processed (and counted as foreign) too; arrivals from the network's
         addresses are counted per sender (``counters.arrived``).
         """
-        accepted_before = self.counters.accepted
-        sock, process, network, counters = self._sock, self._process, self._network, self.counters
-        arrived = counters.arrived
+        counters = self.counters
+        accepted_before = counters.accepted
+        process, network, arrived = self._process, self._network, counters.arrived
         missing = expected
         limit = expected + self.capacity
         reads = 0
@@ -368,12 +369,12 @@ class MavlinkNode:
         # Announced (genuine) traffic is read with recvfrom; a drain, which reads what nobody
         # announced (foreign traffic), with recvmsg and the kernel's drop counter (SO_RXQ_OVFL).
         draining = not expected and self._rxq_ovfl
-        recvfrom, recvmsg = sock.recvfrom, sock.recvmsg
+        recvfrom = self._recvfrom
         while reads < limit:
             try:
                 # One byte more than the largest packet: a longer datagram is cut, still oversized.
                 if draining:
-                    data, ancdata, _, addr = recvmsg(_RECV_SIZE, _ANC_SIZE)
+                    data, ancdata, _, addr = self._sock.recvmsg(_RECV_SIZE, _ANC_SIZE)
                     if ancdata:
                         self._note_drops(ancdata)
                 else:
@@ -401,7 +402,7 @@ class MavlinkNode:
             logger.debug("%s: %d datagram(s) sent here did not arrive", self.node.label, missing)
         else:
             self.missing = 0
-        return self.counters.accepted - accepted_before
+        return counters.accepted - accepted_before
 
     def _wait(self, deadline: list[float], timeout: float) -> bool:
         """The socket is empty but datagrams are missing: wait for more (True) or give up
