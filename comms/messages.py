@@ -43,13 +43,14 @@ import math
 import operator
 import struct
 from enum import Enum
+from collections.abc import Callable, Iterable
 from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
 from pymavlink.dialects.v20 import common as mavlink
 
-from uavform.comms.frames import enu_to_ned_xyz, ned_to_enu_xyz
+from uavform.comms.frames import enu_to_ned_xyz
 
 __all__ = [
     "BadPacket",
@@ -61,6 +62,7 @@ __all__ = [
     "MAX_SPEED_M_S",
     "MAX_SYSTEM_ID",
     "MAX_UAV_ID",
+    "MessageSpec",
     "NodeId",
     "PacketError",
     "Payload",
@@ -69,14 +71,18 @@ __all__ = [
     "TARGET_TYPE_MASK",
     "UAV_COMPONENT_ID",
     "check_system_ids",
+    "crc16",
     "heartbeat_message",
     "leader_state_message",
     "leader_state_payload",
     "frame_packet",
+    "frame_packets",
+    "message_spec",
     "parse_datagram",
     "payload_of",
     "sampling_time_s",
     "state_from_frame",
+    "state_from_values",
     "time_boot_ms",
     "uav_state_message",
     "uav_state_payload",
@@ -116,6 +122,7 @@ _POS_VEL_BITS = (
 )
 _UINT32_MAX = 2**32 - 1
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
+_F64 = np.dtype(np.float64)  # native float64 (other byte orders take the general branch of _ned)
 
 
 class NodeId(NamedTuple):
@@ -208,7 +215,7 @@ def sampling_time_s(ms: int) -> float:
 
 def _ned(v: ArrayLike, name: str) -> tuple[float, float, float]:
     """ENU (2 or 3 components; 2 means z = 0) to an NED tuple of floats."""
-    if type(v) is np.ndarray and v.dtype == np.float64 and v.shape == (3,):
+    if type(v) is np.ndarray and v.dtype is _F64 and v.shape == (3,):
         x, y, z = v.tolist()  # the loop's case: 0.4 us against 1.1 us for three float() calls
     elif isinstance(v, list | tuple) and len(v) == 3 or isinstance(v, np.ndarray) and v.shape == (3,):
         x, y, z = float(v[0]), float(v[1]), float(v[2])
@@ -270,6 +277,7 @@ _PTL_FRAME, _PTL_MASK = _wire_index(
 _LPN_ID = mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED
 _PTL_ID = mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED
 _FRAME_LOCAL_NED = mavlink.MAV_FRAME_LOCAL_NED
+_new_tuple = tuple.__new__
 
 
 def state_from_frame(frame: Frame) -> StateSample:
@@ -278,8 +286,11 @@ def state_from_frame(frame: Frame) -> StateSample:
     Raises :class:`PacketError` (``"unexpected_message"``) for any other message, or for a
     set-point not in MAV_FRAME_LOCAL_NED or whose type_mask ignores position or velocity.
     """
-    v = frame.values
-    msg_id = frame.msg_id
+    return state_from_values(frame.msg_id, frame.values)
+
+
+def state_from_values(msg_id: int, v: tuple[Any, ...]) -> StateSample:
+    """:func:`state_from_frame` from a message id and its payload values in wire order."""
     if msg_id == _LPN_ID:
         fields = _LPN
     elif msg_id == _PTL_ID:
@@ -289,7 +300,9 @@ def state_from_frame(frame: Frame) -> StateSample:
     else:
         raise PacketError(BadPacket.UNEXPECTED_MESSAGE)
     t, x, y, z, vx, vy, vz = fields(v)
-    return StateSample(sampling_time_s(t), ned_to_enu_xyz(x, y, z), ned_to_enu_xyz(vx, vy, vz))
+    # sampling_time_s and ned_to_enu_xyz written out, and the tuple built without NamedTuple's
+    # Python-level __new__: 0.30 us against 0.67 us per received state (the tests compare them).
+    return _new_tuple(StateSample, (t / 1000.0, (y, x, -z), (vy, vx, -vz)))
 
 
 class BadPacket(str, Enum):
@@ -383,7 +396,8 @@ _PTL_PACK = _PTL_CLS.unpacker.pack
 
 
 def _payload(cls: type[mavlink.MAVLink_message], body: bytes) -> Payload:
-    return Payload(cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1])
+    # tuple.__new__: without NamedTuple's Python-level __new__ (0.1 us less per message)
+    return _new_tuple(Payload, (cls.id, cls.msgname, cls.crc_extra, body.rstrip(b"\0") or body[:1]))
 
 
 def uav_state_payload(t_sample: float, position_enu: ArrayLike, velocity_enu: ArrayLike) -> Payload:
@@ -403,7 +417,6 @@ def leader_state_payload(t_sample: float, position_enu: ArrayLike, velocity_enu:
 
 _V2_HEADER = struct.Struct("<BBBBBBBHB")
 _V1_HEADER = struct.Struct("<BBBBBB")
-_CRC = mavlink.mcrf4xx if mavlink.mcrf4xx is not None else None
 # The dialect's constants as module globals, and one byte per value: the framing and parsing run
 # for every datagram (looking them up on the pymavlink module cost ~0.3 us per packet).
 _MARKER_V2, _MARKER_V1 = mavlink.PROTOCOL_MARKER_V2, mavlink.PROTOCOL_MARKER_V1
@@ -413,24 +426,39 @@ _SIGNATURE_LEN = mavlink.MAVLINK_SIGNATURE_BLOCK_LEN
 _BYTE = tuple(bytes((i,)) for i in range(256))
 
 
-def _crc16(data: bytes) -> int:
-    """CRC-16/MCRF4XX (X.25) as MAVLink uses it, through pymavlink's implementation."""
-    if _CRC is not None:
-        return _CRC(data, 0xFFFF)
+def _x25_python(data: bytes) -> int:
     return mavlink.x25crc(data).crc
+
+
+#: CRC-16/MCRF4XX (X.25, initial value 0xFFFF) of ``data`` as MAVLink uses it (the caller appends
+#: CRC_EXTRA): pymavlink's own, fastcrc's C function called directly (0.14 us for 40 bytes;
+#: through a Python wrapper 0.22 us; ``binascii.crc_hqx`` on bit-reversed bytes 0.23 us), or
+#: pymavlink's pure-Python x25crc where fastcrc is missing.
+crc16: Callable[[bytes], int] = mavlink.mcrf4xx if mavlink.mcrf4xx is not None else _x25_python
 
 
 def frame_packet(payload: Payload, seq: int, system_id: int, component_id: int, signed: bool) -> bytes:
     """A MAVLink 2 frame: header, payload, CRC. With ``signed`` the header's signed flag is set
     and the caller must append the 13-byte signature block (:func:`uavform.comms.signing.sign_packet`)."""
+    return frame_packets(payload, (seq,), system_id, component_id, signed)[0]
+
+
+def frame_packets(payload: Payload, seqs: Iterable[int], system_id: int, component_id: int,
+                  signed: bool) -> list[bytes]:
+    """:func:`frame_packet` of one payload for each sequence number of ``seqs`` (one per link),
+    the bytes common to all of them built once. ValueError for an id or seq outside 0..255."""
     msg_id = payload.msg_id
     body = payload.body
-    head = _V2_HEADER.pack(
-        _MARKER_V2, len(body), _IFLAG_SIGNED if signed else 0, 0,
-        seq, system_id, component_id, msg_id & 0xFFFF, msg_id >> 16,
-    ) + body
-    crc = _crc16(head[1:] + _BYTE[payload.crc_extra])
-    return head + crc.to_bytes(2, "little")
+    head = bytes((_MARKER_V2, len(body), _IFLAG_SIGNED if signed else 0, 0))
+    tail = bytes((system_id, component_id, msg_id & 0xFF, msg_id >> 8 & 0xFF, msg_id >> 16)) + body
+    crc_head, crc_tail = head[1:], tail + _BYTE[payload.crc_extra]
+    frames = []
+    for seq in seqs:
+        if not 0 <= seq <= 0xFF:
+            raise ValueError(f"a MAVLink seq is 0..255, got {seq!r}")
+        b = _BYTE[seq]
+        frames.append(head + b + tail + crc16(crc_head + b + crc_tail).to_bytes(2, "little"))
+    return frames
 
 
 class Frame(NamedTuple):
@@ -450,24 +478,33 @@ class Frame(NamedTuple):
     """Payload fields in WIRE order (the dialect's ``ordered_fieldnames``)."""
 
 
-class _Dialect(NamedTuple):
+class MessageSpec(NamedTuple):
     """What parsing needs of one message class of the dialect."""
 
+    msg_id: int
     name: str
     crc_extra: bytes
+    """The CRC_EXTRA byte, as the one byte appended to the CRC'd bytes."""
     size: int
+    """Bytes of the full (untruncated) payload."""
     unpack: Any
+    """The payload's ``struct`` unpack (wire order)."""
 
 
-_DIALECT: dict[int, _Dialect] = {}  # msg id -> its class's facts, filled on first use
+_SPECS: dict[int, MessageSpec] = {}  # msg id -> its class's facts, filled on first use
 
 
-def _dialect(msg_id: int) -> _Dialect | None:
+def message_spec(msg_id: int) -> MessageSpec | None:
+    """The dialect's facts of message ``msg_id`` (cached), None if the common dialect has no such message."""
+    spec = _SPECS.get(msg_id)
+    if spec is not None:
+        return spec
     cls = mavlink.mavlink_map.get(msg_id)
     if cls is None:
         return None
-    entry = _DIALECT[msg_id] = _Dialect(cls.msgname, _BYTE[cls.crc_extra], cls.unpacker.size, cls.unpacker.unpack)
-    return entry
+    spec = _SPECS[msg_id] = MessageSpec(msg_id, cls.msgname, _BYTE[cls.crc_extra], cls.unpacker.size,
+                                        cls.unpacker.unpack)
+    return spec
 
 
 def parse_datagram(data: bytes) -> Frame:
@@ -503,10 +540,10 @@ def parse_datagram(data: bytes) -> Frame:
         raise PacketError(BadPacket.TRUNCATED)
     if n > expected:
         raise PacketError(BadPacket.MALFORMED)
-    cls = _DIALECT.get(msg_id) or _dialect(msg_id)
+    cls = _SPECS.get(msg_id) or message_spec(msg_id)
     if cls is None:
         raise PacketError(BadPacket.UNKNOWN_MESSAGE)
-    if _crc16(data[1:end] + cls.crc_extra) != int.from_bytes(data[end : end + 2], "little"):
+    if crc16(data[1:end] + cls.crc_extra) != int.from_bytes(data[end : end + 2], "little"):
         raise PacketError(BadPacket.BAD_CRC)
     size = cls.size
     body = data[start:end]

@@ -50,7 +50,7 @@ import math
 import os
 import selectors
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import TracebackType
 
@@ -159,7 +159,7 @@ def _node(n: NodeLike) -> NodeId:
     return NodeId.uav(n)
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _Link:
     """One directed link and its sender-side counts (receive-side counts live in the node)."""
 
@@ -182,9 +182,19 @@ class _Link:
     delivered_by_type: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MESSAGE_TYPES, 0))
     latencies: Counter[float] = field(default_factory=Counter)  # latency (s) -> count: bounded memory
     """s: delivery minus sampling time of each delivered packet's first copy."""
+    tlog: TlogWriter | None = None
+    """The receiver's .tlog, if any."""
+    sendto: Callable[[bytes, tuple[str, int]], int] = field(init=False)
+    """The sender's socket's ``sendto``, bound once (a method call less per datagram)."""
+    address: tuple[str, int] = field(init=False)
+    """The receiver's (host, port)."""
+
+    def __post_init__(self) -> None:
+        self.sendto = self.sender_mav.sendto
+        self.address = self.receiver_mav.address
 
 
-@dataclass(eq=False)
+@dataclass(eq=False, slots=True)
 class _Sender:
     """Publication state of one node: its out-links, next due indices, last publish time."""
 
@@ -326,16 +336,17 @@ class CommsNetwork:
                 senders = [s for s, r in ordered if r == n]
                 duplicates = any(per_link.get((s, n), per_sender.get(s, default)).duplicate > 0 for s in senders)
                 needed = receive_buffer_bytes(len(senders), self.rate_hz, self.heartbeat_hz, duplicates)
+                if n.kind == "uav":
+                    self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
                 mav = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known,
                                   max_ahead=self.max_ahead,
-                                  receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER))
+                                  receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER),
+                                  table=self._tables.get(n))
                 self._mav[n] = mav
                 if senders and mav.receive_buffer < needed:
                     logger.warning("%s: the OS granted %d bytes of receive buffer, less than the %d bytes its "
                                    "traffic needs (raise net.core.rmem_max); genuine datagrams may be lost by the "
                                    "OS (counted as lost_by_os)", n.label, mav.receive_buffer, needed)
-                if n.kind == "uav":
-                    self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
             self._links: list[_Link] = []
             self._senders: dict[NodeId, _Sender] = {
                 n: _Sender(n, self._mav[n], self._outages.get(n, ())) for n in self.nodes
@@ -351,6 +362,7 @@ class CommsNetwork:
             self._in_links: dict[NodeId, list[_Link]] = {n: [lk for lk in self._links if lk.receiver == n]
                                                          for n in self.nodes}
             self._by_uav = {n.number: self._senders[n] for n in self.uavs}
+            self._tables_by_number = {n.number: self._tables[n] for n in self.uavs}
             self._by_leader = {n.number: self._senders[n] for n in self.leaders}
             self._addresses = frozenset(m.address for m in self._mav.values())
             by_address = {m.address: m.node.system_id for m in self._mav.values()}
@@ -361,12 +373,17 @@ class CommsNetwork:
                 self._selector.register(m, selectors.EVENT_READ, m)
             if tlog_dir is not None:
                 self._tlogs = receiver_tlogs(tlog_dir, {self._mav[n]: n.label for n in self.nodes if self._in_links[n]})
+                for link in self._links:
+                    link.tlog = self._tlogs[link.receiver_mav]
         except BaseException:
             self.close()
             raise
         self._closed = False
-        # (delivery time s, queue seq, link, message name, datagram, first copy?, sampling time s)
+        # (delivery time s, queue seq, link, message name, datagram, first copy?, sampling time s),
+        # delivered in (time, queue seq) order: a heap, and for ideal links (delivered at their
+        # send time, which rarely goes down) a FIFO in that order, merged by deliver().
         self._queue: list[tuple[float, int, _Link, str, bytes, bool, float]] = []
+        self._fifo: list[tuple[float, int, _Link, str, bytes, bool, float]] = []
         self._qseq = 0
         self._last_deliver = -math.inf
         self.events: list[tuple[str, float, str, str, str]] = []
@@ -400,7 +417,7 @@ class CommsNetwork:
     @property
     def pending(self) -> int:
         """Datagrams queued for a future delivery."""
-        return len(self._queue)
+        return len(self._queue) + len(self._fifo)
 
     # --------------------------------------------------------------- publishing
     def publish_uav_state(self, t: float, uav: int, position_enu: ArrayLike, velocity_enu: ArrayLike) -> bool:
@@ -451,18 +468,21 @@ class CommsNetwork:
         return False
 
     def _send_all(self, sender: _Sender, t: float, msg_type: str, payload: Payload) -> None:
-        pack = sender.mav.pack
-        queue = self._queue
+        queue, fifo = self._queue, self._fifo
         trace = self._trace
-        for link in sender.links:
-            data = pack(payload, link.receiver.system_id, t)
+        # The node's out-links were added in the order of sender.links (construction).
+        for link, data in zip(sender.links, sender.mav.pack_all(payload, t), strict=True):
             link.sent += 1
             link.sent_by_type[msg_type] += 1
             if trace:
                 self.events.append(("sent", t, link.sender.label, link.receiver.label, msg_type))
             if link.ideal:  # surely delivered once at t: no random draws needed
                 self._qseq += 1
-                heapq.heappush(queue, (t, self._qseq, link, msg_type, data, True, t))
+                item = (t, self._qseq, link, msg_type, data, True, t)
+                if not fifo or t >= fifo[-1][0]:  # keeps the FIFO in (time, queue seq) order
+                    fifo.append(item)
+                else:
+                    heapq.heappush(queue, item)
                 continue
             tx = link.emulator.transmit(t)
             if tx.verdict is not Verdict.DELIVERED:
@@ -491,7 +511,7 @@ class CommsNetwork:
         if t < self._last_deliver - _TIME_TOL:
             raise ValueError(f"deliver: time went backwards ({t} s after {self._last_deliver} s)")
         self._last_deliver = t
-        queue, tlogs, trace = self._queue, self._tlogs, self._trace
+        queue, fifo, trace = self._queue, self._fifo, self._trace
         lost_before = self._lost_by_os
         # First, whatever is readable (foreign traffic, or late datagrams) since the last call,
         # at most one receive queue's worth per socket: it must not take the room of the
@@ -503,46 +523,58 @@ class CommsNetwork:
         sent = 0
         horizon = t + _TIME_TOL
         heappop = heapq.heappop
-        while queue and queue[0][0] <= horizon:
-            t_arrival, _, link, msg_type, data, first, t_sample = heappop(queue)
-            if link.receiver_outages and node_down(link.receiver_outages, t_arrival):
-                link.dropped_receiver_down += 1
+        n_fifo = len(fifo)
+        taken = 0  # FIFO items taken
+        try:
+            while True:
+                # The next item in (time, queue seq) order of the heap and the FIFO, if due.
+                if taken < n_fifo and fifo[taken][0] <= horizon and not (queue and queue[0] < fifo[taken]):
+                    item = fifo[taken]
+                    taken += 1
+                elif queue and queue[0][0] <= horizon:
+                    item = heappop(queue)
+                else:
+                    break
+                t_arrival, _, link, msg_type, data, first, t_sample = item
+                if link.receiver_outages and node_down(link.receiver_outages, t_arrival):
+                    link.dropped_receiver_down += 1
+                    if trace:
+                        self.events.append(("receiver_down", t_arrival, link.sender.label, link.receiver.label,
+                                            msg_type))
+                    continue
+                link.sendto(data, link.address)
+                sent += 1
+                if link.tlog is not None:
+                    link.tlog.write(t_arrival, data)
+                link.delivered += 1
+                link.delivered_by_type[msg_type] += 1
+                if first:
+                    link.latencies[t_arrival - t_sample] += 1
                 if trace:
-                    self.events.append(("receiver_down", t_arrival, link.sender.label, link.receiver.label, msg_type))
-                continue
-            receiver = link.receiver_mav
-            link.sender_mav.send(data, receiver.address)
-            sent += 1
-            if tlogs:
-                tlogs[receiver].write(t_arrival, data)
-            link.delivered += 1
-            link.delivered_by_type[msg_type] += 1
-            if first:
-                link.latencies[t_arrival - t_sample] += 1
-            if trace:
-                self.events.append(("delivered", t_arrival, link.sender.label, link.receiver.label, msg_type))
-            count = pending.get(receiver, 0) + 1
-            if count >= _DRAIN_EVERY:
-                self._drain(receiver, t, count)
-                count = 0
-            pending[receiver] = count
+                    self.events.append(("delivered", t_arrival, link.sender.label, link.receiver.label, msg_type))
+                receiver = link.receiver_mav
+                count = pending.get(receiver, 0) + 1
+                if count >= _DRAIN_EVERY:
+                    self._drain(receiver, t, count)
+                    count = 0
+                pending[receiver] = count
+        finally:
+            del fifo[:taken]
         for receiver, expected in pending.items():
-            if expected:
-                self._drain(receiver, t, expected)
+            if expected:  # self._drain(receiver, t, expected), written out: it runs per node per step
+                receiver.receive(t, expected)
+                if receiver.missing:
+                    self._count_lost(receiver)
         if self._lost_by_os > lost_before:
             self._warn_lost(t, self._lost_by_os - lost_before)
         return sent
 
     def _drain(self, mav: MavlinkNode, t: float, expected: int) -> None:
-        accepted = mav.receive(t, expected)
+        """Read ``mav``'s socket (its accepted states go into its neighbour table), then book
+        what did not arrive."""
+        mav.receive(t, expected)
         if mav.missing:
             self._count_lost(mav)
-        table = self._tables.get(mav.node)
-        if table is None:
-            return
-        for a in accepted:
-            if a.sample is not None:
-                table.update(a.sender, a.sample)
 
     def _count_lost(self, mav: MavlinkNode) -> None:
         """After a receive call that missed datagrams: book, per link into ``mav``, what was
@@ -573,10 +605,12 @@ class CommsNetwork:
         Keys are the senders (in-neighbour UAVs, and the UAV's leader when theta_i = 1); values
         ``(sampling_time s, position_enu m, velocity_enu m/s, age s)``, the stale policy applied.
         """
-        node = _node(uav)
-        table = self._tables.get(node)
+        table = self._tables_by_number.get(uav) if type(uav) is int else None  # the master's case
         if table is None:
-            raise KeyError(f"{node.label} is not a UAV of this network")
+            node = _node(uav)
+            table = self._tables.get(node)
+            if table is None:
+                raise KeyError(f"{node.label} is not a UAV of this network")
         return table.view(t)
 
     def received_states(self, pairs: Sequence[tuple[NodeLike, NodeLike]]) -> ReceivedStates:

@@ -53,28 +53,37 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
+from pymavlink.dialects.v20 import common as mavlink
+
 from uavform.comms.messages import (
     MAX_PACKET_LEN,
     MAX_POSITION_M,
     MAX_SPEED_M_S,
     BadPacket,
+    MessageSpec,
     NodeId,
     PacketError,
     Payload,
     StateSample,
+    crc16,
     frame_packet,
+    frame_packets,
+    message_spec,
     parse_datagram,
     state_from_frame,
+    state_from_values,
 )
+from uavform.comms.neighbours import NeighbourTable
 from uavform.comms.signing import (
     Rejection,
     SignatureVerifier,
     link_id,
     next_timestamp,
     sign_packet,
+    signing_timestamp,
 )
 
-__all__ = ["HOST", "KERNEL_BYTES_PER_DATAGRAM", "Accepted", "MavlinkNode", "NodeCounters"]
+__all__ = ["HOST", "KERNEL_BYTES_PER_DATAGRAM", "MavlinkNode", "NodeCounters"]
 
 logger = logging.getLogger(__name__)
 
@@ -87,8 +96,14 @@ KERNEL_BYTES_PER_DATAGRAM = 1536
 #: The smallest a queued datagram can be charged (bytes): bounds how many one receive queue holds.
 _MIN_DATAGRAM_CHARGE = 512
 _RECV_SIZE = MAX_PACKET_LEN + 1
-_STATE_MESSAGE = {"uav": "LOCAL_POSITION_NED", "leader": "POSITION_TARGET_LOCAL_NED"}
+#: The state message each kind of node sends (msg id): UAVs their state, leaders their set-point.
+_STATE_MESSAGE = {"uav": mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED, "leader": mavlink.MAVLINK_MSG_ID_POSITION_TARGET_LOCAL_NED}
 _MAGIC = (0xFD, 0xFE)  # MAVLink 2 and 1 start bytes
+_MARKER_V2 = 0xFD
+_HEARTBEAT_ID = 0
+_HEADER_LEN = 10  # MAVLink 2
+_SIGNATURE_LEN = 13
+_ZEROS = tuple(bytes(k) for k in range(256))  # the trailing zeros a truncated payload lost
 _MAX_POSITION2 = MAX_POSITION_M * MAX_POSITION_M
 _MAX_SPEED2 = MAX_SPEED_M_S * MAX_SPEED_M_S
 #: Once the kernel's drop counter rose, a missing datagram is waited for this long at most (s).
@@ -102,7 +117,7 @@ _ANC_SIZE = socket.CMSG_SPACE(4)
 _SOL_SOCKET = socket.SOL_SOCKET
 
 
-@dataclass
+@dataclass(slots=True)
 class _OutLink:
     """Sending state of one outgoing link."""
 
@@ -112,17 +127,21 @@ class _OutLink:
     """Last signing timestamp used (10 us units; -1: none yet)."""
 
 
-class Accepted(NamedTuple):
-    """A message that passed every check."""
+class _Source(NamedTuple):
+    """What the receive path needs of one allowed sender, looked up once per datagram by system
+    id (NodeId's properties cost ~0.5 us per packet)."""
 
-    sender: NodeId
-    msg_type: str
-    """MAVLink message name, e.g. ``"HEARTBEAT"``."""
-    sample: StateSample | None
-    """The state for LOCAL_POSITION_NED / POSITION_TARGET_LOCAL_NED, None for HEARTBEAT."""
+    node: NodeId
+    component_id: int
+    state_message: str
+    """The state message it may send (LOCAL_POSITION_NED from UAVs, POSITION_TARGET_LOCAL_NED from leaders)."""
+    messages: dict[int, MessageSpec]
+    """msg id (< 256) -> spec of the messages it may send: HEARTBEAT and its state message."""
+    stream: tuple[int, int, int]
+    """Its signing stream at this receiver: (link id, system id, component id)."""
 
 
-@dataclass
+@dataclass(slots=True)
 class NodeCounters:
     """Receive-side counts of one node (keys: sender system ids, reasons as strings)."""
 
@@ -160,6 +179,8 @@ class MavlinkNode:
     max_ahead:
         s: how far a signing timestamp or a sampling time may lie ahead of the receiver's
         simulation time (the network: one publication period plus 0.5 ms).
+    table:
+        The neighbour table that accepted states go into, or None (states are then only counted).
     receive_buffer:
         Bytes of SO_RCVBUF to request (the OS may grant less, or, as Linux does, twice as much
         for its bookkeeping); :attr:`receive_buffer` is what it granted.
@@ -174,21 +195,36 @@ class MavlinkNode:
         known_system_ids: Iterable[int],
         max_ahead: float,
         receive_buffer: int,
+        table: NeighbourTable | None = None,
     ) -> None:
         if not (math.isfinite(max_ahead) and max_ahead >= 0.0):
             raise ValueError(f"max_ahead must be finite and >= 0 s, got {max_ahead!r}")
         self.node = node
         self._key = key
         self._senders = {s.system_id: s for s in senders}
-        # Per sender system id: (node, component id, the state message it may send), looked up
-        # once per datagram (NodeId's properties cost ~0.5 us per packet).
-        self._expect = {sysid: (s, s.component_id, _STATE_MESSAGE[s.kind]) for sysid, s in self._senders.items()}
+        self._sources: dict[int, _Source] = {}
+        for sysid, s in self._senders.items():
+            heartbeat, state = message_spec(_HEARTBEAT_ID), message_spec(_STATE_MESSAGE[s.kind])
+            assert heartbeat is not None and state is not None  # both are in the common dialect
+            self._sources[sysid] = _Source(s, s.component_id, state.name,
+                                           {heartbeat.msg_id: heartbeat, state.msg_id: state},
+                                           (link_id(node.system_id), sysid, s.component_id))
+        # (system id, component id, msg id: 3 bytes) of what the senders may send -> (sender, spec).
+        self._expected: dict[bytes, tuple[_Source, MessageSpec]] = {
+            bytes((sysid, src.component_id)) + spec.msg_id.to_bytes(3, "little"): (src, spec)
+            for sysid, src in self._sources.items() for spec in src.messages.values()
+        }
+        self._table = table
+        # The fast path's frame shape: incompat flags and the bytes after the payload (CRC, signature).
+        self._iflags = 1 if key is not None else 0
+        self._trailer = 2 + (_SIGNATURE_LEN if key is not None else 0)
         self._known = frozenset(known_system_ids)
         self._max_ahead = float(max_ahead)
         self._verifier = (SignatureVerifier(key, link_id(node.system_id), max_ahead=max_ahead)
                           if key is not None else None)
         self._sysid, self._compid = node.system_id, node.component_id
         self._out: dict[int, _OutLink] = {}
+        self._out_links: list[_OutLink] = []  # in the order they were added
         self._last_seq: dict[int, int] = {}
         self._network: Mapping[tuple[str, int], int] = {}
         self.counters = NodeCounters()
@@ -211,6 +247,9 @@ class MavlinkNode:
         except OSError:
             self._sock.close()
             raise
+        self.sendto = self._sock.sendto
+        self._recvfrom = self._sock.recvfrom  # bound once: receive() runs per node per step
+        """``sendto(datagram, address)`` of this node's socket (what :meth:`send` calls)."""
         self.receive_buffer: int = self._sock.getsockopt(_SOL_SOCKET, socket.SO_RCVBUF)
         """Bytes of receive queue the OS granted (queued datagrams are charged their kernel size)."""
         self.capacity: int = max(1, self.receive_buffer // _MIN_DATAGRAM_CHARGE)
@@ -268,7 +307,8 @@ class MavlinkNode:
     # ---------------------------------------------------------------- sending
     def add_link(self, receiver: NodeId) -> None:
         """Open the outgoing link to ``receiver``: seq 0, its own signing stream."""
-        self._out[receiver.system_id] = _OutLink(link_id(receiver.system_id))
+        out = self._out[receiver.system_id] = _OutLink(link_id(receiver.system_id))
+        self._out_links.append(out)
 
     def pack(self, payload: Payload, receiver_system_id: int, t: float) -> bytes:
         """Frame (and sign) ``payload`` for the link to ``receiver_system_id``, sampled at ``t`` (s)."""
@@ -280,13 +320,33 @@ class MavlinkNode:
         out.timestamp = next_timestamp(out.timestamp, t)
         return sign_packet(frame, self._key, out.link_id, out.timestamp)
 
+    def pack_all(self, payload: Payload, t: float) -> list[bytes]:
+        """:meth:`pack` for every outgoing link, in the order they were added: the frame's common
+        bytes and the signing timestamp of ``t`` (s) computed once (measured with 3 links:
+        1.7 us per link against 2.25 us through :meth:`pack`)."""
+        outs = self._out_links
+        key = self._key
+        frames = frame_packets(payload, [out.seq for out in outs], self._sysid, self._compid, key is not None)
+        for out in outs:
+            out.seq = (out.seq + 1) & 0xFF
+        if key is None:
+            return frames
+        stamp = signing_timestamp(t)
+        signed = []
+        for out, frame in zip(outs, frames, strict=True):
+            last = out.timestamp
+            out.timestamp = timestamp = stamp if stamp > last else last + 1  # = next_timestamp(last, t)
+            signed.append(sign_packet(frame, key, out.link_id, timestamp))
+        return signed
+
     def send(self, datagram: bytes, address: tuple[str, int]) -> None:
         """Send one datagram from this node's socket."""
         self._sock.sendto(datagram, address)
 
     # -------------------------------------------------------------- receiving
-    def receive(self, now: float, expected: int = 0, timeout: float = 1.0) -> list[Accepted]:
-        """Read datagrams from the socket and return the accepted messages in arrival order.
+    def receive(self, now: float, expected: int = 0, timeout: float = 1.0) -> int:
+        """Read datagrams from the socket, check each, put the accepted states into the neighbour
+        table (in arrival order) and return how many messages were accepted.
 
         ``now``: the receiver's simulation time (s). ``expected``: datagrams the network has
         just sent here. With ``expected > 0`` the call reads until that many came from the
@@ -299,9 +359,9 @@ class MavlinkNode:
         network are processed (and counted as foreign) too; arrivals from the network's
         addresses are counted per sender (``counters.arrived``).
         """
-        out: list[Accepted] = []
-        sock, process, network, counters = self._sock, self._process, self._network, self.counters
-        arrived = counters.arrived
+        counters = self.counters
+        accepted_before = counters.accepted
+        process, network, arrived = self._process, self._network, counters.arrived
         missing = expected
         limit = expected + self.capacity
         reads = 0
@@ -309,12 +369,12 @@ class MavlinkNode:
         # Announced (genuine) traffic is read with recvfrom; a drain, which reads what nobody
         # announced (foreign traffic), with recvmsg and the kernel's drop counter (SO_RXQ_OVFL).
         draining = not expected and self._rxq_ovfl
-        recvfrom, recvmsg = sock.recvfrom, sock.recvmsg
+        recvfrom = self._recvfrom
         while reads < limit:
             try:
                 # One byte more than the largest packet: a longer datagram is cut, still oversized.
                 if draining:
-                    data, ancdata, _, addr = recvmsg(_RECV_SIZE, _ANC_SIZE)
+                    data, ancdata, _, addr = self._sock.recvmsg(_RECV_SIZE, _ANC_SIZE)
                     if ancdata:
                         self._note_drops(ancdata)
                 else:
@@ -334,9 +394,7 @@ class MavlinkNode:
             else:
                 arrived[sender] += 1
                 missing -= 1
-            accepted = process(data, now)
-            if accepted is not None:
-                out.append(accepted)
+            process(data, now)
             if expected and missing <= 0:
                 break
         if missing > 0:
@@ -344,7 +402,7 @@ class MavlinkNode:
             logger.debug("%s: %d datagram(s) sent here did not arrive", self.node.label, missing)
         else:
             self.missing = 0
-        return out
+        return counters.accepted - accepted_before
 
     def _wait(self, deadline: list[float], timeout: float) -> bool:
         """The socket is empty but datagrams are missing: wait for more (True) or give up
@@ -367,26 +425,72 @@ class MavlinkNode:
             if level == _SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
                 self._drops_seen = max(self._drops_seen, int.from_bytes(value[:4], sys.byteorder))
 
-    def _process(self, data: bytes, now: float) -> Accepted | None:
+    def _process(self, data: bytes, now: float) -> None:
+        """Check one datagram; accept it (:meth:`_book`) or count why not.
+
+        One pass for a packet shaped as this network's own: MAVLink 2 with the flags this node
+        expects, from an allowed sender, its HEARTBEAT or state message, of exact length, with a
+        valid CRC, signature and timestamps and plausible content: accepted without building a
+        Frame. Anything else (hostile, foreign, damaged, MAVLink 1, ...) goes to :meth:`_classify`,
+        the full check in the documented order, which alone decides the reason a datagram is
+        refused. This path refuses nothing itself and accepts only what :meth:`_classify` would
+        accept, with the same effects (tests/comms/test_comms_receive.py checks both on the
+        same datagrams). Measured per genuine signed state, table update included: 3.8 us against 5.5 us
+        through :func:`uavform.comms.messages.parse_datagram`, its Frame and a returned record.
+        """
+        self.counters.datagrams += 1
+        n = len(data)
+        if n < _HEADER_LEN + 2 or data[0] != _MARKER_V2 or data[2] != self._iflags:
+            return self._classify(data, now)
+        expected = self._expected.get(data[5:10])  # system, component and message ids at once
+        if expected is None:
+            return self._classify(data, now)
+        source, spec = expected
+        mlen = data[1]
+        end = _HEADER_LEN + mlen
+        if (n != end + self._trailer or mlen > spec.size
+                or crc16(data[1:end] + spec.crc_extra) != data[end] | data[end + 1] << 8):
+            return self._classify(data, now)
+        verifier = self._verifier
+        if verifier is not None:
+            timestamp = verifier.fresh_timestamp(data, source.stream, now)
+            if timestamp < 0:
+                return self._classify(data, now)
+        if spec.msg_id == _HEARTBEAT_ID:
+            sample = None
+        else:
+            try:
+                sample = state_from_values(spec.msg_id, spec.unpack(data[_HEADER_LEN:end] + _ZEROS[spec.size - mlen]))
+            except PacketError:
+                return self._classify(data, now)
+            (x, y, z), (vx, vy, vz) = sample[1], sample[2]
+            if not (x * x + y * y + z * z <= _MAX_POSITION2 and vx * vx + vy * vy + vz * vz <= _MAX_SPEED2
+                    and sample[0] <= now + self._max_ahead):  # as _content_problem; NaN compares false
+                return self._classify(data, now)
+        if verifier is not None:
+            verifier.commit(source.stream, timestamp)
+        self._book(source, data[4], spec.name, sample)
+
+    def _classify(self, data: bytes, now: float) -> None:
+        """The full receive check of the module docstring: count the first failure, or accept."""
         c = self.counters
-        c.datagrams += 1
         if not data or data[0] not in _MAGIC and len(data) <= MAX_PACKET_LEN:  # garbage: no parsing
             c.bad[BadPacket.MALFORMED.value if data else BadPacket.TRUNCATED.value] += 1
-            return None
+            return
         try:
             frame = parse_datagram(data)
         except PacketError as err:
             c.bad[err.reason.value] += 1
             logger.debug("%s: dropped a datagram: %s", self.node.label, err.reason.value)
-            return None
+            return
         sysid, compid = frame.system_id, frame.component_id
-        expect = self._expect.get(sysid)
-        if expect is None or compid != expect[1]:
-            reason = BadPacket.NOT_NEIGHBOUR if sysid in self._known and expect is None else BadPacket.UNKNOWN_SYSTEM
+        source = self._sources.get(sysid)
+        if source is None or compid != source.component_id:
+            reason = BadPacket.NOT_NEIGHBOUR if sysid in self._known and source is None else BadPacket.UNKNOWN_SYSTEM
             c.bad[reason.value] += 1
             logger.debug("%s: dropped a packet from %d/%d: %s", self.node.label, sysid, compid, reason.value)
-            return None
-        sender, _, state_message = expect
+            return
+        sender = source.node
         verifier = self._verifier
         if verifier is not None:
             rejection = verifier.verify(data, frame.signed, sysid, compid, now)
@@ -394,41 +498,54 @@ class MavlinkNode:
                 c.rejected[sysid][rejection.value] += 1
                 logger.debug("%s: rejected a packet claiming %s: %s", self.node.label, sender.label,
                              rejection.value)
-                return None
+                return
         name = frame.name
         if name == "HEARTBEAT":
             sample = None
-        elif name == state_message:
+        elif name == source.state_message:
             try:
                 sample = state_from_frame(frame)
             except PacketError as err:
                 c.bad[err.reason.value] += 1
-                return None
-            # Content no receiver can trust, signed or not: non-finite, absurd, from the future.
-            x, y, z = sample.position_enu
-            vx, vy, vz = sample.velocity_enu
-            if not (x * x + y * y + z * z <= _MAX_POSITION2 and vx * vx + vy * vy + vz * vz <= _MAX_SPEED2
-                    and sample.sampling_time <= now + self._max_ahead):  # NaN compares false
-                problem = self._implausible(sample, now)
+                return
+            problem = self._content_problem(sample, now)
+            if problem is not None:
                 c.rejected[sysid][problem.value] += 1
                 logger.debug("%s: rejected a state claiming %s: %s", self.node.label, sender.label, problem.value)
-                return None
+                return
         else:
             c.bad[BadPacket.UNEXPECTED_MESSAGE.value] += 1
-            return None
+            return
         if verifier is not None:
             verifier.record(data, sysid, compid)
-        seq = frame.seq
-        last = self._last_seq.get(sysid)
+        self._book(source, frame.seq, name, sample)
+
+    def _book(self, source: _Source, seq: int, name: str, sample: StateSample | None) -> None:
+        """Book a packet that passed every check (its signing timestamp already recorded): its
+        seq, the counters, and its state (if any) into the neighbour table."""
+        c = self.counters
+        sysid = source.stream[1]
+        last_seq = self._last_seq
+        last = last_seq.get(sysid)
         if last is not None:
             if seq == last:
                 c.seq_repeats[sysid] += 1
-            else:
+            elif seq != (last + 1) & 0xFF:
                 c.seq_gaps[sysid] += (seq - last - 1) & 0xFF
-        self._last_seq[sysid] = seq
+        last_seq[sysid] = seq
         c.accepted += 1
         c.accepted_by_type[sysid][name] += 1
-        return Accepted(sender, name, sample)
+        if sample is not None and self._table is not None:
+            self._table.update(source.node, sample)
+
+    def _content_problem(self, sample: StateSample, now: float) -> Rejection | None:
+        """Content no receiver can trust, signed or not: non-finite, absurd, from the future (None: fine)."""
+        x, y, z = sample.position_enu
+        vx, vy, vz = sample.velocity_enu
+        if (x * x + y * y + z * z <= _MAX_POSITION2 and vx * vx + vy * vy + vz * vz <= _MAX_SPEED2
+                and sample.sampling_time <= now + self._max_ahead):  # NaN compares false
+            return None
+        return self._implausible(sample, now)
 
     def _implausible(self, sample: StateSample, now: float) -> Rejection:
         """Why a state failed the content check of :meth:`_process`."""

@@ -199,6 +199,31 @@ class SignatureVerifier:
         self._verified = (packet, stream, timestamp)
         return None
 
+    def fresh_timestamp(self, packet: bytes, stream: tuple[int, int, int], now: float) -> int:
+        """The signing timestamp of a signed ``packet`` of ``stream`` = (this verifier's link id,
+        the system and component ids it claims) if :meth:`verify` passes it, else -1; ``now`` is
+        the receiver's simulation time (s).
+
+        The receive path's one-pass check: the same conditions as :meth:`verify`, without the
+        reason (call :meth:`verify` for it when this is -1). Records nothing: :meth:`commit`
+        the timestamp once the packet is accepted.
+        """
+        if packet[-13] != self._link_id:
+            return -1
+        timestamp = int.from_bytes(packet[-12:-6], "little")
+        clock = round(now * _TICKS_PER_S)
+        if timestamp > clock + self._ahead:
+            return -1
+        accepted = self._accepted.get(stream)
+        if accepted is None:
+            if timestamp + NEW_STREAM_WINDOW < clock:
+                return -1
+        elif timestamp <= accepted[-1]:
+            return -1
+        if _sha256(self._key + packet[:-6]).digest()[:6] != packet[-6:]:
+            return -1
+        return timestamp
+
     def record(self, packet: bytes, system_id: int, component_id: int) -> None:
         """Record the timestamp of ``packet``, verified by :meth:`verify`, as accepted on its stream."""
         verified = self._verified
@@ -208,6 +233,10 @@ class SignatureVerifier:
             timestamp = int.from_bytes(packet[-12:-6], "little")
             stream = (packet[-13], system_id, component_id)
         self._verified = None
+        self.commit(stream, timestamp)
+
+    def commit(self, stream: tuple[int, int, int], timestamp: int) -> None:
+        """Record ``timestamp`` as accepted on ``stream`` (link id, system id, component id)."""
         accepted = self._accepted.get(stream)
         if accepted is None:
             self._accepted[stream] = [timestamp]
