@@ -388,14 +388,21 @@ class _RunStatistics:
         ids = sorted(chunk["uav"].unique())
         grid = np.stack([positions[a][ids].to_numpy() for a in self.axes])  # (axes, steps, UAVs)
         f_min, f_max = self.limits.force
+        # Per UAV on one array (pandas' column selections cost 5x the arithmetic here); the
+        # same values, and the same order of every sum, as on the frame.
+        values = chunk.to_numpy(dtype=float)
+        column = {name: k for k, name in enumerate(chunk.columns)}
+        e, ev, f = ([column[c] for c in cols] for cols in (self.e_cols, self.ev_cols, self.f_cols))
+        tau, alpha = [column[c] for c in self.tau_cols], [column[c] for c in self.alpha_cols]
+        uav_of_row = values[:, column["uav"]]
         for i in ids:
-            u = chunk[chunk["uav"].to_numpy() == i]
-            t = u["time"].to_numpy()
-            err = _norm(u, self.e_cols)
-            forces = u[self.f_cols].to_numpy()
+            u = values[uav_of_row == i]
+            t = u[:, column["time"]]
+            err = np.sqrt(np.sum(u[:, e] ** 2, axis=1))
+            forces = u[:, f]
             force_limited = np.any((np.abs(forces - f_min) <= FORCE_AT_LIMIT)
                                    | (np.abs(forces - f_max) <= FORCE_AT_LIMIT), axis=1)
-            tilt_limited = np.any(np.abs(u[self.alpha_cols].to_numpy()) >= TILT_AT_LIMIT * self.limits.tilt, axis=1)
+            tilt_limited = np.any(np.abs(u[:, alpha]) >= TILT_AT_LIMIT * self.limits.tilt, axis=1)
             late = t >= SATURATION_AFTER
             gaps = _min_gaps(grid, ids.index(i))
             acc = self.uav.setdefault(i, {
@@ -413,14 +420,14 @@ class _RunStatistics:
             acc["min_separation"] = min(acc["min_separation"], float(min(gaps, default=np.inf)))
             acc["max_force"] = max(acc["max_force"], float(forces.max()))
             acc["min_force"] = min(acc["min_force"], float(forces.min()))
-            acc["max_abs_torque"] = max(acc["max_abs_torque"], float(np.abs(u[self.tau_cols].to_numpy()).max()))
-            acc["max_abs_tilt"] = max(acc["max_abs_tilt"], float(np.abs(u[self.alpha_cols].to_numpy()).max()))
+            acc["max_abs_torque"] = max(acc["max_abs_torque"], float(np.abs(u[:, tau]).max()))
+            acc["max_abs_tilt"] = max(acc["max_abs_tilt"], float(np.abs(u[:, alpha]).max()))
             acc["force_limited"] += int(force_limited.sum())
             acc["force_limited_late"] += int(force_limited[late].sum())
             acc["tilt_limited"] += int(tilt_limited.sum())
             acc["tilt_limited_late"] += int(tilt_limited[late].sum())
             acc["final_position_error"] = float(err[-1])
-            acc["final_velocity_error"] = float(_norm(u.iloc[[-1]], self.ev_cols)[0])
+            acc["final_velocity_error"] = float(np.sqrt(np.sum(u[-1:, ev] ** 2, axis=1))[0])
 
 
 def _min_gaps(grid: np.ndarray, k: int) -> list[float]:
