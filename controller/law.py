@@ -180,7 +180,8 @@ class FormationLaws:
         """
         n = self.n
         if self.compensation == "predict":  # p(t) ~ p(t - age) + v(t - age) age
-            received, leader = _extrapolated(received, ages, n), _extrapolated(leader, leader_ages, n)
+            received = _extrapolated(received, ages, present, n)
+            leader = _extrapolated(leader, leader_ages, leader_present, n)
         e = own - self._h  # xi_i - h_i
         u = np.zeros((len(self.uavs), n))
         informed = np.flatnonzero(self._theta & leader_present)
@@ -205,12 +206,14 @@ def _products(K: np.ndarray, d: np.ndarray) -> np.ndarray:
     return np.matmul(K[None], d[:, :, None])[:, :, 0]
 
 
-def _extrapolated(states: np.ndarray, ages: np.ndarray | None, n: int) -> np.ndarray:
-    """Rows ``[p, v]`` sampled ``ages`` s ago, extrapolated at constant velocity to now."""
+def _extrapolated(states: np.ndarray, ages: np.ndarray | None, present: np.ndarray, n: int) -> np.ndarray:
+    """Rows ``[p, v]`` sampled ``ages`` s ago, extrapolated at constant velocity to now (only
+    the ``present`` rows: the others may hold nothing, of infinite age)."""
     if ages is None:
         return states
+    rows = np.flatnonzero(present)
     out = states.copy()
-    out[:, :n] = states[:, :n] + states[:, n:] * np.asarray(ages, dtype=float).reshape(-1, 1)
+    out[rows, :n] = states[rows, :n] + states[rows, n:] * np.asarray(ages, dtype=float)[rows].reshape(-1, 1)
     return out
 
 
