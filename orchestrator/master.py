@@ -101,7 +101,7 @@ def fly(
     than ``max_distance`` m from its planned position (norm over the n formation axes), or a
     UAV below the ground (z < 0).
     ``timers``, if given, accumulates wall time (s) per phase: ``plant`` (FMU get/set/step),
-    ``links`` (publish and deliver), ``controllers`` (views and Eq. 4), ``logging``, ``ground``
+    ``links`` (publish and deliver), ``controllers`` (the received states and Eq. 4), ``logging``, ``ground``
     (the ``mirror``).
     ``on_step(t)`` is called after every step (progress bars, real-time pacing);
     ``mirror(t, read)`` is called at every step after the delivery (the ground-station stream:
@@ -136,13 +136,13 @@ def fly(
                                 {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
     flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
-    # The plan in 3-D, looked up once: each UAV's leader and offset (n = 2: at zero height).
-    leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
-    # The leaders' plan in 3-D: p_vl(t) = leader_p0 + leader_v t (n = 2: at the altitude, vz = 0).
+    # The plan in 3-D, looked up once: p_vl(t) = leader_p0 + leader_v t (n = 2: at the
+    # altitude, vz = 0), each UAV's leader and offset (n = 2: at zero height).
     at_start = [_as_3d((np.array(lp.position, float), np.array(lp.velocity, float)), altitude) for lp in plan.leaders]
     leader_p0 = np.array([p for p, _ in at_start]).reshape(-1, 3)
     leader_v = np.array([v for _, v in at_start]).reshape(-1, 3)
     leader_numbers = range(1, len(plan.leaders) + 1)
+    leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
     offsets = np.array([[*plan.offset(i), 0.0][:3] for i in uav_ids])  # (UAVs, 3), m
     # This step's plant outputs (UAVs, PLANT_OUTPUTS; ENU, SI) and commands (UAVs, n; m/s^2),
     # read and set through calls bound once to their rows.
@@ -151,14 +151,7 @@ def fly(
     read_plants = [uavs[i].output_reader(PLANT_OUTPUTS, outputs[k]) for k, i in enumerate(uav_ids)]
     write_plants = [uavs[i].input_writer(commanded, inputs[k]) for k, i in enumerate(uav_ids)]
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
-    # What the controllers may use, kept by the network as states are accepted: one row per
-    # slot of the laws (edge i <- j), then one per UAV that has a leader link.
-    leader_of = {i: next((s for s in network.senders_of(i) if s.kind == "leader"), None) for i in uav_ids}
-    informed = [row for row, i in enumerate(uav_ids) if leader_of[i] is not None]
-    store = network.received_states([*((i, j) for i, j in laws.slots),
-                                     *((uav_ids[row], leader_of[uav_ids[row]]) for row in informed)])
-    slots = len(laws.slots)
-    leader_rx, leader_present, leader_ages = np.zeros((len(uav_ids), 2 * n)), np.zeros(len(uav_ids), bool), np.zeros(len(uav_ids))
+    received = _Received(network, laws, own_columns)
     log_block = _LogBlock(uav_ids, n, flight)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
@@ -183,12 +176,10 @@ def fly(
                 mirror(t, read_outputs)
                 t2, t2g = now(), t2
                 clock["ground"] += t2 - t2g
-            present, ages = store.usable(t)  # 3. controllers: only what was received
-            received = store.states[:, own_columns]
-            leader_rx[informed], leader_present[informed], leader_ages[informed] = (
-                received[slots:], present[slots:], ages[slots:])
-            inputs[:] = laws.commands(t, outputs[:, own_columns], received[:slots], present[:slots], leader_rx,
-                                      leader_present, ages=ages[:slots], leader_ages=leader_ages)
+            # 3. controllers: only what was received
+            states, present, ages, leader, leader_present, leader_ages = received(t)
+            inputs[:] = laws.commands(t, outputs[:, own_columns], states, present, leader, leader_present,
+                                      ages=ages, leader_ages=leader_ages)
             t3 = now()
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
             error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)
@@ -229,6 +220,33 @@ def fly(
         finally:
             for uav in uavs.values():
                 uav.close()
+
+
+class _Received:
+    """What the laws may use at a step, from the arrays the network keeps as it accepts states
+    (:meth:`uavform.comms.network.CommsNetwork.received_states`): one row per slot of the laws
+    (edge i <- j), then one per UAV that has a leader link."""
+
+    def __init__(self, network: CommsNetwork, laws: FormationLaws, columns: Sequence[int]) -> None:
+        leader_of = {i: next((s for s in network.senders_of(i) if s.kind == "leader"), None) for i in laws.uavs}
+        self.informed = [row for row, i in enumerate(laws.uavs) if leader_of[i] is not None]
+        self.store = network.received_states([*laws.slots, *((laws.uavs[row], leader_of[laws.uavs[row]])
+                                                             for row in self.informed)])
+        self.slots, self.columns = len(laws.slots), list(columns)
+        rows = len(laws.uavs)
+        self.leader = np.zeros((rows, len(self.columns)))
+        self.leader_present, self.leader_ages = np.zeros(rows, dtype=bool), np.zeros(rows)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, ...]:
+        """At sim time ``t`` (s): the slots' states ``[p, v]`` (the laws' n axes), whether each
+        may be used, their ages (s), and the same per UAV for its leader
+        (:meth:`uavform.controller.law.FormationLaws.commands`' arguments)."""
+        present, ages = self.store.usable(t)
+        states = self.store.states[:, self.columns]
+        k, informed = self.slots, self.informed
+        self.leader[informed], self.leader_present[informed], self.leader_ages[informed] = (
+            states[k:], present[k:], ages[k:])
+        return states[:k], present[:k], ages[:k], self.leader, self.leader_present, self.leader_ages
 
 
 def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.ndarray, np.ndarray]:
