@@ -35,6 +35,7 @@ from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import COMPENSATIONS, FormationLaws, FormationPlan
 from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
+from uavform.orchestrator.signals import deferred
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
 __all__ = ["FlightLog", "fly"]
@@ -217,6 +218,9 @@ def fly(
     finally:
         try:
             log_block.flush()  # whatever ended the flight, the steps flown reach the log
+        except KeyboardInterrupt:  # held back over that hand-over, delivered after it: all is logged
+            if flight.status in ("running", "completed"):
+                flight.status, flight.message = "interrupted", f"interrupted at t = {t:.2f} s"
         finally:
             for uav in uavs.values():
                 uav.close()
@@ -282,7 +286,9 @@ def _check(t: float, uav_ids: Sequence[int], outputs: np.ndarray, error_p: np.nd
 
 class _LogBlock:
     """Buffers the logged steps' rows (:data:`LOG_COLUMNS`) and hands them to the flight's log
-    in blocks of :data:`LOG_BLOCK_STEPS` whole steps (one array per block, never reused)."""
+    in blocks of :data:`LOG_BLOCK_STEPS` whole steps (one array per block, never reused), each
+    hand-over with SIGINT and SIGTERM held back (:func:`uavform.orchestrator.signals.deferred`),
+    so that an interrupt never cuts a block in two."""
 
     def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog) -> None:
         self.ids = np.array(uav_ids, dtype=float)
@@ -321,9 +327,10 @@ class _LogBlock:
             return
         rows = self.rows[:self.used].reshape(-1, len(LOG_COLUMNS))
         flight = self.flight
-        flight.steps_logged += self.used
-        self.rows, self.used = self._new(), 0
-        if flight.sink is not None:
-            flight.sink(rows)
-        else:
-            flight.blocks.append(rows)
+        with deferred():  # an interrupt waits for the block to be handed over whole
+            if flight.sink is not None:
+                flight.sink(rows)
+            else:
+                flight.blocks.append(rows)
+            flight.steps_logged += self.used
+            self.rows, self.used = self._new(), 0

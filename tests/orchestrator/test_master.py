@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from uavform.controller.synthesis import synthesize
 from uavform.orchestrator.columns import LOG_COLUMNS
 from uavform.orchestrator.master import LOG_BLOCK_STEPS, fly
 from uavform.orchestrator.scenario import load_scenario
+from uavform.orchestrator.signals import handle_termination
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
@@ -122,3 +125,29 @@ def test_the_log_reaches_the_sink_in_whole_steps_up_to_an_interrupt(setup) -> No
     whole = fly_with(None)
     assert whole.status == "completed"
     assert np.array_equal(logged, whole.array()[:len(logged)])
+
+
+@pytest.mark.parametrize("steps", [3 * LOG_BLOCK_STEPS, LOG_BLOCK_STEPS + 10])
+def test_an_interrupt_during_a_hand_over_waits_for_the_whole_block(setup, steps: int) -> None:
+    """SIGTERM (as `uavform run` handles it) arriving while a block is handed to the sink: the
+    block is handed over whole, then the flight ends as interrupted, with every step flown
+    logged. With ``LOG_BLOCK_STEPS + 10`` steps the signal lands in the last, partial hand-over
+    of a flight that has flown every step."""
+    scenario, graph, gains, plan, fmu = setup
+    r = scenario.run
+    blocks: list[np.ndarray] = []
+
+    def sink(rows: np.ndarray) -> None:
+        if len(blocks) == 1:
+            signal.raise_signal(signal.SIGTERM)  # held back until this call returns
+        blocks.append(rows.copy())
+
+    with handle_termination(), CommsNetwork(**scenario.network_kwargs()) as net:
+        flight = fly(fmu, graph, gains.Kr, gains.Kc, plan, net, scenario.initial_positions(),
+                     duration=steps * r.step, step=r.step, altitude=r.altitude, max_distance=r.max_distance,
+                     plant_parameters=scenario.plant_parameters(), log_sink=sink)
+    assert flight.status == "interrupted"
+    logged = 2 * LOG_BLOCK_STEPS if steps > 2 * LOG_BLOCK_STEPS else steps + 1
+    assert flight.steps_logged == logged and sum(len(b) for b in blocks) == logged * graph.N
+    times = np.concatenate(blocks)[:, 0]
+    assert np.allclose(times[::graph.N], np.arange(logged) * r.step)
