@@ -112,16 +112,22 @@ class FormationPlan:
         for key, vector in vectors:
             if len(vector) != n:
                 raise PlanError(key, f"expected {n} numbers ({{dimension}} = {n}), got {len(vector)}")
+        # Looked up once (the plan is fixed): each UAV's leader (0-based), the leaders' p0 and v.
+        object.__setattr__(self, "_leader_of", np.array(self.groups, dtype=int) - 1)
+        object.__setattr__(self, "_leader_p0", np.array([lp.position for lp in self.leaders], float).reshape(-1, n))
+        object.__setattr__(self, "_leader_v", np.array([lp.velocity for lp in self.leaders], float).reshape(-1, n))
 
     def offset(self, uav: int) -> np.ndarray:
         """``h_p,i`` of UAV ``uav`` (m)."""
         return np.asarray(self.offsets[uav - 1], dtype=float)
 
-    def leader_relative(self, i: int, j: int, t: float) -> State:
-        """``xi_vl(i) - xi_vl(j)`` at time ``t``: relative position (m) and velocity (m/s)."""
-        pi, vi = self.leaders[self.groups[i - 1] - 1].state(t)
-        pj, vj = self.leaders[self.groups[j - 1] - 1].state(t)
-        return pi - pj, vi - vj
+    def leader_relative(self, i: int | np.ndarray, j: int | np.ndarray, t: float) -> State:
+        """``xi_vl(i) - xi_vl(j)`` at time ``t`` (s): relative position (m) and velocity (m/s),
+        ENU, of UAV ``i``'s leader to UAV ``j``'s; ``i`` and ``j`` may be arrays of UAV numbers
+        (then one row per pair)."""
+        gi, gj = self._leader_of[np.asarray(i) - 1], self._leader_of[np.asarray(j) - 1]
+        p0, v = self._leader_p0, self._leader_v
+        return (p0[gi] + v[gi] * t) - (p0[gj] + v[gj] * t), v[gi] - v[gj]
 
 
 class FormationLaws:
@@ -161,10 +167,8 @@ class FormationLaws:
         # Slots between groups also remove the leaders' relative motion (module docstring).
         group = plan.groups
         self._across = np.array([k for k, (i, j) in enumerate(self.slots) if group[i - 1] != group[j - 1]], dtype=int)
-        self._across_leaders = (np.array([group[self.slots[k][0] - 1] - 1 for k in self._across], dtype=int),
-                                np.array([group[self.slots[k][1] - 1] - 1 for k in self._across], dtype=int))
-        self._leader_p0 = np.array([lp.position for lp in plan.leaders], dtype=float).reshape(-1, n)
-        self._leader_v = np.array([lp.velocity for lp in plan.leaders], dtype=float).reshape(-1, n)
+        self._across_pairs = (np.array([self.slots[k][0] for k in self._across], dtype=int),
+                              np.array([self.slots[k][1] for k in self._across], dtype=int))
 
     def commands(self, t: float, own: np.ndarray, received: np.ndarray, present: np.ndarray,
                  leader: np.ndarray, leader_present: np.ndarray, ages: np.ndarray | None = None,
@@ -189,10 +193,7 @@ class FormationLaws:
             u[informed] += _products(self.Kr, e[informed] - leader[informed])
         rel = received - self._h_sender  # xi_j - h_j, then + xi_vl(i) - xi_vl(j) between groups
         if self._across.size:
-            gi, gj = self._across_leaders
-            p_vl = self._leader_p0 + self._leader_v * t
-            rel[self._across] = rel[self._across] + np.hstack([p_vl[gi] - p_vl[gj],
-                                                               self._leader_v[gi] - self._leader_v[gj]])
+            rel[self._across] = rel[self._across] + np.hstack(self.plan.leader_relative(*self._across_pairs, t))
         used = np.flatnonzero(present)
         if used.size:  # sum_j w_ij Kc (xi~_i - xi~_j), in slot order
             terms = self.weights[used] * _products(self.Kc, e[self._row[used]] - rel[used])
