@@ -39,6 +39,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 from fmpy.fmi2 import FMU2Slave
 
 from uavform.comms.ground_station import GroundStationStream
@@ -96,27 +97,26 @@ def generated_case(n, fallback, altitude):
 
 def bare_run(fmu, case, duration, step, altitude, plant_parameters):
     """Wall time (s) of stepping one FMU instance per UAV over the flight's steps: set the
-    commanded inputs, step, read the logged outputs; nothing else."""
+    commanded inputs, step, read the logged outputs; nothing else. Through PlantInstance's
+    calls bound to preallocated rows, as the master makes them."""
     graph, _, _, plan, _, initial, _ = case
     n = plan.dimension
-    commanded = COMMANDS[:n]
-    uavs = []
+    outputs, inputs = np.zeros((graph.N, len(PLANT_OUTPUTS))), np.zeros((graph.N, n))
+    uavs, reads, writes = [], [], []
     for i in range(1, graph.N + 1):
         x0, y0, z0 = initial[i]
-        uavs.append(PlantInstance(fmu, f"uav{i}", {**plant_parameters, "x0": x0, "y0": y0, "z0": z0},
-                                  {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0}))
-    zeros = dict.fromkeys(commanded, 0.0)
-    n_steps = int(round(duration / step))
-    start = time.perf_counter()
-    for k in range(n_steps + 1):
-        for uav in uavs:
-            uav.get(PLANT_OUTPUTS)
-        if k == n_steps:
-            break
-        for uav in uavs:
-            uav.set(zeros)
+        uav = PlantInstance(fmu, f"uav{i}", {**plant_parameters, "x0": x0, "y0": y0, "z0": z0},
+                            {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
+        uavs.append(uav)
+        reads.append(uav.output_reader(PLANT_OUTPUTS, outputs[i - 1]))
+        writes.append(uav.input_writer(COMMANDS[:n], inputs[i - 1]))
+
+    def advance(k: int) -> None:
+        for write, uav in zip(writes, uavs):
+            write()
             uav.step(step)
-    wall = time.perf_counter() - start
+
+    wall = _timed_lockstep(int(round(duration / step)), reads, advance)
     for uav in uavs:
         uav.close()
     return wall
@@ -142,21 +142,31 @@ def bare_fmpy_run(fmu, case, duration, step, altitude, plant_parameters):
         slave.setReal([fmu.vr[name] for name in start], [float(v) for v in start.values()])
         slave.exitInitializationMode()
         slaves.append(slave)
-    n_steps = int(round(duration / step))
-    started = time.perf_counter()
-    for k in range(n_steps + 1):
-        for slave in slaves:
-            slave.getReal(out_vr)
-        if k == n_steps:
-            break
+
+    def advance(k: int) -> None:
         for slave in slaves:
             slave.setReal(in_vr, zeros)
             slave.doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
-    wall = time.perf_counter() - started
+
+    wall = _timed_lockstep(int(round(duration / step)), [lambda s=s: s.getReal(out_vr) for s in slaves], advance)
     for slave in slaves:
         slave.terminate()
         slave.freeInstance()
     return wall
+
+
+def _timed_lockstep(n_steps: int, reads, advance) -> float:
+    """Wall time (s) of the master's order without anything else: at each of the ``n_steps + 1``
+    communication points read every instance (``reads``), then, but after the last, advance
+    them all (``advance(k)``: set the inputs and step)."""
+    started = time.perf_counter()
+    for k in range(n_steps + 1):
+        for read in reads:
+            read()
+        if k == n_steps:
+            break
+        advance(k)
+    return time.perf_counter() - started
 
 
 def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters, scenario):
