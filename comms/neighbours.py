@@ -27,9 +27,14 @@ from uavform.errors import KeyedError
 __all__ = ["DEFAULT_STALE_POLICY", "DEFAULT_STALE_TIMEOUT", "NeighbourState", "NeighbourTable", "ReceivedStates",
            "STALE_POLICIES", "check_stale"]
 
-_new_tuple = tuple.__new__
-_array = np.array
 _TIME_TOL = 1e-9  # s: an age equal to the timeout (up to rounding) is still usable
+
+
+def _stale(age: float | np.ndarray, timeout: float) -> bool | np.ndarray:
+    """Whether an entry of ``age`` s (a number or an array) is too old under policy "drop"."""
+    return age > timeout + _TIME_TOL
+
+
 #: Accepted values of the stale-neighbour policy.
 STALE_POLICIES = ("hold", "drop")
 #: The stale-neighbour policy where none is given (a network's, a scenario's).
@@ -87,7 +92,7 @@ class ReceivedStates:
         ages = t - self.sampling_time
         present = self.sampling_time > -np.inf
         if self.policy == "drop":
-            present &= ~(ages > self.timeout + _TIME_TOL)
+            present &= ~_stale(ages, self.timeout)
         return present, ages
 
 
@@ -146,9 +151,7 @@ class NeighbourTable:
         drop = self.policy == "drop"
         for sender, s in self._latest.items():
             age = t - s.sampling_time
-            if drop and age > self.timeout + _TIME_TOL:
+            if drop and _stale(age, self.timeout):
                 continue
-            # NeighbourState without NamedTuple's Python-level __new__ (0.14 against 0.23 us)
-            out[sender] = _new_tuple(NeighbourState, (s.sampling_time, _array(s.position_enu), _array(s.velocity_enu),
-                                                      age))
+            out[sender] = NeighbourState(s.sampling_time, np.array(s.position_enu), np.array(s.velocity_enu), age)
         return out

@@ -362,7 +362,6 @@ class CommsNetwork:
             self._in_links: dict[NodeId, list[_Link]] = {n: [lk for lk in self._links if lk.receiver == n]
                                                          for n in self.nodes}
             self._by_uav = {n.number: self._senders[n] for n in self.uavs}
-            self._tables_by_number = {n.number: self._tables[n] for n in self.uavs}
             self._by_leader = {n.number: self._senders[n] for n in self.leaders}
             self._addresses = frozenset(m.address for m in self._mav.values())
             by_address = {m.address: m.node.system_id for m in self._mav.values()}
@@ -605,12 +604,10 @@ class CommsNetwork:
         Keys are the senders (in-neighbour UAVs, and the UAV's leader when theta_i = 1); values
         ``(sampling_time s, position_enu m, velocity_enu m/s, age s)``, the stale policy applied.
         """
-        table = self._tables_by_number.get(uav) if type(uav) is int else None  # the master's case
+        node = _node(uav)
+        table = self._tables.get(node)
         if table is None:
-            node = _node(uav)
-            table = self._tables.get(node)
-            if table is None:
-                raise KeyError(f"{node.label} is not a UAV of this network")
+            raise KeyError(f"{node.label} is not a UAV of this network")
         return table.view(t)
 
     def received_states(self, pairs: Sequence[tuple[NodeLike, NodeLike]]) -> ReceivedStates:

@@ -54,16 +54,10 @@ class LeaderPlan:
     position: tuple[float, ...]
     velocity: tuple[float, ...]
 
-    def __post_init__(self) -> None:
-        # As arrays once (read-only: state() hands out the velocity itself), not per call.
-        for name, value in (("_p0", self.position), ("_v", self.velocity)):
-            array = np.array(value, dtype=float)
-            array.flags.writeable = False
-            object.__setattr__(self, name, array)
-
     def state(self, t: float) -> State:
-        """``(p_vl(t), v_vl)`` at simulation time ``t`` (s); the velocity array is read-only."""
-        return self._p0 + self._v * t, self._v
+        """``(p_vl(t), v_vl)`` at simulation time ``t`` (s)."""
+        v = np.asarray(self.velocity, dtype=float)
+        return np.asarray(self.position, dtype=float) + v * t, v
 
 
 class PlanError(KeyedError):
