@@ -38,7 +38,8 @@ import numpy as np
 from uavform.controller.graph import CommGraph
 from uavform.errors import KeyedError
 
-__all__ = ["COMPENSATIONS", "FormationLaw", "FormationLaws", "FormationPlan", "LeaderPlan", "PlanError"]
+__all__ = ["COMPENSATIONS", "FormationLaw", "FormationLaws", "FormationPlan", "LeaderPlan", "PlanError",
+           "RelativeMotion"]
 
 State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), the n formation axes
 
@@ -119,18 +120,39 @@ class FormationPlan:
         """``xi_vl(i) - xi_vl(j)`` at time ``t`` (s): relative position (m) and velocity (m/s),
         ENU, of UAV ``i``'s leader to UAV ``j``'s; ``i`` and ``j`` may be arrays of UAV numbers
         (then one row per pair)."""
+        return self.relative_motion(i, j)(t)
+
+    def relative_motion(self, i: int | np.ndarray, j: int | np.ndarray) -> RelativeMotion:
+        """:meth:`leader_relative` of the UAV pairs ``(i, j)`` as a function of time, the
+        leaders looked up once (for a law evaluated at every step)."""
         gi, gj = self._leader_of[np.asarray(i) - 1], self._leader_of[np.asarray(j) - 1]
         p0, v = self._leader_p0, self._leader_v
-        return (p0[gi] + v[gi] * t) - (p0[gj] + v[gj] * t), v[gi] - v[gj]
+        return RelativeMotion(p0[gi], v[gi], p0[gj], v[gj])
+
+
+@dataclass(frozen=True, eq=False)
+class RelativeMotion:
+    """``xi_vl(i) - xi_vl(j)`` of two constant-velocity leaders (or rows of pairs): ``p0_i``,
+    ``v_i``, ``p0_j``, ``v_j`` (m, m/s, ENU) at t = 0."""
+
+    p0_i: np.ndarray
+    v_i: np.ndarray
+    p0_j: np.ndarray
+    v_j: np.ndarray
+
+    def __call__(self, t: float) -> State:
+        """Relative position (m) and velocity (m/s) at time ``t`` (s)."""
+        return (self.p0_i + self.v_i * t) - (self.p0_j + self.v_j * t), self.v_i - self.v_j
 
 
 class FormationLaws:
     """Eq. 4 for the UAVs ``uavs`` (default: every UAV of ``graph``) at once, with gains ``Kr``,
     ``Kc`` (n x 2n) on ``graph`` with ``plan``: one evaluation per step for the whole formation.
 
-    What each UAV receives is laid out in *slots*, one per edge ``i <- j`` of a UAV i of
-    ``uavs`` (:attr:`slots`, by receiver in ``uavs`` order, then in the graph's edge order),
-    and one *leader row* per UAV (its virtual leader's state, used only where theta_i = 1).
+    What the UAVs receive is laid out in *terms*, one row each: first a *slot* per edge
+    ``i <- j`` of a UAV i of ``uavs`` (:attr:`slots`, by receiver in ``uavs`` order, then in
+    the graph's edge order), then a *leader row* per UAV with theta_i = 1 (:attr:`informed`,
+    in ``uavs`` order): its virtual leader's state.
 
     Order of operations, the same for every UAV whatever the size of the formation: the
     leader's term, then the in-neighbours' in edge order, each gain-vector product a stacked
@@ -152,52 +174,68 @@ class FormationLaws:
         edges = sorted((e for e in graph.edges if e.receiver in row_of), key=lambda e: row_of[e.receiver])
         self.slots: tuple[tuple[int, int], ...] = tuple((e.receiver, e.sender) for e in edges)
         """(receiver i, sender j) of each slot."""
+        self.informed: tuple[int, ...] = tuple(i for i in self.uavs if graph.theta[i - 1])
+        """The UAVs with theta_i = 1, one leader row each after the slots."""
         self.weights = np.array([e.weight for e in edges], dtype=float).reshape(-1, 1)
         """w_ij of each slot, (slots, 1)."""
-        self._row = np.array([row_of[i] for i, _ in self.slots], dtype=int)  # the receiver's row per slot
-        self._theta = np.array([bool(graph.theta[i - 1]) for i in self.uavs])
+        slots, terms = len(self.slots), len(self.slots) + len(self.informed)
+        # Per term: the receiver's row, the weight (w_ij; 1 for a leader row: exact) and what is
+        # taken off the received state ([h_j, 0] for a slot; 0 for a leader row: exact).
+        self._row = np.array([row_of[i] for i, _ in self.slots] + [row_of[i] for i in self.informed], dtype=int)
+        self._w = np.concatenate([self.weights, np.ones((len(self.informed), 1))])
         self._h = np.array([[*plan.offset(i), *np.zeros(n)] for i in self.uavs]).reshape(-1, 2 * n)  # [h_i, 0]
-        self._h_sender = np.array([[*plan.offset(j), *np.zeros(n)] for _, j in self.slots]).reshape(-1, 2 * n)
+        self._h_sent = np.zeros((terms, 2 * n))
+        self._h_sent[:slots] = np.array([[*plan.offset(j), *np.zeros(n)] for _, j in self.slots]).reshape(-1, 2 * n)
+        # Each UAV's terms in the order they are added (its leader row, then its slots in
+        # edge order), padded with the index of a zero row (adding +0.0 changes no partial sum:
+        # the sum starts at 0.0 + the first term, which is never -0.0).
+        order = [[*(slots + k for k, j in enumerate(self.informed) if j == i),
+                  *(k for k, (r, _) in enumerate(self.slots) if r == i)] for i in self.uavs]
+        width = max((len(o) for o in order), default=0)
+        self._order = np.array([o + [terms] * (width - len(o)) for o in order], dtype=int).reshape(len(order), width)
+        self._terms = np.zeros((terms + 1, n))  # the weighted products, then the zero row
         # Slots between groups also remove the leaders' relative motion (module docstring).
         group = plan.groups
         self._across = np.array([k for k, (i, j) in enumerate(self.slots) if group[i - 1] != group[j - 1]], dtype=int)
-        self._across_pairs = (np.array([self.slots[k][0] for k in self._across], dtype=int),
-                              np.array([self.slots[k][1] for k in self._across], dtype=int))
+        self._across_motion = plan.relative_motion(np.array([self.slots[k][0] for k in self._across], dtype=int),
+                                                   np.array([self.slots[k][1] for k in self._across], dtype=int))
 
     def commands(self, t: float, own: np.ndarray, received: np.ndarray, present: np.ndarray,
-                 leader: np.ndarray, leader_present: np.ndarray, ages: np.ndarray | None = None,
-                 leader_ages: np.ndarray | None = None) -> np.ndarray:
+                 ages: np.ndarray | None = None) -> np.ndarray:
         """``u_i`` (m/s^2, n axes) of every UAV of :attr:`uavs` at time ``t`` (s): rows (UAVs, n).
 
         ``own`` (UAVs, 2n): each UAV's ``[p, v]`` (m, m/s, the n formation axes, ENU);
-        ``received`` (slots, 2n): the sender's state as received in each slot, used where
-        ``present`` (slots,) is True (a missing neighbour contributes nothing); ``leader``
-        (UAVs, 2n): each UAV's received leader state, used where ``leader_present`` and
-        theta_i = 1. ``ages`` (slots,) and ``leader_ages`` (UAVs,) (s): how old the received
-        states are; used only with ``compensation = "predict"`` (None: 0).
+        ``received`` (terms, 2n): per term (the slots, then the leader rows of
+        :attr:`informed`) the state received there (a neighbour's, or the UAV's leader's), used
+        where ``present`` (terms,) is True (a missing one contributes nothing). ``ages``
+        (terms,) (s): how old the received states are; used only with ``compensation =
+        "predict"`` (None: 0).
         """
-        n = self.n
         if self.compensation == "predict":  # p(t) ~ p(t - age) + v(t - age) age
-            received = _extrapolated(received, ages, present, n)
-            leader = _extrapolated(leader, leader_ages, leader_present, n)
+            received = _extrapolated(received, ages, present, self.n)
         e = own - self._h  # xi_i - h_i
-        u = np.zeros((len(self.uavs), n))
-        informed = np.flatnonzero(self._theta & leader_present)
-        if informed.size:  # theta_i Kr xi~_i
-            u[informed] += _products(self.Kr, e[informed] - leader[informed])
-        rel = received - self._h_sender  # xi_j - h_j, then + xi_vl(i) - xi_vl(j) between groups
+        rel = received - self._h_sent  # xi_j - h_j (a leader row: xi_vl(i)), then + xi_vl(i) - xi_vl(j) between groups
         if self._across.size:
-            rel[self._across] = rel[self._across] + np.hstack(self.plan.leader_relative(*self._across_pairs, t))
-        used = np.flatnonzero(present)
-        if used.size:  # sum_j w_ij Kc (xi~_i - xi~_j), in slot order
-            terms = self.weights[used] * _products(self.Kc, e[self._row[used]] - rel[used])
-            np.add.at(u, self._row[used], terms)
+            rel[self._across] = rel[self._across] + np.hstack(self._across_motion(t))
+        # Kr xi~_i (leader rows) and w_ij Kc (xi~_i - xi~_j) (slots), then each UAV's sum in order.
+        terms = self._terms
+        d = e[self._row] - rel
+        slots = len(self.slots)
+        terms[:slots], terms[slots:-1] = _products(self.Kc, d[:slots]), _products(self.Kr, d[slots:])
+        np.multiply(self._w, terms[:-1], out=terms[:-1])
+        np.copyto(terms[:-1], 0.0, where=~present[:, None])
+        added = terms[self._order]  # (UAVs, terms per UAV, n)
+        u = added[:, 0] + 0.0 if added.shape[1] else np.zeros((len(self.uavs), self.n))
+        for k in range(1, added.shape[1]):
+            u += added[:, k]
         return u
 
 
 def _products(K: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """``K d`` for every row ``d`` of ``d`` (rows, 2n) -> (rows, n): a stacked matmul, which
-    gives each row the bits of ``K @ d_row``."""
+    """``K d`` for every row ``d`` of ``d`` (rows, 2n) -> (rows, n): a stacked matmul over ``K``
+    itself (broadcast, so in its own memory layout: synthesized gains are Fortran-ordered,
+    and a copy in another layout takes another BLAS path, with other bits), which gives each
+    row the bits of ``K @ d_row``."""
     return np.matmul(K[None], d[:, :, None])[:, :, 0]
 
 
@@ -238,12 +276,13 @@ class FormationLaw:
             return np.concatenate([np.asarray(state[0], float)[:n], np.asarray(state[1], float)[:n]])
 
         senders = list(self.weights)
-        received = np.zeros((len(senders), 2 * n))
-        present = np.zeros(len(senders), dtype=bool)
+        received = np.zeros((len(senders) + self.theta, 2 * n))  # the slots, then the leader row if theta_i = 1
+        present = np.zeros(len(received), dtype=bool)
+        term_ages = np.zeros(len(received))
         for k, j in enumerate(senders):
             if j in neighbours:
                 received[k], present[k] = row(neighbours[j]), True
-        leader_row = np.zeros((1, 2 * n)) if leader is None else row(leader)[None, :]
-        slot_ages = np.array([(ages or {}).get(j, 0.0) for j in senders], dtype=float)
-        return self._laws.commands(t, row(own)[None, :], received, present, leader_row, np.array([leader is not None]),
-                                   ages=slot_ages, leader_ages=np.array([leader_age], dtype=float))[0]
+            term_ages[k] = (ages or {}).get(j, 0.0)
+        if self.theta and leader is not None:
+            received[-1], present[-1], term_ages[-1] = row(leader), True, leader_age
+        return self._laws.commands(t, row(own)[None, :], received, present, ages=term_ages)[0]

@@ -178,9 +178,8 @@ def fly(
                 t2, t2g = now(), t2
                 clock["ground"] += t2 - t2g
             # 3. controllers: only what was received
-            states, present, ages, leader, leader_present, leader_ages = received(t)
-            inputs[:] = laws.commands(t, outputs[:, own_columns], states, present, leader, leader_present,
-                                      ages=ages, leader_ages=leader_ages)
+            states, present, ages = received(t)
+            inputs[:] = laws.commands(t, outputs[:, own_columns], states, present, ages)
             t3 = now()
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
             error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)
@@ -227,30 +226,30 @@ def fly(
 
 
 class _Received:
-    """What the laws may use at a step, from the arrays the network keeps as it accepts states
-    (:meth:`uavform.comms.network.CommsNetwork.received_states`): one row per slot of the laws
-    (edge i <- j), then one per UAV that has a leader link."""
+    """What the laws may use at a step, per term of the laws (their slots i <- j, then the leader
+    rows of the UAVs with theta_i = 1), from the arrays the network keeps as it accepts states
+    (:meth:`uavform.comms.network.CommsNetwork.received_states`)."""
 
     def __init__(self, network: CommsNetwork, laws: FormationLaws, columns: Sequence[int]) -> None:
-        leader_of = {i: next((s for s in network.senders_of(i) if s.kind == "leader"), None) for i in laws.uavs}
-        self.informed = [row for row, i in enumerate(laws.uavs) if leader_of[i] is not None]
-        self.store = network.received_states([*laws.slots, *((laws.uavs[row], leader_of[laws.uavs[row]])
-                                                             for row in self.informed)])
-        self.slots, self.columns = len(laws.slots), list(columns)
-        rows = len(laws.uavs)
-        self.leader = np.zeros((rows, len(self.columns)))
-        self.leader_present, self.leader_ages = np.zeros(rows, dtype=bool), np.zeros(rows)
+        leader_of = {i: next((s for s in network.senders_of(i) if s.kind == "leader"), None) for i in laws.informed}
+        terms = [*laws.slots, *((i, leader_of[i]) for i in laws.informed)]
+        linked = [k for k, (_, sender) in enumerate(terms) if sender is not None]  # a leader may be left out
+        self.store = network.received_states([terms[k] for k in linked])
+        self.columns = None if list(columns) == list(range(6)) else list(columns)
+        self.linked = None if len(linked) == len(terms) else np.array(linked, dtype=int)
+        self.states = np.zeros((len(terms), len(columns)))
+        self.present, self.ages = np.zeros(len(terms), dtype=bool), np.zeros(len(terms))
 
-    def __call__(self, t: float) -> tuple[np.ndarray, ...]:
-        """At sim time ``t`` (s): the slots' states ``[p, v]`` (the laws' n axes), whether each
-        may be used, their ages (s), and the same per UAV for its leader
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """At sim time ``t`` (s), per term: the state ``[p, v]`` received there (the laws' n
+        axes), whether it may be used, and its age (s)
         (:meth:`uavform.controller.law.FormationLaws.commands`' arguments)."""
         present, ages = self.store.usable(t)
-        states = self.store.states[:, self.columns]
-        k, informed = self.slots, self.informed
-        self.leader[informed], self.leader_present[informed], self.leader_ages[informed] = (
-            states[k:], present[k:], ages[k:])
-        return states[:k], present[:k], ages[:k], self.leader, self.leader_present, self.leader_ages
+        states = self.store.states if self.columns is None else self.store.states[:, self.columns]
+        if self.linked is None:
+            return states, present, ages
+        self.states[self.linked], self.present[self.linked], self.ages[self.linked] = states, present, ages
+        return self.states, self.present, self.ages
 
 
 def _as_3d(state: tuple[np.ndarray, np.ndarray], altitude: float) -> tuple[np.ndarray, np.ndarray]:

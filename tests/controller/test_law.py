@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
 from uavform.controller.law import FormationLaw, FormationLaws, FormationPlan, LeaderPlan, _products
 
@@ -128,33 +129,94 @@ def test_stacked_products_have_the_bits_of_single_products() -> None:
     computes), else a UAV's command would depend on the size of the formation."""
     rng = np.random.default_rng(5)
     for n in (2, 3):
-        K, d = rng.normal(size=(n, 2 * n)), rng.normal(size=(500, 2 * n)) * 10.0 ** rng.integers(-8, 4, size=(500, 1))
-        single = np.array([K @ row for row in d])
-        assert np.array_equal(_products(K, d), single)
-        assert np.array_equal(_products(K, d[:1]), single[:1])
+        for K in (rng.normal(size=(n, 2 * n)), np.asfortranarray(rng.normal(size=(n, 2 * n)))):  # synthesized: F order
+            d = rng.normal(size=(500, 2 * n)) * 10.0 ** rng.integers(-8, 4, size=(500, 1))
+            single = np.array([K @ row for row in d])
+            assert np.array_equal(_products(K, d), single)
+            assert np.array_equal(_products(K, d[:1]), single[:1])
+
+
+def _eq4_in_order(laws: FormationLaws, plan: FormationPlan, row: int, t: float, own: np.ndarray,
+                  received: np.ndarray, present: np.ndarray, ages: np.ndarray, predict: bool) -> np.ndarray:
+    """Eq. 4 for UAV ``laws.uavs[row]`` written out term by term in the documented order (0,
+    then its leader's term, then its neighbours' in edge order), each product ``K @ d``."""
+    i, n = laws.uavs[row], laws.n
+    h = np.concatenate([plan.offset(i), np.zeros(n)])
+    e = own[row] - h
+    u = np.zeros(n)
+
+    def state(k: int) -> np.ndarray:
+        x = received[k].copy()
+        if predict:
+            x[:n] = received[k, :n] + received[k, n:] * ages[k]
+        return x
+
+    if i in laws.informed:
+        k = len(laws.slots) + laws.informed.index(i)
+        if present[k]:
+            u = u + laws.Kr @ (e - state(k))
+    for k, (receiver, j) in enumerate(laws.slots):
+        if receiver != i or not present[k]:
+            continue
+        rel = state(k) - np.concatenate([plan.offset(j), np.zeros(n)])
+        if plan.groups[i - 1] != plan.groups[j - 1]:
+            rel = rel + np.hstack(plan.leader_relative(i, j, t))
+        u = u + laws.weights[k, 0] * (laws.Kc @ (e - rel))
+    return u
+
+
+#: Every UAV hears 3 to 5 others, weights not 1: sums of up to 6 terms, whose order shows in their bits.
+DENSE = CommGraph(6, [Edge(i, j, 0.5 + 0.25 * ((i * j) % 5)) for i in range(1, 7) for j in range(1, 7)
+                      if i != j and (i + j) % 4 != 1], [1, 0, 1, 0, 0, 1])
+
+
+#: PLAN in 3-D: the same offsets at zero height, the leaders climbing.
+PLAN3 = FormationPlan(offsets=tuple((*h, 0.0) for h in PLAN.offsets), groups=PLAN.groups,
+                      leaders=(LeaderPlan((0.0, 0.0, 10.0), (1.0, 0.2, 0.1)), LeaderPlan((7.0, -1.0, 12.0), (1.0, 0.2, -0.1))),
+                      dimension=3)
+
+
+def _gains(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The paper's gains (n = 2), or n x 2n gains of the same size; Fortran-ordered, as synthesized gains are."""
+    if n == 2:
+        return np.asfortranarray(PAPER_KR), np.asfortranarray(PAPER_KC)
+    rng = np.random.default_rng(3)
+    return np.asfortranarray(rng.normal(size=(3, 6))), np.asfortranarray(rng.normal(size=(3, 6)))
 
 
 @pytest.mark.parametrize("compensation", ["none", "predict"])
-def test_the_formation_law_is_every_uav_law_at_once(paper_graph, compensation) -> None:
-    """FormationLaws (all UAVs, one evaluation) gives every UAV's FormationLaw command bit for
-    bit, with neighbours and the leader missing at random and random ages."""
+@pytest.mark.parametrize("dense", [False, True], ids=["paper graph", "dense graph"])
+@pytest.mark.parametrize("n", [2, 3])
+def test_the_formation_law_is_every_uav_law_at_once(paper_graph, compensation, dense, n) -> None:
+    """FormationLaws (all UAVs, one evaluation) gives bit for bit Eq. 4 written out per UAV
+    and every UAV's FormationLaw command, with neighbours and the leader missing at random,
+    random ages, exact zeros and NaNs."""
     rng = np.random.default_rng(17)
-    laws = FormationLaws(paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation)
-    single = {i: FormationLaw(i, paper_graph, PAPER_KR, PAPER_KC, PLAN, compensation) for i in range(1, 7)}
+    graph, plan, (Kr, Kc) = DENSE if dense else paper_graph, PLAN if n == 2 else PLAN3, _gains(n)
+    laws = FormationLaws(graph, Kr, Kc, plan, compensation)
+    single = {i: FormationLaw(i, graph, Kr, Kc, plan, compensation) for i in range(1, 7)}
     assert laws.slots == tuple((i, j) for i in range(1, 7) for j in single[i].weights)
-    for trial in range(20):
+    assert laws.informed == tuple(i for i in range(1, 7) if graph.theta[i - 1])
+    terms = len(laws.slots) + len(laws.informed)
+    for trial in range(40):
         t = float(rng.uniform(0.0, 30.0))
-        own = rng.normal(size=(6, 4)) * 3
-        received, ages = rng.normal(size=(len(laws.slots), 4)) * 3, rng.uniform(0.0, 0.3, len(laws.slots))
-        present = rng.random(len(laws.slots)) < 0.7
-        leader, leader_ages = rng.normal(size=(6, 4)) * 3, rng.uniform(0.0, 0.3, 6)
-        leader_present = rng.random(6) < 0.7
-        u = laws.commands(t, own, received, present, leader, leader_present, ages=ages, leader_ages=leader_ages)
+        own = rng.normal(size=(6, 2 * n)) * 3
+        received, ages = rng.normal(size=(terms, 2 * n)) * 3, rng.uniform(0.0, 0.3, terms)
+        present = rng.random(terms) < 0.7
+        if trial % 5 == 0:  # exact zeros: a UAV in its planned place, states equal to the plan
+            own[:] = np.array([[*plan.offset(i), *np.zeros(n)] for i in range(1, 7)])
+            received[:] = -0.0
+        if trial % 7 == 0:
+            received[int(rng.integers(terms)), 0] = np.nan
+        u = laws.commands(t, own, received, present, ages)
         for row, i in enumerate(laws.uavs):
+            expected = _eq4_in_order(laws, plan, row, t, own, received, present, ages, compensation == "predict")
+            assert u[row].tobytes() == expected.tobytes(), (trial, i)
             slots = [k for k, (r, _) in enumerate(laws.slots) if r == i]
-            neighbours = {laws.slots[k][1]: (received[k, :2], received[k, 2:]) for k in slots if present[k]}
-            expected = single[i].command(t, (own[row, :2], own[row, 2:]), neighbours,
-                                         (leader[row, :2], leader[row, 2:]) if leader_present[row] else None,
-                                         ages={laws.slots[k][1]: ages[k] for k in slots},
-                                         leader_age=float(leader_ages[row]))
-            assert np.array_equal(u[row], expected), (trial, i)
+            neighbours = {laws.slots[k][1]: (received[k, :n], received[k, n:]) for k in slots if present[k]}
+            lk = len(laws.slots) + laws.informed.index(i) if i in laws.informed else None
+            leader = (received[lk, :n], received[lk, n:]) if lk is not None and present[lk] else None
+            alone = single[i].command(t, (own[row, :n], own[row, n:]), neighbours, leader,
+                                      ages={laws.slots[k][1]: ages[k] for k in slots},
+                                      leader_age=float(ages[lk]) if lk is not None else 0.0)
+            assert alone.tobytes() == u[row].tobytes(), (trial, i)

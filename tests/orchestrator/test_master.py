@@ -7,11 +7,14 @@ import signal
 import numpy as np
 import pytest
 
+from uavform.comms.emulation import LinkImpairment
+from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
-from uavform.controller.law import FormationPlan, LeaderPlan
+from uavform.controller.graph import CommGraph
+from uavform.controller.law import FormationLaws, FormationPlan, LeaderPlan
 from uavform.controller.synthesis import synthesize
 from uavform.orchestrator.columns import LOG_COLUMNS
-from uavform.orchestrator.master import LOG_BLOCK_STEPS, fly
+from uavform.orchestrator.master import LOG_BLOCK_STEPS, _Received, fly
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.signals import handle_termination
 from uavform.plant.fmu_build import build_fmu
@@ -151,3 +154,34 @@ def test_an_interrupt_during_a_hand_over_waits_for_the_whole_block(setup, steps:
     assert flight.steps_logged == logged and sum(len(b) for b in blocks) == logged * graph.N
     times = np.concatenate(blocks)[:, 0]
     assert np.allclose(times[::graph.N], np.arange(logged) * r.step)
+
+
+def test_the_laws_terms_are_what_the_real_links_delivered() -> None:
+    """What the master gives the laws per term (slots, then leader rows) is each receiver's view
+    over real lossy links, every step; a leader-informed UAV whose leader the network leaves out
+    has a leader row that is never usable."""
+    graph = CommGraph(4, [(2, 1), (3, 1), (4, 2), (1, 2), (3, 4)], [1, 1, 0, 0])
+    plan = FormationPlan(((0, 0), (1, 0), (0, 1), (1, 1)), (1, 1, 1, 1), (LeaderPlan((0.0, 0.0), (1.0, 0.0)),), 2)
+    laws = FormationLaws(graph, np.ones((2, 4)), np.ones((2, 4)), plan)
+    lossy = LinkImpairment(delay=0.02, jitter=0.01, loss=0.3)
+    with CommsNetwork(graph, {1: 1}, seed=2, impairment=lossy) as net:  # UAV 2 (theta = 1) gets no leader
+        received = _Received(net, laws, [0, 1, 3, 4])
+        terms = [*laws.slots, *((i, None) for i in laws.informed)]
+        seen = 0
+        for k in range(60):
+            t = k * 0.01
+            for i in range(1, 5):
+                net.publish_uav_state(t, i, (i + t, 2.0 * i, 10.0), (1.0, -0.5 * i, 0.0))
+            net.publish_leader_state(t, 1, (t, 0.0, 10.0), (1.0, 0.0, 0.0))
+            net.deliver(t)
+            states, present, ages = received(t)
+            for row, (i, j) in enumerate(terms):
+                view = net.view(i, t)
+                sender = NodeId.uav(j) if j is not None else NodeId.leader(1)
+                assert present[row] == (sender in view and not (i == 2 and j is None)), (t, i, j)
+                if present[row]:
+                    seen += 1
+                    state = view[sender]
+                    assert ages[row] == state.age
+                    assert np.array_equal(states[row], [*state.position_enu[:2], *state.velocity_enu[:2]])
+    assert laws.informed == (1, 2) and seen > 100
