@@ -277,11 +277,16 @@ def main() -> None:
               f"{loop / bare:>9.2f}  {wall / bare:>9.2f}  {loop / bare_fmpy:>9.2f}  {cells}  "
               f"{other:>7.2f}  {1e3 * wall / (n * sim):>12.2f}  {status}")
     print("(results = the log sink: streaming summary and trajectories.csv text, part of logging; loop = wall - results)")
-    for n, (_, timers, _, bare, _) in results.items():
+    for n, (wall, timers, _, bare, _) in results.items():
         print(f"N = {n}: {timers['datagrams']:.0f} datagrams; links {timers['links']:.2f} s against a floor of "
               f"{timers['links floor']:.2f} s ({1e6 * timers['links floor'] / timers['datagrams']:.1f} us each: sign, "
               f"sendto, recv, verify, nothing else); a loop of bare stepping plus that floor would be "
               f"{(bare + timers['links floor']) / bare:.2f} x bare")
+        # What target 1 needs besides the links: the loop with the links at that floor.
+        rest = wall - timers.get("results", 0.0) - timers["links"]
+        print(f"        the loop with the links at that floor would be {(rest + timers['links floor']) / bare:.2f} x bare "
+              f"(plant {timers['plant'] / bare:.2f}, controllers {timers['controllers'] / bare:.2f}, logging "
+              f"{(timers['logging'] - timers.get('results', 0.0)) / bare:.2f}, ground {timers['ground'] / bare:.2f} x bare)")
     print()
     for n, (wall, timers, _, bare, bare_fmpy) in results.items():
         ratio = (wall - timers.get("results", 0.0)) / bare
