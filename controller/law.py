@@ -60,6 +60,11 @@ class LeaderPlan:
         v = np.asarray(self.velocity, dtype=float)
         return np.asarray(self.position, dtype=float) + v * t, v
 
+    def positions(self, times: np.ndarray) -> np.ndarray:
+        """``p_vl(t)`` (m) at each of ``times`` (s), one row each: the rows of :meth:`state`."""
+        v = np.asarray(self.velocity, dtype=float)
+        return np.asarray(self.position, dtype=float) + v * np.asarray(times, dtype=float)[:, None]
+
 
 class PlanError(KeyedError):
     """A formation plan whose parts do not fit together (keyed: ``dimension``, ``groups[i]``,

@@ -374,14 +374,14 @@ def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, ste
     writer = CsvStreamWriter(path, LEADER_COLUMNS, ("leader",))
     try:
         for number, leader in enumerate(plan.leaders, start=1):
+            velocity = [*leader.velocity, 0.0][:3]  # n = 2: no vertical speed
             for first in range(0, steps, 10_000 * every):
-                rows = []
-                for k in range(first, min(first + 10_000 * every, steps), every):
-                    t = k * step
-                    p, v = leader.state(t)
-                    if n == 2:
-                        p, v = (*p, altitude), (*v, 0.0)
-                    rows.append((t, number, *p, *v))
+                times = np.arange(first, min(first + 10_000 * every, steps), every) * step
+                rows = np.empty((len(times), len(LEADER_COLUMNS)))
+                rows[:, 0], rows[:, 1] = times, number
+                rows[:, 2:2 + n] = leader.positions(times)
+                rows[:, 2 + n:5] = altitude  # n = 2: at the altitude reference
+                rows[:, 5:8] = velocity
                 writer(rows)
     except BaseException:
         writer.discard()

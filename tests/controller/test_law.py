@@ -220,3 +220,12 @@ def test_the_formation_law_is_every_uav_law_at_once(paper_graph, compensation, d
                                       ages={laws.slots[k][1]: ages[k] for k in slots},
                                       leader_age=float(ages[lk]) if lk is not None else 0.0)
             assert alone.tobytes() == u[row].tobytes(), (trial, i)
+
+
+def test_leader_positions_are_its_states_bit_for_bit() -> None:
+    """leaders.csv is written from LeaderPlan.positions: each row must be state(t)'s position."""
+    times = np.arange(0, 12_001, 7) * 0.01
+    for leader in (*PLAN.leaders, *PLAN3.leaders):
+        rows = leader.positions(times)
+        assert rows.shape == (len(times), len(leader.position))
+        assert rows.tobytes() == np.array([leader.state(t)[0] for t in times.tolist()]).tobytes()
