@@ -42,6 +42,8 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     import numpy as np
 
+    from uavform.orchestrator.scenario import Scenario
+
 # Every subcommand imports what it needs when it runs (numpy, pandas, scipy, casadi, matplotlib,
 # dask...): `uavform --help` and the start of every command stay light (tests/orchestrator/test_cli_imports.py).
 __all__ = ["main"]
@@ -284,12 +286,10 @@ def _synthesize(args: argparse.Namespace) -> int:
     from uavform.controller.certificate import analyse_gains
     from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, synthesize
-    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
 
-    try:
-        scenario = load_scenario(resolve_scenario(args.scenario))
-    except ScenarioError as exc:
-        return _fail(str(exc), EXIT_USAGE)
+    scenario = _scenario(args)
+    if isinstance(scenario, str):
+        return _fail(scenario, EXIT_USAGE)
     graph = scenario.graph
     spec = scenario.synthesis
     n = scenario.formation.dimension
@@ -363,21 +363,30 @@ def _overrides(items: Sequence[str]) -> dict[str, str] | str:
     return overrides
 
 
+def _scenario(args: argparse.Namespace) -> Scenario | str:
+    """The scenario ``args.scenario`` names, with its ``--set`` overrides if the command has
+    them, or the one-line error (bad override, unreadable or invalid scenario)."""
+    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
+
+    overrides = _overrides(getattr(args, "overrides", None) or ())
+    if isinstance(overrides, str):
+        return overrides
+    try:
+        return load_scenario(resolve_scenario(args.scenario), overrides)
+    except ScenarioError as exc:
+        return str(exc)
+
+
 def _run(args: argparse.Namespace) -> int:
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
     from uavform.orchestrator import signals
     from uavform.orchestrator.results import RunDirectoryError
     from uavform.orchestrator.run import run_scenario
-    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
     from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
-    overrides = _overrides(args.overrides)
-    if isinstance(overrides, str):
-        return _fail(overrides, EXIT_USAGE)
-    try:
-        scenario = load_scenario(resolve_scenario(args.scenario), overrides)
-    except ScenarioError as exc:
-        return _fail(str(exc), EXIT_USAGE)
+    scenario = _scenario(args)
+    if isinstance(scenario, str):
+        return _fail(scenario, EXIT_USAGE)
     out_root = Path(args.out) if args.out else Path("results")
     mavlink_out = None
     if args.mavlink_out:
@@ -706,20 +715,15 @@ def _margin(args: argparse.Namespace) -> int:
         check_amplitude,
         margin_report,
     )
-    from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
     from uavform.plant.fmu_build import FmuBuildError
 
     try:
         amplitude = check_amplitude(MEASUREMENT_AMPLITUDE if args.amplitude is None else args.amplitude)
     except ValueError as exc:
         return _fail(f"--amplitude: {exc}", EXIT_USAGE)
-    overrides = _overrides(args.overrides)
-    if isinstance(overrides, str):
-        return _fail(overrides, EXIT_USAGE)
-    try:
-        scenario = load_scenario(resolve_scenario(args.scenario), overrides)
-    except ScenarioError as exc:
-        return _fail(str(exc), EXIT_USAGE)
+    scenario = _scenario(args)
+    if isinstance(scenario, str):
+        return _fail(scenario, EXIT_USAGE)
     plants = PLANT_RESPONSES if args.plant == "both" else (args.plant,)
     try:
         report = margin_report(scenario, plants, amplitude)

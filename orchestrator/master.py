@@ -145,6 +145,7 @@ def fly(
     leader_numbers = range(1, len(plan.leaders) + 1)
     leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
     offsets = np.array([[*plan.offset(i), 0.0][:3] for i in uav_ids])  # (UAVs, 3), m
+    planned_v = leader_v[leader_index]  # (UAVs, 3), m/s: each UAV's leader's, constant
     # This step's plant outputs (UAVs, PLANT_OUTPUTS; ENU, SI) and commands (UAVs, n; m/s^2),
     # read and set through calls bound once to their rows.
     outputs = np.zeros((len(uav_ids), len(PLANT_OUTPUTS)))
@@ -183,7 +184,7 @@ def fly(
             t3 = now()
             # ground truth, logging only: every UAV's planned position (m) and velocity (m/s)
             error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)
-            error_v = outputs[:, 3:6] - leader_v[leader_index]
+            error_v = outputs[:, 3:6] - planned_v
             status = _check(t, uav_ids, outputs, error_p, max_distance, n)
             log_block.add(t, outputs, inputs, error_p, error_v)
             t4 = now()
