@@ -12,12 +12,12 @@ warm after the first run: a cold first run shows as a larger maximum). Each run'
 from its ``run.json``: ``flight_wall_seconds`` and ``timings_seconds`` (docs/results.md), and
 its total wall time is taken around the subprocess. Separately, ``--repeat`` times,
 ``python -c "import uavform.orchestrator.cli"`` (the console script's own import) and
-``python -c "import uavform.orchestrator.run"`` (what ``uavform run`` imports before
+``python -c "import uavform.orchestrator.runs.run"`` (what ``uavform run`` imports before
 flying) are timed as subprocesses: interpreter start-up plus imports.
 
 The table gives the median (and max) of every part, s:
 
-* ``start-up + imports``: the ``import uavform.orchestrator.run`` subprocess (interpreter
+* ``start-up + imports``: the ``import uavform.orchestrator.runs.run`` subprocess (interpreter
   start-up included);
 * each phase of ``timings_seconds`` (synthesis, fmu = FMU cache check, network set-up and
   tear-down, records, metadata, each file written, figures, and ``results_streamed``: the
@@ -42,7 +42,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from uavform.orchestrator.run import STREAMED_PHASE
+from uavform.orchestrator.runs.run import STREAMED_PHASE
 
 #: The phases of ``timings_seconds`` in the order ``run_scenario`` runs them.
 PHASES = ("synthesis", "fmu", "network", "records", "metadata", "trajectories.csv", "run.json", "leaders.csv",
@@ -108,7 +108,7 @@ def main() -> int:
           f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}; scenario {args.scenario}, "
           f"{args.repeat} repeats")
 
-    imports = {m: [] for m in ("uavform.orchestrator.cli", "uavform.orchestrator.run")}
+    imports = {m: [] for m in ("uavform.orchestrator.cli", "uavform.orchestrator.runs.run")}
     runs: dict[str, list[dict[str, float]]] = {"no-figures": [], "figures": []}
     for _ in range(args.repeat):
         for module, times in imports.items():
@@ -116,7 +116,7 @@ def main() -> int:
         for case in runs:
             runs[case].append(_one_run(args.scenario, args.overrides, figures=case == "figures"))
 
-    startup = imports["uavform.orchestrator.run"]
+    startup = imports["uavform.orchestrator.runs.run"]
     print(f"\nimport uavform.orchestrator.cli (start-up included): median {statistics.median(imports['uavform.orchestrator.cli']):.3f} s")
     verdicts = []
     for case, parts_list in runs.items():

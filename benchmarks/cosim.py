@@ -1,4 +1,4 @@
-"""Wall time and real-time factor of the full co-simulation loop (`uavform.orchestrator.master.fly`).
+"""Wall time and real-time factor of the full co-simulation loop (`uavform.orchestrator.cosim.master.fly`).
 
     python benchmarks/cosim.py [--sizes 6 24 96] [--duration 60] [--repeat 1]
 
@@ -48,10 +48,12 @@ from uavform.comms.tlog import TlogWriter
 from uavform.controller.graph import formation_graph
 from uavform.controller.law import FormationPlan, LeaderPlan
 from uavform.controller.synthesis import synthesize
-from uavform.orchestrator.columns import COMMANDS, PLANT_OUTPUTS
-from uavform.orchestrator.master import fly
-from uavform.orchestrator.results import Criterion, Limits, StreamingSummary, TrajectoryWriter
-from uavform.orchestrator.run import flight_gains
+from uavform.orchestrator.cosim.columns import COMMANDS, PLANT_OUTPUTS
+from uavform.orchestrator.cosim.master import fly
+from uavform.orchestrator.runs.verdict import Criterion
+from uavform.orchestrator.runs.statistics import Limits, StreamingSummary
+from uavform.orchestrator.runs.csv_files import TrajectoryWriter
+from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.scenario import load_scenario
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance

@@ -20,8 +20,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from uavform.orchestrator.sweep import plan_sweep, run_sweep
-from uavform.orchestrator.sweep_spec import sweep_spec
+from uavform.orchestrator.sweeps.plan import plan_sweep
+from uavform.orchestrator.sweeps.engine import run_sweep
+from uavform.orchestrator.sweeps.spec import sweep_spec
 
 
 def one(out: Path, runs: int, duration: float, workers: int, dask: str | None) -> dict[str, float]:

@@ -154,7 +154,7 @@ def attitude_ned_frd(roll: float, pitch: float, yaw: float, p: float, q: float, 
 
 class PacketSink(Protocol):
     """Where the stream's packets go: a .tlog (:class:`uavform.comms.tlog.TlogWriter`) or a
-    live UDP destination (:class:`uavform.orchestrator.live.MavlinkMirror`)."""
+    live UDP destination (:class:`uavform.orchestrator.cosim.live.MavlinkMirror`)."""
 
     def write(self, t: float, packet: bytes) -> None:
         """Take one packet sent at simulation time ``t`` (s)."""

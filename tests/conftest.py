@@ -64,7 +64,7 @@ def short_run(tmp_path_factory):
     import fcntl
     import pickle
 
-    from uavform.orchestrator.run import run_scenario
+    from uavform.orchestrator.runs.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
     root = tmp_path_factory.getbasetemp()

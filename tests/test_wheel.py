@@ -75,7 +75,9 @@ def test_wheel_contents(wheel) -> None:
                      "uavform/scenarios/paper3d.toml", "uavform/plant/fmu_build.py",
                      "uavform/plant/c/fmi2_cosimulation.c", "uavform/plant/c/model_interface.h",
                      "uavform/controller/backends/clarabel_sdp.py", "uavform/comms/network.py",
-                     "uavform/orchestrator/cli.py", "uavform/orchestrator/scenario/schema.py",
+                     "uavform/orchestrator/cli/__init__.py", "uavform/orchestrator/scenario/schema.py",
+                     "uavform/orchestrator/cosim/master.py", "uavform/orchestrator/runs/run.py",
+                     "uavform/orchestrator/sweeps/engine.py", "uavform/orchestrator/analysis/plots.py",
                      "uavform/orchestrator/scenario/__main__.py"):
         assert required in names, required
     # One import name: no generic top-level package of the repository's folder names.

@@ -19,8 +19,8 @@ from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.margin import PlantResponse, axis_loops, delay_margin
 from uavform.controller.margin_pade import closed_loop, pade_margin
 from uavform.controller.model import DesignWeights
-from uavform.orchestrator.margin_report import margin_report
-from uavform.orchestrator.run import flight_gains
+from uavform.orchestrator.analysis.margin_report import margin_report
+from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.scenario import load_scenario
 
 GAINS = {"synthesized": "synthesize", "published": "paper"}

@@ -4,7 +4,7 @@
 
 Every point is a full `uavform run` of the paper's scenario (uavform/scenarios/paper.toml: FMUs,
 signed MAVLink over local UDP, 60 s) with `--set` overrides, through the same
-`uavform.orchestrator.run.run_scenario`. Prints the Markdown tables; the run directories go to a
+`uavform.orchestrator.runs.run.run_scenario`. Prints the Markdown tables; the run directories go to a
 temporary directory (or --out).
 
 * starts: seeds 0-19, synthesized and published gains, initial spread 1 m (the default);
@@ -27,7 +27,8 @@ import numpy as np
 import pandas as pd
 
 from uavform.controller.delay import steady_delay_lag
-from uavform.orchestrator.run import flight_gains, run_scenario
+from uavform.orchestrator.cosim.gains import flight_gains
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 

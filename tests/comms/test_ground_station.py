@@ -36,7 +36,7 @@ from uavform.comms.ground_station import (
 )
 from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
 from uavform.comms.tlog import TlogWriter
-from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 MAVLOGDUMP = Path(sysconfig.get_path("scripts")) / "mavlogdump.py"
@@ -445,7 +445,7 @@ def test_the_live_mirror_sends_exactly_the_gcs_tlog(tmp_path: Path) -> None:
 def test_the_scenario_origin_places_the_formation(tmp_path: Path) -> None:
     """`origin = {lat, lon, alt}` in the scenario (here by --set: Sydney, southern and eastern
     hemisphere) is what GPS_GLOBAL_ORIGIN, HOME_POSITION and GLOBAL_POSITION_INT use."""
-    from uavform.orchestrator.run import run_scenario
+    from uavform.orchestrator.runs.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
     scenario = load_scenario(None, {"run.duration": "0.5", "origin.lat": "-33.8568", "origin.lon": "151.2153",

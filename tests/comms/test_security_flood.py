@@ -24,7 +24,8 @@ from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.comms.records import CommsRecords
-from uavform.orchestrator.results import Criterion, Limits, summary_table, verdict
+from uavform.orchestrator.runs.verdict import Criterion, verdict
+from uavform.orchestrator.runs.statistics import Limits, summary_table
 
 GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
 LEADERS = {1: 1, 2: 2}

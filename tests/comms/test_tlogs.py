@@ -19,7 +19,7 @@ import pytest
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
-from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 MAVLOSS = Path(sysconfig.get_path("scripts")) / "mavloss.py"

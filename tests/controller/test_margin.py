@@ -165,7 +165,7 @@ def test_unstable_without_delay_reports_zero(paper_graph) -> None:
 def test_tabulated_response_interpolates_a_known_response(paper_graph) -> None:
     """Sampled at 20 frequencies, a lag with a delay is recovered between the points within
     0.3 % in gain and 0.3 deg in phase; below the first point the phase tends to 0. With four
-    of the points around the crossing (as orchestrator/margin_report.py measures them), the
+    of the points around the crossing (as orchestrator/analysis/margin_report.py measures them), the
     delay margin comes out within 0.1 %, although it is very sensitive to the response there."""
     def exact(w):
         return 20**2 / ((1j * w) ** 2 + 28 * 1j * w + 20**2) * np.exp(-0.0055j * w)

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from conftest import REPO
-from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 pytestmark = pytest.mark.slow  # every test here flies

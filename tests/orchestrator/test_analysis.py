@@ -28,9 +28,9 @@ from uavform.orchestrator.analysis import (
     scenario_keys,
     sweep_metrics,
 )
-from uavform.orchestrator.analysis_plots import Prediction, plot_sweep
-from uavform.orchestrator.results import FLOAT_FORMAT
-from uavform.orchestrator.sweep_format import METRICS, sweep_columns, sweep_row
+from uavform.orchestrator.analysis.plots import Prediction, plot_sweep
+from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+from uavform.orchestrator.sweeps.rows import METRICS, sweep_columns, sweep_row
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 #: The base scenario of the test sweep: the paper's, 1 s, with the published gains (no synthesis).
@@ -43,9 +43,10 @@ SWEEP_SEEDS = [0]
 def build_sweep_directory(root: Path, axes: list[dict], seeds: list[int], base: dict[str, str]) -> tuple[Path, Path]:
     """A sweep directory ``root/paper-sweep`` in the sweep format (docs/analysis.md), written
     here from REAL runs (``run_scenario`` on each point of the product of ``axes`` and
-    ``seeds``) with :mod:`uavform.orchestrator.sweep_format`; and the directory holding the
+    ``seeds``) with :mod:`uavform.orchestrator.sweeps.rows`; and the directory holding the
     full run directories (the sweep keeps only run.json and summary.csv of each)."""
-    from uavform.orchestrator.run import plain_data, run_scenario
+    from uavform.orchestrator.runs.metadata import plain_data
+    from uavform.orchestrator.runs.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
     out, flown = root / "paper-sweep", root / "flown"
@@ -377,6 +378,6 @@ def test_a_cut_row_and_a_foreign_header_are_refused(sweep_dir, tmp_path, monkeyp
     with pytest.raises(ValueError, match="column 4 is 'sd', expected 'seed'"):
         load_sweep(sweep)
     (sweep / "summary.csv").write_text("".join(lines))
-    monkeypatch.setattr(analysis, "MAX_TABLE_BYTES", 100)
+    monkeypatch.setattr(analysis.reading, "MAX_TABLE_BYTES", 100)
     with pytest.raises(ValueError, match="more than the 100 read"):
         load_sweep(sweep)

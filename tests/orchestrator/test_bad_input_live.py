@@ -15,7 +15,7 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink
 
 from uavform.comms.messages import NodeId, heartbeat_message
-from uavform.orchestrator.live import MavlinkMirror, parse_host_port
+from uavform.orchestrator.cosim.live import MavlinkMirror, parse_host_port
 
 BAD = [
     ("localhost:\u00b2", ["port", "1..65535"]),          # '²'.isdigit() is True, int('²') fails

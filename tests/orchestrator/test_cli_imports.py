@@ -34,6 +34,6 @@ def test_the_command_line_starts_without_heavy_packages(code: str) -> None:
 
 def test_a_run_without_figures_does_not_import_matplotlib_dask_or_control() -> None:
     """What ``uavform run`` imports before it flies: no plotting, no cluster, no control toolbox."""
-    pulled = _heavy_modules_after("import uavform.orchestrator.run")
+    pulled = _heavy_modules_after("import uavform.orchestrator.runs.run")
     assert not {"matplotlib", "dask", "distributed", "control", "tqdm"} & set(pulled), pulled
     assert "fmpy" in pulled  # the probe sees what run.py does import

@@ -8,7 +8,8 @@ import pandas as pd
 import pytest
 
 from uavform.controller.delay import steady_delay_lag
-from uavform.orchestrator.run import flight_gains, run_scenario
+from uavform.orchestrator.cosim.gains import flight_gains
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 DELAY = 0.1  # s, on every link

@@ -7,7 +7,7 @@ import json
 import pandas as pd
 import pytest
 
-from uavform.orchestrator.run import run_scenario
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
 SHORT = {"run.duration": "2", "run.verdict_window": "1", "run.tolerance": "5"}

@@ -1,4 +1,4 @@
-"""``uavform margin`` and orchestrator/margin_report.py: the paper's scenario, the measured plant
+"""``uavform margin`` and orchestrator/analysis/margin_report.py: the paper's scenario, the measured plant
 (real FMUs built from the scenario's [plant] parameters) against the ideal, and bad input."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from uavform.controller.margin import axis_loops, delay_margin, unstable_roots
-from uavform.orchestrator.margin_report import margin_report, measured_response
+from uavform.orchestrator.analysis.margin_report import margin_report, measured_response
 from uavform.orchestrator.scenario import PAPER_SCENARIO, load_scenario
 
 #: Position-heavy gains (per axis) with which even the double integrator has a finite margin.

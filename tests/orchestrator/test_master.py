@@ -13,10 +13,10 @@ from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationLaws, FormationPlan, LeaderPlan
 from uavform.controller.synthesis import synthesize
-from uavform.orchestrator.columns import LOG_COLUMNS
-from uavform.orchestrator.master import LOG_BLOCK_STEPS, _Received, fly
+from uavform.orchestrator.cosim.columns import LOG_COLUMNS
+from uavform.orchestrator.cosim.master import LOG_BLOCK_STEPS, _Received, fly
 from uavform.orchestrator.scenario import load_scenario
-from uavform.orchestrator.signals import handle_termination
+from uavform.orchestrator.runs.signals import handle_termination
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uavform.orchestrator.plots import plot_run
+from uavform.orchestrator.runs.figures import plot_run
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

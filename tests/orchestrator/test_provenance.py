@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from uavform.orchestrator.provenance import source_revision, versions
+from uavform.orchestrator.runs.provenance import source_revision, versions
 
 pytestmark = pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
 

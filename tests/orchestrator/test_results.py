@@ -7,17 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uavform.orchestrator.columns import LOG_COLUMNS
-from uavform.orchestrator.results import (
-    PERIODIC_SHARE,
-    Criterion,
-    Limits,
-    StreamingSummary,
-    command_spectrum_peak,
-    summary_table,
-    trajectories_frame,
-    verdict,
-)
+from uavform.orchestrator.cosim.columns import LOG_COLUMNS
+from uavform.orchestrator.runs.verdict import PERIODIC_SHARE, Criterion, verdict
+from uavform.orchestrator.runs.statistics import Limits, StreamingSummary, command_spectrum_peak, summary_table
+from uavform.orchestrator.runs.csv_files import trajectories_frame
 
 DT = 0.1
 T = np.round(np.arange(0, 201) * DT, 10)  # 0 .. 20 s
@@ -161,12 +154,13 @@ def test_verdict_converged_and_reasons() -> None:
 
 @pytest.mark.slow
 def test_the_result_format_does_not_import_the_loop() -> None:
-    """results.py takes the log's columns from orchestrator.columns, not from the master."""
+    """The result files take the log's columns from cosim.columns, not from the master."""
     import subprocess
     import sys
 
-    code = ("import sys, uavform.orchestrator.results; "
-            "print('uavform.orchestrator.master' in sys.modules)")
+    code = ("import sys, uavform.orchestrator.runs.statistics, uavform.orchestrator.runs.csv_files, "
+            "uavform.orchestrator.runs.verdict; "
+            "print('uavform.orchestrator.cosim.master' in sys.modules)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "False"
@@ -175,7 +169,7 @@ def test_the_result_format_does_not_import_the_loop() -> None:
 def test_latency_table_merges_latencies_that_print_alike() -> None:
     """Arrival minus sampling time carries float noise: 0.05 s twice, computed two ways, is one
     row of latencies.csv, and a link's counts still sum to its number of samples."""
-    from uavform.orchestrator.results import LATENCY_COLUMNS, latency_table
+    from uavform.orchestrator.runs.csv_files import LATENCY_COLUMNS, latency_table
 
     noisy = 0.35 - 0.3  # 0.04999999999999999
     assert noisy != 0.05

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from conftest import REPO
-from uavform.orchestrator.columns import LOG_COLUMNS
+from uavform.orchestrator.cosim.columns import LOG_COLUMNS
 
 DOC = REPO / "docs" / "results.md"
 

@@ -18,7 +18,11 @@ import pandas as pd
 import pytest
 
 from uavform.orchestrator.cli import main
-from uavform.orchestrator.results import OWNER_FILE, Criterion, Limits, RunDirectory, read_trajectories, summary_table
+from uavform.orchestrator.runs.ownership import OWNER_FILE
+from uavform.orchestrator.runs.verdict import Criterion
+from uavform.orchestrator.runs.statistics import Limits, summary_table
+from uavform.orchestrator.runs.directory import RunDirectory
+from uavform.orchestrator.runs.csv_files import read_trajectories
 from uavform.orchestrator.scenario import PAPER_SCENARIO
 
 SHORT = ("--set", "run.duration=3")
@@ -119,7 +123,7 @@ def test_stale_partial_directories_are_reported_and_removed(tmp_path, caplog) ->
     mine = tmp_path / ".live-seed0.partial"
     mine.mkdir()
     (mine / OWNER_FILE).write_text(json.dumps({"pid": os.getpid(), "host": os.uname().nodename}))
-    with caplog.at_level(logging.WARNING, logger="uavform.orchestrator.results"):
+    with caplog.at_level(logging.WARNING, logger="uavform.orchestrator.runs.directory"):
         RunDirectory(tmp_path, "x", keep_partial=True).abandon()
         assert stale.exists()  # --keep-partial: reported only
         RunDirectory(tmp_path, "x").abandon()

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from uavform.orchestrator.run import RUN_FILES, design_gains, run_scenario, synthesis_key
+from uavform.orchestrator.runs.run import RUN_FILES, run_scenario
+from uavform.orchestrator.cosim.gains import design_gains, synthesis_key
 from uavform.orchestrator.scenario import load_scenario
 
 SHORT = {"run.duration": "1", "run.verdict_window": "1", "run.tolerance": "5"}

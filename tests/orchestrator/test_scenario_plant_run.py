@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from uavform.orchestrator.results import Criterion
+from uavform.orchestrator.runs.verdict import Criterion
 from uavform.orchestrator.scenario import (
     INITIAL_SPREAD_STREAM,
     PAPER_SCENARIO,

@@ -15,7 +15,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from uavform.orchestrator.sweep_format import sweep_columns
+from uavform.orchestrator.sweeps.rows import sweep_columns
 
 pytestmark = pytest.mark.slow  # every test here sweeps (real flights)
 

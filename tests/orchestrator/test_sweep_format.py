@@ -8,7 +8,7 @@ import math
 import pandas as pd
 import pytest
 
-from uavform.orchestrator.sweep_format import METRICS, failed_row, sweep_columns, sweep_row
+from uavform.orchestrator.sweeps.rows import METRICS, failed_row, sweep_columns, sweep_row
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from uavform.orchestrator.sweep_spec import SweepSpecError, parse_assignment, sweep_spec
+from uavform.orchestrator.sweeps.spec import SweepSpecError, parse_assignment, sweep_spec
 
 
 def test_grid_values_are_toml_literals_split_at_top_level_commas() -> None:
@@ -111,8 +111,8 @@ def test_dask_without_the_extra(cli, tmp_path, monkeypatch) -> None:
 
 def test_set_applies_to_every_point(tmp_path) -> None:
     """--set fixes a key for the whole sweep: the base scenario and every run's overrides."""
-    from uavform.orchestrator.sweep import plan_sweep
-    from uavform.orchestrator.sweep_spec import sweep_spec
+    from uavform.orchestrator.sweeps.plan import plan_sweep
+    from uavform.orchestrator.sweeps.spec import sweep_spec
 
     spec = sweep_spec(["comms.default.loss=0,0.1"], [], seeds=2, default_seed=0)
     plan = plan_sweep(None, spec, out=tmp_path / "sw", fixed={"run.duration": "7", "plant.tilt_ref_bandwidth": "50"})

@@ -10,9 +10,11 @@ import pandas as pd
 import pytest
 
 from uavform.comms.network import CommsNetwork
-from uavform.orchestrator.master import fly
-from uavform.orchestrator.results import Criterion, Limits, summary_table, trajectories_frame, verdict
-from uavform.orchestrator.run import flight_gains
+from uavform.orchestrator.cosim.master import fly
+from uavform.orchestrator.runs.verdict import Criterion, verdict
+from uavform.orchestrator.runs.statistics import Limits, summary_table
+from uavform.orchestrator.runs.csv_files import trajectories_frame
+from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.scenario import load_scenario
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import ExtractedFMU

@@ -379,9 +379,9 @@ def _scenario(args: argparse.Namespace) -> Scenario | str:
 
 def _run(args: argparse.Namespace) -> int:
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
-    from uavform.orchestrator import signals
-    from uavform.orchestrator.results import RunDirectoryError
-    from uavform.orchestrator.run import run_scenario
+    from uavform.orchestrator.runs import signals
+    from uavform.orchestrator.runs.directory import RunDirectoryError
+    from uavform.orchestrator.runs.run import run_scenario
     from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
     scenario = _scenario(args)
@@ -390,7 +390,7 @@ def _run(args: argparse.Namespace) -> int:
     out_root = Path(args.out) if args.out else Path("results")
     mavlink_out = None
     if args.mavlink_out:
-        from uavform.orchestrator.live import parse_host_port
+        from uavform.orchestrator.cosim.live import parse_host_port
 
         try:
             mavlink_out = parse_host_port(args.mavlink_out)
@@ -454,7 +454,7 @@ def _analyze(args: argparse.Namespace) -> int:
     import pandas as pd
 
     from uavform.orchestrator import analysis
-    from uavform.orchestrator.results import FLOAT_FORMAT  # --csv floats as in the run directories
+    from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 
     try:
         kind = analysis.directory_kind(args.path)
@@ -469,7 +469,7 @@ def _analyze(args: argparse.Namespace) -> int:
         return _fail(str(exc), EXIT_USAGE)
     plots: list[Path] = []
     if not args.no_plots:
-        from uavform.orchestrator import analysis_plots
+        from uavform.orchestrator.analysis import plots as analysis_plots
 
         try:
             plots = (analysis_plots.ensure_run_figures(run) if kind == "run"
@@ -506,7 +506,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
 def _compare(args: argparse.Namespace) -> int:
     from uavform.orchestrator import analysis
-    from uavform.orchestrator.results import FLOAT_FORMAT  # --csv floats as in the run directories
+    from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 
     try:
         table = analysis.compare_runs(args.runs)
@@ -514,7 +514,7 @@ def _compare(args: argparse.Namespace) -> int:
         return _fail(str(exc), EXIT_USAGE)
     plot = None
     if not args.no_plots:
-        from uavform.orchestrator.analysis_plots import plot_compare_errors
+        from uavform.orchestrator.analysis.plots import plot_compare_errors
 
         try:
             plot = plot_compare_errors(args.runs, Path(args.plot))
@@ -535,7 +535,7 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _runs(args: argparse.Namespace) -> int:
     from uavform.orchestrator import analysis
-    from uavform.orchestrator.results import FLOAT_FORMAT  # --csv floats as in the run directories
+    from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 
     try:
         index = analysis.run_index(args.root)
@@ -553,11 +553,13 @@ def _runs(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from uavform.orchestrator import signals
-    from uavform.orchestrator.results import RunDirectoryError
+    from uavform.orchestrator.runs import signals
+    from uavform.orchestrator.runs.directory import RunDirectoryError
     from uavform.orchestrator.scenario import ScenarioError, load_scenario, resolve_scenario
-    from uavform.orchestrator.sweep import SweepError, plan_sweep, run_sweep, sweep_figures
-    from uavform.orchestrator.sweep_spec import SweepSpecError, sweep_spec
+    from uavform.orchestrator.sweeps.plan import SweepError, plan_sweep
+    from uavform.orchestrator.sweeps.engine import run_sweep
+    from uavform.orchestrator.sweeps.figures import sweep_figures
+    from uavform.orchestrator.sweeps.spec import SweepSpecError, sweep_spec
     from uavform.plant.fmu_build import BuildHostError, FmuBuildError
 
     if args.dask not in (None, "local") and args.workers is not None:
@@ -709,7 +711,7 @@ def _check_fmu(args: argparse.Namespace) -> int:
 
 def _margin(args: argparse.Namespace) -> int:
     from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
-    from uavform.orchestrator.margin_report import (
+    from uavform.orchestrator.analysis.margin_report import (
         MEASUREMENT_AMPLITUDE,
         PLANT_RESPONSES,
         check_amplitude,
@@ -749,7 +751,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
-    from uavform.orchestrator import signals
+    from uavform.orchestrator.runs import signals
 
     with signals.handle_termination():  # SIGTERM interrupts like Ctrl-C: same clean-up, exit 143
         try:

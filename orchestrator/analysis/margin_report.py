@@ -1,6 +1,6 @@
 """The predicted delay margin and steady lag of a scenario (``uavform margin``).
 
-For the scenario's graph and flight gains (:func:`uavform.orchestrator.run.flight_gains`), with
+For the scenario's graph and flight gains (:func:`uavform.orchestrator.cosim.gains.flight_gains`), with
 one uniform delay on every received state (neighbour and leader) and the own state undelayed:
 
 * the delay margin and its crossing frequency (:func:`uavform.controller.margin.delay_margin`)
@@ -244,7 +244,7 @@ def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
     """Delay margins (one per plant response in ``plants``, a subset of
     :data:`PLANT_RESPONSES`) and the steady lag for ``scenario`` (module docstring).
     ``amplitude``: the measured describing functions' command amplitude (m/s^2)."""
-    from uavform.orchestrator.run import flight_gains
+    from uavform.orchestrator.cosim.gains import flight_gains
 
     unknown = [p for p in plants if p not in PLANT_RESPONSES]
     if unknown or not plants:

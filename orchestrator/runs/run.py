@@ -1,8 +1,8 @@
 """One co-simulation run of a scenario, from gains to a complete run directory.
 
 ``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
-formation with :func:`uavform.orchestrator.master.fly` over the MAVLink network, and writes the run
-directory (:mod:`uavform.orchestrator.results`): ``trajectories.csv``, ``leaders.csv``,
+formation with :func:`uavform.orchestrator.cosim.master.fly` over the MAVLink network, and writes the run
+directory (:mod:`uavform.orchestrator.runs.files`): ``trajectories.csv``, ``leaders.csv``,
 ``comms.csv``, ``latencies.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, the figures, and
 two kinds of MAVLink telemetry logs: ``tlogs/<node>.tlog``, what each receiving node of the formation's
 network received (:class:`uavform.comms.network.CommsNetwork`), and ``gcs.tlog``, the
@@ -12,13 +12,9 @@ live to ``--mavlink-out``).
 
 from __future__ import annotations
 
-import dataclasses
-import enum
-import hashlib
-import json
 import logging
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,37 +25,25 @@ import pandas as pd
 from uavform.comms.ground_station import GeoOrigin, GroundStationStream, PacketSink
 from uavform.comms.network import CommsNetwork
 from uavform.comms.tlog import TlogWriter
-from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
-from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
-from uavform.controller.synthesis_cache import cached_synthesize
-from uavform.orchestrator.columns import LEADER_COLUMNS
-from uavform.orchestrator.live import MavlinkMirror, WallClockPacer
-from uavform.orchestrator.master import fly
-from uavform.orchestrator.phases import PhaseTimer
-from uavform.orchestrator.provenance import source_revision, versions
-from uavform.orchestrator.results import (
-    Criterion,
-    Limits,
-    RunDirectory,
-    CsvStreamWriter,
-    StreamingSummary,
-    TrajectoryWriter,
-    Verdict,
-    latency_table,
-    verdict,
-)
-from uavform.orchestrator.signals import deferred
+from uavform.orchestrator.cosim.columns import LEADER_COLUMNS
+from uavform.orchestrator.cosim.gains import DesignedGains, flight_gains
+from uavform.orchestrator.cosim.live import MavlinkMirror, WallClockPacer
+from uavform.orchestrator.cosim.master import fly
+from uavform.orchestrator.cosim.phases import PhaseTimer
+from uavform.orchestrator.runs.csv_files import CsvStreamWriter, TrajectoryWriter, latency_table
+from uavform.orchestrator.runs.directory import RunDirectory
+from uavform.orchestrator.runs.metadata import plain_data
+from uavform.orchestrator.runs.provenance import source_revision, versions
+from uavform.orchestrator.runs.signals import deferred
+from uavform.orchestrator.runs.statistics import Limits, StreamingSummary
+from uavform.orchestrator.runs.verdict import Criterion, Verdict, verdict
 from uavform.orchestrator.scenario import Scenario
 from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
-__all__ = ["RUN_FILES", "STREAMED_PHASE", "DesignedGains", "RunOutcome", "design_gains", "flight_gains", "open_ground_station", "plain_data",
-           "run_scenario", "synthesis_key"]
-
 log = logging.getLogger(__name__)
-
 
 @dataclass(frozen=True)
 class RunOutcome:
@@ -85,69 +69,16 @@ class RunOutcome:
         return f"{self.status}, {judged}{missing}: {self.path}"
 
 
-def plain_data(value: Any) -> Any:
-    """JSON-ready form of scenario values; the signing key is never written in clear."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: plain_data(getattr(value, f.name)) for f in dataclasses.fields(value)}
-    if isinstance(value, bytes):
-        return {"sha256": hashlib.sha256(value).hexdigest()}
-    if isinstance(value, (list, tuple)):
-        return [plain_data(v) for v in value]
-    if isinstance(value, Mapping):
-        return {str(k): plain_data(v) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, enum.Enum):
-        return value.value
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, CommGraph):  # as in the scenario file's [graph]
-        return {"uavs": value.n_uavs, "theta": [int(t) for t in value.theta], "edges": plain_data(value.edges)}
-    return value
-
-
 #: The files of a run directory that :func:`run_scenario` can leave out (``keep``); ``run.json``
 #: and ``summary.csv`` are always written. ``TiltRotorUAV.fmu`` is the copy of the plant flown.
 RUN_FILES: tuple[str, ...] = ("trajectories.csv", "leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "tlogs", "gcs.tlog",
                               "TiltRotorUAV.fmu")
 
+
 #: The phase of ``timings_seconds`` that is spent inside the flight: the log rows folded into the
 #: summary and streamed to ``trajectories.csv`` as the flight goes (part of ``flight_wall_seconds``;
 #: results work, not co-simulation: ``benchmarks/command.py`` counts it as overhead).
 STREAMED_PHASE = "results_streamed"
-
-#: Gains as :func:`design_gains` gives them: ``(Kr, Kc, info)``, before ``gain_scale``.
-DesignedGains = tuple[np.ndarray, np.ndarray, dict[str, Any]]
-
-
-def design_gains(scenario: Scenario) -> DesignedGains:
-    """``(Kr, Kc, info)`` as designed for ``scenario``: synthesized on its graph and weights
-    (or the paper's), before ``synthesis.gain_scale``, through the synthesis cache
-    (:mod:`uavform.controller.synthesis_cache`). Depends on :func:`synthesis_key` only."""
-    if scenario.synthesis.gains == "paper":
-        return PAPER_KR, PAPER_KC, {"source": "paper, Eqs. 25-26"}
-    result = cached_synthesize(scenario.graph, scenario.design_weights(), solver=scenario.synthesis.solver,
-                               max_gamma=scenario.synthesis.max_gamma)
-    return result.Kr, result.Kc, {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
-                                  "backend": result.solver, "fallback_reason": result.fallback_reason,
-                                  "certificate": result.certificate.as_dict()}
-
-
-def synthesis_key(scenario: Scenario) -> str:
-    """Everything :func:`design_gains` reads, as one string: the graph, the ``[synthesis]``
-    table but ``gain_scale``, and the formation's dimension. Equal keys, equal gains."""
-    spec = {k: v for k, v in plain_data(scenario.synthesis).items() if k != "gain_scale"}
-    return json.dumps({"graph": plain_data(scenario.graph), "synthesis": spec,
-                       "dimension": scenario.formation.dimension}, sort_keys=True)
-
-
-def flight_gains(scenario: Scenario, graph: CommGraph | None = None,
-                 designed: DesignedGains | None = None) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-    """``(Kr, Kc, info)`` the UAVs fly with: ``designed`` (default :func:`design_gains`),
-    times ``gain_scale``. ``graph`` is the scenario's (kept for callers that pass it)."""
-    Kr, Kc, info = design_gains(scenario) if designed is None else designed
-    scale = scenario.synthesis.gain_scale
-    return scale * np.asarray(Kr), scale * np.asarray(Kc), {**info, "gain_scale": scale}
 
 
 def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, realtime: bool = False,
@@ -332,7 +263,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         meta["verdict"] = judged.as_dict()
         if "figures" in pending:
             timings.start("matplotlib")
-            from uavform.orchestrator.plots import plot_run  # matplotlib only when drawing
+            from uavform.orchestrator.runs.figures import plot_run  # matplotlib only when drawing
 
             timings.start("figures")
             plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
@@ -387,3 +318,4 @@ def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, ste
         writer.discard()
         raise
     writer.close()
+

@@ -1,5 +1,5 @@
 """The columns of the flight log, which is ``trajectories.csv``, and of ``leaders.csv``
-(docs/results.md): shared by the loop that logs (:mod:`uavform.orchestrator.master`) and the
+(docs/results.md): shared by the loop that logs (:mod:`uavform.orchestrator.cosim.master`) and the
 modules that write and read the result files."""
 
 from __future__ import annotations

@@ -1,10 +1,10 @@
 """Figures of the analysis (docs/analysis.md): a sweep's heatmaps over two swept keys and its
 metrics against one key (median and min-max band over the seeds), with the predicted delay
 margin and steady lag drawn in against a delay; runs' errors overlaid for ``uavform compare``;
-a run's paper figures when missing (:func:`uavform.orchestrator.plots.plot_run`).
+a run's paper figures when missing (:func:`uavform.orchestrator.runs.figures.plot_run`).
 
 matplotlib's Agg backend, constrained layout, lines decimated to what a figure shows; every
-figure written atomically next to the data (:func:`uavform.orchestrator.plots.save_figure`).
+figure written atomically next to the data (:func:`uavform.orchestrator.runs.figures.save_figure`).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import pandas as pd  # noqa: E402
 from matplotlib.colors import LogNorm, Normalize  # noqa: E402
 
 from uavform.orchestrator.analysis import RunData, load_run, load_sweep, sweep_metrics  # noqa: E402
-from uavform.orchestrator.plots import plot_run, save_figure  # noqa: E402
+from uavform.orchestrator.runs.figures import plot_run, save_figure  # noqa: E402
 
 __all__ = ["HEATMAP_METRICS", "LINE_METRICS", "Prediction", "ensure_run_figures", "plot_compare_errors",
            "plot_heatmap", "plot_metric_vs_key", "plot_sweep"]
@@ -305,7 +305,7 @@ RUN_FIGURES = ("fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "f
 
 
 def ensure_run_figures(run: RunData) -> list[Path]:
-    """Write a run's figures (:func:`~uavform.orchestrator.plots.plot_run`, with the dimension
+    """Write a run's figures (:func:`~uavform.orchestrator.runs.figures.plot_run`, with the dimension
     and the saturation limits from ``run.json``) if any is missing; the paths written (none if
     all are there or the run has no ``trajectories.csv``)."""
     scenario = run.scenario

@@ -34,8 +34,8 @@ import numpy as np
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import COMPENSATIONS, FormationLaws, FormationPlan
-from uavform.orchestrator.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
-from uavform.orchestrator.signals import deferred
+from uavform.orchestrator.cosim.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
+from uavform.orchestrator.runs.signals import deferred
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
 __all__ = ["FlightLog", "fly"]
@@ -50,7 +50,7 @@ LOG_BLOCK_STEPS = 250
 
 @dataclass
 class FlightLog:
-    """How the flight ended, and its rows of :data:`uavform.orchestrator.columns.LOG_COLUMNS`
+    """How the flight ended, and its rows of :data:`uavform.orchestrator.cosim.columns.LOG_COLUMNS`
     (one per UAV per logged step).
 
     With a ``sink``, the logged rows go to it in blocks of whole steps (for example a file
@@ -287,7 +287,7 @@ def _check(t: float, uav_ids: Sequence[int], outputs: np.ndarray, error_p: np.nd
 class _LogBlock:
     """Buffers the logged steps' rows (:data:`LOG_COLUMNS`) and hands them to the flight's log
     in blocks of :data:`LOG_BLOCK_STEPS` whole steps (one array per block, never reused), each
-    hand-over with SIGINT and SIGTERM held back (:func:`uavform.orchestrator.signals.deferred`),
+    hand-over with SIGINT and SIGTERM held back (:func:`uavform.orchestrator.runs.signals.deferred`),
     so that an interrupt never cuts a block in two."""
 
     def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog) -> None:

@@ -1,0 +1,57 @@
+"""Where a sweep's runs execute: local worker processes or a Dask cluster.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from typing import Any
+
+from uavform.orchestrator.sweeps.plan import SweepPlan
+from uavform.orchestrator.sweeps.worker import execute_run, init_worker
+
+
+def run_on_processes(plan: SweepPlan, tasks: list[dict[str, Any]],
+                      finished: Callable[[dict[str, Any]], None]) -> None:
+    """``tasks`` on ``plan.workers`` local processes (forkserver: safe under threads and pytest)."""
+    context = multiprocessing.get_context("forkserver" if "forkserver" in multiprocessing.get_all_start_methods()
+                                          else "spawn")
+    pool = ProcessPoolExecutor(max_workers=min(plan.workers, len(tasks)), mp_context=context,
+                               initializer=init_worker)
+    pending: set[Future[dict[str, Any]]] = set()
+    try:
+        pending = {pool.submit(execute_run, task) for task in tasks}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                finished(future.result())
+    except BaseException:
+        for future in pending:
+            future.cancel()
+        processes = list(getattr(pool, "_processes", {}).values())  # running runs: stopped, redone on resume
+        for process in processes:
+            if process.is_alive():
+                process.terminate()
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.join(timeout=10)
+        raise
+    pool.shutdown(wait=True)
+
+
+def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable[[dict[str, Any]], None]) -> None:
+    """``tasks`` on the Dask cluster of ``plan.client``, one task per run."""
+    from distributed import as_completed
+
+    client = plan.client
+    futures = [client.submit(execute_run, task, key=f"uavform-sweep-run-{task['run']}-{os.getpid()}", pure=False)
+               for task in tasks]
+    try:
+        for future in as_completed(futures):
+            finished(future.result())
+    except BaseException:
+        client.cancel(futures, force=True)
+        raise
+

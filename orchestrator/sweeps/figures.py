@@ -1,0 +1,38 @@
+"""The figures of a finished sweep, with the delay prediction drawn in when a delay is swept.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+from uavform.atomic_files import write_text_atomically
+from uavform.orchestrator.scenario import load_scenario
+from uavform.orchestrator.sweeps.plan import SweepPlan
+
+log = logging.getLogger(__name__)
+
+def sweep_figures(plan: SweepPlan) -> list[Path]:
+    """The sweep's figures (``analysis_plots.plot_sweep``), after it ran. When a delay is swept
+    (a key whose last part is ``delay``), first the prediction for the scenario of its first
+    point, the delay margins of the ideal and the measured plant and the steady lag per second
+    of delay (``uavform margin``), into ``prediction.json``, so that the figures draw it in.
+    Link impairments do not enter the prediction; another swept key that does (gains, the
+    plant) is taken at its first value. A prediction that cannot be made (e.g. an infeasible
+    synthesis) is logged and left out."""
+    from uavform.orchestrator.analysis import PREDICTION_FILE
+    from uavform.orchestrator.analysis.margin_report import margin_report
+    from uavform.orchestrator.analysis.plots import plot_sweep
+
+    if any(key.split(".")[-1] == "delay" for axis in plan.spec.axes for key in axis.keys):
+        try:
+            first = load_scenario(plan.source, plan.overrides_of(plan.points[0]))
+            report = margin_report(first, ("ideal", "measured"))
+        except Exception as exc:  # noqa: BLE001 - the figures do without the prediction
+            log.warning("%s: no delay prediction for the figures: %s", plan.directory, exc)
+        else:
+            write_text_atomically(plan.directory / PREDICTION_FILE,
+                          json.dumps(report.prediction(), indent=2, sort_keys=True) + "\n")
+    return plot_sweep(plan.directory)
+
