@@ -27,7 +27,8 @@ import pandas as pd  # noqa: E402
 from matplotlib.colors import LogNorm, Normalize  # noqa: E402
 
 from uavform.orchestrator.analysis import RunData, load_run, load_sweep, sweep_metrics  # noqa: E402
-from uavform.orchestrator.runs.figures import plot_run, save_figure  # noqa: E402
+from uavform.orchestrator.runs.figures import figure_names, plot_run, save_figure  # noqa: E402
+from uavform.orchestrator.sweeps.spec import is_delay_key  # noqa: E402
 
 __all__ = ["HEATMAP_METRICS", "LINE_METRICS", "Prediction", "ensure_run_figures", "plot_compare_errors",
            "plot_heatmap", "plot_metric_vs_key", "plot_sweep"]
@@ -89,11 +90,6 @@ def _varying(sweep: pd.DataFrame) -> list[str]:
     """The first key of each axis whose values vary in ``sweep`` (an axis of several keys sets
     them together: its first key stands for it)."""
     return [a["keys"][0] for a in sweep.attrs.get("axes", []) if sweep[a["keys"][0]].nunique() > 1]
-
-
-def _is_delay(key: str) -> bool:
-    """A swept key is a link delay (s): its last part is ``delay`` (``comms.default.delay``)."""
-    return key.rsplit(".", 1)[-1] == "delay"
 
 
 def _file_part(key: str) -> str:
@@ -168,7 +164,7 @@ def plot_heatmap(sweep: pd.DataFrame, x_key: str, y_key: str, metric: str, path:
     ax.set_xlabel(x_key)
     ax.set_ylabel(y_key)
     for key, values, vertical in ((x_key, xs, True), (y_key, ys, False)):
-        if _is_delay(key) and pd.api.types.is_numeric_dtype(agg[key]) and len(values) > 1:
+        if is_delay_key(key) and pd.api.types.is_numeric_dtype(agg[key]) and len(values) > 1:
             def scale(s: float, values: list[Any] = values) -> float | None:
                 return float(np.interp(s, values, np.arange(len(values)))) if values[0] <= s <= values[-1] else None
             _margins_on(ax, prediction, vertical=vertical, scale=scale)
@@ -201,7 +197,7 @@ def plot_metric_vs_key(sweep: pd.DataFrame, key: str, metric: str, path: Path,
         top.fill_between(g["_x"], g[f"{metric}_min"], g[f"{metric}_max"], color=line.get_color(), alpha=0.2,
                          lw=0)
         bottom.plot(g["_x"], g["non_convergence_rate"], "o-", ms=3, color=line.get_color())
-    delay = _is_delay(key) and numeric
+    delay = is_delay_key(key) and numeric
     if delay and prediction is not None:
         _margins_on(top, prediction)
         _margins_on(bottom, prediction)
@@ -300,18 +296,13 @@ def plot_compare_errors(paths: Sequence[str | Path], out: str | Path,
     return save_figure(fig, Path(out))
 
 
-#: The figures of a run (docs/results.md) and, for n = 3, the altitude figure.
-RUN_FIGURES = ("fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
-
-
 def ensure_run_figures(run: RunData) -> list[Path]:
     """Write a run's figures (:func:`~uavform.orchestrator.runs.figures.plot_run`, with the dimension
     and the saturation limits from ``run.json``) if any is missing; the paths written (none if
     all are there or the run has no ``trajectories.csv``)."""
     scenario = run.scenario
     n = int(scenario.get("formation", {}).get("dimension", 2))
-    names = [*RUN_FIGURES, *(["altitude.png"] if n == 3 else [])]
-    if all((run.path / name).is_file() for name in names):
+    if all((run.path / name).is_file() for name in figure_names(n)):
         return []
     if not (run.path / "trajectories.csv").is_file():
         log.warning("%s: no trajectories.csv: the figures cannot be drawn", run.path)

@@ -183,6 +183,17 @@ def _fig_actuators(
     return fig
 
 
+#: The paper's figures, drawn for every run (docs/results.md).
+PAPER_FIGURES = ("fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
+#: The altitudes' figure, drawn for a 3-D formation (n = 3) only.
+ALTITUDE_FIGURE = "altitude.png"
+
+
+def figure_names(dimension: int) -> tuple[str, ...]:
+    """The figures :func:`plot_run` draws for a formation of ``dimension`` n, in order."""
+    return PAPER_FIGURES + ((ALTITUDE_FIGURE,) if dimension == 3 else ())
+
+
 def plot_run(
     run_dir: Path,
     *,
@@ -190,8 +201,8 @@ def plot_run(
     force_limits: tuple[float, float],
     torque_limits: tuple[float, float],
 ) -> list[Path]:
-    """Write fig4..fig7 PNGs (and ``altitude.png`` for ``dimension`` 3) into ``run_dir`` and
-    return their paths in order; ``force_limits`` in N, ``torque_limits`` in N.m."""
+    """Write the :func:`figure_names` PNGs (fig4..fig7, and ``altitude.png`` for ``dimension`` 3)
+    into ``run_dir`` and return their paths in order; ``force_limits`` in N, ``torque_limits`` in N.m."""
     run_dir = Path(run_dir)
     traj = read_decimated(run_dir / "trajectories.csv", TRAJ_COLUMNS)
     leaders_path = run_dir / "leaders.csv"
@@ -207,20 +218,14 @@ def plot_run(
 
 def _draw_run(run_dir: Path, traj: pd.DataFrame, leaders: pd.DataFrame | None, dimension: int,
               force_limits: tuple[float, float], torque_limits: tuple[float, float]) -> list[Path]:
+    trajectories, errors, forces, torques = PAPER_FIGURES
     out = [
-        save_figure(_fig_trajectories(traj, leaders), run_dir / "fig4_trajectories.png"),
-        save_figure(_fig_errors(traj, dimension), run_dir / "fig5_errors.png"),
-        save_figure(
-            _fig_actuators(traj, "f", force_limits, "Propeller forces",
-                           "force [N]"),
-            run_dir / "fig6_forces.png",
-        ),
-        save_figure(
-            _fig_actuators(traj, "tau", torque_limits, "Rotor tilt torques",
-                           "torque [N.m]"),
-            run_dir / "fig7_torques.png",
-        ),
+        save_figure(_fig_trajectories(traj, leaders), run_dir / trajectories),
+        save_figure(_fig_errors(traj, dimension), run_dir / errors),
+        save_figure(_fig_actuators(traj, "f", force_limits, "Propeller forces", "force [N]"), run_dir / forces),
+        save_figure(_fig_actuators(traj, "tau", torque_limits, "Rotor tilt torques", "torque [N.m]"),
+                    run_dir / torques),
     ]
     if dimension == 3:
-        out.append(save_figure(_fig_altitude(traj), run_dir / "altitude.png"))
+        out.append(save_figure(_fig_altitude(traj), run_dir / ALTITUDE_FIGURE))
     return out

@@ -24,20 +24,20 @@ import pandas as pd
 
 from uavform.comms.ground_station import GeoOrigin, GroundStationStream, PacketSink
 from uavform.comms.network import CommsNetwork
+from uavform.comms.records import CommsRecords
 from uavform.comms.tlog import TlogWriter
-from uavform.controller.law import FormationPlan
-from uavform.orchestrator.cosim.columns import LEADER_COLUMNS
 from uavform.orchestrator.cosim.gains import DesignedGains, flight_gains
 from uavform.orchestrator.cosim.live import MavlinkMirror, WallClockPacer
-from uavform.orchestrator.cosim.master import fly
+from uavform.orchestrator.cosim.master import FlightLog, fly
 from uavform.orchestrator.cosim.phases import PhaseTimer
-from uavform.orchestrator.runs.csv_files import CsvStreamWriter, TrajectoryWriter, latency_table
+from uavform.orchestrator.runs.csv_files import TrajectoryWriter
 from uavform.orchestrator.runs.directory import RunDirectory
+from uavform.orchestrator.runs.files import FIGURES, RUN_FILES, FlightOutput, result_file, written_after
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.provenance import source_revision, versions
 from uavform.orchestrator.runs.signals import deferred
 from uavform.orchestrator.runs.statistics import Limits, StreamingSummary
-from uavform.orchestrator.runs.verdict import Criterion, Verdict, verdict
+from uavform.orchestrator.runs.verdict import Criterion, Verdict
 from uavform.orchestrator.scenario import Scenario
 from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
@@ -67,12 +67,6 @@ class RunOutcome:
         judged = "converged" if self.verdict.converged else f"NOT converged ({self.verdict.reason})"
         missing = f" (interrupted while writing; missing: {', '.join(self.files_missing)})" if self.files_missing else ""
         return f"{self.status}, {judged}{missing}: {self.path}"
-
-
-#: The files of a run directory that :func:`run_scenario` can leave out (``keep``); ``run.json``
-#: and ``summary.csv`` are always written. ``TiltRotorUAV.fmu`` is the copy of the plant flown.
-RUN_FILES: tuple[str, ...] = ("trajectories.csv", "leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "tlogs", "gcs.tlog",
-                              "TiltRotorUAV.fmu")
 
 
 #: The phase of ``timings_seconds`` that is spent inside the flight: the log rows folded into the
@@ -105,17 +99,51 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
     error or an interrupt removes the partial directory: nothing was flown.
     """
+    keep = _checked_keep(keep, figures)
+    timings = PhaseTimer()
+    run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
+    setup = _prepare(scenario, run_dir, keep, designed, fmu, timings)
+    flown = _fly(scenario, setup, run_dir, keep, timings, progress=progress, realtime=realtime,
+                 mavlink_out=mavlink_out)
+    meta = _metadata(scenario, setup, flown, realtime=realtime, timings=timings, keep=keep, figures=figures)
+    pending = written_after(keep, figures)
+    path = _secure_flight(run_dir, flown.sink.writer, meta, pending, timings)
+    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings)
+    judged = out.verdict if out is not None else None
+    log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
+    return RunOutcome(path, flown.flight.status, flown.flight.message, out.summary if out is not None else None,
+                      judged, tuple(pending))
+
+
+def _checked_keep(keep: Iterable[str], figures: bool) -> frozenset[str]:
+    """``keep`` as a set, each a name of :data:`RUN_FILES` (ValueError otherwise)."""
     keep = frozenset(keep)
     if unknown := sorted(keep - set(RUN_FILES)):
         raise ValueError(f"keep: unknown run files {unknown} (allowed: {', '.join(RUN_FILES)})")
     if figures and not {"trajectories.csv", "leaders.csv"} <= keep:
         raise ValueError("figures need trajectories.csv and leaders.csv in keep")
-    graph = scenario.graph
-    timings = PhaseTimer()
-    run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
+    return keep
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What the flight needs, ready before it starts: the flight gains, the FMU and the network."""
+
+    Kr: np.ndarray
+    Kc: np.ndarray
+    gains_info: dict[str, Any]
+    fmu_path: Path
+    network: CommsNetwork
+
+
+def _prepare(scenario: Scenario, run_dir: RunDirectory, keep: frozenset[str], designed: DesignedGains | None,
+             fmu: Path | None, timings: PhaseTimer) -> _Setup:
+    """Gains, FMU (the given one, a copy into the run directory, or the cached one) and the
+    network (its tlogs into the run directory if kept). On any error or interrupt the partial
+    run directory is removed: nothing was flown."""
     try:
         with timings("synthesis"):
-            Kr, Kc, gains_info = flight_gains(scenario, graph, designed)
+            Kr, Kc, gains_info = flight_gains(scenario, designed=designed)
         with timings("fmu"):
             if fmu is not None:
                 fmu_path = Path(fmu)
@@ -129,57 +157,83 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     except BaseException:
         run_dir.abandon()
         raise
-    plan = scenario.formation
-    n = scenario.formation.dimension
-    sat = scenario.saturation
-    plant_parameters = scenario.plant_parameters()
-    criterion = Criterion.of(scenario.run)
-    statistics = StreamingSummary(dimension=n, criterion=criterion,
-                                  limits=Limits(force=sat.propeller_force, tilt=plant_parameters["tilt_ref_limit"]))
-    writer = TrajectoryWriter(run_dir.path / "trajectories.csv") if "trajectories.csv" in keep else None
-    every = scenario.run.log_every
-    steps_seen = [0]
-    n_uavs = graph.N
+    return _Setup(Kr, Kc, gains_info, fmu_path, network)
 
-    def log_sink(rows: np.ndarray) -> None:  # whole steps' rows (steps * UAVs, LOG_COLUMNS)
-        with timings(STREAMED_PHASE):
-            statistics(rows)
-            steps = len(rows) // n_uavs
-            if writer is not None:
-                logged = (steps_seen[0] + np.arange(steps)) % every == 0  # every ``every``-th step from t = 0
-                writer(rows if every == 1 else rows.reshape(steps, n_uavs, -1)[logged].reshape(-1, rows.shape[1]))
-            steps_seen[0] += steps
 
-    bar = None
-    ground = None
+class _LogSink:
+    """The master's ``log_sink``: every step's rows folded into the summary statistics, every
+    ``run.log_every``-th step (from t = 0) streamed to ``trajectories.csv`` (``writer``; None:
+    not kept)."""
+
+    def __init__(self, scenario: Scenario, writer: TrajectoryWriter | None, timings: PhaseTimer) -> None:
+        sat, plant_parameters = scenario.saturation, scenario.plant_parameters()
+        self.statistics = StreamingSummary(
+            dimension=scenario.formation.dimension, criterion=Criterion.of(scenario.run),
+            limits=Limits(force=sat.propeller_force, tilt=plant_parameters["tilt_ref_limit"]))
+        self.writer, self._timings = writer, timings
+        self._every, self._uavs, self._steps_seen = scenario.run.log_every, scenario.graph.N, 0
+
+    def __call__(self, rows: np.ndarray) -> None:
+        """Take whole steps' rows (steps * UAVs, LOG_COLUMNS)."""
+        with self._timings(STREAMED_PHASE):
+            self.statistics(rows)
+            steps = len(rows) // self._uavs
+            if self.writer is not None:
+                every = self._every
+                logged = (self._steps_seen + np.arange(steps)) % every == 0  # every ``every``-th step from t = 0
+                self.writer(rows if every == 1
+                            else rows.reshape(steps, self._uavs, -1)[logged].reshape(-1, rows.shape[1]))
+            self._steps_seen += steps
+
+
+@dataclass(frozen=True)
+class _Flown:
+    """The flight as it ended: its result, the network's records (None if an interrupt took
+    them), its wall time (s) and the sink of its log."""
+
+    flight: FlightLog
+    records: CommsRecords | None
+    wall_seconds: float
+    sink: _LogSink
+
+
+def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozenset[str], timings: PhaseTimer, *,
+         progress: bool, realtime: bool, mavlink_out: tuple[str, int] | None) -> _Flown:
+    """The flight (:func:`uavform.orchestrator.cosim.master.fly`), with its progress bar, its
+    wall-clock pacer and its ground-station stream. An error or interrupt before the flight loop
+    ran discards the partial run; one after it (taking the records, closing sockets and files)
+    keeps what was flown."""
+    sink = _LogSink(scenario, TrajectoryWriter(run_dir.path / "trajectories.csv") if "trajectories.csv" in keep
+                    else None, timings)
+    run = scenario.run
+    bar, ground = None, None
     flight, records, flight_wall = None, None, float("nan")
     try:
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=int(round(scenario.run.duration / scenario.run.step)), unit="step",
-                       desc=f"{scenario.name}", leave=False)
+            bar = tqdm(total=int(round(run.duration / run.step)), unit="step", desc=f"{scenario.name}", leave=False)
         pacer = WallClockPacer() if realtime else None
         with timings("network"):
             if "gcs.tlog" in keep or mavlink_out:
                 ground = open_ground_station(run_dir.path / "gcs.tlog" if "gcs.tlog" in keep else None,
-                                             range(1, graph.N + 1), mavlink_out, origin=scenario.origin)
+                                             range(1, scenario.graph.N + 1), mavlink_out, origin=scenario.origin)
 
         def after_step(t: float) -> None:
             if bar is not None:
                 bar.update(1)
             if pacer is not None:
-                pacer(t + scenario.run.step)
+                pacer(t + run.step)
 
         entered = time.perf_counter()
-        with ExtractedFMU(fmu_path) as plant_fmu, network as net:
+        with ExtractedFMU(setup.fmu_path) as plant_fmu, setup.network as net:
             started = time.perf_counter()
             timings.add("network", started - entered)  # FMU extraction, sockets bound
-            flight = fly(plant_fmu, graph, Kr, Kc, plan, net, scenario.initial_positions(),
-                         duration=scenario.run.duration, step=scenario.run.step,
-                         altitude=scenario.run.altitude, plant_parameters=plant_parameters,
-                         max_distance=scenario.run.max_distance, on_step=after_step,
-                         mirror=ground.publish if ground is not None else None, log_sink=log_sink,
+            flight = fly(plant_fmu, scenario.graph, setup.Kr, setup.Kc, scenario.formation, net,
+                         scenario.initial_positions(), duration=run.duration, step=run.step,
+                         altitude=run.altitude, plant_parameters=scenario.plant_parameters(),
+                         max_distance=run.max_distance, on_step=after_step,
+                         mirror=ground.publish if ground is not None else None, log_sink=sink,
                          compensation=scenario.controller.compensation)
             flight_wall = time.perf_counter() - started
             with timings("records"):
@@ -188,8 +242,8 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         timings.add("network", time.perf_counter() - left)  # FMU instances freed, sockets closed
     except BaseException:
         if flight is None:  # failed or interrupted before the flight loop ran: nothing to keep
-            if writer is not None:
-                writer.discard()
+            if sink.writer is not None:
+                sink.writer.discard()
             run_dir.abandon()
             raise
         # Interrupted just after the flight (taking the records, closing sockets and files):
@@ -200,84 +254,81 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
             bar.close()
         if ground is not None:
             ground.close()
+    return _Flown(flight, records, flight_wall, sink)
 
-    timings.start("metadata")
-    meta: dict[str, Any] = {
-        "scenario": plain_data(scenario),
-        "seed": scenario.seed,
-        "gains": {"Kr": np.asarray(Kr).tolist(), "Kc": np.asarray(Kc).tolist(), **gains_info},
-        "fmu_sha256": fmu_sha256(fmu_path),
-        "plant_parameters": plant_parameters,
-        "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
-        "signing_key_sha256": network.key_fingerprint,
-        "os_losses": records.os_losses() if records is not None else None,  # None: not known
-        "status": flight.status,
-        "mode": "realtime" if realtime else "lockstep",
-        "flight_wall_seconds": flight_wall,
-        "message": flight.message,
-        "versions": versions(),
-        "git": source_revision(),
-        "timings_seconds": timings.seconds,
-    }
-    omitted = [f for f in RUN_FILES if f not in keep] + ([] if figures else ["figures"])
-    if omitted:
-        meta["files_omitted"] = omitted
-    pending = [f for f in ("leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "figures")
-               if f in keep or f == "summary.csv" or (f == "figures" and figures)]
-    timings.stop()
-    with deferred():  # the flight's data is safe before anything else is attempted
+
+def _metadata(scenario: Scenario, setup: _Setup, flown: _Flown, *, realtime: bool, timings: PhaseTimer,
+              keep: frozenset[str], figures: bool) -> dict[str, Any]:
+    """``run.json`` as the flight left it (docs/results.md), before the verdict."""
+    with timings("metadata"):
+        records = flown.records
+        meta: dict[str, Any] = {
+            "scenario": plain_data(scenario),
+            "seed": scenario.seed,
+            "gains": {"Kr": np.asarray(setup.Kr).tolist(), "Kc": np.asarray(setup.Kc).tolist(), **setup.gains_info},
+            "fmu_sha256": fmu_sha256(setup.fmu_path),
+            "plant_parameters": scenario.plant_parameters(),
+            "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
+            "signing_key_sha256": setup.network.key_fingerprint,
+            "os_losses": records.os_losses() if records is not None else None,  # None: not known
+            "status": flown.flight.status,
+            "mode": "realtime" if realtime else "lockstep",
+            "flight_wall_seconds": flown.wall_seconds,
+            "message": flown.flight.message,
+            "versions": versions(),
+            "git": source_revision(),
+        }
+        omitted = [f for f in RUN_FILES if f not in keep] + ([] if figures else [FIGURES])
+        if omitted:
+            meta["files_omitted"] = omitted
+    meta["timings_seconds"] = timings.seconds
+    return meta
+
+
+def _secure_flight(run_dir: RunDirectory, writer: TrajectoryWriter | None, meta: dict[str, Any],
+                   pending: list[str], timings: PhaseTimer) -> Path:
+    """Make the flight's data safe, with SIGINT and SIGTERM held back: close the trajectory,
+    write ``run.json`` (naming ``pending`` as missing) and rename the run into place; returns
+    its final path."""
+    with deferred():
         with timings("trajectories.csv"):
             if writer is not None:
                 writer.close()
         with timings("run.json"):
             run_dir.write_json("run.json", {**meta, "files_missing": pending})
-            path = run_dir.finish()
-    summary, judged = None, None
+            return run_dir.finish()
+
+
+def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown, meta: dict[str, Any],
+                        pending: list[str], timings: PhaseTimer) -> FlightOutput | None:
+    """Write the ``pending`` files by their writers (:data:`RESULT_FILES`), each removed from
+    ``pending`` once written; an interrupt stops the writing. ``run.json`` is rewritten last,
+    with the verdict, the timings and what is still missing. None if the network's records
+    were lost to an interrupt (nothing could be written)."""
+    out = None
     try:
-        if records is None:
+        if flown.records is None:
             raise KeyboardInterrupt("the network's records were lost to an interrupt")
         timings.start("records")
-        link_rows = records.link_rows()
-        if "leaders.csv" in pending:
-            timings.start("leaders.csv")
-            _write_leaders(path / "leaders.csv", plan, n, scenario.run.altitude, scenario.run.step,
-                           flight.steps_logged, every)
-            pending.remove("leaders.csv")
-        if "comms.csv" in pending:
-            timings.start("comms.csv")
-            run_dir.write_csv("comms.csv", pd.DataFrame(link_rows))
-            pending.remove("comms.csv")
-        if "latencies.csv" in pending:
-            timings.start("latencies.csv")
-            run_dir.write_csv("latencies.csv", latency_table(records.latency_rows()))
-            pending.remove("latencies.csv")
-        if "nodes.csv" in pending:
-            timings.start("nodes.csv")
-            run_dir.write_csv("nodes.csv", pd.DataFrame(records.node_rows()))
-            pending.remove("nodes.csv")
-        timings.start("summary.csv")
-        summary = statistics.table(link_rows, completed=flight.status == "completed")
-        judged = verdict(summary, flight.status, flight.message, criterion)
-        run_dir.write_csv("summary.csv", summary)
-        pending.remove("summary.csv")
-        meta["verdict"] = judged.as_dict()
-        if "figures" in pending:
-            timings.start("matplotlib")
-            from uavform.orchestrator.runs.figures import plot_run  # matplotlib only when drawing
-
-            timings.start("figures")
-            plot_run(path, dimension=n, force_limits=sat.propeller_force, torque_limits=sat.tilt_torque)
-            pending.remove("figures")
+        out = FlightOutput(run_dir, scenario, flown.records, flown.flight.steps_logged, flown.sink.statistics,
+                           flown.flight.status, flown.flight.message, timings)
+        for name in list(pending):
+            timings.start(name)
+            writer = result_file(name).write
+            assert writer is not None  # pending holds only files written after the flight
+            writer(out)
+            pending.remove(name)
+            if out.verdict is not None:
+                meta["verdict"] = out.verdict.as_dict()
         timings.stop()
     except KeyboardInterrupt:
-        log.warning("%s: interrupted while writing the results; not written: %s", path, ", ".join(pending))
+        log.warning("%s: interrupted while writing the results; not written: %s", run_dir.path, ", ".join(pending))
     finally:
         with deferred():
             timings.stop()
             with timings("run.json"):
                 run_dir.write_json("run.json", {**meta, "timings_seconds": timings.seconds, "files_missing": pending})
-    log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
-    return RunOutcome(path, flight.status, flight.message, summary, judged, tuple(pending))
+    return out
 
 
 def open_ground_station(path: Path | None, uav_ids: Iterable[int], mavlink_out: tuple[str, int] | None,
@@ -295,27 +346,3 @@ def open_ground_station(path: Path | None, uav_ids: Iterable[int], mavlink_out: 
         for sink in sinks:
             sink.close()
         raise
-
-
-def _write_leaders(path: Path, plan: FormationPlan, n: int, altitude: float, step: float, steps: int,
-                   every: int = 1) -> None:
-    """``leaders.csv``: every virtual leader's reference at the logged times ``k step`` (k of
-    the ``steps`` flown, every ``every``-th; for n = 2 at the altitude reference, with no
-    vertical speed), streamed."""
-    writer = CsvStreamWriter(path, LEADER_COLUMNS, ("leader",))
-    try:
-        for number, leader in enumerate(plan.leaders, start=1):
-            velocity = [*leader.velocity, 0.0][:3]  # n = 2: no vertical speed
-            for first in range(0, steps, 10_000 * every):
-                times = np.arange(first, min(first + 10_000 * every, steps), every) * step
-                rows = np.empty((len(times), len(LEADER_COLUMNS)))
-                rows[:, 0], rows[:, 1] = times, number
-                rows[:, 2:2 + n] = leader.positions(times)
-                rows[:, 2 + n:5] = altitude  # n = 2: at the altitude reference
-                rows[:, 5:8] = velocity
-                writer(rows)
-    except BaseException:
-        writer.discard()
-        raise
-    writer.close()
-

@@ -28,8 +28,8 @@ import pandas as pd
 from uavform.atomic_files import write_text_atomically
 from uavform.orchestrator.cosim.gains import design_gains
 from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+from uavform.orchestrator.runs.files import RESULT_FILES
 from uavform.orchestrator.runs.ownership import exclusive
-from uavform.orchestrator.runs.run import RUN_FILES
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.sweeps.executors import run_on_dask, run_on_processes
@@ -111,10 +111,13 @@ class _Tables:
                           frame.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n"))
 
 
-def _kept_files(plan: SweepPlan) -> list[str]:
-    if plan.keep_runs:
-        return [f for f in RUN_FILES if f != "TiltRotorUAV.fmu"]
-    return ["trajectories.csv"] if plan.base.run.log_rate is not None else []
+def kept_files(*, keep_runs: bool, log_rate: float | None) -> list[str]:
+    """The files a sweep's run keeps (:data:`~uavform.orchestrator.runs.files.RESULT_FILES`):
+    with ``--keep-runs`` every file a run may leave out but those a sweep shares (the FMU);
+    otherwise ``trajectories.csv`` when ``run.log_rate`` (Hz) is set, else none."""
+    if keep_runs:
+        return [f.name for f in RESULT_FILES if f.switch == "keep" and f.in_sweep_runs]
+    return ["trajectories.csv"] if log_rate is not None else []
 
 
 def _design(plan: SweepPlan, keys: set[str]) -> dict[str, dict[str, Any]]:
@@ -164,7 +167,7 @@ def run_sweep(plan: SweepPlan, *, progress: bool = False,
             if todo:
                 cached_fmu(tiltrotor_spec())  # built once here, before the workers look it up
                 designed = _design(plan, {plan.synthesis[p.run] for p in todo})
-                keep = _kept_files(plan)
+                keep = kept_files(keep_runs=plan.keep_runs, log_rate=plan.base.run.log_rate)
                 tasks = [{"run": p.run, "source": None if plan.source is None else str(plan.source),
                           "overrides": plan.overrides_of(p), "runs_dir": str(runs_dir), "keep": keep,
                           **designed[plan.synthesis[p.run]]} for p in todo]

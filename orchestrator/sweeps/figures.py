@@ -10,12 +10,13 @@ from pathlib import Path
 from uavform.atomic_files import write_text_atomically
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.sweeps.plan import SweepPlan
+from uavform.orchestrator.sweeps.spec import is_delay_key
 
 log = logging.getLogger(__name__)
 
 def sweep_figures(plan: SweepPlan) -> list[Path]:
     """The sweep's figures (``analysis_plots.plot_sweep``), after it ran. When a delay is swept
-    (a key whose last part is ``delay``), first the prediction for the scenario of its first
+    (:func:`~uavform.orchestrator.sweeps.spec.is_delay_key`), first the prediction for the scenario of its first
     point, the delay margins of the ideal and the measured plant and the steady lag per second
     of delay (``uavform margin``), into ``prediction.json``, so that the figures draw it in.
     Link impairments do not enter the prediction; another swept key that does (gains, the
@@ -25,7 +26,7 @@ def sweep_figures(plan: SweepPlan) -> list[Path]:
     from uavform.orchestrator.analysis.margin_report import margin_report
     from uavform.orchestrator.analysis.plots import plot_sweep
 
-    if any(key.split(".")[-1] == "delay" for axis in plan.spec.axes for key in axis.keys):
+    if any(is_delay_key(key) for axis in plan.spec.axes for key in axis.keys):
         try:
             first = load_scenario(plan.source, plan.overrides_of(plan.points[0]))
             report = margin_report(first, ("ideal", "measured"))

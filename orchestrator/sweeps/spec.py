@@ -23,11 +23,18 @@ from uavform.orchestrator.scenario.errors import ScenarioError, first_line, toml
 from uavform.orchestrator.scenario.files import read_scenario_text
 from uavform.orchestrator.scenario.overrides import _parse_value
 
-__all__ = ["Axis", "Point", "SweepSpec", "SweepSpecError", "parse_assignment", "parse_seeds", "read_sweep_file",
-           "sweep_spec"]
+__all__ = ["Axis", "Point", "SweepSpec", "SweepSpecError", "is_delay_key", "parse_assignment", "parse_seeds",
+           "read_sweep_file", "sweep_spec"]
 
 #: The key a sweep sets from its seeds (not allowed in a grid).
 SEED_KEY = "seed"
+
+
+def is_delay_key(key: str) -> bool:
+    """Whether a swept key is a link delay (s): its last part is ``delay``
+    (``comms.default.delay``, ``comms.links[0].delay``); the sweep's figures draw the predicted
+    delay margin and lag against it."""
+    return key.rsplit(".", 1)[-1] == "delay"
 
 
 class SweepSpecError(ValueError):

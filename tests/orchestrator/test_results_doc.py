@@ -39,3 +39,26 @@ def test_run_json_section_has_a_bullet_per_key(short_run) -> None:
               if isinstance(meta.get(k), dict) for sub in meta[k] if f"`{sub}`" not in section]
     assert not missing and not nested, f"undocumented in docs/results.md's run.json section: {missing + nested}"
     assert meta["git"] is None or len(meta["git"]["commit"]) == 40  # a checkout here; None from a wheel
+
+
+def _table_rows(text: str, header: str) -> list[tuple[str, str]]:
+    """The (first cell, second cell) rows of the Markdown table under the line ``header``."""
+    lines = text[text.index(header):].splitlines()[2:]
+    rows = []
+    for line in lines:
+        if not line.startswith("| "):
+            break
+        first, second = (c.strip() for c in line.strip("|").split(" | ", 1))
+        rows.append((first, second))
+    return rows
+
+
+def test_the_files_table_is_the_result_files_table() -> None:
+    """docs/results.md's Files table lists RESULT_FILES, in order and in the same words, and its
+    figures table every figure plot_run draws."""
+    from uavform.orchestrator.runs.figures import figure_names
+    from uavform.orchestrator.runs.files import RESULT_FILES
+
+    text = DOC.read_text()
+    assert _table_rows(text, "| File | Purpose |") == [(f"`{f.name}`", f.what) for f in RESULT_FILES]
+    assert [name for name, _ in _table_rows(text, "| Figure | What it shows |")] == [f"`{n}`" for n in figure_names(3)]

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from uavform.orchestrator.runs.run import RUN_FILES, run_scenario
+from uavform.orchestrator.runs.files import RUN_FILES
+from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.cosim.gains import design_gains, synthesis_key
 from uavform.orchestrator.scenario import load_scenario
 

@@ -120,3 +120,11 @@ def test_set_applies_to_every_point(tmp_path) -> None:
     assert [plan.overrides_of(p) for p in plan.points][-1] == {"run.duration": "7", "plant.tilt_ref_bandwidth": "50",
                                                                "comms.default.loss": "0.1", "seed": "1"}
     assert plan.description()["set"] == {"run.duration": "7", "plant.tilt_ref_bandwidth": "50"}
+
+
+def test_a_delay_key_is_one_whose_last_part_is_delay() -> None:
+    from uavform.orchestrator.sweeps.spec import is_delay_key
+
+    assert all(map(is_delay_key, ("comms.default.delay", "comms.links[0].delay", "comms.senders[1].delay")))
+    assert not any(map(is_delay_key, ("comms.default.duplicate_delay", "comms.default.reorder_delay",
+                                      "comms.default.jitter", "delayed", "run.duration")))
