@@ -142,75 +142,108 @@ def run_sweep(plan: SweepPlan, *, progress: bool = False,
     """Run the points of ``plan`` whose run directory is missing; ``progress``: a tqdm bar on
     stderr. Ctrl-C / SIGTERM (KeyboardInterrupt): stop submitting, cancel what is pending,
     stop the running workers, write the tables of what is done, and return (``interrupted``)."""
-    from uavform.plant.fmu_build import cached_fmu
-    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
-
-    runs_dir = plan.runs_dir
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    plan.runs_dir.mkdir(parents=True, exist_ok=True)
     with exclusive(plan.directory, "sweep", SweepError):
-        write_text_atomically(plan.directory / "sweep.json", json.dumps(normalised_json(plan.description()), indent=2,
-                                                                sort_keys=True) + "\n")
-        shutil.rmtree(runs_dir / WORK_DIR, ignore_errors=True)  # runs cut short before: run again
         tables = _Tables(plan)
-        todo = []
-        for point in plan.points:
-            if (runs_dir / f"{point.run:05d}").is_dir():
-                tables.add(point)
-            else:
-                todo.append(point)
-        if tables.rows:
-            log.info("resuming %s: %d of %d runs done", plan.directory, len(tables.rows), len(plan.points))
-        tables.write()
+        todo = _start(plan, tables)
         interrupted = False
-        bar = None
+        collect = None
         try:
             if todo:
-                cached_fmu(tiltrotor_spec())  # built once here, before the workers look it up
-                designed = _design(plan, {plan.synthesis[p.run] for p in todo})
-                keep = kept_files(keep_runs=plan.keep_runs, log_rate=plan.base.run.log_rate)
-                tasks = [{"run": p.run, "source": None if plan.source is None else str(plan.source),
-                          "overrides": plan.overrides_of(p), "runs_dir": str(runs_dir), "keep": keep,
-                          **designed[plan.synthesis[p.run]]} for p in todo]
-                if progress:
-                    from tqdm import tqdm
-
-                    bar = tqdm(total=len(plan.points), initial=len(tables.rows), unit="run", desc="sweep")
-                counts = {"failed": 0, "diverged": 0}
-
-                def finished(result: dict[str, Any]) -> None:
-                    run = int(result["run"])
-                    if result["status"] == "interrupted" or not (runs_dir / f"{run:05d}").is_dir():
-                        return
-                    row = tables.add(plan.points[run])
-                    tables.write()
-                    if row["status"] in counts:
-                        counts[row["status"]] += 1
-                    if bar is not None:
-                        bar.set_postfix(done=len(tables.rows), failed=counts["failed"], diverged=counts["diverged"])
-                        bar.update(1)
-                    if on_done is not None:
-                        on_done(run, row)
-
+                tasks = _tasks(plan, todo)
+                collect = _Collector(plan, tables, progress, on_done)
                 execute = run_on_dask if plan.dask else run_on_processes
-                execute(plan, tasks, finished)
+                execute(plan, tasks, collect)
         except KeyboardInterrupt:
             interrupted = True
             log.warning("sweep interrupted: %d of %d runs done", len(tables.rows), len(plan.points))
         finally:
-            if bar is not None:
-                bar.close()
+            if collect is not None:
+                collect.close()
             for point in todo:  # finished by a worker, not yet collected (an interrupt came first)
-                if point.run not in tables.rows and (runs_dir / f"{point.run:05d}").is_dir():
+                if point.run not in tables.rows and (plan.runs_dir / f"{point.run:05d}").is_dir():
                     tables.add(point)
             tables.write()
             if plan.client is not None:
                 plan.client.close()
             if plan.cluster is not None:
                 plan.cluster.close()
+    return _result(plan, tables, interrupted)
+
+
+def _start(plan: SweepPlan, tables: _Tables) -> list[Point]:
+    """Write ``sweep.json``, drop the runs cut short before, take the rows of the runs already
+    done into ``tables`` (written at once) and return the points still to run."""
+    write_text_atomically(plan.directory / "sweep.json",
+                          json.dumps(normalised_json(plan.description()), indent=2, sort_keys=True) + "\n")
+    shutil.rmtree(plan.runs_dir / WORK_DIR, ignore_errors=True)  # runs cut short before: run again
+    todo = []
+    for point in plan.points:
+        if (plan.runs_dir / f"{point.run:05d}").is_dir():
+            tables.add(point)
+        else:
+            todo.append(point)
+    if tables.rows:
+        log.info("resuming %s: %d of %d runs done", plan.directory, len(tables.rows), len(plan.points))
+    tables.write()
+    return todo
+
+
+def _tasks(plan: SweepPlan, todo: list[Point]) -> list[dict[str, Any]]:
+    """One task per point of ``todo`` (:func:`~uavform.orchestrator.sweeps.worker.execute_run`),
+    after the FMU is built (once, here, before the workers look it up) and the gains of each
+    distinct synthesis input designed."""
+    from uavform.plant.fmu_build import cached_fmu
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
+
+    cached_fmu(tiltrotor_spec())
+    designed = _design(plan, {plan.synthesis[p.run] for p in todo})
+    keep = kept_files(keep_runs=plan.keep_runs, log_rate=plan.base.run.log_rate)
+    return [{"run": p.run, "source": None if plan.source is None else str(plan.source),
+             "overrides": plan.overrides_of(p), "runs_dir": str(plan.runs_dir), "keep": keep,
+             **designed[plan.synthesis[p.run]]} for p in todo]
+
+
+class _Collector:
+    """Called with each task's result as it finishes: its row into the tables (rewritten), the
+    progress bar, ``on_done(run, row)``."""
+
+    def __init__(self, plan: SweepPlan, tables: _Tables, progress: bool,
+                 on_done: Callable[[int, dict[str, Any]], None] | None) -> None:
+        self.plan, self.tables, self.on_done = plan, tables, on_done
+        self.counts = {"failed": 0, "diverged": 0}
+        self.bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=len(plan.points), initial=len(tables.rows), unit="run", desc="sweep")
+
+    def __call__(self, result: dict[str, Any]) -> None:
+        run = int(result["run"])
+        if result["status"] == "interrupted" or not (self.plan.runs_dir / f"{run:05d}").is_dir():
+            return
+        row = self.tables.add(self.plan.points[run])
+        self.tables.write()
+        if row["status"] in self.counts:
+            self.counts[row["status"]] += 1
+        if self.bar is not None:
+            self.bar.set_postfix(done=len(self.tables.rows), failed=self.counts["failed"],
+                                 diverged=self.counts["diverged"])
+            self.bar.update(1)
+        if self.on_done is not None:
+            self.on_done(run, row)
+
+    def close(self) -> None:
+        """Close the progress bar."""
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _result(plan: SweepPlan, tables: _Tables, interrupted: bool) -> SweepResult:
+    """The sweep's outcome from its tables' rows."""
     statuses: dict[str, int] = {}
     converged = 0
     for row, _ in tables.rows.values():
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
         converged += bool(row["converged"])
     return SweepResult(plan.directory, len(plan.points), len(tables.rows), statuses, converged, interrupted)
-
