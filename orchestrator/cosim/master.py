@@ -129,23 +129,13 @@ def fly(
     uav_ids = list(range(1, graph.N + 1))
     laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=uav_ids)
     commanded = COMMANDS[:n]
-    uavs = {}
-    for i in uav_ids:
-        x0, y0, z0 = initial_positions[i]
-        # n = 3: z_ref is unused (alt_hold = 0); set to the start so that it means something.
-        uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, "x0": x0, "y0": y0, "z0": z0},
-                                {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
+    uavs = _plant_instances(fmu, uav_ids, params, initial_positions, altitude, n)
     flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
-    # The plan in 3-D, looked up once: p_vl(t) = leader_p0 + leader_v t (n = 2: at the
-    # altitude, vz = 0), each UAV's leader and offset (n = 2: at zero height).
-    at_start = [_as_3d((np.array(lp.position, float), np.array(lp.velocity, float)), altitude) for lp in plan.leaders]
-    leader_p0 = np.array([p for p, _ in at_start]).reshape(-1, 3)
-    leader_v = np.array([v for _, v in at_start]).reshape(-1, 3)
+    reference = _Reference.of(plan, altitude, uav_ids)
+    leader_p0, leader_v, leader_index = reference.leader_p0, reference.leader_v, reference.leader_index
+    offsets, planned_v = reference.offsets, reference.planned_v
     leader_numbers = range(1, len(plan.leaders) + 1)
-    leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
-    offsets = np.array([[*plan.offset(i), 0.0][:3] for i in uav_ids])  # (UAVs, 3), m
-    planned_v = leader_v[leader_index]  # (UAVs, 3), m/s: each UAV's leader's, constant
     # This step's plant outputs (UAVs, PLANT_OUTPUTS; ENU, SI) and commands (UAVs, n; m/s^2),
     # read and set through calls bound once to their rows.
     outputs = np.zeros((len(uav_ids), len(PLANT_OUTPUTS)))
@@ -224,6 +214,44 @@ def fly(
         finally:
             for uav in uavs.values():
                 uav.close()
+
+
+def _plant_instances(fmu: ExtractedFMU, uav_ids: Sequence[int], params: Mapping[str, float],
+                     initial_positions: Mapping[int, tuple[float, float, float]], altitude: float,
+                     n: int) -> dict[int, PlantInstance]:
+    """One FMU instance per UAV, ``params`` and its start (x0, y0, z0; m, ENU) set, at rest,
+    commanding no vertical acceleration; n = 2 holds ``altitude`` (m)."""
+    uavs = {}
+    for i in uav_ids:
+        x0, y0, z0 = initial_positions[i]
+        # n = 3: z_ref is unused (alt_hold = 0); set to the start so that it means something.
+        uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, "x0": x0, "y0": y0, "z0": z0},
+                                {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
+    return uavs
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """The plan in 3-D, looked up once: p_vl(t) = ``leader_p0`` + ``leader_v`` t (leaders, 3; m,
+    m/s, ENU; n = 2: at the altitude, vz = 0), each UAV's leader (``leader_index``, 0-based)
+    and offset (UAVs, 3; m; n = 2: at zero height), and its planned velocity (UAVs, 3; m/s: its
+    leader's, constant)."""
+
+    leader_p0: np.ndarray
+    leader_v: np.ndarray
+    leader_index: np.ndarray
+    offsets: np.ndarray
+    planned_v: np.ndarray
+
+    @classmethod
+    def of(cls, plan: FormationPlan, altitude: float, uav_ids: Sequence[int]) -> _Reference:
+        at_start = [_as_3d((np.array(lp.position, float), np.array(lp.velocity, float)), altitude)
+                    for lp in plan.leaders]
+        leader_p0 = np.array([p for p, _ in at_start]).reshape(-1, 3)
+        leader_v = np.array([v for _, v in at_start]).reshape(-1, 3)
+        leader_index = np.array([plan.groups[i - 1] - 1 for i in uav_ids])
+        offsets = np.array([[*plan.offset(i), 0.0][:3] for i in uav_ids])
+        return cls(leader_p0, leader_v, leader_index, offsets, leader_v[leader_index])
 
 
 class _Received:
