@@ -127,6 +127,15 @@ def load_run(path: str | Path) -> RunData:
     return RunData(path, meta, summary)
 
 
+def _run_table(path: str | Path, name: str, if_missing: str) -> tuple[Path, pd.DataFrame]:
+    """``(file, table)``: the table ``name`` of the run directory ``path``, read bounded; a
+    missing file is a ValueError naming it, with ``if_missing`` as the explanation."""
+    csv_path = _run_dir(path) / name
+    if not csv_path.exists():
+        raise ValueError(f"{csv_path}: no such file ({if_missing})")
+    return csv_path, read_table(csv_path)
+
+
 #: Columns the per-UAV table must have: the UAV, the verdict and what a sweep row reduces.
 SUMMARY_REQUIRED = ("uav", "converged", *dict.fromkeys(source for source, _ in METRICS.values()))
 
@@ -135,12 +144,8 @@ def run_metrics(path: str | Path) -> pd.DataFrame:
     """The per-UAV table of a run (``summary.csv``, docs/results.md): ``uav`` and the
     ``messages_*`` counts int, ``converged`` bool, every other column float (m, m/s, m/s^2, s,
     N, rad, fractions)."""
-    path = _run_dir(path)
-    csv_path = path / "summary.csv"
-    if not csv_path.exists():
-        raise ValueError(f"{csv_path}: no such file (the run's results were not all written: see run.json's "
-                         "files_missing)")
-    table = read_table(csv_path)
+    csv_path, table = _run_table(path, "summary.csv", "the run's results were not all written: see run.json's "
+                                 "files_missing")
     require_columns(table, SUMMARY_REQUIRED, csv_path)
     counts = [c for c in table.columns if c.startswith("messages_")]
     return typed(table, csv_path, ints=("uav", *counts), bools=("converged",))
@@ -150,12 +155,8 @@ def link_latencies(path: str | Path) -> pd.DataFrame:
     """The full latency distribution of every link of a run (``latencies.csv``): ``sender``,
     ``receiver``, ``latency_s`` (s, simulation time, from sampling to delivery of a packet's
     first copy) and ``count``; per link the counts sum to ``comms.csv``'s ``latency_count``."""
-    path = _run_dir(path)
-    csv_path = path / "latencies.csv"
-    if not csv_path.exists():
-        raise ValueError(f"{csv_path}: no such file (runs write it since uavform records the full latency "
-                         "distribution; see also run.json's files_missing)")
-    table = read_table(csv_path)
+    csv_path, table = _run_table(path, "latencies.csv", "runs write it since uavform records the full latency "
+                                 "distribution; see also run.json's files_missing")
     if list(table.columns) != list(LATENCY_COLUMNS):
         raise ValueError(f"{csv_path}: columns {list(table.columns)[:8]}, expected {list(LATENCY_COLUMNS)}")
     frame = typed(table, csv_path, text=("sender", "receiver"), ints=("count",))
