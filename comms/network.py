@@ -10,10 +10,18 @@ Lockstep use by the co-simulation master, at every step ``t`` (s, simulation tim
             for i in uavs:    neighbours = net.view(i, t)   # what controller i may use
         records = net.records()
 
-Routing (:func:`routes`): UAV ``j``'s state goes to every UAV ``i`` with an edge ``i <- j`` of
-the :class:`uavform.controller.graph.CommGraph`; virtual leader ``k``'s state goes only to the
-UAVs ``i`` with ``leader_of[i] == k`` (theta_i = 1). Nothing else is ever sent, and a receiver
-accepts only from its own senders, so a view holds only in-neighbours (and the UAV's leader).
+Construction: the configuration (graph, leaders, impairments, outages, rates, signing, stale
+policy) is first worked out and validated as a value, a :class:`uavform.comms.plan.NetworkPlan`
+(routes, nodes, each link's resolved impairment, each receiver's senders); the network is the
+runtime of a plan: sockets, link emulators seeded by ``seed``, the delivery queue, neighbour
+tables, tlogs, counters. ``CommsNetwork(graph, leader_of, ...)`` builds the plan itself;
+:meth:`CommsNetwork.from_plan` runs a given one (:attr:`CommsNetwork.plan` is the plan).
+
+Routing (:func:`uavform.comms.plan.routes`): UAV ``j``'s state goes to every UAV ``i`` with an
+edge ``i <- j`` of the :class:`uavform.controller.graph.CommGraph`; virtual leader ``k``'s state
+goes only to the UAVs ``i`` with ``leader_of[i] == k`` (theta_i = 1). Nothing else is ever
+sent, and a receiver accepts only from its own senders, so a view holds only in-neighbours
+(and the UAV's leader).
 
 Publishing: the master may call ``publish_*`` every step; a state sample is taken when one is
 due at ``rate_hz`` (sample k is due at ``k / rate_hz``), a HEARTBEAT when one is due at
@@ -35,7 +43,8 @@ Signing key: a fresh random key per network (:func:`uavform.comms.signing.new_ke
 given; only its sha256 fingerprint is ever recorded.
 
 Impairment of link ``sender -> receiver``: ``link_impairments[(sender, receiver)]`` if given,
-else ``sender_impairments[sender]``, else ``impairment``. Each link draws from its own stream
+else ``sender_impairments[sender]``, else ``impairment``
+(:func:`uavform.comms.plan.impairment_of`, applied once, by the plan). Each link draws from its own stream
 ``link_rng(seed, sender_system_id, receiver_system_id)``. ``node_outages[node]``: a node that is
 down at ``t`` neither publishes nor receives (datagrams due while it is down are dropped).
 
@@ -68,14 +77,27 @@ from uavform.comms.messages import (
     BadPacket,
     NodeId,
     Payload,
-    check_system_ids,
     heartbeat_message,
     leader_state_payload,
     payload_of,
     uav_state_payload,
 )
-from uavform.comms.neighbours import DEFAULT_STALE_TIMEOUT, NeighbourState, NeighbourTable, ReceivedStates
+from uavform.comms.neighbours import (
+    DEFAULT_STALE_POLICY,
+    DEFAULT_STALE_TIMEOUT,
+    NeighbourState,
+    NeighbourTable,
+    ReceivedStates,
+)
 from uavform.comms.node import KERNEL_BYTES_PER_DATAGRAM, MavlinkNode
+from uavform.comms.plan import (
+    DEFAULT_HEARTBEAT_HZ,
+    DEFAULT_RATE_HZ,
+    DEFAULT_SIGNING,
+    NetworkPlan,
+    NodeLike,
+    as_node,
+)
 from uavform.comms.records import (
     MESSAGE_TYPES,
     CommsRecords,
@@ -86,22 +108,12 @@ from uavform.comms.records import (
 from uavform.comms.signing import Rejection, key_fingerprint, link_id, new_key
 from uavform.comms.tlog import TlogWriter, receiver_tlogs
 from uavform.controller.graph import CommGraph
-from uavform.errors import KeyedError
 
+# The defaults and NodeLike are uavform.comms.plan's, named here too (the constructor's defaults).
 __all__ = ["DEFAULT_HEARTBEAT_HZ", "DEFAULT_RATE_HZ", "DEFAULT_SIGNING", "CommsNetwork", "NodeLike",
-           "check_rates", "receive_buffer_bytes", "routes"]
+           "receive_buffer_bytes"]
 
 logger = logging.getLogger(__name__)
-
-#: A node, or an int for the UAV of that number.
-NodeLike = NodeId | int
-
-#: Hz, state publication rate of every node where none is given (a network's, a scenario's).
-DEFAULT_RATE_HZ = 100.0
-#: Hz, HEARTBEAT rate of every node where none is given.
-DEFAULT_HEARTBEAT_HZ = 1.0
-#: MAVLink 2 signing on every link (and rejection of unsigned packets) where not turned off.
-DEFAULT_SIGNING = True
 
 _TIME_TOL = 1e-9  # s: "due by t" and time monotonicity tolerance
 _DUE_TOL = 1e-6  # samples: sample k is due when t * rate >= k - 1e-6
@@ -129,34 +141,13 @@ def receive_buffer_bytes(n_senders: int, rate_hz: float, heartbeat_hz: float, du
     return RECEIVE_MARGIN * min(_DRAIN_EVERY, per_period) * KERNEL_BYTES_PER_DATAGRAM
 
 
-def _order(n: NodeId) -> tuple[int, int]:
-    """UAVs by number, then leaders by number."""
-    return (0 if n.kind == "uav" else 1, n.number)
-
-
-def routes(graph: CommGraph, leader_of: Mapping[int, int] | None = None) -> tuple[tuple[NodeId, NodeId], ...]:
-    """Every directed link ``(sender, receiver)`` of the network, senders then receivers in
-    node order (UAVs, then leaders): UAV j -> UAV i for each edge ``i <- j`` of ``graph``, and
-    leader k -> UAV i for each ``leader_of[i] == k``."""
-    links = {(NodeId.uav(e.sender), NodeId.uav(e.receiver)) for e in graph.edges}
-    links |= {(NodeId.leader(k), NodeId.uav(i)) for i, k in (leader_of or {}).items()}
-    return tuple(sorted(links, key=lambda r: (_order(r[0]), _order(r[1]))))
-
-
-def check_rates(rate_hz: float, heartbeat_hz: float) -> None:
-    """Raise :class:`uavform.errors.KeyedError` (keyed ``rate_hz`` or ``heartbeat_hz``) unless
-    both rates (Hz) are finite and > 0."""
-    for name, hz in (("rate_hz", rate_hz), ("heartbeat_hz", heartbeat_hz)):
-        if not math.isfinite(hz):
-            raise KeyedError("CommsNetwork", name, f"must be finite, got {hz!r}")
-        if not hz > 0.0:
-            raise KeyedError("CommsNetwork", name, f"must be > 0 Hz, got {hz!r}")
-
-
-def _node(n: NodeLike) -> NodeId:
-    if isinstance(n, NodeId):
-        return NodeId.uav(n.number) if n.kind == "uav" else NodeId.leader(n.number)
-    return NodeId.uav(n)
+def _check_run(seed: int, receive_buffer: int | None) -> None:
+    """ValueError unless ``seed`` is an int >= 0 and ``receive_buffer`` None or an int >= 1 (bytes)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, got {seed!r}")
+    if receive_buffer is not None and (isinstance(receive_buffer, bool) or not isinstance(receive_buffer, int)
+                                       or receive_buffer < 1):
+        raise ValueError(f"receive_buffer must be an int >= 1 (bytes), got {receive_buffer!r}")
 
 
 @dataclass(eq=False, slots=True)
@@ -194,6 +185,13 @@ class _Link:
         self.address = self.receiver_mav.address
 
 
+#: Per kind of node, its state message: name, and the function that packs its payload.
+_STATE_MESSAGES: dict[str, tuple[str, Callable[[float, ArrayLike, ArrayLike], Payload]]] = {
+    "uav": ("LOCAL_POSITION_NED", uav_state_payload),
+    "leader": ("POSITION_TARGET_LOCAL_NED", leader_state_payload),
+}
+
+
 @dataclass(eq=False, slots=True)
 class _Sender:
     """Publication state of one node: its out-links, next due indices, last publish time."""
@@ -204,12 +202,17 @@ class _Sender:
     links: list[_Link] = field(default_factory=list)
     heartbeat: Payload = field(init=False)
     """Its HEARTBEAT's payload (constant: packed once)."""
+    state_message: str = field(init=False)
+    """The name of its state message (a UAV's state, a leader's set-point)."""
+    state_payload: Callable[[float, ArrayLike, ArrayLike], Payload] = field(init=False)
+    """Packs its state message's payload: (sampling time s, position m, velocity m/s), ENU."""
     next_sample: int = 0
     next_heartbeat: int = 0
     last_t: float = -math.inf
 
     def __post_init__(self) -> None:
         self.heartbeat = payload_of(heartbeat_message(self.node))
+        self.state_message, self.state_payload = _STATE_MESSAGES[self.node.kind]
 
 
 class CommsNetwork:
@@ -254,6 +257,9 @@ class CommsNetwork:
         Bytes of SO_RCVBUF to request per socket; default: :func:`receive_buffer_bytes` of the
         node's traffic, at least :data:`MIN_RECEIVE_BUFFER`. A warning is logged when the OS
         grants less than the traffic needs.
+
+    Everything but ``seed``, ``key``, ``tlog_dir``, ``trace`` and ``receive_buffer`` goes into
+    the network's :class:`uavform.comms.plan.NetworkPlan` (:meth:`from_plan` takes one).
     """
 
     def __init__(
@@ -271,113 +277,135 @@ class CommsNetwork:
         signing: bool = DEFAULT_SIGNING,
         key: bytes | None = None,
         tlog_dir: str | os.PathLike[str] | None = None,
-        stale_policy: str = "hold",
+        stale_policy: str = DEFAULT_STALE_POLICY,
         stale_timeout: float = DEFAULT_STALE_TIMEOUT,
         trace: bool = False,
         receive_buffer: int | None = None,
     ) -> None:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ValueError(f"seed must be an int >= 0, got {seed!r}")
-        check_rates(rate_hz, heartbeat_hz)
+        _check_run(seed, receive_buffer)
+        plan = NetworkPlan.build(
+            graph, leader_of, impairment=impairment, link_impairments=link_impairments,
+            sender_impairments=sender_impairments, node_outages=node_outages, rate_hz=rate_hz,
+            heartbeat_hz=heartbeat_hz, signing=signing, stale_policy=stale_policy, stale_timeout=stale_timeout,
+        )
+        self._open(plan, seed, key, tlog_dir, trace, receive_buffer)
+
+    @classmethod
+    def from_plan(
+        cls,
+        plan: NetworkPlan,
+        *,
+        seed: int,
+        key: bytes | None = None,
+        tlog_dir: str | os.PathLike[str] | None = None,
+        trace: bool = False,
+        receive_buffer: int | None = None,
+    ) -> CommsNetwork:
+        """The network that runs ``plan`` (:meth:`uavform.comms.plan.NetworkPlan.build`); the
+        other arguments are the constructor's."""
+        _check_run(seed, receive_buffer)
+        net = cls.__new__(cls)
+        net._open(plan, seed, key, tlog_dir, trace, receive_buffer)
+        return net
+
+    def _open(self, plan: NetworkPlan, seed: int, key: bytes | None, tlog_dir: str | os.PathLike[str] | None,
+              trace: bool, receive_buffer: int | None) -> None:
+        """Set up the runtime of ``plan``: the key, then sockets, links and tlogs (all closed
+        again if one fails), then the empty delivery queue."""
+        self.plan: NetworkPlan = plan
+        """What the network was built from: nodes, links and their impairments, settings."""
         self.seed = seed
-        self.rate_hz = float(rate_hz)
-        self.heartbeat_hz = float(heartbeat_hz)
-        self.signing = bool(signing)
-        self._key = (key if key is not None else new_key()) if signing else None
+        self.rate_hz = plan.rate_hz
+        self.heartbeat_hz = plan.heartbeat_hz
+        self.signing = plan.signing
+        self._key = (key if key is not None else new_key()) if plan.signing else None
         self.key_fingerprint: str | None = key_fingerprint(self._key) if self._key is not None else None
         """sha256 (hex) of the signing key; None without signing."""
         self.max_ahead: float = 1.0 / self.rate_hz + _MS_QUANTUM
         """s: a packet whose sampling time (time_boot_ms) or signing timestamp is further ahead of
         the receiver's simulation time is refused: one publication period, plus the 0.5 ms
         quantisation of time_boot_ms. Nothing genuine is ever ahead."""
-        if receive_buffer is not None and (isinstance(receive_buffer, bool) or not isinstance(receive_buffer, int)
-                                           or receive_buffer < 1):
-            raise ValueError(f"receive_buffer must be an int >= 1 (bytes), got {receive_buffer!r}")
-
-        if not isinstance(graph, CommGraph):
-            raise TypeError(f"graph must be a uavform.controller.graph.CommGraph, got {graph!r}")
-        informed = graph.leader_informed
-        for i in leader_of or {}:
-            if i not in informed:
-                raise ValueError(f"leader_of: UAV {i!r} is not leader-informed (theta = 1: UAVs "
-                                 f"{', '.join(map(str, informed))})")
-        ordered = routes(graph, leader_of)
-        routes_set = set(ordered)
-        uavs = [NodeId.uav(i) for i in range(1, graph.n_uavs + 1)]
-        leaders = {s for s, _ in ordered if s.kind == "leader"}
-        check_system_ids(graph.n_uavs, max((k.number for k in leaders), default=0))
-        self.uavs: tuple[NodeId, ...] = tuple(sorted(uavs, key=lambda n: n.system_id))
-        self.leaders: tuple[NodeId, ...] = tuple(sorted(leaders, key=lambda n: n.number))
-        self.nodes: tuple[NodeId, ...] = self.uavs + self.leaders
-
-        default = impairment if impairment is not None else LinkImpairment()
-        per_link = {(_node(s), _node(r)): imp for (s, r), imp in (link_impairments or {}).items()}
-        per_sender = {_node(s): imp for s, imp in (sender_impairments or {}).items()}
-        for s, r in per_link:
-            if (s, r) not in routes_set:
-                raise ValueError(f"link_impairments: no link {s.label} -> {r.label}")
-        for s in per_sender:
-            if s not in self.nodes:
-                raise ValueError(f"sender_impairments: unknown node {s.label}")
-        self._outages: dict[NodeId, tuple[Outage, ...]] = {}
-        for n, outages in (node_outages or {}).items():
-            nid = _node(n)
-            if nid not in self.nodes:
-                raise ValueError(f"node_outages: unknown node {nid.label}")
-            self._outages[nid] = tuple(outages)
-
-        known = [n.system_id for n in self.nodes]
+        self.uavs: tuple[NodeId, ...] = plan.uavs
+        self.leaders: tuple[NodeId, ...] = plan.leaders
+        self.nodes: tuple[NodeId, ...] = plan.nodes
         self._mav: dict[NodeId, MavlinkNode] = {}
         self._tables: dict[NodeId, NeighbourTable] = {}
         self._tlogs: dict[MavlinkNode, TlogWriter] = {}  # per receiving node
         self._closed = True  # until construction succeeds
         try:
-            for n in self.nodes:
-                senders = [s for s, r in ordered if r == n]
-                duplicates = any(per_link.get((s, n), per_sender.get(s, default)).duplicate > 0 for s in senders)
-                needed = receive_buffer_bytes(len(senders), self.rate_hz, self.heartbeat_hz, duplicates)
-                if n.kind == "uav":
-                    self._tables[n] = NeighbourTable(stale_policy, stale_timeout)
-                mav = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known,
-                                  max_ahead=self.max_ahead,
-                                  receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER),
-                                  table=self._tables.get(n))
-                self._mav[n] = mav
-                if senders and mav.receive_buffer < needed:
-                    logger.warning("%s: the OS granted %d bytes of receive buffer, less than the %d bytes its "
-                                   "traffic needs (raise net.core.rmem_max); genuine datagrams may be lost by the "
-                                   "OS (counted as lost_by_os)", n.label, mav.receive_buffer, needed)
-            self._links: list[_Link] = []
-            self._senders: dict[NodeId, _Sender] = {
-                n: _Sender(n, self._mav[n], self._outages.get(n, ())) for n in self.nodes
-            }
-            for s, r in ordered:
-                imp = per_link.get((s, r), per_sender.get(s, default))
-                emulator = LinkEmulator(imp, link_rng(seed, s.system_id, r.system_id))
-                link = _Link(s, r, emulator, self._mav[s], self._mav[r],
-                             self._outages.get(r, ()), imp.ideal and imp.reorder == 0.0, s.system_id)
-                self._links.append(link)
-                self._senders[s].links.append(link)
-                self._mav[s].add_link(r)
-            self._in_links: dict[NodeId, list[_Link]] = {n: [lk for lk in self._links if lk.receiver == n]
-                                                         for n in self.nodes}
-            self._by_uav = {n.number: self._senders[n] for n in self.uavs}
-            self._by_leader = {n.number: self._senders[n] for n in self.leaders}
-            self._addresses = frozenset(m.address for m in self._mav.values())
-            by_address = {m.address: m.node.system_id for m in self._mav.values()}
-            for m in self._mav.values():
-                m.set_network(by_address)
-            self._selector = selectors.DefaultSelector()
-            for m in self._mav.values():
-                self._selector.register(m, selectors.EVENT_READ, m)
+            self._open_nodes(receive_buffer)
+            self._open_links(seed)
+            self._connect()
             if tlog_dir is not None:
-                self._tlogs = receiver_tlogs(tlog_dir, {self._mav[n]: n.label for n in self.nodes if self._in_links[n]})
-                for link in self._links:
-                    link.tlog = self._tlogs[link.receiver_mav]
+                self._open_tlogs(tlog_dir)
         except BaseException:
             self.close()
             raise
         self._closed = False
+        self._start_queue(trace)
+        logger.info(
+            "comms network: %d UAVs, %d leaders, %d links, %.0f Hz, signing %s, seed %d",
+            len(self.uavs), len(self.leaders), len(self._links), self.rate_hz,
+            "on" if self.signing else "off", seed,
+        )
+
+    def _open_nodes(self, receive_buffer: int | None) -> None:
+        """One MAVLink node (socket) per node and a neighbour table per UAV; receive buffers
+        (bytes) sized for each node's traffic unless ``receive_buffer`` is given."""
+        plan = self.plan
+        known = [n.system_id for n in self.nodes]
+        duplicated = {lk.receiver for lk in plan.links if lk.impairment.duplicate > 0}  # receive duplicates
+        for n in self.nodes:
+            senders = plan.senders[n]
+            needed = receive_buffer_bytes(len(senders), self.rate_hz, self.heartbeat_hz, n in duplicated)
+            if n.kind == "uav":
+                self._tables[n] = NeighbourTable(plan.stale_policy, plan.stale_timeout)
+            mav = MavlinkNode(n, key=self._key, senders=senders, known_system_ids=known,
+                              max_ahead=self.max_ahead,
+                              receive_buffer=receive_buffer or max(needed, MIN_RECEIVE_BUFFER),
+                              table=self._tables.get(n))
+            self._mav[n] = mav
+            if senders and mav.receive_buffer < needed:
+                logger.warning("%s: the OS granted %d bytes of receive buffer, less than the %d bytes its "
+                               "traffic needs (raise net.core.rmem_max); genuine datagrams may be lost by the "
+                               "OS (counted as lost_by_os)", n.label, mav.receive_buffer, needed)
+
+    def _open_links(self, seed: int) -> None:
+        """Each planned link with its emulator (its own stream of ``seed``), in link order, and
+        every node's publication state."""
+        plan = self.plan
+        self._links: list[_Link] = []
+        self._senders: dict[NodeId, _Sender] = {n: _Sender(n, self._mav[n], plan.outages[n]) for n in self.nodes}
+        for planned in plan.links:
+            s, r, imp = planned.sender, planned.receiver, planned.impairment
+            emulator = LinkEmulator(imp, link_rng(seed, s.system_id, r.system_id))
+            link = _Link(s, r, emulator, self._mav[s], self._mav[r],
+                         plan.outages[r], imp.ideal and imp.reorder == 0.0, s.system_id)
+            self._links.append(link)
+            self._senders[s].links.append(link)
+            self._mav[s].add_link(r)
+        self._in_links: dict[NodeId, list[_Link]] = {n: [lk for lk in self._links if lk.receiver == n]
+                                                     for n in self.nodes}
+        self._by_uav = {n.number: self._senders[n] for n in self.uavs}
+        self._by_leader = {n.number: self._senders[n] for n in self.leaders}
+
+    def _connect(self) -> None:
+        """Tell every node the network's addresses, and watch every socket for reading."""
+        by_address = {m.address: m.node.system_id for m in self._mav.values()}
+        for m in self._mav.values():
+            m.set_network(by_address)
+        self._selector = selectors.DefaultSelector()
+        for m in self._mav.values():
+            self._selector.register(m, selectors.EVENT_READ, m)
+
+    def _open_tlogs(self, tlog_dir: str | os.PathLike[str]) -> None:
+        """One .tlog in ``tlog_dir`` per node with in-links, written by each of its links."""
+        self._tlogs = receiver_tlogs(tlog_dir, {self._mav[n]: n.label for n in self.nodes if self._in_links[n]})
+        for link in self._links:
+            link.tlog = self._tlogs[link.receiver_mav]
+
+    def _start_queue(self, trace: bool) -> None:
+        """The empty delivery queue and the counters (``trace``: keep :attr:`events`)."""
         # (delivery time s, queue seq, link, message name, datagram, first copy?, sampling time s),
         # delivered in (time, queue seq) order: a heap, and for ideal links (delivered at their
         # send time, which rarely goes down) a FIFO in that order, merged by deliver().
@@ -392,11 +420,6 @@ class CommsNetwork:
         self._trace = trace
         self._lost_by_os = 0  # datagrams sent that did not arrive in their deliver call, so far
         self._loss_warnings = 0
-        logger.info(
-            "comms network: %d UAVs, %d leaders, %d links, %.0f Hz, signing %s, seed %d",
-            len(self.uavs), len(self.leaders), len(self._links), self.rate_hz,
-            "on" if self.signing else "off", seed,
-        )
 
     # ------------------------------------------------------------------ queries
     @property
@@ -406,12 +429,11 @@ class CommsNetwork:
 
     def senders_of(self, receiver: NodeLike) -> tuple[NodeId, ...]:
         """The nodes whose states ``receiver`` is sent (in-neighbours, then its leader)."""
-        r = _node(receiver)
-        return tuple(lk.sender for lk in self._links if lk.receiver == r)
+        return self.plan.senders.get(as_node(receiver), ())
 
     def address(self, node: NodeLike) -> tuple[str, int]:
         """(host, port) on which ``node`` receives (127.0.0.1, OS-assigned port)."""
-        return self._mav[_node(node)].address
+        return self._mav[as_node(node)].address
 
     @property
     def pending(self) -> int:
@@ -424,27 +446,26 @@ class CommsNetwork:
 
         Sent (as LOCAL_POSITION_NED) only when a sample is due; returns True if it was.
         """
-        sender = self._by_uav.get(uav)
-        if sender is None:
-            raise KeyError(f"UAV {uav!r} is not a node of this network")
-        if not self._heartbeat_and_due(sender, t):
-            return False
-        if sender.links:
-            self._send_all(sender, t, "LOCAL_POSITION_NED", uav_state_payload(t, position_enu, velocity_enu))
-        return True
+        return self._publish(self._by_uav, "UAV", uav, t, position_enu, velocity_enu)
 
     def publish_leader_state(self, t: float, leader: int, position_enu: ArrayLike, velocity_enu: ArrayLike) -> bool:
         """Offer virtual leader ``leader``'s reference at sim time ``t`` (s), ENU (m, m/s).
 
         Sent (as POSITION_TARGET_LOCAL_NED) only when a sample is due; returns True if it was.
         """
-        sender = self._by_leader.get(leader)
+        return self._publish(self._by_leader, "leader", leader, t, position_enu, velocity_enu)
+
+    def _publish(self, senders: dict[int, _Sender], kind: str, number: int, t: float, position_enu: ArrayLike,
+                 velocity_enu: ArrayLike) -> bool:
+        """Offer node ``number`` of ``senders`` (``kind``: its name in errors) at sim time ``t``
+        (s): its HEARTBEAT when one is due, its state (m, m/s, ENU) when a sample is due."""
+        sender = senders.get(number)
         if sender is None:
-            raise KeyError(f"leader {leader!r} is not a node of this network")
+            raise KeyError(f"{kind} {number!r} is not a node of this network")
         if not self._heartbeat_and_due(sender, t):
             return False
         if sender.links:
-            self._send_all(sender, t, "POSITION_TARGET_LOCAL_NED", leader_state_payload(t, position_enu, velocity_enu))
+            self._send_all(sender, t, sender.state_message, sender.state_payload(t, position_enu, velocity_enu))
         return True
 
     def _heartbeat_and_due(self, sender: _Sender, t: float) -> bool:
@@ -604,7 +625,7 @@ class CommsNetwork:
         Keys are the senders (in-neighbour UAVs, and the UAV's leader when theta_i = 1); values
         ``(sampling_time s, position_enu m, velocity_enu m/s, age s)``, the stale policy applied.
         """
-        node = _node(uav)
+        node = as_node(uav)
         table = self._tables.get(node)
         if table is None:
             raise KeyError(f"{node.label} is not a UAV of this network")
@@ -615,7 +636,7 @@ class CommsNetwork:
         sender), kept up to date from now on as states are accepted (see
         :class:`uavform.comms.neighbours.ReceivedStates`; the network's stale policy). Each
         pair must be a link of the network."""
-        nodes = [(_node(r), _node(s)) for r, s in pairs]
+        nodes = [(as_node(r), as_node(s)) for r, s in pairs]
         for r, s in nodes:
             if r not in self._tables or s not in set(self.senders_of(r)):
                 raise ValueError(f"received_states: no link {s.label} -> {r.label}")

@@ -1,4 +1,8 @@
-"""The rules of [comms]: rates, signing key, and the link impairments with their inheritance."""
+"""The rules of [comms]: rates, signing key, and the link impairments with their inheritance.
+
+The routing and the inheritance (link over sender over default) are the network's own
+(:mod:`uavform.comms.plan`); what is here is the scenario's keys and messages, and its partial
+overrides: an entry replaces only the keys it gives of what its link or sender inherits."""
 
 from __future__ import annotations
 
@@ -9,7 +13,7 @@ from typing import Any
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId, SystemIdError, check_system_ids
 from uavform.comms.neighbours import check_stale
-from uavform.comms.network import check_rates, routes
+from uavform.comms.plan import NetworkPlan, check_rates, impairment_of
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationPlan
 from uavform.errors import KeyedError
@@ -43,11 +47,7 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
         check_system_ids(n_uavs, n_leaders)
     except SystemIdError as exc:
         raise c.fail("graph.uavs", str(exc)) from exc
-    leader_of = leaders_of(graph, formation)
-    senders_of: dict[NodeId, list[NodeId]] = {NodeId.uav(i): [] for i in range(1, n_uavs + 1)}
-    for sender, receiver in routes(graph, leader_of):
-        senders_of[receiver].append(sender)
-    informed_leaders = set(leader_of.values())
+    routing = NetworkPlan.build(graph, leaders_of(graph, formation))  # its nodes, each receiver's senders
 
     default = _impairment(c, raw["default"], "comms.default", LinkImpairment())
 
@@ -55,8 +55,7 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
     where_sender: dict[NodeId, str] = {}
     for k, entry in enumerate(raw["senders"]):
         key_k = f"comms.senders[{k}]"
-        node = _node(c, entry, key_k, "sender", "sender_leader", n_uavs, n_leaders,
-                     informed_leaders)
+        node = _node(c, entry, key_k, "sender", "sender_leader", n_uavs, n_leaders, routing.nodes)
         if node in senders:
             raise c.fail(key_k, f"{node.label} already has an override "
                                 f"({where_sender[node]})")
@@ -73,9 +72,9 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
                                               f"(graph.uavs = {n_uavs}), got {receiver_id}")
         sender = _node(c, entry, key_k, "sender", "sender_leader", n_uavs, n_leaders, None)
         receiver = NodeId.uav(receiver_id)
-        if sender not in senders_of[receiver]:
+        if sender not in routing.senders[receiver]:
             existing = ", ".join(f"{_describe(s)} -> UAV {receiver_id}"
-                                 for s in senders_of[receiver]) or "none"
+                                 for s in routing.senders[receiver]) or "none"
             raise c.fail(key_k, f"no link {_describe(sender)} -> UAV {receiver_id} in the "
                                 f"routing (graph.edges, graph.theta, formation.groups); "
                                 f"links to UAV {receiver_id}: {existing}")
@@ -84,12 +83,12 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
             raise c.fail(key_k, f"link {_describe(sender)} -> UAV {receiver_id} already has "
                                 f"an override ({where_link[pair]})")
         where_link[pair] = key_k
-        links[pair] = _impairment(c, entry, key_k, senders.get(sender, default))
+        links[pair] = _impairment(c, entry, key_k, impairment_of(pair, default, senders))
 
     outages: dict[NodeId, list[Outage]] = {}
     for k, entry in enumerate(raw["node_outages"]):
         key_k = f"comms.node_outages[{k}]"
-        node = _node(c, entry, key_k, "node", "leader", n_uavs, n_leaders, informed_leaders)
+        node = _node(c, entry, key_k, "node", "leader", n_uavs, n_leaders, routing.nodes)
         outages.setdefault(node, []).append(_outage(c, entry, key_k))
 
     return CommsSpec(
@@ -103,11 +102,11 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
 
 
 def _node(c: Checker, entry: dict[str, Any], key: str, uav_key: str, leader_key: str, n_uavs: int,
-          n_leaders: int, informed_leaders: set[int] | None) -> NodeId:
+          n_leaders: int, nodes: tuple[NodeId, ...] | None) -> NodeId:
     """The node named by exactly one of ``entry[uav_key]`` (UAV id), ``entry[leader_key]``.
 
-    With ``informed_leaders``, a leader must be followed by a UAV with theta = 1 (otherwise
-    it is not a node of the network).
+    With ``nodes`` (the network's), a leader must be one of them: followed by a UAV with
+    theta = 1.
     """
     uav, leader = entry[uav_key], entry[leader_key]
     if (uav is None) == (leader is None):
@@ -123,7 +122,7 @@ def _node(c: Checker, entry: dict[str, Any], key: str, uav_key: str, leader_key:
         raise c.fail(f"{key}.{leader_key}", f"leader {leader} does not exist (there are "
                                             f"{n_leaders} [[leaders]], numbered "
                                             f"1..{n_leaders})")
-    if informed_leaders is not None and leader not in informed_leaders:
+    if nodes is not None and NodeId.leader(leader) not in nodes:
         raise c.fail(f"{key}.{leader_key}", f"leader {leader} sends to no UAV (no UAV with "
                                             f"theta = 1 follows it), so it is not a node "
                                             f"of the network")

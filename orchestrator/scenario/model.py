@@ -73,7 +73,7 @@ class CommsSpec:
 
     Nodes are :class:`uavform.comms.messages.NodeId`. ``links`` holds ``(sender, receiver, impairment)``
     for each ``[[comms.links]]`` entry (inheriting from the sender's override, then from
-    ``default``); ``senders`` holds ``(sender, impairment)`` for each ``[[comms.senders]]`` entry
+    ``default``: :func:`uavform.comms.plan.impairment_of`); ``senders`` holds ``(sender, impairment)`` for each ``[[comms.senders]]`` entry
     (inheriting from ``default``); ``node_outages`` holds ``(node, outages)``. ``key`` is the
     signing key (None: a fresh random key per run, never written); it is left out of ``repr``.
     """
