@@ -29,6 +29,7 @@ from uavform.controller.certificate import Certificate, certify
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights
+from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.errors import KeyedError
 
 __all__ = ["DEFAULT_EPS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
@@ -36,10 +37,6 @@ __all__ = ["DEFAULT_EPS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "Synthe
 
 log = logging.getLogger(__name__)
 
-#: Accepted values of ``solver``.
-SOLVERS = ("auto", "casadi", "clarabel")
-#: The backend choice where none is given (a call's, a scenario's).
-DEFAULT_SOLVER = "auto"
 #: Strictness margin of the LMI where none is given: ``M(x) <= -eps I``, ``J >= eps I``.
 DEFAULT_EPS = 1e-6
 

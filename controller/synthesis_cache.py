@@ -38,8 +38,8 @@ from uavform.controller.certificate import certify
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI
 from uavform.controller.model import DesignWeights
-from uavform.controller.synthesis import (DEFAULT_EPS, DEFAULT_SOLVER, SOLVERS, SynthesisResult, check_max_gamma,
-                                         check_solver, synthesize)
+from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
+from uavform.controller.synthesis import DEFAULT_EPS, SynthesisResult, check_max_gamma, check_solver, synthesize
 
 __all__ = ["MAX_FILE_BYTES", "cached_synthesize", "default_cache_dir", "synthesis_cache_key"]
 

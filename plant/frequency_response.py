@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
+from uavform.plant.responses import AMPLITUDES, FREQUENCIES  # the acceptance table's grid
 from uavform.plant.tiltrotor import INNER_STEP, PARAMETERS
 
 __all__ = [
@@ -47,11 +48,6 @@ __all__ = [
     "linear_response",
     "measure_point",
 ]
-
-#: Command amplitudes of the acceptance table, m/s^2.
-AMPLITUDES: tuple[float, ...] = (0.05, 0.2, 1.0, 2.0)
-#: Frequencies of the acceptance table, rad/s (0.1 to 20, the formation loop's crossover).
-FREQUENCIES: tuple[float, ...] = (0.1, 0.3, 1.0, 3.0, 6.0, 10.0, 15.0, 20.0)
 
 
 @dataclass(frozen=True)

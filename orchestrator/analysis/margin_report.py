@@ -13,8 +13,8 @@ one uniform delay on every received state (neighbour and leader) and the own sta
   response: in steady flight the command is zero, so only ``P(0) != 0`` matters.
 
 The measurement (horizontal axes; taken on x, the y axis responds the same) is a small-signal
-one by default (:data:`MEASUREMENT_AMPLITUDE`): the onset of an oscillation from a settled
-formation. It covers the frequencies the margin can depend on: a logarithmic grid from
+one by default (:data:`uavform.plant.responses.MEASUREMENT_AMPLITUDE`): the onset of an
+oscillation from a settled formation. It covers the frequencies the margin can depend on: a logarithmic grid from
 :data:`LOWEST_FREQUENCY` up to the margin's high-frequency limit (above which no crossing is
 possible), at most a quarter of the sampling frequency (the hold's first harmonic stops
 meaning much beyond), and then points around the crossing found (and below the grid when it
@@ -47,7 +47,8 @@ from uavform.controller.margin import (
     tabulated_response,
 )
 from uavform.orchestrator.scenario import Scenario
-from uavform.plant.frequency_response import AMPLITUDES, FREQUENCIES, linear_response, measure_point
+from uavform.plant.frequency_response import linear_response, measure_point
+from uavform.plant.responses import FREQUENCIES, MEASUREMENT_AMPLITUDE, PLANT_RESPONSES
 
 __all__ = [
     "LOWEST_FREQUENCY",
@@ -61,11 +62,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: The plant responses a report can use, in the order they are reported.
-PLANT_RESPONSES = ("ideal", "model", "measured")
-#: Command amplitude of the measured describing functions, m/s^2: the smallest of the plant's
-#: acceptance table (0.05).
-MEASUREMENT_AMPLITUDE = AMPLITUDES[0]
 #: Lowest measured frequency, rad/s: that of the acceptance table (0.1).
 LOWEST_FREQUENCY = FREQUENCIES[0]
 #: Frequencies of the first measurement pass.
