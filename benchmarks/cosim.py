@@ -69,7 +69,7 @@ SHIFT = (-2.0, 0.5)
 
 def paper_case(scenario):
     graph = scenario.graph
-    Kr, Kc, info = flight_gains(scenario, graph)
+    Kr, Kc, info = flight_gains(scenario)
     gains = "paper Eqs. 25-26" if info["source"] != "synthesized" else f"synthesized on paper graph ({info['backend']})"
     plan = scenario.formation
     net_kwargs = scenario.network_kwargs()

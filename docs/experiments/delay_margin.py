@@ -70,7 +70,7 @@ def amplitude_table() -> None:
 def control_tables() -> None:
     scenario = load_scenario()
     graph = scenario.graph
-    Kr, Kc, _ = flight_gains(scenario, graph)
+    Kr, Kc, _ = flight_gains(scenario)
     loop = axis_loops(graph, Kr, Kc)[0]
     poles = closed_loop(loop, 0.0, 1).poles()
     eigs = np.linalg.eigvals(eq6(graph, DesignWeights.default(2), Kr, Kc).A)

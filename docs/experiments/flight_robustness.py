@@ -58,7 +58,7 @@ def fly(args: tuple[str, dict[str, str], str]) -> dict:
     delay = float(overrides.get("comms.default.delay", "0") or 0)
     if delay > 0 and "comms.default.jitter" not in overrides:
         graph = scenario.graph
-        Kr, Kc, _ = flight_gains(scenario, graph)
+        Kr, Kc, _ = flight_gains(scenario)
         v = np.array([scenario.formation.leaders[g - 1].velocity for g in scenario.formation.groups])
         lag = np.linalg.norm(steady_delay_lag(graph, Kr, Kc, v, delay), axis=1)
         row["predicted_12"], row["predicted_36"] = float(lag[:2].max()), float(lag[2:].max())

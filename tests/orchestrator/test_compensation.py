@@ -24,7 +24,7 @@ def steady_errors(tmp_path, compensation: str, seed: int) -> tuple[np.ndarray, n
     assert run.status == "completed"
     traj = pd.read_csv(run.path / "trajectories.csv")
     last = traj[traj["time"] >= 25.0].groupby("uav")[["ex", "ey"]].mean()
-    Kr, Kc, _ = flight_gains(scenario, scenario.graph)
+    Kr, Kc, _ = flight_gains(scenario)
     velocities = np.array([scenario.formation.leaders[g - 1].velocity for g in scenario.formation.groups])
     lag = steady_delay_lag(scenario.graph, Kr, Kc, velocities, DELAY)
     return last[["ex", "ey"]].to_numpy(), lag

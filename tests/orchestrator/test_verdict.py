@@ -32,7 +32,7 @@ def limit_cycle(tmp_path_factory):
     files of a not converged run are checked by tests/orchestrator/test_run.py)."""
     scenario = load_scenario(None, {**SHORT, "synthesis.gain_scale": "6"})
     graph = scenario.graph
-    Kr, Kc, _ = flight_gains(scenario, graph)
+    Kr, Kc, _ = flight_gains(scenario)
     r = scenario.run
     path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
     with ExtractedFMU(path) as fmu, CommsNetwork(**scenario.network_kwargs()) as net:
