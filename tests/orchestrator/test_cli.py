@@ -136,10 +136,10 @@ def test_no_command_is_usage_error() -> None:
 @pytest.mark.parametrize("argv", [["-v", "scenarios"], ["scenarios", "-v"], ["scenarios", "show", "paper", "-v"],
                                   ["run", "--quiet", "-v"]])
 def test_verbose_before_or_after_the_subcommand(argv) -> None:
-    from uavform.orchestrator.cli import _build_parser
+    from uavform.orchestrator.cli.parser import build_parser
 
-    assert _build_parser().parse_args(argv).verbose is True
-    assert _build_parser().parse_args([a for a in argv if a != "-v"]).verbose is False
+    assert build_parser().parse_args(argv).verbose is True
+    assert build_parser().parse_args([a for a in argv if a != "-v"]).verbose is False
 
 
 @pytest.mark.slow

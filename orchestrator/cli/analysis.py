@@ -1,0 +1,153 @@
+"""``uavform analyze``, ``compare`` and ``runs``: the tables (and plots) of run and sweep
+directories (docs/analysis.md). A refused directory is a ValueError: exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
+
+from uavform.orchestrator.cli.arguments import AddCommand
+from uavform.orchestrator.cli.exit_codes import EXIT_OK, InputError
+from uavform.orchestrator.cli.tables import cell, print_run_table, spread
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from uavform.orchestrator.analysis import RunData
+
+__all__ = ["SWEEP_TABLE_METRICS", "analyze_command", "compare_command", "register", "runs_command"]
+
+#: Sweep metrics that ``uavform analyze`` prints for a sweep, and their short headers.
+SWEEP_TABLE_METRICS = {
+    "max_rms_position_error": "rms_m", "max_position_error_window": "max_W_m",
+    "max_command_std_window": "u_std_W", "max_settling_time": "settle_s", "min_separation": "min_sep_m",
+}
+
+
+def _show(table: pd.DataFrame, csv: bool, text: Callable[[], None], *, index: bool = False,
+          draw: Callable[[ModuleType], Sequence[Path]] | None = None, unwritable: str = "",
+          label: str = "plots") -> int:
+    """The skeleton of the three commands: draw the plots (``draw``, given
+    :mod:`uavform.orchestrator.analysis.plots`; an OSError is bad input, ``unwritable`` the
+    start of its message), then print ``table`` as CSV to stdout (``csv``) or as ``text``,
+    and the plots written (``label: a.png, b.png``)."""
+    from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+
+    plots: Sequence[Path] = ()
+    if draw is not None:
+        from uavform.orchestrator.analysis import plots as plots_module
+
+        try:
+            plots = draw(plots_module)
+        except OSError as exc:
+            raise InputError(f"{unwritable}: {exc.strerror or exc}") from None
+    if csv:
+        table.to_csv(sys.stdout, index=index, float_format=FLOAT_FORMAT, lineterminator="\n")
+        return EXIT_OK
+    text()
+    if plots:
+        print(f"{label}: {', '.join(str(p) for p in plots)}")
+    return EXIT_OK
+
+
+def analyze_command(args: argparse.Namespace) -> int:
+    """A run's or a sweep's metrics table, and its plots unless ``--no-plots``."""
+    from uavform.orchestrator import analysis
+
+    unwritable = f"{args.path}: cannot write the plots"
+    if analysis.directory_kind(args.path) == "run":
+        run = analysis.load_run(args.path)
+        if run.summary is None:
+            analysis.run_metrics(args.path)  # raises: names the missing summary.csv
+        return _show(run.summary, args.csv, lambda: _print_run(run), unwritable=unwritable,
+                     draw=None if args.no_plots else lambda plots: plots.ensure_run_figures(run))
+    sweep = analysis.load_sweep(args.path)
+    table = analysis.sweep_metrics(sweep)
+    return _show(table, args.csv, lambda: _print_sweep(args.path, sweep, table), unwritable=unwritable,
+                 draw=None if args.no_plots else lambda plots: plots.plot_sweep(sweep))
+
+
+def _print_run(run: RunData) -> None:
+    verdict = run.verdict
+    judged = ("no verdict" if verdict is None else "converged" if verdict["converged"]
+              else f"NOT converged ({verdict['reason']})")
+    print(f"{run.path}: {run.status}, {judged}")
+    if verdict is not None:
+        print_run_table(run.summary, verdict)
+
+
+def _print_sweep(path: str, sweep: pd.DataFrame, table: pd.DataFrame) -> None:
+    import pandas as pd
+
+    a = sweep.attrs
+    print(f"{path}: {len(sweep)}/{a['runs']} runs, {len(a['seeds'])} seed(s) per grid point; cells: median "
+          f"[min, max] over the seeds (columns: docs/analysis.md)")
+    keys = list(table.attrs["by"])
+    rows = {**{k: table[k] for k in keys}, "conv": table["converged"].astype(str) + "/" + table["runs"].astype(str)}
+    for metric, short in SWEEP_TABLE_METRICS.items():
+        rows[short] = [spread(*v) for v in zip(table[f"{metric}_median"], table[f"{metric}_min"],
+                                               table[f"{metric}_max"], strict=True)]
+    print(pd.DataFrame(rows).to_string(index=False) if len(table) else "no run has finished yet")
+
+
+def compare_command(args: argparse.Namespace) -> int:
+    """Runs side by side: the scenario keys that differ, their metrics, their errors overlaid."""
+    from uavform.orchestrator import analysis
+
+    def text() -> None:
+        print(f"{len(table)} runs; scenario keys that differ: {', '.join(table.attrs['differing']) or 'none'}")
+        print(table.T.map(cell).to_string())
+
+    table = analysis.compare_runs(args.runs)
+    return _show(table, args.csv, text, index=True, unwritable=f"--plot {args.plot}: cannot write", label="plot",
+                 draw=None if args.no_plots else lambda plots: [plots.plot_compare_errors(args.runs, Path(args.plot))])
+
+
+def runs_command(args: argparse.Namespace) -> int:
+    """The index of the run and sweep directories under ``DIR``."""
+    from uavform.orchestrator import analysis
+
+    def text() -> None:
+        if index.empty:
+            print(f"{args.root}: no run or sweep directories")
+        else:
+            print(index.drop(columns=["path"]).map(cell).to_string(index=False))
+
+    index = analysis.run_index(args.root)
+    return _show(index, args.csv, text)
+
+
+def register(add: AddCommand) -> None:
+    """``uavform analyze PATH``, ``uavform compare RUN RUN ...`` and ``uavform runs [DIR]``."""
+    analyze = add(
+        "analyze", analyze_command, help="metrics table and plots of a run or sweep directory",
+        description="Print the metrics of a run directory (one row per UAV) or of a sweep directory "
+        "(one row per grid point: median [min, max] over the seeds, the non-convergence rate) and "
+        "write the plots next to the data: a sweep's heatmaps and metrics against each swept key, a "
+        "run's figures if they are missing (docs/analysis.md). Exit 2 when PATH is neither.",
+    )
+    analyze.add_argument("path", metavar="PATH", help="a run directory (run.json) or a sweep directory (sweep.json)")
+    analyze.add_argument("--csv", action="store_true", help="print the table as CSV (every column, full names)")
+    analyze.add_argument("--no-plots", action="store_true", help="write no plots")
+    compare = add(
+        "compare", compare_command, help="runs side by side: differing scenario keys, metrics, overlaid errors",
+        description="Print the scenario keys in which the runs differ and their worst-case metrics "
+        "side by side, and plot their position errors overlaid (docs/analysis.md).",
+    )
+    compare.add_argument("runs", nargs="+", metavar="RUN", help="two or more run directories")
+    compare.add_argument("--csv", action="store_true", help="print the table as CSV (one row per run)")
+    compare.add_argument("--plot", default="compare_errors.png", metavar="PATH",
+                         help="where to write the overlaid error plot (default: compare_errors.png here)")
+    compare.add_argument("--no-plots", action="store_true", help="write no plot")
+    runs = add(
+        "runs", runs_command, help="index of the run and sweep directories under results/",
+        description="List the run and sweep directories directly under DIR (default: results): name, "
+        "date (UTC), scenario, overrides, status and verdict (docs/analysis.md).",
+    )
+    runs.add_argument("root", nargs="?", default="results", metavar="DIR",
+                      help="the output root to index (default: results)")
+    runs.add_argument("--csv", action="store_true", help="print the index as CSV (cells in full)")

@@ -1,0 +1,47 @@
+"""What the subcommands' parsers share: the one-line error format, ``-v`` after the subcommand,
+and the SCENARIO, ``--set`` and ``--json`` arguments. Each command module's ``register(add)``
+adds its subcommands through ``add`` (:data:`AddCommand`, :func:`uavform.orchestrator.cli.parser.build_parser`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+from uavform.orchestrator.cli.exit_codes import EXIT_USAGE
+
+__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "verbose_parent"]
+
+#: ``add(name, handler, help=..., description=...)``: a new subcommand whose ``args.handler`` is ``handler``.
+AddCommand = Callable[..., argparse.ArgumentParser]
+
+
+class CommandParser(argparse.ArgumentParser):
+    """argparse with the project's one-line error format (exit code 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(EXIT_USAGE, f"uavform: error: {message}\n")
+
+
+def verbose_parent() -> argparse.ArgumentParser:
+    """The parent of every subcommand: -v also after it (``uavform run -v``); SUPPRESS keeps
+    the top-level value when absent."""
+    verbose = argparse.ArgumentParser(add_help=False)
+    verbose.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                         help="log progress to stderr")
+    return verbose
+
+
+def scenario_argument(command: argparse.ArgumentParser, default: str = "the paper's") -> None:
+    """The optional SCENARIO positional (a file or a bundled name)."""
+    command.add_argument("scenario", nargs="?", default=None,
+                         help=f"scenario TOML file or bundled scenario name (default: {default})")
+
+
+def set_argument(command: argparse.ArgumentParser, help: str) -> None:  # noqa: A002 - argparse's name
+    """``--set KEY=VALUE`` (repeatable), into ``args.overrides``."""
+    command.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE", help=help)
+
+
+def json_argument(command: argparse.ArgumentParser) -> None:
+    """``--json``: print exactly one JSON object."""
+    command.add_argument("--json", action="store_true", help="print exactly one JSON object")

@@ -1,0 +1,63 @@
+"""``uavform run``: fly a scenario into a new run directory; print its summary table and the line
+with how the flight ended and its verdict."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
+from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, exit_for, interrupted
+from uavform.orchestrator.cli.inputs import scenario_of
+from uavform.orchestrator.cli.tables import print_run_table
+
+__all__ = ["register", "run_command"]
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Exit 0 when the flight completed and converged, 1 when it did not, 130/143 interrupted."""
+    from uavform.orchestrator.runs.run import run_scenario
+
+    scenario = scenario_of(args)
+    out_root = Path(args.out) if args.out else Path("results")
+    mavlink_out = None
+    if args.mavlink_out:
+        from uavform.orchestrator.cosim.live import parse_host_port
+
+        mavlink_out = parse_host_port(args.mavlink_out)  # ValueError: bad input
+    try:
+        outcome = run_scenario(scenario, out_root, progress=not args.quiet and sys.stderr.isatty(), realtime=args.realtime,
+                               mavlink_out=mavlink_out, keep_partial=args.keep_partial, figures=not args.no_figures)
+    except Exception as exc:  # noqa: BLE001 - exit_for re-raises what its table does not know
+        return exit_for(exc, args.command, scenario.name)
+    if not args.quiet and outcome.verdict is not None:
+        print_run_table(outcome.summary, outcome.verdict.as_dict())
+    print(outcome.line)
+    if outcome.status == "interrupted" or outcome.files_missing:
+        return interrupted()
+    return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
+
+
+def register(add: AddCommand) -> None:
+    """``uavform run [SCENARIO] [--set KEY=VALUE ...] [--out DIR] ...``."""
+    run = add(
+        "run", run_command, help="fly a scenario: FMUs, formation controllers and MAVLink links in lockstep",
+        description="Fly the formation of a scenario (default: the paper's) in lockstep "
+        "co-simulation and write a new run directory with CSV results, run.json, MAVLink "
+        "telemetry logs (tlogs/<node>.tlog, gcs.tlog) and the paper's figures. Exit code 0 when the flight completed and converged (the "
+        "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
+        "it diverged or did not converge, 130 when interrupted, 2 on bad input.",
+    )
+    scenario_argument(run)
+    set_argument(run, "override a scenario key (TOML value), e.g. --set run.duration=10")
+    run.add_argument("--out", default=None, help="directory that receives the run directory (default: results/)")
+    run.add_argument("--realtime", action="store_true", help="pace the flight to the wall clock")
+    run.add_argument("--mavlink-out", default=None, metavar="HOST:PORT",
+                     help="send the ground-station stream (gcs.tlog: every UAV's HEARTBEAT, origin, home, "
+                     "positions and attitude) live to this UDP address")
+    run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table (the bar draws only when stderr is a terminal)")
+    run.add_argument("--no-figures", action="store_true", help="do not draw the four PNG figures (faster)")
+    run.add_argument("--keep-partial", action="store_true",
+                     help="keep stale partial run directories left by processes that are gone "
+                     "(by default they are reported and removed)")

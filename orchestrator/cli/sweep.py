@@ -1,0 +1,82 @@
+"""``uavform sweep``: fly the points of a grid (docs/sweeps.md) and print the runs done by outcome."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
+from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, InputError, interrupted
+from uavform.orchestrator.cli.inputs import overrides_of
+
+__all__ = ["register", "sweep_command"]
+
+log = logging.getLogger(__name__)
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """Exit 0 when every run has its row, 1 when a run failed, 130/143 when interrupted."""
+    from uavform.orchestrator.scenario import load_scenario, resolve_scenario
+    from uavform.orchestrator.sweeps.engine import run_sweep
+    from uavform.orchestrator.sweeps.figures import sweep_figures
+    from uavform.orchestrator.sweeps.plan import plan_sweep
+    from uavform.orchestrator.sweeps.spec import sweep_spec
+
+    if args.dask not in (None, "local") and args.workers is not None:
+        raise InputError(f"--workers is for local workers or --dask local; the cluster at --dask {args.dask} "
+                         f"has its own workers")
+    fixed = overrides_of(args.overrides)
+    source = resolve_scenario(args.scenario)
+    spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,
+                      default_seed=load_scenario(source, fixed).seed)
+    plan = plan_sweep(source, spec, out=args.out, label=args.name, workers=args.workers, dask=args.dask,
+                      keep_runs=args.keep_runs, fixed=fixed)
+    result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
+    if not result.interrupted and result.done:
+        try:
+            sweep_figures(plan)
+        except (OSError, ValueError) as exc:
+            log.warning("%s: figures not written: %s", plan.directory, exc)
+    print(result.line)
+    if result.interrupted:
+        return interrupted()
+    return EXIT_FAILED if result.statuses.get("failed") else EXIT_OK
+
+
+def register(add: AddCommand) -> None:
+    """``uavform sweep [SCENARIO] --grid KEY=V1,V2,... [--zip ...] [--file SWEEP.toml] ...``."""
+    sweep = add(
+        "sweep", sweep_command,
+        help="fly a scenario over a grid of keys and seeds, on local workers or a Dask cluster",
+        description="Run the cartesian product of the grids (times the seeds), each point a full "
+        "co-simulation as 'uavform run' flies it, and write summary.csv (one row per run), "
+        "timings.csv and sweep.json (docs/sweeps.md). Every point is validated before any run "
+        "starts. The same command with the same --out resumes an interrupted sweep. Exit code 0 "
+        "when every run has its row, 1 when a run failed, 130/143 when interrupted, 2 on bad input.",
+    )
+    scenario_argument(sweep)
+    set_argument(sweep, "override a scenario key for every run (as for run), e.g. --set run.duration=30")
+    sweep.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="one axis: a scenario key and its values (TOML literals, as for run --set), "
+                       "e.g. --grid comms.default.delay=0,0.05,0.1; several --grid multiply")
+    sweep.add_argument("--zip", action="append", default=[], metavar="KEY=V1,V2,...",
+                       help="keys varied together: all --zip options form one axis (as many values each)")
+    sweep.add_argument("--file", default=None, metavar="SWEEP.toml",
+                       help="a sweep file with a [sweep] table (grid, zip, seeds) instead of --grid/--zip")
+    seeds = sweep.add_mutually_exclusive_group()
+    seeds.add_argument("--seeds", type=int, default=None, metavar="K", help="seeds 0..K-1 for every point")
+    seeds.add_argument("--seed-list", default=None, metavar="S1,S2,...", help="these seeds for every point")
+    sweep.add_argument("--workers", type=int, default=None, metavar="W",
+                       help="local worker processes, or the workers of --dask local (default: the number of cores)")
+    sweep.add_argument("--dask", default=None, metavar="ADDRESS|local",
+                       help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
+                       "LocalCluster of W workers (needs uavform[cluster])")
+    sweep.add_argument("--out", default=None, metavar="DIR",
+                       help="the sweep directory, or its parent (default: a new results/<label>); "
+                       "an existing sweep there is resumed")
+    sweep.add_argument("--keep-runs", action="store_true",
+                       help="keep every run's full directory (CSV files, tlogs; figures are never drawn)")
+    sweep.add_argument("--name", default=None, metavar="LABEL",
+                       help="the sweep's label (default: <scenario name>-sweep)")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar (drawn only when stderr is a terminal)")
