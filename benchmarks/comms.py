@@ -29,20 +29,19 @@ import pymavlink
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
-from uavform.controller.graph import CommGraph
+from uavform.controller.graph import CommGraph, paper_graph
 
 TARGET = 50_000.0
 STEP = 0.01  # s, communication step of the master
-PAPER_EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
 IMPAIRED = LinkImpairment(delay=0.02, jitter=0.005, loss=0.05)
 
 
 def graph(n: int, seed: int = 7) -> tuple[CommGraph, dict[int, int]]:
-    """The graph (UAVs 1 and 2 leader-informed) and the leader map: the paper's for n = 6,
-    else generated."""
-    theta = [1, 1] + [0] * (n - 2)
+    """The graph (UAVs 1 and 2 leader-informed) and the leader map: the paper's for n = 6
+    (``paper_graph()``), else generated."""
     if n == 6:
-        return CommGraph(n, PAPER_EDGES, theta), {1: 1, 2: 2}
+        return paper_graph(), {1: 1, 2: 2}
+    theta = [1, 1] + [0] * (n - 2)
     rng = np.random.default_rng(seed)
     edges = []
     for i in range(1, n + 1):

@@ -21,8 +21,9 @@ fresh child process (this script with the hidden ``--child`` option), so that
 The synthesis is deterministic (no random numbers anywhere), so after a case times out or
 fails its remaining repetitions are skipped: they would only fail the same way, slowly.
 
-Graphs: N = 6 is always the paper's graph (Section 4: edges 1<-2, 2<-1, 3<-1, 4<-1, 5<-2,
-6<-2, UAVs 1 and 2 leader-informed, as in ``uavform/scenarios/paper.toml``). Other sizes use
+Graphs: N = 6 is always the paper's graph (Section 4, ``uavform.controller.graph.paper_graph()``:
+edges 1<-2, 2<-1, 3<-1, 4<-1, 5<-2, 6<-2, UAVs 1 and 2 leader-informed, as in
+``uavform/scenarios/paper.toml``). Other sizes use
 ``uavform.controller.graph.formation_graph(N)`` by default (the paper's structure replicated: groups
 of 3, every group head leader-informed, heads exchanging states), or ``tree_graph(N)`` (a
 binary tree, UAV 1 leader-informed) with ``--graph tree``, ``chain_graph(N)`` with
@@ -74,9 +75,6 @@ from pathlib import Path
 #: Prefix of the one line of JSON a child writes to stdout (solvers may print too).
 RESULT_TAG = "@@synthesis-benchmark@@ "
 
-#: The paper's communication graph (Section 4), as ``(N, edges receiver <- sender, theta)``.
-PAPER_GRAPH = (6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
-
 BACKENDS = ("casadi", "clarabel", "auto")
 POLL_SECONDS = 0.05
 
@@ -95,8 +93,9 @@ def _maxrss_mib() -> float:
 def _graph(n_uavs: int, kind: str):
     from uavform.controller import graph
 
-    if n_uavs == PAPER_GRAPH[0]:
-        return graph.CommGraph(*PAPER_GRAPH)
+    paper = graph.paper_graph()
+    if n_uavs == paper.n_uavs:
+        return paper
     return getattr(graph, f"{kind}_graph")(n_uavs)
 
 
@@ -436,14 +435,16 @@ def main(argv: list[str] | None = None) -> int:
         return run_child(args.sizes[0], args.backends[0], args.graph, args.memory_limit)
 
     print_environment(args.memory_limit)
+    from uavform.controller.graph import paper_graph
     from uavform.controller.model import DesignWeights
 
     n = DesignWeights.default().n
+    paper_n_uavs = paper_graph().n_uavs
     print(f"\nsizes {args.sizes}, backends {args.backends}, {args.repeat} repetition(s), "
           f"timeout {args.timeout:g} s, generated graph: {args.graph}\n", flush=True)
     cases: list[Case] = []
     for n_uavs in args.sizes:
-        graph = "paper" if n_uavs == PAPER_GRAPH[0] else args.graph
+        graph = "paper" if n_uavs == paper_n_uavs else args.graph
         for backend in args.backends:
             case = Case(n_uavs, graph, backend, 5 * n * n_uavs, [], args.repeat)
             for rep in range(args.repeat):

@@ -21,7 +21,7 @@ import numpy as np
 
 from uavform.errors import KeyedError
 
-__all__ = ["CommGraph", "Edge", "GraphError", "chain_graph", "formation_graph", "tree_graph"]
+__all__ = ["CommGraph", "Edge", "GraphError", "chain_graph", "formation_graph", "paper_graph", "tree_graph"]
 
 
 class GraphError(KeyedError):
@@ -189,6 +189,18 @@ class CommGraph:
     def __repr__(self) -> str:
         edges = ", ".join(f"{e.receiver}<-{e.sender}" for e in self.edges)
         return f"CommGraph(N={self.n_uavs}, theta={self.theta.astype(int).tolist()}, edges=[{edges}])"
+
+
+def paper_graph() -> CommGraph:
+    """The communication graph of Section 4 of the paper "Robust UAV formation control": six
+    UAVs, UAVs 1 and 2 leader-informed (Theta_N = diag(1, 1, 0, 0, 0, 0)), UAVs 1 and 2 exchange
+    states and each feeds two followers: edges 1<-2, 2<-1, 3<-1, 4<-1, 5<-2, 6<-2, weight 1.
+
+    The bundled scenario (``uavform/scenarios/paper.toml``) holds the same graph; the tests and
+    the benchmarks take it from here.
+    """
+    edges = [Edge(1, 2), Edge(2, 1), Edge(3, 1), Edge(4, 1), Edge(5, 2), Edge(6, 2)]
+    return CommGraph(6, edges, [1, 1, 0, 0, 0, 0])
 
 
 def chain_graph(n_uavs: int) -> CommGraph:

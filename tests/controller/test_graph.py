@@ -1,4 +1,5 @@
-"""Tests for controller.graph: the paper's graph, Laplacian convention, validation, reachability.
+"""Tests for controller.graph: the paper's graph (``paper_graph()``, Section 4), Laplacian convention,
+validation, reachability.
 
 Conventions under test (docs/paper.md, "Information structure"): an edge ``i <- j`` means UAV i receives from
 UAV j, ``w_ij > 0``; the Laplacian is ``l_ii = sum_j w_ij``, ``l_ij = -w_ij`` (row i collects
@@ -12,12 +13,10 @@ import re
 import numpy as np
 import pytest
 
-from uavform.controller.graph import CommGraph, Edge, GraphError, chain_graph, tree_graph
+from uavform.controller.graph import CommGraph, Edge, GraphError, chain_graph, paper_graph, tree_graph
 
-PAPER_EDGES = [Edge(1, 2), Edge(2, 1), Edge(3, 1), Edge(4, 1), Edge(5, 2), Edge(6, 2)]
-PAPER_THETA = [1, 1, 0, 0, 0, 0]
-
-# Written out by hand from the edge set (row i: +in-degree on the diagonal, -1 per sender).
+# The paper's graph (Section 4: 1 <- 2, 2 <- 1, 3 <- 1, 4 <- 1, 5 <- 2, 6 <- 2, weight 1), written out
+# by hand (row i: +in-degree on the diagonal, -1 per sender): what pins paper_graph() to the paper.
 PAPER_L = np.array(
     [
         [1.0, -1.0, 0.0, 0.0, 0.0, 0.0],  # 1 <- 2
@@ -38,10 +37,6 @@ PAPER_W = np.array(
         [0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
     ]
 )
-
-
-def paper_graph() -> CommGraph:
-    return CommGraph(6, PAPER_EDGES, PAPER_THETA)
 
 
 def _named_unreachable(message: str) -> set[int]:
@@ -68,6 +63,8 @@ def _raises(n_uavs, edges, theta) -> str:
 def test_paper_graph_laplacian_by_hand():
     g = paper_graph()
     assert g.N == 6
+    assert [(e.receiver, e.sender, e.weight) for e in g.edges] == [
+        (1, 2, 1.0), (2, 1, 1.0), (3, 1, 1.0), (4, 1, 1.0), (5, 2, 1.0), (6, 2, 1.0)]
     np.testing.assert_array_equal(g.W, PAPER_W)
     np.testing.assert_array_equal(g.L, PAPER_L)
     assert g.L.shape == (6, 6)
@@ -110,8 +107,10 @@ def test_weighted_edges_enter_W_and_L_with_their_weight():
 
 
 def test_tuples_accepted_as_edges():
-    g = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], PAPER_THETA)
+    paper = paper_graph()
+    g = CommGraph(6, [(e.receiver, e.sender) for e in paper.edges], paper.theta.tolist())
     np.testing.assert_array_equal(g.L, PAPER_L)
+    assert g == paper
     g3 = CommGraph(3, [(2, 1, 0.25), (3, 2, 4.0)], [1, 0, 0])
     np.testing.assert_array_equal(
         g3.L, np.array([[0.0, 0.0, 0.0], [-0.25, 0.25, 0.0], [0.0, -4.0, 4.0]])
@@ -130,9 +129,10 @@ def test_bool_theta_accepted():
 
 @pytest.mark.parametrize("bad_id,role", [(7, "sender"), (0, "receiver"), (-1, "receiver")])
 def test_unknown_uav_id_names_id_and_range(bad_id, role):
-    edges = list(PAPER_EDGES)
+    paper = paper_graph()
+    edges = list(paper.edges)
     edges.append(Edge(3, bad_id) if role == "sender" else Edge(bad_id, 3))
-    msg = _raises(6, edges, PAPER_THETA)
+    msg = _raises(6, edges, paper.theta.tolist())
     assert str(bad_id) in msg
     assert "1..6" in msg
     assert role in msg
