@@ -1,9 +1,11 @@
-"""Shared fixtures and helpers of the test suite (import the helpers with ``from conftest import ...``).
+"""Fixtures of the whole suite.
 
-Fixtures: the paper's communication graph (Section 4), the default design weights, a short real
-flight, a rogue UDP socket, the command line in process. Helpers: ``REPO`` (the checkout),
-``error_of`` (the one-line ScenarioError of a rejected scenario) and the paper's network for
-the attack tests (``GRAPH``, ``LEADERS``, ``H``, ``publish_all``, ``settle``)."""
+The paper's communication graph (Section 4, ``controller.graph.paper_graph()``), the default
+design weights, a short real flight, the tilt-rotor FMU built by the project and extracted, the
+command line in process. The fixtures of one folder are in that folder's conftest.py
+(tests/comms: the paper's network traffic and a rogue socket; tests/orchestrator: ``error_of``;
+tests/plant: an FMI 2.0 logger); the checkout's path is ``tests.REPO``.
+"""
 
 from __future__ import annotations
 
@@ -15,31 +17,28 @@ import os
 # controller tests took 14 s with 2 threads and 9 s with 1.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import socket
-import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 from threadpoolctl import threadpool_limits
 
-from uavform.comms.network import CommsNetwork
-from uavform.comms.records import CommsRecords
-from uavform.controller.graph import CommGraph, Edge
+from uavform.controller import graph
+from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights
-from uavform.orchestrator.scenario import ScenarioError, load_scenario
+
+if TYPE_CHECKING:
+    from uavform.plant.fmu_runner import ExtractedFMU
 
 threadpool_limits(limits=1, user_api="blas")  # also if a plugin imported numpy before this file
-
-#: The repository checkout the tests run from.
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
 def paper_graph() -> CommGraph:
-    """Six UAVs, edges 1<-2, 2<-1, 3<-1, 4<-1, 5<-2, 6<-2, theta = diag(1, 1, 0, 0, 0, 0)."""
-    edges = [Edge(1, 2), Edge(2, 1), Edge(3, 1), Edge(4, 1), Edge(5, 2), Edge(6, 2)]
-    return CommGraph(6, edges, [1, 1, 0, 0, 0, 0])
+    """The paper's graph (``controller.graph.paper_graph()``): six UAVs, edges 1<-2, 2<-1, 3<-1,
+    4<-1, 5<-2, 6<-2, theta = diag(1, 1, 0, 0, 0, 0). Immutable, so one per session."""
+    return graph.paper_graph()
 
 
 @pytest.fixture(scope="session")
@@ -82,15 +81,6 @@ def short_run(tmp_path_factory):
 
 
 @pytest.fixture
-def rogue() -> Iterator[socket.socket]:
-    """A rogue sender's UDP socket on 127.0.0.1 (the attack tests)."""
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    yield sock
-    sock.close()
-
-
-@pytest.fixture
 def cli(capsys: pytest.CaptureFixture[str]):
     """``uavform ARGS`` in this process: a function returning (exit code, stdout, stderr).
     ``main`` restores the signal handlers it installs, so nothing leaks into the test process."""
@@ -105,40 +95,22 @@ def cli(capsys: pytest.CaptureFixture[str]):
     return call
 
 
-def error_of(path: Path | None, overrides: dict[str, str] | None = None) -> str:
-    """The message of the ScenarioError that loading ``path`` with ``overrides`` raises; it
-    must be one line."""
-    with pytest.raises(ScenarioError) as info:
-        load_scenario(path, overrides)
-    message = str(info.value)
-    assert "\n" not in message
-    return message
+@pytest.fixture(scope="session")
+def tiltrotor_fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The tilt-rotor FMU (``plant.tiltrotor_fmu.tiltrotor_spec()``) built by the project's
+    builder (``plant.fmu_build.build_fmu``, which caches the build on disk) into this session's
+    temporary directory. Read it, never change it: copy it to alter it."""
+    from uavform.plant.fmu_build import build_fmu
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
+
+    return build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
 
 
-# The paper's network for the attack tests: its routes, one step of genuine traffic, and
-# delivering until the rogue's datagrams have been read.
-EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
-LEADERS = {1: 1, 2: 2}
-GRAPH = CommGraph(6, EDGES, [1, 1, 0, 0, 0, 0])  # UAVs 1 and 2 receive their leaders
-H = 0.01  # s, the step of the traffic
+@pytest.fixture(scope="session")
+def tiltrotor_fmu(tiltrotor_fmu_path: Path) -> Iterator[ExtractedFMU]:
+    """The tilt-rotor FMU extracted once (``plant.fmu_runner.ExtractedFMU``): every test module
+    of the session instantiates it (``PlantInstance``), none alters the extracted files."""
+    from uavform.plant.fmu_runner import ExtractedFMU
 
-
-def publish_all(net: CommsNetwork, k: int) -> float:
-    """Step k's genuine states of every UAV and leader (ENU), delivered; returns t (s)."""
-    t = k * H
-    for i in range(1, 7):
-        net.publish_uav_state(t, i, (float(i), float(k), 1.0), (0.5, 0.0, 0.0))
-    for leader in (1, 2):
-        net.publish_leader_state(t, leader, (float(k), 0.0, 0.0), (1.0, 0.0, 0.0))
-    net.deliver(t)
-    return t
-
-
-def settle(net: CommsNetwork, t: float, uav: str, received: int) -> CommsRecords:
-    """Deliver at t until ``uav`` has read ``received`` datagrams (the rogue's are in flight)."""
-    deadline = time.monotonic() + 2.0
-    while True:
-        net.deliver(t)
-        rec = net.records()
-        if rec.node(uav).packets_received >= received or time.monotonic() > deadline:
-            return rec
+    with ExtractedFMU(tiltrotor_fmu_path) as fmu:
+        yield fmu

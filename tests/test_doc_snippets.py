@@ -33,7 +33,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from tests import REPO
 
 ROOT = REPO  # the checkout
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO
+from tests import REPO
 
 #: Not copied into the build tree: outputs, caches, virtual environments, version control.
 IGNORED = ("build", "dist", "results", ".git", "*.egg-info", ".ci-venv", ".venv", "venv", "__pycache__",

@@ -16,12 +16,12 @@ from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId, sampling_time_s, time_boot_ms
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import key_fingerprint
-from uavform.controller.graph import CommGraph
+from uavform.controller.graph import CommGraph, paper_graph
 
 H = 0.01  # s, communication step of the master
-PAPER_EDGES = [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]  # (receiver, sender)
+PAPER_GRAPH = paper_graph()  # Section 4 of the paper (controller.graph)
+PAPER_EDGES = [(e.receiver, e.sender) for e in PAPER_GRAPH.edges]  # (receiver, sender)
 PAPER_LEADERS = {1: 1, 2: 2}  # uav -> leader (theta = diag(1, 1, 0, 0, 0, 0))
-PAPER_GRAPH = CommGraph(6, PAPER_EDGES, [1, 1, 0, 0, 0, 0])
 PAIR = CommGraph(2, [(2, 1)], [1, 0])  # 1 -> 2, no leader nodes
 
 

@@ -18,7 +18,6 @@ from uavform.comms.emulation import LinkImpairment
 from uavform.comms.messages import NodeId, heartbeat_message, uav_state_message
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
-from conftest import GRAPH, H, LEADERS, publish_all, settle
 
 KEY = bytes(range(50, 82))  # an explicit key, known to the attacker of the replay test below
 
@@ -63,13 +62,13 @@ def captured_packets(path: Path) -> list[bytes]:
 
 
 def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
-    rogue: socket.socket, tmp_path: Path
+    rogue: socket.socket, tmp_path: Path, paper_graph, paper_leaders, publish_all, settle
 ) -> None:
     # Capture genuine traffic: a first run's .tlog. The same seed and the same explicit key give
     # the same bytes, so its packets are exactly those of the run attacked below (with the
     # default random key they would all be bad signatures: tests/orchestrator/test_security_live.py).
     tlogs = tmp_path / "capture"
-    with CommsNetwork(GRAPH, LEADERS, seed=9, tlog_dir=tlogs, key=KEY) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=9, tlog_dir=tlogs, key=KEY) as net:
         for k in range(20):
             publish_all(net, k)
     packets = captured_packets(tlogs / "uav1.tlog") + captured_packets(tlogs / "uav5.tlog")
@@ -77,7 +76,7 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
     to_uav5 = [p for p in packets if p[5] == 2 and p[-13] == 5 and p[7] == 32]  # uav2 -> uav5 states
     assert len(to_uav1) == len(to_uav5) == 20
 
-    with CommsNetwork(GRAPH, LEADERS, seed=9, key=KEY) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=9, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_as_tuples(net, 1, t)
@@ -114,9 +113,10 @@ def test_rogue_packets_are_rejected_by_reason_and_the_view_is_unchanged(
         assert after.sampling_time == pytest.approx(0.24) and after.position_enu[1] == 24.0
 
 
-def test_garbage_is_counted_and_nothing_raises(rogue: socket.socket) -> None:
+def test_garbage_is_counted_and_nothing_raises(rogue: socket.socket, paper_graph, paper_leaders, publish_all,
+                                               settle) -> None:
     rng = np.random.default_rng(1)
-    with CommsNetwork(GRAPH, LEADERS, seed=9) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=9) as net:
         for k in range(5):
             t = publish_all(net, k)
         before = view_as_tuples(net, 3, t)
@@ -157,16 +157,16 @@ def test_garbage_is_counted_and_nothing_raises(rogue: socket.socket) -> None:
         assert net.view(3, t)[NodeId.uav(1)].sampling_time == pytest.approx(0.07)
 
 
-def test_duplicates_and_reordering_never_reach_the_table_twice() -> None:
+def test_duplicates_and_reordering_never_reach_the_table_twice(traffic_step) -> None:
     dup = LinkImpairment(duplicate=1.0, reorder=0.3, reorder_delay=0.025)
     for signing in (True, False):
         with CommsNetwork(CommGraph(2, [(2, 1)], [1, 0]), seed=4, impairment=dup, signing=signing) as net:
             for k in range(200):
-                net.publish_uav_state(k * H, 1, (float(k), 0.0, 0.0), (0.0, 0.0, 0.0))
-                net.deliver(k * H)
-                s = net.view(2, k * H).get(NodeId.uav(1))
+                net.publish_uav_state(k * traffic_step, 1, (float(k), 0.0, 0.0), (0.0, 0.0, 0.0))
+                net.deliver(k * traffic_step)
+                s = net.view(2, k * traffic_step).get(NodeId.uav(1))
                 if s is not None:
-                    assert s.position_enu[0] == round(s.sampling_time / H)
+                    assert s.position_enu[0] == round(s.sampling_time / traffic_step)
             net.deliver(10.0)  # flush what is still on the link
             rec = net.records()
         link, node = rec.link("uav1", "uav2"), rec.node("uav2")
@@ -181,10 +181,11 @@ def test_duplicates_and_reordering_never_reach_the_table_twice() -> None:
             assert node.states_ignored_duplicate + node.states_ignored_old > 0
 
 
-def test_without_signing_the_same_forgery_would_get_through(rogue: socket.socket) -> None:
+def test_without_signing_the_same_forgery_would_get_through(rogue: socket.socket, paper_graph, paper_leaders,
+                                                            publish_all, settle) -> None:
     """Contrast: the protection above is the signature, not the test set-up. (Sampled 5 ms
     ahead: within one period, so not refused as from the future.)"""
-    with CommsNetwork(GRAPH, LEADERS, seed=9, signing=False) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=9, signing=False) as net:
         for k in range(20):
             t = publish_all(net, k)
         received = net.records().node("uav1").packets_received

@@ -11,12 +11,9 @@ from pymavlink import mavutil
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
-from uavform.controller.graph import CommGraph
 from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S
 from uavform.comms.tlog import TlogWriter, receiver_tlogs, tlog_timestamp_us
 
-GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
-LEADERS = {1: 1, 2: 2}
 H = 0.01
 
 
@@ -39,10 +36,10 @@ def read_tlog(path: Path) -> tuple[Counter[str], list[float], set[int], set[int]
 
 
 @pytest.mark.parametrize("signing", [True, False])
-def test_each_receiver_logs_what_it_received(tmp_path: Path, signing: bool) -> None:
+def test_each_receiver_logs_what_it_received(tmp_path: Path, signing: bool, paper_graph, paper_leaders) -> None:
     tlogs = tmp_path / "tlogs"
     impairment = LinkImpairment(delay=0.02, jitter=0.005, loss=0.1, duplicate=0.05)
-    with CommsNetwork(GRAPH, LEADERS, seed=8, impairment=impairment,
+    with CommsNetwork(paper_graph, paper_leaders, seed=8, impairment=impairment,
                       signing=signing, tlog_dir=tlogs) as net:
         for k in range(250):
             t = k * H

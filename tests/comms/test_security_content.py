@@ -20,7 +20,6 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from uavform.comms.messages import NodeId, frame_packet, payload_of
 from uavform.comms.network import CommsNetwork
-from conftest import GRAPH, H, LEADERS, publish_all, settle
 from uavform.comms.signing import sign_packet, signing_timestamp
 
 KEY = bytes(range(100, 132))
@@ -57,8 +56,10 @@ CONTENT_ATTACKS = {  # reason -> NED values
 }
 
 
-def test_signed_absurd_or_future_packets_are_rejected_and_never_block_genuine_ones(rogue: socket.socket) -> None:
-    with CommsNetwork(GRAPH, LEADERS, seed=3, key=KEY) as net:
+def test_signed_absurd_or_future_packets_are_rejected_and_never_block_genuine_ones(
+    rogue: socket.socket, paper_graph, paper_leaders, traffic_step, publish_all, settle
+) -> None:
+    with CommsNetwork(paper_graph, paper_leaders, seed=3, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_of(net, 1, t)
@@ -67,7 +68,7 @@ def test_signed_absurd_or_future_packets_are_rejected_and_never_block_genuine_on
         # Signing timestamps just ahead of the NEXT genuine packet (still within one period of
         # now): had any of these been recorded in the stream, the genuine packet of the next step
         # would be refused as out of order.
-        ahead = signing_timestamp(t + H) + 1
+        ahead = signing_timestamp(t + traffic_step) + 1
         attacks: list[tuple[str, bytes]] = []
         for reason, values in CONTENT_ATTACKS.items():
             attacks += [(reason, state_packet(ms, v, key=KEY, timestamp=ahead + n)) for n, v in enumerate(values)]
@@ -96,8 +97,9 @@ def test_signed_absurd_or_future_packets_are_rejected_and_never_block_genuine_on
         assert rec.link("uav2", "uav1").rejected["replay"] == 0
 
 
-def test_without_signing_absurd_and_future_states_are_rejected_too(rogue: socket.socket) -> None:
-    with CommsNetwork(GRAPH, LEADERS, seed=3, signing=False) as net:
+def test_without_signing_absurd_and_future_states_are_rejected_too(rogue: socket.socket, paper_graph, paper_leaders,
+                                                                   publish_all, settle) -> None:
+    with CommsNetwork(paper_graph, paper_leaders, seed=3, signing=False) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_of(net, 1, t)
@@ -118,11 +120,13 @@ def test_without_signing_absurd_and_future_states_are_rejected_too(rogue: socket
             assert net.view(1, t)[NodeId.uav(2)].sampling_time == pytest.approx(t)
 
 
-def test_preplayed_tlog_of_a_run_with_the_same_explicit_key_is_rejected(rogue: socket.socket, tmp_path: Path) -> None:
+def test_preplayed_tlog_of_a_run_with_the_same_explicit_key_is_rejected(rogue: socket.socket, tmp_path: Path,
+                                                                        paper_graph, paper_leaders, publish_all,
+                                                                        settle) -> None:
     """With a known key (comms.key in a public scenario) an earlier run's .tlog is valid traffic;
     sent ahead of its time it is still refused: only packets at most one period ahead could pass."""
     tlogs = tmp_path / "earlier"
-    with CommsNetwork(GRAPH, LEADERS, seed=3, key=KEY, tlog_dir=tlogs) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=3, key=KEY, tlog_dir=tlogs) as net:
         for k in range(80):
             publish_all(net, k)
     log = mavutil.mavlink_connection(str(tlogs / "uav1.tlog"))  # what UAV 1 received
@@ -132,7 +136,7 @@ def test_preplayed_tlog_of_a_run_with_the_same_explicit_key_is_rejected(rogue: s
     log.close()
     ahead = [p for ts, p in packets if ts > 0.3 and p[-13] == 1 and p[5] == 2]  # uav2 -> uav1, t > 0.3 s
     assert len(ahead) >= 40
-    with CommsNetwork(GRAPH, LEADERS, seed=3, key=KEY) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=3, key=KEY) as net:
         for k in range(20):
             t = publish_all(net, k)
         before = view_of(net, 1, t)

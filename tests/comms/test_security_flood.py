@@ -15,6 +15,7 @@ import logging
 import socket
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -22,26 +23,11 @@ import pytest
 
 from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
-from uavform.controller.graph import CommGraph
 from uavform.comms.records import CommsRecords
 from uavform.orchestrator.runs.verdict import Criterion, verdict
 from uavform.orchestrator.runs.statistics import Limits, summary_table
 
-GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
-LEADERS = {1: 1, 2: 2}
-H = 0.01
 NOTE = "genuine datagrams were lost by the OS (not by the emulated links): the results are not the scenario's"
-
-
-def publish_all(net: CommsNetwork, k: int, deliver: bool = True) -> float:
-    t = k * H
-    for i in range(1, 7):
-        net.publish_uav_state(t, i, (float(i), float(k), 1.0), (0.5, 0.0, 0.0))
-    for leader in (1, 2):
-        net.publish_leader_state(t, leader, (float(k), 0.0, 0.0), (1.0, 0.0, 0.0))
-    if deliver:
-        net.deliver(t)
-    return t
 
 
 def udp_rcvbuf_errors() -> int:
@@ -50,21 +36,28 @@ def udp_rcvbuf_errors() -> int:
     return int(dict(zip(lines[0][1:], lines[1][1:]))["RcvbufErrors"])
 
 
-def lossy_records(caplog: pytest.LogCaptureFixture) -> CommsRecords:
-    """A real loss: 8 kB receive queues (about 9 small datagrams) and 40 steps delivered at once."""
-    with (caplog.at_level(logging.WARNING, logger="uavform.comms"),
-          CommsNetwork(GRAPH, LEADERS, seed=1, receive_buffer=4096) as net):
-        for k in range(40):
-            t = publish_all(net, k, deliver=False)
-        started = time.monotonic()
-        net.deliver(t)
-        assert time.monotonic() - started < 0.5  # the kernel's counter ends the wait at once
-        view = net.view(1, t)[NodeId.uav(2)]
-        assert view.sampling_time < t  # the newest states never arrived
-        return net.records()
+@pytest.fixture
+def lossy_records(paper_graph, paper_leaders, publish_all) -> Callable[[pytest.LogCaptureFixture], CommsRecords]:
+    """``lossy_records(caplog)``: the records of a real loss in the paper's network, 8 kB receive
+    queues (about 9 small datagrams) and 40 steps delivered at once (in the test's own phase, so
+    that ``caplog`` holds its warnings)."""
+
+    def records(caplog: pytest.LogCaptureFixture) -> CommsRecords:
+        with (caplog.at_level(logging.WARNING, logger="uavform.comms"),
+              CommsNetwork(paper_graph, paper_leaders, seed=1, receive_buffer=4096) as net):
+            for k in range(40):
+                t = publish_all(net, k, deliver=False)
+            started = time.monotonic()
+            net.deliver(t)
+            assert time.monotonic() - started < 0.5  # the kernel's counter ends the wait at once
+            view = net.view(1, t)[NodeId.uav(2)]
+            assert view.sampling_time < t  # the newest states never arrived
+            return net.records()
+
+    return records
 
 
-def test_datagrams_dropped_by_the_kernel_are_counted_per_link(caplog: pytest.LogCaptureFixture) -> None:
+def test_datagrams_dropped_by_the_kernel_are_counted_per_link(caplog: pytest.LogCaptureFixture, lossy_records) -> None:
     rec = lossy_records(caplog)
     for link in rec.links:
         assert link.delivered == 41  # 40 states + 1 heartbeat, all sent in one deliver call
@@ -82,9 +75,11 @@ def test_datagrams_dropped_by_the_kernel_are_counted_per_link(caplog: pytest.Log
     assert any("lost by the OS" in w for w in warnings), warnings
 
 
-def test_a_flood_of_a_uav_port_never_loses_genuine_datagrams_silently(caplog: pytest.LogCaptureFixture) -> None:
+def test_a_flood_of_a_uav_port_never_loses_genuine_datagrams_silently(
+    caplog: pytest.LogCaptureFixture, paper_graph, paper_leaders, publish_all
+) -> None:
     caplog.set_level(logging.WARNING, logger="uavform.comms")
-    with CommsNetwork(GRAPH, LEADERS, seed=1) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=1) as net:
         target = net.address(1)
         stop, sent = threading.Event(), [0]
 
@@ -138,7 +133,8 @@ def test_a_flood_of_a_uav_port_never_loses_genuine_datagrams_silently(caplog: py
 
 
 @pytest.mark.slow
-def test_os_losses_reach_summary_verdict_and_run_json(short_run, caplog: pytest.LogCaptureFixture) -> None:
+def test_os_losses_reach_summary_verdict_and_run_json(short_run, caplog: pytest.LogCaptureFixture,
+                                                      lossy_records) -> None:
     meta = json.loads((short_run.path / "run.json").read_text())
     assert meta["os_losses"]["lost_by_os"] == 0 and meta["verdict"]["converged"] is True
     summary = pd.read_csv(short_run.path / "summary.csv")

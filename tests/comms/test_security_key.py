@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import hashlib
 import struct
+from collections.abc import Callable
 from pathlib import Path
+
+import pytest
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.comms.signing import KEY_LEN, key_fingerprint
 
-GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
-LEADERS = {1: 1, 2: 2}
 H = 0.01
 RICH = LinkImpairment(delay=0.02, jitter=0.01, loss=0.1, gilbert_elliott=GilbertElliott(0.05, 0.3),
                       outages=(Outage(0.5, 0.7),), duplicate=0.05, reorder=0.05)
@@ -44,15 +45,21 @@ def fly(net: CommsNetwork, steps: int) -> list[tuple[object, ...]]:
     return views
 
 
-def run(seed: int, tlogs: Path, key: bytes | None = None) -> tuple[object, ...]:
-    """The run's fingerprint; its last item: every receiver's .tlog, concatenated in name order."""
-    with CommsNetwork(GRAPH, LEADERS, seed=seed, impairment=RICH, key=key, tlog_dir=tlogs,
-                      trace=True) as net:
-        views = fly(net, 300)
-        rec = net.records()
-        events = list(net.events)
-    data = b"".join(p.read_bytes() for p in sorted(tlogs.glob("*.tlog")))
-    return net.key_fingerprint, events, rec.link_rows(), rec.node_rows(), views, data
+@pytest.fixture
+def run(paper_graph, paper_leaders) -> Callable[..., tuple[object, ...]]:
+    """``run(seed, tlogs, key=None)``: 3 s of the paper's network over rich impairments; the
+    run's fingerprint, whose last item is every receiver's .tlog, concatenated in name order."""
+
+    def fingerprint(seed: int, tlogs: Path, key: bytes | None = None) -> tuple[object, ...]:
+        with CommsNetwork(paper_graph, paper_leaders, seed=seed, impairment=RICH, key=key, tlog_dir=tlogs,
+                          trace=True) as net:
+            views = fly(net, 300)
+            rec = net.records()
+            events = list(net.events)
+        data = b"".join(p.read_bytes() for p in sorted(tlogs.glob("*.tlog")))
+        return net.key_fingerprint, events, rec.link_rows(), rec.node_rows(), views, data
+
+    return fingerprint
 
 
 def tlog_packets(data: bytes) -> list[tuple[int, bytes]]:
@@ -76,7 +83,7 @@ def test_default_key_is_fresh_per_network_and_not_the_seed_derived_one() -> None
     assert all(p is not None and len(p) == 64 for p in prints)
 
 
-def test_same_seed_same_records_and_views_with_random_keys(tmp_path: Path) -> None:
+def test_same_seed_same_records_and_views_with_random_keys(tmp_path: Path, run) -> None:
     """Signatures do not change dynamics: only the key fingerprint and the signature bytes differ."""
     a = run(42, tmp_path / "a")
     b = run(42, tmp_path / "b")
@@ -94,7 +101,7 @@ def test_same_seed_same_records_and_views_with_random_keys(tmp_path: Path) -> No
     assert sum(p[1][-6:] != q[1][-6:] for p, q in zip(pa, pb)) > 0.99 * len(pa)
 
 
-def test_explicit_key_gives_a_byte_identical_tlog(tmp_path: Path) -> None:
+def test_explicit_key_gives_a_byte_identical_tlog(tmp_path: Path, run) -> None:
     key = bytes(range(KEY_LEN))
     a = run(42, tmp_path / "a", key)
     b = run(42, tmp_path / "b", key)

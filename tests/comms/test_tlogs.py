@@ -18,13 +18,10 @@ import pytest
 
 from uavform.comms.emulation import LinkImpairment
 from uavform.comms.network import CommsNetwork
-from uavform.controller.graph import CommGraph
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 MAVLOSS = Path(sysconfig.get_path("scripts")) / "mavloss.py"
-GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
-LEADERS = {1: 1, 2: 2}
 _ROW = re.compile(r"^\s+(\d+)\s+(\d+)\s+(\d+)\s+(\d+)\s+[\d.]+%$")
 _TOTAL = re.compile(r"^Total: (\d+) packets, (\d+) lost ([\d.]+)%$")
 
@@ -90,11 +87,11 @@ def test_mavloss_reports_the_emulated_loss(tmp_path: Path) -> None:
         assert abs(lost / n - 0.2) <= 3.0 * math.sqrt(0.2 * 0.8 / n), (log.name, packets, lost)
 
 
-def test_a_duplicated_delivery_reads_as_255_lost(tmp_path: Path) -> None:
+def test_a_duplicated_delivery_reads_as_255_lost(tmp_path: Path, paper_graph, paper_leaders) -> None:
     """A log holds every datagram the node received, duplicates included; mavloss expects seq + 1
     and reads a repeated seq as 255 packets lost (mod 256). Documented in docs/comms.md."""
     impairment = LinkImpairment(duplicate=0.1, duplicate_delay=0.001)  # the copy 1 ms later: no reordering
-    with CommsNetwork(GRAPH, LEADERS, seed=5, impairment=impairment, tlog_dir=tmp_path) as net:
+    with CommsNetwork(paper_graph, paper_leaders, seed=5, impairment=impairment, tlog_dir=tmp_path) as net:
         for k in range(200):
             t = 0.01 * k
             for i in range(1, 7):

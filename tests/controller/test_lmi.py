@@ -21,22 +21,14 @@ from uavform.controller.graph import CommGraph, Edge
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights, error_model
 
-PAPER_EDGES = [Edge(1, 2), Edge(2, 1), Edge(3, 1), Edge(4, 1), Edge(5, 2), Edge(6, 2)]
-PAPER_THETA = [1, 1, 0, 0, 0, 0]
-
-
-def paper_graph() -> CommGraph:
-    return CommGraph(6, PAPER_EDGES, PAPER_THETA)
+@pytest.fixture(scope="module")
+def paper_lmi(paper_graph: CommGraph) -> Theorem1LMI:
+    return Theorem1LMI(paper_graph, DesignWeights.default(2))
 
 
 @pytest.fixture(scope="module")
-def paper_lmi() -> Theorem1LMI:
-    return Theorem1LMI(paper_graph(), DesignWeights.default(2))
-
-
-@pytest.fixture(scope="module")
-def paper_lmi_n3() -> Theorem1LMI:
-    return Theorem1LMI(paper_graph(), DesignWeights.default(3))
+def paper_lmi_n3(paper_graph: CommGraph) -> Theorem1LMI:
+    return Theorem1LMI(paper_graph, DesignWeights.default(3))
 
 
 def _random_weights(rng: np.random.Generator, n: int) -> DesignWeights:
@@ -327,10 +319,12 @@ def test_two_uavs_paper_order_against_kron_formula():
 
 
 @pytest.mark.parametrize("n", [2, 3])
-def test_paper_graph_paper_order_against_kron_formula(n):
+def test_paper_graph_paper_order_against_kron_formula(n, paper_graph):
     rng = np.random.default_rng(10 + n)
-    graph = CommGraph(6, [Edge(1, 2, 0.7), Edge(2, 1, 1.3), Edge(3, 1), Edge(4, 1, 2.0),
-                          Edge(5, 2), Edge(6, 2, 0.4)], PAPER_THETA)
+    # The paper's edges 1<-2, 2<-1, 3<-1, 4<-1, 5<-2, 6<-2 with weights other than 1.
+    edge_weights = (0.7, 1.3, 1.0, 2.0, 1.0, 0.4)
+    graph = CommGraph(6, [Edge(e.receiver, e.sender, w) for e, w in zip(paper_graph.edges, edge_weights, strict=True)],
+                      paper_graph.theta.tolist())
     weights = _random_weights(rng, n)
     lmi = Theorem1LMI(graph, weights)
     mu, J, Yr, Yc = _random_point(rng, n)
@@ -369,9 +363,9 @@ def test_grouped_order_has_block_sparsity_of_undirected_graph(paper_lmi):
                 assert not pattern[b * i : b * (i + 1), b * j : b * (j + 1)].any()
 
 
-def test_grouped_diagonal_block_is_single_uav_lmi():
+def test_grouped_diagonal_block_is_single_uav_lmi(paper_graph):
     """UAV i's diagonal block: He(AJ + th_i B Yr + l_ii B Yc), Bd, (CJ + th_i D Yr + l_ii D Yc)."""
-    graph = paper_graph()
+    graph = paper_graph
     rng = np.random.default_rng(8)
     weights = _random_weights(rng, 2)
     lmi = Theorem1LMI(graph, weights)

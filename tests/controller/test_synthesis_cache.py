@@ -5,17 +5,15 @@ from __future__ import annotations
 import json
 import logging
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights
 from uavform.controller.synthesis import SynthesisResult, synthesize
 from uavform.controller.synthesis_cache import MAX_FILE_BYTES, cached_synthesize, default_cache_dir
-
-GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
 
 
 def _same(a: SynthesisResult, b: SynthesisResult) -> None:
@@ -25,15 +23,15 @@ def _same(a: SynthesisResult, b: SynthesisResult) -> None:
 
 
 @pytest.fixture(scope="module")
-def fresh() -> SynthesisResult:
-    return synthesize(GRAPH)
+def fresh(paper_graph) -> SynthesisResult:
+    return synthesize(paper_graph)
 
 
 @pytest.fixture(scope="module")
-def filled(tmp_path_factory: pytest.TempPathFactory, fresh: SynthesisResult) -> Path:
+def filled(tmp_path_factory: pytest.TempPathFactory, fresh: SynthesisResult, paper_graph) -> Path:
     """A cache directory with the entry of the paper's graph (written by a miss)."""
     cache = tmp_path_factory.mktemp("filled")
-    _same(cached_synthesize(GRAPH, cache_dir=cache), fresh)
+    _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
     return cache
 
 
@@ -49,33 +47,40 @@ def _entry(cache: Path) -> Path:
 
 
 def test_a_hit_is_bit_identical_to_a_fresh_solve(cache: Path, fresh: SynthesisResult,
-                                                 caplog: pytest.LogCaptureFixture) -> None:
+                                                 caplog: pytest.LogCaptureFixture, paper_graph) -> None:
     with caplog.at_level(logging.INFO, logger="uavform.controller.synthesis_cache"):
-        hit = cached_synthesize(GRAPH, cache_dir=cache)
+        hit = cached_synthesize(paper_graph, cache_dir=cache)
     assert "synthesis cache hit" in caplog.text
     _same(hit, fresh)
     assert hit.certificate.passed and list(cache.iterdir()) == [_entry(cache)]  # no temporary left
 
 
-def test_the_key_holds_what_synthesis_reads(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
+def test_the_key_holds_what_synthesis_reads(cache: Path, caplog: pytest.LogCaptureFixture, paper_graph) -> None:
     weights = DesignWeights(np.diag([1.0, 1.0, 2.0, 2.0]), DesignWeights.default().D, DesignWeights.default().Dd)
     with caplog.at_level(logging.INFO, logger="uavform.controller.synthesis_cache"):
-        other = cached_synthesize(GRAPH, weights, cache_dir=cache)
-        cached_synthesize(GRAPH, solver="clarabel", cache_dir=cache)
+        other = cached_synthesize(paper_graph, weights, cache_dir=cache)
+        cached_synthesize(paper_graph, solver="clarabel", cache_dir=cache)
     assert caplog.text.count("synthesis cache miss") == 2 and "hit" not in caplog.text
     assert len(list(cache.glob("*.json"))) == 3
-    _same(other, synthesize(GRAPH, weights))
+    _same(other, synthesize(paper_graph, weights))
 
 
-def _spoil_and_check(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture, content: bytes,
-                     why: str) -> None:
-    path = _entry(cache)
-    path.write_bytes(content)
-    with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
-        result = cached_synthesize(GRAPH, cache_dir=cache)
-    assert f"ignoring {path}" in caplog.text and why in caplog.text
-    _same(result, fresh)
-    assert path.read_bytes() != content and json.loads(path.read_text())["solver"] == fresh.solver  # replaced
+@pytest.fixture
+def spoil_and_check(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture,
+                    paper_graph) -> Callable[[bytes, str], None]:
+    """``spoil_and_check(content, why)``: the entry of ``cache`` replaced by ``content`` is ignored
+    with a warning naming ``why``, solved again (the same result as ``fresh``) and rewritten."""
+
+    def check(content: bytes, why: str) -> None:
+        path = _entry(cache)
+        path.write_bytes(content)
+        with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
+            result = cached_synthesize(paper_graph, cache_dir=cache)
+        assert f"ignoring {path}" in caplog.text and why in caplog.text
+        _same(result, fresh)
+        assert path.read_bytes() != content and json.loads(path.read_text())["solver"] == fresh.solver  # replaced
+
+    return check
 
 
 def _tampered(path: Path, **changes: object) -> bytes:
@@ -84,56 +89,53 @@ def _tampered(path: Path, **changes: object) -> bytes:
     return json.dumps(data).encode()
 
 
-def test_an_oversized_file_is_not_read(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
-    _spoil_and_check(cache, fresh, caplog, b" " * (MAX_FILE_BYTES + 1), "larger than")
+def test_an_oversized_file_is_not_read(spoil_and_check) -> None:
+    spoil_and_check(b" " * (MAX_FILE_BYTES + 1), "larger than")
 
 
-def test_garbage_is_solved_again(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
-    _spoil_and_check(cache, fresh, caplog, b"\xff not json", "not JSON")
+def test_garbage_is_solved_again(spoil_and_check) -> None:
+    spoil_and_check(b"\xff not json", "not JSON")
 
 
-def test_a_non_finite_entry_is_rejected(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
+def test_a_non_finite_entry_is_rejected(cache: Path, spoil_and_check) -> None:
     content = _entry(cache).read_text().replace('"x": [', '"x": [NaN, ', 1).encode()
-    _spoil_and_check(cache, fresh, caplog, content, "non-finite")
+    spoil_and_check(content, "non-finite")
 
 
-def test_a_vector_of_the_wrong_length_is_rejected(cache: Path, fresh: SynthesisResult,
-                                                  caplog: pytest.LogCaptureFixture) -> None:
+def test_a_vector_of_the_wrong_length_is_rejected(cache: Path, spoil_and_check) -> None:
     x = json.loads(_entry(cache).read_text())["x"]
-    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), x=x[:-1]), "27 finite floats")
+    spoil_and_check(_tampered(_entry(cache), x=x[:-1]), "27 finite floats")
 
 
-def test_another_problems_entry_is_rejected(cache: Path, fresh: SynthesisResult,
-                                            caplog: pytest.LogCaptureFixture) -> None:
-    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), key={"format": 1}), "key differs")
+def test_another_problems_entry_is_rejected(cache: Path, spoil_and_check) -> None:
+    spoil_and_check(_tampered(_entry(cache), key={"format": 1}), "key differs")
 
 
-def test_gains_that_fail_the_certificate_are_rejected(cache: Path, fresh: SynthesisResult,
-                                                      caplog: pytest.LogCaptureFixture) -> None:
+def test_gains_that_fail_the_certificate_are_rejected(cache: Path, spoil_and_check) -> None:
     x = json.loads(_entry(cache).read_text())["x"]
     x[0] = 1.0  # mu far below the optimum: the LMI cannot hold
-    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), x=x), "certificate fails")
+    spoil_and_check(_tampered(_entry(cache), x=x), "certificate fails")
 
 
-def test_a_bad_solver_name_is_rejected(cache: Path, fresh: SynthesisResult, caplog: pytest.LogCaptureFixture) -> None:
-    _spoil_and_check(cache, fresh, caplog, _tampered(_entry(cache), solver="auto"), "solver 'auto'")
+def test_a_bad_solver_name_is_rejected(cache: Path, spoil_and_check) -> None:
+    spoil_and_check(_tampered(_entry(cache), solver="auto"), "solver 'auto'")
 
 
 def test_an_unwritable_cache_still_gives_the_result(tmp_path: Path, fresh: SynthesisResult,
-                                                    caplog: pytest.LogCaptureFixture) -> None:
+                                                    caplog: pytest.LogCaptureFixture, paper_graph) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
     with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
-        result = cached_synthesize(GRAPH, cache_dir=blocker / "synthesis")
+        result = cached_synthesize(paper_graph, cache_dir=blocker / "synthesis")
     assert "cannot write" in caplog.text
     _same(result, fresh)
 
 
-def test_bad_arguments_fail_before_the_cache(tmp_path: Path) -> None:
+def test_bad_arguments_fail_before_the_cache(tmp_path: Path, paper_graph) -> None:
     with pytest.raises(ValueError, match="unknown solver 'ipopt'; allowed: auto, casadi, clarabel"):
-        cached_synthesize(GRAPH, solver="ipopt", cache_dir=tmp_path)
+        cached_synthesize(paper_graph, solver="ipopt", cache_dir=tmp_path)
     with pytest.raises(ValueError, match="max_gamma"):
-        cached_synthesize(GRAPH, max_gamma=float("nan"), cache_dir=tmp_path)
+        cached_synthesize(paper_graph, max_gamma=float("nan"), cache_dir=tmp_path)
     assert not list(tmp_path.iterdir())
 
 

@@ -13,7 +13,6 @@ from pathlib import Path
 import pytest
 
 from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, ScenarioError, load_scenario
-from conftest import error_of
 
 SIX = 6  # UAVs of the paper's scenario
 
@@ -60,7 +59,7 @@ HUGE = [
 
 
 @pytest.mark.parametrize(("key", "value", "fragments"), HUGE, ids=[f"{k}={v[:12]}" for k, v, _ in HUGE])
-def test_huge_values_are_rejected(key: str, value: str, fragments: list[str]) -> None:
+def test_huge_values_are_rejected(key: str, value: str, fragments: list[str], error_of) -> None:
     message = error_of(None, {key: value})
     assert message.startswith(f"{PAPER_SCENARIO}: "), message
     for fragment in fragments:
@@ -80,7 +79,7 @@ def test_values_at_the_bounds_are_accepted() -> None:
     assert s.run.duration == 1e5
 
 
-def test_a_plan_that_leaves_the_mavlink_range_is_rejected() -> None:
+def test_a_plan_that_leaves_the_mavlink_range_is_rejected(error_of) -> None:
     message = error_of(None, {"leaders[0].velocity": "[100.0, 0.0]", "run.duration": "1e5"})
     assert "run.duration (set by override): UAV 1's planned position" in message, message
     assert "1e+07 m from the origin at t = 100000 s" in message and "1e6 m" in message, message
@@ -98,12 +97,12 @@ def test_every_bounded_number_documents_its_bound() -> None:
         assert re.search(r"<= |\[-?[0-9.e]+, [0-9.e]+\]", by_path[path].allowed), path
 
 
-def test_a_five_thousand_digit_integer_is_one_line() -> None:
+def test_a_five_thousand_digit_integer_is_one_line(error_of) -> None:
     message = error_of(None, {"seed": "9" * 5000})
     assert "seed" in message and len(message) < 400
 
 
-def test_a_five_thousand_digit_integer_in_the_file_is_one_line(tmp_path: Path) -> None:
+def test_a_five_thousand_digit_integer_in_the_file_is_one_line(tmp_path: Path, error_of) -> None:
     path = tmp_path / "long.toml"
     path.write_text(paper_text().replace("seed = 0", "seed = " + "9" * 5000), encoding="utf-8")
     message = error_of(path)
@@ -113,7 +112,7 @@ def test_a_five_thousand_digit_integer_in_the_file_is_one_line(tmp_path: Path) -
 # --- A. duration and step ---------------------------------------------------------------------
 
 
-def test_too_many_steps_is_rejected_before_any_arithmetic_overflows() -> None:
+def test_too_many_steps_is_rejected_before_any_arithmetic_overflows(error_of) -> None:
     message = error_of(None, {"run.duration": "1e5", "run.step": "1e-4"})  # 1e9 steps
     assert "run.step (set by override)" in message and "at most 1e7 steps" in message, message
     message = error_of(None, {"run.duration": "1e300", "run.step": "1e-10"})  # was OverflowError
@@ -121,12 +120,12 @@ def test_too_many_steps_is_rejected_before_any_arithmetic_overflows() -> None:
 
 
 @pytest.mark.parametrize(("step", "fragment"), [("2.0", "<= 1 s"), ("1e-5", ">= 0.0001 s")])
-def test_step_bounds(step: str, fragment: str) -> None:
+def test_step_bounds(step: str, fragment: str, error_of) -> None:
     message = error_of(None, {"run.step": step})
     assert "run.step (set by override)" in message and fragment in message, message
 
 
-def test_a_duration_that_is_not_a_whole_number_of_steps_is_rejected() -> None:
+def test_a_duration_that_is_not_a_whole_number_of_steps_is_rejected(error_of) -> None:
     message = error_of(None, {"run.duration": "1", "run.step": "0.7"})  # flew 0.7 s
     assert "run.duration (set by override): must be a whole number of run.step" in message, message
     assert "0.7" in message and "1.4" in message, message  # the nearest whole multiples
@@ -146,7 +145,7 @@ BAD_NAMES = ["../escaped", "/tmp/absolute", "a" * 65, "n" * 300, "a\u0000b", "."
 
 
 @pytest.mark.parametrize("name", BAD_NAMES, ids=[repr(n)[:20] for n in BAD_NAMES])
-def test_bad_names_are_rejected(tmp_path: Path, name: str) -> None:
+def test_bad_names_are_rejected(tmp_path: Path, name: str, error_of) -> None:
     escaped = name.replace("\\", "\\\\").replace('"', '\\"').replace("\u0000", "\\u0000") \
         .replace("\n", "\\n")
     path = tmp_path / "named.toml"
@@ -161,7 +160,7 @@ def test_good_names(name: str) -> None:
     assert load_scenario(None, {"name": f'"{name}"'}).name == name
 
 
-def test_name_from_a_bad_file_name(tmp_path: Path) -> None:
+def test_name_from_a_bad_file_name(tmp_path: Path, error_of) -> None:
     path = tmp_path / "a b.toml"
     path.write_text(paper_text().replace('name = "paper"', ""), encoding="utf-8")
     message = error_of(path)
@@ -172,7 +171,7 @@ def test_name_from_a_bad_file_name(tmp_path: Path) -> None:
     assert load_scenario(good).name == "a-b"
 
 
-def test_name_override_with_path_traversal() -> None:
+def test_name_override_with_path_traversal(error_of) -> None:
     message = error_of(None, {"name": "../escaped"})
     assert "name (set by override): " in message, message
 
@@ -234,7 +233,7 @@ def test_a_file_over_the_size_limit_is_refused(tmp_path: Path) -> None:
 # --- A. saturation ----------------------------------------------------------------------------
 
 
-def test_asymmetric_tilt_torque_is_rejected() -> None:
+def test_asymmetric_tilt_torque_is_rejected(error_of) -> None:
     message = error_of(None, {"saturation.tilt_torque": "[-2.0, 5.0]"})
     assert "saturation.tilt_torque (set by override): must be symmetric" in message, message
     assert "tau_max" in message and "[-2.0, 5.0]" in message, message

@@ -17,20 +17,15 @@ from uavform.orchestrator.cosim.columns import LOG_COLUMNS
 from uavform.orchestrator.cosim.master import LOG_BLOCK_STEPS, _Received, fly
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.runs.signals import handle_termination
-from uavform.plant.fmu_build import build_fmu
-from uavform.plant.fmu_runner import ExtractedFMU
-from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
+def setup(tiltrotor_fmu):
     scenario = load_scenario()
     graph = scenario.graph
     gains = synthesize(graph, scenario.design_weights())
     plan = scenario.formation
-    path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
-    with ExtractedFMU(path) as fmu:
-        yield scenario, graph, gains, plan, fmu
+    return scenario, graph, gains, plan, tiltrotor_fmu
 
 
 def run(setup, duration: float, Kr=None, Kc=None, plant_parameters=None, max_distance=None):

@@ -8,7 +8,7 @@ import json
 import pandas as pd
 import pytest
 
-from conftest import REPO
+from tests import REPO
 from uavform.orchestrator.cosim.columns import LOG_COLUMNS
 
 DOC = REPO / "docs" / "results.md"

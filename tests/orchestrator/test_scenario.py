@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests import REPO
 from uavform.controller.graph import Edge
 from uavform.controller.law import LeaderPlan
 from uavform.orchestrator.scenario import (
@@ -16,7 +17,6 @@ from uavform.orchestrator.scenario import (
     SaturationSpec,
     load_scenario,
 )
-from conftest import REPO, error_of
 
 
 # A small valid scenario: 3 UAVs, 2 leaders; each error case edits it (append text and/or
@@ -54,7 +54,7 @@ def write(tmp_path: Path, text: str, name: str = "x.toml") -> Path:
 # --- the paper's scenario ------------------------------------------------------------------
 
 
-def test_paper_scenario_values() -> None:
+def test_paper_scenario_values(paper_graph) -> None:
     s = load_scenario()
     assert s.source == PAPER_SCENARIO
     assert PAPER_SCENARIO == REPO / "uavform" / "scenarios" / "paper.toml"
@@ -64,6 +64,7 @@ def test_paper_scenario_values() -> None:
     pairs = [(e.receiver, e.sender) for e in s.graph.edges]
     assert pairs == [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)]
     assert all(e.weight == 1.0 for e in s.graph.edges)
+    assert s.graph == paper_graph  # the bundled scenario flies controller.graph.paper_graph()
     assert s.formation.dimension == 2
     assert s.formation.groups == (1, 2, 1, 1, 2, 2)
     assert s.formation.offsets == ((0, 0), (0, 0), (-1, -1), (1, -1), (-1, -1), (1, -1))
@@ -163,7 +164,7 @@ D = [[1, 0], [0, 1], [0.5, 0], [0, 0.5]]
         s.synthesis.D[0, 0] = 3.0  # read-only
 
 
-def test_three_dimensional_formation(tmp_path: Path) -> None:
+def test_three_dimensional_formation(tmp_path: Path, error_of) -> None:
     text = BASE.replace("[[0.0, 0.0], [0.0, 0.0], [-1.0, -1.0]]",
                         "[[0, 0, 0], [0, 0, 0], [1, 1, 1]]")
     text = text.replace("[formation]", "[formation]\ndimension = 3")
@@ -353,7 +354,7 @@ ERRORS = {
 
 
 @pytest.mark.parametrize("case", list(ERRORS), ids=list(ERRORS))
-def test_errors_name_the_key(tmp_path: Path, case: str) -> None:
+def test_errors_name_the_key(tmp_path: Path, case: str, error_of) -> None:
     (append, *replacements), fragments = ERRORS[case]
     text = BASE
     for replacement in replacements:
@@ -371,7 +372,7 @@ def test_errors_name_the_key(tmp_path: Path, case: str) -> None:
         assert fragment in message, message
 
 
-def test_missing_file(tmp_path: Path) -> None:
+def test_missing_file(tmp_path: Path, error_of) -> None:
     path = tmp_path / "nope.toml"
     message = error_of(path)
     assert message.startswith(f"{path}: cannot read scenario file")
@@ -434,7 +435,7 @@ def test_override_replaces_whole_array_of_tables() -> None:
         ("graph..uavs", "1", ["override 'graph..uavs': not a key path"]),
     ],
 )
-def test_override_of_unknown_or_bad_key(key: str, value: str, fragments: list[str]) -> None:
+def test_override_of_unknown_or_bad_key(key: str, value: str, fragments: list[str], error_of) -> None:
     message = error_of(None, {key: value})
     for fragment in fragments:
         assert fragment in message, message
@@ -456,7 +457,7 @@ def test_override_of_unknown_or_bad_key(key: str, value: str, fragments: list[st
         ("synthesis.max_gamma", "-1", "synthesis.max_gamma (set by override): must be > 0, got -1.0"),
     ],
 )
-def test_overrides_are_validated(key: str, value: str, fragment: str) -> None:
+def test_overrides_are_validated(key: str, value: str, fragment: str, error_of) -> None:
     message = error_of(None, {key: value})
     assert message.startswith(f"{PAPER_SCENARIO}: ")
     assert fragment in message, message

@@ -7,12 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from tests import REPO
 from uavform.comms.emulation import GilbertElliott, LinkImpairment, Outage
 from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
 from uavform.comms.signing import derive_key, key_fingerprint
 from uavform.orchestrator.scenario import PAPER_SCENARIO, SCHEMA, load_scenario
-from conftest import REPO, error_of
 
 PAPER = PAPER_SCENARIO.read_text(encoding="utf-8")
 KEY = "00112233445566778899aabbccddeeff00112233445566778899AABBCCDDEEFF"
@@ -272,7 +272,7 @@ gilbert_elliott = { p_good_to_bad = 0.0, p_bad_to_good = 1.0 }
         ("[comms.default]\nloss = nan\n", ["comms.default.loss: must be a finite number"]),
     ],
 )
-def test_errors_name_the_key(tmp_path: Path, comms: str, fragments: list[str]) -> None:
+def test_errors_name_the_key(tmp_path: Path, comms: str, fragments: list[str], error_of) -> None:
     path = paper_with(tmp_path, comms)
     message = error_of(path)
     assert message.startswith(f"{path}: "), message
@@ -280,13 +280,13 @@ def test_errors_name_the_key(tmp_path: Path, comms: str, fragments: list[str]) -
         assert fragment in message, message
 
 
-def test_bad_key_is_not_echoed(tmp_path: Path) -> None:
+def test_bad_key_is_not_echoed(tmp_path: Path, error_of) -> None:
     secret = "f" * 63 + "g"
     message = error_of(paper_with(tmp_path, f'[comms]\nkey = "{secret}"\n'))
     assert "comms.key" in message and secret not in message
 
 
-def test_leader_without_informed_follower_is_not_a_node(tmp_path: Path) -> None:
+def test_leader_without_informed_follower_is_not_a_node(tmp_path: Path, error_of) -> None:
     # UAV 2 (the only theta = 1 UAV of leader 2) loses theta: leader 2 sends to nobody.
     text = PAPER.replace("theta = [1, 1, 0, 0, 0, 0]", "theta = [1, 0, 0, 0, 0, 0]")
     path = tmp_path / "x.toml"
@@ -295,7 +295,7 @@ def test_leader_without_informed_follower_is_not_a_node(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("seed", ["-1", "1.5", "true"])
-def test_bad_seed(seed: str) -> None:
+def test_bad_seed(seed: str, error_of) -> None:
     assert "seed (set by override)" in error_of(None, {"seed": seed})
 
 
@@ -329,7 +329,7 @@ def test_override_of_a_link_entry(tmp_path: Path) -> None:
         ("comms.stale_policy", "maybe", "comms.stale_policy (set by override): must be"),
     ],
 )
-def test_overrides_are_validated(key: str, value: str, fragment: str) -> None:
+def test_overrides_are_validated(key: str, value: str, fragment: str, error_of) -> None:
     assert fragment in error_of(None, {key: value})
 
 

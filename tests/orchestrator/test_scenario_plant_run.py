@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests import REPO
 from uavform.orchestrator.runs.verdict import Criterion
 from uavform.orchestrator.scenario import (
     INITIAL_SPREAD_STREAM,
@@ -21,7 +22,6 @@ from uavform.orchestrator.scenario import (
     plant_docs_table,
 )
 from uavform.plant.tiltrotor import PARAMETERS
-from conftest import REPO, error_of
 
 PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
@@ -60,25 +60,22 @@ def test_plant_defaults_and_derived_parameters() -> None:
     assert load_scenario(PAPER3D).plant_parameters()["alt_hold"] == 0.0
 
 
-def test_plant_override_reaches_the_fmu(tmp_path: Path) -> None:
+def test_plant_override_reaches_the_fmu(tmp_path: Path, tiltrotor_fmu) -> None:
     """A [plant] value is in plant_parameters() and is what a real FMU instance holds."""
-    from uavform.plant.fmu_build import build_fmu
-    from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
-    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
+    from uavform.plant.fmu_runner import PlantInstance
 
     mass = DEFAULTS["mass"] * 0.8
     s = load_scenario(paper_with(tmp_path, f"[plant]\nmass = {mass!r}\n"))
     assert s.plant["mass"] == mass and s.plant_parameters()["mass"] == mass
     assert load_scenario(overrides={"plant.mass": repr(mass)}).plant_parameters()["mass"] == mass
-    with ExtractedFMU(build_fmu(tiltrotor_spec(), tmp_path / "TiltRotorUAV.fmu")) as fmu:
-        uav = PlantInstance(fmu, "uav1", s.plant_parameters())
-        try:
-            assert uav.get(["mass", "alt_hold", "f_max"]).tolist() == [mass, 1.0, 20.0]
-        finally:
-            uav.close()
+    uav = PlantInstance(tiltrotor_fmu, "uav1", s.plant_parameters())
+    try:
+        assert uav.get(["mass", "alt_hold", "f_max"]).tolist() == [mass, 1.0, 20.0]
+    finally:
+        uav.close()
 
 
-def test_out_of_range_plant_value(tmp_path: Path) -> None:
+def test_out_of_range_plant_value(tmp_path: Path, error_of) -> None:
     message = error_of(paper_with(tmp_path, "[plant]\nmass = -1\n"))
     assert message == f"{tmp_path / 'x.toml'}: plant.mass: must be > 0 (kg), got -1.0"
     # A parameter with an upper bound (whichever the model has): its max is exceeded.
@@ -91,7 +88,7 @@ def test_out_of_range_plant_value(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(PLANT_SET_ELSEWHERE))
-def test_plant_parameters_set_elsewhere_are_rejected(tmp_path: Path, name: str) -> None:
+def test_plant_parameters_set_elsewhere_are_rejected(tmp_path: Path, name: str, error_of) -> None:
     where = {"x0": "run.initial_positions", "y0": "run.initial_positions", "z0": "run.initial_positions",
              "yaw0": "master", "f_min": "saturation.propeller_force", "f_max": "saturation.propeller_force",
              "tau_max": "saturation.tilt_torque", "alt_hold": "formation.dimension"}[name]
@@ -102,7 +99,7 @@ def test_plant_parameters_set_elsewhere_are_rejected(tmp_path: Path, name: str) 
     assert f"override 'plant.{name}': plant.{name}: not a [plant] key" in by_override and where in by_override
 
 
-def test_plant_that_cannot_hover(tmp_path: Path) -> None:
+def test_plant_that_cannot_hover(tmp_path: Path, error_of) -> None:
     g = DEFAULTS["gravity"]
     heavy = 4 * 20.0 / g * 1.25  # needs 25 N per propeller
     message = error_of(paper_with(tmp_path, f"[plant]\nmass = {heavy!r}\n"))
@@ -183,7 +180,7 @@ def test_spread_fills_the_disc() -> None:
     assert quadrants.min() >= 10
 
 
-def test_explicit_starts(tmp_path: Path) -> None:
+def test_explicit_starts(tmp_path: Path, error_of) -> None:
     rows = [[0.0, 0.0], [8.0, -1.0], [-1.0, -1.0], [1.0, -1.0], [6.0, -2.0], [8.0, -2.0]]
     explicit = {"run.initial_positions": str(rows)}
     exact = starts({**explicit, "run.initial_spread": "0"})
@@ -201,7 +198,7 @@ def test_explicit_starts(tmp_path: Path) -> None:
     ("run.tolerance=0", "run.tolerance (set by override): must be > 0, got 0.0"),
     ("run.oscillation_tolerance=-0.1", "run.oscillation_tolerance (set by override): must be > 0"),
 ])
-def test_bad_run_keys(setting: str, needle: str) -> None:
+def test_bad_run_keys(setting: str, needle: str, error_of) -> None:
     key, value = setting.split("=")
     assert needle in error_of(None, {key: value})
 
@@ -246,12 +243,12 @@ def test_3d_spread_fills_the_ball() -> None:
     assert 30 <= np.sum(offsets[:, 2] > 0) <= 70
 
 
-def test_3d_spread_below_the_ground_is_rejected() -> None:
+def test_3d_spread_below_the_ground_is_rejected(error_of) -> None:
     message = error_of(PAPER3D, {"run.initial_spread": "20.0"})  # seed 0: UAV 1 ends under
     assert "run.initial_spread (set by override): UAV" in message and "at or below the ground" in message
 
 
-def test_3d_starts_must_be_above_the_ground(tmp_path: Path) -> None:
+def test_3d_starts_must_be_above_the_ground(tmp_path: Path, error_of) -> None:
     rows = [[0.0, 0.0, 2.0]] * 5 + [[1.0, 1.0, 0.0]]
     message = error_of(PAPER3D, {"run.initial_positions": str(rows)})
     assert "run.initial_positions[5] (UAV 6, set by override): start at or below the ground" in message

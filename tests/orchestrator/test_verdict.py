@@ -16,16 +16,13 @@ from uavform.orchestrator.runs.statistics import Limits, summary_table
 from uavform.orchestrator.runs.csv_files import trajectories_frame
 from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.scenario import load_scenario
-from uavform.plant.fmu_build import build_fmu
-from uavform.plant.fmu_runner import ExtractedFMU
-from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 # The conftest's short_run: 20 s, judged over the last 5 s with a 1 m tolerance.
 SHORT = {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"}
 
 
 @pytest.fixture(scope="module")
-def limit_cycle(tmp_path_factory):
+def limit_cycle(tiltrotor_fmu):
     """Six times the designed gains, 20 s judged over the last 5 s: the fast outer loop against
     the inner loops' lag (tilt, attitude) settles into a sustained oscillation of the commands
     within the first seconds. Flown with the master directly (no result files or figures: the
@@ -34,9 +31,8 @@ def limit_cycle(tmp_path_factory):
     graph = scenario.graph
     Kr, Kc, _ = flight_gains(scenario)
     r = scenario.run
-    path = build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
-    with ExtractedFMU(path) as fmu, CommsNetwork(**scenario.network_kwargs()) as net:
-        flight = fly(fmu, graph, Kr, Kc, scenario.formation, net, scenario.initial_positions(),
+    with CommsNetwork(**scenario.network_kwargs()) as net:
+        flight = fly(tiltrotor_fmu, graph, Kr, Kc, scenario.formation, net, scenario.initial_positions(),
                      duration=r.duration, step=r.step, altitude=r.altitude, max_distance=r.max_distance,
                      plant_parameters=scenario.plant_parameters())
         records = net.records()

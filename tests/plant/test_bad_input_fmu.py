@@ -1,6 +1,7 @@
 """Bad FMU input (issue 9): ``uavform check-fmu`` on files that are not FMUs, and the FMI 2.0 C
 layer (plant/c/fmi2_cosimulation.c) on arguments and states it must refuse. The C layer is
-driven through FMPy's low-level FMU2Slave on the real tilt-rotor FMU built by the project."""
+driven through FMPy's low-level FMU2Slave on the real tilt-rotor FMU built by the project (the
+suite's ``tiltrotor_fmu_path`` and ``tiltrotor_fmu`` fixtures)."""
 
 from __future__ import annotations
 
@@ -12,34 +13,17 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Error,
-)
+from fmpy.fmi2 import FMU2Slave, fmi2Error
 
-from uavform.plant.fmu_build import build_fmu, value_references
+from uavform.plant.fmu_build import value_references
 from uavform.plant.fmu_toolchain import host_platform
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 FMI2_LAST_SUCCESSFUL_TIME = 2  # fmi2StatusKind
 MODE_STEP_COMPLETE = 2  # instance_mode_t of fmi2_cosimulation.c
 BINARY = f"binaries/{host_platform().name}/TiltRotorUAV{host_platform().library_suffix}"  # in the FMU
-
-
-@pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
-
-
-@pytest.fixture(scope="module")
-def unzipdir(fmu_path: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
-    return extract(str(fmu_path), str(tmp_path_factory.mktemp("unzipped")))
 
 
 # --- C. check-fmu on files that are not FMUs ----------------------------------------------------
@@ -114,8 +98,8 @@ def _bad_files(tmp: Path, fmu_path: Path) -> dict[str, tuple[Path, list[str]]]:
     }
 
 
-def test_check_fmu_on_files_that_are_not_fmus(tmp_path: Path, fmu_path: Path, check_fmu) -> None:
-    for case, (path, fragments) in _bad_files(tmp_path, fmu_path).items():
+def test_check_fmu_on_files_that_are_not_fmus(tmp_path: Path, tiltrotor_fmu_path: Path, check_fmu) -> None:
+    for case, (path, fragments) in _bad_files(tmp_path, tiltrotor_fmu_path).items():
         code, stdout, stderr = check_fmu(path)
         lines = stderr.strip().splitlines()
         assert code == 2, (case, stderr)
@@ -125,13 +109,13 @@ def test_check_fmu_on_files_that_are_not_fmus(tmp_path: Path, fmu_path: Path, ch
             assert fragment in lines[0], (case, lines[0])
 
 
-def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path, fmu_path: Path) -> None:
+def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path, tiltrotor_fmu_path: Path) -> None:
     import tempfile
 
     from uavform.plant.fmu_runner import ExtractedFMU
 
     before = set(Path(tempfile.gettempdir()).glob("uavform-fmu-*"))
-    bad = _replaced(fmu_path, tmp_path / "nobinary.fmu", BINARY, None)
+    bad = _replaced(tiltrotor_fmu_path, tmp_path / "nobinary.fmu", BINARY, None)
     with pytest.raises(ValueError, match=re.escape(BINARY)):
         ExtractedFMU(bad)
     assert set(Path(tempfile.gettempdir()).glob("uavform-fmu-*")) == before
@@ -140,33 +124,15 @@ def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path
 # --- D. the C layer -----------------------------------------------------------------------------
 
 
-class Logged:
-    """FMI 2.0 callbacks whose logger keeps the (status, message) pairs."""
-
-    def __init__(self) -> None:
-        self.messages: list[tuple[int, str]] = []
-        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference: C holds a pointer
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-
-    def _log(self, env, instance_name, status, category, message) -> None:  # noqa: ANN001
-        self.messages.append((status, (message or b"").decode()))
-
-    def errors(self) -> list[str]:
-        return [m for s, m in self.messages if s == fmi2Error]
-
-
 @pytest.fixture
-def slave(unzipdir: str):
-    """An initialized tilt-rotor instance at t = 0 and its logger."""
+def slave(tiltrotor_fmu, fmi2_log):
+    """An instance of the tilt-rotor FMU (not yet initialized) and its logger (``fmi2_log``)."""
+    unzipdir = str(tiltrotor_fmu.directory)
     md = read_model_description(unzipdir)
-    logged = Logged()
     instance = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                          modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad-input")
-    instance.instantiate(callbacks=logged.callbacks)
-    yield instance, logged
+    instance.instantiate(callbacks=fmi2_log.callbacks)
+    yield instance, fmi2_log
     instance.freeInstance()
 
 

@@ -19,16 +19,9 @@ import casadi as ca
 import fmpy
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description, simulate_fmu
+from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Error,
-)
+from fmpy.fmi2 import FMU2Slave, fmi2Error
 from fmpy.validation import validate_fmu
 from lxml import etree
 
@@ -124,22 +117,9 @@ def unzipdir(fmu: Path, tmp_path_factory: pytest.TempPathFactory) -> str:
     return extract(str(fmu), str(tmp_path_factory.mktemp("unzipped")))
 
 
-class Logged:
-    """FMI 2.0 callbacks whose logger collects (status, category, message) tuples."""
-
-    def __init__(self) -> None:
-        self.messages: list[tuple[int, str, str]] = []
-        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference: C holds a pointer
-        self.callbacks = fmi2CallbackFunctions()
-        self.callbacks.logger = self._logger
-        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-
-    def _log(self, env, instance_name, status, category, message) -> None:
-        self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
-
-
-def make_slave(unzipdir: str, name: str, logged: Logged | None = None) -> FMU2Slave:
+def make_slave(unzipdir: str, name: str, logged=None) -> FMU2Slave:
+    """An instance of the FMU extracted at ``unzipdir``; ``logged``: the ``fmi2_log`` fixture,
+    whose logger keeps the FMU's messages (None: FMPy's default callbacks)."""
     md = read_model_description(unzipdir)
     slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
@@ -287,10 +267,9 @@ def test_two_instances_are_independent(unzipdir: str, spec: ModelSpec) -> None:
             s.freeInstance()
 
 
-def test_out_of_range_parameter_is_rejected_and_logged(unzipdir: str, spec: ModelSpec) -> None:
+def test_out_of_range_parameter_is_rejected_and_logged(unzipdir: str, spec: ModelSpec, fmi2_log) -> None:
     vr = value_references(spec)
-    logged = Logged()
-    slave = make_slave(unzipdir, "bad-mass", logged)
+    slave = make_slave(unzipdir, "bad-mass", fmi2_log)
     try:
         slave.setupExperiment(startTime=0.0)
         slave.enterInitializationMode()
@@ -298,20 +277,20 @@ def test_out_of_range_parameter_is_rejected_and_logged(unzipdir: str, spec: Mode
             slave.setReal([vr["mass"]], [-1.0])
         assert info.value.status == fmi2Error
         assert (fmi2Error, "logStatusError", "parameter mass = -1 is out of range: must be > 0 (kg)") \
-            in logged.messages
+            in fmi2_log.messages
         with pytest.raises(FMICallException):
             slave.setReal([vr["kp"]], [float("nan")])
-        assert any("parameter kp = nan" in m for _, _, m in logged.messages)
+        assert any("parameter kp = nan" in m for _, _, m in fmi2_log.messages)
         with pytest.raises(FMICallException):
             slave.setReal([12345], [1.0])
-        assert any("unknown value reference 12345" in m for _, _, m in logged.messages)
+        assert any("unknown value reference 12345" in m for _, _, m in fmi2_log.messages)
         assert slave.getReal([vr["mass"], vr["kp"]]) == [DEFAULTS["mass"], DEFAULTS["kp"]]  # old values kept
         # the instance still works
         slave.setReal([vr["mass"], vr["x_ref"]], [3.0, 1.0])
         slave.exitInitializationMode()
         with pytest.raises(FMICallException):
             slave.setReal([vr["mass"]], [1.0])  # fixed parameter after initialization
-        assert any("cannot be set after initialization" in m for _, _, m in logged.messages)
+        assert any("cannot be set after initialization" in m for _, _, m in fmi2_log.messages)
         got = run(slave, vr, [0.01] * 10)
         np.testing.assert_allclose(got, reference(spec, {"mass": 3.0}, 1.0, [0.01] * 10), rtol=0, atol=1e-12)
     finally:
@@ -373,7 +352,7 @@ def test_outputs_before_initialization_follow_the_parameters(unzipdir: str, spec
         slave.freeInstance()
 
 
-def test_non_finite_state_is_an_error(tmp_path: Path, cache: Path) -> None:
+def test_non_finite_state_is_an_error(tmp_path: Path, cache: Path, fmi2_log) -> None:
     base = toy_spec("ToyBlowUp")
     x, u, p, dt = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 4), ca.SX.sym("dt")
     # the position is multiplied by 1e200 each step: overflows to inf within two steps
@@ -381,13 +360,12 @@ def test_non_finite_state_is_an_error(tmp_path: Path, cache: Path) -> None:
     spec = ModelSpec(**{**base.__dict__, "step": step})
     fmu = build_fmu(spec, tmp_path / "ToyBlowUp.fmu", cache_dir=cache)
     vr = value_references(spec)
-    logged = Logged()
-    slave = make_slave(extract(str(fmu), str(tmp_path / "u")), "blow-up", logged)
+    slave = make_slave(extract(str(fmu), str(tmp_path / "u")), "blow-up", fmi2_log)
     try:
         initialize(slave, vr, {}, x_ref=0.0)
         with pytest.raises(FMICallException):
             slave.doStep(0.0, 0.01)
-        assert any("became non-finite" in m for _, _, m in logged.messages)
+        assert any("became non-finite" in m for _, _, m in fmi2_log.messages)
         assert math.isfinite(slave.getReal([vr["x"]])[0])  # the last finite state is kept
     finally:
         slave.freeInstance()
@@ -554,16 +532,15 @@ def test_spec_validation() -> None:
     assert (base.n_x, base.n_u, base.n_p, base.n_act) == (2, 1, 4, 1)
 
 
-def test_step_size_bound_is_inclusive(unzipdir: str, spec: ModelSpec) -> None:
+def test_step_size_bound_is_inclusive(unzipdir: str, spec: ModelSpec, fmi2_log) -> None:
     """1e6 inner steps per fmi2DoStep (1000 s at 1 kHz) are taken; one more inner step is not."""
     vr = value_references(spec)
-    logged = Logged()
-    slave = make_slave(unzipdir, "bound", logged)
+    slave = make_slave(unzipdir, "bound", fmi2_log)
     try:
         initialize(slave, vr, {}, x_ref=1.0)
         with pytest.raises(FMICallException):
             slave.doStep(0.0, 1000.001)
-        assert any("at most 1000000 inner steps" in m for _, _, m in logged.messages)
+        assert any("at most 1000000 inner steps" in m for _, _, m in fmi2_log.messages)
         slave.doStep(0.0, 1000.0)
         assert slave.getRealStatus(2) == 1000.0  # fmi2LastSuccessfulTime
         assert slave.getReal([vr["x"]])[0] == pytest.approx(1.0, abs=1e-9)  # long settled at x_ref

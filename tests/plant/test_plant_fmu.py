@@ -1,4 +1,5 @@
-"""The tilt-rotor plant FMU: built by the project's own builder, loaded and stepped by FMPy."""
+"""The tilt-rotor plant FMU: built by the project's own builder, loaded and stepped by FMPy (the
+suite's ``tiltrotor_fmu_path`` and ``tiltrotor_fmu`` fixtures)."""
 
 from __future__ import annotations
 
@@ -12,38 +13,26 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 
 import uavform
-
-from conftest import REPO
+from tests import REPO
 from uavform.plant.checks import CHECKS, OUT, simulate
 from uavform.plant.fmu_build import build_fmu
-from uavform.plant.fmu_runner import ExtractedFMU, PlantInstance
+from uavform.plant.fmu_runner import PlantInstance
 from uavform.plant.reference import reference_run
 from uavform.plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
-@pytest.fixture(scope="module")
-def fmu_path(tmp_path_factory):
-    return build_fmu(tiltrotor_spec(), tmp_path_factory.mktemp("fmu") / "TiltRotorUAV.fmu")
-
-
-@pytest.fixture(scope="module")
-def fmu(fmu_path):
-    with ExtractedFMU(fmu_path) as extracted:
-        yield extracted
-
-
 @pytest.mark.parametrize("check", [pytest.param(c, marks=pytest.mark.slow) if c.__name__ == "check_acceleration_tracking" else c
                                    for c in CHECKS], ids=lambda c: c.__name__)
-def test_fmu_check(fmu, check) -> None:
+def test_fmu_check(tiltrotor_fmu, check) -> None:
     """Every check of ``uavform check-fmu`` (must show 5), run as a test."""
-    result = check(fmu)
+    result = check(tiltrotor_fmu)
     assert result.passed, f"{result.name}: {result.detail}"
 
 
-def test_simulate_fmu_hover(fmu_path) -> None:
+def test_simulate_fmu_hover(tiltrotor_fmu_path) -> None:
     """Must show 1: fmpy.simulate_fmu, 30 s of hover, inputs unchanged."""
-    res = simulate_fmu(str(fmu_path), stop_time=30.0, output_interval=0.01,
+    res = simulate_fmu(str(tiltrotor_fmu_path), stop_time=30.0, output_interval=0.01,
                        output=["x", "y", "z", "f1", "f2", "f3", "f4"])
     assert res["time"][-1] == pytest.approx(30.0)
     drift = np.sqrt(res["x"] ** 2 + res["y"] ** 2 + (res["z"] - 1.0) ** 2).max()
@@ -53,30 +42,30 @@ def test_simulate_fmu_hover(fmu_path) -> None:
         assert np.all(np.abs(res[f] - hover) < 0.01 * hover)
 
 
-def test_model_comparison_can_fail(fmu) -> None:
+def test_model_comparison_can_fail(tiltrotor_fmu) -> None:
     """The 1e-9 agreement is meaningful: a model with 1 % more mass is far from the FMU."""
     h, n = 0.01, 100
     command = {"ax_cmd": 1.0, "z_ref": 1.0}
     U = np.tile([command.get(i.name, i.start) for i in INPUTS], (n, 1))
-    fmu_out = simulate(fmu, lambda t: dict(zip([i.name for i in INPUTS], U[0])), n * h)
+    fmu_out = simulate(tiltrotor_fmu, lambda t: dict(zip([i.name for i in INPUTS], U[0])), n * h)
     same = reference_run(parameter_vector(), U, h)
     heavier = reference_run(parameter_vector(mass=2.525), U, h)
     assert np.max(np.abs(fmu_out - same)) <= 1e-9
     assert np.max(np.abs(fmu_out - heavier)) > 1e-4
 
 
-def test_outputs_are_enu(fmu) -> None:
+def test_outputs_are_enu(tiltrotor_fmu) -> None:
     """A positive ay_cmd moves the UAV north (+y) and a positive z_ref step moves it up (+z)."""
-    Y = simulate(fmu, lambda t: {"ay_cmd": 1.0, "z_ref": 2.0}, 2.0)
+    Y = simulate(tiltrotor_fmu, lambda t: {"ay_cmd": 1.0, "z_ref": 2.0}, 2.0)
     assert Y[-1, OUT.index("y")] > 0.5 and Y[-1, OUT.index("vy")] > 0.5
     assert Y[-1, OUT.index("z")] > 1.3
     assert abs(Y[-1, OUT.index("x")]) < 1e-3
 
 
-def test_bound_calls_read_and_set_the_same_values_as_by_name(fmu) -> None:
+def test_bound_calls_read_and_set_the_same_values_as_by_name(tiltrotor_fmu) -> None:
     """``output_reader``/``input_writer`` (what the master calls every step) read and set what
     ``get``/``set`` by name do, straight into and out of the given rows; a wrong array is refused."""
-    a, b = PlantInstance(fmu, "by-name", {"x0": 1.0}), PlantInstance(fmu, "bound", {"x0": 1.0})
+    a, b = PlantInstance(tiltrotor_fmu, "by-name", {"x0": 1.0}), PlantInstance(tiltrotor_fmu, "bound", {"x0": 1.0})
     try:
         outputs, commands = np.zeros((3, len(OUT))), np.zeros((2, 2))
         read, write = b.output_reader(OUT, outputs[1]), b.input_writer(("ax_cmd", "ay_cmd"), commands[1])
@@ -97,20 +86,20 @@ def test_bound_calls_read_and_set_the_same_values_as_by_name(fmu) -> None:
         b.close()
 
 
-def test_vertical_acceleration_command(fmu) -> None:
+def test_vertical_acceleration_command(tiltrotor_fmu) -> None:
     """az_cmd (ENU up): alone with alt_hold = 0, a feed-forward the altitude PID corrects with 1."""
-    alone = simulate(fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 2.0, parameters={"alt_hold": 0.0})
+    alone = simulate(tiltrotor_fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 2.0, parameters={"alt_hold": 0.0})
     z, vz = alone[:, OUT.index("z")], alone[:, OUT.index("vz")]
     # 1 m/s^2 for 1 s: +1 m/s, then coasting at it (no altitude hold).
     assert abs(vz[100] - 1.0) < 0.02 and abs(vz[-1] - vz[100]) < 0.02 and z[-1] > 2.4
-    held = simulate(fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 8.0)
+    held = simulate(tiltrotor_fmu, lambda t: {"az_cmd": 1.0 if t < 1.0 else 0.0}, 8.0)
     assert held[100, OUT.index("vz")] > 0.05 and abs(held[-1, OUT.index("z")] - 1.0) < 0.05
 
 
-def test_model_description_metadata(fmu_path) -> None:
+def test_model_description_metadata(tiltrotor_fmu_path) -> None:
     """Author, version (the package's), licence and copyright line (LICENSE's), the generating
     tool, and every output listed in ModelStructure/Outputs with no input dependency."""
-    md = read_model_description(str(fmu_path), validate_model_structure=True)
+    md = read_model_description(str(tiltrotor_fmu_path), validate_model_structure=True)
     assert md.version == uavform.__version__ and md.generationTool == f"uavform {uavform.__version__}"
     assert md.license == "MIT" == metadata.metadata("uavform")["License-Expression"]
     license_lines = (REPO / "LICENSE").read_text().splitlines()
@@ -119,9 +108,9 @@ def test_model_description_metadata(fmu_path) -> None:
 
 
 @pytest.mark.slow
-def test_build_is_reproducible(fmu_path, tmp_path) -> None:
+def test_build_is_reproducible(tiltrotor_fmu_path, tmp_path) -> None:
     again = build_fmu(tiltrotor_spec(), tmp_path / "again.fmu", cache_dir=tmp_path / "cache")
-    assert again.read_bytes() == fmu_path.read_bytes()
+    assert again.read_bytes() == tiltrotor_fmu_path.read_bytes()
 
 
 def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
@@ -130,8 +119,8 @@ def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_cli_check_fmu(fmu_path, cli) -> None:
-    code, out, err = cli("check-fmu", str(fmu_path))
+def test_cli_check_fmu(tiltrotor_fmu_path, cli) -> None:
+    code, out, err = cli("check-fmu", str(tiltrotor_fmu_path))
     assert code == 0, out + err
     assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
 
