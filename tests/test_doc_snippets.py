@@ -137,6 +137,20 @@ def test_indented_blocks_are_not_commands() -> None:
     assert not offenders, "untested commands in indented blocks:\n" + "\n".join(offenders)
 
 
+_TEST_FILE = re.compile(r"(?<![\w/.-])(tests/[\w/*.-]+\.py)\b")
+
+
+def test_named_test_files_exist() -> None:
+    """Every test file that README.md and docs/*.md name (``tests/....py``, a glob included) is
+    there: a test module that moves takes the docs along."""
+    named = [(f"{path.relative_to(ROOT)}:{n}", name) for path in DOCS
+             for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+             for name in _TEST_FILE.findall(line)]
+    missing = [f"{where}: {name}" for where, name in named if not any(ROOT.glob(name))]
+    assert len(named) >= 10, named  # the README's Development section and the docs name many
+    assert not missing, "test files named in the docs that do not exist:\n" + "\n".join(missing)
+
+
 @pytest.mark.slow  # the workspace holds the shared short flight
 @pytest.mark.parametrize("path", [p for p in DOCS if any(s.lang == "python" for s in snippets(p))],
                          ids=lambda p: p.name)

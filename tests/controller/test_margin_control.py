@@ -1,5 +1,5 @@
 """controller/margin.py against python-control: closed-loop poles at tau = 0 and Pade models of
-increasing order converging to the exact delay margin (tests/margin_pade.py builds them)."""
+increasing order converging to the exact delay margin (controller/margin_pade.py builds them)."""
 
 from __future__ import annotations
 

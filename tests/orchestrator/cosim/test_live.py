@@ -1,4 +1,5 @@
-"""Bad ``--mavlink-out`` destinations (issue 9): parsed, resolved once and checked at start.
+"""Bad ``--mavlink-out`` destinations (issue 9) for the live MAVLink mirror
+(orchestrator/cosim/live.py): parsed, resolved once and checked at start.
 
 No test sends anything anywhere but 127.0.0.1, and none needs the network: ``.invalid`` names
 never resolve (RFC 6761) and are refused without a lookup, numeric addresses need none, and

@@ -1,4 +1,5 @@
-"""The lockstep master: six real FMUs, the formation law and real MAVLink links (short flights)."""
+"""The lockstep master (orchestrator/cosim/master.py): six real FMUs, the formation law and real
+MAVLink links (short flights)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Tests for orchestrator.plots on a small synthetic run directory."""
+"""Tests for orchestrator/runs/figures.py (``plot_run``) on a small synthetic run directory."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The options of run_scenario a sweep uses: precomputed gains, no figures, which files to keep."""
+"""orchestrator/runs/run.py: the options of run_scenario a sweep uses: precomputed gains, no
+figures, which files to keep (``uavform run`` end to end: tests/orchestrator/test_run.py)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""summary.csv's metrics and the verdict (orchestrator.results) on synthetic trajectories, so
-that the arithmetic is checked without a flight."""
+"""summary.csv's metrics (orchestrator/runs/statistics.py), the verdict (runs/verdict.py) and
+latencies.csv (runs/csv_files.py) on synthetic trajectories, so that the arithmetic is checked
+without a flight (real flights: test_verdict.py)."""
 
 from __future__ import annotations
 

@@ -1,5 +1,6 @@
-"""The verdict of real short flights of the paper's scenario (real FMUs, real sockets):
-converged, and a limit cycle that completes with small position errors but is not converged."""
+"""orchestrator/runs/verdict.py on real short flights of the paper's scenario (real FMUs, real
+sockets): converged, and a limit cycle that completes with small position errors but is not
+converged (the verdict's arithmetic on synthetic trajectories: test_statistics.py)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""A sweep row is the worst case of a run's per-UAV summary (real run: the short_run fixture)."""
+"""orchestrator/sweeps/rows.py: a sweep row is the worst case of a run's per-UAV summary (real
+run: the short_run fixture)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Sweep planning: grids, zipped axes, seeds, sweep files, and bad input (no run is flown)."""
+"""Sweep planning (orchestrator/sweeps/spec.py and plan.py): grids, zipped axes, seeds, sweep
+files, and bad input (no run is flown)."""
 
 from __future__ import annotations
 
