@@ -24,8 +24,6 @@ from uavform.comms.plan import (
 from uavform.controller.graph import CommGraph
 
 U, L = NodeId.uav, NodeId.leader
-PAPER_GRAPH = CommGraph(6, [(1, 2), (2, 1), (3, 1), (4, 1), (5, 2), (6, 2)], [1, 1, 0, 0, 0, 0])
-PAPER_LEADERS = {1: 1, 2: 2}
 DEFAULT = LinkImpairment(delay=0.01)
 SENDER = LinkImpairment(loss=0.2)
 LINK = LinkImpairment(jitter=0.003)
@@ -42,8 +40,8 @@ def test_impairment_of_is_link_over_sender_over_default() -> None:
     assert impairment_of((U(2), U(1)), DEFAULT, {}, {(U(2), U(1)): LINK}) is LINK  # link over default
 
 
-def test_the_plan_resolves_every_link_once() -> None:
-    plan = NetworkPlan.build(PAPER_GRAPH, PAPER_LEADERS, impairment=DEFAULT,
+def test_the_plan_resolves_every_link_once(paper_graph, paper_leaders) -> None:
+    plan = NetworkPlan.build(paper_graph, paper_leaders, impairment=DEFAULT,
                              sender_impairments={1: SENDER, L(2): SENDER},
                              link_impairments={(1, 3): LINK, (L(2), 2): LINK})
     got = {(lk.sender, lk.receiver): lk.impairment for lk in plan.links}
@@ -59,20 +57,20 @@ def test_the_plan_resolves_every_link_once() -> None:
 PAIR = CommGraph(2, [(2, 1)], [1, 0])  # 1 -> 2
 
 
-def test_routes_are_senders_then_receivers_in_node_order() -> None:
-    assert routes(PAPER_GRAPH, PAPER_LEADERS) == (
+def test_routes_are_senders_then_receivers_in_node_order(paper_graph, paper_leaders) -> None:
+    assert routes(paper_graph, paper_leaders) == (
         (U(1), U(2)), (U(1), U(3)), (U(1), U(4)),
         (U(2), U(1)), (U(2), U(5)), (U(2), U(6)),
         (L(1), U(1)), (L(2), U(2)),
     )
-    assert routes(PAPER_GRAPH) == routes(PAPER_GRAPH, {}) == routes(PAPER_GRAPH, PAPER_LEADERS)[:6]
+    assert routes(paper_graph) == routes(paper_graph, {}) == routes(paper_graph, paper_leaders)[:6]
     # The order is the nodes', not the graph's nor leader_of's: UAV 10 after UAV 9, leaders last.
     graph = CommGraph(10, [(1, 10)] + [(i, 1) for i in range(10, 1, -1)], [1] + [0] * 9)
     assert routes(graph, {1: 2}) == (*((U(1), U(i)) for i in range(2, 11)), (U(10), U(1)), (L(2), U(1)))
 
 
-def test_nodes_senders_and_outages_of_every_node() -> None:
-    plan = NetworkPlan.build(PAPER_GRAPH, {2: 2}, node_outages={3: [Outage(1.0, 2.0)], L(2): (Outage(0.0, 1.0),)})
+def test_nodes_senders_and_outages_of_every_node(paper_graph) -> None:
+    plan = NetworkPlan.build(paper_graph, {2: 2}, node_outages={3: [Outage(1.0, 2.0)], L(2): (Outage(0.0, 1.0),)})
     assert plan.uavs == tuple(U(i) for i in range(1, 7))
     assert plan.leaders == (L(2),)  # only the leaders some UAV follows
     assert plan.nodes == plan.uavs + plan.leaders
@@ -83,13 +81,13 @@ def test_nodes_senders_and_outages_of_every_node() -> None:
     assert plan.outages[U(1)] == ()
 
 
-def test_the_plan_is_a_value() -> None:
-    plan = NetworkPlan.build(PAPER_GRAPH, PAPER_LEADERS, rate_hz=50, heartbeat_hz=2, signing=False,
+def test_the_plan_is_a_value(paper_graph, paper_leaders) -> None:
+    plan = NetworkPlan.build(paper_graph, paper_leaders, rate_hz=50, heartbeat_hz=2, signing=False,
                              stale_policy="drop", stale_timeout=0.2)
     assert (plan.rate_hz, plan.heartbeat_hz, plan.signing, plan.stale_policy, plan.stale_timeout) == (
         50.0, 2.0, False, "drop", 0.2)
     assert isinstance(plan.rate_hz, float)
-    assert plan == NetworkPlan.build(PAPER_GRAPH, PAPER_LEADERS, rate_hz=50.0, heartbeat_hz=2.0, signing=False,
+    assert plan == NetworkPlan.build(paper_graph, paper_leaders, rate_hz=50.0, heartbeat_hz=2.0, signing=False,
                                      stale_policy="drop", stale_timeout=0.2)
     with pytest.raises(dataclasses.FrozenInstanceError):
         plan.rate_hz = 10.0  # type: ignore[misc]
@@ -137,13 +135,13 @@ def test_a_graph_that_is_not_a_comm_graph_is_refused() -> None:
 
 
 # ------------------------------------------------------------------- a network from a plan
-def test_a_network_from_a_plan_is_the_constructors() -> None:
+def test_a_network_from_a_plan_is_the_constructors(paper_graph, paper_leaders) -> None:
     """Same plan, seed and key: the same links, senders and records as the keyword constructor."""
     settings = {"impairment": DEFAULT, "sender_impairments": {1: LinkImpairment(loss=0.3)},
                 "link_impairments": {(2, 5): LinkImpairment(delay=0.02, duplicate=0.5)}, "rate_hz": 50.0}
     key = bytes(range(32))
-    plan = NetworkPlan.build(PAPER_GRAPH, PAPER_LEADERS, **settings)
-    nets = [CommsNetwork(PAPER_GRAPH, PAPER_LEADERS, seed=3, key=key, **settings),
+    plan = NetworkPlan.build(paper_graph, paper_leaders, **settings)
+    nets = [CommsNetwork(paper_graph, paper_leaders, seed=3, key=key, **settings),
             CommsNetwork.from_plan(plan, seed=3, key=key)]
     try:
         for net in nets:
@@ -156,7 +154,7 @@ def test_a_network_from_a_plan_is_the_constructors() -> None:
                     net.publish_leader_state(t, leader.number, (t, 0.0, 0.0), (1.0, 0.0, 0.0))
                 net.deliver(t)
         first, second = nets
-        assert first.links == second.links == routes(PAPER_GRAPH, PAPER_LEADERS)
+        assert first.links == second.links == routes(paper_graph, paper_leaders)
         assert all(first.senders_of(n) == second.senders_of(n) == plan.senders[n] for n in plan.nodes)
         assert first.records() == second.records()
         assert first.records().link("uav1", "uav3").dropped_bernoulli > 0  # the sender's loss
