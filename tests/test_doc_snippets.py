@@ -151,6 +151,43 @@ def test_named_test_files_exist() -> None:
     assert not missing, "test files named in the docs that do not exist:\n" + "\n".join(missing)
 
 
+_DOTTED = re.compile(r"\buavform(?:\.[A-Za-z_][A-Za-z0-9_]*)+")
+
+
+def _resolves(name: str) -> bool:
+    """Whether the dotted ``name`` is an importable module, or an attribute (or dataclass
+    field) reached from one."""
+    import dataclasses
+    import importlib
+
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:k]))
+        except ImportError:
+            continue
+        for attr in parts[k:]:
+            fields = {f.name for f in dataclasses.fields(obj)} if dataclasses.is_dataclass(obj) else set()
+            if not hasattr(obj, attr) and attr not in fields:
+                return False
+            obj = getattr(obj, attr, None)
+        return True
+    return False
+
+
+@pytest.mark.slow  # imports every module the docs name
+def test_named_modules_and_objects_exist() -> None:
+    """Every ``uavform.<module>[.<name>]`` that README.md, docs/*.md and the package's docstrings
+    name resolves: a module that moves, or a function renamed, takes the references along."""
+    sources = [*DOCS, *(p for folder in ("uavform", "plant", "controller", "comms", "orchestrator")
+                        for p in (ROOT / folder).rglob("*.py"))]
+    named = {(f"{path.relative_to(ROOT)}", name.rstrip(".")) for path in sources
+             for name in _DOTTED.findall(path.read_text(encoding="utf-8"))}
+    missing = sorted(f"{where}: {name}" for where, name in named if not _resolves(name))
+    assert len(named) >= 50, len(named)
+    assert not missing, "names that do not exist:\n" + "\n".join(missing)
+
+
 @pytest.mark.slow  # the workspace holds the shared short flight
 @pytest.mark.parametrize("path", [p for p in DOCS if any(s.lang == "python" for s in snippets(p))],
                          ids=lambda p: p.name)

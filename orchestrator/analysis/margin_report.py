@@ -101,7 +101,7 @@ class MarginReport:
         return np.linalg.norm(self.lag, axis=1)
 
     def prediction(self) -> dict[str, Any]:
-        """What a plot against a delay draws (``analysis_plots.Prediction``): the finite margins
+        """What a plot against a delay draws (:class:`uavform.orchestrator.analysis.plots.Prediction`): the finite margins
         by plant response (s; a delay-independent response has none to draw) and the worst
         UAV's steady lag per second of delay (m/s)."""
         margins = {f"{m.response} plant": float(m.margin) for m in self.margins

@@ -15,7 +15,7 @@ from uavform.orchestrator.sweeps.spec import is_delay_key
 log = logging.getLogger(__name__)
 
 def sweep_figures(plan: SweepPlan) -> list[Path]:
-    """The sweep's figures (``analysis_plots.plot_sweep``), after it ran. When a delay is swept
+    """The sweep's figures (:func:`uavform.orchestrator.analysis.plots.plot_sweep`), after it ran. When a delay is swept
     (:func:`~uavform.orchestrator.sweeps.spec.is_delay_key`), first the prediction for the scenario of its first
     point, the delay margins of the ideal and the measured plant and the steady lag per second
     of delay (``uavform margin``), into ``prediction.json``, so that the figures draw it in.

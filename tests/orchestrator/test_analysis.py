@@ -1,6 +1,6 @@
-"""Result analysis (orchestrator.analysis, analysis_plots; ``uavform analyze``, ``compare``,
+"""Result analysis (orchestrator/analysis/: runs, sweeps, index, plots; ``uavform analyze``, ``compare``,
 ``runs``) on real runs: the ``short_run`` fixture, and a sweep directory in the sweep format
-(docs/analysis.md, orchestrator.sweep_format) made of four real 1-s flights by
+(docs/analysis.md, orchestrator/sweeps/rows.py) made of four real 1-s flights by
 :func:`build_sweep_directory`, so that these tests do not wait for the sweep engine."""
 
 from __future__ import annotations
