@@ -118,6 +118,21 @@ class Theorem1LMI:
         return np.concatenate([[mu], np.asarray(J)[cols, rows], np.asarray(Yr).T.ravel(),
                                np.asarray(Yc).T.ravel()])
 
+    def fixed_gains_map(self, Kr: np.ndarray, Kc: np.ndarray) -> sp.csc_matrix:
+        """``T`` with ``x = T z`` for the gains held at ``Kr``, ``Kc`` (n x 2n): ``z = [mu;
+        vech(J)]`` and ``Yr = Kr J``, ``Yc = Kc J`` (Eqs. 12-13 read backwards). Over ``z`` the
+        LMI is the bounded-real lemma of the closed loop with these gains and the Lyapunov
+        matrix ``I_N (x) J^-1``; its smallest ``mu`` is the bound it certifies for them."""
+        Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
+        n_z = 1 + self.n_J
+        columns = []
+        for k in range(n_z):
+            z = np.zeros(self.n_vars)
+            z[k] = 1.0  # z's entries are x's first 1 + n_J: mu, then vech(J)
+            mu, J, _, _ = self.split(z)
+            columns.append(self.join(mu, J, Kr @ J, Kc @ J))
+        return sp.csc_matrix(np.column_stack(columns))
+
     def point(self, x: np.ndarray) -> Theorem1Point:
         """The decision vector as a :class:`Theorem1Point`."""
         return Theorem1Point(*self.split(x))

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from uavform.controller.certificate import GainAnalysis, analyse_gains
+from uavform.controller.gain_bound import LmiBound, lmi_bound
 from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights
 
@@ -36,9 +37,12 @@ PAPER_KC = np.kron([[-0.5660, -5.1050]], np.eye(PAPER_DIMENSION)) + 0.0
 @dataclass(frozen=True)
 class PaperGainsEvaluation:
     """The published gains on one graph: their closed-loop ``analysis`` (stability, spectral
-    abscissa, H-infinity norm) and the ``seconds`` it took."""
+    abscissa, H-infinity norm), the ``bound`` Theorem 1's LMI certifies for them
+    (:func:`uavform.controller.gain_bound.lmi_bound`; None: no certified bound) and the
+    ``seconds`` it took."""
 
     analysis: GainAnalysis
+    bound: LmiBound | None
     seconds: float
 
     @property
@@ -56,14 +60,15 @@ class PaperGainsEvaluation:
 
     def as_dict(self) -> dict[str, Any]:
         """The JSON form printed by ``uavform synthesize --gains paper --json``: the keys of
-        :meth:`uavform.controller.synthesis.SynthesisResult.as_dict` (None where a synthesis
-        would have a value: mu, gamma, the LMI's eigenvalues), ``solver`` ``"paper"``, and
-        ``stable``."""
-        a = self.analysis
+        :meth:`uavform.controller.synthesis.SynthesisResult.as_dict`, with mu, gamma and the
+        LMI's eigenvalues those of the certified bound (None without one), ``solver``
+        ``"paper"``, and ``stable``."""
+        a, b = self.analysis, self.bound
         return {
-            "Kr": PAPER_KR.tolist(), "Kc": PAPER_KC.tolist(), "mu": None, "gamma": None,
+            "Kr": PAPER_KR.tolist(), "Kc": PAPER_KC.tolist(),
+            "mu": b.mu if b else None, "gamma": b.gamma if b else None,
             "solver": "paper", "fallback_reason": None,
-            "certificate": {"lmi_max_eig": None, "J_min_eig": None,
+            "certificate": {"lmi_max_eig": b.lmi_max_eig if b else None, "J_min_eig": b.J_min_eig if b else None,
                             "spectral_abscissa": a.spectral_abscissa, "hinf_norm": a.hinf_norm},
             "stable": a.stable, "seconds": self.seconds,
         }
@@ -71,7 +76,9 @@ class PaperGainsEvaluation:
 
 def evaluate_paper_gains(graph: CommGraph, weights: DesignWeights) -> PaperGainsEvaluation:
     """The published gains' closed loop of Eq. 6 on ``graph`` with ``weights`` (for n =
-    :data:`PAPER_DIMENSION`): stability, spectral abscissa and H-infinity norm."""
+    :data:`PAPER_DIMENSION`): stability, spectral abscissa, H-infinity norm, and the bound
+    gamma that Theorem 1's LMI certifies for them."""
     start = time.perf_counter()
     analysis = analyse_gains(graph, weights, PAPER_KR, PAPER_KC)
-    return PaperGainsEvaluation(analysis, time.perf_counter() - start)
+    bound = lmi_bound(graph, weights, PAPER_KR, PAPER_KC) if analysis.stable else None
+    return PaperGainsEvaluation(analysis, bound, time.perf_counter() - start)

@@ -57,17 +57,25 @@ def solve(
     eps: float = 1e-6,
     mu_max: float | None = None,
     rtol: float = 1e-6,
+    restriction: sp.csc_matrix | None = None,
 ) -> BackendOutcome:
-    """Minimise mu subject to ``M(x) <= -eps I``, ``J >= eps I`` (and ``mu <= mu_max`` if given)."""
-    nv, n2 = lmi.n_vars, 2 * lmi.n
-    eps = MARGIN_FACTOR * eps
+    """Minimise mu subject to ``M(x) <= -eps I``, ``J >= eps I`` (and ``mu <= mu_max`` if given).
+
+    ``restriction``: ``T`` with ``x = T z`` and ``z[0] = mu`` (e.g.
+    :meth:`Theorem1LMI.fixed_gains_map`): the program is solved over ``z`` instead; the
+    outcome's ``x`` is ``T z`` all the same."""
     G, m0 = lmi.affine_basis
+    if restriction is None:  # over x itself (the synthesis): G and the unit vectors as they are
+        x_of = np.eye(lmi.n_vars)
+    else:
+        G, x_of = (G @ restriction).tocsc(), restriction.toarray().T  # rows: x of each unit z
+    nv, n2 = x_of.shape[0], 2 * lmi.n
+    eps = MARGIN_FACTOR * eps
     Gs, g0, eye = _svec_map(G, m0, lmi.size)
     # -M(x) - eps I = s  <=>  Gs x + s = -g0 - eps svec(I)
     A_lmi, b_lmi = Gs, -g0 - eps * eye
     # J - eps I = s  <=>  -svec(J(x)) + s = -eps svec(I)
-    basis = np.eye(nv)
-    J_cols = [lmi.split(basis[k])[1] for k in range(nv)]
+    J_cols = [lmi.split(x_of[k])[1] for k in range(nv)]
     vec_J = np.column_stack([Jk.ravel(order="F") for Jk in J_cols])
     GJ, _, eyeJ = _svec_map(sp.csc_matrix(vec_J), np.zeros(n2 * n2), n2)
     A_J, b_J = -GJ, -eps * eyeJ
@@ -90,6 +98,8 @@ def solve(
     if "Infeasible" in status and "Dual" not in status:
         raise LMIInfeasible(f"Theorem 1's LMI is infeasible: Clarabel reports {status}")
     x = np.asarray(solution.x, dtype=float)
+    if restriction is not None:
+        x = restriction @ x
     if status not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
         raise BackendError(f"Clarabel ended with status {status}")
     if mu_max is not None and x[0] > mu_max:

@@ -54,7 +54,18 @@ def _print_paper(design: PaperGainsEvaluation, name: str) -> None:
         ("slowest time constant", f"{analysis.slowest_time_constant:.3f} s"),
         ("H-inf norm Omega -> z", "unbounded" if analysis.hinf_norm is None
          else f"{analysis.hinf_norm:.6f} (peak at {frequency(analysis.peak_frequency)})"),
+        *_bound_rows(design),
     ])
+
+
+def _bound_rows(design: PaperGainsEvaluation) -> list[tuple[str, str]]:
+    """The bound Theorem 1's LMI certifies for the given gains, and its check."""
+    bound = design.bound
+    if bound is None:
+        return [("gamma (LMI bound)", "none: no Lyapunov matrix I_N (x) J^-1 certifies these gains")]
+    return [("gamma (LMI bound)", f"{bound.gamma:.6f}  (>= H-inf norm; mu = {bound.mu:.6f})"),
+            ("  LMI max eigenvalue", f"{bound.lmi_max_eig:.3e}  (< 0)"),
+            ("  J min eigenvalue", f"{bound.J_min_eig:.3e}  (> 0)")]
 
 
 def _print_synthesized(result: SynthesisResult, name: str) -> None:

@@ -39,16 +39,18 @@ def test_as_dict_is_the_json_of_synthesize(paper_graph, default_weights) -> None
     d = json.loads(json.dumps(evaluation.as_dict()))
     assert list(d) == KEYS
     assert d["Kr"][0] == [-1.4428, 0.0, -13.0127, 0.0] and d["Kc"][1] == [0.0, -0.566, 0.0, -5.105]
-    assert (d["mu"], d["gamma"], d["solver"], d["fallback_reason"]) == (None, None, "paper", None)
-    a = evaluation.analysis
-    assert d["certificate"] == {"lmi_max_eig": None, "J_min_eig": None, "spectral_abscissa": a.spectral_abscissa,
-                                "hinf_norm": a.hinf_norm}
+    b, a = evaluation.bound, evaluation.analysis
+    assert (d["mu"], d["gamma"], d["solver"], d["fallback_reason"]) == (b.mu, b.gamma, "paper", None)
+    assert d["certificate"] == {"lmi_max_eig": b.lmi_max_eig, "J_min_eig": b.J_min_eig,
+                                "spectral_abscissa": a.spectral_abscissa, "hinf_norm": a.hinf_norm}
+    assert a.hinf_norm <= d["gamma"]
     assert d["stable"] is True and d["seconds"] == evaluation.seconds
 
 
 def test_an_unstable_loop_has_no_norm(default_weights) -> None:
     """The published gains negated on a two-UAV chain: an unstable loop, no H-infinity norm."""
     graph = CommGraph(2, [Edge(2, 1)], [1, 0])
-    flipped = PaperGainsEvaluation(analyse_gains(graph, default_weights, -PAPER_KR, -PAPER_KC), 0.0)
+    flipped = PaperGainsEvaluation(analyse_gains(graph, default_weights, -PAPER_KR, -PAPER_KC), None, 0.0)
     assert not flipped.stable and flipped.as_dict()["certificate"]["hinf_norm"] is None
+    assert flipped.as_dict()["gamma"] is None and flipped.as_dict()["certificate"]["lmi_max_eig"] is None
     assert flipped.as_dict()["stable"] is False

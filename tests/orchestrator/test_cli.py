@@ -83,12 +83,17 @@ def test_paper_gains() -> None:
     assert result["Kr"][0] == [-1.4428, 0.0, -13.0127, 0.0]
     assert result["certificate"]["spectral_abscissa"] == pytest.approx(-0.1114, abs=5e-4)
     assert result["certificate"]["hinf_norm"] > 0 and result["stable"] is True
+    # the bound Theorem 1's LMI certifies for the given gains, at least the true norm
+    assert result["gamma"] == pytest.approx(result["mu"] ** 0.5)
+    assert result["gamma"] >= result["certificate"]["hinf_norm"]
+    assert result["certificate"]["lmi_max_eig"] < 0 < result["certificate"]["J_min_eig"]
 
 
 def test_paper_gains_table() -> None:
     proc = uavform("synthesize", "--gains", "paper")
     assert proc.returncode == 0, proc.stderr
     assert "stable" in proc.stdout and "spectral abscissa" in proc.stdout and "-0.0000" not in proc.stdout
+    assert "gamma (LMI bound)      3.19" in proc.stdout
 
 
 def test_unreachable_uav(tmp_path) -> None:
