@@ -9,6 +9,7 @@ import sys
 from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
 from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, InputError, interrupted
 from uavform.orchestrator.cli.inputs import overrides_of
+from uavform.orchestrator.sweeps.sampling import MAX_SAMPLES, SAMPLERS
 
 __all__ = ["register", "sweep_command"]
 
@@ -29,7 +30,8 @@ def sweep_command(args: argparse.Namespace) -> int:
     fixed = overrides_of(args.overrides)
     source = resolve_scenario(args.scenario)
     spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,
-                      default_seed=load_scenario(source, fixed).seed)
+                      default_seed=load_scenario(source, fixed).seed, samples=args.sample, n_samples=args.samples,
+                      sampler=args.sampler, sample_seed=args.sample_seed)
     plan = plan_sweep(source, spec, out=args.out, label=args.name, workers=args.workers, dask=args.dask,
                       keep_runs=args.keep_runs, fixed=fixed)
     result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
@@ -64,6 +66,16 @@ def register(add: AddCommand) -> None:
                        help="keys varied together: all --zip options form one axis (as many values each)")
     sweep.add_argument("--file", default=None, metavar="SWEEP.toml",
                        help="a sweep file with a [sweep] table (grid, zip, seeds) instead of --grid/--zip")
+    sweep.add_argument("--sample", action="append", default=[], metavar="KEY=DIST",
+                       help="an uncertain key: DIST is uniform(a,b), normal(m,s) or choice(v1,v2,...); all "
+                       "--sample options form one axis of --samples points (docs/sweeps.md)")
+    sweep.add_argument("--samples", type=int, default=None, metavar="K",
+                       help=f"the number of sampled points (at most {MAX_SAMPLES})")
+    sweep.add_argument("--sampler", choices=SAMPLERS, default=SAMPLERS[0],
+                       help=f"the space-filling design of the samples (default: {SAMPLERS[0]}, a Latin hypercube; "
+                       "sobol: a scrambled Sobol sequence, K a power of 2)")
+    sweep.add_argument("--sample-seed", type=int, default=0, metavar="S",
+                       help="the seed of the sampling (default 0; recorded in sweep.json)")
     seeds = sweep.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=int, default=None, metavar="K", help="seeds 0..K-1 for every point")
     seeds.add_argument("--seed-list", default=None, metavar="S1,S2,...", help="these seeds for every point")

@@ -23,8 +23,8 @@ from uavform.orchestrator.scenario.errors import ScenarioError, first_line, toml
 from uavform.orchestrator.scenario.files import read_scenario_text
 from uavform.orchestrator.scenario.overrides import _parse_value
 
-__all__ = ["Axis", "Point", "SweepSpec", "SweepSpecError", "is_delay_key", "parse_assignment", "parse_seeds",
-           "read_sweep_file", "sweep_spec"]
+__all__ = ["SEED_KEY", "Axis", "Point", "SweepSpec", "SweepSpecError", "check_values", "is_delay_key",
+           "parse_assignment", "parse_seeds", "read_sweep_file", "split_values", "sweep_spec"]
 
 #: The key a sweep sets from its seeds (not allowed in a grid).
 SEED_KEY = "seed"
@@ -43,15 +43,21 @@ class SweepSpecError(ValueError):
 
 @dataclass(frozen=True)
 class Axis:
-    """One axis of the product: ``keys`` (dotted scenario keys, several when zipped) and its
-    value ``rows`` (the i-th row sets every key of the axis)."""
+    """One axis of the product: ``keys`` (dotted scenario keys, several when zipped or
+    sampled) and its value ``rows`` (the i-th row sets every key of the axis); ``sampled``: how
+    a sampled axis was drawn (:mod:`uavform.orchestrator.sweeps.sampling`), None for a grid."""
 
     keys: tuple[str, ...]
     rows: tuple[tuple[Any, ...], ...]
+    sampled: Mapping[str, Any] | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        """The axis as in ``sweep.json``: ``{"keys": [...], "values": [[...], ...]}``."""
-        return {"keys": list(self.keys), "values": [list(r) for r in self.rows]}
+        """The axis as in ``sweep.json``: ``{"keys": [...], "values": [[...], ...]}``, and
+        ``"sampled"`` (sampler, samples, seed, distributions) for a sampled axis."""
+        out: dict[str, Any] = {"keys": list(self.keys), "values": [list(r) for r in self.rows]}
+        if self.sampled is not None:
+            out["sampled"] = dict(self.sampled)
+        return out
 
 
 @dataclass(frozen=True)
@@ -96,7 +102,7 @@ class SweepSpec:
         return points
 
 
-def _split(text: str) -> list[str]:
+def split_values(text: str) -> list[str]:
     """``text`` split at the commas outside brackets, braces and quotes."""
     items, depth, quote, start = [], 0, "", 0
     for i, ch in enumerate(text):
@@ -129,7 +135,7 @@ def _type_name(value: Any) -> str:
     return type(value).__name__
 
 
-def _check_values(option: str, key: str, values: Sequence[Any]) -> list[Any]:
+def check_values(option: str, key: str, values: Sequence[Any]) -> list[Any]:
     """A non-empty list of values of one TOML type (integers and floats are both numbers)."""
     if not values:
         raise SweepSpecError(f"{option} {key}: empty value list; give one or more values, e.g. {key}=0,0.1")
@@ -150,11 +156,11 @@ def parse_assignment(text: str, option: str = "--grid") -> tuple[str, list[Any]]
     if key == SEED_KEY:
         raise SweepSpecError(f"{option} {key}: the seeds are given by --seeds K or --seed-list, not by a grid")
     if not values.strip():
-        return key, _check_values(option, key, [])
-    items = _split(values)
+        return key, check_values(option, key, [])
+    items = split_values(values)
     if any(not item for item in items):
         raise SweepSpecError(f"{option} {key}: empty value in {values.strip()!r} (values are separated by commas)")
-    return key, _check_values(option, key, [_parse_value(item) for item in items])
+    return key, check_values(option, key, [_parse_value(item) for item in items])
 
 
 def _zipped(option: str, pairs: Sequence[tuple[str, Sequence[Any]]]) -> Axis:
@@ -175,7 +181,7 @@ def parse_seeds(count: int | None, seed_list: str | Sequence[int] | None, defaul
         return tuple(range(count))
     if seed_list is None:
         return (default,)
-    items = _split(seed_list) if isinstance(seed_list, str) else list(seed_list)
+    items = split_values(seed_list) if isinstance(seed_list, str) else list(seed_list)
     seeds = []
     for item in items:
         seed = item
@@ -215,7 +221,7 @@ def _file_pairs(label: str, table: Any) -> list[tuple[str, list[Any]]]:
             raise SweepSpecError(f"{label}: {key}: must be an array of values, got {toml_literal(values)}")
         if key == SEED_KEY:
             raise SweepSpecError(f"{label}: {key}: the seeds are sweep.seeds, not a grid key")
-        pairs.append((key, _check_values(label, key, values)))
+        pairs.append((key, check_values(label, key, values)))
     return pairs
 
 
@@ -250,11 +256,18 @@ def read_sweep_file(path: str | Path) -> tuple[list[Axis], int | list[int] | Non
 
 
 def sweep_spec(grids: Iterable[str] = (), zips: Iterable[str] = (), *, file: str | Path | None = None,
-               seeds: int | None = None, seed_list: str | None = None, default_seed: int = 0) -> SweepSpec:
+               seeds: int | None = None, seed_list: str | None = None, default_seed: int = 0,
+               samples: Iterable[str] = (), n_samples: int | None = None, sampler: str = "lhs",
+               sample_seed: int = 0) -> SweepSpec:
     """The sweep of ``--grid`` options (one axis each), ``--zip`` options (together one zipped
-    axis) or a sweep ``file``, and of the seeds (``--seeds``, ``--seed-list``, else the file's,
-    else ``default_seed``, the scenario's). No key may be on two axes."""
-    grids, zips = list(grids), list(zips)
+    axis) or a sweep ``file``, of ``--sample`` options (``samples``: together one sampled axis of
+    ``n_samples`` rows, :mod:`uavform.orchestrator.sweeps.sampling`, last), and of the seeds
+    (``--seeds``, ``--seed-list``, else the file's, else ``default_seed``, the scenario's). No
+    key may be on two axes."""
+    grids, zips, samples = list(grids), list(zips), list(samples)
+    if bool(samples) != (n_samples is not None):
+        raise SweepSpecError("--sample KEY=DIST and --samples K go together: give both"
+                             if samples else "--samples K needs at least one --sample KEY=DIST")
     file_seeds = None
     if file is not None:
         if grids or zips:
@@ -267,8 +280,12 @@ def sweep_spec(grids: Iterable[str] = (), zips: Iterable[str] = (), *, file: str
             axes.append(Axis((key,), tuple((v,) for v in values)))
         if zips:
             axes.append(_zipped("--zip", [parse_assignment(text, "--zip") for text in zips]))
+    if samples:
+        from uavform.orchestrator.sweeps.sampling import parse_sample, sampled_axis
+
+        axes.append(sampled_axis([parse_sample(text) for text in samples], n_samples, sampler, sample_seed))
     if not axes:
-        raise SweepSpecError("nothing to sweep: give --grid KEY=V1,V2,... (or --zip, or --file)")
+        raise SweepSpecError("nothing to sweep: give --grid KEY=V1,V2,... (or --zip, --file or --sample)")
     seen: set[str] = set()
     for axis in axes:
         for key in axis.keys:
