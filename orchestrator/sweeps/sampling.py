@@ -83,14 +83,9 @@ def _numbers(option: str, key: str, kind: str, items: list[str]) -> tuple[float,
 def parse_sample(text: str, option: str = "--sample") -> tuple[str, Distribution]:
     """``"KEY=uniform(a, b)"`` (or ``normal(m, s)``, ``choice(v1, ...)``) -> ``(KEY, Distribution)``."""
     from uavform.orchestrator.scenario.overrides import _parse_value
-    from uavform.orchestrator.sweeps.spec import SEED_KEY, SweepSpecError, check_values, split_values
+    from uavform.orchestrator.sweeps.spec import SweepSpecError, check_values, split_option, split_values
 
-    key, sep, dist = text.partition("=")
-    key = key.strip()
-    if not sep or not key:
-        raise SweepSpecError(f"{option} expects KEY=DIST with DIST {_FORMS}, got {text!r}")
-    if key == SEED_KEY:
-        raise SweepSpecError(f"{option} {key}: the seeds are given by --seeds K or --seed-list, not sampled")
+    key, dist = split_option(text, option, f"KEY=DIST with DIST {_FORMS}", "sampled")
     call = _CALL.fullmatch(dist)
     if call is None:
         raise SweepSpecError(f"{option} {key}: expected {_FORMS}, got {dist.strip()!r}")

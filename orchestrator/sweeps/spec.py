@@ -24,7 +24,7 @@ from uavform.orchestrator.scenario.files import read_scenario_text
 from uavform.orchestrator.scenario.overrides import _parse_value
 
 __all__ = ["SEED_KEY", "Axis", "Point", "SweepSpec", "SweepSpecError", "check_values", "is_delay_key",
-           "parse_assignment", "parse_seeds", "read_sweep_file", "split_values", "sweep_spec"]
+           "parse_assignment", "parse_seeds", "read_sweep_file", "split_option", "split_values", "sweep_spec"]
 
 #: The key a sweep sets from its seeds (not allowed in a grid).
 SEED_KEY = "seed"
@@ -147,14 +147,21 @@ def check_values(option: str, key: str, values: Sequence[Any]) -> list[Any]:
     return list(values)
 
 
-def parse_assignment(text: str, option: str = "--grid") -> tuple[str, list[Any]]:
-    """``"KEY=V1,V2,..."`` -> ``(KEY, [V1, V2, ...])``, each value a TOML literal or bare text."""
-    key, sep, values = text.partition("=")
+def split_option(text: str, option: str, form: str, role: str) -> tuple[str, str]:
+    """``"KEY=REST"`` -> ``(KEY, REST)`` for ``option``, written ``form``; the seed key is refused
+    (``role``: how it would be given, in the message)."""
+    key, sep, rest = text.partition("=")
     key = key.strip()
     if not sep or not key:
-        raise SweepSpecError(f"{option} expects KEY=V1,V2,..., got {text!r}")
+        raise SweepSpecError(f"{option} expects {form}, got {text!r}")
     if key == SEED_KEY:
-        raise SweepSpecError(f"{option} {key}: the seeds are given by --seeds K or --seed-list, not by a grid")
+        raise SweepSpecError(f"{option} {key}: the seeds are given by --seeds K or --seed-list, not {role}")
+    return key, rest
+
+
+def parse_assignment(text: str, option: str = "--grid") -> tuple[str, list[Any]]:
+    """``"KEY=V1,V2,..."`` -> ``(KEY, [V1, V2, ...])``, each value a TOML literal or bare text."""
+    key, values = split_option(text, option, "KEY=V1,V2,...", "by a grid")
     if not values.strip():
         return key, check_values(option, key, [])
     items = split_values(values)
