@@ -167,12 +167,46 @@ def check_matches_model(fmu: ExtractedFMU) -> CheckResult:
         n = int(round(1.5 / h))
         t = np.arange(n) * h
         U = np.column_stack([np.where(t > 0.3, 1.0, 0.0), np.where(t > 0.8, -0.5, 0.0),
-                             np.where(t > 1.0, 0.3, 0.0), 1.0 + 0.2 * (t > 0.5), 0.1 * t])
+                             np.where(t > 1.0, 0.3, 0.0), 1.0 + 0.2 * (t > 0.5), 0.1 * t,
+                             np.where(t > 0.4, 3.0, 0.0), np.where(t > 0.6, -2.0, 0.0), 0.5 * (t > 0.9),
+                             np.where(t > 0.2, 0.4, 0.0), np.where(t > 0.7, -0.3, 0.0), 0.2 * (t > 1.1)])
         ref = reference_run(parameter_vector(), U, h)
         Y = simulate(fmu, lambda tk, U=U, h=h: dict(zip(IN, U[min(int(round(tk / h)), n - 1)])), n * h, h=h)
         worst = max(worst, float(np.max(np.abs(Y - ref))))
     return CheckResult("trajectory equals the CasADi model", worst <= 1e-9,
                        f"max |FMU - model| = {worst:.2g} (<= 1e-9), steps of 10 ms and 10.5 ms")
+
+
+def check_wind_and_disturbance(fmu: ExtractedFMU) -> CheckResult:
+    """A steady wind and an external disturbance against their linear prediction.
+
+    The inner loop compensates the drag of the ground velocity, ``c_d v``; the airframe feels
+    ``c_d (v - w)``. So a wind w adds ``(c_d / m) w`` to the realised horizontal acceleration, and
+    a disturbance d adds d: from rest, the acceleration is ``a_cmd + (c_d / m) w + d`` at once, and
+    a command ``-(c_d / m) w - d`` cancels both (after the inner loop's short lag the velocity
+    stays constant). Vertically the altitude PID's integral takes them out: the altitude returns
+    to z_ref."""
+    m, c_d = fmu.start["mass"], fmu.start["drag"]
+    wind, dist = (3.0, -2.0, 0.0), (0.4, 0.3, 0.5)
+    pushed = {"wind_x": wind[0], "wind_y": wind[1], "wind_z": wind[2],
+              "dist_ax": dist[0], "dist_ay": dist[1], "dist_az": dist[2]}
+    predicted = [c_d / m * w + d for w, d in zip(wind[:2], dist[:2], strict=True)]
+    Y = simulate(fmu, lambda t: pushed, 0.3)
+    i0, i1 = int(round(0.1 / H)), int(round(0.3 / H))  # the mean acceleration over [0.1, 0.3] s
+    measured = [float((Y[i1, _col(v)] - Y[i0, _col(v)]) / (0.2)) for v in ("vx", "vy")]
+    Y = simulate(fmu, lambda t: {**pushed, "ax_cmd": -predicted[0], "ay_cmd": -predicted[1]}, 20.0)
+    k5 = int(round(5.0 / H))  # the residual acceleration over [5, 20] s, after the transient
+    residual = float(np.max(np.abs(Y[-1, [_col("vx"), _col("vy")]] - Y[k5, [_col("vx"), _col("vy")]]) / 15.0))
+    z_error = float(abs(Y[-1, _col("z")] - fmu.start["z0"]))
+    error = max(abs(a - b) for a, b in zip(measured, predicted, strict=True))
+    ok = error < 0.05 * max(map(abs, predicted)) and residual < 1e-3 and z_error < 0.01
+    return CheckResult(
+        "wind and disturbance act as predicted", ok,
+        f"wind {wind[0]:g}, {wind[1]:g} m/s and disturbance {dist[0]:g}, {dist[1]:g} m/s^2: acceleration "
+        f"{measured[0]:.3f}, {measured[1]:.3f} m/s^2 against (c_d/m) w + d = {predicted[0]:.3f}, "
+        f"{predicted[1]:.3f} (within 5 %); cancelled by the command: residual acceleration {residual:.1g} "
+        f"m/s^2 over 5-20 s (< 0.001); with wind_z 0 and dist_az {dist[2]:g} m/s^2 the altitude is back within "
+        f"{z_error * 100:.2g} cm (< 1 cm) of z_ref")
 
 
 def check_acceleration_tracking(fmu: ExtractedFMU, parameters: dict[str, float] | None = None,
@@ -218,6 +252,7 @@ CHECKS: tuple[Callable[[ExtractedFMU], CheckResult], ...] = (
     check_independent_instances,
     check_deterministic,
     check_matches_model,
+    check_wind_and_disturbance,
     check_acceleration_tracking,
     check_rejects_bad_parameter,
 )

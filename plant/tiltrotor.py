@@ -22,7 +22,9 @@ Rotors ("+" configuration, arms of length l)
     on the body with ``-tau_i`` about the tilt axis.
 
 State vector x (36 entries, see :data:`STATE_NAMES`), input u = (ax_cmd, ay_cmd, az_cmd,
-z_ref, yaw_ref), actuators act = (f1..f4, tau1..tau4). One call of the step function is one inner
+z_ref, yaw_ref, wind_x, wind_y, wind_z, dist_ax, dist_ay, dist_az), actuators act = (f1..f4,
+tau1..tau4). The wind (m/s, ENU) and the external disturbance (m/s^2, ENU: a force m dist on the
+airframe) act on the physics only: the inner loops see them through their feedback alone. One call of the step function is one inner
 step: the digital inner loops sample x and u, compute saturated actuator commands and update
 their own states (explicit Euler), then the physics is integrated with RK4 over ``dt`` with
 the commands held (zero-order hold).
@@ -64,7 +66,6 @@ STATE_NAMES: tuple[str, ...] = (
     "alpha_f1", "alpha_f2", "alpha_f3", "alpha_f4",  # filtered tilt references, rad
     "alpha_f_dot1", "alpha_f_dot2", "alpha_f_dot3", "alpha_f_dot4",  # their rates, rad/s
 )
-INPUT_NAMES: tuple[str, ...] = ("ax_cmd", "ay_cmd", "az_cmd", "z_ref", "yaw_ref")
 ACTUATOR_NAMES: tuple[str, ...] = ("f1", "f2", "f3", "f4", "tau1", "tau2", "tau3", "tau4")
 
 SIGMA = (1.0, -1.0, 1.0, -1.0)  # rotor spin directions (drag-torque signs)
@@ -93,7 +94,16 @@ INPUTS: tuple[Signal, ...] = (
            "altitude PID's demand, or alone when alt_hold = 0"),
     Signal("z_ref", "m", "altitude reference (ENU up)", start=1.0),
     Signal("yaw_ref", "rad", "yaw reference (ZYX, 0 = body x along east)"),
+    Signal("wind_x", "m/s", "wind velocity along x (ENU east): translational drag acts on the air-relative "
+           "velocity"),
+    Signal("wind_y", "m/s", "wind velocity along y (ENU north)"),
+    Signal("wind_z", "m/s", "wind velocity along z (ENU up)"),
+    Signal("dist_ax", "m/s2", "external disturbance along x (ENU east): a force mass * dist_ax on the airframe, "
+           "seen by the inner loops only through their feedback"),
+    Signal("dist_ay", "m/s2", "external disturbance along y (ENU north)"),
+    Signal("dist_az", "m/s2", "external disturbance along z (ENU up)"),
 )
+INPUT_NAMES: tuple[str, ...] = tuple(i.name for i in INPUTS)
 _STATE_OUTPUTS = (
     ("x", "m", "position, ENU east"), ("y", "m", "position, ENU north"), ("z", "m", "altitude, ENU up"),
     ("vx", "m/s", "velocity, ENU east"), ("vy", "m/s", "velocity, ENU north"),
@@ -345,8 +355,10 @@ def _inner_loops(x: ca.SX, u: ca.SX, P: _Params) -> tuple[ca.SX, ca.SX]:
     return act, dctrl
 
 
-def _physics(x: ca.SX, act: ca.SX, P: _Params) -> ca.SX:
-    """Time derivative of the physical states x[0:20] for held actuator values."""
+def _physics(x: ca.SX, act: ca.SX, P: _Params, wind: ca.SX, dist: ca.SX) -> ca.SX:
+    """Time derivative of the physical states x[0:20] for held actuator values, in the ``wind``
+    (m/s, ENU; drag acts on the air-relative velocity) and with the external ``dist`` (m/s^2,
+    ENU; the force mass * dist)."""
     vel, eul, omega = x[3:6], x[6:9], x[9:12]
     alpha, alpha_dot = x[12:16], x[16:20]
     f, tau = act[0:4], act[4:8]
@@ -358,7 +370,7 @@ def _physics(x: ca.SX, act: ca.SX, P: _Params) -> ca.SX:
     # Reaction of the tilt actuators on the body: rotors 1, 3 about x, rotors 2, 4 about y.
     M_body += ca.vertcat(-(tau[0] + tau[2]), -(tau[1] + tau[3]), 0)
     J = ca.diag(ca.vertcat(P.Ixx, P.Iyy, P.Izz))
-    acc = R @ F_body / P.mass - ca.vertcat(0, 0, P.gravity) - P.drag / P.mass * vel
+    acc = R @ F_body / P.mass - ca.vertcat(0, 0, P.gravity) - P.drag / P.mass * (vel - wind) + dist
     omega_dot = ca.solve(J, M_body - ca.cross(omega, J @ omega) - P.rot_drag * omega)
     W = ca.vertcat(
         ca.horzcat(1, ca.sin(phi) * ca.tan(theta), ca.cos(phi) * ca.tan(theta)),
@@ -391,7 +403,7 @@ def tiltrotor_functions() -> dict[str, ca.Function]:
     xs = x[0:20]
 
     def rate(state: ca.SX) -> ca.SX:
-        return _physics(ca.vertcat(state, x[20:]), act, P)
+        return _physics(ca.vertcat(state, x[20:]), act, P, u[5:8], u[8:11])
 
     k1 = rate(xs)
     k2 = rate(xs + dt / 2 * k1)
