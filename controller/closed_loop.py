@@ -16,7 +16,7 @@ import numpy as np
 from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights, error_model
 
-__all__ = ["ClosedLoop", "closed_loop"]
+__all__ = ["ClosedLoop", "closed_loop", "steady_error"]
 
 
 @dataclass(frozen=True)
@@ -45,3 +45,15 @@ def closed_loop(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np
         C=np.kron(I_N, C) + np.kron(Theta, D @ Kr) + np.kron(L, D @ Kc),
         D=np.kron(I_N, Dd),
     )
+
+
+def steady_error(loop: ClosedLoop, omega: np.ndarray) -> np.ndarray:
+    """The error ``xi~`` (2nN: each UAV's [position; velocity] error, m and m/s) at which the
+    closed loop of Eq. 6 settles under the constant disturbance ``omega`` (nN, m/s^2, stacked per
+    UAV): ``0 = A xi~ + B omega``, so ``xi~ = -A^-1 B omega``. The law of Eq. 4 has no integral
+    action, so a constant disturbance (a steady wind: ``(c_d / m) w``) leaves this offset for
+    ever. ValueError if A is singular (no unique steady state)."""
+    try:
+        return -np.linalg.solve(loop.A, loop.B @ np.asarray(omega, dtype=float))
+    except np.linalg.LinAlgError:
+        raise ValueError("the closed loop has no unique steady state (A is singular)") from None

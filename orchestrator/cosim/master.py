@@ -90,6 +90,7 @@ def fly(
     timers: dict[str, float] | None = None,
     mirror: Callable[[float, Callable[[Sequence[str]], dict[int, np.ndarray]]], None] | None = None,
     compensation: str = COMPENSATIONS[0],
+    wind: Sequence[float] = (0.0, 0.0, 0.0),
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -114,6 +115,7 @@ def fly(
     (steps * UAVs, len(LOG_COLUMNS)) that it may keep.
     ``compensation``: how the laws use the received states' ages (``controller/law.py``,
     ``COMPENSATIONS``; the scenario's ``controller.compensation``).
+    ``wind``: the steady wind (m/s, ENU) every UAV flies in, on its FMU's wind inputs.
     """
     n = plan.dimension
     if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
@@ -129,7 +131,7 @@ def fly(
     uav_ids = list(range(1, graph.N + 1))
     laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=uav_ids)
     commanded = COMMANDS[:n]
-    uavs = _plant_instances(fmu, uav_ids, params, initial_positions, altitude, n)
+    uavs = _plant_instances(fmu, uav_ids, params, initial_positions, altitude, n, wind)
     flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
     reference = _Reference.of(plan, altitude, uav_ids)
@@ -218,15 +220,17 @@ def fly(
 
 def _plant_instances(fmu: ExtractedFMU, uav_ids: Sequence[int], params: Mapping[str, float],
                      initial_positions: Mapping[int, tuple[float, float, float]], altitude: float,
-                     n: int) -> dict[int, PlantInstance]:
+                     n: int, wind: Sequence[float]) -> dict[int, PlantInstance]:
     """One FMU instance per UAV, ``params`` and its start (x0, y0, z0; m, ENU) set, at rest,
-    commanding no vertical acceleration; n = 2 holds ``altitude`` (m)."""
+    commanding no vertical acceleration, in the steady ``wind`` (m/s, ENU: held on the wind
+    inputs for the whole flight); n = 2 holds ``altitude`` (m)."""
+    steady = dict(zip(("wind_x", "wind_y", "wind_z"), map(float, wind), strict=True)) if any(wind) else {}
     uavs = {}
     for i in uav_ids:
         x0, y0, z0 = initial_positions[i]
         # n = 3: z_ref is unused (alt_hold = 0); set to the start so that it means something.
         uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, "x0": x0, "y0": y0, "z0": z0},
-                                {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0})
+                                {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0, **steady})
     return uavs
 
 

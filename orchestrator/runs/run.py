@@ -234,7 +234,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                          altitude=run.altitude, plant_parameters=scenario.plant_parameters(),
                          max_distance=run.max_distance, on_step=after_step,
                          mirror=ground.publish if ground is not None else None, log_sink=sink,
-                         compensation=scenario.controller.compensation)
+                         compensation=scenario.controller.compensation, wind=scenario.wind.steady)
             flight_wall = time.perf_counter() - started
             with timings("records"):
                 records = net.records()

@@ -42,6 +42,7 @@ from uavform.orchestrator.scenario.model import (
     SaturationSpec,
     Scenario,
     SynthesisSpec,
+    WindSpec,
 )
 from uavform.orchestrator.scenario.schema import PLANT_KEYS, PLANT_SET_ELSEWHERE, SCHEMA, KeySpec
 
@@ -62,6 +63,7 @@ __all__ = [
     "Scenario",
     "ScenarioError",
     "SynthesisSpec",
+    "WindSpec",
     "bundled_scenario",
     "bundled_scenarios",
     "load_scenario",

@@ -15,6 +15,8 @@ MAX_POSITION: float = 1e5
 MAX_PLANNED_DISTANCE: float = 1e6
 #: |leader velocity| per axis, m/s.
 MAX_SPEED: float = 100.0
+#: Largest wind speed component (m/s): well beyond any multirotor's wind tolerance (a hurricane is 33).
+MAX_WIND: float = 100.0
 #: run.altitude, m.
 MAX_ALTITUDE: float = 1e4
 #: run.max_distance and run.tolerance, m.

@@ -15,7 +15,7 @@ from uavform.controller.synthesis import check_max_gamma
 from uavform.orchestrator.scenario.bounds import MAX_FORCE, MAX_STEP, MAX_STEPS, MAX_TORQUE, MIN_STEP, WHOLE_STEPS_RTOL
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
-from uavform.orchestrator.scenario.model import RunSpec, SaturationSpec, SynthesisSpec
+from uavform.orchestrator.scenario.model import RunSpec, SaturationSpec, SynthesisSpec, WindSpec
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
 
 
@@ -146,3 +146,11 @@ def check_synthesis(c: Checker, raw: dict[str, Any], n: int) -> SynthesisSpec:
     c.build("synthesis", check_max_gamma, max_gamma)  # the rule synthesize() applies
     return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
                          gain_scale=raw["gain_scale"], **matrices)
+
+
+def check_wind(c: Checker, raw: dict[str, Any]) -> WindSpec:
+    """``[wind]``: the steady wind, three components (m/s, ENU; their range is the schema's)."""
+    steady = tuple(float(v) for v in raw["steady"])
+    if len(steady) != 3:
+        raise c.fail("wind.steady", f"expected 3 numbers [east, north, up] (m/s, ENU), got {len(steady)}")
+    return WindSpec(steady)  # type: ignore[arg-type]

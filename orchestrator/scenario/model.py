@@ -29,6 +29,20 @@ class SaturationSpec:
 
 
 @dataclass(frozen=True)
+class WindSpec:
+    """The ``[wind]`` table: ``steady``, the wind velocity (m/s, ENU world frame: east, north,
+    up) every UAV flies in, the same everywhere and at every time (its default, calm, is in
+    :data:`SCHEMA`)."""
+
+    steady: tuple[float, float, float]
+
+    @property
+    def calm(self) -> bool:
+        """No wind at all."""
+        return not any(self.steady)
+
+
+@dataclass(frozen=True)
 class ControllerSpec:
     """The ``[controller]`` settings: ``compensation``, one of
     :data:`uavform.controller.law.COMPENSATIONS` (its default is in :data:`SCHEMA`)."""
@@ -156,6 +170,8 @@ class Scenario:
     """Where the ENU origin is on Earth (WGS-84), for the ground-station stream only."""
     controller: ControllerSpec
     """How the formation laws use what they receive."""
+    wind: WindSpec
+    """The wind the UAVs fly in (ENU, m/s); the FMUs' wind inputs."""
 
     def network_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.

@@ -21,7 +21,7 @@ from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.orchestrator.scenario.bounds import (
     MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
     MAX_GAIN_SCALE, MAX_NAME_LENGTH, MAX_POSITION, MAX_RATE, MAX_SEED, MAX_SPEED, MAX_SPREAD,
-    MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MIN_STEP,
+    MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MAX_WIND, MIN_STEP,
 )
 from uavform.orchestrator.scenario.errors import bound, toml_literal
 from uavform.plant.tiltrotor import PARAMETERS, Parameter
@@ -292,6 +292,16 @@ SCHEMA: tuple[KeySpec, ...] = (
                 'law); "predict": each is extrapolated at constant velocity by its age (the '
                 "sender's sampling time travels in the message), which removes the steady lag "
                 "of a communication delay (beyond the paper)."),
+    # [wind]
+    KeySpec("wind", Kind.TABLE, {}, default_text="calm",
+            doc="The wind the UAVs fly in (the FMUs' wind inputs: translational drag acts on the "
+                "air-relative velocity, docs/plant.md); the inner loops see it only through their feedback."),
+    KeySpec("wind.steady", Kind.NUMBERS, [0.0, 0.0, 0.0], unit=f"m/s, {_ENU}",
+            allowed=f"3 numbers [east, north, up], each in [-{bound(MAX_WIND)}, {bound(MAX_WIND)}]",
+            magnitude=MAX_WIND,
+            doc="Steady wind velocity, the same for every UAV at every time. With the inner loop's drag "
+                "compensation of the ground velocity, it acts on each UAV as a constant acceleration "
+                "disturbance (drag / mass) * wind."),
     # [synthesis]
     KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
             doc="H-infinity gain synthesis (Theorem 1)."),

@@ -11,7 +11,13 @@ import numpy as np
 from uavform.comms.ground_station import GeoOrigin
 from uavform.orchestrator.scenario.bounds import MAX_PLANNED_DISTANCE
 from uavform.orchestrator.scenario.check_comms import check_comms
-from uavform.orchestrator.scenario.check_flight import check_plant, check_run, check_saturation, check_synthesis
+from uavform.orchestrator.scenario.check_flight import (
+    check_plant,
+    check_run,
+    check_saturation,
+    check_synthesis,
+    check_wind,
+)
 from uavform.orchestrator.scenario.check_formation import check_formation, check_graph
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
@@ -46,6 +52,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         plant=check_plant(c, doc["plant"], saturation),
         origin=GeoOrigin(**doc["origin"]),  # its ranges are the schema's (checked above)
         controller=ControllerSpec(**doc["controller"]),  # its choices are the schema's
+        wind=check_wind(c, doc["wind"]),
     )
     _planned_extent(c, scenario)
     if n == 3:

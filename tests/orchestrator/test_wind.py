@@ -1,0 +1,75 @@
+"""The steady wind ([wind] steady): validated, on the FMUs' wind inputs, and the offset it leaves
+equal to the linear prediction of Eq. 6 (controller/closed_loop.steady_error)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from uavform.controller.closed_loop import closed_loop, steady_error
+from uavform.orchestrator.cosim.gains import flight_gains
+from uavform.orchestrator.runs.run import run_scenario
+from uavform.orchestrator.scenario import ScenarioError, load_scenario
+
+
+def test_calm_by_default_and_three_components() -> None:
+    assert load_scenario(None).wind.steady == (0.0, 0.0, 0.0) and load_scenario(None).wind.calm
+    wind = load_scenario(None, {"wind.steady": "[5, -1.5, 0.25]"}).wind
+    assert wind.steady == (5.0, -1.5, 0.25) and not wind.calm
+
+
+@pytest.mark.parametrize("value, message", [
+    ("[5, 0]", "wind.steady (set by override): expected 3 numbers [east, north, up] (m/s, ENU), got 2"),
+    ("[5, 0, 0, 0]", "expected 3 numbers [east, north, up]"),
+    ("[500, 0, 0]", "wind.steady[0] (set by override): must be in [-100, 100] m/s"),
+    ("[0, -101, 0]", "wind.steady[1] (set by override): must be in [-100, 100] m/s"),
+    ("[nan, 0, 0]", "wind.steady[0]"),
+    ('"east"', "wind.steady (set by override): expected an array of numbers"),
+    ("[1, 2, true]", "wind.steady[2]"),
+])
+def test_bad_winds_are_one_line_errors(value: str, message: str) -> None:
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(None, {"wind.steady": value})
+    assert message in str(raised.value) and "\n" not in str(raised.value), str(raised.value)
+
+
+def test_an_unknown_wind_key_is_refused() -> None:
+    with pytest.raises(ScenarioError, match="wind.gust"):
+        load_scenario(None, {"wind.gust": "1"})
+
+
+@pytest.mark.slow  # a 12 s flight
+def test_a_steady_wind_leaves_the_predicted_offset(tmp_path) -> None:
+    """5 m/s east with static leaders, every UAV started at its planned position plus the
+    predicted offset: the position errors hold at xi~ = -A^-1 B Omega, Omega = (c_d / m) w per UAV,
+    within 2 % (0.34 m on the leader-informed UAVs 1-2, 1.22 m on their followers)."""
+    wind = (5.0, 0.0, 0.0)
+    base = load_scenario(None, {"wind.steady": "[5, 0, 0]", "leaders[0].velocity": "[0, 0]",
+                                "leaders[1].velocity": "[0, 0]", "run.initial_spread": "0", "run.duration": "12"})
+    Kr, Kc, _ = flight_gains(base)
+    loop = closed_loop(base.graph, base.design_weights(), Kr, Kc)
+    omega = np.tile([base.plant["drag"] / base.plant["mass"] * wind[0], 0.0], base.graph.N)
+    predicted = steady_error(loop, omega).reshape(base.graph.N, 4)[:, :2]
+    assert predicted[0, 0] == pytest.approx(0.344, abs=2e-3) and predicted[2, 0] == pytest.approx(1.222, abs=2e-3)
+    plan = base.formation
+    planned = {i: np.asarray(plan.leaders[plan.groups[i - 1] - 1].position) + plan.offset(i)
+               for i in range(1, base.graph.N + 1)}  # static leaders: the planned positions at any t
+    starts = [list(planned[i] + predicted[i - 1]) for i in range(1, base.graph.N + 1)]
+    scenario = load_scenario(None, {"wind.steady": "[5, 0, 0]", "leaders[0].velocity": "[0, 0]",
+                                    "leaders[1].velocity": "[0, 0]", "run.initial_spread": "0",
+                                    "run.duration": "12", "run.initial_positions": json.dumps(starts)})
+    outcome = run_scenario(scenario, tmp_path, figures=False)
+    assert outcome.status == "completed"
+    traj = pd.read_csv(outcome.path / "trajectories.csv")
+    held = traj[traj["time"] >= 6.0].groupby("uav")[["ex", "ey"]].mean().to_numpy()
+    assert held[:, 0] == pytest.approx(predicted[:, 0], rel=0.02)
+    assert np.all(np.abs(held[:, 1]) < 0.02 * np.abs(predicted[:, 0]))
+    # calm, the same start drifts back to the formation: the offset is the wind's
+    calm = load_scenario(None, {"leaders[0].velocity": "[0, 0]", "leaders[1].velocity": "[0, 0]",
+                                "run.initial_spread": "0", "run.duration": "12",
+                                "run.initial_positions": json.dumps(starts)})
+    back = pd.read_csv(run_scenario(calm, tmp_path / "calm", figures=False).path / "trajectories.csv")
+    assert np.all(np.abs(back[back["time"] >= 11.0].groupby("uav")["ex"].mean().to_numpy()) < 0.3 * predicted[:, 0])
