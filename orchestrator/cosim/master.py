@@ -28,6 +28,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,8 +36,12 @@ from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import COMPENSATIONS, FormationLaws, FormationPlan
 from uavform.orchestrator.cosim.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
+from uavform.orchestrator.cosim.disturbances import DisturbanceField
 from uavform.orchestrator.runs.signals import deferred
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
+
+if TYPE_CHECKING:
+    from uavform.orchestrator.scenario import DisturbanceSpec
 
 __all__ = ["FlightLog", "fly"]
 
@@ -91,6 +96,7 @@ def fly(
     mirror: Callable[[float, Callable[[Sequence[str]], dict[int, np.ndarray]]], None] | None = None,
     compensation: str = COMPENSATIONS[0],
     wind: Sequence[float] = (0.0, 0.0, 0.0),
+    disturbances: Sequence[DisturbanceSpec] = (),
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -116,6 +122,8 @@ def fly(
     ``compensation``: how the laws use the received states' ages (``controller/law.py``,
     ``COMPENSATIONS``; the scenario's ``controller.compensation``).
     ``wind``: the steady wind (m/s, ENU) every UAV flies in, on its FMU's wind inputs.
+    ``disturbances``: the external disturbances Omega (:mod:`uavform.orchestrator.cosim.disturbances`),
+    sampled at every step and held over it; the log's commands are the law's, without them.
     """
     n = plan.dimension
     if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
@@ -143,7 +151,12 @@ def fly(
     outputs = np.zeros((len(uav_ids), len(PLANT_OUTPUTS)))
     inputs = np.zeros((len(uav_ids), n))
     read_plants = [uavs[i].output_reader(PLANT_OUTPUTS, outputs[k]) for k, i in enumerate(uav_ids)]
-    write_plants = [uavs[i].input_writer(commanded, inputs[k]) for k, i in enumerate(uav_ids)]
+    omega = DisturbanceField(disturbances, uav_ids, n)
+    applied = np.zeros_like(inputs) if omega.has_command else inputs  # what the FMUs are given: u + Omega
+    write_plants = [uavs[i].input_writer(commanded, applied[k]) for k, i in enumerate(uav_ids)]
+    write_forces = ([uavs[i].input_writer(("dist_ax", "dist_ay", "dist_az"), omega.force[k])
+                     for k, i in enumerate(uav_ids)] if omega.has_force else [])
+    disturbed = omega.has_command or omega.has_force
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
     received = _Received(network, laws, own_columns)
     log_block = _LogBlock(uav_ids, n, flight)
@@ -190,9 +203,15 @@ def fly(
             if k == n_steps:
                 break
             t5 = now()
+            if disturbed:  # Omega at t, held over the step
+                omega.at(t)
+                if omega.has_command:
+                    np.add(inputs, omega.command, out=applied)
             for row, i in enumerate(uav_ids):  # 4. plants
                 try:
                     write_plants[row]()
+                    if write_forces:
+                        write_forces[row]()
                     uavs[i].step(step)
                 except PlantError as exc:  # the FMU refused the step: the run ends here
                     flight.status = "diverged"

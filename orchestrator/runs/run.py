@@ -234,7 +234,8 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                          altitude=run.altitude, plant_parameters=scenario.plant_parameters(),
                          max_distance=run.max_distance, on_step=after_step,
                          mirror=ground.publish if ground is not None else None, log_sink=sink,
-                         compensation=scenario.controller.compensation, wind=scenario.wind.steady)
+                         compensation=scenario.controller.compensation, wind=scenario.wind.steady,
+                         disturbances=scenario.disturbances)
             flight_wall = time.perf_counter() - started
             with timings("records"):
                 records = net.records()

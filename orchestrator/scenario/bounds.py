@@ -17,6 +17,8 @@ MAX_PLANNED_DISTANCE: float = 1e6
 MAX_SPEED: float = 100.0
 #: Largest wind speed component (m/s): well beyond any multirotor's wind tolerance (a hurricane is 33).
 MAX_WIND: float = 100.0
+#: Largest disturbance frequency (rad/s): the plant's 1 kHz inner step resolves it (a tenth of pi/dt).
+MAX_DISTURBANCE_FREQUENCY: float = 300.0
 #: run.altitude, m.
 MAX_ALTITUDE: float = 1e4
 #: run.max_distance and run.tolerance, m.

@@ -12,10 +12,18 @@ import numpy as np
 
 from uavform.controller.synthesis import check_max_gamma
 
-from uavform.orchestrator.scenario.bounds import MAX_FORCE, MAX_STEP, MAX_STEPS, MAX_TORQUE, MIN_STEP, WHOLE_STEPS_RTOL
+from uavform.orchestrator.scenario.bounds import (
+    MAX_DISTURBANCE_FREQUENCY,
+    MAX_FORCE,
+    MAX_STEP,
+    MAX_STEPS,
+    MAX_TORQUE,
+    MIN_STEP,
+    WHOLE_STEPS_RTOL,
+)
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
-from uavform.orchestrator.scenario.model import RunSpec, SaturationSpec, SynthesisSpec, WindSpec
+from uavform.orchestrator.scenario.model import DisturbanceSpec, RunSpec, SaturationSpec, SynthesisSpec, WindSpec
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
 
 
@@ -154,3 +162,48 @@ def check_wind(c: Checker, raw: dict[str, Any]) -> WindSpec:
     if len(steady) != 3:
         raise c.fail("wind.steady", f"expected 3 numbers [east, north, up] (m/s, ENU), got {len(steady)}")
     return WindSpec(steady)  # type: ignore[arg-type]
+
+
+def check_disturbances(c: Checker, raw: list[dict[str, Any]], n_uavs: int, n: int) -> tuple[DisturbanceSpec, ...]:
+    """``[[disturbances]]``: per entry, three amplitude components (no vertical one for a
+    command on a planar formation), UAV ids once each, the frequencies its shape needs (and no
+    other), and a window ``start < stop`` (s; no stop: to the end of the flight)."""
+    out = []
+    for k, entry in enumerate(raw):
+        key = f"disturbances[{k}]"
+        amplitude = tuple(float(v) for v in entry["amplitude"])
+        if len(amplitude) != 3:
+            raise c.fail(f"{key}.amplitude", f"expected 3 numbers [east, north, up] (m/s^2, ENU), got "
+                                             f"{len(amplitude)}")
+        if entry["kind"] == "command" and n == 2 and amplitude[2] != 0.0:
+            raise c.fail(f"{key}.amplitude", f"a command disturbance on a planar formation (formation.dimension "
+                                             f"= 2) acts on east and north only: up must be 0, got {amplitude[2]!r}")
+        uavs = tuple(entry["uavs"]) if "uavs" in entry else tuple(range(1, n_uavs + 1))
+        for uav in uavs:
+            if not 1 <= uav <= n_uavs:
+                raise c.fail(f"{key}.uavs", f"UAV {uav} does not exist (graph.uavs = {n_uavs})")
+        if len(set(uavs)) != len(uavs) or not uavs:
+            raise c.fail(f"{key}.uavs", f"expected UAV ids, each once, got {list(uavs)}")
+        shape, frequency, frequencies = entry["shape"], entry["frequency"], entry["frequencies"]
+        needs = {"step": (), "sine": ("frequency",), "chirp": ("frequencies",)}[shape]
+        for name, given in (("frequency", frequency), ("frequencies", frequencies)):
+            if (given is not None) != (name in needs):
+                problem = "needs" if given is None else "takes no"
+                raise c.fail(f"{key}.{name}" if given is not None else key,
+                             f'shape "{shape}" {problem} {name}')
+        values = (frequency,) if frequency is not None else tuple(frequencies or ())
+        if shape == "chirp" and len(values) != 2:
+            raise c.fail(f"{key}.frequencies", f"expected [w0, w1] (rad/s), got {len(values)} numbers")
+        for w in values:
+            if not 0 < w <= MAX_DISTURBANCE_FREQUENCY:
+                raise c.fail(f"{key}.{'frequency' if shape == 'sine' else 'frequencies'}",
+                             f"must be in (0, {bound(MAX_DISTURBANCE_FREQUENCY)}] rad/s, got {w!r}")
+        start, stop = entry["start"], entry["stop"]
+        if shape == "chirp" and stop is None:
+            raise c.fail(key, 'shape "chirp" needs a stop (its sweep runs from start to stop)')
+        if stop is not None and not stop > start:
+            raise c.fail(f"{key}.stop", f"must be > start ({start!r} s), got {stop!r}")
+        out.append(DisturbanceSpec(entry["kind"], uavs, shape, amplitude,  # type: ignore[arg-type]
+                                   tuple(float(w) for w in values), float(start),
+                                   math.inf if stop is None else float(stop)))
+    return tuple(out)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,43 @@ class WindSpec:
     def calm(self) -> bool:
         """No wind at all."""
         return not any(self.steady)
+
+
+#: Where a disturbance enters: ``command`` adds Omega to the commanded acceleration (the paper's
+#: Bd = B), ``force`` is a force mass * Omega on the airframe (the FMU's dist inputs).
+DISTURBANCE_KINDS = ("command", "force")
+#: The time profile of a disturbance between its start and its stop.
+DISTURBANCE_SHAPES = ("step", "sine", "chirp")
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """One ``[[disturbances]]`` entry: ``kind`` (:data:`DISTURBANCE_KINDS`), the ``uavs`` it acts
+    on, its ``shape`` (:data:`DISTURBANCE_SHAPES`), ``amplitude`` (m/s^2 per ENU axis), the
+    ``frequencies`` (rad/s: one for a sine, the start and end of a linear chirp, none for a
+    step) and its window ``[start, stop)`` (s; stop inf: to the end of the flight)."""
+
+    kind: str
+    uavs: tuple[int, ...]
+    shape: str
+    amplitude: tuple[float, float, float]
+    frequencies: tuple[float, ...]
+    start: float
+    stop: float
+
+    def profile(self, t: float) -> float:
+        """The dimensionless profile at ``t`` (s): 1 (step), sin(w tau) (sine) or
+        sin(w0 tau + (w1 - w0) tau^2 / (2 T)) (chirp over T = stop - start), tau = t - start;
+        0 outside the window."""
+        if not self.start <= t < self.stop:
+            return 0.0
+        tau = t - self.start
+        if self.shape == "step":
+            return 1.0
+        if self.shape == "sine":
+            return math.sin(self.frequencies[0] * tau)
+        w0, w1 = self.frequencies
+        return math.sin(w0 * tau + (w1 - w0) * tau * tau / (2.0 * (self.stop - self.start)))
 
 
 @dataclass(frozen=True)
@@ -172,6 +210,8 @@ class Scenario:
     """How the formation laws use what they receive."""
     wind: WindSpec
     """The wind the UAVs fly in (ENU, m/s); the FMUs' wind inputs."""
+    disturbances: tuple[DisturbanceSpec, ...]
+    """The external disturbances Omega (m/s^2, ENU), in file order."""
 
     def network_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.

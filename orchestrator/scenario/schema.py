@@ -21,9 +21,10 @@ from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.orchestrator.scenario.bounds import (
     MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
     MAX_GAIN_SCALE, MAX_NAME_LENGTH, MAX_POSITION, MAX_RATE, MAX_SEED, MAX_SPEED, MAX_SPREAD,
-    MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MAX_WIND, MIN_STEP,
+    MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MAX_WIND, MIN_STEP, MAX_DISTURBANCE_FREQUENCY,
 )
 from uavform.orchestrator.scenario.errors import bound, toml_literal
+from uavform.orchestrator.scenario.model import DISTURBANCE_KINDS, DISTURBANCE_SHAPES
 from uavform.plant.tiltrotor import PARAMETERS, Parameter
 
 
@@ -302,6 +303,36 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Steady wind velocity, the same for every UAV at every time. With the inner loop's drag "
                 "compensation of the ground velocity, it acts on each UAV as a constant acceleration "
                 "disturbance (drag / mass) * wind."),
+    # [[disturbances]]
+    KeySpec("disturbances", Kind.TABLES, (), default_text="[] (none)",
+            doc="External disturbances Omega on the UAVs (beyond the wind), added up where several act."),
+    KeySpec("disturbances[].kind", Kind.STRING, REQUIRED, allowed=_either(DISTURBANCE_KINDS),
+            choices=DISTURBANCE_KINDS,
+            doc='"command": Omega added to the commanded acceleration on its way to the FMU, the paper\'s '
+                'Bd = B (trajectories.csv logs the law\'s command without it); "force": a force mass * Omega on '
+                "the airframe (the FMU's dist inputs), which the inner loops see only through their feedback."),
+    KeySpec("disturbances[].uavs", Kind.INTEGERS, DERIVED, default_text="every UAV",
+            allowed="UAV ids in 1..N, each once", doc="The UAVs it acts on."),
+    KeySpec("disturbances[].shape", Kind.STRING, DISTURBANCE_SHAPES[0], allowed=_either(DISTURBANCE_SHAPES),
+            choices=DISTURBANCE_SHAPES,
+            doc='"step": amplitude from start to stop; "sine": amplitude * sin(frequency * (t - start)); '
+                '"chirp": a sine whose frequency sweeps linearly from frequencies[0] to frequencies[1] over '
+                "[start, stop)."),
+    KeySpec("disturbances[].amplitude", Kind.NUMBERS, REQUIRED, unit=f"m/s2, {_ENU}",
+            allowed=f"3 numbers [east, north, up], each in [-{bound(MAX_ACCELERATION)}, {bound(MAX_ACCELERATION)}]; "
+                    'up = 0 for kind "command" with formation.dimension = 2',
+            magnitude=MAX_ACCELERATION, doc="Amplitude of Omega per axis."),
+    KeySpec("disturbances[].frequency", Kind.NUMBER, None, unit="rad/s",
+            allowed=f'in (0, {bound(MAX_DISTURBANCE_FREQUENCY)}]; shape "sine" only (required there)',
+            doc="Angular frequency of a sine."),
+    KeySpec("disturbances[].frequencies", Kind.NUMBERS, None, unit="rad/s",
+            allowed=f'[w0, w1], each in (0, {bound(MAX_DISTURBANCE_FREQUENCY)}]; shape "chirp" only (required '
+                    "there, with a stop)",
+            doc="Start and end angular frequency of a chirp."),
+    KeySpec("disturbances[].start", Kind.NUMBER, 0.0, unit="s", allowed=_START, minimum=0,
+            maximum=MAX_DURATION, doc="When it starts (simulation time)."),
+    KeySpec("disturbances[].stop", Kind.NUMBER, None, unit="s", default_text="absent: the end of the flight",
+            allowed=_END, maximum=MAX_DURATION, doc="When it stops (simulation time; it acts in [start, stop))."),
     # [synthesis]
     KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
             doc="H-infinity gain synthesis (Theorem 1)."),

@@ -12,6 +12,7 @@ from uavform.comms.ground_station import GeoOrigin
 from uavform.orchestrator.scenario.bounds import MAX_PLANNED_DISTANCE
 from uavform.orchestrator.scenario.check_comms import check_comms
 from uavform.orchestrator.scenario.check_flight import (
+    check_disturbances,
     check_plant,
     check_run,
     check_saturation,
@@ -53,6 +54,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         origin=GeoOrigin(**doc["origin"]),  # its ranges are the schema's (checked above)
         controller=ControllerSpec(**doc["controller"]),  # its choices are the schema's
         wind=check_wind(c, doc["wind"]),
+        disturbances=check_disturbances(c, doc["disturbances"], n_uavs, n),
     )
     _planned_extent(c, scenario)
     if n == 3:

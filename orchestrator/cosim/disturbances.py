@@ -1,0 +1,45 @@
+"""The external disturbances Omega of a flight (``[[disturbances]]``), sampled at every
+communication step and held over it, like the commands.
+
+``command`` disturbances are added to the law's commanded acceleration on its way to the FMU:
+exactly the paper's model, where Omega enters as Bd = B. ``force`` disturbances are a force
+mass * Omega on the airframe, through the FMU's ``dist_ax``, ``dist_ay``, ``dist_az`` inputs: the
+inner loops see them only through their feedback. Several entries acting on one UAV add up.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from uavform.orchestrator.scenario import DisturbanceSpec
+
+__all__ = ["DisturbanceField"]
+
+
+class DisturbanceField:
+    """Omega of every UAV at a time: :attr:`command` (UAVs x n, m/s^2, ENU formation axes) and
+    :attr:`force` (UAVs x 3, m/s^2, ENU), refilled by :meth:`at`; rows in the order of
+    ``uav_ids``."""
+
+    def __init__(self, specs: Sequence[DisturbanceSpec], uav_ids: Sequence[int], n: int) -> None:
+        row = {uav: k for k, uav in enumerate(uav_ids)}
+        self._terms = [(spec, [row[u] for u in spec.uavs], np.asarray(spec.amplitude[:n] if spec.kind == "command"
+                                                                      else spec.amplitude, dtype=float))
+                       for spec in specs]
+        self.command = np.zeros((len(uav_ids), n))
+        self.force = np.zeros((len(uav_ids), 3))
+        self.has_command = any(spec.kind == "command" for spec in specs)
+        self.has_force = any(spec.kind == "force" for spec in specs)
+
+    def at(self, t: float) -> None:
+        """Fill :attr:`command` and :attr:`force` with every disturbance's value at ``t`` (s)."""
+        self.command[:] = 0.0
+        self.force[:] = 0.0
+        for spec, rows, amplitude in self._terms:
+            value = spec.profile(t)
+            if value:
+                (self.command if spec.kind == "command" else self.force)[rows] += value * amplitude

@@ -1,0 +1,94 @@
+"""External disturbances ([[disturbances]]): their profiles, where they enter (the command or
+the airframe), and the offset a constant one leaves equal to the linear prediction of Eq. 6."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from uavform.controller.closed_loop import closed_loop, steady_error
+from uavform.orchestrator.cosim.disturbances import DisturbanceField
+from uavform.orchestrator.cosim.gains import flight_gains
+from uavform.orchestrator.runs.run import run_scenario
+from uavform.orchestrator.scenario import DisturbanceSpec, ScenarioError, load_scenario
+
+
+def _one(text: str) -> DisturbanceSpec:
+    return load_scenario(None, {"disturbances": f"[{text}]"}).disturbances[0]
+
+
+def test_profiles() -> None:
+    step = _one('{kind = "command", amplitude = [1, 0, 0], start = 2, stop = 5}')
+    assert [step.profile(t) for t in (1.99, 2.0, 4.99, 5.0)] == [0.0, 1.0, 1.0, 0.0]
+    sine = _one('{kind = "force", shape = "sine", frequency = 3.0, amplitude = [0, 1, 0], start = 1}')
+    assert sine.profile(1.5) == pytest.approx(math.sin(1.5)) and sine.stop == math.inf
+    chirp = _one('{kind = "force", shape = "chirp", frequencies = [1.0, 5.0], amplitude = [0, 0, 1], stop = 10}')
+    # instantaneous frequency d(phase)/dt = w0 + (w1 - w0) t / T: 1 rad/s at the start, 5 at the stop
+    phase = lambda t: math.asin(chirp.profile(t))  # noqa: E731 - small angles only
+    assert (phase(0.002) - phase(0.001)) / 0.001 == pytest.approx(1.0, rel=1e-3)
+    assert chirp.profile(10.0) == 0.0 and chirp.uavs == (1, 2, 3, 4, 5, 6)
+
+
+def test_the_field_adds_up_where_they_act() -> None:
+    specs = load_scenario(None, {"disturbances": '[{kind = "command", amplitude = [1, 2, 0], uavs = [1, 3]}, '
+                                                 '{kind = "command", amplitude = [0.5, 0, 0], uavs = [3]}, '
+                                                 '{kind = "force", amplitude = [0, 0, 4], uavs = [2], start = 1}]'}
+                          ).disturbances
+    field = DisturbanceField(specs, [1, 2, 3, 4, 5, 6], 2)
+    field.at(0.5)
+    assert field.command.tolist() == [[1, 2], [0, 0], [1.5, 2], [0, 0], [0, 0], [0, 0]]
+    assert not field.force.any() and field.has_command and field.has_force
+    field.at(1.0)
+    assert field.force[1].tolist() == [0, 0, 4] and field.force.sum() == 4
+
+
+@pytest.mark.parametrize("text, message", [
+    ('{kind = "command", amplitude = [1, 0, 1]}', "up must be 0"),
+    ('{kind = "gust", amplitude = [1, 0, 0]}', 'must be "command" or "force"'),
+    ('{kind = "force", amplitude = [1, 0]}', "expected 3 numbers"),
+    ('{kind = "force", amplitude = [1, 0, 0], shape = "sine"}', 'shape "sine" needs frequency'),
+    ('{kind = "force", amplitude = [1, 0, 0], frequency = 2}', 'shape "step" takes no frequency'),
+    ('{kind = "force", amplitude = [1, 0, 0], shape = "chirp", frequencies = [1, 2]}', "needs a stop"),
+    ('{kind = "force", amplitude = [1, 0, 0], shape = "chirp", frequencies = [1], stop = 3}', "expected [w0, w1]"),
+    ('{kind = "force", amplitude = [1, 0, 0], shape = "sine", frequency = 0}', "must be in (0, 300] rad/s"),
+    ('{kind = "force", amplitude = [1, 0, 0], uavs = [7]}', "UAV 7 does not exist"),
+    ('{kind = "force", amplitude = [1, 0, 0], uavs = [1, 1]}', "each once"),
+    ('{kind = "force", amplitude = [1, 0, 0], start = 5, stop = 4}', "must be > start"),
+    ('{kind = "force", amplitude = [1e9, 0, 0]}', "amplitude[0]"),
+    ('{amplitude = [1, 0, 0]}', "disturbances[0].kind (set by override): required key is missing"),
+    ('{kind = "force", amplitude = [1, 0, 0], colour = 1}', "unknown key"),
+])
+def test_bad_disturbances_are_one_line_errors(text: str, message: str) -> None:
+    with pytest.raises(ScenarioError) as raised:
+        load_scenario(None, {"disturbances": f"[{text}]"})
+    assert message in str(raised.value) and "\n" not in str(raised.value), str(raised.value)
+
+
+@pytest.mark.slow  # two 12 s flights
+@pytest.mark.parametrize("kind", ["command", "force"])
+def test_a_constant_disturbance_leaves_the_predicted_offset(kind: str, tmp_path) -> None:
+    """1 m/s^2 east, static leaders, every UAV started at its planned position plus the
+    predicted offset -A^-1 B Omega: the errors hold there within 2 % (0.689 m on UAVs 1-2, 2.444 m
+    on UAVs 3-6), and the logged command is the law's, -Omega, which cancels the disturbance."""
+    static = {"leaders[0].velocity": "[0, 0]", "leaders[1].velocity": "[0, 0]", "run.initial_spread": "0",
+              "run.duration": "12", "disturbances": f'[{{kind = "{kind}", amplitude = [1, 0, 0]}}]'}
+    base = load_scenario(None, static)
+    Kr, Kc, _ = flight_gains(base)
+    predicted = steady_error(closed_loop(base.graph, base.design_weights(), Kr, Kc),
+                             np.tile([1.0, 0.0], base.graph.N)).reshape(base.graph.N, 4)[:, :2]
+    assert predicted[0, 0] == pytest.approx(0.689, abs=2e-3) and predicted[2, 0] == pytest.approx(2.444, abs=2e-3)
+    plan = base.formation
+    starts = [list(np.asarray(plan.leaders[plan.groups[i - 1] - 1].position) + plan.offset(i) + predicted[i - 1])
+              for i in range(1, base.graph.N + 1)]
+    scenario = load_scenario(None, {**static, "run.initial_positions": json.dumps(starts)})
+    outcome = run_scenario(scenario, tmp_path, figures=False)
+    assert outcome.status == "completed"
+    traj = pd.read_csv(outcome.path / "trajectories.csv")
+    held = traj[traj["time"] >= 6.0].groupby("uav")[["ex", "ey", "ax_cmd"]].mean().to_numpy()
+    assert held[:, 0] == pytest.approx(predicted[:, 0], rel=0.02)
+    assert np.all(np.abs(held[:, 1]) < 0.02 * predicted[:, 0])
+    assert held[:, 2] == pytest.approx(-1.0, abs=0.02)  # the law's command, without Omega
