@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import hashlib
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,9 @@ from uavform.controller.graph import CommGraph
 
 
 def plain_data(value: Any) -> Any:
-    """JSON-ready form of scenario values; the signing key is never written in clear."""
+    """JSON-ready form of scenario values; the signing key is never written in clear, and an
+    infinite number (a disturbance without a stop) is null, as in the scenario file (absent):
+    strict JSON has no Infinity."""
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return {f.name: plain_data(getattr(value, f.name)) for f in dataclasses.fields(value)}
     if isinstance(value, bytes):
@@ -33,5 +36,7 @@ def plain_data(value: Any) -> Any:
         return str(value)
     if isinstance(value, CommGraph):  # as in the scenario file's [graph]
         return {"uavs": value.n_uavs, "theta": [int(t) for t in value.theta], "edges": plain_data(value.edges)}
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
     return value
 

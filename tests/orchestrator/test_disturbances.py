@@ -92,3 +92,12 @@ def test_a_constant_disturbance_leaves_the_predicted_offset(kind: str, tmp_path)
     assert held[:, 0] == pytest.approx(predicted[:, 0], rel=0.02)
     assert np.all(np.abs(held[:, 1]) < 0.02 * predicted[:, 0])
     assert held[:, 2] == pytest.approx(-1.0, abs=0.02)  # the law's command, without Omega
+
+
+def test_run_json_holds_strict_json(tmp_path) -> None:
+    """A disturbance without a stop is written as null (strict JSON has no Infinity)."""
+    scenario = load_scenario(None, {"run.duration": "0.1", "synthesis.gains": '"paper"',
+                                    "disturbances": '[{kind = "force", amplitude = [0, 0, 1]}]'})
+    text = (run_scenario(scenario, tmp_path, figures=False).path / "run.json").read_text()
+    meta = json.loads(text, parse_constant=lambda name: pytest.fail(f"run.json holds {name}"))
+    assert meta["scenario"]["disturbances"][0]["stop"] is None
