@@ -44,6 +44,7 @@ __all__ = [
     "INNER_STEP",
     "INPUTS",
     "INPUT_NAMES",
+    "MODELLED",
     "OUTPUTS",
     "PARAMETERS",
     "STATE_NAMES",
@@ -197,6 +198,15 @@ PARAMETERS: tuple[Parameter, ...] = (
     _P("tilt_beta", 2.0, "", "tilt GSTSMC linear-term weight beta", 0.0, None, True),
     _P("tilt_ref_limit", 0.6109, "rad", "limit of the commanded tilt angle (35 deg)", 0.0, 1.5, True),
 )
+#: The airframe parameters the inner loops use in their model of the vehicle (drag compensation,
+#: allocation, feed-forwards). The inner loops read ``assumed_<name>`` for each, the physics
+#: ``<name>``: a plant that differs from its inner loop's model is two values of one name.
+MODELLED: tuple[str, ...] = ("mass", "arm_length", "Ixx", "Iyy", "Izz", "drag", "rot_drag", "k_tau", "tilt_inertia",
+                             "tilt_damping")
+PARAMETERS += tuple(
+    Parameter(f"assumed_{p.name}", p.default, p.unit, f"{p.description}, as the inner loops assume it (set it with "
+              f"{p.name} unless the airframe is to differ from its model)", p.min, p.max, p.min_exclusive, p.assumed)
+    for p in PARAMETERS if p.name in MODELLED)
 _INDEX = {p.name: k for k, p in enumerate(PARAMETERS)}
 
 
@@ -240,12 +250,15 @@ def _gstsmc(s: ca.SX, w: ca.SX, k1: ca.SX, k2: ca.SX, beta: ca.SX) -> tuple[ca.S
 
 
 class _Params:
-    """Named access to the symbolic parameter vector."""
+    """Named access to the symbolic parameter vector; with ``assumed``, the inner loops' view:
+    each :data:`MODELLED` name reads its ``assumed_`` value."""
 
-    def __init__(self, p: ca.SX) -> None:
-        self._p = p
+    def __init__(self, p: ca.SX, assumed: bool = False) -> None:
+        self._p, self._assumed = p, assumed
 
     def __getattr__(self, name: str) -> ca.SX:
+        if self._assumed and name in MODELLED:
+            name = f"assumed_{name}"
         return self._p[_INDEX[name]]
 
 
@@ -396,7 +409,7 @@ def tiltrotor_functions() -> dict[str, ca.Function]:
     x0[0], x0[1], x0[2], x0[8] = P.x0, P.y0, P.z0, P.yaw0
     init = ca.Function("tiltrotor_init", [p], [x0], ["p"], ["x0"])
 
-    act, dctrl = _inner_loops(x, u, P)
+    act, dctrl = _inner_loops(x, u, _Params(p, assumed=True))
     actuators = ca.Function("tiltrotor_actuators", [x, u, p], [act], ["x", "u", "p"], ["act"])
 
     # RK4 of the physics with the actuator commands held over dt.

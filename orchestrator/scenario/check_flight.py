@@ -25,6 +25,7 @@ from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
 from uavform.orchestrator.scenario.model import DisturbanceSpec, RunSpec, SaturationSpec, SynthesisSpec, WindSpec
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
+from uavform.plant.tiltrotor import MODELLED, Parameter
 
 
 def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
@@ -81,12 +82,11 @@ def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec) -> 
     """``[plant]``: each parameter in the model's range, and a plant that can hover."""
     values: dict[str, float] = {}
     for name, parameter in PLANT_KEYS.items():
-        value = raw[name]
-        if not parameter.in_range(value):
-            unit = f" ({parameter.unit})" if parameter.unit not in ("", "1") else ""
-            raise c.fail(f"plant.{name}", f"must be {parameter.range_text()}{unit}, "
-                                          f"got {value!r}")
-        values[name] = value
+        values[name] = _plant_value(c, f"plant.{name}", parameter, raw[name])
+    for name in MODELLED:  # the inner loops' model: as given, else the true value
+        given = raw["assumed"].get(name)
+        values[f"assumed_{name}"] = (values[name] if given is None
+                                     else _plant_value(c, f"plant.assumed.{name}", PLANT_KEYS[name], given))
     if "mass" in values and "gravity" in values:
         per_propeller = values["mass"] * values["gravity"] / 4
         f_max = saturation.propeller_force[1]
@@ -97,6 +97,14 @@ def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec) -> 
                               f"{per_propeller:.4g} N per propeller >= the upper propeller "
                               f"force limit {f_max:g} N (saturation.propeller_force)")
     return MappingProxyType(values)
+
+
+def _plant_value(c: Checker, key: str, parameter: Parameter, value: float) -> float:
+    """``value`` of the plant ``parameter`` (named ``key`` in errors), in the model's range."""
+    if not parameter.in_range(value):
+        unit = f" ({parameter.unit})" if parameter.unit not in ("", "1") else ""
+        raise c.fail(key, f"must be {parameter.range_text()}{unit}, got {value!r}")
+    return value
 
 
 def check_saturation(c: Checker, raw: dict[str, Any]) -> SaturationSpec:

@@ -25,7 +25,7 @@ from uavform.orchestrator.scenario.bounds import (
 )
 from uavform.orchestrator.scenario.errors import bound, toml_literal
 from uavform.orchestrator.scenario.model import DISTURBANCE_KINDS, DISTURBANCE_SHAPES
-from uavform.plant.tiltrotor import PARAMETERS, Parameter
+from uavform.plant.tiltrotor import MODELLED, PARAMETERS, Parameter
 
 
 class Kind(Enum):
@@ -190,6 +190,7 @@ PLANT_SET_ELSEWHERE: Mapping[str, str] = {
     "f_max": "the propeller force range is saturation.propeller_force",
     "tau_max": "the tilt torque range is saturation.tilt_torque",
     "alt_hold": "it is derived from formation.dimension (1 for n = 2, 0 for n = 3)",
+    **{f"assumed_{name}": f"what the inner loops assume is plant.assumed.{name}" for name in MODELLED},
 }
 #: The plant parameters ``[plant]`` can set, by name, as the model declares them.
 PLANT_KEYS: Mapping[str, Parameter] = {p.name: p for p in PARAMETERS
@@ -206,6 +207,14 @@ def _plant_keys() -> tuple[KeySpec, ...]:
                   doc=p.description[:1].upper() + p.description[1:]
                   + ("; assumed value." if p.assumed else "."))
           for p in PLANT_KEYS.values()),
+        KeySpec("plant.assumed", Kind.TABLE, {}, default_text="the true values ([plant])",
+                doc="The inner loops' model of the airframe (their drag compensation, allocation and "
+                    "feed-forwards): absent keys are the [plant] values, a model that is exact."),
+        *(KeySpec(f"plant.assumed.{name}", Kind.NUMBER, DERIVED, unit=PLANT_KEYS[name].unit,
+                  default_text=f"plant.{name}",
+                  allowed=", ".join(filter(None, (PLANT_KEYS[name].range_text(), "finite"))),
+                  doc=f"The {name} the inner loops assume; the airframe has plant.{name}.")
+          for name in MODELLED),
     )
 
 

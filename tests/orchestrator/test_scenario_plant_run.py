@@ -21,7 +21,7 @@ from uavform.orchestrator.scenario import (
     load_scenario,
     plant_docs_table,
 )
-from uavform.plant.tiltrotor import PARAMETERS
+from uavform.plant.tiltrotor import MODELLED, PARAMETERS
 
 PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
 DEFAULTS = {p.name: p.default for p in PARAMETERS}
@@ -43,7 +43,8 @@ def test_plant_keys_are_the_model_parameters() -> None:
     assert set(PLANT_KEYS) | (set(PLANT_SET_ELSEWHERE) & names) == names
     assert not set(PLANT_KEYS) & set(PLANT_SET_ELSEWHERE)
     specs = {s.path: s for s in SCHEMA if s.path.startswith("plant.")}
-    assert set(specs) == {f"plant.{name}" for name in PLANT_KEYS}
+    assert set(specs) == {f"plant.{name}" for name in PLANT_KEYS} | {"plant.assumed"} | {
+        f"plant.assumed.{name}" for name in MODELLED}  # the inner loops' model of the airframe
     for name, parameter in PLANT_KEYS.items():
         assert specs[f"plant.{name}"].default == parameter.default
         assert specs[f"plant.{name}"].unit == parameter.unit
@@ -91,7 +92,8 @@ def test_out_of_range_plant_value(tmp_path: Path, error_of) -> None:
 def test_plant_parameters_set_elsewhere_are_rejected(tmp_path: Path, name: str, error_of) -> None:
     where = {"x0": "run.initial_positions", "y0": "run.initial_positions", "z0": "run.initial_positions",
              "yaw0": "master", "f_min": "saturation.propeller_force", "f_max": "saturation.propeller_force",
-             "tau_max": "saturation.tilt_torque", "alt_hold": "formation.dimension"}[name]
+             "tau_max": "saturation.tilt_torque", "alt_hold": "formation.dimension",
+             **{f"assumed_{m}": f"plant.assumed.{m}" for m in MODELLED}}[name]
     in_file = error_of(paper_with(tmp_path, f"[plant]\n{name} = 1.0\n"))
     assert in_file.startswith(f"{tmp_path / 'x.toml'}: plant.{name}: not a [plant] key: ")
     assert where in in_file

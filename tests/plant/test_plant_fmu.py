@@ -187,3 +187,16 @@ def test_model_card_lists_every_parameter() -> None:
     assert set(rows) == {p.name for p in PARAMETERS}
     for p in PARAMETERS:
         assert float(rows[p.name][1]) == pytest.approx(p.default) and rows[p.name][2] == p.unit
+
+
+def test_an_airframe_heavier_than_its_model_realises_less_acceleration(tiltrotor_fmu) -> None:
+    """True mass 3 kg, the inner loops' model 2.5 kg: a 1 m/s^2 lateral step realises m_a / m =
+    0.833 m/s^2; with the model exact (assumed_mass set with mass) it realises 1 m/s^2."""
+    def realised(parameters: dict[str, float]) -> float:
+        Y = simulate(tiltrotor_fmu, lambda t: {"ax_cmd": 1.0}, 2.0, parameters=parameters)
+        vx = Y[:, OUT.index("vx")]
+        return float((vx[150] - vx[100]) / 0.5)  # mean acceleration over [1.0, 1.5] s
+
+    assert realised({"mass": 3.0}) == pytest.approx(2.5 / 3.0, rel=0.01)
+    assert realised({"mass": 3.0, "assumed_mass": 3.0}) == pytest.approx(1.0, rel=0.01)
+    assert realised({"assumed_mass": 3.0}) == pytest.approx(3.0 / 2.5, rel=0.01)
