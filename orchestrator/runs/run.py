@@ -235,7 +235,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                          max_distance=run.max_distance, on_step=after_step,
                          mirror=ground.publish if ground is not None else None, log_sink=sink,
                          compensation=scenario.controller.compensation, wind=scenario.wind.steady,
-                         disturbances=scenario.disturbances)
+                         disturbances=scenario.disturbances, gusts=scenario.wind.gusts)
             flight_wall = time.perf_counter() - started
             with timings("records"):
                 records = net.records()

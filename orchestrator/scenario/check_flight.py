@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 
 from uavform.controller.synthesis import check_max_gamma
-
 from uavform.orchestrator.scenario.bounds import (
     MAX_DISTURBANCE_FREQUENCY,
     MAX_FORCE,
@@ -23,7 +22,14 @@ from uavform.orchestrator.scenario.bounds import (
 )
 from uavform.orchestrator.scenario.checker import Checker
 from uavform.orchestrator.scenario.errors import bound
-from uavform.orchestrator.scenario.model import DisturbanceSpec, RunSpec, SaturationSpec, SynthesisSpec, WindSpec
+from uavform.orchestrator.scenario.model import (
+    DisturbanceSpec,
+    GustSpec,
+    RunSpec,
+    SaturationSpec,
+    SynthesisSpec,
+    WindSpec,
+)
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
 from uavform.plant.tiltrotor import MODELLED, Parameter
 
@@ -164,12 +170,36 @@ def check_synthesis(c: Checker, raw: dict[str, Any], n: int) -> SynthesisSpec:
                          gain_scale=raw["gain_scale"], **matrices)
 
 
-def check_wind(c: Checker, raw: dict[str, Any]) -> WindSpec:
-    """``[wind]``: the steady wind, three components (m/s, ENU; their range is the schema's)."""
-    steady = tuple(float(v) for v in raw["steady"])
-    if len(steady) != 3:
-        raise c.fail("wind.steady", f"expected 3 numbers [east, north, up] (m/s, ENU), got {len(steady)}")
-    return WindSpec(steady)  # type: ignore[arg-type]
+def _three(c: Checker, key: str, values: Any, unit: str) -> tuple[float, float, float]:
+    """Three numbers [east, north, up] (``unit``, ENU; their range is the schema's)."""
+    out = tuple(float(v) for v in values)
+    if len(out) != 3:
+        raise c.fail(key, f"expected 3 numbers [east, north, up] ({unit}, ENU), got {len(out)}")
+    return out  # type: ignore[return-value]
+
+
+def _uavs(c: Checker, key: str, entry: dict[str, Any], n_uavs: int) -> tuple[int, ...]:
+    """The entry's ``uavs`` (default: every UAV), each an id of 1..N once."""
+    uavs = tuple(entry["uavs"]) if "uavs" in entry else tuple(range(1, n_uavs + 1))
+    for uav in uavs:
+        if not 1 <= uav <= n_uavs:
+            raise c.fail(f"{key}.uavs", f"UAV {uav} does not exist (graph.uavs = {n_uavs})")
+    if len(set(uavs)) != len(uavs) or not uavs:
+        raise c.fail(f"{key}.uavs", f"expected UAV ids, each once, got {list(uavs)}")
+    return uavs
+
+
+def check_wind(c: Checker, raw: dict[str, Any], n_uavs: int) -> WindSpec:
+    """``[wind]``: the steady wind and each gust: three components (m/s, ENU), a duration > 0,
+    UAV ids once each."""
+    gusts = []
+    for k, entry in enumerate(raw["gusts"]):
+        key = f"wind.gusts[{k}]"
+        if not entry["duration"] > 0:
+            raise c.fail(f"{key}.duration", f"must be > 0 s, got {entry['duration']!r}")
+        gusts.append(GustSpec(float(entry["start"]), float(entry["duration"]),
+                              _three(c, f"{key}.amplitude", entry["amplitude"], "m/s"), _uavs(c, key, entry, n_uavs)))
+    return WindSpec(_three(c, "wind.steady", raw["steady"], "m/s"), tuple(gusts))
 
 
 def check_disturbances(c: Checker, raw: list[dict[str, Any]], n_uavs: int, n: int) -> tuple[DisturbanceSpec, ...]:
@@ -179,19 +209,11 @@ def check_disturbances(c: Checker, raw: list[dict[str, Any]], n_uavs: int, n: in
     out = []
     for k, entry in enumerate(raw):
         key = f"disturbances[{k}]"
-        amplitude = tuple(float(v) for v in entry["amplitude"])
-        if len(amplitude) != 3:
-            raise c.fail(f"{key}.amplitude", f"expected 3 numbers [east, north, up] (m/s^2, ENU), got "
-                                             f"{len(amplitude)}")
+        amplitude = _three(c, f"{key}.amplitude", entry["amplitude"], "m/s^2")
         if entry["kind"] == "command" and n == 2 and amplitude[2] != 0.0:
             raise c.fail(f"{key}.amplitude", f"a command disturbance on a planar formation (formation.dimension "
                                              f"= 2) acts on east and north only: up must be 0, got {amplitude[2]!r}")
-        uavs = tuple(entry["uavs"]) if "uavs" in entry else tuple(range(1, n_uavs + 1))
-        for uav in uavs:
-            if not 1 <= uav <= n_uavs:
-                raise c.fail(f"{key}.uavs", f"UAV {uav} does not exist (graph.uavs = {n_uavs})")
-        if len(set(uavs)) != len(uavs) or not uavs:
-            raise c.fail(f"{key}.uavs", f"expected UAV ids, each once, got {list(uavs)}")
+        uavs = _uavs(c, key, entry, n_uavs)
         shape, frequency, frequencies = entry["shape"], entry["frequency"], entry["frequencies"]
         needs = {"step": (), "sine": ("frequency",), "chirp": ("frequencies",)}[shape]
         for name, given in (("frequency", frequency), ("frequencies", frequencies)):

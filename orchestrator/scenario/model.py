@@ -30,17 +30,36 @@ class SaturationSpec:
 
 
 @dataclass(frozen=True)
+class GustSpec:
+    """One ``[[wind.gusts]]`` entry: the 1-cosine gust ``amplitude / 2 (1 - cos(2 pi (t - start)
+    / duration))`` (m/s per ENU axis) over ``[start, start + duration)`` (s), on ``uavs``."""
+
+    start: float
+    duration: float
+    amplitude: tuple[float, float, float]
+    uavs: tuple[int, ...]
+
+    def profile(self, t: float) -> float:
+        """The dimensionless 1-cosine profile at ``t`` (s): 0 outside the gust, 1 at its middle."""
+        tau = t - self.start
+        if not 0.0 <= tau < self.duration:
+            return 0.0
+        return 0.5 * (1.0 - math.cos(2.0 * math.pi * tau / self.duration))
+
+
+@dataclass(frozen=True)
 class WindSpec:
     """The ``[wind]`` table: ``steady``, the wind velocity (m/s, ENU world frame: east, north,
-    up) every UAV flies in, the same everywhere and at every time (its default, calm, is in
-    :data:`SCHEMA`)."""
+    up) every UAV flies in, the same everywhere and at every time, and the ``gusts`` added to it
+    (its default, calm, is in :data:`SCHEMA`)."""
 
     steady: tuple[float, float, float]
+    gusts: tuple[GustSpec, ...] = ()
 
     @property
     def calm(self) -> bool:
         """No wind at all."""
-        return not any(self.steady)
+        return not any(self.steady) and not self.gusts
 
 
 #: Where a disturbance enters: ``command`` adds Omega to the commanded acceleration (the paper's

@@ -312,6 +312,18 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Steady wind velocity, the same for every UAV at every time. With the inner loop's drag "
                 "compensation of the ground velocity, it acts on each UAV as a constant acceleration "
                 "disturbance (drag / mass) * wind."),
+    KeySpec("wind.gusts", Kind.TABLES, (), default_text="[] (none)",
+            doc="1-cosine gusts added to the steady wind: amplitude / 2 (1 - cos(2 pi (t - start) / duration)) "
+                "over [start, start + duration)."),
+    KeySpec("wind.gusts[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0, **_INSTANT,
+            doc="When the gust starts (simulation time)."),
+    KeySpec("wind.gusts[].duration", Kind.NUMBER, REQUIRED, unit="s", allowed=f"> 0, <= {bound(MAX_DURATION)}",
+            maximum=MAX_DURATION, doc="How long it blows (its peak is at the middle)."),
+    KeySpec("wind.gusts[].amplitude", Kind.NUMBERS, REQUIRED, unit=f"m/s, {_ENU}",
+            allowed=f"3 numbers [east, north, up], each in [-{bound(MAX_WIND)}, {bound(MAX_WIND)}]",
+            magnitude=MAX_WIND, doc="Peak gust velocity per axis."),
+    KeySpec("wind.gusts[].uavs", Kind.INTEGERS, DERIVED, default_text="every UAV",
+            allowed="UAV ids in 1..N, each once", doc="The UAVs it reaches."),
     # [[disturbances]]
     KeySpec("disturbances", Kind.TABLES, (), default_text="[] (none)",
             doc="External disturbances Omega on the UAVs (beyond the wind), added up where several act."),

@@ -73,3 +73,49 @@ def test_a_steady_wind_leaves_the_predicted_offset(tmp_path) -> None:
                                 "run.initial_positions": json.dumps(starts)})
     back = pd.read_csv(run_scenario(calm, tmp_path / "calm", figures=False).path / "trajectories.csv")
     assert np.all(np.abs(back[back["time"] >= 11.0].groupby("uav")["ex"].mean().to_numpy()) < 0.3 * predicted[:, 0])
+
+
+def test_a_gust_profile_and_its_errors() -> None:
+    gust = load_scenario(None, {"wind.gusts": '[{start = 2, duration = 4, amplitude = [0, 4, 0], uavs = [5]}]'}
+                         ).wind.gusts[0]
+    assert [gust.profile(t) for t in (1.99, 2.0, 4.0, 6.0)] == [0.0, 0.0, pytest.approx(1.0), 0.0]
+    assert gust.profile(3.0) == pytest.approx(0.5) and gust.uavs == (5,)
+    for text, message in [('{start = 2, duration = 0, amplitude = [0, 4, 0]}', "must be > 0 s"),
+                          ('{start = 2, duration = 4, amplitude = [0, 4]}', "expected 3 numbers"),
+                          ('{start = 2, duration = 4, amplitude = [0, 4, 0], uavs = [9]}', "UAV 9 does not exist"),
+                          ('{duration = 4, amplitude = [0, 4, 0]}', "start (set by override): required key"),
+                          ('{start = 2, duration = 4, amplitude = [0, 400, 0]}', "must be in [-100, 100] m/s")]:
+        with pytest.raises(ScenarioError) as raised:
+            load_scenario(None, {"wind.gusts": f"[{text}]"})
+        assert message in str(raised.value) and "\n" not in str(raised.value), str(raised.value)
+
+
+def test_the_field_adds_the_gusts_to_the_steady_wind() -> None:
+    from uavform.orchestrator.cosim.disturbances import DisturbanceField
+
+    wind = load_scenario(None, {"wind.steady": "[1, 0, 0]", "wind.gusts": '[{start = 0, duration = 2, '
+                                'amplitude = [0, 4, 0], uavs = [2]}, {start = 0, duration = 2, amplitude = [2, 0, 0]}]'}
+                         ).wind
+    field = DisturbanceField((), [1, 2, 3, 4, 5, 6], 2, wind.gusts, wind.steady)
+    field.at(1.0)  # both gusts at their peak
+    assert field.wind.tolist() == [[3, 0, 0], [3, 4, 0]] + [[3, 0, 0]] * 4 and field.has_gusts
+    field.at(2.0)  # over: the steady wind alone
+    assert field.wind.tolist() == [[1, 0, 0]] * 6
+
+
+@pytest.mark.slow  # an 8 s flight
+def test_a_gust_on_one_uav_pushes_it_and_its_followers_less(tmp_path) -> None:
+    """Static leaders, every UAV started at its planned position: a 4 m/s gust of 2 s on UAV 5
+    moves UAV 5 (its drag, (c_d/m) w = 0.4 m/s^2 at the peak) far more than UAV 3, which it does
+    not reach; after it, UAV 5 comes back (slowly: the slowest closed-loop mode is about 9 s)."""
+    base = {"leaders[0].velocity": "[0, 0]", "leaders[1].velocity": "[0, 0]", "run.initial_spread": "0",
+            "run.duration": "8"}
+    plan = load_scenario(None, base).formation
+    starts = [list(np.asarray(plan.leaders[plan.groups[i - 1] - 1].position) + plan.offset(i)) for i in range(1, 7)]
+    scenario = load_scenario(None, {**base, "run.initial_positions": json.dumps(starts),
+                                    "wind.gusts": '[{start = 1, duration = 2, amplitude = [0, 4, 0], uavs = [5]}]'})
+    traj = pd.read_csv(run_scenario(scenario, tmp_path, figures=False).path / "trajectories.csv")
+    traj["e"] = np.hypot(traj["ex"], traj["ey"])
+    peak = traj[(traj["time"] >= 1) & (traj["time"] < 4)].groupby("uav")["e"].max()
+    assert peak[5] > 0.05 and peak[5] > 10 * peak[3], peak.to_dict()
+    assert traj[traj["time"] >= 7.5].groupby("uav")["e"].max()[5] < 0.7 * peak[5]
