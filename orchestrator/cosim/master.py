@@ -91,6 +91,7 @@ def fly(
     altitude: float,
     max_distance: float,
     plant_parameters: Mapping[str, float] | None = None,
+    uav_parameters: Mapping[int, Mapping[str, float]] | None = None,
     log_sink: Callable[[np.ndarray], None] | None = None,
     on_step: Callable[[float], None] | None = None,
     timers: dict[str, float] | None = None,
@@ -106,7 +107,8 @@ def fly(
     the formation is the plan's (:attr:`FormationPlan.dimension`); ``Kr``, ``Kc`` are n x 2n.
     ``altitude`` (m) is the altitude reference for n = 2 (unused for n = 3).
     ``plant_parameters`` go to every FMU (``Scenario.plant_parameters()``: its ``alt_hold``
-    must be 0 for n = 3); the master adds each UAV's start ``x0``, ``y0``, ``z0``.
+    must be 0 for n = 3); ``uav_parameters`` (UAV id -> parameters) override them for single
+    UAVs (``Scenario.plant_uav``); the master adds each UAV's start ``x0``, ``y0``, ``z0``.
     The flight stops early with status ``"diverged"`` on a non-finite output, a UAV farther
     than ``max_distance`` m from its planned position (norm over the n formation axes), or a
     UAV below the ground (z < 0).
@@ -142,7 +144,7 @@ def fly(
     uav_ids = list(range(1, graph.N + 1))
     laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=uav_ids)
     commanded = COMMANDS[:n]
-    uavs = _plant_instances(fmu, uav_ids, params, initial_positions, altitude, n, wind)
+    uavs = _plant_instances(fmu, uav_ids, params, uav_parameters or {}, initial_positions, altitude, n, wind)
     flight = FlightLog(sink=log_sink)
     n_steps = int(round(duration / step))
     reference = _Reference.of(plan, altitude, uav_ids)
@@ -245,9 +247,9 @@ def fly(
 
 
 def _plant_instances(fmu: ExtractedFMU, uav_ids: Sequence[int], params: Mapping[str, float],
-                     initial_positions: Mapping[int, tuple[float, float, float]], altitude: float,
+                     own: Mapping[int, Mapping[str, float]], initial_positions: Mapping[int, tuple[float, float, float]], altitude: float,
                      n: int, wind: Sequence[float]) -> dict[int, PlantInstance]:
-    """One FMU instance per UAV, ``params`` and its start (x0, y0, z0; m, ENU) set, at rest,
+    """One FMU instance per UAV, ``params`` (with the UAV's ``own`` overrides) and its start (x0, y0, z0; m, ENU) set, at rest,
     commanding no vertical acceleration, in the steady ``wind`` (m/s, ENU: held on the wind
     inputs for the whole flight); n = 2 holds ``altitude`` (m)."""
     steady = dict(zip(("wind_x", "wind_y", "wind_z"), map(float, wind), strict=True)) if any(wind) else {}
@@ -255,7 +257,7 @@ def _plant_instances(fmu: ExtractedFMU, uav_ids: Sequence[int], params: Mapping[
     for i in uav_ids:
         x0, y0, z0 = initial_positions[i]
         # n = 3: z_ref is unused (alt_hold = 0); set to the start so that it means something.
-        uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, "x0": x0, "y0": y0, "z0": z0},
+        uavs[i] = PlantInstance(fmu, f"uav{i}", {**params, **own.get(i, {}), "x0": x0, "y0": y0, "z0": z0},
                                 {"z_ref": altitude if n == 2 else z0, "az_cmd": 0.0, **steady})
     return uavs
 

@@ -232,6 +232,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
             flight = fly(plant_fmu, scenario.graph, setup.Kr, setup.Kc, scenario.formation, net,
                          scenario.initial_positions(), duration=run.duration, step=run.step,
                          altitude=run.altitude, plant_parameters=scenario.plant_parameters(),
+                         uav_parameters=scenario.plant_uav,
                          max_distance=run.max_distance, on_step=after_step,
                          mirror=ground.publish if ground is not None else None, log_sink=sink,
                          compensation=scenario.controller.compensation, wind=scenario.wind.steady,

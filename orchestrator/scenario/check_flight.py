@@ -84,8 +84,11 @@ def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
     return RunSpec(**{f.name: raw.get(f.name) for f in dataclasses.fields(RunSpec)})
 
 
-def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec) -> Mapping[str, float]:
-    """``[plant]``: each parameter in the model's range, and a plant that can hover."""
+def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec,
+                n_uavs: int) -> tuple[Mapping[str, float], Mapping[int, Mapping[str, float]]]:
+    """``[plant]`` and ``[plant.uav.N]``: each parameter in the model's range, and plants that
+    can hover. Returns every UAV's FMU parameters (``[plant]`` with the inner loops' model as
+    ``assumed_<name>``) and, per UAV whose plant differs, the parameters that differ."""
     values: dict[str, float] = {}
     for name, parameter in PLANT_KEYS.items():
         values[name] = _plant_value(c, f"plant.{name}", parameter, raw[name])
@@ -93,16 +96,37 @@ def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec) -> 
         given = raw["assumed"].get(name)
         values[f"assumed_{name}"] = (values[name] if given is None
                                      else _plant_value(c, f"plant.assumed.{name}", PLANT_KEYS[name], given))
-    if "mass" in values and "gravity" in values:
-        per_propeller = values["mass"] * values["gravity"] / 4
-        f_max = saturation.propeller_force[1]
-        if per_propeller >= f_max:
-            changed = [k for k in ("mass", "gravity") if values[k] != PLANT_KEYS[k].default]
-            key = f"plant.{changed[0]}" if changed else "saturation.propeller_force"
-            raise c.fail(key, f"the plant cannot hover: mass * gravity / 4 = "
-                              f"{per_propeller:.4g} N per propeller >= the upper propeller "
-                              f"force limit {f_max:g} N (saturation.propeller_force)")
-    return MappingProxyType(values)
+    _can_hover(c, values, saturation, "plant", "UAV")
+    per_uav: dict[int, Mapping[str, float]] = {}
+    for label, table in sorted(raw["uav"].items(), key=lambda item: int(item[0])):
+        uav, key = int(label), f"plant.uav.{label}"
+        if uav > n_uavs:
+            raise c.fail(key, f"no such UAV: the graph has UAVs 1..{n_uavs}, got {uav}")
+        own = dict(values)
+        for name, given in table.items():
+            if name != "assumed":
+                own[name] = _plant_value(c, f"{key}.{name}", PLANT_KEYS[name], given)
+        for name in MODELLED:  # UAV N's assumed, else [plant.assumed], else UAV N's true value
+            given = table.get("assumed", {}).get(name, raw["assumed"].get(name))
+            where = f"{key}.assumed.{name}" if name in table.get("assumed", {}) else f"plant.assumed.{name}"
+            own[f"assumed_{name}"] = own[name] if given is None else _plant_value(c, where, PLANT_KEYS[name], given)
+        _can_hover(c, own, saturation, key, f"UAV {uav}")
+        differ = {name: value for name, value in own.items() if value != values[name]}
+        if differ:
+            per_uav[uav] = MappingProxyType(differ)
+    return MappingProxyType(values), MappingProxyType(per_uav)
+
+
+def _can_hover(c: Checker, values: Mapping[str, float], saturation: SaturationSpec, table: str, who: str) -> None:
+    """The plant of ``values`` (``table``'s, for ``who``) can hover below the propeller force limit."""
+    per_propeller = values["mass"] * values["gravity"] / 4
+    f_max = saturation.propeller_force[1]
+    if per_propeller >= f_max:
+        changed = [k for k in ("mass", "gravity") if values[k] != PLANT_KEYS[k].default]
+        key = f"{table}.{changed[0]}" if changed else "saturation.propeller_force"
+        raise c.fail(key, f"the plant cannot hover: mass * gravity / 4 = "
+                          f"{per_propeller:.4g} N per propeller >= the upper propeller "
+                          f"force limit {f_max:g} N (saturation.propeller_force)", "" if table == "plant" else who)
 
 
 def _plant_value(c: Checker, key: str, parameter: Parameter, value: float) -> float:

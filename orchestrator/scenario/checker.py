@@ -9,7 +9,17 @@ from typing import Any, TypeVar
 
 from uavform.errors import KeyedError
 from uavform.orchestrator.scenario.errors import ScenarioError, bound, given, short, toml_literal
-from uavform.orchestrator.scenario.schema import DERIVED, REQUIRED, Kind, KeySpec, children, set_elsewhere, suggestion
+from uavform.orchestrator.scenario.schema import (
+    DERIVED,
+    REQUIRED,
+    UAV_ID,
+    Kind,
+    KeySpec,
+    child,
+    children,
+    set_elsewhere,
+    suggestion,
+)
 
 T = TypeVar("T")
 
@@ -60,13 +70,17 @@ class Checker:
             raise self.fail(key or "<top level>", f"expected a table, got {given(raw)}")
         keys = children(pattern)
         for name in raw:
-            if name not in keys:
+            if child(pattern, name) is None:
                 where = f"{key}.{name}" if key else name
                 elsewhere = set_elsewhere(pattern, name)
                 if elsewhere:
                     raise self.fail(where, elsewhere)
+                if UAV_ID in keys:
+                    raise self.fail(where, f"expected a table named by a UAV id (1, 2, ...), got the name {name!r}")
                 raise self.fail(where, f"unknown key{suggestion(name, keys, pattern)}")
         out: dict[str, Any] = {}
+        if UAV_ID in keys:  # a table of tables named by UAV id: every entry its own
+            return {name: self.value(value, f"{key}.{name}", keys[UAV_ID]) for name, value in raw.items()}
         for name, spec in keys.items():
             where = f"{key}.{name}" if key else name
             if name not in raw:

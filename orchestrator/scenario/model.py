@@ -231,6 +231,9 @@ class Scenario:
     """The wind the UAVs fly in (ENU, m/s); the FMUs' wind inputs."""
     disturbances: tuple[DisturbanceSpec, ...]
     """The external disturbances Omega (m/s^2, ENU), in file order."""
+    plant_uav: Mapping[int, Mapping[str, float]] = field(default_factory=dict, hash=False)
+    """Per UAV whose plant differs (``[plant.uav.N]``): the FMU parameters that differ from
+    :attr:`plant` (true values by name, the inner loops' model as ``assumed_<name>``), SI."""
 
     def network_kwargs(self) -> dict[str, Any]:
         """Keyword arguments of :class:`uavform.comms.network.CommsNetwork` for this scenario.
@@ -255,12 +258,14 @@ class Scenario:
             "stale_timeout": c.stale_timeout,
         }
 
-    def plant_parameters(self) -> dict[str, float]:
-        """Every FMU parameter the scenario sets (SI): ``[plant]``, the saturations (N, N.m)
-        and ``alt_hold`` (1: the plant holds run.altitude, n = 2; 0: the law commands z, n = 3).
-        The master adds each UAV's start (x0, y0, z0)."""
+    def plant_parameters(self, uav: int | None = None) -> dict[str, float]:
+        """Every FMU parameter the scenario sets (SI): ``[plant]`` (and ``[plant.uav.N]`` for
+        ``uav`` N; None: the common plant), the saturations (N, N.m) and ``alt_hold`` (1: the
+        plant holds run.altitude, n = 2; 0: the law commands z, n = 3). The master adds each
+        UAV's start (x0, y0, z0)."""
         sat = self.saturation
-        return {**self.plant,
+        own = self.plant_uav.get(uav, {}) if uav is not None else {}
+        return {**self.plant, **own,
                 "f_min": sat.propeller_force[0], "f_max": sat.propeller_force[1],
                 "tau_max": max(-sat.tilt_torque[0], sat.tilt_torque[1]),
                 "alt_hold": 1.0 if self.formation.dimension == 2 else 0.0}

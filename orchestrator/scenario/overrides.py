@@ -7,9 +7,9 @@ import tomllib
 from typing import Any
 
 from uavform.orchestrator.scenario.errors import ScenarioError, key_path
-from uavform.orchestrator.scenario.schema import Kind, KeySpec, children, set_elsewhere, suggestion
+from uavform.orchestrator.scenario.schema import Kind, KeySpec, child, children, set_elsewhere, suggestion
 
-_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_-]*)((?:\[\d+\])*)")
+_SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_-]*|[1-9][0-9]*)((?:\[\d+\])*)")  # a number: a UAV id table
 _INDEX = re.compile(r"\[(\d+)\]")
 
 
@@ -64,15 +64,16 @@ def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -
         if spec is not None and spec.kind not in (Kind.TABLE, Kind.TABLES):
             raise ScenarioError(f"{label}: override {key!r}: {key_path(parts[:k])} has no keys")
         candidates = children(pattern)
-        if part not in candidates and set_elsewhere(pattern, part):
+        found = child(pattern, part)
+        if found is None and set_elsewhere(pattern, part):
             raise ScenarioError(f"{label}: override {key!r}: {key_path(parts[:k + 1])}: "
                                 f"{set_elsewhere(pattern, part)}")
-        if part not in candidates:
+        if found is None:
             raise ScenarioError(
                 f"{label}: override {key!r}: unknown key {key_path(parts[:k + 1])}"
                 f"{suggestion(part, candidates, pattern)}"
             )
-        spec = candidates[part]
+        spec = found
         pattern = spec.path
     # Walk the parsed document, creating missing tables on the way.
     node: Any = raw

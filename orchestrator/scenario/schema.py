@@ -178,6 +178,9 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
     )
 
 
+#: The name, in a key path, of a table named by a UAV id (``plant.uav.<N>``: ``[plant.uav.3]``).
+UAV_ID = "<N>"
+
 #: FMU parameters (``uavform.plant.tiltrotor.PARAMETERS``) that a scenario sets somewhere else than in
 #: ``[plant]``: name -> where they belong (quoted in the error for ``plant.<name>``).
 PLANT_SET_ELSEWHERE: Mapping[str, str] = {
@@ -214,6 +217,26 @@ def _plant_keys() -> tuple[KeySpec, ...]:
                   default_text=f"plant.{name}",
                   allowed=", ".join(filter(None, (PLANT_KEYS[name].range_text(), "finite"))),
                   doc=f"The {name} the inner loops assume; the airframe has plant.{name}.")
+          for name in MODELLED),
+        KeySpec("plant.uav", Kind.TABLE, {}, default_text="none (every UAV has [plant])",
+                allowed="tables named by UAV id, 1..N",
+                doc="Per-UAV plants: [plant.uav.N] and [plant.uav.N.assumed] override [plant] and "
+                    "[plant.assumed] for UAV N alone."),
+        KeySpec(f"plant.uav.{UAV_ID}", Kind.TABLE, DERIVED, default_text="absent: UAV N has [plant]",
+                allowed="N a UAV id in 1..N",
+                doc="UAV N's airframe: absent keys are [plant]'s."),
+        *(KeySpec(f"plant.uav.{UAV_ID}.{p.name}", Kind.NUMBER, DERIVED, unit=p.unit,
+                  default_text=f"plant.{p.name}",
+                  allowed=", ".join(filter(None, (p.range_text(), "finite"))),
+                  doc=f"UAV N's {p.name}.")
+          for p in PLANT_KEYS.values()),
+        KeySpec(f"plant.uav.{UAV_ID}.assumed", Kind.TABLE, DERIVED, default_text="absent: [plant.assumed]",
+                doc="What UAV N's inner loops assume: absent keys are [plant.assumed]'s, else UAV N's "
+                    "true values."),
+        *(KeySpec(f"plant.uav.{UAV_ID}.assumed.{name}", Kind.NUMBER, DERIVED, unit=PLANT_KEYS[name].unit,
+                  default_text=f"plant.assumed.{name}, else plant.uav.N.{name}",
+                  allowed=", ".join(filter(None, (PLANT_KEYS[name].range_text(), "finite"))),
+                  doc=f"The {name} UAV N's inner loops assume.")
           for name in MODELLED),
     )
 
@@ -494,6 +517,17 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="End of the outage (excluded)."),
 )
 
+def child(pattern: str, name: str) -> KeySpec | None:
+    """The key ``name`` of the table ``pattern``, or None: a table whose keys are UAV ids
+    (:data:`UAV_ID`, ``[plant.uav.3]``) takes any decimal id, checked against N later."""
+    keys = children(pattern)
+    if name in keys:
+        return keys[name]
+    if UAV_ID in keys and name.isascii() and name.isdigit() and not name.startswith("0"):
+        return keys[UAV_ID]
+    return None
+
+
 def children(pattern: str) -> dict[str, KeySpec]:
     """The keys directly inside the table ``pattern`` ("" for the top level)."""
     prefix = f"{pattern}." if pattern else ""
@@ -506,7 +540,7 @@ def children(pattern: str) -> dict[str, KeySpec]:
 
 def set_elsewhere(pattern: str, name: str) -> str:
     """Why ``name`` is no key of the table ``pattern`` although the plant has it ("" if not)."""
-    if pattern == "plant" and name in PLANT_SET_ELSEWHERE:
+    if pattern in ("plant", f"plant.uav.{UAV_ID}") and name in PLANT_SET_ELSEWHERE:
         return f"not a [plant] key: {PLANT_SET_ELSEWHERE[name]}"
     return ""
 

@@ -39,6 +39,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
     comms = check_comms(c, doc["comms"], graph, formation)
     saturation = check_saturation(c, doc["saturation"])
     run = check_run(c, doc["run"], n_uavs, n)
+    plant, plant_uav = check_plant(c, doc["plant"], saturation, n_uavs)
     scenario = Scenario(
         name=name,
         description=doc["description"],
@@ -50,7 +51,8 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         comms=comms,
         seed=doc["seed"],
         run=run,
-        plant=check_plant(c, doc["plant"], saturation),
+        plant=plant,
+        plant_uav=plant_uav,
         origin=GeoOrigin(**doc["origin"]),  # its ranges are the schema's (checked above)
         controller=ControllerSpec(**doc["controller"]),  # its choices are the schema's
         wind=check_wind(c, doc["wind"], n_uavs),

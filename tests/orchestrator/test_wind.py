@@ -41,36 +41,41 @@ def test_an_unknown_wind_key_is_refused() -> None:
         load_scenario(None, {"wind.gust": "1"})
 
 
-@pytest.mark.slow  # a 12 s flight
-def test_a_steady_wind_leaves_the_predicted_offset(tmp_path) -> None:
+@pytest.mark.slow  # a 12 s flight (and a calm one)
+@pytest.mark.parametrize("plants", [{}, {"plant.uav.3.drag": "0.5", "plant.uav.3.assumed.drag": "0.25"}],
+                         ids=["common", "UAV 3 draggier"])
+def test_a_steady_wind_leaves_the_predicted_offset(plants: dict[str, str], tmp_path) -> None:
     """5 m/s east with static leaders, every UAV started at its planned position plus the
-    predicted offset: the position errors hold at xi~ = -A^-1 B Omega, Omega = (c_d / m) w per UAV,
-    within 2 % (0.34 m on the leader-informed UAVs 1-2, 1.22 m on their followers)."""
+    predicted offset: the position errors hold at xi~ = -A^-1 B Omega, Omega_i = (c_d,i / m_i) w per
+    UAV, within 2 % (common plant: 0.34 m on the leader-informed UAVs 1-2, 1.22 m on their
+    followers); a per-UAV drag ([plant.uav.3]) acts on that UAV alone, whatever its inner loop assumes."""
     wind = (5.0, 0.0, 0.0)
-    base = load_scenario(None, {"wind.steady": "[5, 0, 0]", "leaders[0].velocity": "[0, 0]",
-                                "leaders[1].velocity": "[0, 0]", "run.initial_spread": "0", "run.duration": "12"})
+    static = {"wind.steady": "[5, 0, 0]", "leaders[0].velocity": "[0, 0]", "leaders[1].velocity": "[0, 0]",
+              "run.initial_spread": "0", "run.duration": "12", **plants}
+    base = load_scenario(None, static)
     Kr, Kc, _ = flight_gains(base)
     loop = closed_loop(base.graph, base.design_weights(), Kr, Kc)
-    omega = np.tile([base.plant["drag"] / base.plant["mass"] * wind[0], 0.0], base.graph.N)
+    uavs = range(1, base.graph.N + 1)
+    omega = np.concatenate([[base.plant_parameters(i)["drag"] / base.plant_parameters(i)["mass"] * wind[0], 0.0]
+                            for i in uavs])
     predicted = steady_error(loop, omega).reshape(base.graph.N, 4)[:, :2]
-    assert predicted[0, 0] == pytest.approx(0.344, abs=2e-3) and predicted[2, 0] == pytest.approx(1.222, abs=2e-3)
+    if not plants:
+        assert predicted[0, 0] == pytest.approx(0.344, abs=2e-3) and predicted[2, 0] == pytest.approx(1.222, abs=2e-3)
     plan = base.formation
     planned = {i: np.asarray(plan.leaders[plan.groups[i - 1] - 1].position) + plan.offset(i)
-               for i in range(1, base.graph.N + 1)}  # static leaders: the planned positions at any t
-    starts = [list(planned[i] + predicted[i - 1]) for i in range(1, base.graph.N + 1)]
-    scenario = load_scenario(None, {"wind.steady": "[5, 0, 0]", "leaders[0].velocity": "[0, 0]",
-                                    "leaders[1].velocity": "[0, 0]", "run.initial_spread": "0",
-                                    "run.duration": "12", "run.initial_positions": json.dumps(starts)})
+               for i in uavs}  # static leaders: the planned positions at any t
+    starts = [list(planned[i] + predicted[i - 1]) for i in uavs]
+    scenario = load_scenario(None, {**static, "run.initial_positions": json.dumps(starts)})
     outcome = run_scenario(scenario, tmp_path, figures=False)
     assert outcome.status == "completed"
     traj = pd.read_csv(outcome.path / "trajectories.csv")
     held = traj[traj["time"] >= 6.0].groupby("uav")[["ex", "ey"]].mean().to_numpy()
     assert held[:, 0] == pytest.approx(predicted[:, 0], rel=0.02)
     assert np.all(np.abs(held[:, 1]) < 0.02 * np.abs(predicted[:, 0]))
+    if plants:
+        return
     # calm, the same start drifts back to the formation: the offset is the wind's
-    calm = load_scenario(None, {"leaders[0].velocity": "[0, 0]", "leaders[1].velocity": "[0, 0]",
-                                "run.initial_spread": "0", "run.duration": "12",
-                                "run.initial_positions": json.dumps(starts)})
+    calm = load_scenario(None, {**static, "wind.steady": "[0, 0, 0]", "run.initial_positions": json.dumps(starts)})
     back = pd.read_csv(run_scenario(calm, tmp_path / "calm", figures=False).path / "trajectories.csv")
     assert np.all(np.abs(back[back["time"] >= 11.0].groupby("uav")["ex"].mean().to_numpy()) < 0.3 * predicted[:, 0])
 
