@@ -70,7 +70,8 @@ def test_a_uav_table_in_a_file(tmp_path) -> None:
     ({"plant.uav.3.x0": "1"}, "not a [plant] key: each UAV's start is run.initial_positions"),
     ({"plant.uav.3": "3"}, "plant.uav.3 (set by override): expected a table"),
     ({"plant.uav.3.assumed.mass": "0"}, "plant.uav.3.assumed.mass (set by override): must be > 0 (kg), got 0.0"),
-    ({"plant.uav": '{ "three" = { mass = 3.0 } }'}, "expected a table named by a UAV id (1, 2, ...), got the name 'three'"),
+    ({"plant.uav": '{ "three" = { mass = 3.0 } }'},
+     "expected a table named by a UAV id (1, 2, ...), got the name 'three'"),
 ])
 def test_bad_uav_tables_are_one_line_errors(overrides: dict[str, str], message: str) -> None:
     with pytest.raises(ScenarioError) as raised:
