@@ -23,8 +23,10 @@ __all__ = ["DisturbanceField"]
 
 class DisturbanceField:
     """Omega and the gusty wind of every UAV at a time: :attr:`command` (UAVs x n, m/s^2, ENU
-    formation axes), :attr:`force` (UAVs x 3, m/s^2, ENU) and :attr:`wind` (UAVs x 3, m/s, ENU:
-    the steady wind plus the gusts), refilled by :meth:`at`; rows in the order of ``uav_ids``."""
+    formation axes), :attr:`force` (UAVs x 3, m/s^2, ENU), their sum :attr:`omega` (UAVs x 3),
+    :attr:`wind` (UAVs x 3, m/s, ENU: the steady wind plus the gusts) and :attr:`acting` (UAVs:
+    1.0 where a disturbance's or a gust's window holds ``t``, else 0.0), refilled by :meth:`at`;
+    rows in the order of ``uav_ids``."""
 
     def __init__(self, specs: Sequence[DisturbanceSpec], uav_ids: Sequence[int], n: int,
                  gusts: Sequence[GustSpec] = (), steady: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
@@ -40,18 +42,28 @@ class DisturbanceField:
         self.has_command = any(spec.kind == "command" for spec in specs)
         self.has_force = any(spec.kind == "force" for spec in specs)
         self.has_gusts = bool(gusts)
+        self.omega = np.zeros((len(uav_ids), 3))
+        self.acting = np.zeros(len(uav_ids))
+        self._n = n
 
     def at(self, t: float) -> None:
         """Fill :attr:`command`, :attr:`force` and :attr:`wind` with their values at ``t`` (s)."""
         self.command[:] = 0.0
         self.force[:] = 0.0
+        self.acting[:] = 0.0
         for spec, rows, amplitude in self._terms:
+            if spec.start <= t < spec.stop:
+                self.acting[rows] = 1.0
             value = spec.profile(t)
             if value:
                 (self.command if spec.kind == "command" else self.force)[rows] += value * amplitude
+        self.omega[:] = self.force
+        self.omega[:, :self._n] += self.command
         if self._gusts:
             self.wind[:] = self._steady
             for gust, rows, amplitude in self._gusts:
+                if gust.start <= t < gust.start + gust.duration:
+                    self.acting[rows] = 1.0
                 value = gust.profile(t)
                 if value:
                     self.wind[rows] += value * amplitude

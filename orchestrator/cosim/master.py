@@ -35,7 +35,8 @@ import numpy as np
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import COMPENSATIONS, FormationLaws, FormationPlan
-from uavform.orchestrator.cosim.columns import COMMANDS, LOG_COLUMNS, PLANT_OUTPUTS
+from uavform.controller.model import DesignWeights
+from uavform.orchestrator.cosim.columns import COMMANDS, DISTURBANCE_COLUMNS, LOG_COLUMNS, PERFORMANCE_COLUMNS, PLANT_OUTPUTS
 from uavform.orchestrator.cosim.disturbances import DisturbanceField
 from uavform.orchestrator.runs.signals import deferred
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
@@ -100,6 +101,7 @@ def fly(
     wind: Sequence[float] = (0.0, 0.0, 0.0),
     disturbances: Sequence[DisturbanceSpec] = (),
     gusts: Sequence[GustSpec] = (),
+    weights: DesignWeights | None = None,
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -129,6 +131,8 @@ def fly(
     add to it where and while they blow (the wind inputs then set at every step).
     ``disturbances``: the external disturbances Omega (:mod:`uavform.orchestrator.cosim.disturbances`),
     sampled at every step and held over it; the log's commands are the law's, without them.
+    ``weights``: the design weights (C, D, Dd) of the performance output z the log holds
+    (None: :meth:`uavform.controller.model.DesignWeights.default`).
     """
     n = plan.dimension
     if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
@@ -166,7 +170,7 @@ def fly(
     disturbed = omega.has_command or omega.has_force or omega.has_gusts
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
     received = _Received(network, laws, own_columns)
-    log_block = _LogBlock(uav_ids, n, flight)
+    log_block = _LogBlock(uav_ids, n, flight, weights or DesignWeights.default(n))
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
         return {i: uavs[i].get(names) for i in uav_ids}
@@ -198,7 +202,9 @@ def fly(
             error_p = outputs[:, 0:3] - (leader_p[leader_index] + offsets)
             error_v = outputs[:, 3:6] - planned_v
             status = _check(t, uav_ids, outputs, error_p, max_distance, n)
-            log_block.add(t, outputs, inputs, error_p, error_v)
+            if disturbed:  # Omega at t, held over the step
+                omega.at(t)
+            log_block.add(t, outputs, inputs, error_p, error_v, omega)
             t4 = now()
             clock["plant"] += t1 - t0
             clock["controllers"] += t3 - t2
@@ -210,10 +216,8 @@ def fly(
             if k == n_steps:
                 break
             t5 = now()
-            if disturbed:  # Omega at t, held over the step
-                omega.at(t)
-                if omega.has_command:
-                    np.add(inputs, omega.command, out=applied)
+            if omega.has_command:
+                np.add(inputs, omega.command, out=applied)
             for row, i in enumerate(uav_ids):  # 4. plants
                 try:
                     write_plants[row]()
@@ -350,13 +354,18 @@ class _LogBlock:
     hand-over with SIGINT and SIGTERM held back (:func:`uavform.orchestrator.runs.signals.deferred`),
     so that an interrupt never cuts a block in two."""
 
-    def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog) -> None:
+    def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog, weights: DesignWeights) -> None:
         self.ids = np.array(uav_ids, dtype=float)
         self.n = n
         self.flight = flight
         self.y = LOG_COLUMNS.index(PLANT_OUTPUTS[0])
         self.u = LOG_COLUMNS.index(COMMANDS[0])
         self.e = LOG_COLUMNS.index("ex")
+        self.w = LOG_COLUMNS.index(DISTURBANCE_COLUMNS[0])
+        self.z = LOG_COLUMNS.index(PERFORMANCE_COLUMNS[0])
+        # z_i = C xi~_i + D u_i + Dd Omega_i (Eq. 2), for all UAVs at once on rows: xi~ = [p~; v~]
+        self.Ct, self.Dt, self.Ddt = (np.array(m, dtype=float).T for m in (weights.C, weights.D, weights.Dd))
+        self.xi = np.zeros((len(uav_ids), 2 * n))
         self.rows = self._new()
         self.used = 0
 
@@ -364,19 +373,27 @@ class _LogBlock:
         rows = np.empty((LOG_BLOCK_STEPS, len(self.ids), len(LOG_COLUMNS)))
         rows[:, :, 1] = self.ids
         rows[:, :, self.u + self.n:self.u + len(COMMANDS)] = 0.0  # commands beyond the n axes
+        rows[:, :, self.z + 2 * self.n:self.z + len(PERFORMANCE_COLUMNS)] = 0.0  # z beyond 2n
         return rows
 
     def add(self, t: float, outputs: np.ndarray, commands: np.ndarray, error_p: np.ndarray,
-            error_v: np.ndarray) -> None:
+            error_v: np.ndarray, field: DisturbanceField) -> None:
         """One step's rows: t, UAV, outputs, commands (0 beyond the formation's n axes),
-        ground-truth errors of position (m) and velocity (m/s), ENU."""
+        ground-truth errors of position (m) and velocity (m/s), ENU, the wind (m/s), Omega
+        (m/s^2) and whether a disturbance acts (``field``), and z (Eq. 2)."""
         block = self.rows[self.used]
-        y, u, e = self.y, self.u, self.e
+        y, u, e, w, n = self.y, self.u, self.e, self.w, self.n
         block[:, 0] = t
         block[:, y:y + outputs.shape[1]] = outputs
-        block[:, u:u + self.n] = commands
+        block[:, u:u + n] = commands
         block[:, e:e + 3] = error_p
         block[:, e + 3:e + 6] = error_v
+        block[:, w:w + 3] = field.wind
+        block[:, w + 3:w + 6] = field.omega
+        block[:, w + 6] = field.acting
+        xi = self.xi
+        xi[:, :n], xi[:, n:] = error_p[:, :n], error_v[:, :n]
+        block[:, self.z:self.z + 2 * n] = xi @ self.Ct + commands @ self.Dt + field.omega[:, :n] @ self.Ddt
         self.used += 1
         if self.used == LOG_BLOCK_STEPS:
             self.flush()

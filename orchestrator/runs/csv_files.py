@@ -67,7 +67,7 @@ class TrajectoryWriter(CsvStreamWriter):
     """``trajectories.csv`` streamed from the master's log rows (:data:`LOG_COLUMNS`)."""
 
     def __init__(self, path: Path) -> None:
-        super().__init__(path, LOG_COLUMNS, ("uav",))
+        super().__init__(path, LOG_COLUMNS, ("uav", "disturbed"))
 
 
 def read_trajectories(path: Path, steps_per_chunk: int = 2000) -> tuple[float, Iterator[pd.DataFrame]]:
@@ -91,6 +91,7 @@ def trajectories_frame(rows: np.ndarray) -> pd.DataFrame:
     """``trajectories.csv``: the master's log rows with their column names."""
     frame = pd.DataFrame(rows, columns=list(LOG_COLUMNS))
     frame["uav"] = frame["uav"].astype(int)
+    frame["disturbed"] = frame["disturbed"].astype(int)
     return frame
 
 

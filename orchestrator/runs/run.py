@@ -236,7 +236,8 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                          max_distance=run.max_distance, on_step=after_step,
                          mirror=ground.publish if ground is not None else None, log_sink=sink,
                          compensation=scenario.controller.compensation, wind=scenario.wind.steady,
-                         disturbances=scenario.disturbances, gusts=scenario.wind.gusts)
+                         disturbances=scenario.disturbances, gusts=scenario.wind.gusts,
+                         weights=scenario.design_weights())
             flight_wall = time.perf_counter() - started
             with timings("records"):
                 records = net.records()

@@ -78,6 +78,7 @@ class _RunStatistics:
         self.f_cols, self.tau_cols = [f"f{k}" for k in range(1, 5)], [f"tau{k}" for k in range(1, 5)]
         self.alpha_cols = [f"alpha{k}" for k in range(1, 5)]
         self.criterion, self.limits = criterion, limits
+        self.disturbance: list[int] | None = None  # the Omega columns, once a chunk shows them
         self.window: list[pd.DataFrame] = []  # the last ``window`` s seen so far (trailing)
         self.t_end = -np.inf
         self.uav: dict[int, dict[str, float]] = {}
@@ -99,6 +100,8 @@ class _RunStatistics:
         # same values, and the same order of every sum, as on the frame.
         values = chunk.to_numpy(dtype=float)
         column = {name: k for k, name in enumerate(chunk.columns)}
+        if "disturbed" in column:  # absent in the logs of older versions: never disturbed
+            self.disturbance = [column[c] for c in ("omega_x", "omega_y", "omega_z")]
         e, ev, f = ([column[c] for c in cols] for cols in (self.e_cols, self.ev_cols, self.f_cols))
         tau, alpha = [column[c] for c in self.tau_cols], [column[c] for c in self.alpha_cols]
         uav_of_row = values[:, column["uav"]]
@@ -115,7 +118,18 @@ class _RunStatistics:
             acc = self.uav.setdefault(i, {
                 "n": 0, "late": 0, "sum_err2": 0.0, "settled": 0.0, "min_separation": np.inf,
                 "max_force": -np.inf, "min_force": np.inf, "max_abs_torque": 0.0, "max_abs_tilt": 0.0,
-                "force_limited": 0, "force_limited_late": 0, "tilt_limited": 0, "tilt_limited_late": 0})
+                "force_limited": 0, "force_limited_late": 0, "tilt_limited": 0, "tilt_limited_late": 0,
+                "disturbed": 0, "disturbed_err2": 0.0, "disturbed_omega2": 0.0, "peak_disturbed": np.nan})
+            if self.disturbance is not None:  # rows where a disturbance acts; the peak from the first on
+                acting = u[:, column["disturbed"]] > 0
+                omega2 = np.sum(u[:, self.disturbance] ** 2, axis=1)
+                acc["disturbed"] += int(acting.sum())
+                acc["disturbed_err2"] += float(np.sum(err[acting] ** 2))
+                acc["disturbed_omega2"] += float(np.sum(omega2[acting]))
+                since = np.flatnonzero(acting)
+                if since.size or not np.isnan(acc["peak_disturbed"]):
+                    first = since[0] if np.isnan(acc["peak_disturbed"]) else 0
+                    acc["peak_disturbed"] = float(np.nanmax([acc["peak_disturbed"], err[first:].max()]))
             outside = np.flatnonzero(~(err < self.criterion.tolerance))
             if outside.size:  # settled: the first step after the last one outside the tolerance
                 acc["settled"] = float(t[outside[-1] + 1]) if outside[-1] + 1 < len(t) else float("nan")
@@ -146,6 +160,10 @@ def _min_gaps(grid: np.ndarray, k: int) -> list[float]:
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: NaN, as pandas gives
         gaps = np.nanmin(np.sqrt(d2), axis=0)
     return [float(g) for m, g in enumerate(gaps) if m != k]
+
+
+def _rms(sum_of_squares: float, count: int) -> float:
+    return float(np.sqrt(sum_of_squares / count)) if count else float("nan")
 
 
 def _ratio(count: float, total: float) -> float:
@@ -259,6 +277,13 @@ def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]],
             "messages_rejected": sum(int(r[k]) for r in sent for k in r if str(k).startswith("rejected_")),
             # As receiver: genuine datagrams sent to this UAV that the OS dropped (comms.csv lost_by_os).
             "messages_lost_by_os": sum(int(r.get("lost_by_os", 0)) for r in link_rows if r["receiver"] == f"uav{i}"),
+            # The disturbance's effect: the constant error left over the verdict window (the norm of
+            # the mean error), and from the first step a disturbance acts (NaN: none ever did).
+            "steady_offset_window": float(np.linalg.norm(w[stats.e_cols].to_numpy().mean(axis=0)))
+                                    if len(w) else float("nan"),
+            "max_position_error_disturbed": acc["peak_disturbed"],
+            "rms_position_error_disturbed": _rms(acc["disturbed_err2"], acc["disturbed"]),
+            "rms_omega_disturbed": _rms(acc["disturbed_omega2"], acc["disturbed"]),
         })
     return pd.DataFrame(rows)
 

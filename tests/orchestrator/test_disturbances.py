@@ -101,3 +101,38 @@ def test_run_json_holds_strict_json(tmp_path) -> None:
     text = (run_scenario(scenario, tmp_path, figures=False).path / "run.json").read_text()
     meta = json.loads(text, parse_constant=lambda name: pytest.fail(f"run.json holds {name}"))
     assert meta["scenario"]["disturbances"][0]["stop"] is None
+
+
+def test_the_log_holds_wind_omega_and_z_and_the_summary_their_effect(tmp_path) -> None:
+    """A command step on UAV 3 over [1, 2) s in a 2 m/s wind, paper gains, weights of our own: the
+    log's Omega, wind and flag are the scenario's, z = C xi~ + D u + Dd Omega row by row (Eq. 2),
+    and the summary's disturbance figures are those of the log."""
+    C = [[1, 0, 0.5, 0], [0, 2, 0, 0], [0, 0, 3, 0], [0, 1, 0, 4]]
+    D = [[1, 0], [0, 0], [0.5, 0], [0, 1.5]]
+    Dd = [[0, 0], [0.25, 0], [0, 0], [0, 0]]
+    scenario = load_scenario(None, {
+        "run.duration": "3", "synthesis.gains": '"paper"', "wind.steady": "[2, -1, 0]",
+        "synthesis.C": json.dumps(C), "synthesis.D": json.dumps(D), "synthesis.Dd": json.dumps(Dd),
+        "disturbances": '[{kind = "command", amplitude = [1, -2, 0], uavs = [3], start = 1, stop = 2}]'})
+    outcome = run_scenario(scenario, tmp_path, figures=False)
+    traj = pd.read_csv(outcome.path / "trajectories.csv")
+    on = (traj["uav"] == 3) & (traj["time"] >= 1.0) & (traj["time"] < 2.0 - 1e-9)
+    assert traj.loc[on, ["omega_x", "omega_y", "omega_z"]].drop_duplicates().to_numpy().tolist() == [[1, -2, 0]]
+    assert (traj["disturbed"] == on.astype(int)).all() and traj.loc[~on, ["omega_x", "omega_y"]].eq(0).all().all()
+    assert traj[["wind_x", "wind_y", "wind_z"]].drop_duplicates().to_numpy().tolist() == [[2, -1, 0]]
+    xi = traj[["ex", "ey", "evx", "evy"]].to_numpy()
+    z = xi @ np.array(C).T + traj[["ax_cmd", "ay_cmd"]].to_numpy() @ np.array(D).T \
+        + traj[["omega_x", "omega_y"]].to_numpy() @ np.array(Dd).T
+    assert np.allclose(traj[["z1", "z2", "z3", "z4"]].to_numpy(), z, rtol=1e-8, atol=1e-8)
+    assert traj[["z5", "z6"]].eq(0).all().all()
+    summary = pd.read_csv(outcome.path / "summary.csv").set_index("uav")
+    err = np.hypot(traj["ex"], traj["ey"])
+    three = traj["uav"] == 3
+    assert summary.loc[3, "rms_omega_disturbed"] == pytest.approx(math.sqrt(5))
+    assert summary.loc[3, "max_position_error_disturbed"] == pytest.approx(err[three & (traj["time"] >= 1.0)].max())
+    assert summary.loc[3, "rms_position_error_disturbed"] == pytest.approx(np.sqrt(np.mean(err[on] ** 2)))
+    others = summary.drop(index=3)
+    assert others[["max_position_error_disturbed", "rms_position_error_disturbed", "rms_omega_disturbed"]].isna().all().all()
+    window = traj[traj["time"] >= 3.0 - scenario.run.verdict_window - 1e-9]
+    mean = window.groupby("uav")[["ex", "ey"]].mean().to_numpy()
+    assert summary["steady_offset_window"].to_numpy() == pytest.approx(np.linalg.norm(mean, axis=1))

@@ -21,6 +21,7 @@ from uavform.orchestrator.scenario import (
     load_scenario,
     plant_docs_table,
 )
+from uavform.orchestrator.scenario.schema import UAV_ID
 from uavform.plant.tiltrotor import MODELLED, PARAMETERS
 
 PAPER3D = REPO / "uavform" / "scenarios" / "paper3d.toml"
@@ -43,8 +44,11 @@ def test_plant_keys_are_the_model_parameters() -> None:
     assert set(PLANT_KEYS) | (set(PLANT_SET_ELSEWHERE) & names) == names
     assert not set(PLANT_KEYS) & set(PLANT_SET_ELSEWHERE)
     specs = {s.path: s for s in SCHEMA if s.path.startswith("plant.")}
+    per_uav = {f"plant.uav.{UAV_ID}.{name}" for name in PLANT_KEYS} | {
+        f"plant.uav.{UAV_ID}.assumed.{name}" for name in MODELLED}  # [plant.uav.N]: both again, UAV N alone
     assert set(specs) == {f"plant.{name}" for name in PLANT_KEYS} | {"plant.assumed"} | {
-        f"plant.assumed.{name}" for name in MODELLED}  # the inner loops' model of the airframe
+        f"plant.assumed.{name}" for name in MODELLED} | {  # the inner loops' model of the airframe
+        "plant.uav", f"plant.uav.{UAV_ID}", f"plant.uav.{UAV_ID}.assumed"} | per_uav
     for name, parameter in PLANT_KEYS.items():
         assert specs[f"plant.{name}"].default == parameter.default
         assert specs[f"plant.{name}"].unit == parameter.unit
