@@ -235,6 +235,25 @@ def _formula(name: str, at: Any, info: dict[str, Any]) -> PlantResponse:
     return PlantResponse(name, at, max(1.0, float(np.max(np.abs(at(grid))))), info)
 
 
+def model_responses(scenario: Scenario) -> list[PlantResponse]:
+    """The ``model`` plant response of each of the scenario's n formation axes (ENU x, y[, z]):
+    :func:`uavform.plant.frequency_response.linear_response` with its common ``[plant]`` and
+    ``run.step``; the vertical axis (n = 3) only the holds."""
+    n = scenario.formation.dimension
+    h = scenario.run.step
+    parameters = scenario.plant_parameters()
+    record = {"model": "tilt-reference filter, hold of the communication step, half an inner step",
+              "tilt_ref_bandwidth": parameters.get("tilt_ref_bandwidth"),
+              "tilt_ref_damping": parameters.get("tilt_ref_damping"), "communication_step": h}
+    horizontal = _formula("model", lambda w: linear_response(w, parameters, h=h), record)
+    vertical = None
+    if n == 3:
+        vertical = _formula("model (vertical)", lambda w: linear_response(w, parameters, h=h, axis="z"),
+                            {"model": "hold of the communication step and half an inner step "
+                                      "(the thrust acts at once)"})
+    return _per_axis(horizontal, vertical, n)
+
+
 def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
                   amplitude: float = MEASUREMENT_AMPLITUDE) -> MarginReport:
     """Delay margins (one per plant response in ``plants``, a subset of
@@ -251,13 +270,8 @@ def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
     graph = scenario.graph
     Kr, Kc, info = flight_gains(scenario)
     n = scenario.formation.dimension
-    h = scenario.run.step
-    parameters = scenario.plant_parameters()
-    vertical = None
-    if n == 3:
-        vertical = _formula("model (vertical)", lambda w: linear_response(w, parameters, h=h, axis="z"),
-                            {"model": "hold of the communication step and half an inner step "
-                                      "(the thrust acts at once)"})
+    model = model_responses(scenario)
+    vertical = model[2] if n == 3 else None
     margins, records = [], []
     for name in (p for p in PLANT_RESPONSES if p in plants):
         if name == "ideal":
@@ -265,10 +279,8 @@ def margin_report(scenario: Scenario, plants: Sequence[str] = PLANT_RESPONSES,
             per_axis = [IDEAL] * n
         else:
             if name == "model":
-                record = {"model": "tilt-reference filter, hold of the communication step, half an inner step",
-                          "tilt_ref_bandwidth": parameters.get("tilt_ref_bandwidth"),
-                          "tilt_ref_damping": parameters.get("tilt_ref_damping"), "communication_step": h}
-                response = _formula("model", lambda w: linear_response(w, parameters, h=h), record)
+                response = model[0]
+                record = dict(response.info)
             else:
                 response = measured_response(scenario, graph, Kr, Kc, amplitude, vertical)
                 record = dict(response.info)

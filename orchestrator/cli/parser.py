@@ -8,13 +8,13 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from uavform.orchestrator.cli import analysis, fmu, margin, run, scenarios, sweep, synthesize
+from uavform.orchestrator.cli import analysis, attenuation, fmu, margin, run, scenarios, sweep, synthesize
 from uavform.orchestrator.cli.arguments import CommandParser, verbose_parent
 
 __all__ = ["build_parser"]
 
 #: The command modules, in the order of their subcommands in ``uavform --help``.
-COMMAND_MODULES = (synthesize, run, sweep, scenarios, analysis, fmu, margin)
+COMMAND_MODULES = (synthesize, run, sweep, scenarios, analysis, fmu, margin, attenuation)
 
 
 def build_parser() -> argparse.ArgumentParser:

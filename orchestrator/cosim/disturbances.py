@@ -54,9 +54,13 @@ class DisturbanceField:
         for spec, rows, amplitude in self._terms:
             if spec.start <= t < spec.stop:
                 self.acting[rows] = 1.0
+            target = self.command if spec.kind == "command" else self.force
+            if spec.shape == "sine" and any(spec.phase):  # a phase per axis
+                target[rows] += spec.vector(t)[:target.shape[1]]
+                continue
             value = spec.profile(t)
             if value:
-                (self.command if spec.kind == "command" else self.force)[rows] += value * amplitude
+                target[rows] += value * amplitude
         self.omega[:] = self.force
         self.omega[:, :self._n] += self.command
         if self._gusts:

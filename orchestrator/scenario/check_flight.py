@@ -257,7 +257,10 @@ def check_disturbances(c: Checker, raw: list[dict[str, Any]], n_uavs: int, n: in
             raise c.fail(key, 'shape "chirp" needs a stop (its sweep runs from start to stop)')
         if stop is not None and not stop > start:
             raise c.fail(f"{key}.stop", f"must be > start ({start!r} s), got {stop!r}")
+        phase = _three(c, f"{key}.phase", entry["phase"], "rad")
+        if shape != "sine" and any(phase):
+            raise c.fail(f"{key}.phase", f'shape "{shape}" takes no phase (a sine only), got {list(phase)}')
         out.append(DisturbanceSpec(entry["kind"], uavs, shape, amplitude,  # type: ignore[arg-type]
                                    tuple(float(w) for w in values), float(start),
-                                   math.inf if stop is None else float(stop)))
+                                   math.inf if stop is None else float(stop), phase))
     return tuple(out)

@@ -74,7 +74,8 @@ class DisturbanceSpec:
     """One ``[[disturbances]]`` entry: ``kind`` (:data:`DISTURBANCE_KINDS`), the ``uavs`` it acts
     on, its ``shape`` (:data:`DISTURBANCE_SHAPES`), ``amplitude`` (m/s^2 per ENU axis), the
     ``frequencies`` (rad/s: one for a sine, the start and end of a linear chirp, none for a
-    step) and its window ``[start, stop)`` (s; stop inf: to the end of the flight)."""
+    step) and its window ``[start, stop)`` (s; stop inf: to the end of the flight); a sine's
+    ``phase`` per axis (rad): ``amplitude_a sin(w (t - start) + phase_a)``."""
 
     kind: str
     uavs: tuple[int, ...]
@@ -83,6 +84,17 @@ class DisturbanceSpec:
     frequencies: tuple[float, ...]
     start: float
     stop: float
+    phase: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def vector(self, t: float) -> np.ndarray:
+        """Omega of this entry at ``t`` (s) per ENU axis (m/s^2): ``amplitude * profile(t)``, or
+        for a sine with phases ``amplitude_a sin(w (t - start) + phase_a)``; 0 outside the window."""
+        if self.shape != "sine" or not any(self.phase):
+            return self.profile(t) * np.asarray(self.amplitude, dtype=float)
+        if not self.start <= t < self.stop:
+            return np.zeros(3)
+        return np.asarray(self.amplitude, dtype=float) * np.sin(self.frequencies[0] * (t - self.start)
+                                                                 + np.asarray(self.phase, dtype=float))
 
     def profile(self, t: float) -> float:
         """The dimensionless profile at ``t`` (s): 1 (step), sin(w tau) (sine) or

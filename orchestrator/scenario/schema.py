@@ -3,6 +3,8 @@ units, defaults and allowed values, and the lookups the validation and the overr
 
 from __future__ import annotations
 
+import math
+
 import dataclasses
 import difflib
 import re
@@ -369,6 +371,11 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("disturbances[].frequency", Kind.NUMBER, None, unit="rad/s",
             allowed=f'in (0, {bound(MAX_DISTURBANCE_FREQUENCY)}]; shape "sine" only (required there)',
             doc="Angular frequency of a sine."),
+    KeySpec("disturbances[].phase", Kind.NUMBERS, [0.0, 0.0, 0.0], unit="rad",
+            allowed='3 numbers [east, north, up], each in [-2 pi, 2 pi]; shape "sine" only',
+            magnitude=2 * math.pi,
+            doc="Phase of the sine per axis: amplitude * sin(frequency * (t - start) + phase) (a worst-case "
+                "direction has its own phase on every UAV and axis)."),
     KeySpec("disturbances[].frequencies", Kind.NUMBERS, None, unit="rad/s",
             allowed=f'[w0, w1], each in (0, {bound(MAX_DISTURBANCE_FREQUENCY)}]; shape "chirp" only (required '
                     "there, with a stop)",

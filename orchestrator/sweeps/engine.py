@@ -41,6 +41,9 @@ from uavform.orchestrator.sweeps.worker import TIMING_FILE, WORK_DIR
 log = logging.getLogger(__name__)
 
 TIMING_COLUMNS = ("run", "wall_seconds", "flight_wall_seconds", "worker")
+#: The key whose value (a point's own, else the base scenario's) decides whether a run keeps
+#: its trajectories.csv.
+LOG_RATE_KEY = "run.log_rate"
 
 
 @dataclass(frozen=True)
@@ -198,9 +201,10 @@ def _tasks(plan: SweepPlan, todo: list[Point]) -> list[dict[str, Any]]:
 
     cached_fmu(tiltrotor_spec())
     designed = _design(plan, {plan.synthesis[p.run] for p in todo})
-    keep = kept_files(keep_runs=plan.keep_runs, log_rate=plan.base.run.log_rate)
     return [{"run": p.run, "source": None if plan.source is None else str(plan.source),
-             "overrides": plan.overrides_of(p), "runs_dir": str(plan.runs_dir), "keep": keep,
+             "overrides": plan.overrides_of(p), "runs_dir": str(plan.runs_dir),
+             "keep": kept_files(keep_runs=plan.keep_runs,
+                                log_rate=p.overrides.get(LOG_RATE_KEY, plan.base.run.log_rate)),
              **designed[plan.synthesis[p.run]]} for p in todo]
 
 

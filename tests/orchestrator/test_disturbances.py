@@ -136,3 +136,23 @@ def test_the_log_holds_wind_omega_and_z_and_the_summary_their_effect(tmp_path) -
     window = traj[traj["time"] >= 3.0 - scenario.run.verdict_window - 1e-9]
     mean = window.groupby("uav")[["ex", "ey"]].mean().to_numpy()
     assert summary["steady_offset_window"].to_numpy() == pytest.approx(np.linalg.norm(mean, axis=1))
+
+
+def test_a_sine_with_a_phase_per_axis() -> None:
+    sine = _one('{kind = "command", shape = "sine", frequency = 2.0, amplitude = [1, 0.5, 0], '
+                'phase = [0.3, -1.2, 0], start = 1, uavs = [2]}')
+    for t in (0.5, 1.0, 1.7, 4.2):
+        expected = [0.0, 0.0] if t < 1 else [math.sin(2 * (t - 1) + 0.3), 0.5 * math.sin(2 * (t - 1) - 1.2)]
+        assert sine.vector(t)[:2] == pytest.approx(expected, abs=1e-15)
+        field = DisturbanceField([sine], [1, 2, 3], 2)
+        field.at(t)
+        assert field.command[1] == pytest.approx(expected, abs=1e-15) and not field.command[[0, 2]].any()
+        assert field.omega[1, :2] == pytest.approx(expected, abs=1e-15) and field.acting.tolist() == [0, t >= 1, 0]
+    for text, message in [('{kind = "command", amplitude = [1, 0, 0], phase = [1, 0, 0]}', 'shape "step" takes no phase'),
+                          ('{kind = "force", shape = "sine", frequency = 1, amplitude = [1, 0, 0], phase = [7, 0, 0]}',
+                           "phase[0]"),
+                          ('{kind = "force", shape = "sine", frequency = 1, amplitude = [1, 0, 0], phase = [1, 0]}',
+                           "expected 3 numbers")]:
+        with pytest.raises(ScenarioError) as raised:
+            load_scenario(None, {"disturbances": f"[{text}]"})
+        assert message in str(raised.value) and "\n" not in str(raised.value), str(raised.value)
