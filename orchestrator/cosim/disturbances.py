@@ -1,5 +1,6 @@
-"""The external disturbances Omega of a flight (``[[disturbances]]``) and its gusts
-(``[[wind.gusts]]``), sampled at every communication step and held over it, like the commands.
+"""The external disturbances Omega of a flight (``[[disturbances]]``), its gusts
+(``[[wind.gusts]]``) and turbulence (``[wind.turbulence]``, :mod:`uavform.orchestrator.cosim.turbulence`),
+sampled at every communication step and held over it, like the commands.
 
 ``command`` disturbances are added to the law's commanded acceleration on its way to the FMU:
 exactly the paper's model, where Omega enters as Bd = B. ``force`` disturbances are a force
@@ -15,8 +16,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 if TYPE_CHECKING:
+    from uavform.orchestrator.cosim.turbulence import DrydenTurbulence
     from uavform.orchestrator.scenario import DisturbanceSpec
-    from uavform.orchestrator.scenario.model import GustSpec
+    from uavform.orchestrator.scenario.model import GustSpec, TurbulenceSpec
 
 __all__ = ["DisturbanceField"]
 
@@ -24,12 +26,15 @@ __all__ = ["DisturbanceField"]
 class DisturbanceField:
     """Omega and the gusty wind of every UAV at a time: :attr:`command` (UAVs x n, m/s^2, ENU
     formation axes), :attr:`force` (UAVs x 3, m/s^2, ENU), their sum :attr:`omega` (UAVs x 3),
-    :attr:`wind` (UAVs x 3, m/s, ENU: the steady wind plus the gusts) and :attr:`acting` (UAVs:
-    1.0 where a disturbance's or a gust's window holds ``t``, else 0.0), refilled by :meth:`at`;
-    rows in the order of ``uav_ids``."""
+    :attr:`wind` (UAVs x 3, m/s, ENU: the steady wind plus the gusts and the turbulence) and
+    :attr:`acting` (UAVs: 1.0 where a disturbance's or a gust's window holds ``t``, or the
+    turbulence blows, else 0.0), refilled by :meth:`at` (called once per step, in time order:
+    the turbulence advances one step per call from its start); rows in the order of ``uav_ids``.
+    ``seed`` and ``step`` (s) are the run's: the turbulence's stream and sampling step."""
 
     def __init__(self, specs: Sequence[DisturbanceSpec], uav_ids: Sequence[int], n: int,
-                 gusts: Sequence[GustSpec] = (), steady: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+                 gusts: Sequence[GustSpec] = (), steady: Sequence[float] = (0.0, 0.0, 0.0), *,
+                 turbulence: TurbulenceSpec | None = None, seed: int = 0, step: float = 0.01) -> None:
         row = {uav: k for k, uav in enumerate(uav_ids)}
         self._terms = [(spec, [row[u] for u in spec.uavs], np.asarray(spec.amplitude[:n] if spec.kind == "command"
                                                                       else spec.amplitude, dtype=float))
@@ -42,6 +47,10 @@ class DisturbanceField:
         self.has_command = any(spec.kind == "command" for spec in specs)
         self.has_force = any(spec.kind == "force" for spec in specs)
         self.has_gusts = bool(gusts)
+        self._turbulence = turbulence
+        self._field = None if turbulence is None else _dryden(turbulence, len(uav_ids), seed, step)
+        #: The wind varies (gusts or turbulence): the wind inputs are set at every step.
+        self.varying_wind = bool(gusts) or turbulence is not None
         self.omega = np.zeros((len(uav_ids), 3))
         self.acting = np.zeros(len(uav_ids))
         self._n = n
@@ -63,7 +72,7 @@ class DisturbanceField:
                 target[rows] += value * amplitude
         self.omega[:] = self.force
         self.omega[:, :self._n] += self.command
-        if self._gusts:
+        if self.varying_wind:
             self.wind[:] = self._steady
             for gust, rows, amplitude in self._gusts:
                 if gust.start <= t < gust.start + gust.duration:
@@ -71,3 +80,18 @@ class DisturbanceField:
                 value = gust.profile(t)
                 if value:
                     self.wind[rows] += value * amplitude
+            if self._field is not None and t >= self._turbulence.start:  # the field from its start, step by step
+                self.wind += self._field.next()  # (1, 3) for one field over the formation, else (UAVs, 3)
+                self.acting[:] = 1.0
+
+
+def _dryden(spec: TurbulenceSpec, n_uavs: int, seed: int, step: float) -> DrydenTurbulence:
+    """The Dryden field(s) of ``spec``, sampled every ``step`` s, from the seed's own stream
+    (:data:`uavform.orchestrator.scenario.model.TURBULENCE_STREAM`): one for the formation if
+    correlated, else one per UAV in UAV order."""
+    from uavform.orchestrator.cosim.turbulence import DrydenParameters, DrydenTurbulence
+    from uavform.orchestrator.scenario.model import TURBULENCE_STREAM
+
+    rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(TURBULENCE_STREAM,)))
+    return DrydenTurbulence(DrydenParameters(spec.sigma, spec.length_scale), spec.airspeed, step,
+                            1 if spec.correlated else n_uavs, rng, spec.direction)

@@ -43,7 +43,7 @@ from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
 
 if TYPE_CHECKING:
     from uavform.orchestrator.scenario import DisturbanceSpec
-    from uavform.orchestrator.scenario.model import GustSpec
+    from uavform.orchestrator.scenario.model import GustSpec, TurbulenceSpec
 
 __all__ = ["FlightLog", "fly"]
 
@@ -101,6 +101,8 @@ def fly(
     wind: Sequence[float] = (0.0, 0.0, 0.0),
     disturbances: Sequence[DisturbanceSpec] = (),
     gusts: Sequence[GustSpec] = (),
+    turbulence: TurbulenceSpec | None = None,
+    seed: int = 0,
     weights: DesignWeights | None = None,
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
@@ -128,7 +130,8 @@ def fly(
     ``compensation``: how the laws use the received states' ages (``controller/law.py``,
     ``COMPENSATIONS``; the scenario's ``controller.compensation``).
     ``wind``: the steady wind (m/s, ENU) every UAV flies in, on its FMU's wind inputs; ``gusts``
-    add to it where and while they blow (the wind inputs then set at every step).
+    add to it where and while they blow, and so does the ``turbulence`` (drawn from the stream of
+    ``seed`` of :mod:`uavform.orchestrator.cosim.disturbances`; the wind inputs then set at every step).
     ``disturbances``: the external disturbances Omega (:mod:`uavform.orchestrator.cosim.disturbances`),
     sampled at every step and held over it; the log's commands are the law's, without them.
     ``weights``: the design weights (C, D, Dd) of the performance output z the log holds
@@ -160,14 +163,14 @@ def fly(
     outputs = np.zeros((len(uav_ids), len(PLANT_OUTPUTS)))
     inputs = np.zeros((len(uav_ids), n))
     read_plants = [uavs[i].output_reader(PLANT_OUTPUTS, outputs[k]) for k, i in enumerate(uav_ids)]
-    omega = DisturbanceField(disturbances, uav_ids, n, gusts, wind)
+    omega = DisturbanceField(disturbances, uav_ids, n, gusts, wind, turbulence=turbulence, seed=seed, step=step)
     applied = np.zeros_like(inputs) if omega.has_command else inputs  # what the FMUs are given: u + Omega
     write_plants = [uavs[i].input_writer(commanded, applied[k]) for k, i in enumerate(uav_ids)]
     write_forces = ([uavs[i].input_writer(("dist_ax", "dist_ay", "dist_az"), omega.force[k])
                      for k, i in enumerate(uav_ids)] if omega.has_force else [])
     write_winds = ([uavs[i].input_writer(("wind_x", "wind_y", "wind_z"), omega.wind[k])
-                    for k, i in enumerate(uav_ids)] if omega.has_gusts else [])
-    disturbed = omega.has_command or omega.has_force or omega.has_gusts
+                    for k, i in enumerate(uav_ids)] if omega.varying_wind else [])
+    disturbed = omega.has_command or omega.has_force or omega.varying_wind
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
     received = _Received(network, laws, own_columns)
     log_block = _LogBlock(uav_ids, n, flight, weights or DesignWeights.default(n))

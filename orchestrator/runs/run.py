@@ -237,6 +237,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                          mirror=ground.publish if ground is not None else None, log_sink=sink,
                          compensation=scenario.controller.compensation, wind=scenario.wind.steady,
                          disturbances=scenario.disturbances, gusts=scenario.wind.gusts,
+                         turbulence=scenario.wind.turbulence, seed=scenario.seed,
                          weights=scenario.design_weights())
             flight_wall = time.perf_counter() - started
             with timings("records"):

@@ -50,3 +50,11 @@ MAX_GAIN_SCALE: float = 100.0
 MAX_SEED: int = 2**63 - 1
 #: Relative tolerance of "run.duration is a whole number of run.step" (float rounding).
 WHOLE_STEPS_RTOL: float = 1e-9
+
+#: The low-altitude Dryden form holds below 1000 ft (m).
+MAX_TURBULENCE_ALTITUDE: float = 304.8
+#: The largest explicit turbulence length scale, m.
+MAX_TURBULENCE_SCALE: float = 1e4
+#: The slowest sweep speed of the frozen turbulence field by default, m/s (a hovering formation
+#: would otherwise freeze it).
+MIN_TURBULENCE_AIRSPEED: float = 1.0

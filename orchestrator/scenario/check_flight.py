@@ -6,7 +6,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,7 +17,9 @@ from uavform.orchestrator.scenario.bounds import (
     MAX_STEP,
     MAX_STEPS,
     MAX_TORQUE,
+    MAX_TURBULENCE_ALTITUDE,
     MIN_STEP,
+    MIN_TURBULENCE_AIRSPEED,
     WHOLE_STEPS_RTOL,
 )
 from uavform.orchestrator.scenario.checker import Checker
@@ -28,10 +30,14 @@ from uavform.orchestrator.scenario.model import (
     RunSpec,
     SaturationSpec,
     SynthesisSpec,
+    TurbulenceSpec,
     WindSpec,
 )
 from uavform.orchestrator.scenario.schema import PLANT_KEYS
 from uavform.plant.tiltrotor import MODELLED, Parameter
+
+if TYPE_CHECKING:
+    from uavform.controller.law import FormationPlan
 
 
 def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
@@ -213,9 +219,9 @@ def _uavs(c: Checker, key: str, entry: dict[str, Any], n_uavs: int) -> tuple[int
     return uavs
 
 
-def check_wind(c: Checker, raw: dict[str, Any], n_uavs: int) -> WindSpec:
+def check_wind(c: Checker, raw: dict[str, Any], n_uavs: int, formation: FormationPlan, run: RunSpec) -> WindSpec:
     """``[wind]``: the steady wind and each gust: three components (m/s, ENU), a duration > 0,
-    UAV ids once each."""
+    UAV ids once each; the turbulence (:func:`_turbulence`)."""
     gusts = []
     for k, entry in enumerate(raw["gusts"]):
         key = f"wind.gusts[{k}]"
@@ -223,7 +229,54 @@ def check_wind(c: Checker, raw: dict[str, Any], n_uavs: int) -> WindSpec:
             raise c.fail(f"{key}.duration", f"must be > 0 s, got {entry['duration']!r}")
         gusts.append(GustSpec(float(entry["start"]), float(entry["duration"]),
                               _three(c, f"{key}.amplitude", entry["amplitude"], "m/s"), _uavs(c, key, entry, n_uavs)))
-    return WindSpec(_three(c, "wind.steady", raw["steady"], "m/s"), tuple(gusts))
+    steady = _three(c, "wind.steady", raw["steady"], "m/s")
+    turbulence = None if raw["turbulence"] is None else _turbulence(c, raw["turbulence"], steady, formation, run)
+    return WindSpec(steady, tuple(gusts), turbulence)
+
+
+def _turbulence(c: Checker, raw: dict[str, Any], steady: tuple[float, float, float], formation: FormationPlan,
+                run: RunSpec) -> TurbulenceSpec:
+    """``[wind.turbulence]``: an intensity, or sigma and length_scale (three each); the altitude
+    of the intensity's scales (default: where the formation flies), the airspeed and the
+    direction of u (default: the fastest leader's velocity relative to the steady wind)."""
+    from uavform.orchestrator.cosim.turbulence import DrydenParameters
+
+    key = "wind.turbulence"
+    intensity, sigma, scale = raw["intensity"], raw["sigma"], raw["length_scale"]
+    if intensity is not None and (sigma is not None or scale is not None):
+        raise c.fail(f"{key}.intensity", "give an intensity or sigma and length_scale, not both")
+    if intensity is None and (sigma is None or scale is None):
+        raise c.fail(key, 'needs an intensity ("light", "moderate" or "severe") or both sigma and length_scale')
+    altitude = raw.get("altitude")
+    if intensity is not None:
+        if altitude is None:
+            altitude = run.altitude if formation.dimension == 2 else max(
+                float(formation.leaders[g - 1].position[2] + h[2]) for g, h in zip(formation.groups, formation.offsets))
+        if not 0 < altitude <= MAX_TURBULENCE_ALTITUDE:
+            where = f"{key}.altitude" if "altitude" in raw else key
+            raise c.fail(where, f"the low-altitude Dryden form needs an altitude in (0, {bound(MAX_TURBULENCE_ALTITUDE)}]"
+                                f" m, got {altitude!r}")
+        parameters = DrydenParameters.low_altitude(intensity, altitude)
+        sigma, scale = parameters.sigma, parameters.length_scale
+    elif altitude is not None:
+        raise c.fail(f"{key}.altitude", "sets the scales of an intensity; sigma and length_scale are given")
+    else:
+        sigma, scale = _three(c, f"{key}.sigma", sigma, "m/s"), _three(c, f"{key}.length_scale", scale, "m")
+        for k, value in enumerate(scale):
+            if not value > 0:
+                raise c.fail(f"{key}.length_scale[{k}]", f"must be > 0 m, got {value!r}")
+    relative = [np.array([*leader.velocity, 0.0][:3], dtype=float) - np.asarray(steady) for leader in formation.leaders]
+    fastest = max(relative, key=lambda v: float(np.linalg.norm(v)))
+    airspeed = raw.get("airspeed")
+    if airspeed is None:
+        airspeed = max(float(np.linalg.norm(fastest)), MIN_TURBULENCE_AIRSPEED)
+    elif not airspeed > 0:
+        raise c.fail(f"{key}.airspeed", f"must be > 0 m/s, got {airspeed!r}")
+    horizontal = float(np.hypot(fastest[0], fastest[1]))
+    direction = (1.0, 0.0) if horizontal == 0 else (float(fastest[0] / horizontal), float(fastest[1] / horizontal))
+    return TurbulenceSpec(tuple(float(v) for v in sigma), tuple(float(v) for v in scale),  # type: ignore[arg-type]
+                          float(airspeed), direction, bool(raw["correlated"]), float(raw["start"]), intensity,
+                          None if intensity is None else float(altitude))
 
 
 def check_disturbances(c: Checker, raw: list[dict[str, Any]], n_uavs: int, n: int) -> tuple[DisturbanceSpec, ...]:

@@ -47,19 +47,44 @@ class GustSpec:
         return 0.5 * (1.0 - math.cos(2.0 * math.pi * tau / self.duration))
 
 
+#: The MIL-F-8785C low-altitude turbulence intensities (``uavform.orchestrator.cosim.turbulence.INTENSITIES``
+#: has their W20; tested equal).
+TURBULENCE_INTENSITIES = ("light", "moderate", "severe")
+#: Stream of the seed that draws the turbulence: ``SeedSequence(seed, spawn_key=(2,))``.
+TURBULENCE_STREAM: int = 2
+
+
+@dataclass(frozen=True)
+class TurbulenceSpec:
+    """The ``[wind.turbulence]`` table, resolved: the Dryden ``sigma`` (m/s) and ``length_scale``
+    (m) of the (u, v, w) components (from ``intensity`` at ``altitude`` m, or given), the
+    ``airspeed`` (m/s) the frozen field is swept at, the horizontal ``direction`` of u (a unit
+    (east, north) vector), one field for all UAVs or one each (``correlated``), and ``start`` (s)."""
+
+    sigma: tuple[float, float, float]
+    length_scale: tuple[float, float, float]
+    airspeed: float
+    direction: tuple[float, float]
+    correlated: bool
+    start: float
+    intensity: str | None
+    altitude: float | None
+
+
 @dataclass(frozen=True)
 class WindSpec:
     """The ``[wind]`` table: ``steady``, the wind velocity (m/s, ENU world frame: east, north,
-    up) every UAV flies in, the same everywhere and at every time, and the ``gusts`` added to it
-    (its default, calm, is in :data:`SCHEMA`)."""
+    up) every UAV flies in, the same everywhere and at every time, the ``gusts`` and the
+    ``turbulence`` added to it (its default, calm, is in :data:`SCHEMA`)."""
 
     steady: tuple[float, float, float]
     gusts: tuple[GustSpec, ...] = ()
+    turbulence: TurbulenceSpec | None = None
 
     @property
     def calm(self) -> bool:
         """No wind at all."""
-        return not any(self.steady) and not self.gusts
+        return not any(self.steady) and not self.gusts and self.turbulence is None
 
 
 #: Where a disturbance enters: ``command`` adds Omega to the commanded acceleration (the paper's

@@ -24,9 +24,10 @@ from uavform.orchestrator.scenario.bounds import (
     MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
     MAX_GAIN_SCALE, MAX_NAME_LENGTH, MAX_POSITION, MAX_RATE, MAX_SEED, MAX_SPEED, MAX_SPREAD,
     MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MAX_WIND, MIN_STEP, MAX_DISTURBANCE_FREQUENCY,
+    MAX_TURBULENCE_ALTITUDE, MAX_TURBULENCE_SCALE, MIN_TURBULENCE_AIRSPEED,
 )
 from uavform.orchestrator.scenario.errors import bound, toml_literal
-from uavform.orchestrator.scenario.model import DISTURBANCE_KINDS, DISTURBANCE_SHAPES
+from uavform.orchestrator.scenario.model import DISTURBANCE_KINDS, DISTURBANCE_SHAPES, TURBULENCE_INTENSITIES
 from uavform.plant.tiltrotor import MODELLED, PARAMETERS, Parameter
 
 
@@ -337,6 +338,39 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Steady wind velocity, the same for every UAV at every time. With the inner loop's drag "
                 "compensation of the ground velocity, it acts on each UAV as a constant acceleration "
                 "disturbance (drag / mass) * wind."),
+    KeySpec("wind.turbulence", Kind.TABLE, None, default_text="absent: no turbulence",
+            doc="Dryden turbulence (MIL-F-8785C, low altitude, as MATLAB's Dryden Wind Turbulence Model block) added "
+                "to the steady wind, drawn from the seed's own stream (docs/robustness.md): intensity, or sigma "
+                "and length_scale."),
+    KeySpec("wind.turbulence.intensity", Kind.STRING, None, choices=TURBULENCE_INTENSITIES,
+            allowed=f"{_either(TURBULENCE_INTENSITIES)}; or sigma and length_scale, not both",
+            default_text="absent: sigma and length_scale",
+            doc="MIL-F-8785C low-altitude intensity: W20 (the wind 20 ft above ground) of 15, 30, 45 knots; "
+                "sigma and the length scales follow from it and the altitude."),
+    KeySpec("wind.turbulence.sigma", Kind.NUMBERS, None, unit="m/s",
+            allowed=f"3 numbers [u, v, w], each in [0, {bound(MAX_WIND)}]; with length_scale, without intensity",
+            minimum=0, maximum=MAX_WIND, default_text="from intensity",
+            doc="Standard deviations of the longitudinal (along the mean airflow), lateral and vertical "
+                "components."),
+    KeySpec("wind.turbulence.length_scale", Kind.NUMBERS, None, unit="m",
+            allowed=f"3 numbers [L_u, L_v, L_w], each in (0, {bound(MAX_TURBULENCE_SCALE)}]; with sigma",
+            maximum=MAX_TURBULENCE_SCALE, default_text="from intensity",
+            doc="Dryden length scales of the three components."),
+    KeySpec("wind.turbulence.altitude", Kind.NUMBER, DERIVED, unit="m",
+            allowed=f"in (0, {bound(MAX_TURBULENCE_ALTITUDE)}] (the low-altitude form, below 1000 ft)",
+            default_text="run.altitude (n = 2), else the highest planned altitude at t = 0",
+            doc="Altitude above ground the intensity's sigma and length scales are taken at (below 10 ft: 10 ft, "
+                "as MATLAB)."),
+    KeySpec("wind.turbulence.airspeed", Kind.NUMBER, DERIVED, unit="m/s", allowed=f"in (0, {bound(MAX_SPEED)}]",
+            default_text=f"the fastest leader's speed relative to wind.steady, at least {MIN_TURBULENCE_AIRSPEED:g}",
+            doc="The speed V at which the frozen field is swept past the UAVs (Taylor): the filters' time "
+                "constants are L / V. u lies along the mean airflow (leader velocity minus steady wind; east if "
+                "none), v to its left, w up."),
+    KeySpec("wind.turbulence.correlated", Kind.BOOLEAN, True,
+            doc="true: one field for the whole formation (its size is small against the length scales); false: "
+                "an independent field per UAV."),
+    KeySpec("wind.turbulence.start", Kind.NUMBER, 0.0, unit="s", allowed=_START, minimum=0, maximum=MAX_DURATION,
+            doc="When it starts blowing (simulation time); the field is stationary from then."),
     KeySpec("wind.gusts", Kind.TABLES, (), default_text="[] (none)",
             doc="1-cosine gusts added to the steady wind: amplitude / 2 (1 - cos(2 pi (t - start) / duration)) "
                 "over [start, start + duration)."),

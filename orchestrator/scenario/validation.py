@@ -55,7 +55,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         plant_uav=plant_uav,
         origin=GeoOrigin(**doc["origin"]),  # its ranges are the schema's (checked above)
         controller=ControllerSpec(**doc["controller"]),  # its choices are the schema's
-        wind=check_wind(c, doc["wind"], n_uavs),
+        wind=check_wind(c, doc["wind"], n_uavs, formation, run),
         disturbances=check_disturbances(c, doc["disturbances"], n_uavs, n),
     )
     _planned_extent(c, scenario)

@@ -4,12 +4,14 @@ equal to the linear prediction of Eq. 6 (controller/closed_loop.steady_error).""
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pandas as pd
 import pytest
 
 from uavform.controller.closed_loop import closed_loop, steady_error
+from uavform.orchestrator.cosim.disturbances import DisturbanceField
 from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
@@ -124,3 +126,74 @@ def test_a_gust_on_one_uav_pushes_it_and_its_followers_less(tmp_path) -> None:
     peak = traj[(traj["time"] >= 1) & (traj["time"] < 4)].groupby("uav")["e"].max()
     assert peak[5] > 0.05 and peak[5] > 10 * peak[3], peak.to_dict()
     assert traj[traj["time"] >= 7.5].groupby("uav")["e"].max()[5] < 0.7 * peak[5]
+
+
+def _turbulence(text: str, **more: str):
+    return load_scenario(None, {"wind.turbulence": text, **more})
+
+
+def test_turbulence_keys_resolve_to_dryden_parameters() -> None:
+    from uavform.orchestrator.cosim.turbulence import INTENSITIES, DrydenParameters
+    from uavform.orchestrator.scenario.model import TURBULENCE_INTENSITIES
+
+    assert TURBULENCE_INTENSITIES == tuple(INTENSITIES)
+    spec = _turbulence('{intensity = "moderate"}').wind.turbulence
+    expected = DrydenParameters.low_altitude("moderate", 1.0)  # run.altitude of the paper scenario
+    assert (spec.sigma, spec.length_scale, spec.altitude) == (expected.sigma, expected.length_scale, 1.0)
+    # the paper's leaders fly (1, 0.2) m/s in calm air: u along it, V its speed
+    assert spec.airspeed == pytest.approx(math.hypot(1.0, 0.2)) and spec.direction == pytest.approx((0.98058, 0.19612), abs=1e-5)
+    assert spec.correlated and spec.start == 0.0
+    into = _turbulence('{intensity = "light", altitude = 50, airspeed = 8, correlated = false, start = 3}',
+                       **{"wind.steady": "[1, 0.2, 0]"}).wind.turbulence
+    assert into.sigma == DrydenParameters.low_altitude("light", 50.0).sigma and into.airspeed == 8.0
+    assert into.direction == (1.0, 0.0) and not into.correlated and into.start == 3.0  # no relative airflow: east
+    given = _turbulence('{sigma = [1, 1, 0.5], length_scale = [30, 30, 5]}', **{
+        "leaders[0].velocity": "[0, 0]", "leaders[1].velocity": "[0, 0]"}).wind.turbulence
+    assert (given.sigma, given.length_scale, given.intensity) == ((1, 1, 0.5), (30, 30, 5), None)
+    assert given.airspeed == 1.0  # hovering: the floor
+    assert not _turbulence('{intensity = "severe"}').wind.calm
+
+
+@pytest.mark.parametrize("text, message", [
+    ('{intensity = "strong"}', 'must be one of "light", "moderate", "severe", got "strong"'),
+    ('{}', 'needs an intensity ("light", "moderate" or "severe") or both sigma and length_scale'),
+    ('{sigma = [1, 1, 1]}', "or both sigma and length_scale"),
+    ('{intensity = "light", sigma = [1, 1, 1]}', "give an intensity or sigma and length_scale, not both"),
+    ('{intensity = "light", altitude = 400}', "altitude in (0, 304.8] m, got 400"),
+    ('{intensity = "light", altitude = 0}', "altitude in (0, 304.8] m, got 0"),
+    ('{sigma = [1, 1, 1], length_scale = [5, 5, 5], altitude = 10}', "sets the scales of an intensity"),
+    ('{sigma = [-1, 1, 1], length_scale = [5, 5, 5]}', "wind.turbulence.sigma[0]"),
+    ('{sigma = [1, 1, 1], length_scale = [5, 0, 5]}', "wind.turbulence.length_scale[1] (set by override): must be > 0 m"),
+    ('{sigma = [1, 1], length_scale = [5, 5, 5]}', "expected 3 numbers"),
+    ('{intensity = "light", airspeed = 0}', "wind.turbulence.airspeed (set by override): must be > 0 m/s"),
+    ('{intensity = "light", start = -1}', "wind.turbulence.start"),
+    ('{intensity = "light", correlated = 1}', "expected a boolean"),
+    ('{intensity = "light", seed = 3}', "unknown key"),
+])
+def test_bad_turbulence_is_a_one_line_error(text: str, message: str) -> None:
+    with pytest.raises(ScenarioError) as raised:
+        _turbulence(text)
+    assert message in str(raised.value) and "\n" not in str(raised.value), str(raised.value)
+
+
+def test_the_field_adds_the_turbulence_from_the_seed_s_own_stream() -> None:
+    def winds(text: str, seed: int = 0, steps: int = 400) -> np.ndarray:
+        scenario = _turbulence(text, **{"wind.steady": "[2, 0, 0]"})
+        field = DisturbanceField((), list(range(1, 7)), 2, (), scenario.wind.steady,
+                                 turbulence=scenario.wind.turbulence, seed=seed, step=0.01)
+        out = []
+        for k in range(steps):
+            field.at(k * 0.01)
+            out.append((field.wind.copy(), field.acting.copy()))
+        return np.array([w for w, _ in out]), np.array([a for _, a in out])
+
+    shared, acting = winds('{intensity = "moderate", start = 1}')
+    assert np.all(shared[:100] == [2, 0, 0]) and not acting[:100].any() and acting[100:].all()
+    assert np.all(shared[100:] == shared[100:, :1])  # one field: every UAV the same wind
+    assert np.abs(shared[100:] - [2, 0, 0]).max() > 0.05
+    again, _ = winds('{intensity = "moderate", start = 1}')
+    assert again.tobytes() == shared.tobytes()  # the same seed, the same bytes
+    other, _ = winds('{intensity = "moderate", start = 1}', seed=1)
+    assert not np.array_equal(other, shared)
+    apart, _ = winds('{intensity = "moderate", correlated = false}')
+    assert not np.array_equal(apart[:, 0], apart[:, 1])  # a field per UAV
