@@ -80,7 +80,7 @@ def register(add: AddCommand) -> None:
     )
     scenario_argument(command)
     set_argument(command, "override a scenario key for every run (as for run), e.g. --set plant.drag=0.3")
-    command.add_argument("--gains", choices=("paper", "synthesized"), default=None,
+    command.add_argument("--gains", choices=("paper", "synthesize"), default=None,
                          help="fly the paper's published gains or Theorem 1's (default: the scenario's synthesis.gains)")
     command.add_argument("--frequencies", default=None, metavar="W1,W2,...",
                          help="angular frequencies, rad/s, 0 for DC (default: DC and 12 log-spaced from 0.05 to 20)")
