@@ -1,6 +1,7 @@
 """Wall time and real-time factor of the full co-simulation loop (`uavform.orchestrator.cosim.master.fly`).
 
     python benchmarks/cosim.py [--sizes 6 24 96] [--duration 60] [--repeat 1]
+    python benchmarks/cosim.py --wind [--duration 60] [--repeat 5]
 
 N = 6 is the paper's scenario (`load_scenario()`, its gains synthesized as the scenario says).
 Other sizes use `formation_graph(N)` (groups of 3: head leader-informed, heads exchange states,
@@ -27,6 +28,10 @@ issue's first measurement, benchmarks/plant.py before the raw calls). Target 1 i
 at most 2.5 (the other ratios are printed too); target 2 is the cost per UAV per simulated
 second at the largest N against that at N = 6 (at most 1.2, and the largest N faster than real
 time).
+
+``--wind``: the paper scenario flown calm and in moderate Dryden turbulence (one field per UAV,
+the heavier case) with two 1-cosine gusts, alternately, ``--repeat`` times each; the medians of
+the wall times and their ratio (target 3: at most 1.10, turbulence and gusts cost at most 10 %).
 """
 
 from __future__ import annotations
@@ -171,7 +176,7 @@ def _timed_lockstep(n_steps: int, reads, advance) -> float:
     return time.perf_counter() - started
 
 
-def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters, scenario):
+def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters, scenario, **weather):
     """(wall s, timers, status) of one flight fed as `uavform run` feeds it (tlogs, gcs.tlog,
     streaming summary, trajectories.csv), in a temporary directory."""
     graph, Kr, Kc, plan, net_kwargs, initial, _ = case
@@ -195,7 +200,7 @@ def one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters,
             start = time.perf_counter()
             flight = fly(fmu, graph, Kr, Kc, plan, net, initial, duration=duration, step=step,
                          altitude=altitude, max_distance=max_distance, plant_parameters=plant_parameters,
-                         timers=timers, log_sink=log_sink, mirror=ground.publish)
+                         timers=timers, log_sink=log_sink, mirror=ground.publish, **weather)
             wall = time.perf_counter() - start
             timers["datagrams"] = float(sum(link.delivered for link in net.records().links))
         ground.close()
@@ -226,12 +231,45 @@ def links_floor(datagrams: int) -> float:
         receiver.close()
 
 
+def wind_cost(duration: float, repeat: int) -> None:
+    """Target 3: the paper scenario calm against turbulence and gusts (module docstring)."""
+    windy = load_scenario(None, {"wind.turbulence": '{intensity = "moderate", correlated = false}',
+                                 "wind.gusts": '[{start = 10, duration = 4, amplitude = [0, 4, 0], uavs = [2, 5, 6]},'
+                                               ' {start = 30, duration = 8, amplitude = [3, 0, 0]}]'})
+    weather = {"wind": windy.wind.steady, "gusts": windy.wind.gusts, "turbulence": windy.wind.turbulence,
+               "seed": windy.seed}
+    scenario = load_scenario()
+    plant_parameters = scenario.plant_parameters()
+    step, altitude, max_distance = scenario.run.step, scenario.run.altitude, scenario.run.max_distance
+    case = paper_case(scenario)
+    walls: dict[str, list[float]] = {"calm": [], "turbulence and gusts": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        fmu_path = build_fmu(tiltrotor_spec(), Path(tmp) / "TiltRotorUAV.fmu")
+        with ExtractedFMU(fmu_path) as fmu:
+            for _ in range(repeat):  # alternately, so that a change of the host's load hits both
+                for label, extra in (("calm", {}), ("turbulence and gusts", weather)):
+                    wall, _, status = one_run(fmu, case, duration, step, altitude, max_distance, plant_parameters,
+                                              scenario, **extra)
+                    walls[label].append(wall)
+                    print(f"{label:>22}: wall {wall:.2f} s ({status})", flush=True)
+    calm, windy_wall = (float(np.median(walls[k])) for k in walls)
+    ratio = windy_wall / calm
+    print(f"\npaper scenario, {duration:g} s simulated, {repeat} runs each (medians): calm {calm:.2f} s, "
+          f"turbulence and gusts {windy_wall:.2f} s, ratio {ratio:.3f}")
+    print(f"target 3: turbulence and gusts cost at most 10 % more: {'PASS' if ratio <= 1.10 else 'FAIL'} ({ratio:.3f})")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[6, 24, 96])
     parser.add_argument("--duration", type=float, default=60.0)
-    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=None, help="runs per case (default 1; --wind: 5)")
+    parser.add_argument("--wind", action="store_true", help="target 3 only: the cost of turbulence and gusts")
     args = parser.parse_args()
+    if args.wind:
+        wind_cost(args.duration, args.repeat or 5)
+        return
+    args.repeat = args.repeat or 1
 
     scenario = load_scenario()
     plant_parameters = scenario.plant_parameters()

@@ -73,7 +73,7 @@ SETTLE_TIME_CONSTANTS = 6.0
 #: The shortest fit window, s (whole periods, at least one).
 MIN_FIT_WINDOW = 10.0
 #: Logged samples per period the log rate is chosen for (the fit needs 8).
-SAMPLES_PER_PERIOD = 16
+SAMPLES_PER_PERIOD = 12
 #: The slowest log rate, Hz.
 MIN_LOG_RATE = 2.0
 #: At most this many frequencies per command.
@@ -180,13 +180,14 @@ def _log_steps(step: float, omega: float) -> int:
     return max(1, int(math.floor(1.0 / (rate * step) + 1e-9)))
 
 
-def _duration(settle: float, omega: float, step: float) -> float:
-    """Settling plus whole periods covering :data:`MIN_FIT_WINDOW` (one at least), in whole steps."""
+def _duration(settle: float, omega: float, interval: float) -> float:
+    """Settling plus whole periods covering :data:`MIN_FIT_WINDOW` (one at least), rounded up to
+    whole log intervals (``interval`` s), so that the last step is logged and the window ends there."""
     window = MIN_FIT_WINDOW
     if omega > 0:
         period = 2 * math.pi / omega
         window = max(1, math.ceil(MIN_FIT_WINDOW / period)) * period
-    return math.ceil((settle + window) / step + 1) * step
+    return round(math.ceil((settle + window) / interval + 1e-9) * interval, 9)
 
 
 def design_attenuation(scenario: Scenario, frequencies: Sequence[float],
@@ -217,11 +218,11 @@ def design_attenuation(scenario: Scenario, frequencies: Sequence[float],
     finest = min(steps)
     points = []
     for w, case, g, k in zip(frequencies, cases, ideal, steps, strict=True):
-        duration = _duration(settle, w, step)
+        every = finest * (k // finest)  # a multiple of the reference's: its samples are the reference's
+        duration = _duration(settle, w, every * step)
         if duration > MAX_DURATION:
             raise ValueError(f"--frequencies: {w:g} rad/s needs a flight of {duration:.4g} s, longer than "
                              f"{MAX_DURATION:g} s")
-        every = finest * (k // finest)  # a multiple of the reference's: its samples are the reference's
         points.append(_Point(case, g, duration, 1.0 / (every * step)))
     reference = (max(p.duration for p in points), 1.0 / (finest * step))
     gains = {"source": info["source"], "gain_scale": info["gain_scale"],
@@ -338,8 +339,12 @@ def measure_attenuation(design: AttenuationDesign, directory: Path) -> Attenuati
             at = np.searchsorted(index, np.rint(t / step).astype(np.int64))
             if at.max(initial=0) < len(index) and np.array_equal(index[np.minimum(at, len(index) - 1)],
                                                                   np.rint(t / step).astype(np.int64)):
-                gain = measured_gain(t, z - z_ref[at], omega, w, settle=design.settle)
-                row["measured"], row["measured_over_model"] = gain, gain / point.case.gain
+                try:
+                    gain = measured_gain(t, z - z_ref[at], omega, w, settle=design.settle)
+                except ValueError as exc:  # a log too short for the fit: no measurement, said so
+                    log.warning("run %d (%g rad/s): not measured: %s", k, w, exc)
+                else:
+                    row["measured"], row["measured_over_model"] = gain, gain / point.case.gain
             else:
                 log.warning("run %d: its log times are not the reference's; not measured", k)
         rows.append(row)

@@ -40,6 +40,11 @@ METRICS: dict[str, tuple[str, str]] = {
     "messages_dropped": ("messages_dropped", "sum"),
     "messages_rejected": ("messages_rejected", "sum"),
     "messages_lost_by_os": ("messages_lost_by_os", "sum"),
+    "max_steady_offset_window": ("steady_offset_window", "max"),               # m
+    # NaN on a UAV no disturbance reaches: the worst of those it reaches (NaN if none)
+    "max_position_error_disturbed": ("max_position_error_disturbed", "nanmax"),  # m
+    "max_rms_position_error_disturbed": ("rms_position_error_disturbed", "nanmax"),  # m
+    "max_rms_omega_disturbed": ("rms_omega_disturbed", "nanmax"),              # m/s^2
 }
 _LIMIT_CYCLE = "limit_cycle_hz"  # Hz, from run.json's verdict; empty when none
 
@@ -50,10 +55,13 @@ def sweep_columns(swept_keys: Sequence[str]) -> list[str]:
 
 
 def _reduce(values: pd.Series, how: str) -> float:
-    """Worst case over the UAVs; a settling time of NaN (never settled) makes the max NaN."""
+    """Worst case over the UAVs; a settling time of NaN (never settled) makes the max NaN;
+    ``nanmax`` leaves NaN (not applicable to that UAV) out."""
     values = pd.to_numeric(values, errors="coerce")
     if how == "sum":
         return float(values.sum())
+    if how == "nanmax":
+        return float(values.max()) if values.notna().any() else math.nan
     if values.isna().any():
         return math.nan
     return float(values.max() if how == "max" else values.min())
