@@ -24,12 +24,21 @@ import numpy as np
 import pandas as pd
 
 from uavform.controller.closed_loop import closed_loop, steady_error
+from uavform.controller.model import error_model
 from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
 
 FIGURE = Path(__file__).resolve().parents[1] / "figures" / "robustness_monte_carlo.png"
 CALM_STEADY = {"run.duration": "90"}
+#: The true airframe against the inner loops' model (all UAVs, or UAV 3 alone).
+MISMATCH = {
+    "exact model": {},
+    "mass +20 %": {"plant.mass": "3.0", "plant.assumed.mass": "2.5"},
+    "drag +20 %": {"plant.drag": "0.3", "plant.assumed.drag": "0.25"},
+    "UAV 3 mass +20 %": {"plant.uav.3.mass": "3.0", "plant.uav.3.assumed.mass": "2.5"},
+    "UAV 3 drag x2": {"plant.uav.3.drag": "0.5", "plant.uav.3.assumed.drag": "0.25"},
+}
 
 
 def fly(args: tuple[str, dict[str, str], str]) -> dict:
@@ -47,13 +56,28 @@ def fly(args: tuple[str, dict[str, str], str]) -> dict:
 
 
 def predicted_offsets(overrides: dict[str, str], omega_of) -> np.ndarray:
-    """-A^-1 B Omega (Eq. 6) per UAV, (N, 2) m, for the scenario's flight gains; ``omega_of(i,
-    parameters)`` the constant Omega (2,) of UAV i."""
+    """The steady error of Eq. 6 per UAV, (N, 2) m, for the scenario's flight gains:
+    ``0 = A_g xi~ + B Omega`` with ``omega_of(i, parameters)`` UAV i's constant Omega (2,) and
+    A_g the closed loop whose UAV i realises ``g_i = m_assumed / m`` of its command (a heavier
+    airframe than its inner loops believe scales the law's gain): ``u_i`` -> ``g_i u_i``."""
     scenario = load_scenario(None, overrides)
     Kr, Kc, _ = flight_gains(scenario)
+    uavs = range(1, scenario.graph.N + 1)
+    g = np.array([scenario.plant_parameters(i)["assumed_mass"] / scenario.plant_parameters(i)["mass"] for i in uavs])
     loop = closed_loop(scenario.graph, scenario.design_weights(), Kr, Kc)
-    omega = np.concatenate([omega_of(i, scenario.plant_parameters(i)) for i in range(1, scenario.graph.N + 1)])
-    return steady_error(loop, omega).reshape(scenario.graph.N, 4)[:, :2]
+    A, B, _ = error_model(2)
+    G = np.diag(g)
+    scaled = np.kron(np.eye(len(g)), A) + np.kron(G @ scenario.graph.Theta, B @ Kr) + np.kron(G @ scenario.graph.L, B @ Kc)
+    omega = np.concatenate([omega_of(i, scenario.plant_parameters(i)) for i in uavs])
+    shifted = type(loop)(A=scaled, B=loop.B, C=loop.C, D=loop.D)
+    return steady_error(shifted, omega).reshape(scenario.graph.N, 4)[:, :2]
+
+
+def airframe_omega(wind: np.ndarray, velocity: np.ndarray):
+    """UAV i's unmodelled acceleration at the steady state (m/s^2, ENU x, y): the drag on the
+    air-relative velocity against the inner loops' compensation of the ground velocity v,
+    ``(c_d w - (c_d - c_d,assumed) v) / m``."""
+    return lambda i, p: (p["drag"] * wind - (p["drag"] - p["assumed_drag"]) * velocity) / p["mass"]
 
 
 def jobs(out: str) -> list[tuple[str, dict[str, str], str]]:
@@ -62,11 +86,7 @@ def jobs(out: str) -> list[tuple[str, dict[str, str], str]]:
         ("wind 5 m/s east", {**CALM_STEADY, "wind.steady": "[5, 0, 0]"}, out),
         ("command 1 m/s^2 east", {**CALM_STEADY, "disturbances": '[{kind = "command", amplitude = [1, 0, 0]}]'}, out),
         ("force 1 m/s^2 east", {**CALM_STEADY, "disturbances": '[{kind = "force", amplitude = [1, 0, 0]}]'}, out),
-        ("exact model", {}, out),
-        ("mass +20 %", {"plant.mass": "3.0", "plant.assumed.mass": "2.5"}, out),
-        ("drag +20 %", {"plant.drag": "0.3", "plant.assumed.drag": "0.25"}, out),
-        ("UAV 3 mass +20 %", {"plant.uav.3.mass": "3.0", "plant.uav.3.assumed.mass": "2.5"}, out),
-        ("UAV 3 drag x2", {"plant.uav.3.drag": "0.5", "plant.uav.3.assumed.drag": "0.25"}, out),
+        *((label, {**CALM_STEADY, **overrides}, out) for label, overrides in MISMATCH.items()),
         ("gust 4 m/s north on group 2", {"run.duration": "80", "wind.gusts":
                                          '[{start = 40, duration = 4, amplitude = [0, 4, 0], uavs = [2, 5, 6]}]'}, out),
         *((f"turbulence moderate seed {seed}", {"run.duration": "140", "seed": str(seed),
@@ -77,7 +97,7 @@ def jobs(out: str) -> list[tuple[str, dict[str, str], str]]:
 def steady_table(rows: dict[str, dict]) -> None:
     print("| case | UAV | offset east, measured (m) | predicted (m) | error | north, measured (m) |")
     print("|---|---|---|---|---|---|")
-    cases = {"wind 5 m/s east": lambda i, p: np.array([p["drag"] / p["mass"] * 5.0, 0.0]),
+    cases = {"wind 5 m/s east": airframe_omega(np.array([5.0, 0.0]), np.array([1.0, 0.2])),
              "command 1 m/s^2 east": lambda i, p: np.array([1.0, 0.0]),
              "force 1 m/s^2 east": lambda i, p: np.array([1.0, 0.0])}
     for label, omega_of in cases.items():
@@ -90,16 +110,24 @@ def steady_table(rows: dict[str, dict]) -> None:
 
 
 def mismatch_table(rows: dict[str, dict]) -> None:
-    print("| case | verdict | steady offset, UAVs 1-2 (cm) | UAVs 3-6 (cm) | settling time (s) |")
-    print("|---|---|---|---|---|")
-    for label in ("exact model", "mass +20 %", "drag +20 %", "UAV 3 mass +20 %", "UAV 3 drag x2"):
+    """Offsets against -A^-1 B Omega with the unmodelled acceleration Omega_i = -((c_d,i -
+    c_d,i assumed) / m_i) v at the leaders' velocity v (a mass error is a gain: no offset)."""
+    print("| case | verdict | steady offset, UAVs 1-2 (cm) | UAVs 3-6 (cm) | predicted 1-2 / 3-6 (cm) "
+          "| settling time (s) | UAV 3: offset (cm), settling (s) |")
+    print("|---|---|---|---|---|---|---|")
+    velocity = np.array([1.0, 0.2])
+    for label, overrides in MISMATCH.items():
         row = rows[label]
         s = pd.DataFrame(row["summary"])
         offset = 100 * s["steady_offset_window"].to_numpy()
         settle = s["settling_time"].to_numpy()
-        verdict = "converged" if row["converged"] else f"not converged ({row['reason'][:60]})"
+        predicted = 100 * np.linalg.norm(predicted_offsets(
+            {**CALM_STEADY, **overrides}, airframe_omega(np.zeros(2), velocity)), axis=1)
+        verdict = "converged" if row["converged"] else f"not converged ({row['reason'][:70]})"
         print(f"| {label} | {verdict} | {offset[:2].min():.2f}-{offset[:2].max():.2f} | "
-              f"{offset[2:].min():.2f}-{offset[2:].max():.2f} | {np.nanmin(settle):.1f}-{np.nanmax(settle):.1f} |")
+              f"{offset[2:].min():.2f}-{offset[2:].max():.2f} | {predicted[:2].max():.2f} / "
+              f"{predicted[2:].min():.2f}-{predicted[2:].max():.2f} | {np.nanmin(settle):.1f}-{np.nanmax(settle):.1f} "
+              f"| {offset[2]:.2f}, {settle[2]:.1f} |")
 
 
 def disturbed_table(rows: dict[str, dict]) -> None:
@@ -115,33 +143,39 @@ def disturbed_table(rows: dict[str, dict]) -> None:
 
 def monte_carlo(out: Path, samples: int, workers: int) -> None:
     """A sweep over the true mass, drag and tilt-reference bandwidth (the inner loops assume the
-    nominal airframe) in a 3 m/s east wind; its offsets and verdicts, and the figure."""
+    nominal airframe) in a 3 m/s east wind, 90 s; its offsets against the prediction, what each
+    run ended as, and the figure."""
     sweep = out / "monte-carlo"
+    fixed = {"wind.steady": "[3, 0, 0]", "plant.assumed.mass": "2.5", "plant.assumed.drag": "0.25",
+             "run.duration": "90"}
     command = [sys.executable, "-c", "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))",
-               "sweep", "--quiet", "--workers", str(workers),
-               "--out", str(sweep), "--name", "mc",
+               "sweep", "--quiet", "--workers", str(workers), "--out", str(sweep), "--name", "mc",
                "--sample", "plant.mass=uniform(2.0, 3.0)", "--sample", "plant.drag=uniform(0.15, 0.35)",
                "--sample", "plant.tilt_ref_bandwidth=uniform(15, 100)", "--samples", str(samples),
-               "--set", "wind.steady=[3, 0, 0]", "--set", "plant.assumed.mass=2.5",
-               "--set", "plant.assumed.drag=0.25"]
+               *(x for k, v in fixed.items() for x in ("--set", f"{k}={v}"))]
     done = subprocess.run(command, capture_output=True, text=True, check=False)
-    print(f"\n`uavform sweep` ... exit {done.returncode}: {done.stdout.strip()}")
-    summary = pd.read_csv(next(sweep.glob("*/summary.csv")) if not (sweep / "summary.csv").exists()
-                          else sweep / "summary.csv")
-    offsets = summary["max_steady_offset_window"]
-    print(f"\n{len(summary)} samples: {int(summary['converged'].sum())} converged; statuses "
-          f"{summary['status'].value_counts().to_dict()}; largest steady offset over the UAVs: median "
-          f"{offsets.median():.3f} m, 5-95 % [{offsets.quantile(0.05):.3f}, {offsets.quantile(0.95):.3f}] m, "
-          f"range [{offsets.min():.3f}, {offsets.max():.3f}] m")
-    reasons = summary.loc[~summary["converged"], "reason"].str.split(":").str[0].value_counts()
-    print(f"not converged, by reason: {reasons.to_dict()}")
-    predicted = [float(np.abs(predicted_offsets({"plant.mass": str(m), "plant.drag": str(d)},
-                                                lambda i, p: np.array([p["drag"] / p["mass"] * 3.0, 0.0]))).max())
-                 for m, d in zip(summary["plant.mass"], summary["plant.drag"])]
-    summary["predicted"] = predicted
-    ok = summary["status"] == "completed"
-    ratio = (summary.loc[ok, "max_steady_offset_window"] / summary.loc[ok, "predicted"])
-    print(f"measured / predicted largest offset (completed runs): median {ratio.median():.4f}, "
+    print(f"\n`uavform sweep` (--samples {samples}, Latin hypercube, sample seed 0): exit {done.returncode}: "
+          f"{done.stdout.strip()}")
+    summary = pd.read_csv(sweep / "mc" / "summary.csv")
+    cycling = summary["limit_cycle_hz"].notna()
+    diverged = summary["status"] != "completed"
+    summary["ended"] = np.where(diverged, "diverged", np.where(cycling, "limit cycle",
+                                np.where(summary["converged"], "converged", "steady offset")))
+    print(f"\n{len(summary)} samples, ended as: {summary['ended'].value_counts().to_dict()}")
+    for _, row in summary[cycling].iterrows():
+        print(f"  limit cycle at {row['limit_cycle_hz']:.2f} Hz: tilt_ref_bandwidth {row['plant.tilt_ref_bandwidth']:.1f} "
+              f"rad/s, command std {row['max_command_std_window']:.2f} m/s^2")
+    offsets = summary.loc[~cycling & ~diverged, "max_steady_offset_window"]
+    print(f"largest steady offset over the UAVs (steady runs): median {offsets.median():.3f} m, 5-95 % "
+          f"[{offsets.quantile(0.05):.3f}, {offsets.quantile(0.95):.3f}] m, range [{offsets.min():.3f}, {offsets.max():.3f}] m")
+    summary["predicted"] = [
+        float(np.linalg.norm(predicted_offsets({**fixed, "plant.mass": str(m), "plant.drag": str(d)},
+                                               airframe_omega(np.array([3.0, 0.0]), np.array([1.0, 0.2]))),
+                             axis=1).max())
+        for m, d in zip(summary["plant.mass"], summary["plant.drag"])]
+    steady = ~cycling & ~diverged
+    ratio = summary.loc[steady, "max_steady_offset_window"] / summary.loc[steady, "predicted"]
+    print(f"measured / predicted largest offset (steady runs): median {ratio.median():.4f}, "
           f"range [{ratio.min():.4f}, {ratio.max():.4f}]")
     figure(summary)
 
@@ -152,27 +186,30 @@ def figure(summary: pd.DataFrame) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    colours = {"converged": "tab:green", "steady offset": "tab:blue", "limit cycle": "tab:orange",
+               "diverged": "tab:red"}
     fig, (left, right) = plt.subplots(1, 2, figsize=(11, 4.2))
-    colors = np.where(summary["converged"], "tab:green", np.where(summary["status"] == "completed",
-                                                                   "tab:orange", "tab:red"))
-    ratio = summary["plant.drag"] / summary["plant.mass"]
-    left.scatter(ratio, summary["max_steady_offset_window"], c=colors, s=22)
-    line = np.linspace(ratio.min(), ratio.max(), 50)
-    slope = (summary["predicted"] / ratio).median()
-    left.plot(line, slope * line, "k--", lw=1, label="linear prediction -A^-1 B (c_d/m) w")
-    left.set_xlabel("true drag / true mass, c_d / m (1/s)")
-    left.set_ylabel("largest steady offset over the UAVs (m)")
+    for ended, part in summary.groupby("ended"):
+        left.scatter(part["predicted"], part["max_steady_offset_window"], s=22, c=colours[ended], label=ended)
+        right.scatter(part["plant.tilt_ref_bandwidth"], part["max_command_std_window"], s=22, c=colours[ended],
+                      label=ended)
+    line = np.linspace(summary["predicted"].min(), summary["predicted"].max(), 2)
+    left.plot(line, line, "k--", lw=1, label="measured = predicted")
+    left.set_xlabel("predicted largest steady offset, -A_g^-1 B Omega (m)")
+    left.set_ylabel("measured largest steady offset over the UAVs (m)")
     left.legend(fontsize=8)
     left.grid(alpha=0.3)
-    right.scatter(summary["plant.tilt_ref_bandwidth"], summary["max_command_std_window"], c=colors, s=22)
     right.set_xlabel("tilt-reference bandwidth (rad/s)")
-    right.set_ylabel("largest command std over the verdict window (m/s^2)")
+    right.set_ylabel("largest command std, verdict window (m/s^2)")
     right.set_yscale("log")
+    right.legend(fontsize=8)
     right.grid(alpha=0.3)
-    fig.suptitle(f"Monte Carlo, {len(summary)} Latin-hypercube samples of the true airframe in a 3 m/s east wind "
-                 "(green: converged, orange: completed not converged, red: diverged)", fontsize=9)
+    fig.suptitle(f"Monte Carlo: {len(summary)} Latin-hypercube samples of the true mass (2-3 kg), drag (0.15-0.35 "
+                 "N.s/m) and tilt-reference bandwidth (15-100 rad/s); inner loops assume 2.5 kg, 0.25 N.s/m; "
+                 "3 m/s east wind", fontsize=8)
     fig.tight_layout()
     fig.savefig(FIGURE, dpi=110)
+    plt.close(fig)
     print(f"figure: {FIGURE}")
 
 
