@@ -9,7 +9,8 @@ from collections.abc import Callable
 
 from uavform.orchestrator.cli.exit_codes import EXIT_USAGE
 
-__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "verbose_parent"]
+__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "verbose_parent",
+           "workers_arguments"]
 
 #: ``add(name, handler, help=..., description=...)``: a new subcommand whose ``args.handler`` is ``handler``.
 AddCommand = Callable[..., argparse.ArgumentParser]
@@ -45,3 +46,12 @@ def set_argument(command: argparse.ArgumentParser, help: str) -> None:  # noqa: 
 def json_argument(command: argparse.ArgumentParser) -> None:
     """``--json``: print exactly one JSON object."""
     command.add_argument("--json", action="store_true", help="print exactly one JSON object")
+
+
+def workers_arguments(command: argparse.ArgumentParser) -> None:
+    """``--workers W`` and ``--dask ADDRESS|local``: where a sweep's runs execute."""
+    command.add_argument("--workers", type=int, default=None, metavar="W",
+                         help="local worker processes, or the workers of --dask local (default: the number of cores)")
+    command.add_argument("--dask", default=None, metavar="ADDRESS|local",
+                         help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
+                         "LocalCluster of W workers (needs uavform[cluster])")

@@ -8,9 +8,15 @@ import json
 import logging
 import sys
 
-from uavform.orchestrator.cli.arguments import AddCommand, json_argument, scenario_argument, set_argument
+from uavform.orchestrator.cli.arguments import (
+    AddCommand,
+    json_argument,
+    scenario_argument,
+    set_argument,
+    workers_arguments,
+)
 from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, InputError, interrupted
-from uavform.orchestrator.cli.inputs import overrides_of
+from uavform.orchestrator.cli.inputs import check_backend, overrides_of
 
 __all__ = ["attenuation_command", "register"]
 
@@ -35,9 +41,7 @@ def attenuation_command(args: argparse.Namespace) -> int:
     from uavform.orchestrator.sweeps.engine import run_sweep
     from uavform.orchestrator.sweeps.plan import plan_sweep
 
-    if args.dask not in (None, "local") and args.workers is not None:
-        raise InputError(f"--workers is for local workers or --dask local; the cluster at --dask {args.dask} "
-                         f"has its own workers")
+    check_backend(args)
     fixed = overrides_of(args.overrides)
     if args.gains is not None:
         fixed["synthesis.gains"] = json.dumps(args.gains)
@@ -86,10 +90,7 @@ def register(add: AddCommand) -> None:
                          help="angular frequencies, rad/s, 0 for DC (default: DC and 12 log-spaced from 0.05 to 20)")
     command.add_argument("--amplitude", default=DEFAULT_AMPLITUDE_TEXT, metavar="A",
                          help=f"the norm of the stacked disturbance amplitudes, m/s^2 (default {DEFAULT_AMPLITUDE_TEXT})")
-    command.add_argument("--workers", type=int, default=None, metavar="W",
-                         help="local worker processes, or the workers of --dask local (default: the number of cores)")
-    command.add_argument("--dask", default=None, metavar="ADDRESS|local",
-                         help="run on the Dask cluster at ADDRESS, or 'local' (as for sweep)")
+    workers_arguments(command)
     command.add_argument("--out", default=None, metavar="DIR",
                          help="the sweep directory, or its parent (default: a new results/<scenario>-attenuation)")
     command.add_argument("--name", default=None, metavar="LABEL", help="the sweep's label")

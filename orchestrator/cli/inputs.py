@@ -11,7 +11,7 @@ from uavform.orchestrator.cli.exit_codes import InputError
 if TYPE_CHECKING:
     from uavform.orchestrator.scenario import Scenario
 
-__all__ = ["overrides_of", "scenario_of"]
+__all__ = ["check_backend", "overrides_of", "scenario_of"]
 
 
 def overrides_of(items: Sequence[str]) -> dict[str, str]:
@@ -33,3 +33,10 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
 
     overrides = overrides_of(getattr(args, "overrides", None) or ())
     return load_scenario(resolve_scenario(args.scenario), overrides)
+
+
+def check_backend(args: argparse.Namespace) -> None:
+    """``--workers`` only with local workers or ``--dask local``: a cluster has its own."""
+    if args.dask not in (None, "local") and args.workers is not None:
+        raise InputError(f"--workers is for local workers or --dask local; the cluster at --dask {args.dask} "
+                         f"has its own workers")

@@ -6,9 +6,9 @@ import argparse
 import logging
 import sys
 
-from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
-from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, InputError, interrupted
-from uavform.orchestrator.cli.inputs import overrides_of
+from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument, workers_arguments
+from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, interrupted
+from uavform.orchestrator.cli.inputs import check_backend, overrides_of
 from uavform.orchestrator.sweeps.sampling import MAX_SAMPLES, SAMPLERS
 
 __all__ = ["register", "sweep_command"]
@@ -24,9 +24,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     from uavform.orchestrator.sweeps.plan import plan_sweep
     from uavform.orchestrator.sweeps.spec import sweep_spec
 
-    if args.dask not in (None, "local") and args.workers is not None:
-        raise InputError(f"--workers is for local workers or --dask local; the cluster at --dask {args.dask} "
-                         f"has its own workers")
+    check_backend(args)
     fixed = overrides_of(args.overrides)
     source = resolve_scenario(args.scenario)
     spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,
@@ -79,11 +77,7 @@ def register(add: AddCommand) -> None:
     seeds = sweep.add_mutually_exclusive_group()
     seeds.add_argument("--seeds", type=int, default=None, metavar="K", help="seeds 0..K-1 for every point")
     seeds.add_argument("--seed-list", default=None, metavar="S1,S2,...", help="these seeds for every point")
-    sweep.add_argument("--workers", type=int, default=None, metavar="W",
-                       help="local worker processes, or the workers of --dask local (default: the number of cores)")
-    sweep.add_argument("--dask", default=None, metavar="ADDRESS|local",
-                       help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
-                       "LocalCluster of W workers (needs uavform[cluster])")
+    workers_arguments(sweep)
     sweep.add_argument("--out", default=None, metavar="DIR",
                        help="the sweep directory, or its parent (default: a new results/<label>); "
                        "an existing sweep there is resumed")

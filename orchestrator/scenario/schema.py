@@ -203,43 +203,42 @@ PLANT_KEYS: Mapping[str, Parameter] = {p.name: p for p in PARAMETERS
                                        if p.name not in PLANT_SET_ELSEWHERE}
 
 
+def _plant_number(path: str, name: str, default: Any, default_text: str, doc: str) -> KeySpec:
+    """The key ``path`` of the plant parameter ``name``: its unit and range are the model's."""
+    parameter = PLANT_KEYS[name]
+    return KeySpec(path, Kind.NUMBER, default, unit=parameter.unit, default_text=default_text,
+                   allowed=", ".join(filter(None, (parameter.range_text(), "finite"))), doc=doc)
+
+
 def _plant_keys() -> tuple[KeySpec, ...]:
-    """``[plant]``: one number key per entry of ``uavform.plant.tiltrotor.PARAMETERS`` not set elsewhere."""
+    """``[plant]``: one number key per entry of ``uavform.plant.tiltrotor.PARAMETERS`` not set
+    elsewhere; ``[plant.assumed]``: one per parameter the inner loops model; ``[plant.uav.N]``
+    and ``[plant.uav.N.assumed]``: both again, for UAV N."""
+    uav = f"plant.uav.{UAV_ID}"
     return (
         KeySpec("plant", Kind.TABLE, {}, default_text="all defaults (the model's)",
                 doc="Parameters of every UAV's plant FMU (uavform.plant.tiltrotor.PARAMETERS, docs/plant.md)."),
-        *(KeySpec(f"plant.{p.name}", Kind.NUMBER, float(p.default), unit=p.unit,
-                  allowed=", ".join(filter(None, (p.range_text(), "finite"))),
-                  doc=p.description[:1].upper() + p.description[1:]
-                  + ("; assumed value." if p.assumed else "."))
+        *(_plant_number(f"plant.{p.name}", p.name, float(p.default), "",
+                        p.description[:1].upper() + p.description[1:] + ("; assumed value." if p.assumed else "."))
           for p in PLANT_KEYS.values()),
         KeySpec("plant.assumed", Kind.TABLE, {}, default_text="the true values ([plant])",
                 doc="The inner loops' model of the airframe (their drag compensation, allocation and "
                     "feed-forwards): absent keys are the [plant] values, a model that is exact."),
-        *(KeySpec(f"plant.assumed.{name}", Kind.NUMBER, DERIVED, unit=PLANT_KEYS[name].unit,
-                  default_text=f"plant.{name}",
-                  allowed=", ".join(filter(None, (PLANT_KEYS[name].range_text(), "finite"))),
-                  doc=f"The {name} the inner loops assume; the airframe has plant.{name}.")
+        *(_plant_number(f"plant.assumed.{name}", name, DERIVED, f"plant.{name}",
+                        f"The {name} the inner loops assume; the airframe has plant.{name}.")
           for name in MODELLED),
         KeySpec("plant.uav", Kind.TABLE, {}, default_text="none (every UAV has [plant])",
                 allowed="tables named by UAV id, 1..N",
                 doc="Per-UAV plants: [plant.uav.N] and [plant.uav.N.assumed] override [plant] and "
                     "[plant.assumed] for UAV N alone."),
-        KeySpec(f"plant.uav.{UAV_ID}", Kind.TABLE, DERIVED, default_text="absent: UAV N has [plant]",
-                allowed="N a UAV id in 1..N",
+        KeySpec(uav, Kind.TABLE, DERIVED, default_text="absent: UAV N has [plant]", allowed="N a UAV id in 1..N",
                 doc="UAV N's airframe: absent keys are [plant]'s."),
-        *(KeySpec(f"plant.uav.{UAV_ID}.{p.name}", Kind.NUMBER, DERIVED, unit=p.unit,
-                  default_text=f"plant.{p.name}",
-                  allowed=", ".join(filter(None, (p.range_text(), "finite"))),
-                  doc=f"UAV N's {p.name}.")
-          for p in PLANT_KEYS.values()),
-        KeySpec(f"plant.uav.{UAV_ID}.assumed", Kind.TABLE, DERIVED, default_text="absent: [plant.assumed]",
+        *(_plant_number(f"{uav}.{name}", name, DERIVED, f"plant.{name}", f"UAV N's {name}.") for name in PLANT_KEYS),
+        KeySpec(f"{uav}.assumed", Kind.TABLE, DERIVED, default_text="absent: [plant.assumed]",
                 doc="What UAV N's inner loops assume: absent keys are [plant.assumed]'s, else UAV N's "
                     "true values."),
-        *(KeySpec(f"plant.uav.{UAV_ID}.assumed.{name}", Kind.NUMBER, DERIVED, unit=PLANT_KEYS[name].unit,
-                  default_text=f"plant.assumed.{name}, else plant.uav.N.{name}",
-                  allowed=", ".join(filter(None, (PLANT_KEYS[name].range_text(), "finite"))),
-                  doc=f"The {name} UAV N's inner loops assume.")
+        *(_plant_number(f"{uav}.assumed.{name}", name, DERIVED, f"plant.assumed.{name}, else plant.uav.N.{name}",
+                        f"The {name} UAV N's inner loops assume.")
           for name in MODELLED),
     )
 
