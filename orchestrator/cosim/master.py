@@ -366,9 +366,11 @@ class _LogBlock:
         self.e = LOG_COLUMNS.index("ex")
         self.w = LOG_COLUMNS.index(DISTURBANCE_COLUMNS[0])
         self.z = LOG_COLUMNS.index(PERFORMANCE_COLUMNS[0])
-        # z_i = C xi~_i + D u_i + Dd Omega_i (Eq. 2), for all UAVs at once on rows: xi~ = [p~; v~]
+        # z_i = C xi~_i + D u_i + Dd Omega_i (Eq. 2) on rows, filled per block (:meth:`_performance`)
         self.Ct, self.Dt, self.Ddt = (np.array(m, dtype=float).T for m in (weights.C, weights.D, weights.Dd))
-        self.xi = np.zeros((len(uav_ids), 2 * n))
+        e, u, w = self.e, self.u, self.w
+        self.xi_columns = [*range(e, e + n), *range(e + 3, e + 3 + n)]  # xi~ = [p~; v~] on the n axes
+        self.u_columns, self.omega_columns = slice(u, u + n), slice(w + 3, w + 3 + n)
         self.rows = self._new()
         self.used = 0
 
@@ -394,18 +396,21 @@ class _LogBlock:
         block[:, w:w + 3] = field.wind
         block[:, w + 3:w + 6] = field.omega
         block[:, w + 6] = field.acting
-        xi = self.xi
-        xi[:, :n], xi[:, n:] = error_p[:, :n], error_v[:, :n]
-        block[:, self.z:self.z + 2 * n] = xi @ self.Ct + commands @ self.Dt + field.omega[:, :n] @ self.Ddt
         self.used += 1
         if self.used == LOG_BLOCK_STEPS:
             self.flush()
+
+    def _performance(self, rows: np.ndarray) -> None:
+        """Fill z (Eq. 2) of ``rows`` from their errors, commands and Omega, all rows at once."""
+        rows[:, self.z:self.z + 2 * self.n] = (rows[:, self.xi_columns] @ self.Ct + rows[:, self.u_columns] @ self.Dt
+                                               + rows[:, self.omega_columns] @ self.Ddt)
 
     def flush(self) -> None:
         """Hand the buffered steps to the flight's sink (or keep them in its blocks)."""
         if not self.used:
             return
         rows = self.rows[:self.used].reshape(-1, len(LOG_COLUMNS))
+        self._performance(rows)
         flight = self.flight
         with deferred():  # an interrupt waits for the block to be handed over whole
             if flight.sink is not None:
