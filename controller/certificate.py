@@ -18,6 +18,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from uavform.controller.closed_loop import closed_loop
+from uavform.controller.constraints import DesignConstraints, pole_figures
 from uavform.controller.graph import CommGraph
 from uavform.controller.hinf import hinf_norm, spectral_abscissa
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
@@ -61,18 +62,28 @@ def analyse_gains(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: 
 
 @dataclass(frozen=True)
 class Certificate:
-    """Independent checks of a Theorem 1 point (see the module docstring)."""
+    """Independent checks of a Theorem 1 point (see the module docstring); with design
+    constraints, the closed loop's pole figures (:func:`uavform.controller.constraints.pole_figures`:
+    spectral abscissa, largest |lambda|, smallest damping ratio, gain norm) checked against them."""
 
     lmi_max_eig: float
     J_min_eig: float
     spectral_abscissa: float
     hinf_norm: float | None
     gamma: float
+    max_frequency: float = float("nan")
+    min_damping: float = float("nan")
+    gain_norm: float = float("nan")
+    constraints: DesignConstraints | None = None
 
     @property
     def failures(self) -> list[str]:
         """The checks that fail, in words (empty when the certificate passes)."""
         out = []
+        if self.constraints is not None:
+            out += self.constraints.failures({"spectral_abscissa": self.spectral_abscissa,
+                                              "max_frequency": self.max_frequency,
+                                              "min_damping": self.min_damping, "gain_norm": self.gain_norm})
         if not self.J_min_eig > 0:
             out.append(f"J is not positive definite (smallest eigenvalue {self.J_min_eig:.3g})")
         if not self.lmi_max_eig < 0:
@@ -90,18 +101,28 @@ class Certificate:
 
     def as_dict(self) -> dict:
         """The four figures of the certificate, plain JSON."""
-        return {
+        out = {
             "lmi_max_eig": self.lmi_max_eig,
             "J_min_eig": self.J_min_eig,
             "spectral_abscissa": self.spectral_abscissa,
             "hinf_norm": self.hinf_norm,
         }
+        if self.constraints is not None:
+            out.update(max_frequency=self.max_frequency, min_damping=self.min_damping, gain_norm=self.gain_norm,
+                       constraints=self.constraints.as_dict())
+        return out
 
 
 def certify(lmi: Theorem1LMI, point: Theorem1Point) -> Certificate:
-    """Check ``point`` against Theorem 1 on ``lmi``'s graph and weights, independently of any solver."""
-    M = lmi.evaluate(lmi.join(point.mu, point.J, point.Yr, point.Yc))
+    """Check ``point`` against Theorem 1 on ``lmi``'s graph and weights, and against its design
+    constraints if it has any, independently of any solver: the constraints are checked on the
+    closed loop's eigenvalues and the gains themselves, not on the constraint LMIs."""
+    M = lmi.evaluate(lmi.join(point.mu, point.J, point.Yr, point.Yc))  # the bounded-real LMI (no j in it)
     lmi_max = float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1])
     J_min = float(np.linalg.eigvalsh(0.5 * (point.J + point.J.T))[0])
     gains = analyse_gains(lmi.graph, lmi.weights, point.Kr, point.Kc)
-    return Certificate(lmi_max, J_min, gains.spectral_abscissa, gains.hinf_norm, point.gamma)
+    if lmi.constraints is None:
+        return Certificate(lmi_max, J_min, gains.spectral_abscissa, gains.hinf_norm, point.gamma)
+    figures = pole_figures(closed_loop(lmi.graph, lmi.weights, point.Kr, point.Kc).A, point.Kr, point.Kc)
+    return Certificate(lmi_max, J_min, gains.spectral_abscissa, gains.hinf_norm, point.gamma,
+                       figures["max_frequency"], figures["min_damping"], figures["gain_norm"], lmi.constraints)

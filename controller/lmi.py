@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from uavform.controller.constraints import DesignConstraints, constraint_blocks
 from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights, error_model
 
@@ -75,32 +76,38 @@ def _sparse(M: np.ndarray) -> ca.DM:
 
 
 class Theorem1LMI:
-    """Theorem 1's LMI for a communication graph and design weights.
+    """Theorem 1's LMI for a communication graph and design weights, and the ``constraints``
+    on the design (:mod:`uavform.controller.constraints`; None: the paper's problem).
 
-    ``size`` = 5nN rows; ``n_vars`` = 1 + n(2n+1) + 4n^2 unknowns (27 for n = 2).
+    ``size`` = 5nN rows; ``n_vars`` = 1 + n(2n+1) + 4n^2 unknowns (27 for n = 2), one more (the
+    gain bound's ``j``, last) with ``constraints.max_gain``. :attr:`blocks` are every matrix
+    that must be ``<= -eps I``: the bounded-real LMI first, then the constraints'.
     """
 
-    def __init__(self, graph: CommGraph, weights: DesignWeights) -> None:
+    def __init__(self, graph: CommGraph, weights: DesignWeights, constraints: DesignConstraints | None = None) -> None:
         self.graph = graph
         self.weights = weights
+        self.constraints = constraints if constraints is not None and constraints.active else None
         self.n = n = weights.n
         self.N = N = graph.N
         self.A, self.B, self.Bd = error_model(n)
         self.size = 5 * n * N
         self.n_J = n * (2 * n + 1)
         self.n_Y = 2 * n * n
-        self.n_vars = 1 + self.n_J + 2 * self.n_Y
+        self.has_j = self.constraints is not None and self.constraints.max_gain is not None
+        self.n_vars = 1 + self.n_J + 2 * self.n_Y + int(self.has_j)
         self.x = ca.SX.sym("x", self.n_vars)
 
     # -- decision vector <-> matrices ------------------------------------------------------
     def split(self, x: ca.SX | np.ndarray) -> tuple:
         """``(mu, J, Yr, Yc)`` from the decision vector (symbolic or numeric)."""
         n, nJ, nY = self.n, self.n_J, self.n_Y
+        end = 1 + nJ + 2 * nY  # the gain bound's j, if any, follows
         if isinstance(x, (ca.SX, ca.MX)):
             mu = x[0]
             J = _sym_from_vech(x[1 : 1 + nJ], 2 * n)
             Yr = ca.reshape(x[1 + nJ : 1 + nJ + nY], n, 2 * n)
-            Yc = ca.reshape(x[1 + nJ + nY :], n, 2 * n)
+            Yc = ca.reshape(x[1 + nJ + nY : end], n, 2 * n)
             return mu, J, Yr, Yc
         x = np.asarray(x, dtype=float).ravel()
         J = np.zeros((2 * n, 2 * n))
@@ -108,21 +115,34 @@ class Theorem1LMI:
         J[cols, rows] = x[1 : 1 + nJ]
         J[rows, cols] = x[1 : 1 + nJ]
         Yr = x[1 + nJ : 1 + nJ + nY].reshape(2 * n, n).T
-        Yc = x[1 + nJ + nY :].reshape(2 * n, n).T
+        Yc = x[1 + nJ + nY : end].reshape(2 * n, n).T
         return float(x[0]), J, Yr, Yc
 
-    def join(self, mu: float, J: np.ndarray, Yr: np.ndarray, Yc: np.ndarray) -> np.ndarray:
-        """The decision vector of ``(mu, J, Yr, Yc)``; inverse of :meth:`split`."""
+    def join(self, mu: float, J: np.ndarray, Yr: np.ndarray, Yc: np.ndarray, j: float | None = None) -> np.ndarray:
+        """The decision vector of ``(mu, J, Yr, Yc)``; inverse of :meth:`split`. With a gain
+        bound, ``j`` is appended (default: :meth:`gain_scalar` of J and Y)."""
         n = self.n
         rows, cols = np.triu_indices(2 * n)
-        return np.concatenate([[mu], np.asarray(J)[cols, rows], np.asarray(Yr).T.ravel(),
-                               np.asarray(Yc).T.ravel()])
+        x = np.concatenate([[mu], np.asarray(J)[cols, rows], np.asarray(Yr).T.ravel(), np.asarray(Yc).T.ravel()])
+        if not self.has_j:
+            return x
+        return np.append(x, self.gain_scalar(J, Yr, Yc) if j is None else j)
+
+    def gain_scalar(self, J: np.ndarray, Yr: np.ndarray, Yc: np.ndarray) -> float:
+        """The gain bound's ``j`` that best satisfies ``J >= j I`` and ``||[Yr; Yc]|| <= k j``:
+        midway between ``||Y|| / k`` and the smallest eigenvalue of J (a point of the bound when
+        the first is below the second)."""
+        low = float(np.linalg.norm(np.vstack([Yr, Yc]), 2)) / self.constraints.max_gain
+        high = float(np.linalg.eigvalsh(0.5 * (np.asarray(J) + np.asarray(J).T))[0])
+        return 0.5 * (low + high)
 
     def fixed_gains_map(self, Kr: np.ndarray, Kc: np.ndarray) -> sp.csc_matrix:
         """``T`` with ``x = T z`` for the gains held at ``Kr``, ``Kc`` (n x 2n): ``z = [mu;
         vech(J)]`` and ``Yr = Kr J``, ``Yc = Kc J`` (Eqs. 12-13 read backwards). Over ``z`` the
         LMI is the bounded-real lemma of the closed loop with these gains and the Lyapunov
         matrix ``I_N (x) J^-1``; its smallest ``mu`` is the bound it certifies for them."""
+        if self.constraints is not None:
+            raise ValueError("fixed gains take the bounded-real LMI alone (no design constraints)")
         Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
         n_z = 1 + self.n_J
         columns = []
@@ -178,6 +198,49 @@ class Theorem1LMI:
     def function(self) -> ca.Function:
         """CasADi function ``x -> M(x)``."""
         return ca.Function("theorem1_lmi", [self.x], [self.symbolic], ["x"], ["M"])
+
+    @cached_property
+    def blocks(self) -> list[tuple[str, ca.SX]]:
+        """Every matrix that must be ``<= -eps I``, by name: ``"theorem1"`` (:attr:`symbolic`),
+        then the constraints' (:func:`uavform.controller.constraints.constraint_blocks`)."""
+        out = [("theorem1", self.symbolic)]
+        if self.constraints is None:
+            return out
+        mu, J, Yr, Yc = self.split(self.x)
+        A, B, N = self.A, self.B, self.N
+        W = (ca.kron(_sparse(np.eye(N)), A @ J) + ca.kron(_sparse(self.graph.Theta), B @ Yr)
+             + ca.kron(_sparse(self.graph.L), B @ Yc))
+        X = ca.kron(_sparse(np.eye(N)), J)
+        j = self.x[-1] if self.has_j else None
+        return out + constraint_blocks(W, X, J, ca.vertcat(Yr, Yc), j, N, self.constraints)
+
+    @cached_property
+    def block_functions(self) -> list[ca.Function]:
+        """CasADi functions ``x -> F_b(x)``, one per :attr:`blocks`."""
+        return [ca.Function(f"lmi_{name}", [self.x], [F]) for name, F in self.blocks]
+
+    def max_eigenvalues(self, x: np.ndarray) -> dict[str, float]:
+        """The largest eigenvalue of each of :attr:`blocks` at ``x``, by name (all must be < 0)."""
+        x = np.asarray(x, dtype=float)
+        out = {}
+        for (name, _), f in zip(self.blocks, self.block_functions):
+            F = np.asarray(f(x).full())
+            out[name] = float(np.linalg.eigvalsh(0.5 * (F + F.T))[-1])
+        return out
+
+    def block_bases(self) -> list[tuple[sp.csc_matrix, np.ndarray, int]]:
+        """``(G, m0, size)`` per block with ``vec(F_b(x)) = m0 + G x`` (column-major, exact)."""
+        out = []
+        for name, F in self.blocks:
+            if name == "theorem1":
+                out.append((*self.affine_basis, self.size))
+                continue
+            v = ca.vec(ca.densify(F))
+            jac = ca.Function(f"affine_{name}", [self.x], [ca.jacobian(v, self.x), v])
+            G, m0 = jac(np.zeros(self.n_vars))
+            G = sp.csc_matrix(G.sparse()) if hasattr(G, "sparse") else sp.csc_matrix(G.full())
+            out.append((G, np.asarray(m0.full()).ravel(), F.shape[0]))
+        return out
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
         """``M(x)`` as a dense numpy array (rows grouped by UAV)."""

@@ -18,6 +18,7 @@ only because the solve is tight (the optimum is flat in the gains, see docs/synt
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ import numpy as np
 
 from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasible
 from uavform.controller.certificate import Certificate, certify
+from uavform.controller.constraints import DesignConstraints
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI, Theorem1Point
 from uavform.controller.model import DesignWeights
@@ -65,6 +67,9 @@ class SynthesisResult:
     iterations: int
     fallback_reason: str | None
     seconds: float
+    constrained: bool = False
+    """Whether the design constraints were imposed on the solve (False: none requested, or the
+    unconstrained optimum already satisfied them)."""
 
     @property
     def Kr(self) -> np.ndarray:  # noqa: N802
@@ -93,6 +98,7 @@ class SynthesisResult:
             "fallback_reason": self.fallback_reason,
             "certificate": self.certificate.as_dict(),
             "seconds": self.seconds,
+            "constrained": self.constrained,
         }
 
 
@@ -130,11 +136,17 @@ def synthesize(
     solver: str = DEFAULT_SOLVER,
     max_gamma: float | None = None,
     eps: float = DEFAULT_EPS,
+    constraints: DesignConstraints | None = None,
 ) -> SynthesisResult:
     """Minimise the H-infinity bound of Theorem 1 and return certified gains.
 
     ``weights`` default to :meth:`DesignWeights.default` for n = 2. ``max_gamma`` (optional)
     bounds gamma from above: the synthesis is infeasible when no gains achieve it.
+    ``constraints`` (:mod:`uavform.controller.constraints`): a gain bound and a pole region.
+    The problem without them is solved first; when its optimum already satisfies the
+    constraints' LMIs (with its own J), it is the constrained optimum too and is returned as it
+    is (``constrained`` False: the constraints are inactive); otherwise the constrained problem
+    is solved (``constrained`` True). Either way the certificate checks the constraints.
 
     Raises :class:`InfeasibleSynthesis` when the LMI has no solution, :class:`SynthesisError`
     when no backend returns a certified point, ``ValueError`` for a bad ``solver`` name.
@@ -142,9 +154,25 @@ def synthesize(
     check_solver(solver)
     check_max_gamma(max_gamma)
     weights = weights if weights is not None else DesignWeights.default()
+    free = _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
+    if constraints is None or not constraints.active:
+        return free
+    lmi = Theorem1LMI(graph, weights, constraints)
+    p = free.point
+    held = lmi.max_eigenvalues(lmi.join(p.mu, p.J, p.Yr, p.Yc))
+    if all(value <= -eps for value in held.values()):
+        log.info("synthesis: the constraints hold at the unconstrained optimum (inactive)")
+        return dataclasses.replace(free, certificate=certify(lmi, p), constrained=False)
+    log.info("synthesis: constraints active (%s); solving the constrained LMI",
+             ", ".join(name for name, value in held.items() if value > -eps))
+    result = _solve(lmi, solver, eps, max_gamma)
+    return dataclasses.replace(result, constrained=True, seconds=result.seconds + free.seconds)
+
+
+def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -> SynthesisResult:
+    """Minimise mu on ``lmi`` with the backends of ``solver`` (module docstring)."""
     mu_max = None if max_gamma is None else float(max_gamma) ** 2
     start = time.perf_counter()
-    lmi = Theorem1LMI(graph, weights)
     order = ["casadi", "clarabel"] if solver == "auto" else [solver]
     fallback_reason: str | None = None
     for name in order:

@@ -7,7 +7,7 @@ does (:meth:`Theorem1LMI.point`), so the gains, and every flight with them, are 
 
 The file is ``<cache dir>/<sha256>.json``, the sha256 of everything the synthesis reads
 (:func:`synthesis_cache_key`: the graph, the weights and so the dimension, the solver choice,
-``max_gamma``, ``eps``, the versions of uavform and of the numerical packages, the format).
+``max_gamma``, ``eps``, the design constraints, the versions of uavform and of the numerical packages, the format).
 The cache directory is ``$XDG_CACHE_HOME/uavform/synthesis`` (or
 ``~/.cache/uavform/synthesis``); removing it clears the cache. Files are written atomically
 (temporary file, then ``os.replace``).
@@ -35,6 +35,7 @@ from uavform import __version__
 from uavform.atomic_files import write_atomically
 from uavform.caches import cache_root
 from uavform.controller.certificate import certify
+from uavform.controller.constraints import DesignConstraints
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI
 from uavform.controller.model import DesignWeights
@@ -46,7 +47,7 @@ __all__ = ["MAX_FILE_BYTES", "cached_synthesize", "default_cache_dir", "synthesi
 log = logging.getLogger(__name__)
 
 #: Bump when the file layout or what a hit returns changes: older files are then not read.
-FORMAT = 1
+FORMAT = 2
 #: A cache file larger than this (bytes) is not read.
 MAX_FILE_BYTES = 64 * 1024
 #: Packages whose versions can change a solve's last bits: part of the key.
@@ -72,7 +73,7 @@ def _version(package: str) -> str | None:
 
 
 def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str, max_gamma: float | None,
-                        eps: float) -> dict[str, Any]:
+                        eps: float, constraints: DesignConstraints | None = None) -> dict[str, Any]:
     """Everything a synthesis reads, as plain JSON (floats exact): equal keys, equal results."""
     return {
         "format": FORMAT,
@@ -82,6 +83,7 @@ def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str
         "solver": solver,
         "max_gamma": None if max_gamma is None else float(max_gamma),
         "eps": float(eps),
+        "constraints": None if constraints is None or not constraints.active else constraints.as_dict(),
         "versions": {"uavform": __version__, **{p: _version(p) for p in _NUMERICAL_PACKAGES}},
     }
 
@@ -133,8 +135,11 @@ def _read(path: Path, key: dict[str, Any], lmi: Theorem1LMI, mu_max: float | Non
     certificate = certify(lmi, point)
     if not certificate.passed:
         raise _Invalid(f"certificate fails: {'; '.join(certificate.failures)}")
+    constrained = data.get("constrained")
+    if not isinstance(constrained, bool):
+        raise _Invalid(f"constrained {constrained!r} is not a boolean")
     return SynthesisResult(point, certificate, solver, status, iterations, fallback_reason,
-                           time.perf_counter() - started)
+                           time.perf_counter() - started, constrained)
 
 
 def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisResult) -> None:
@@ -142,7 +147,7 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
     p = result.point
     entry = {"key": key, "x": lmi.join(p.mu, p.J, p.Yr, p.Yc).tolist(), "solver": result.solver,
              "status": result.status, "iterations": int(result.iterations),
-             "fallback_reason": result.fallback_reason}
+             "fallback_reason": result.fallback_reason, "constrained": result.constrained}
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         text = json.dumps(entry, allow_nan=False)
@@ -155,16 +160,16 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
 
 def cached_synthesize(graph: CommGraph, weights: DesignWeights | None = None, *, solver: str = DEFAULT_SOLVER,
                       max_gamma: float | None = None, eps: float = DEFAULT_EPS,
-                      cache_dir: Path | None = None) -> SynthesisResult:
+                      constraints: DesignConstraints | None = None, cache_dir: Path | None = None) -> SynthesisResult:
     """:func:`uavform.controller.synthesis.synthesize` (same arguments, same result bit for bit),
     through the cache in ``cache_dir`` (default :func:`default_cache_dir`). ``seconds`` is the
     time of this call (a hit: reading and certifying). Raises what ``synthesize`` raises."""
     check_solver(solver)  # before anything is hashed or read
     check_max_gamma(max_gamma)
     weights = weights if weights is not None else DesignWeights.default()
-    key = synthesis_cache_key(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps)
+    key = synthesis_cache_key(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints)
     path = (cache_dir if cache_dir is not None else default_cache_dir()) / f"{_digest(key)}.json"
-    lmi = Theorem1LMI(graph, weights)
+    lmi = Theorem1LMI(graph, weights, constraints)
     mu_max = None if max_gamma is None else float(max_gamma) ** 2
     try:
         result = _read(path, key, lmi, mu_max)
@@ -175,6 +180,6 @@ def cached_synthesize(graph: CommGraph, weights: DesignWeights | None = None, *,
     else:
         log.info("synthesis cache hit: %s, mu = %.6g", path.name, result.mu)
         return result
-    result = synthesize(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps)
+    result = synthesize(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints)
     _write(path, key, lmi, result)
     return result

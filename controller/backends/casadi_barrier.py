@@ -52,11 +52,13 @@ def _barrier_nlp(lmi: Theorem1LMI, eps: float, mu_max: float) -> ca.Function:
     x, s = lmi.x, ca.SX.sym("s")
     p = ca.SX.sym("p", 3)  # t, weight of mu, weight of s
     mu, J, _, _ = lmi.split(x)
-    F = -lmi.symbolic + (s - eps) * ca.SX.eye(lmi.size)
     F_J = J + (s - eps) * ca.SX.eye(2 * lmi.n)
-    d, _, _ = ca.ldl(F, True)  # F(perm) = L diag(d) L^T: log det F = sum log d
     d_J, _, _ = ca.ldl(F_J, False)
-    phi = -(ca.sum1(ca.log(d)) + ca.sum1(ca.log(d_J)) + ca.log(mu_max - mu))
+    phi = -(ca.sum1(ca.log(d_J)) + ca.log(mu_max - mu))
+    for _, M in lmi.blocks:  # the bounded-real LMI and the design constraints, each <= -eps I
+        F = -M + (s - eps) * ca.SX.eye(M.shape[0])
+        d, _, _ = ca.ldl(F, True)  # F(perm) = L diag(d) L^T: log det F = sum log d
+        phi -= ca.sum1(ca.log(d))
     nlp = {"x": ca.vertcat(x, s), "p": p, "f": p[1] * mu + p[2] * s + phi / p[0]}
     opts = {
         "ipopt.print_level": 0,
@@ -71,6 +73,16 @@ def _barrier_nlp(lmi: Theorem1LMI, eps: float, mu_max: float) -> ca.Function:
 
 def _min_eig(M: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(M)[0])
+
+
+def _max_eig(lmi: Theorem1LMI, x: np.ndarray) -> float:
+    """The largest eigenvalue over every block of ``lmi`` at ``x`` (the LMI holds when < 0)."""
+    return max(lmi.max_eigenvalues(x).values())
+
+
+def _rows(lmi: Theorem1LMI) -> int:
+    """The rows of every block: the barrier's log-det terms' share of its parameter nu."""
+    return sum(M.shape[0] for _, M in lmi.blocks)
 
 
 def solve(
@@ -147,16 +159,16 @@ def _solve(lmi: Theorem1LMI, interrupts: _InterruptsNoted, *, eps: float, mu_max
     # Phase 1: a strictly feasible point (mu held at its upper bound, slack s minimised).
     mu0 = mu_max * (1 - 1e-3)
     x = lmi.join(mu0, np.eye(n2), np.zeros((lmi.n, n2)), np.zeros((lmi.n, n2)))
-    s = max(np.linalg.eigvalsh(lmi.evaluate(x))[-1] + eps, 0.0) + 1.0
+    s = max(_max_eig(lmi, x) + eps, 0.0) + 1.0
     z = np.r_[x, s]
     lbx, ubx = np.full(nv + 1, -np.inf), np.full(nv + 1, np.inf)
     lbx[0] = ubx[0] = mu0
-    nu1 = lmi.size + n2 + 1
+    nu1 = _rows(lmi) + n2 + 1
     t = 1.0
     for _ in range(max_stages):
         z, status = centre(z, t, (0.0, 1.0), lbx, ubx)
         x = z[:nv]
-        if z[-1] < 0 and -np.linalg.eigvalsh(lmi.evaluate(x))[-1] > eps and _min_eig(lmi.split(x)[1]) > eps:
+        if z[-1] < 0 and -_max_eig(lmi, x) > eps and _min_eig(lmi.split(x)[1]) > eps:
             break
         if status in _CENTRED and z[-1] - nu1 / t > 0:
             bound = f"gamma <= {np.sqrt(mu_max):g}" + ("" if bounded else " (the default search bound)")
@@ -172,12 +184,12 @@ def _solve(lmi: Theorem1LMI, interrupts: _InterruptsNoted, *, eps: float, mu_max
     z[-1] = 0.0
     lbx, ubx = np.full(nv + 1, -np.inf), np.full(nv + 1, np.inf)
     lbx[-1] = ubx[-1] = 0.0
-    nu2 = lmi.size + n2 + 1
+    nu2 = _rows(lmi) + n2 + 1
     t = nu2 / z[0]
     gap, status = np.inf, "not started"
     for _ in range(max_stages):
         z_new, step_status = centre(z, t, (1.0, 0.0), lbx, ubx)
-        if -np.linalg.eigvalsh(lmi.evaluate(z_new[:nv]))[-1] <= 0:
+        if -_max_eig(lmi, z_new[:nv]) <= 0:
             log.warning("casadi barrier: centring step left the feasible set (%s)", step_status)
             break
         z, gap, status = z_new, nu2 / t, step_status

@@ -59,21 +59,27 @@ def solve(
     rtol: float = 1e-6,
     restriction: sp.csc_matrix | None = None,
 ) -> BackendOutcome:
-    """Minimise mu subject to ``M(x) <= -eps I``, ``J >= eps I`` (and ``mu <= mu_max`` if given).
+    """Minimise mu subject to ``M(x) <= -eps I`` (every block of the LMI: the design
+    constraints too), ``J >= eps I`` (and ``mu <= mu_max`` if given).
 
     ``restriction``: ``T`` with ``x = T z`` and ``z[0] = mu`` (e.g.
     :meth:`Theorem1LMI.fixed_gains_map`): the program is solved over ``z`` instead; the
     outcome's ``x`` is ``T z`` all the same."""
-    G, m0 = lmi.affine_basis
+    bases = lmi.block_bases()  # the bounded-real LMI, then the design constraints
     if restriction is None:  # over x itself (the synthesis): G and the unit vectors as they are
         x_of = np.eye(lmi.n_vars)
     else:
-        G, x_of = (G @ restriction).tocsc(), restriction.toarray().T  # rows: x of each unit z
+        bases = [((G @ restriction).tocsc(), m0, size) for G, m0, size in bases]
+        x_of = restriction.toarray().T  # rows: x of each unit z
     nv, n2 = x_of.shape[0], 2 * lmi.n
     eps = MARGIN_FACTOR * eps
-    Gs, g0, eye = _svec_map(G, m0, lmi.size)
-    # -M(x) - eps I = s  <=>  Gs x + s = -g0 - eps svec(I)
-    A_lmi, b_lmi = Gs, -g0 - eps * eye
+    # -F_b(x) - eps I = s  <=>  Gs x + s = -g0 - eps svec(I), one PSD cone per block
+    rows_lmi, rhs_lmi = [], []
+    for G, m0, size in bases:
+        Gs, g0, eye = _svec_map(G, m0, size)
+        rows_lmi.append(Gs)
+        rhs_lmi.append(-g0 - eps * eye)
+    A_lmi, b_lmi = sp.vstack(rows_lmi).tocsc(), np.concatenate(rhs_lmi)
     # J - eps I = s  <=>  -svec(J(x)) + s = -eps svec(I)
     J_cols = [lmi.split(x_of[k])[1] for k in range(nv)]
     vec_J = np.column_stack([Jk.ravel(order="F") for Jk in J_cols])
@@ -81,7 +87,7 @@ def solve(
     A_J, b_J = -GJ, -eps * eyeJ
     A = sp.vstack([A_lmi, A_J]).tocsc()
     b = np.concatenate([b_lmi, b_J])
-    cones = [clarabel.PSDTriangleConeT(lmi.size), clarabel.PSDTriangleConeT(n2)]
+    cones = [*(clarabel.PSDTriangleConeT(size) for _, _, size in bases), clarabel.PSDTriangleConeT(n2)]
     q = np.zeros(nv)
     q[0] = 1.0
     settings = clarabel.DefaultSettings()

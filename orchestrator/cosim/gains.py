@@ -46,7 +46,7 @@ def synthesized_gains(scenario: Scenario, solver: str | None = None) -> Synthesi
     default: the scenario's ``synthesis.solver``."""
     spec = scenario.synthesis
     return cached_synthesize(scenario.graph, scenario.design_weights(), solver=solver or spec.solver,
-                             max_gamma=spec.max_gamma)
+                             max_gamma=spec.max_gamma, constraints=spec.constraints())
 
 
 def design_gains(scenario: Scenario) -> DesignedGains:
@@ -58,7 +58,7 @@ def design_gains(scenario: Scenario) -> DesignedGains:
     result = synthesized_gains(scenario)
     return result.Kr, result.Kc, {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
                                   "backend": result.solver, "fallback_reason": result.fallback_reason,
-                                  "certificate": result.certificate.as_dict()}
+                                  "constrained": result.constrained, "certificate": result.certificate.as_dict()}
 
 
 def judged_gains(scenario: Scenario, *, gains: str | None = None,

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from uavform.controller.constraints import TIMESCALE_SEPARATION, DesignConstraints
 from uavform.controller.synthesis import check_max_gamma
 from uavform.orchestrator.scenario.bounds import (
     MAX_DISTURBANCE_FREQUENCY,
@@ -177,8 +178,9 @@ def check_saturation(c: Checker, raw: dict[str, Any]) -> SaturationSpec:
     return SaturationSpec(**bounds)
 
 
-def check_synthesis(c: Checker, raw: dict[str, Any], n: int) -> SynthesisSpec:
-    """``[synthesis]``: weight matrices of the formation's dimension ``n``, max_gamma > 0."""
+def check_synthesis(c: Checker, raw: dict[str, Any], n: int, plant: Mapping[str, float]) -> SynthesisSpec:
+    """``[synthesis]``: weight matrices of the formation's dimension ``n``, max_gamma > 0, the
+    design constraints (the default max_frequency from the ``plant``'s tilt-reference bandwidth)."""
     shapes = {"C": (2 * n, 2 * n, "2n x 2n"), "D": (2 * n, n, "2n x n"),
               "Dd": (2 * n, n, "2n x n")}
     matrices: dict[str, np.ndarray | None] = {}
@@ -196,8 +198,12 @@ def check_synthesis(c: Checker, raw: dict[str, Any], n: int) -> SynthesisSpec:
         matrices[name] = array
     max_gamma = raw["max_gamma"]
     c.build("synthesis", check_max_gamma, max_gamma)  # the rule synthesize() applies
+    frequency = raw.get("max_frequency", plant["tilt_ref_bandwidth"] / TIMESCALE_SEPARATION)
+    constraints = {"max_gain": raw["max_gain"], "min_decay": raw["min_decay"], "max_frequency": frequency,
+                   "min_damping": raw["min_damping"]}
+    c.build("synthesis", DesignConstraints, **constraints)  # the rules synthesize() applies
     return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
-                         gain_scale=raw["gain_scale"], **matrices)
+                         gain_scale=raw["gain_scale"], **matrices, **constraints)
 
 
 def _three(c: Checker, key: str, values: Any, unit: str) -> tuple[float, float, float]:

@@ -143,8 +143,8 @@ class Checker:
             raise self.fail(key, f"expected a number, got {given(raw)}")
         if not integer:
             raw = float(raw)
-            if not math.isfinite(raw):
-                raise self.fail(key, f"must be a finite number, got {raw!r}")
+            if not math.isfinite(raw) and not (spec.unbounded and raw == math.inf):
+                raise self.fail(key, f"must be a finite number{' or inf' if spec.unbounded else ''}, got {raw!r}")
         self.range(raw, key, spec)
         return raw
 

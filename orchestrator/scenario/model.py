@@ -15,6 +15,7 @@ from uavform.comms.ground_station import GeoOrigin
 from uavform.comms.messages import NodeId
 
 if TYPE_CHECKING:
+    from uavform.controller.constraints import DesignConstraints
     from uavform.controller.graph import CommGraph
     from uavform.controller.law import FormationPlan
     from uavform.controller.model import DesignWeights
@@ -155,22 +156,37 @@ class SynthesisSpec:
     gains: str
     max_gamma: float | None
     gain_scale: float
+    max_gain: float | None = None
+    min_decay: float = 0.0
+    max_frequency: float = math.inf
+    """Resolved: the scenario's, or the plant's tilt-reference bandwidth over
+    :data:`uavform.controller.constraints.TIMESCALE_SEPARATION`; inf: no bound."""
+    min_damping: float = 0.0
 
     def _matrices(self) -> tuple[np.ndarray | None, ...]:
         return (self.C, self.D, self.Dd)
 
+    def _scalars(self) -> tuple[Any, ...]:
+        return (self.solver, self.gains, self.max_gamma, self.gain_scale, self.max_gain, self.min_decay,
+                self.max_frequency, self.min_damping)
+
+    def constraints(self) -> DesignConstraints:
+        """The design constraints of Theorem 1 (:mod:`uavform.controller.constraints`)."""
+        from uavform.controller.constraints import DesignConstraints
+
+        return DesignConstraints(self.max_gain, self.min_decay, self.max_frequency, self.min_damping)
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SynthesisSpec):
             return NotImplemented
-        return (self.solver, self.gains, self.max_gamma, self.gain_scale) == (
-            other.solver, other.gains, other.max_gamma, other.gain_scale) and all(
+        return self._scalars() == other._scalars() and all(
             (a is None and b is None)
             or (a is not None and b is not None and a.shape == b.shape and np.array_equal(a, b))
             for a, b in zip(self._matrices(), other._matrices(), strict=True)
         )
 
     def __hash__(self) -> int:
-        return hash((self.solver, self.gains, self.max_gamma, self.gain_scale) + tuple(
+        return hash(self._scalars() + tuple(
             None if m is None else (m.shape, m.tobytes()) for m in self._matrices()
         ))
 

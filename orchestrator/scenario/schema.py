@@ -17,6 +17,7 @@ from uavform.comms.emulation import GilbertElliott, LinkImpairment
 from uavform.comms.ground_station import DEFAULT_ORIGIN
 from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, STALE_POLICIES
 from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT_SIGNING
+from uavform.controller.constraints import TIMESCALE_SEPARATION
 from uavform.controller.graph import Edge
 from uavform.controller.law import COMPENSATIONS
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
@@ -80,6 +81,8 @@ class KeySpec:
     maximum: int | float | None = None
     magnitude: float | None = None
     reason: str = ""
+    unbounded: bool = False
+    """A number key that also takes ``inf`` (TOML's infinity): no bound."""
 
     @property
     def default_repr(self) -> str:
@@ -443,6 +446,21 @@ SCHEMA: tuple[KeySpec, ...] = (
             default_text="absent: no bound (gamma < 1000)",
             doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
                 "gamma <= max_gamma."),
+    KeySpec("synthesis.max_gain", Kind.NUMBER, None, allowed="> 0, finite", minimum=0,
+            default_text="absent: no bound",
+            doc="Bound on the gains' norm ||[Kr; Kc]||_2 (per axis: the 2 x 2 matrix of position and velocity "
+                "gains, 1/s^2 and 1/s), imposed in Theorem 1's LMI (docs/synthesis.md)."),
+    KeySpec("synthesis.min_decay", Kind.NUMBER, 0.0, unit="1/s", allowed="finite, >= 0, below max_frequency",
+            minimum=0, doc="Pole region: every closed-loop eigenvalue has Re(lambda) <= -min_decay (0: none). "
+                           "Alone it lets the gains grow without bound; use it with max_frequency."),
+    KeySpec("synthesis.max_frequency", Kind.NUMBER, DERIVED, unit="rad/s", allowed="> 0, or inf (no bound)",
+            unbounded=True,
+            default_text=f"plant.tilt_ref_bandwidth / {TIMESCALE_SEPARATION:g} (25 with the default plant)",
+            doc="Pole region: every closed-loop eigenvalue has |lambda| <= max_frequency, so that the formation "
+                "loop stays slower than the inner loops its double-integrator model assumes ideal."),
+    KeySpec("synthesis.min_damping", Kind.NUMBER, 0.0, allowed="in [0, 1)", minimum=0,
+            doc="Pole region: every closed-loop eigenvalue has a damping ratio -Re(lambda) / |lambda| >= "
+                "min_damping (a conic sector; 0: none)."),
     # [run]
     KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
             doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "

@@ -46,7 +46,7 @@ def validate(raw: Any, label: str, overridden: list[str], default_name: str, sou
         graph=graph,
         formation=formation,
         saturation=saturation,
-        synthesis=check_synthesis(c, doc["synthesis"], n),
+        synthesis=check_synthesis(c, doc["synthesis"], n, plant),
         source=source,
         comms=comms,
         seed=doc["seed"],

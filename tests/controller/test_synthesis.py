@@ -57,7 +57,8 @@ def test_reference_weights_reproduce_measured_optimum(paper_graph) -> None:
 def test_auto_uses_casadi_without_fallback(paper_graph, default_weights) -> None:
     r = synthesize(paper_graph, default_weights)
     assert r.solver == "casadi" and r.fallback_reason is None
-    assert set(r.as_dict()) == {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds"}
+    assert set(r.as_dict()) == {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds",
+                                "constrained"}
 
 
 @pytest.mark.parametrize("solver", ["casadi", "clarabel"])

@@ -15,8 +15,9 @@ import pytest
 from uavform.orchestrator.cli import main
 from uavform.orchestrator.scenario import PAPER_SCENARIO
 
-REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds"}
-CERT_KEYS = {"lmi_max_eig", "J_min_eig", "spectral_abscissa", "hinf_norm"}
+REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds", "constrained"}
+CERT_KEYS = {"lmi_max_eig", "J_min_eig", "spectral_abscissa", "hinf_norm",
+             "max_frequency", "min_damping", "gain_norm", "constraints"}  # the default max_frequency: checked
 
 
 def uavform(*args: str, real_process: bool = False) -> subprocess.CompletedProcess:
