@@ -10,6 +10,9 @@ Backends (``solver``):
 * ``"clarabel"``: conic program for Clarabel (:mod:`uavform.controller.backends.clarabel_sdp`);
 * ``"auto"`` (default): casadi; then clarabel when casadi fails, ends inaccurate, or its
   certificate fails. The result records which backend produced it and why the fallback was taken.
+  A problem with active design constraints (:mod:`uavform.controller.constraints`) tries
+  clarabel first, then casadi: its cones take the extra blocks at 1.5-2x the cost, casadi's
+  barrier at 3-4x.
 
 The strict LMI ``M(x) < 0`` is imposed as ``M(x) <= -eps I`` and ``J >= eps I``, and both
 backends solve it to a relative accuracy of about ``rtol`` in mu; the gains are well defined
@@ -174,6 +177,11 @@ def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -
     mu_max = None if max_gamma is None else float(max_gamma) ** 2
     start = time.perf_counter()
     order = ["casadi", "clarabel"] if solver == "auto" else [solver]
+    if solver == "auto" and lmi.constraints is not None:
+        # With constraint blocks Clarabel first: a PSD cone each costs it 1.5-2x, while casadi's
+        # log-det barrier over them takes 3-4x the unconstrained time and ends on its iteration
+        # limit at N = 50 (formation_graph, max_frequency 25: 63 s, inaccurate; Clarabel 2.6 s).
+        order = ["clarabel", "casadi"]
     fallback_reason: str | None = None
     for name in order:
         try:

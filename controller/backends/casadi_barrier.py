@@ -52,13 +52,14 @@ def _barrier_nlp(lmi: Theorem1LMI, eps: float, mu_max: float) -> ca.Function:
     x, s = lmi.x, ca.SX.sym("s")
     p = ca.SX.sym("p", 3)  # t, weight of mu, weight of s
     mu, J, _, _ = lmi.split(x)
+    F = -lmi.symbolic + (s - eps) * ca.SX.eye(lmi.size)
     F_J = J + (s - eps) * ca.SX.eye(2 * lmi.n)
+    d, _, _ = ca.ldl(F, True)  # F(perm) = L diag(d) L^T: log det F = sum log d
     d_J, _, _ = ca.ldl(F_J, False)
-    phi = -(ca.sum1(ca.log(d_J)) + ca.log(mu_max - mu))
-    for _, M in lmi.blocks:  # the bounded-real LMI and the design constraints, each <= -eps I
-        F = -M + (s - eps) * ca.SX.eye(M.shape[0])
-        d, _, _ = ca.ldl(F, True)  # F(perm) = L diag(d) L^T: log det F = sum log d
-        phi -= ca.sum1(ca.log(d))
+    phi = -(ca.sum1(ca.log(d)) + ca.sum1(ca.log(d_J)) + ca.log(mu_max - mu))
+    for _, M in lmi.blocks[1:]:  # the design constraints, each <= -eps I (after: the same sums without them)
+        d_b, _, _ = ca.ldl(-M + (s - eps) * ca.SX.eye(M.shape[0]), True)
+        phi -= ca.sum1(ca.log(d_b))
     nlp = {"x": ca.vertcat(x, s), "p": p, "f": p[1] * mu + p[2] * s + phi / p[0]}
     opts = {
         "ipopt.print_level": 0,
@@ -77,7 +78,10 @@ def _min_eig(M: np.ndarray) -> float:
 
 def _max_eig(lmi: Theorem1LMI, x: np.ndarray) -> float:
     """The largest eigenvalue over every block of ``lmi`` at ``x`` (the LMI holds when < 0)."""
-    return max(lmi.max_eigenvalues(x).values())
+    largest = float(np.linalg.eigvalsh(lmi.evaluate(x))[-1])  # the bounded-real LMI, as it always was
+    if lmi.constraints is None:
+        return largest
+    return max(largest, *(v for k, v in lmi.max_eigenvalues(x).items() if k != "theorem1"))
 
 
 def _rows(lmi: Theorem1LMI) -> int:
