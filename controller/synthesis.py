@@ -157,19 +157,26 @@ def synthesize(
     check_solver(solver)
     check_max_gamma(max_gamma)
     weights = weights if weights is not None else DesignWeights.default()
-    free = _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
     if constraints is None or not constraints.active:
-        return free
+        return _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
     lmi = Theorem1LMI(graph, weights, constraints)
-    p = free.point
-    held = lmi.max_eigenvalues(lmi.join(p.mu, p.J, p.Yr, p.Yc))
-    if all(value <= -eps for value in held.values()):
-        log.info("synthesis: the constraints hold at the unconstrained optimum (inactive)")
-        return dataclasses.replace(free, certificate=certify(lmi, p), constrained=False)
-    log.info("synthesis: constraints active (%s); solving the constrained LMI",
-             ", ".join(name for name, value in held.items() if value > -eps))
+    started = time.perf_counter()
+    try:
+        free = _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
+    except InfeasibleSynthesis:
+        raise  # the constrained problem is a restriction of it: infeasible too
+    except SynthesisError as exc:  # no certified unconstrained point: the constrained problem may have one
+        log.info("synthesis: no unconstrained optimum to keep (%s); solving the constrained LMI", exc)
+    else:
+        p = free.point
+        held = lmi.max_eigenvalues(lmi.join(p.mu, p.J, p.Yr, p.Yc))
+        if all(value <= -eps for value in held.values()):
+            log.info("synthesis: the constraints hold at the unconstrained optimum (inactive)")
+            return dataclasses.replace(free, certificate=certify(lmi, p), constrained=False)
+        log.info("synthesis: constraints active (%s); solving the constrained LMI",
+                 ", ".join(name for name, value in held.items() if value > -eps))
     result = _solve(lmi, solver, eps, max_gamma)
-    return dataclasses.replace(result, constrained=True, seconds=result.seconds + free.seconds)
+    return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
 
 
 def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -> SynthesisResult:

@@ -81,8 +81,26 @@ def _print_synthesized(result: SynthesisResult, name: str) -> None:
         ("  J min eigenvalue", f"{cert.J_min_eig:.3e}  (> 0)"),
         ("  spectral abscissa", f"{cert.spectral_abscissa:.6f} 1/s  (< 0)"),
         ("  true H-inf norm", f"{cert.hinf_norm:.6f}  (<= gamma)"),
+        *_constraint_rows(result),
         ("time", f"{result.seconds:.3f} s"),
     ])
+
+
+def _constraint_rows(result: SynthesisResult) -> list[tuple[str, str]]:
+    """The design constraints, whether they were active, and the pole figures against them."""
+    cert = result.certificate
+    c = cert.constraints
+    if c is None:
+        return [("constraints", "none")]
+    asked = [f"|lambda| <= {c.max_frequency:g} rad/s" if c.max_frequency != float("inf") else "",
+             f"Re(lambda) <= -{c.min_decay:g} 1/s" if c.min_decay else "",
+             f"damping >= {c.min_damping:g}" if c.min_damping else "",
+             f"||[Kr; Kc]|| <= {c.max_gain:g}" if c.max_gain is not None else ""]
+    return [("constraints", ", ".join(a for a in asked if a) + ("  (active: imposed)" if result.constrained
+                                                                 else "  (inactive: the free optimum meets them)")),
+            ("  largest |lambda|", f"{cert.max_frequency:.3f} rad/s"),
+            ("  smallest damping", f"{cert.min_damping:.4f}"),
+            ("  gain norm", f"{cert.gain_norm:.3f}")]
 
 
 def register(add: AddCommand) -> None:
