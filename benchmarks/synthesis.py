@@ -104,7 +104,7 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
-def run_child(n_uavs: int, backend: str, kind: str, memory_limit_mib: int) -> int:
+def run_child(n_uavs: int, backend: str, kind: str, memory_limit_mib: int, max_frequency: float | None = None) -> int:
     """Run one synthesis and print its figures as one tagged line of JSON."""
     if memory_limit_mib > 0:
         limit = memory_limit_mib * 1024 * 1024
@@ -112,12 +112,14 @@ def run_child(n_uavs: int, backend: str, kind: str, memory_limit_mib: int) -> in
     out: dict = {"ok": False}
     start = None
     try:
+        from uavform.controller.constraints import DesignConstraints
         from uavform.controller.synthesis import synthesize
 
         graph = _graph(n_uavs, kind)
         out["base_rss_mib"] = _maxrss_mib()
         start = time.perf_counter()
-        result = synthesize(graph, solver=backend)
+        constraints = None if max_frequency is None else DesignConstraints(max_frequency=max_frequency)
+        result = synthesize(graph, solver=backend, constraints=constraints)
         wall = time.perf_counter() - start
         out.update(
             ok=True,
@@ -131,6 +133,7 @@ def run_child(n_uavs: int, backend: str, kind: str, memory_limit_mib: int) -> in
             status=result.status,
             iterations=result.iterations,
             fallback_reason=result.fallback_reason,
+            constrained=result.constrained,
         )
     except MemoryError as exc:
         out["error"] = f"out of memory ({_one_line(exc)})"
@@ -176,12 +179,14 @@ def _last_line(text: str) -> str:
     return lines[-1] if lines else ""
 
 
-def run_case(n_uavs: int, backend: str, kind: str, timeout: float, memory_limit_mib: int) -> Run:
+def run_case(n_uavs: int, backend: str, kind: str, timeout: float, memory_limit_mib: int,
+             max_frequency: float | None = None) -> Run:
     """One child process; kill it after ``timeout`` seconds."""
     cmd = [
         sys.executable, str(Path(__file__).resolve()), "--child",
         "--sizes", str(n_uavs), "--backends", backend, "--graph", kind,
         "--memory-limit", str(memory_limit_mib),
+        *(["--max-frequency", repr(max_frequency)] if max_frequency is not None else []),
     ]
     with tempfile.TemporaryFile("w+") as out, tempfile.TemporaryFile("w+") as err:
         proc = subprocess.Popen(cmd, stdout=out, stderr=err, text=True)
@@ -415,6 +420,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--memory-limit", type=int, default=None, metavar="MIB",
                         help="address-space cap per child in MiB; 0: none "
                         "(default: 60%% of the memory available at start)")
+    parser.add_argument("--max-frequency", type=float, default=None, metavar="R",
+                        help="design constraint |lambda| <= R rad/s (uavform.controller.constraints); default none")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.repeat < 1:
@@ -432,7 +439,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     if args.child:
-        return run_child(args.sizes[0], args.backends[0], args.graph, args.memory_limit)
+        return run_child(args.sizes[0], args.backends[0], args.graph, args.memory_limit, args.max_frequency)
 
     print_environment(args.memory_limit)
     from uavform.controller.graph import paper_graph
@@ -448,7 +455,7 @@ def main(argv: list[str] | None = None) -> int:
         for backend in args.backends:
             case = Case(n_uavs, graph, backend, 5 * n * n_uavs, [], args.repeat)
             for rep in range(args.repeat):
-                run = run_case(n_uavs, backend, args.graph, args.timeout, args.memory_limit)
+                run = run_case(n_uavs, backend, args.graph, args.timeout, args.memory_limit, args.max_frequency)
                 case.runs.append(run)
                 what = (f"{run.data['wall']:.3f} s, {run.peak_rss_mib:.0f} MiB" if run.ok else run.error)
                 print(f"  N={n_uavs} {backend} #{rep + 1}: {what}", flush=True)

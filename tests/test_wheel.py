@@ -72,7 +72,8 @@ def wheel(source_copy, tmp_path_factory) -> Path:
 def test_wheel_contents(wheel) -> None:
     names = set(zipfile.ZipFile(wheel).namelist())
     for required in ("uavform/__init__.py", "uavform/__main__.py", "uavform/scenarios/paper.toml",
-                     "uavform/scenarios/paper3d.toml", "uavform/plant/fmu_build.py",
+                     "uavform/scenarios/paper3d.toml", "uavform/scenarios/ring6.toml",
+                     "uavform/scenarios/formation10.toml", "uavform/plant/fmu_build.py",
                      "uavform/plant/c/fmi2_cosimulation.c", "uavform/plant/c/model_interface.h",
                      "uavform/controller/backends/clarabel_sdp.py", "uavform/comms/network.py",
                      "uavform/orchestrator/cli/__init__.py", "uavform/orchestrator/scenario/schema.py",
@@ -134,7 +135,7 @@ def test_wheel_installs_and_runs_anywhere(wheel, tmp_path) -> None:
     assert (version.returncode, version.stdout.strip()) == (0, "uavform 0.1.0"), version.stderr
     listing = _run([str(python), "-m", "uavform", "scenarios"], cwd=work)
     assert listing.returncode == 0, listing.stderr
-    assert [line.split()[0] for line in listing.stdout.splitlines()] == ["paper", "paper3d"]
+    assert [line.split()[0] for line in listing.stdout.splitlines()] == ["formation10", "paper", "paper3d", "ring6"]
 
     # An empty FMU cache: the FMU is compiled from the wheel's C files (package data).
     run = _run([str(uavform), "run", "--set", "run.duration=2", "--quiet"], cwd=work,
