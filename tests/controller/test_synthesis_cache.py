@@ -142,3 +142,26 @@ def test_bad_arguments_fail_before_the_cache(tmp_path: Path, paper_graph) -> Non
 def test_the_default_directory_follows_xdg_cache_home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
     assert default_cache_dir() == tmp_path / "uavform" / "synthesis"
+
+
+def test_a_constrained_design_is_its_own_entry_and_comes_back_whole(tmp_path: Path, paper_graph) -> None:
+    """The constraints are part of the key; a hit returns the constrained point, its flag and a
+    certificate that checked the constraints again; an entry whose flag is not a boolean is
+    solved again."""
+    from uavform.controller.constraints import DesignConstraints
+
+    constraints = DesignConstraints(max_frequency=20.0)
+    first = cached_synthesize(paper_graph, solver="clarabel", constraints=constraints, cache_dir=tmp_path)
+    assert first.constrained and first.certificate.constraints == constraints and first.certificate.passed
+    files = list(tmp_path.glob("*.json"))
+    hit = cached_synthesize(paper_graph, solver="clarabel", constraints=constraints, cache_dir=tmp_path)
+    _same(hit, first)
+    assert hit.constrained and list(tmp_path.glob("*.json")) == files
+    free = cached_synthesize(paper_graph, solver="clarabel", cache_dir=tmp_path)
+    assert not free.constrained and free.mu < first.mu and len(list(tmp_path.glob("*.json"))) == 2
+    (entry,) = files
+    data = json.loads(entry.read_text())
+    data["constrained"] = "yes"
+    entry.write_text(json.dumps(data))
+    again = cached_synthesize(paper_graph, solver="clarabel", constraints=constraints, cache_dir=tmp_path)
+    assert again.constrained and again.mu == first.mu
