@@ -88,4 +88,4 @@ def test_main_ends_with_the_tables_code(cli) -> None:
     assert err == ("uavform: error: --workers is for local workers or --dask local; the cluster at --dask "
                    "tcp://127.0.0.1:1 has its own workers\n")
     code, _, err = cli("scenarios", "show", "nope")
-    assert code == EXIT_USAGE and err == "uavform: error: unknown scenario 'nope' (bundled scenarios: paper, paper3d)\n"
+    assert code == EXIT_USAGE and err == "uavform: error: unknown scenario 'nope' (bundled scenarios: formation10, paper, paper3d, ring6)\n"

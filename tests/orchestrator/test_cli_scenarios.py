@@ -33,10 +33,10 @@ def one_line_error(capsys, *needles: str) -> None:
 def test_bundled_scenarios_are_package_data() -> None:
     assert BUNDLED_DIR == PAPER_SCENARIO.parent and BUNDLED_DIR.name == "scenarios"
     assert BUNDLED_DIR.parent == Path(uavform.__file__).parent
-    assert list(bundled_scenarios()) == ["paper", "paper3d"]
+    assert list(bundled_scenarios()) == ["formation10", "paper", "paper3d", "ring6"]
     for name, path in bundled_scenarios().items():
         assert load_scenario(path).name == name
-    with pytest.raises(ScenarioError, match=r"^unknown scenario 'nope' \(bundled scenarios: paper, paper3d\)$"):
+    with pytest.raises(ScenarioError, match=r"^unknown scenario 'nope' \(bundled scenarios: formation10, paper, paper3d, ring6\)$"):
         bundled_scenario("nope")
 
 
@@ -60,9 +60,9 @@ def test_version(capsys) -> None:
 def test_scenarios_list(capsys) -> None:
     assert main(["scenarios"]) == 0
     lines = capsys.readouterr().out.splitlines()
-    assert [line.split()[0] for line in lines] == ["paper", "paper3d"]
-    assert "Section 4 of the paper: 6 UAVs" in lines[0]
-    assert "3-D" in lines[1]
+    assert [line.split()[0] for line in lines] == ["formation10", "paper", "paper3d", "ring6"]
+    assert "Section 4 of the paper: 6 UAVs" in lines[1]
+    assert "3-D" in lines[2]
 
 
 def test_scenarios_show(capsys) -> None:

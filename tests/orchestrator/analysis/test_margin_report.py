@@ -17,9 +17,14 @@ KR = np.kron([[-1.0, -0.5]], np.eye(2))
 KC = np.kron([[-2.0, -1.0]], np.eye(2))
 
 
-def slowed(bandwidth: float):
+#: The paper's design as Theorem 1 alone makes it: the default pole region follows the plant's
+#: tilt-reference bandwidth and would redesign the gains for a slowed plant (tested below).
+FREE = {"synthesis.max_frequency": "inf"}
+
+
+def slowed(bandwidth: float, overrides: dict[str, str] = FREE):
     """The paper's scenario with the tilt-reference filter at ``bandwidth`` rad/s ([plant])."""
-    return load_scenario(None, {"plant.tilt_ref_bandwidth": str(bandwidth)})
+    return load_scenario(None, {"plant.tilt_ref_bandwidth": str(bandwidth), **overrides})
 
 
 def assert_one_line_error(code: int, out: str, err: str, *needles: str) -> None:
@@ -111,7 +116,7 @@ def test_cli_json_is_one_object(cli) -> None:
 def test_cli_table_with_a_slowed_plant(cli, tmp_path) -> None:
     path = tmp_path / "slow.toml"
     path.write_text(PAPER_SCENARIO.read_text() + "\n[plant]\ntilt_ref_bandwidth = 20.0\n")
-    code, out, err = cli("margin", str(path))
+    code, out, err = cli("margin", str(path), "--set", "synthesis.max_frequency=inf")
     assert code == 0, err
     rows = {line.split()[0]: line for line in out.splitlines() if line.startswith("  ")}
     assert "none (delay-independent)" in rows["ideal"]
@@ -135,10 +140,21 @@ def test_cli_bad_input_is_one_line_exit_2(cli, tmp_path) -> None:
 
 def test_cli_set_overrides_like_run(cli) -> None:
     """--set slows the plant as a [plant] table would: the same finite model margin."""
-    code, out, err = cli("margin", "--plant", "model", "--json", "--set", "plant.tilt_ref_bandwidth=20")
+    code, out, err = cli("margin", "--plant", "model", "--json", "--set", "plant.tilt_ref_bandwidth=20",
+                         "--set", "synthesis.max_frequency=inf")
     assert code == 0, err
     (model,) = json.loads(out)["responses"]
     assert model["margin"] == pytest.approx(0.01472, rel=2e-3)
+
+
+def test_the_default_design_follows_a_slowed_plant() -> None:
+    """With the default pole region (|lambda| <= tilt_ref_bandwidth / 4) a plant slowed to
+    20 rad/s gets a design within 5 rad/s, which has no delay margin problem where the paper's
+    design had 14.7 ms (the model plant)."""
+    report = margin_report(slowed(20.0, {}), ("model",))
+    (model,) = report.margins
+    assert model.margin is None or model.margin > 0.1
+    assert load_scenario(None, {"plant.tilt_ref_bandwidth": "20"}).synthesis.max_frequency == 5.0
 
 
 def test_library_rejects_unknown_plant_responses() -> None:
