@@ -19,9 +19,9 @@ The table gives the median (and max) of every part, s:
 
 * ``start-up + imports``: the ``import uavform.orchestrator.runs.run`` subprocess (interpreter
   start-up included);
-* each phase of ``timings_seconds`` (synthesis, fmu = FMU cache check, network set-up and
-  tear-down, records, metadata, each file written, figures, and ``results_streamed``: the
-  summary and ``trajectories.csv`` fed during the flight);
+* each phase of ``timings_seconds`` (synthesis, preflight = the pre-flight check, fmu = FMU
+  cache check, network set-up and tear-down, records, metadata, each file written, figures,
+  and ``results_streamed``: the summary and ``trajectories.csv`` fed during the flight);
 * ``flight``: ``flight_wall_seconds`` (which includes ``results_streamed``);
 * ``other``: total wall time minus start-up + imports, flight and the phases outside it
   (scenario loading, printing the table, interpreter exit);
@@ -45,8 +45,8 @@ from pathlib import Path
 from uavform.orchestrator.runs.run import STREAMED_PHASE
 
 #: The phases of ``timings_seconds`` in the order ``run_scenario`` runs them.
-PHASES = ("synthesis", "fmu", "network", "records", "metadata", "trajectories.csv", "run.json", "leaders.csv",
-          "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "matplotlib",
+PHASES = ("synthesis", "preflight", "fmu", "network", "records", "metadata", "trajectories.csv", "run.json",
+          "leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "summary.csv", "matplotlib",
           "figures", STREAMED_PHASE)
 #: Targets of issue 12 (target 3) for everything outside the flight, s.
 TARGETS = {"no-figures": 1.5, "figures": 3.0}

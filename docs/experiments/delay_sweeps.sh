@@ -17,8 +17,9 @@ uavform sweep --grid controller.compensation=none,predict --grid comms.default.d
 #    5 ms step so that a delay is not rounded up to 10 ms): the predicted margin, then a fine
 #    delay sweep of the nonlinear co-simulation around it (12 runs of 30 s).
 uavform margin --set plant.tilt_ref_bandwidth=20 --set run.step=0.005 --json > "$out/slowed_margin.json"
+#    The pre-flight check would refuse the delays above the model's margin: off, to fly them.
 uavform sweep --set plant.tilt_ref_bandwidth=20 --set run.step=0.005 --set run.duration=30 \
-    --grid comms.default.delay=0.025,0.03,0.035,0.04,0.045,0.05 --seeds 2 --quiet --out "$out/slowed"
+    --set 'run.preflight="off"' --grid comms.default.delay=0.025,0.03,0.035,0.04,0.045,0.05 --seeds 2 --quiet --out "$out/slowed"
 
 # 4. The paper's future work: loss and outages on the virtual-leader links alone (to UAVs 1, 2).
 leaders='comms.senders=[{sender_leader = 1}, {sender_leader = 2}]'

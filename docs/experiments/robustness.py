@@ -147,7 +147,7 @@ def monte_carlo(out: Path, samples: int, workers: int) -> None:
     run ended as, and the figure."""
     sweep = out / "monte-carlo"
     fixed = {"wind.steady": "[3, 0, 0]", "plant.assumed.mass": "2.5", "plant.assumed.drag": "0.25",
-             "run.duration": "90"}
+             "run.duration": "90", "run.preflight": '"off"'}  # off: the slow inner loops are flown too
     command = [sys.executable, "-c", "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))",
                "sweep", "--quiet", "--workers", str(workers), "--out", str(sweep), "--name", "mc",
                "--sample", "plant.mass=uniform(2.0, 3.0)", "--sample", "plant.drag=uniform(0.15, 0.35)",

@@ -2,7 +2,7 @@
 
 Exit codes: :data:`EXIT_OK` 0, :data:`EXIT_FAILED` 1 (no certified result, a flight that did not
 converge, a failed FMU check), :data:`EXIT_USAGE` 2 (bad input: arguments, a rejected scenario,
-an infeasible problem, a host that cannot build the FMU), 130 / 143 interrupted by SIGINT /
+an infeasible problem, a loop the pre-flight check refuses, a host that cannot build the FMU), 130 / 143 interrupted by SIGINT /
 SIGTERM (:func:`interrupted`). An error is one line on stderr, ``uavform: error: <message>``
 (:func:`fail`); a raised exception gets its code and message from :data:`ERROR_EXITS`
 (:func:`exit_for`), and one that the table does not know propagates (a bug: its traceback).
@@ -57,6 +57,8 @@ ERROR_EXITS: tuple[ErrorExit, ...] = (
     ErrorExit("uavform.orchestrator.runs.directory.RunDirectoryError", EXIT_USAGE, "--out ", commands=("run",)),
     ErrorExit("uavform.orchestrator.runs.directory.RunDirectoryError", EXIT_USAGE),
     ErrorExit("uavform.controller.synthesis.InfeasibleSynthesis", EXIT_USAGE, subject=True),
+    # The pre-flight check refused the loop (run.preflight = "refuse"): nothing was written.
+    ErrorExit("uavform.orchestrator.analysis.preflight.PreflightRefused", EXIT_USAGE),
     ErrorExit("uavform.controller.synthesis.SynthesisError", EXIT_FAILED, "synthesis failed: ", subject=True,
               commands=("synthesize",)),
     ErrorExit("uavform.controller.synthesis.SynthesisError", EXIT_FAILED, subject=True),

@@ -47,7 +47,8 @@ def register(add: AddCommand) -> None:
         "co-simulation and write a new run directory with CSV results, run.json, MAVLink "
         "telemetry logs (tlogs/<node>.tlog, gcs.tlog) and the paper's figures. Exit code 0 when the flight completed and converged (the "
         "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
-        "it diverged or did not converge, 130 when interrupted, 2 on bad input.",
+        "it diverged or did not converge, 130 when interrupted, 2 on bad input or a loop the pre-flight check "
+        "refuses (run.preflight).",
     )
     scenario_argument(run)
     set_argument(run, "override a scenario key (TOML value), e.g. --set run.duration=10")

@@ -29,6 +29,26 @@ class RunDirectoryError(ValueError):
     """The output root cannot hold a run directory (one-line message naming the path)."""
 
 
+def check_root(root: Path) -> None:
+    """Raise :class:`RunDirectoryError` when ``root`` visibly cannot hold a run directory (a
+    file, not writable, under a file or an unwritable directory), creating nothing: the early
+    check of a run, before its synthesis. :class:`RunDirectory` checks again when it creates."""
+    root = Path(root)
+    if root.exists():
+        if not root.is_dir():
+            raise RunDirectoryError(f"{root}: not a directory")
+        if not os.access(root, os.W_OK | os.X_OK):
+            raise RunDirectoryError(f"{root}: the output directory is not writable")
+        return
+    parent = root.absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise RunDirectoryError(f"{root}: cannot create the output directory: {os.strerror(errno.ENOTDIR)}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise RunDirectoryError(f"{root}: cannot create the output directory: {os.strerror(errno.EACCES)}")
+
+
 class RunDirectory:
     """A run directory being written into ``<root>/.<name>.partial``.
 

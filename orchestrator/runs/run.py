@@ -17,7 +17,7 @@ import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -31,7 +31,7 @@ from uavform.orchestrator.cosim.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.cosim.master import FlightLog, fly
 from uavform.orchestrator.cosim.phases import PhaseTimer
 from uavform.orchestrator.runs.csv_files import TrajectoryWriter
-from uavform.orchestrator.runs.directory import RunDirectory
+from uavform.orchestrator.runs.directory import RunDirectory, check_root
 from uavform.orchestrator.runs.files import FIGURES, RUN_FILES, FlightOutput, result_file, written_after
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.provenance import source_revision, versions
@@ -43,12 +43,16 @@ from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
+if TYPE_CHECKING:
+    from uavform.orchestrator.analysis.preflight import PreflightReport
+
 log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class RunOutcome:
     """Where the run went, how the flight ended (``completed``, ``diverged``, ``interrupted``),
-    its summary and its verdict (converged or not, and why)."""
+    its summary and its verdict (converged or not, and why), and the warnings of its pre-flight
+    check (:mod:`uavform.orchestrator.analysis.preflight`)."""
 
     path: Path
     status: str
@@ -56,17 +60,20 @@ class RunOutcome:
     summary: pd.DataFrame | None
     verdict: Verdict | None
     files_missing: tuple[str, ...] = ()
+    warnings: tuple[str, ...] = ()
 
     @property
     def line(self) -> str:
         """One line: ``completed, converged: <path>``, ``<status>, NOT converged (<reason>): <path>``
-        or, when writing the results was interrupted, what is missing."""
+        or, when writing the results was interrupted, what is missing; the pre-flight warnings
+        in brackets before the path."""
+        warned = "".join(f" [{w}]" for w in self.warnings)
         if self.verdict is None:
             return (f"{self.status}, results incomplete (interrupted while writing; missing: "
-                    f"{', '.join(self.files_missing)}): {self.path}")
+                    f"{', '.join(self.files_missing)}){warned}: {self.path}")
         judged = "converged" if self.verdict.converged else f"NOT converged ({self.verdict.reason})"
         missing = f" (interrupted while writing; missing: {', '.join(self.files_missing)})" if self.files_missing else ""
-        return f"{self.status}, {judged}{missing}: {self.path}"
+        return f"{self.status}, {judged}{missing}{warned}: {self.path}"
 
 
 #: The phase of ``timings_seconds`` that is spent inside the flight: the log rows folded into the
@@ -78,7 +85,8 @@ STREAMED_PHASE = "results_streamed"
 def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, realtime: bool = False,
                  mavlink_out: tuple[str, int] | None = None, keep_partial: bool = False,
                  designed: DesignedGains | None = None, figures: bool = True,
-                 keep: Iterable[str] = RUN_FILES, name: str | None = None, fmu: Path | None = None) -> RunOutcome:
+                 keep: Iterable[str] = RUN_FILES, name: str | None = None, fmu: Path | None = None,
+                 preflight: PreflightReport | None = None) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
 
     ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving the
@@ -88,8 +96,14 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     many runs; ``gain_scale`` is applied here); ``figures``: draw the PNGs; ``keep``: which of
     :data:`RUN_FILES` to write; ``name``: the run directory's name (default
     ``<scenario>-seed<seed>``); ``fmu``: the plant FMU to fly (default: from the build cache,
-    copied into the run directory if ``keep`` has it). The summary and the verdict are computed
-    from every step of the flight, whatever ``run.log_rate`` and ``keep``.
+    copied into the run directory if ``keep`` has it); ``preflight``: the pre-flight check
+    already made for this scenario and these gains (a sweep's; None: made here). The summary
+    and the verdict are computed from every step of the flight, whatever ``run.log_rate`` and
+    ``keep``.
+
+    The gains are designed and the pre-flight check made (``run.preflight``,
+    :func:`uavform.orchestrator.analysis.preflight.checked_preflight`) before anything is
+    written or bound: a refused run raises ``PreflightRefused`` and leaves no file.
 
     Nothing a flight produced is ever deleted. The flight streams its log into
     ``<out_root>/.<name>.partial``; once it has ended (completed, diverged or interrupted) the
@@ -99,20 +113,28 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
     error or an interrupt removes the partial directory: nothing was flown.
     """
+    from uavform.orchestrator.analysis.preflight import checked_preflight
+
     keep = _checked_keep(keep, figures)
+    check_root(out_root)  # a bad --out before the synthesis; RunDirectory below creates it
     timings = PhaseTimer()
+    with timings("synthesis"):
+        gains = flight_gains(scenario, designed=designed)
+    with timings("preflight"):
+        checked = checked_preflight(scenario, gains[0], gains[1], preflight)
     run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
-    setup = _prepare(scenario, run_dir, keep, designed, fmu, timings)
+    setup = _prepare(scenario, run_dir, keep, gains, fmu, timings)
     flown = _fly(scenario, setup, run_dir, keep, timings, progress=progress, realtime=realtime,
                  mavlink_out=mavlink_out)
-    meta = _metadata(scenario, setup, flown, realtime=realtime, timings=timings, keep=keep, figures=figures)
+    meta = _metadata(scenario, setup, flown, realtime=realtime, timings=timings, keep=keep, figures=figures,
+                     preflight=checked)
     pending = written_after(keep, figures)
     path = _secure_flight(run_dir, flown.sink.writer, meta, pending, timings)
     out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings)
     judged = out.verdict if out is not None else None
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flown.flight.status, flown.flight.message, out.summary if out is not None else None,
-                      judged, tuple(pending))
+                      judged, tuple(pending), checked.warnings if checked is not None else ())
 
 
 def _checked_keep(keep: Iterable[str], figures: bool) -> frozenset[str]:
@@ -136,14 +158,13 @@ class _Setup:
     network: CommsNetwork
 
 
-def _prepare(scenario: Scenario, run_dir: RunDirectory, keep: frozenset[str], designed: DesignedGains | None,
+def _prepare(scenario: Scenario, run_dir: RunDirectory, keep: frozenset[str], gains: DesignedGains,
              fmu: Path | None, timings: PhaseTimer) -> _Setup:
-    """Gains, FMU (the given one, a copy into the run directory, or the cached one) and the
-    network (its tlogs into the run directory if kept). On any error or interrupt the partial
-    run directory is removed: nothing was flown."""
+    """The flight ``gains`` with the FMU (the given one, a copy into the run directory, or the
+    cached one) and the network (its tlogs into the run directory if kept). On any error or
+    interrupt the partial run directory is removed: nothing was flown."""
+    Kr, Kc, gains_info = gains
     try:
-        with timings("synthesis"):
-            Kr, Kc, gains_info = flight_gains(scenario, designed=designed)
         with timings("fmu"):
             if fmu is not None:
                 fmu_path = Path(fmu)
@@ -262,7 +283,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
 
 
 def _metadata(scenario: Scenario, setup: _Setup, flown: _Flown, *, realtime: bool, timings: PhaseTimer,
-              keep: frozenset[str], figures: bool) -> dict[str, Any]:
+              keep: frozenset[str], figures: bool, preflight: PreflightReport | None) -> dict[str, Any]:
     """``run.json`` as the flight left it (docs/results.md), before the verdict."""
     with timings("metadata"):
         records = flown.records
@@ -273,6 +294,7 @@ def _metadata(scenario: Scenario, setup: _Setup, flown: _Flown, *, realtime: boo
             "fmu_sha256": fmu_sha256(setup.fmu_path),
             "plant_parameters": scenario.plant_parameters(),
             "initial_positions": {str(i): list(p) for i, p in scenario.initial_positions().items()},
+            "preflight": preflight.as_dict() if preflight is not None else None,  # None: run.preflight = "off"
             "signing_key_sha256": setup.network.key_fingerprint,
             "os_losses": records.os_losses() if records is not None else None,  # None: not known
             "status": flown.flight.status,

@@ -233,6 +233,8 @@ class RunSpec:
     verdict_window: float
     tolerance: float
     oscillation_tolerance: float
+    preflight: str
+    """The pre-flight check's mode: "refuse", "warn" or "off" (uavform.orchestrator.analysis.preflight)."""
     log_rate: float | None = None
     """Hz, rate of the logged trajectory rows (None: every step)."""
 

@@ -509,6 +509,13 @@ SCHEMA: tuple[KeySpec, ...] = (
             allowed=f"> 0, <= {bound(MAX_ACCELERATION)}", maximum=MAX_ACCELERATION,
             doc="Converged needs every UAV's command std. dev. over the verdict window below "
                 "this (no sustained oscillation)."),
+    KeySpec("run.preflight", Kind.STRING, "refuse", allowed='"refuse", "warn" or "off"',
+            choices=("refuse", "warn", "off"),
+            doc='Pre-flight check before anything is written (docs/analysis.md): "refuse" a loop that '
+                "is unstable with the plant model or whose delay margin is not above the largest "
+                'UAV-to-UAV link delay (exit 2); "warn": fly, with the warning in run.json; "off": no '
+                "check. A run.duration shorter than the predicted settling time plus verdict_window "
+                'is a warning unless "off".'),
     # [comms]
     KeySpec("comms", Kind.TABLE, {}, default_text="all defaults (the paper's ideal network)",
             doc="The MAVLink network between the UAVs and the virtual leaders "

@@ -3,7 +3,10 @@
 :func:`plan_sweep` validates every point (``load_scenario`` with its overrides, the same
 validation as ``--set``) and, for Dask, connects to the cluster, before anything runs;
 :func:`run_sweep` designs the gains once per distinct synthesis input
-(:func:`uavform.orchestrator.cosim.gains.synthesis_key`), then runs the missing points on local
+(:func:`uavform.orchestrator.cosim.gains.synthesis_key`) and makes the pre-flight check of every
+missing point (:mod:`uavform.orchestrator.analysis.preflight`, its loop predicted once per
+distinct :func:`~uavform.orchestrator.analysis.preflight.loop_key`) before anything is written:
+a refused point refuses the sweep. Then it runs the missing points on local
 worker processes (``concurrent.futures.ProcessPoolExecutor``, forkserver) or on a Dask
 cluster, each with :func:`uavform.orchestrator.runs.run.run_scenario`, the code of ``uavform run``.
 Each run is written under ``runs/.work/`` and renamed to ``runs/<run:05d>`` when complete,
@@ -26,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from uavform.atomic_files import write_text_atomically
-from uavform.orchestrator.cosim.gains import design_gains
+from uavform.orchestrator.cosim.gains import design_gains, flight_gains
 from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 from uavform.orchestrator.runs.files import RESULT_FILES
 from uavform.orchestrator.runs.ownership import exclusive
@@ -140,11 +143,65 @@ def _design(plan: SweepPlan, keys: set[str]) -> dict[str, dict[str, Any]]:
     return designed
 
 
+def _point_label(point: Point) -> str:
+    """``sweep run 3 (comms.default.delay=0.03, seed 0)``: a point in a message."""
+    shown = "".join(f"{k}={toml_literal(v)}, " for k, v in point.overrides.items())
+    return f"sweep run {point.run} ({shown}seed {point.seed})"
+
+
+def _preflight(plan: SweepPlan, points: list[Point],
+               designed: Mapping[str, dict[str, Any]]) -> dict[int, dict[str, Any] | None]:
+    """The pre-flight check of each of ``points`` whose gains were designed: run -> its report
+    (:meth:`~uavform.orchestrator.analysis.preflight.PreflightReport.as_dict`; None for
+    ``run.preflight = "off"``). The loop of each distinct
+    :func:`~uavform.orchestrator.analysis.preflight.loop_key` (gains, plant, step) is predicted
+    once. Raises ``PreflightRefused`` naming the first refused point (``run.preflight =
+    "refuse"``), before anything is written."""
+    from uavform.orchestrator.analysis.preflight import FLY_ANYWAY, PreflightRefused, loop_key, predict_loop, preflight
+
+    loops: dict[str, Any] = {}
+    reports: dict[int, dict[str, Any] | None] = {}
+    refused: list[str] = []
+    warned: list[tuple[Point, str]] = []
+    for point in points:
+        gains = designed.get(plan.synthesis[point.run], {})
+        if "designed" not in gains:  # a failed synthesis: the run fails with it
+            continue
+        scenario = load_scenario(plan.source, plan.overrides_of(point))
+        if scenario.run.preflight == "off":
+            reports[point.run] = None
+            continue
+        Kr, Kc, _ = flight_gains(scenario, designed=gains["designed"])
+        key = loop_key(scenario, Kr, Kc)
+        if key not in loops:
+            loops[key] = predict_loop(scenario, Kr, Kc)
+        report = preflight(scenario, Kr, Kc, loops[key])
+        if report.refusal is not None and scenario.run.preflight == "refuse":
+            refused.append(f"{_point_label(point)}: {report.refusal}")
+        reports[point.run] = report.as_dict()
+        warned += [(point, w) for w in report.warnings[:1]]
+    log.info("pre-flight: %d point(s), %d distinct loop(s) predicted", len(reports), len(loops))
+    if refused:
+        more = f" ({len(refused) - 1} more point(s) refused)" if len(refused) > 1 else ""
+        raise PreflightRefused(f"{refused[0]}{more}; {FLY_ANYWAY}")
+    if warned:
+        point, first = warned[0]
+        log.warning("%d of %d sweep runs fly with pre-flight warnings (in their run.json), the first: %s: %s",
+                    len(warned), len(points), _point_label(point), first)
+    return reports
+
+
 def run_sweep(plan: SweepPlan, *, progress: bool = False,
               on_done: Callable[[int, dict[str, Any]], None] | None = None) -> SweepResult:
     """Run the points of ``plan`` whose run directory is missing; ``progress``: a tqdm bar on
     stderr. Ctrl-C / SIGTERM (KeyboardInterrupt): stop submitting, cancel what is pending,
-    stop the running workers, write the tables of what is done, and return (``interrupted``)."""
+    stop the running workers, write the tables of what is done, and return (``interrupted``).
+
+    Before anything is written, the gains of the missing points are designed and their
+    pre-flight check made (:func:`_preflight`): a refused point raises ``PreflightRefused``."""
+    missing = [p for p in plan.points if not (plan.runs_dir / f"{p.run:05d}").is_dir()]
+    designed = _design(plan, {plan.synthesis[p.run] for p in missing})
+    checks = _preflight(plan, missing, designed)
     plan.runs_dir.mkdir(parents=True, exist_ok=True)
     with exclusive(plan.directory, "sweep", SweepError):
         tables = _Tables(plan)
@@ -153,7 +210,7 @@ def run_sweep(plan: SweepPlan, *, progress: bool = False,
         collect = None
         try:
             if todo:
-                tasks = _tasks(plan, todo)
+                tasks = _tasks(plan, todo, designed, checks)
                 collect = _Collector(plan, tables, progress, on_done)
                 execute = run_on_dask if plan.dask else run_on_processes
                 execute(plan, tasks, collect)
@@ -192,20 +249,23 @@ def _start(plan: SweepPlan, tables: _Tables) -> list[Point]:
     return todo
 
 
-def _tasks(plan: SweepPlan, todo: list[Point]) -> list[dict[str, Any]]:
+def _tasks(plan: SweepPlan, todo: list[Point], designed: dict[str, dict[str, Any]],
+           checks: Mapping[int, dict[str, Any] | None]) -> list[dict[str, Any]]:
     """One task per point of ``todo`` (:func:`~uavform.orchestrator.sweeps.worker.execute_run`),
-    after the FMU is built (once, here, before the workers look it up) and the gains of each
-    distinct synthesis input designed."""
+    after the FMU is built (once, here, before the workers look it up), with the gains of its
+    synthesis input (``designed``, :func:`_design`) and its pre-flight report (``checks``,
+    :func:`_preflight`; a point without one is checked by its worker)."""
     from uavform.plant.fmu_build import cached_fmu
     from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     cached_fmu(tiltrotor_spec())
-    designed = _design(plan, {plan.synthesis[p.run] for p in todo})
+    if late := {plan.synthesis[p.run] for p in todo} - set(designed):  # missing points that appeared since
+        designed = {**designed, **_design(plan, late)}
     return [{"run": p.run, "source": None if plan.source is None else str(plan.source),
              "overrides": plan.overrides_of(p), "runs_dir": str(plan.runs_dir),
              "keep": kept_files(keep_runs=plan.keep_runs,
                                 log_rate=p.overrides.get(LOG_RATE_KEY, plan.base.run.log_rate)),
-             **designed[plan.synthesis[p.run]]} for p in todo]
+             "preflight": checks.get(p.run), **designed[plan.synthesis[p.run]]} for p in todo]
 
 
 class _Collector:

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from uavform.atomic_files import write_text_atomically
+from uavform.orchestrator.analysis.preflight import PreflightReport
 from uavform.orchestrator.runs.directory import RunDirectory
 from uavform.orchestrator.runs.provenance import versions
 from uavform.orchestrator.runs.run import run_scenario
@@ -65,7 +66,8 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     """Fly one sweep point (in a worker) into ``runs/<run:05d>``; returns ``{"run", "status"}``.
 
     ``task``: ``run``, ``source`` (scenario file or None), ``overrides`` (TOML literals),
-    ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep). A run that
+    ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
+    (the point's pre-flight report as a dict, or None: checked here unless "off"). A run that
     raises is written as a ``failed`` run (run.json with its message); an interrupted one is
     not kept (a resumed sweep runs it again)."""
     started = time.perf_counter()
@@ -77,8 +79,10 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
             raise RuntimeError(task["error"])
         Kr, Kc, info = task["designed"]
         scenario = load_scenario(task["source"], task["overrides"])
+        checked = task.get("preflight")
         outcome = run_scenario(scenario, work, designed=(np.asarray(Kr), np.asarray(Kc), info), figures=False,
-                               keep=task["keep"], name=name, fmu=_worker_fmu())
+                               keep=task["keep"], name=name, fmu=_worker_fmu(),
+                               preflight=PreflightReport.from_dict(checked) if checked else None)
         if outcome.status == "interrupted" or outcome.files_missing:
             shutil.rmtree(outcome.path, ignore_errors=True)
             return {"run": run, "status": "interrupted"}

@@ -10,6 +10,7 @@ import time
 import pytest
 
 from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError
+from uavform.orchestrator.analysis.preflight import PreflightRefused
 from uavform.orchestrator.cli.exit_codes import (
     ERROR_EXITS,
     EXIT_FAILED,
@@ -48,6 +49,9 @@ def test_every_entry_names_an_exception_type(entry) -> None:
     (SynthesisError("no backend"), "synthesize", EXIT_FAILED, "paper: synthesis failed: no backend"),
     (SynthesisError("no backend"), "run", EXIT_FAILED, "paper: no backend"),
     (SynthesisError("no backend"), "margin", EXIT_FAILED, "paper: no backend"),
+    (PreflightRefused("pre-flight: unstable"), "run", EXIT_USAGE, "pre-flight: unstable"),
+    (PreflightRefused("sweep run 2 (seed 0): pre-flight: unstable"), "sweep", EXIT_USAGE,
+     "sweep run 2 (seed 0): pre-flight: unstable"),
     (BuildHostError("no C compiler"), "run", EXIT_USAGE, "no C compiler"),
     (NoCompilerError("no C compiler"), "build-fmu", EXIT_USAGE, "no C compiler"),
     (UnsupportedPlatformError("no platform"), "check-fmu", EXIT_USAGE, "no platform"),

@@ -29,13 +29,13 @@ def test_every_column_and_field_is_documented(short_run) -> None:
 @pytest.mark.slow
 def test_run_json_section_has_a_bullet_per_key(short_run) -> None:
     """Every top-level key of run.json is a bullet of the run.json section, and every nested key
-    (gains, verdict, os_losses, git, versions) is named in that section."""
+    (gains, verdict, os_losses, preflight, git, versions) is named in that section."""
     text = DOC.read_text()
     section = text[text.index("## `run.json`"):]
     section = section[:section.index("\n## ", 1)]
     meta = json.loads((short_run.path / "run.json").read_text())
     missing = [k for k in meta if f"\n* `{k}`" not in section]
-    nested = [f"{k}.{sub}" for k in ("gains", "verdict", "os_losses", "git", "versions")
+    nested = [f"{k}.{sub}" for k in ("gains", "verdict", "os_losses", "preflight", "git", "versions")
               if isinstance(meta.get(k), dict) for sub in meta[k] if f"`{sub}`" not in section]
     assert not missing and not nested, f"undocumented in docs/results.md's run.json section: {missing + nested}"
     assert meta["git"] is None or len(meta["git"]["commit"]) == 40  # a checkout here; None from a wheel

@@ -42,7 +42,9 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> No
     assert second.returncode == 1, second.stderr
     a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
     assert first.stdout.startswith("completed, NOT converged (UAV ") and "(not settled)" in first.stdout
-    assert first.stdout.rstrip().endswith(f"): {a}") and len(first.stdout.splitlines()) == 1
+    assert len(first.stdout.splitlines()) == 1
+    # 3 s are far below the predicted settling time: the pre-flight warning, in brackets, before the path
+    assert first.stdout.rstrip().endswith(f" 0.05 m)]: {a}") and " [pre-flight: run.duration 3 s " in first.stdout
     for name in FILES:
         assert (a / name).is_file() and (b / name).is_file(), name
     for name in ("trajectories.csv", "comms.csv", "summary.csv", "gcs.tlog"):  # gcs.tlog: unsigned
@@ -124,9 +126,10 @@ def test_bad_mavlink_out(tmp_path, capsys) -> None:
 
 @pytest.mark.slow
 def test_diverging_run_stops_with_its_status(tmp_path, cli) -> None:
-    # A 20 m bound (instead of 1000 m) catches the diverging formation within seconds.
+    # A 20 m bound (instead of 1000 m) catches the diverging formation within seconds; the
+    # pre-flight check, which refuses these gains (tests/orchestrator/test_preflight.py), is off.
     code, stdout, err = cli("run", "--set", "synthesis.gain_scale=-1", "--set", "run.max_distance=20", "--quiet",
-                            "--out", str(tmp_path))
+                            "--set", 'run.preflight="off"', "--out", str(tmp_path))
     assert code == 1, err
     assert stdout.startswith("diverged, NOT converged (UAV ")
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())

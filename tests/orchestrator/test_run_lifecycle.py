@@ -160,7 +160,9 @@ def test_bad_out_is_a_one_line_error(tmp_path, capsys, out) -> None:
 @pytest.mark.slow
 def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
     """A 20-UAV synthesis (several seconds of IPOPT): Ctrl-C stops the run with 130 and
-    nothing is written (IPOPT would otherwise swallow it and the run go on)."""
+    nothing is written (IPOPT would otherwise swallow it and the run go on). The synthesis
+    comes before any file (the run directory after the pre-flight check): its cache miss,
+    logged with -v, says it has started."""
     text = PAPER_SCENARIO.read_text()
     n = 20
     edges = [f"{{ receiver = {i}, sender = {1 + (i - 1) // 3 * 3} }}" for i in range(1, n + 1) if (i - 1) % 3]
@@ -175,12 +177,17 @@ def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
     proc = subprocess.Popen([sys.executable, "-m", "uavform", "-v", "run", str(scenario), "--quiet",
                              "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    assert wait_for(lambda: out.exists() and any(out.glob(".*.partial")), timeout=60)
+    before = []
+    for line in proc.stderr:  # line-buffered: each log line as it is written
+        before.append(line)
+        if "synthesis cache miss" in line:
+            break
+    assert before and "synthesis cache miss" in before[-1], "".join(before)
     time.sleep(1.0)  # inside the synthesis
     proc.send_signal(signal.SIGINT)
     stdout, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err[-2000:]
-    assert not run_dirs(out) and not list(out.glob(".*.partial"))
+    assert not out.exists()
 
 
 @pytest.mark.slow
