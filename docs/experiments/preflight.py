@@ -63,6 +63,7 @@ def checks_table(chain: Path) -> None:
              ("paper, tilt_ref_bandwidth 20, delay 20 ms", None,
               {"plant.tilt_ref_bandwidth": "20", "comms.default.delay": "0.02"}),
              ("paper, gain_scale -1", None, {"synthesis.gain_scale": "-1"}),
+             ("paper, gain_scale 6", None, {"synthesis.gain_scale": "6"}),
              ("paper, run.duration 30", None, {"run.duration": "30"}),
              ("chain of 20, published gains", chain, {"synthesis.gains": '"paper"'}),
              ("chain of 20, synthesized", chain, {})]

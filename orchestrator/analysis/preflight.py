@@ -138,14 +138,17 @@ def largest_link_delay(scenario: Scenario) -> tuple[float, str]:
         value = imp.delay + JITTER_FACTOR * imp.jitter
         if value <= largest and source:
             continue
-        # Who set the delay and jitter: the first of (link, sender, default) that differs from
-        # what it inherits, else comms.default.
+        # Who set each: the first of (link, sender, default) whose value differs from what it
+        # inherits, else comms.default.
         chain = [entry for entry in (link_keys.get((link.sender, link.receiver)), sender_keys.get(link.sender))
                  if entry is not None] + [("comms.default", comms.default)]
-        key = next((k for (k, a), (_, b) in itertools.pairwise(chain) if (a.delay, a.jitter) != (b.delay, b.jitter)),
-                   chain[-1][0])
+
+        def setter(name: str, chain: list = chain) -> str:
+            return next((k for (k, a), (_, b) in itertools.pairwise(chain)
+                         if getattr(a, name) != getattr(b, name)), chain[-1][0])
+
         largest = value
-        source = f"{key}.delay" + (f" + {JITTER_FACTOR:g} {key}.jitter" if imp.jitter else "")
+        source = f"{setter('delay')}.delay" + (f" + {JITTER_FACTOR:g} {setter('jitter')}.jitter" if imp.jitter else "")
     return largest, source
 
 

@@ -118,6 +118,8 @@ def test_the_largest_delay_is_over_the_links_that_exist_between_uavs() -> None:
     assert largest({"comms.links": "[{sender_leader = 1, receiver = 1, delay = 0.5}]"}) == (0.01, "comms.default.delay")
     assert largest({"comms.senders": "[{sender = 1, delay = 0.03}]",
                     "comms.links": "[{sender = 1, receiver = 3, loss = 0.1}]"}) == (0.03, "comms.senders[0].delay")
+    assert largest({"comms.senders": "[{sender = 2, jitter = 0.01}]"}) == \
+        (pytest.approx(0.04), "comms.default.delay + 3 comms.senders[0].jitter")
     # a leader's delay is never refused, however long
     assert check({**SLOW, "comms.senders": "[{sender_leader = 1, delay = 0.5}]"}).ok
 
@@ -169,3 +171,19 @@ def test_the_report_round_trips_and_the_loop_key_ignores_the_delays() -> None:
     loop = predict_loop(a, Kr, Kc)
     assert preflight(b, Kr, Kc, loop).delay_margin == loop.delay_margin
     assert not preflight(b, Kr, Kc, loop).ok
+
+
+def test_without_a_per_axis_margin_stability_is_judged_on_eq6() -> None:
+    """Gains that couple the axes have no per-axis margin: a warning, stability from Eq. 6;
+    no gains at all (gain_scale 0) leave the double integrators on the imaginary axis: refused."""
+    scenario = load_scenario(None, {"comms.default.delay": "0.05"})
+    Kr, Kc, _ = flight_gains(scenario)
+    coupled = Kr.copy()
+    coupled[0, 1] = 0.1
+    report = preflight(scenario, coupled, Kc)
+    assert report.ok and report.stable and report.unstable_roots is None and report.delay_margin is None
+    assert "couples the axes" in report.margin_error
+    assert report.warnings[0].startswith("pre-flight: no delay margin with the plant model (Kr's position block")
+    zero = check({"synthesis.gain_scale": "0"})
+    assert not zero.stable and zero.delay_margin == 0.0 and zero.spectral_abscissa == pytest.approx(0.0, abs=1e-12)
+    assert zero.refusal.startswith("pre-flight: the closed loop of Eq. 6 is not stable (spectral abscissa 0 1/s")
