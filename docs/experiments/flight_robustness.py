@@ -84,7 +84,7 @@ def jobs(out: str) -> list[tuple[str, dict[str, str], str]]:
     for gains in ("synthesize", "paper"):
         out_list.append((f"uav2-east {gains}", {"run.initial_positions": uav2_east, "run.initial_spread": "0",
                                                 "synthesis.gains": f'"{gains}"'}, out))
-    for bandwidth in (12, 15, 20, 30):  # flown whatever the pre-flight check predicts (12, 15: unstable)
+    for bandwidth in (12, 15, 20, 30):  # flown whatever the pre-flight check predicts
         out_list.append((f"slow-inner {bandwidth}", {"plant.tilt_ref_bandwidth": str(bandwidth),
                                                      "run.preflight": '"off"'}, out))
     return out_list

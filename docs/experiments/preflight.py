@@ -3,7 +3,8 @@
     python docs/experiments/preflight.py
 
 Prints the pre-flight check (uavform.orchestrator.analysis.preflight) of the paper's scenario
-(both gain sets, the bundled 3-D one, slowed inner loops with a delay), its predicted settling
+(both gain sets, the bundled 3-D one, slowed inner loops with a delay: the default design, the
+free one without the pole region and the published gains), its predicted settling
 time against the settling times measured in flight at run.duration = 30, 45 and 60 s (seed 0,
 synthesized gains: three real flights), and its wall time for the paper's six UAVs and for a
 directed chain of 20 (the check alone, median of 20 calls after one warm-up call).
@@ -58,15 +59,22 @@ def checks_table(chain: Path) -> None:
     print("|---|---|---|---|---|---|---|---|---|---|")
     cases = [("paper, synthesized", None, {}), ("paper, published", None, {"synthesis.gains": '"paper"'}),
              ("paper3d", resolve_scenario("paper3d"), {}),
-             ("paper, tilt_ref_bandwidth 20, delay 10 ms", None,
-              {"plant.tilt_ref_bandwidth": "20", "comms.default.delay": "0.01"}),
              ("paper, tilt_ref_bandwidth 20, delay 20 ms", None,
               {"plant.tilt_ref_bandwidth": "20", "comms.default.delay": "0.02"}),
+             ("paper, tilt_ref_bandwidth 20, free design, delay 10 ms", None,
+              {"plant.tilt_ref_bandwidth": "20", "synthesis.max_frequency": "inf", "comms.default.delay": "0.01"}),
+             ("paper, tilt_ref_bandwidth 20, free design, delay 20 ms", None,
+              {"plant.tilt_ref_bandwidth": "20", "synthesis.max_frequency": "inf", "comms.default.delay": "0.02"}),
+             ("paper, tilt_ref_bandwidth 20, published, delay 5 ms", None,
+              {"plant.tilt_ref_bandwidth": "20", "synthesis.gains": '"paper"', "comms.default.delay": "0.005"}),
+             ("paper, tilt_ref_bandwidth 20, published, delay 10 ms", None,
+              {"plant.tilt_ref_bandwidth": "20", "synthesis.gains": '"paper"', "comms.default.delay": "0.01"}),
              ("paper, gain_scale -1", None, {"synthesis.gain_scale": "-1"}),
              ("paper, gain_scale 6", None, {"synthesis.gain_scale": "6"}),
              ("paper, run.duration 30", None, {"run.duration": "30"}),
              ("chain of 20, published gains", chain, {"synthesis.gains": '"paper"'}),
-             ("chain of 20, synthesized", chain, {})]
+             # Theorem 1 alone: within the default pole region no design is found on this chain
+             ("chain of 20, free design", chain, {"synthesis.max_frequency": "inf"})]
     for label, source, overrides in cases:
         report, seconds = timed(load_scenario(source, overrides))
         settle = report.predicted_settling_time

@@ -24,11 +24,12 @@ from uavform.orchestrator.analysis.preflight import (
     settling_time,
 )
 from uavform.orchestrator.cosim.gains import flight_gains
-from uavform.orchestrator.scenario import load_scenario
+from uavform.orchestrator.scenario import load_scenario, resolve_scenario
 
-#: The paper's scenario with the tilt-reference filter at 20 rad/s: a finite margin with the
-#: model plant (14.7 ms with the synthesized gains, docs/analysis.md).
-SLOW = {"plant.tilt_ref_bandwidth": "20"}
+#: The paper's scenario with the tilt-reference filter at 20 rad/s, flown with the published
+#: gains (Eqs. 25-26: fixed, whatever the synthesis makes of the slowed plant): a finite margin
+#: with the model plant, 9.41 ms (docs/analysis.md).
+SLOW = {"plant.tilt_ref_bandwidth": "20", "synthesis.gains": '"paper"'}
 
 
 def check(overrides: dict[str, str] | None = None) -> PreflightReport:
@@ -86,7 +87,7 @@ def test_a_duration_shorter_than_settling_and_window_warns(duration, warned) -> 
 
 def test_a_delay_above_the_model_margin_is_refused() -> None:
     margin = model_margin(SLOW)
-    assert 0.010 < margin < 0.020
+    assert 0.005 < margin < 0.015
     below = check({**SLOW, "comms.default.delay": f"{0.8 * margin:.4f}"})
     assert below.ok and below.delay_margin == pytest.approx(margin)
     above = check({**SLOW, "comms.default.delay": "0.03"})
@@ -125,10 +126,10 @@ def test_the_largest_delay_is_over_the_links_that_exist_between_uavs() -> None:
 
 
 @pytest.mark.parametrize("overrides, roots", [({"synthesis.gain_scale": "-1"}, 12),
-                                              ({"plant.tilt_ref_bandwidth": "18"}, 4)])
+                                              ({**SLOW, "plant.tilt_ref_bandwidth": "18"}, 4)])
 def test_an_unstable_loop_is_refused_as_unstable(overrides, roots) -> None:
-    """gain_scale -1 (Eq. 6 unstable too) and inner loops too slow for the gains (Eq. 6 stable,
-    the model plant not: docs/analysis.md's table)."""
+    """gain_scale -1 (Eq. 6 unstable too) and inner loops too slow for the published gains
+    (Eq. 6 stable, the model plant not: docs/analysis.md's table)."""
     report = check(overrides)
     assert not report.stable and report.unstable_roots == roots and report.delay_margin == 0.0
     assert report.predicted_settling_time is None and report.warnings == ()
@@ -187,3 +188,21 @@ def test_without_a_per_axis_margin_stability_is_judged_on_eq6() -> None:
     zero = check({"synthesis.gain_scale": "0"})
     assert not zero.stable and zero.delay_margin == 0.0 and zero.spectral_abscissa == pytest.approx(0.0, abs=1e-12)
     assert zero.refusal.startswith("pre-flight: the closed loop of Eq. 6 is not stable (spectral abscissa 0 1/s")
+
+
+@pytest.mark.parametrize("name", ["paper", "paper3d", "ring6", "formation10"])
+def test_every_bundled_scenario_passes_with_its_defaults(name) -> None:
+    scenario = load_scenario(resolve_scenario(name))
+    Kr, Kc, _ = flight_gains(scenario)
+    report = preflight(scenario, Kr, Kc)
+    assert report.ok and report.warnings == ()
+    assert report.predicted_settling_time + scenario.run.verdict_window < scenario.run.duration
+
+
+def test_theorem_1_alone_on_formation10_is_refused() -> None:
+    """Without the default pole region its design asks 234 rad/s of the plant: certified on the
+    model, unstable with the inner loops (the flight diverges at 20 s, docs/synthesis.md)."""
+    scenario = load_scenario(resolve_scenario("formation10"), {"synthesis.max_frequency": "inf"})
+    Kr, Kc, _ = flight_gains(scenario)
+    report = preflight(scenario, Kr, Kc)
+    assert not report.stable and report.unstable_roots > 0 and "unstable without delay" in report.refusal
