@@ -46,6 +46,8 @@ log = logging.getLogger(__name__)
 #: The jitter counted into a link's largest delay, in units of its ``jitter`` (sigma of the
 #: half-normal |N(0, sigma)| added to ``delay``): exceeded by 0.27 % of the packets.
 JITTER_FACTOR = 3.0
+#: The delay margin must exceed the largest link delay by this many communication steps.
+MARGIN_FLOOR_STEPS = 0.1
 #: How to turn the refusal into a warning, the tail of its message.
 FLY_ANYWAY = 'set run.preflight = "warn" to fly anyway'
 
@@ -149,7 +151,21 @@ def largest_link_delay(scenario: Scenario) -> tuple[float, str]:
 
         largest = value
         source = f"{setter('delay')}.delay" + (f" + {JITTER_FACTOR:g} {setter('jitter')}.jitter" if imp.jitter else "")
+    hold = publication_hold(scenario)
+    if hold > 0 and source:  # a received state is also up to a publication interval old when the law uses it
+        largest += hold
+        source += " + the publication interval 1 / comms.rate"
     return largest, source
+
+
+def publication_hold(scenario: Scenario) -> float:
+    """How old (s) a received state can be at use beyond its link's delay: states are published
+    every ``1 / comms.rate`` and the law holds the latest until the next, so up to ``1 / comms.rate
+    - run.step``; 0 with ``controller.compensation = "predict"`` (the law extrapolates the held
+    state by its age)."""
+    if scenario.controller.compensation == "predict":
+        return 0.0
+    return max(0.0, 1.0 / scenario.comms.rate - scenario.run.step)
 
 
 def initial_error(scenario: Scenario) -> float:
@@ -220,8 +236,12 @@ class PreflightReport:
         return cls(**{**data, "warnings": tuple(data["warnings"])})
 
 
-def _refusal(loop: LoopPrediction, largest: float, source: str) -> str | None:
-    """Why the loop check fails, one line, or None."""
+def _refusal(loop: LoopPrediction, largest: float, source: str, floor: float) -> str | None:
+    """Why the loop check fails, one line, or None: unstable, or a delay margin not above the
+    largest link delay plus ``floor`` (s, :data:`MARGIN_FLOOR_STEPS` communication steps): a
+    margin of a sliver, like Theorem 1's unconstrained ring of 6 with 0.13 ms, is no margin: that
+    ring limit-cycles in flight with ideal links (while the published gains with a 9.41 ms margin
+    on a slowed plant fly and converge with 0 and 5 ms of delay)."""
     if not loop.stable:
         if loop.unstable_roots is not None:
             what = (f"the loop with the plant model is unstable without delay ({loop.unstable_roots} roots in "
@@ -231,10 +251,11 @@ def _refusal(loop: LoopPrediction, largest: float, source: str) -> str | None:
                     f"with the plant model: {loop.margin_error})")
         return f"pre-flight: {what}"
     margin = loop.delay_margin
-    if margin is not None and margin <= largest:
-        relation = "below" if margin < largest else "equal to"
-        return (f"pre-flight: the delay margin with the plant model is {_ms(margin)}, {relation} the largest "
-                f"link delay {_ms(largest)} ({source})")
+    if margin is not None and margin <= largest + floor:
+        what = f"the largest link delay {_ms(largest)} ({source})" if source else "no link delay"
+        relation = "below" if margin < largest else "not above"
+        return (f"pre-flight: the delay margin with the plant model is {_ms(margin)}, {relation} {what}"
+                + (f" plus {_ms(floor)} ({MARGIN_FLOOR_STEPS:g} run.step)" if margin > largest else ""))
     return None
 
 
@@ -250,7 +271,7 @@ def preflight(scenario: Scenario, Kr: np.ndarray, Kc: np.ndarray, loop: LoopPred
     error = initial_error(scenario)
     run = scenario.run
     settle = settling_time(loop.spectral_abscissa, error, run.tolerance) if loop.stable else None
-    refusal = _refusal(loop, largest, source)
+    refusal = _refusal(loop, largest, source, MARGIN_FLOOR_STEPS * run.step)
     warnings = []
     if refusal is not None and run.preflight == "warn":
         warnings.append(refusal)
