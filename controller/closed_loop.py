@@ -5,6 +5,12 @@
 
 States are the stacked errors ``xi~ = [xi~_1; ...; xi~_N]`` (2nN), inputs the stacked
 disturbances ``Omega`` (nN, m/s^2), outputs the stacked ``z`` (2nN).
+
+With integral action (weights for the integral model, :attr:`DesignWeights.model`) the same
+form holds on the augmented model: ``xi~_i = [q~_i; p~_i; v~_i]`` (m = 3n entries, q~ the
+integral of the position error), A, B, Bd those of
+:func:`uavform.controller.model.integral_error_model` and gains n x 3n ``[K_q, K_p, K_v]``;
+states and outputs are then mN.
 """
 
 from __future__ import annotations
@@ -14,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uavform.controller.graph import CommGraph
-from uavform.controller.model import DesignWeights, error_model
+from uavform.controller.model import DesignWeights
 
 __all__ = ["ClosedLoop", "closed_loop", "steady_error"]
 
@@ -30,13 +36,16 @@ class ClosedLoop:
 
 
 def closed_loop(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray) -> ClosedLoop:
-    """Eq. 6 for gains ``Kr``, ``Kc`` (each n x 2n) on ``graph`` with design ``weights``."""
-    n = weights.n
+    """Eq. 6 for gains ``Kr``, ``Kc`` (each n x m: n x 2n, or n x 3n with integral action) on
+    ``graph`` with design ``weights`` (whose model, :attr:`DesignWeights.model`, is the loop's)."""
+    n, model = weights.n, weights.model
+    m = model.m
     Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
     for name, K in (("Kr", Kr), ("Kc", Kc)):
-        if K.shape != (n, 2 * n):
-            raise ValueError(f"{name} must be {n} x {2 * n} (n x 2n), got {K.shape[0]} x {K.shape[1]}")
-    A, B, Bd = error_model(n)
+        if K.shape != (n, m):
+            form = "n x 3n: integral action" if model.integral else "n x 2n"
+            raise ValueError(f"{name} must be {n} x {m} ({form}), got {K.shape[0]} x {K.shape[1]}")
+    A, B, Bd = model
     I_N, Theta, L = np.eye(graph.N), graph.Theta, graph.L
     C, D, Dd = weights.C, weights.D, weights.Dd
     return ClosedLoop(
@@ -52,7 +61,10 @@ def steady_error(loop: ClosedLoop, omega: np.ndarray) -> np.ndarray:
     closed loop of Eq. 6 settles under the constant disturbance ``omega`` (nN, m/s^2, stacked per
     UAV): ``0 = A xi~ + B omega``, so ``xi~ = -A^-1 B omega``. The law of Eq. 4 has no integral
     action, so a constant disturbance (a steady wind: ``(c_d / m) w``) leaves this offset for
-    ever. ValueError if A is singular (no unique steady state)."""
+    ever. With integral action (a loop of the integral model: 3nN, each UAV's [integral;
+    position; velocity] error) the rows ``d/dt q~ = p~ = 0`` force the position errors to zero:
+    the integral states settle where they cancel the disturbance, the positions and velocities
+    have no offset. ValueError if A is singular (no unique steady state)."""
     try:
         return -np.linalg.solve(loop.A, loop.B @ np.asarray(omega, dtype=float))
     except np.linalg.LinAlgError:

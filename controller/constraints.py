@@ -16,9 +16,10 @@ functions, one LMI each; their intersection is an LMI region too):
   ``>= zeta`` (``min_damping``):
   ``[[sin(theta) (W + W^T), cos(theta) (W - W^T)], [cos(theta) (W^T - W), sin(theta) (W + W^T)]] < 0``.
 
-The gain bound (``max_gain``) is on the induced 2-norm of ``K = [Kr; Kc]`` (2n x 2n; per axis,
+The gain bound (``max_gain``) is on the induced 2-norm of ``K = [Kr; Kc]`` (2n x m; per axis,
 for the diagonal gains Theorem 1 gives, the norm of ``[[kr_p, kr_v], [kc_p, kc_v]]``; mixed units
-1/s^2 and 1/s, as the paper's gains). With one more scalar unknown ``j``:
+1/s^2 and 1/s, as the paper's gains; with integral action ``[[kr_q, kr_p, kr_v], [kc_q, kc_p,
+kc_v]]``, the integral gains in 1/s^3). With one more scalar unknown ``j``:
 
     J >= j I   and   [[k j I, Y^T], [Y, k j I]] >= 0,   Y = [Yr; Yc],
 
@@ -28,6 +29,8 @@ of keeping the problem an LMI; the certificate checks the gains' norm itself.
 
 Each block is written with its rows grouped by UAV (as the bounded-real LMI,
 :attr:`uavform.controller.lmi.Theorem1LMI.permutation`), so it has the graph's block sparsity.
+Nothing here depends on the error model's size: m = 2n state entries per UAV for Eq. 2, 3n
+with integral action (J is m x m, W and X are mN square).
 """
 
 from __future__ import annotations
@@ -127,11 +130,12 @@ def _grouped(size_per_uav: int, N: int, halves: int) -> list[int]:
 def constraint_blocks(W: ca.SX, X: ca.SX, J: ca.SX, Y: ca.SX, j: ca.SX | None, N: int,
                       constraints: DesignConstraints) -> list[tuple[str, ca.SX]]:
     """The constraint LMIs, each as a matrix ``F`` to hold ``F <= -eps I`` (module docstring):
-    ``W`` = A_cl X and ``X`` = I_N (x) J (2nN square, rows per UAV), ``J`` (2n), ``Y`` = [Yr; Yc]
-    (2n x 2n) and the gain bound's scalar ``j`` (None without ``max_gain``)."""
+    ``W`` = A_cl X and ``X`` = I_N (x) J (mN square, rows per UAV), ``J`` (m x m: 2n, or 3n with
+    integral action), ``Y`` = [Yr; Yc] (2n x m) and the gain bound's scalar ``j`` (None without
+    ``max_gain``)."""
     import casadi as ca  # here: the scenario schema reads this module's constants at --help time
 
-    m = J.shape[0]  # state rows per UAV, 2n
+    m = J.shape[0]  # state rows per UAV, m = 2n (3n with integral action)
     blocks: list[tuple[str, ca.SX]] = []
     He = W + W.T
     if constraints.min_decay > 0:

@@ -40,7 +40,7 @@ log = logging.getLogger(__name__)
 @dataclass(frozen=True)
 class LmiBound:
     """The bound certified for given gains: ``mu`` (gamma = sqrt(mu)), the Lyapunov block ``J``
-    (2n x 2n) that certifies it, and the independent check of that point: the LMI matrix's
+    (m x m: 2n x 2n, 3n x 3n with integral action) that certifies it, and the independent check of that point: the LMI matrix's
     largest eigenvalue (< 0) and J's smallest (> 0)."""
 
     mu: float
@@ -66,7 +66,8 @@ class BoundError(RuntimeError):
 def lmi_bound(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray, *,
               eps: float = 1e-6, rtol: float = 1e-8) -> LmiBound | None:
     """The smallest H-infinity bound Theorem 1's LMI certifies for the gains ``Kr``, ``Kc``
-    (n x 2n, on [position; velocity] errors: 1/s^2, 1/s) on ``graph`` with ``weights``.
+    (n x 2n, on [position; velocity] errors: 1/s^2, 1/s; n x 3n on [integral; position;
+    velocity] with weights of the integral model) on ``graph`` with ``weights``.
 
     None when there is no certified bound: the closed loop is unstable (checked first: no J
     can exist), the solver proves the LMI infeasible, or its point fails the independent check

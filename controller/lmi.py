@@ -1,15 +1,17 @@
 """The bounded-real-lemma LMI of Theorem 1 (Eqs. 7-15), written once with CasADi symbolics.
 
-Unknowns: ``mu`` (scalar), ``J = J^T > 0`` (2n x 2n), ``Yr`` and ``Yc`` (n x 2n). With
+Unknowns: ``mu`` (scalar), ``J = J^T > 0`` (m x m), ``Yr`` and ``Yc`` (n x m), with m the
+state entries per UAV of the weights' error model (:attr:`DesignWeights.model`: m = 2n for
+Eq. 2, 3n with integral action; every size below follows from m, n and N). With
 ``Theta = diag(theta_i)`` and the Laplacian ``L`` (N x N), the LMI is (``He(X) = X + X^T``,
 ``(x)`` the Kronecker product; ``docs/paper.md`` fixes the paper's typos)::
 
     [ He(I_N(x)AJ + Theta(x)B Yr + L(x)B Yc)   I_N(x)Bd     (I_N(x)CJ + Theta(x)D Yr + L(x)D Yc)^T ]
     [ *                                         -mu I_Nn     (I_N(x)Dd)^T                           ]  < 0
-    [ *                                         *            -I_N2n                                 ]
+    [ *                                         *            -I_Nm                                  ]
 
-The rows are then permuted so that the 5n rows that belong to UAV i (its 2n state, n
-disturbance and 2n output rows) are contiguous: a symmetric permutation does not change
+The rows are then permuted so that the 2m + n rows that belong to UAV i (its m state, n
+disturbance and m output rows; 5n for Eq. 2) are contiguous: a symmetric permutation does not change
 definiteness, and in this order the matrix has the block sparsity of the undirected graph,
 which the solvers exploit.
 
@@ -29,7 +31,7 @@ import scipy.sparse as sp
 
 from uavform.controller.constraints import DesignConstraints, constraint_blocks
 from uavform.controller.graph import CommGraph
-from uavform.controller.model import DesignWeights, error_model
+from uavform.controller.model import DesignWeights
 
 __all__ = ["Theorem1LMI", "Theorem1Point"]
 
@@ -45,12 +47,12 @@ class Theorem1Point:
 
     @property
     def Kr(self) -> np.ndarray:  # noqa: N802
-        """Leader-tracking gain ``Kr = Yr J^-1`` (n x 2n), Eq. 12."""
+        """Leader-tracking gain ``Kr = Yr J^-1`` (n x m), Eq. 12."""
         return np.linalg.solve(self.J.T, self.Yr.T).T
 
     @property
     def Kc(self) -> np.ndarray:  # noqa: N802
-        """Consensus gain ``Kc = Yc J^-1`` (n x 2n), Eq. 13."""
+        """Consensus gain ``Kc = Yc J^-1`` (n x m), Eq. 13."""
         return np.linalg.solve(self.J.T, self.Yc.T).T
 
     @property
@@ -79,9 +81,11 @@ class Theorem1LMI:
     """Theorem 1's LMI for a communication graph and design weights, and the ``constraints``
     on the design (:mod:`uavform.controller.constraints`; None: the paper's problem).
 
-    ``size`` = 5nN rows; ``n_vars`` = 1 + n(2n+1) + 4n^2 unknowns (27 for n = 2), one more (the
-    gain bound's ``j``, last) with ``constraints.max_gain``. :attr:`blocks` are every matrix
-    that must be ``<= -eps I``: the bounded-real LMI first, then the constraints'.
+    The error model is the weights' (:attr:`DesignWeights.model`, :attr:`model`), with m state
+    entries per UAV. ``size`` = (2m + n) N rows (5nN for Eq. 2); ``n_vars`` = 1 + m(m+1)/2 +
+    2nm unknowns (27 for n = 2 and Eq. 2, 46 with integral action), one more (the gain bound's
+    ``j``, last) with ``constraints.max_gain``. :attr:`blocks` are every matrix that must be
+    ``<= -eps I``: the bounded-real LMI first, then the constraints'.
     """
 
     def __init__(self, graph: CommGraph, weights: DesignWeights, constraints: DesignConstraints | None = None) -> None:
@@ -90,10 +94,12 @@ class Theorem1LMI:
         self.constraints = constraints if constraints is not None and constraints.active else None
         self.n = n = weights.n
         self.N = N = graph.N
-        self.A, self.B, self.Bd = error_model(n)
-        self.size = 5 * n * N
-        self.n_J = n * (2 * n + 1)
-        self.n_Y = 2 * n * n
+        self.model = model = weights.model
+        self.m = m = model.m
+        self.A, self.B, self.Bd = model
+        self.size = (2 * m + n) * N
+        self.n_J = m * (m + 1) // 2
+        self.n_Y = n * m
         self.has_j = self.constraints is not None and self.constraints.max_gain is not None
         self.n_vars = 1 + self.n_J + 2 * self.n_Y + int(self.has_j)
         self.x = ca.SX.sym("x", self.n_vars)
@@ -101,28 +107,27 @@ class Theorem1LMI:
     # -- decision vector <-> matrices ------------------------------------------------------
     def split(self, x: ca.SX | np.ndarray) -> tuple:
         """``(mu, J, Yr, Yc)`` from the decision vector (symbolic or numeric)."""
-        n, nJ, nY = self.n, self.n_J, self.n_Y
+        n, m, nJ, nY = self.n, self.m, self.n_J, self.n_Y
         end = 1 + nJ + 2 * nY  # the gain bound's j, if any, follows
         if isinstance(x, (ca.SX, ca.MX)):
             mu = x[0]
-            J = _sym_from_vech(x[1 : 1 + nJ], 2 * n)
-            Yr = ca.reshape(x[1 + nJ : 1 + nJ + nY], n, 2 * n)
-            Yc = ca.reshape(x[1 + nJ + nY : end], n, 2 * n)
+            J = _sym_from_vech(x[1 : 1 + nJ], m)
+            Yr = ca.reshape(x[1 + nJ : 1 + nJ + nY], n, m)
+            Yc = ca.reshape(x[1 + nJ + nY : end], n, m)
             return mu, J, Yr, Yc
         x = np.asarray(x, dtype=float).ravel()
-        J = np.zeros((2 * n, 2 * n))
-        rows, cols = np.triu_indices(2 * n)  # row-major upper == column-major lower, transposed
+        J = np.zeros((m, m))
+        rows, cols = np.triu_indices(m)  # row-major upper == column-major lower, transposed
         J[cols, rows] = x[1 : 1 + nJ]
         J[rows, cols] = x[1 : 1 + nJ]
-        Yr = x[1 + nJ : 1 + nJ + nY].reshape(2 * n, n).T
-        Yc = x[1 + nJ + nY : end].reshape(2 * n, n).T
+        Yr = x[1 + nJ : 1 + nJ + nY].reshape(m, n).T
+        Yc = x[1 + nJ + nY : end].reshape(m, n).T
         return float(x[0]), J, Yr, Yc
 
     def join(self, mu: float, J: np.ndarray, Yr: np.ndarray, Yc: np.ndarray, j: float | None = None) -> np.ndarray:
         """The decision vector of ``(mu, J, Yr, Yc)``; inverse of :meth:`split`. With a gain
         bound, ``j`` is appended (default: :meth:`gain_scalar` of J and Y)."""
-        n = self.n
-        rows, cols = np.triu_indices(2 * n)
+        rows, cols = np.triu_indices(self.m)
         x = np.concatenate([[mu], np.asarray(J)[cols, rows], np.asarray(Yr).T.ravel(), np.asarray(Yc).T.ravel()])
         if not self.has_j:
             return x
@@ -137,7 +142,7 @@ class Theorem1LMI:
         return 0.5 * (low + high)
 
     def fixed_gains_map(self, Kr: np.ndarray, Kc: np.ndarray) -> sp.csc_matrix:
-        """``T`` with ``x = T z`` for the gains held at ``Kr``, ``Kc`` (n x 2n): ``z = [mu;
+        """``T`` with ``x = T z`` for the gains held at ``Kr``, ``Kc`` (n x m): ``z = [mu;
         vech(J)]`` and ``Yr = Kr J``, ``Yc = Kc J`` (Eqs. 12-13 read backwards). Over ``z`` the
         LMI is the bounded-real lemma of the closed loop with these gains and the Lyapunov
         matrix ``I_N (x) J^-1``; its smallest ``mu`` is the bound it certifies for them."""
@@ -160,13 +165,13 @@ class Theorem1LMI:
     # -- the matrix ----------------------------------------------------------------------
     @cached_property
     def permutation(self) -> np.ndarray:
-        """Row order grouping each UAV's 5n rows (state 2n, disturbance n, output 2n)."""
-        n, N = self.n, self.N
+        """Row order grouping each UAV's 2m + n rows (state m, disturbance n, output m)."""
+        n, m, N = self.n, self.m, self.N
         order = []
         for i in range(N):
-            order += list(range(2 * n * i, 2 * n * (i + 1)))  # state rows
-            order += list(range(2 * n * N + n * i, 2 * n * N + n * (i + 1)))  # disturbance rows
-            order += list(range(3 * n * N + 2 * n * i, 3 * n * N + 2 * n * (i + 1)))  # output
+            order += list(range(m * i, m * (i + 1)))  # state rows
+            order += list(range(m * N + n * i, m * N + n * (i + 1)))  # disturbance rows
+            order += list(range((m + n) * N + m * i, (m + n) * N + m * (i + 1)))  # output
         return np.array(order)
 
     def matrix_in_paper_order(self, x: ca.SX) -> ca.SX:
@@ -174,7 +179,7 @@ class Theorem1LMI:
         mu, J, Yr, Yc = self.split(x)
         A, B, Bd = self.A, self.B, self.Bd
         C, D, Dd = self.weights.C, self.weights.D, self.weights.Dd
-        N, n = self.N, self.n
+        N, n, m = self.N, self.n, self.m
         IN = _sparse(np.eye(N))
         Theta = _sparse(self.graph.Theta)
         L = _sparse(self.graph.L)
@@ -184,7 +189,7 @@ class Theorem1LMI:
         IDd = ca.kron(IN, _sparse(Dd))
         top = ca.horzcat(X + X.T, IBd, Z.T)
         mid = ca.horzcat(IBd.T, -mu * ca.SX.eye(N * n), IDd.T)
-        bot = ca.horzcat(Z, IDd, -ca.SX.eye(N * 2 * n))
+        bot = ca.horzcat(Z, IDd, -ca.SX.eye(N * m))
         return ca.vertcat(top, mid, bot)
 
     @cached_property

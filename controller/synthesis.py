@@ -38,7 +38,7 @@ from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.errors import KeyedError
 
 __all__ = ["DEFAULT_EPS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
-           "synthesize"]
+           "synthesis_weights", "synthesize"]
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +58,8 @@ class InfeasibleSynthesis(SynthesisError):
 class SynthesisResult:
     """Certified gains of Theorem 1.
 
-    ``Kr``, ``Kc``: n x 2n (acceleration per metre and per m/s); ``mu``, ``gamma = sqrt(mu)``;
+    ``Kr``, ``Kc``: n x 2n (acceleration per metre and per m/s), with integral action n x 3n
+    ``[K_q, K_p, K_v]`` (also per m.s); ``mu``, ``gamma = sqrt(mu)``;
     ``solver``: the backend that produced the point; ``fallback_reason``: why ``auto`` left
     casadi (None otherwise); ``seconds``: wall time of build, solve and certificate.
     """
@@ -121,6 +122,20 @@ def check_solver(solver: str) -> None:
         raise ValueError(f"unknown solver {solver!r}; allowed: {', '.join(SOLVERS)}")
 
 
+def synthesis_weights(weights: DesignWeights | None, integral: bool | None) -> DesignWeights:
+    """The weights a synthesis uses: ``weights`` (default :meth:`DesignWeights.default`, n = 2)
+    for the model ``integral`` asks for. None: the weights' own model; True: integral action
+    (weights of Eq. 2 get the default integral weight, :meth:`DesignWeights.with_integral`);
+    False: Eq. 2 (ValueError for weights of the integral model)."""
+    if weights is None:
+        weights = DesignWeights.default_integral() if integral else DesignWeights.default()
+    if integral:
+        return weights.with_integral()
+    if integral is not None and weights.integral:
+        raise ValueError(f"integral=False, but the weights are for the integral model (C is {weights.m} x {weights.m})")
+    return weights
+
+
 def check_max_gamma(max_gamma: float | None) -> None:
     """Raise :class:`uavform.errors.KeyedError` (keyed ``max_gamma``) unless ``max_gamma`` is
     None (no bound) or finite and > 0."""
@@ -140,10 +155,16 @@ def synthesize(
     max_gamma: float | None = None,
     eps: float = DEFAULT_EPS,
     constraints: DesignConstraints | None = None,
+    integral: bool | None = None,
 ) -> SynthesisResult:
     """Minimise the H-infinity bound of Theorem 1 and return certified gains.
 
-    ``weights`` default to :meth:`DesignWeights.default` for n = 2. ``max_gamma`` (optional)
+    ``weights`` default to :meth:`DesignWeights.default` for n = 2. ``integral``: Theorem 1 on
+    the error model with integral action (:func:`uavform.controller.model.integral_error_model`,
+    gains n x 3n), see :func:`synthesis_weights`; None: the model of ``weights``. Integral action
+    needs a bandwidth constraint: unconstrained, the optimum runs off to gains of 10^3-10^5
+    (docs/synthesis.md, "Integral action"), so pass ``constraints`` (the scenario's default
+    disk). ``max_gamma`` (optional)
     bounds gamma from above: the synthesis is infeasible when no gains achieve it.
     ``constraints`` (:mod:`uavform.controller.constraints`): a gain bound and a pole region.
     The problem without them is solved first; when its optimum already satisfies the
@@ -156,7 +177,7 @@ def synthesize(
     """
     check_solver(solver)
     check_max_gamma(max_gamma)
-    weights = weights if weights is not None else DesignWeights.default()
+    weights = synthesis_weights(weights, integral)
     if constraints is None or not constraints.active:
         return _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
     lmi = Theorem1LMI(graph, weights, constraints)

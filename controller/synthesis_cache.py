@@ -6,7 +6,8 @@ for the same arguments, bit for bit: a miss solves and stores the decision vecto
 does (:meth:`Theorem1LMI.point`), so the gains, and every flight with them, are the same.
 
 The file is ``<cache dir>/<sha256>.json``, the sha256 of everything the synthesis reads
-(:func:`synthesis_cache_key`: the graph, the weights and so the dimension, the solver choice,
+(:func:`synthesis_cache_key`: the graph, the weights and so the dimension, the error model (with
+integral action or not), the solver choice,
 ``max_gamma``, ``eps``, the design constraints, the versions of uavform and of the numerical packages, the format).
 The cache directory is ``$XDG_CACHE_HOME/uavform/synthesis`` (or
 ``~/.cache/uavform/synthesis``); removing it clears the cache. Files are written atomically
@@ -40,7 +41,14 @@ from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI
 from uavform.controller.model import DesignWeights
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
-from uavform.controller.synthesis import DEFAULT_EPS, SynthesisResult, check_max_gamma, check_solver, synthesize
+from uavform.controller.synthesis import (
+    DEFAULT_EPS,
+    SynthesisResult,
+    check_max_gamma,
+    check_solver,
+    synthesis_weights,
+    synthesize,
+)
 
 __all__ = ["MAX_FILE_BYTES", "cached_synthesize", "default_cache_dir", "synthesis_cache_key"]
 
@@ -74,8 +82,12 @@ def _version(package: str) -> str | None:
 
 def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str, max_gamma: float | None,
                         eps: float, constraints: DesignConstraints | None = None) -> dict[str, Any]:
-    """Everything a synthesis reads, as plain JSON (floats exact): equal keys, equal results."""
-    return {
+    """Everything a synthesis reads, as plain JSON (floats exact): equal keys, equal results.
+
+    The error model is named (``"model": "integral"``) when it is not Eq. 2's, whose keys are
+    as they were before integral action existed (so their entries stay valid); the weights'
+    shapes tell the models apart as well."""
+    key = {
         "format": FORMAT,
         "graph": {"n_uavs": graph.n_uavs, "theta": [float(t) for t in graph.theta],
                   "edges": [[int(e.receiver), int(e.sender), float(e.weight)] for e in graph.edges]},
@@ -86,6 +98,9 @@ def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str
         "constraints": None if constraints is None or not constraints.active else constraints.as_dict(),
         "versions": {"uavform": __version__, **{p: _version(p) for p in _NUMERICAL_PACKAGES}},
     }
+    if weights.model.integral:
+        key["model"] = weights.model.name
+    return key
 
 
 def _digest(key: dict[str, Any]) -> str:
@@ -160,13 +175,14 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
 
 def cached_synthesize(graph: CommGraph, weights: DesignWeights | None = None, *, solver: str = DEFAULT_SOLVER,
                       max_gamma: float | None = None, eps: float = DEFAULT_EPS,
-                      constraints: DesignConstraints | None = None, cache_dir: Path | None = None) -> SynthesisResult:
+                      constraints: DesignConstraints | None = None, cache_dir: Path | None = None,
+                      integral: bool | None = None) -> SynthesisResult:
     """:func:`uavform.controller.synthesis.synthesize` (same arguments, same result bit for bit),
     through the cache in ``cache_dir`` (default :func:`default_cache_dir`). ``seconds`` is the
     time of this call (a hit: reading and certifying). Raises what ``synthesize`` raises."""
     check_solver(solver)  # before anything is hashed or read
     check_max_gamma(max_gamma)
-    weights = weights if weights is not None else DesignWeights.default()
+    weights = synthesis_weights(weights, integral)
     key = synthesis_cache_key(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints)
     path = (cache_dir if cache_dir is not None else default_cache_dir()) / f"{_digest(key)}.json"
     lmi = Theorem1LMI(graph, weights, constraints)

@@ -19,8 +19,8 @@ Outside the domain a pivot is negative, the log is NaN and IPOPT cuts its step b
   duality-gap bound ``nu / t`` (``nu`` = number of rows of all log-det terms + 1) is below
   ``rtol * mu``.
 
-Limits: every centring step is a dense Newton step in the 1 + n(2n+1) + 4n^2 unknowns (27 for
-n = 2), cheap; the cost is the evaluation of the symbolic LDL^T and its second derivatives,
+Limits: every centring step is a dense Newton step in the :attr:`Theorem1LMI.n_vars` unknowns
+(27 for n = 2, 46 with integral action), cheap; the cost is the evaluation of the symbolic LDL^T and its second derivatives,
 which grows with the fill of the factor: linear in N for tree-like graphs. The accuracy is set
 by ``rtol`` (relative duality gap); IPOPT's own tolerance only governs each centring step.
 """
@@ -53,7 +53,7 @@ def _barrier_nlp(lmi: Theorem1LMI, eps: float, mu_max: float) -> ca.Function:
     p = ca.SX.sym("p", 3)  # t, weight of mu, weight of s
     mu, J, _, _ = lmi.split(x)
     F = -lmi.symbolic + (s - eps) * ca.SX.eye(lmi.size)
-    F_J = J + (s - eps) * ca.SX.eye(2 * lmi.n)
+    F_J = J + (s - eps) * ca.SX.eye(lmi.m)
     d, _, _ = ca.ldl(F, True)  # F(perm) = L diag(d) L^T: log det F = sum log d
     d_J, _, _ = ca.ldl(F_J, False)
     phi = -(ca.sum1(ca.log(d)) + ca.sum1(ca.log(d_J)) + ca.log(mu_max - mu))
@@ -142,7 +142,7 @@ def _solve(lmi: Theorem1LMI, interrupts: _InterruptsNoted, *, eps: float, mu_max
     bounded = mu_max is not None
     mu_max = float(mu_max) if bounded else DEFAULT_MU_MAX
     solver = _barrier_nlp(lmi, eps, mu_max)
-    nv, n2 = lmi.n_vars, 2 * lmi.n
+    nv, n2 = lmi.n_vars, lmi.m  # n2: J is m x m (2n for Eq. 2)
     iterations = 0
 
     def centre(z: np.ndarray, t: float, weights: tuple[float, float], lbx, ubx) -> tuple[np.ndarray, str]:

@@ -3,8 +3,8 @@
 Clarabel solves ``min q^T x  s.t.  A x + s = b,  s in K``. With the LMI's affine form
 ``M(x) = M0 + sum_k x_k M_k`` (:attr:`Theorem1LMI.affine_basis`) the cones are
 
-* ``svec(-M(x) - e I)`` in the PSD cone of size 5nN (the LMI with margin e),
-* ``svec(J - e I)`` in the PSD cone of size 2n (J > 0),
+* ``svec(-M(x) - e I)`` in the PSD cone of size (2m + n) N (the LMI with margin e; 5nN for Eq. 2),
+* ``svec(J - e I)`` in the PSD cone of size m (J > 0; m = 2n, or 3n with integral action),
 where ``svec`` stacks the upper triangle column by column with the off-diagonal entries
 scaled by sqrt(2), Clarabel's convention for ``PSDTriangleConeT``. A bound ``mu <= mu_max``
 is checked on the optimum instead of being a cone of its own: minimising mu, the bound only
@@ -71,7 +71,7 @@ def solve(
     else:
         bases = [((G @ restriction).tocsc(), m0, size) for G, m0, size in bases]
         x_of = restriction.toarray().T  # rows: x of each unit z
-    nv, n2 = x_of.shape[0], 2 * lmi.n
+    nv, n2 = x_of.shape[0], lmi.m  # n2: J is m x m (2n for Eq. 2)
     eps = MARGIN_FACTOR * eps
     # -F_b(x) - eps I = s  <=>  Gs x + s = -g0 - eps svec(I), one PSD cone per block
     rows_lmi, rhs_lmi = [], []
