@@ -26,6 +26,34 @@ law may extrapolate it at constant velocity to the time of use,
 which is exact for a UAV or leader in steady flight (constant velocity) and removes the steady
 lag a delay causes (``controller/delay.py``); the own state is measured, never extrapolated.
 With ``"none"`` (the paper's law) received states are used as they are.
+
+Integral action (beyond the paper; gains n x 3n ``[K_q, K_p, K_v]`` from Theorem 1 on the
+integral model, :func:`uavform.controller.model.integral_error_model`):
+
+    u_i = theta_i Kr [q_i; p~_i; v~_i] + sum_j w_ij Kc [q_ij; p~_i - p~_j; v~_i - v~_j],
+
+where every integral is one UAV i forms itself from what it uses anyway: ``q_i`` integrates its
+position error against its received leader (theta_i = 1), ``q_ij`` the relative error
+``p_i - h_i - (p_j - h_j)`` (minus the leaders' planned relative motion between groups) of the
+state received from j, after the age handling above; no integral of an absolute error is
+needed by a follower. As the gains are constant, the law integrates the gain-weighted sum
+
+    s_i = theta_i Kr_q p~_i + sum_j w_ij Kc_q (p~_i - p~_j),     I_i = integral of s_i  (m/s^2),
+
+one integrator of n entries per UAV, ``I_i = theta_i Kr_q q_i + sum_j w_ij Kc_q q_ij``
+exactly: the state count of the model, where an integrator per term would add ``n`` modes per
+extra term that the command never sees (pure integrators, which drift for ever under a
+constant delay; docs/synthesis.md). A term missing from what was received adds nothing to
+``s_i`` while it is missing (its past share of ``I_i`` is kept). ``I_i`` advances by
+``(t_k - t_{k-1}) s_i(t_k)`` at each call (rectangle rule with the current sample; 0 at the
+first call, after :meth:`FormationLaws.reset`).
+
+Anti-windup (``command_limit`` L, m/s^2; None: none, the integrators always run): the law
+saturates its command to the Euclidean norm ``|u_i| <= L`` over the n axes (direction kept),
+and integrates conditionally: UAV i's integrator holds while its command without this step's
+increment is at the limit (``|u_i| >= L``) and the increment points outwards (``s_i . u_i >
+0``); it runs again as soon as the command is inside the limit or the error turns the increment
+back. (It passes the limit by at most one step's increment, which the saturation clips.)
 """
 
 from __future__ import annotations
@@ -39,7 +67,7 @@ from uavform.controller.graph import CommGraph
 from uavform.errors import KeyedError
 
 __all__ = ["COMPENSATIONS", "FormationLaw", "FormationLaws", "FormationPlan", "LeaderPlan", "PlanError",
-           "RelativeMotion"]
+           "RelativeMotion", "check_command_limit"]
 
 State = tuple[np.ndarray, np.ndarray]  # (position m, velocity m/s), the n formation axes
 
@@ -150,9 +178,20 @@ class RelativeMotion:
         return (self.p0_i + self.v_i * t) - (self.p0_j + self.v_j * t), self.v_i - self.v_j
 
 
+def check_command_limit(command_limit: float | None) -> None:
+    """ValueError unless ``command_limit`` is None or a finite number > 0 (m/s^2)."""
+    if command_limit is None:
+        return
+    if isinstance(command_limit, bool) or not isinstance(command_limit, (int, float, np.floating, np.integer)) \
+            or not (np.isfinite(command_limit) and command_limit > 0):
+        raise ValueError(f"command_limit must be None or a finite number > 0 (m/s^2), got {command_limit!r}")
+
+
 class FormationLaws:
     """Eq. 4 for the UAVs ``uavs`` (default: every UAV of ``graph``) at once, with gains ``Kr``,
-    ``Kc`` (n x 2n) on ``graph`` with ``plan``: one evaluation per step for the whole formation.
+    ``Kc`` (n x 2n; n x 3n with integral action, module docstring) on ``graph`` with ``plan``:
+    one evaluation per step for the whole formation. ``command_limit`` (m/s^2, integral gains
+    only): the saturation of the command and the anti-windup (module docstring).
 
     What the UAVs receive is laid out in *terms*, one row each: first a *slot* per edge
     ``i <- j`` of a UAV i of ``uavs`` (:attr:`slots`, by receiver in ``uavs`` order, then in
@@ -166,14 +205,23 @@ class FormationLaws:
     """
 
     def __init__(self, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan,
-                 compensation: str = COMPENSATIONS[0], uavs: Sequence[int] | None = None) -> None:
+                 compensation: str = COMPENSATIONS[0], uavs: Sequence[int] | None = None, *,
+                 command_limit: float | None = None) -> None:
         if compensation not in COMPENSATIONS:
             raise ValueError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {compensation!r}")
         Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
         n = Kr.shape[0] if Kr.ndim == 2 else 0
-        if n == 0 or Kr.shape != (n, 2 * n) or Kc.shape != (n, 2 * n):
-            raise ValueError(f"Kr and Kc must both be n x 2n, got {Kr.shape} and {Kc.shape}")
+        integral = n > 0 and Kr.shape == (n, 3 * n) and Kc.shape == (n, 3 * n)
+        if not integral and (n == 0 or Kr.shape != (n, 2 * n) or Kc.shape != (n, 2 * n)):
+            raise ValueError(f"Kr and Kc must both be n x 2n (or both n x 3n: integral action), "
+                             f"got {Kr.shape} and {Kc.shape}")
+        check_command_limit(command_limit)
+        if command_limit is not None and not integral:
+            raise ValueError("command_limit is the anti-windup of integral action: it needs n x 3n gains")
         self.n, self.Kr, self.Kc, self.plan, self.compensation = n, Kr, Kc, plan, compensation
+        self.integral: bool = integral
+        """Whether the gains have integral action (n x 3n, module docstring)."""
+        self.command_limit: float | None = None if command_limit is None else float(command_limit)
         self.uavs: tuple[int, ...] = tuple(range(1, graph.N + 1)) if uavs is None else tuple(uavs)
         row_of = {i: r for r, i in enumerate(self.uavs)}
         edges = sorted((e for e in graph.edges if e.receiver in row_of), key=lambda e: row_of[e.receiver])
@@ -204,6 +252,34 @@ class FormationLaws:
         self._across = np.array([k for k, (i, j) in enumerate(self.slots) if group[i - 1] != group[j - 1]], dtype=int)
         self._across_motion = plan.relative_motion(np.array([self.slots[k][0] for k in self._across], dtype=int),
                                                    np.array([self.slots[k][1] for k in self._across], dtype=int))
+        if integral:  # [K_q, K_p, K_v]: K_q on the position errors (the integrands), [K_p, K_v] on [p~; v~]
+            self._Kr_q, self._Kr_pv = Kr[:, :n], Kr[:, n:]
+            self._Kc_q, self._Kc_pv = Kc[:, :n], Kc[:, n:]
+            self._integrand = np.zeros((terms + 1, n))
+            self.reset()
+
+    def reset(self) -> None:
+        """Integral action: every integrator to 0 and the next call counted as the first (no
+        effect without integral gains)."""
+        if self.integral:
+            self._I = np.zeros((len(self.uavs), self.n))
+            self._frozen = np.zeros(len(self.uavs), dtype=bool)
+            self._t: float | None = None
+
+    @property
+    def integrators(self) -> np.ndarray:
+        """Integral action: ``I_i`` of every UAV of :attr:`uavs` (UAVs, n; m/s^2), the integral part
+        of its command (module docstring). A copy."""
+        if not self.integral:
+            raise AttributeError("the law has no integral action (n x 2n gains)")
+        return self._I.copy()
+
+    @property
+    def frozen(self) -> np.ndarray:
+        """Integral action: which UAVs' integrators held at the last call (anti-windup). A copy."""
+        if not self.integral:
+            raise AttributeError("the law has no integral action (n x 2n gains)")
+        return self._frozen.copy()
 
     def commands(self, t: float, own: np.ndarray, received: np.ndarray, present: np.ndarray,
                  ages: np.ndarray | None = None) -> np.ndarray:
@@ -215,6 +291,10 @@ class FormationLaws:
         where ``present`` (terms,) is True (a missing one contributes nothing). ``ages``
         (terms,) (s): how old the received states are; used only with ``compensation =
         "predict"`` (None: 0).
+
+        With integral action the law has a state: each call advances the integrators by the time
+        since the previous call (``t`` must not decrease; ValueError) and ``own`` and ``received``
+        are ``[p, v]`` all the same (the law forms its integrals itself).
         """
         if self.compensation == "predict":  # p(t) ~ p(t - age) + v(t - age) age
             received = _extrapolated(received, ages, present, self.n)
@@ -222,14 +302,56 @@ class FormationLaws:
         rel = received - self._h_sent  # xi_j - h_j (a leader row: xi_vl(i)), then + xi_vl(i) - xi_vl(j) between groups
         if self._across.size:
             rel[self._across] = rel[self._across] + np.hstack(self._across_motion(t))
+        d = e[self._row] - rel
+        if self.integral:
+            return self._integral_commands(t, d, present)
         # Kr xi~_i (leader rows) and w_ij Kc (xi~_i - xi~_j) (slots), then each UAV's sum in order.
         terms = self._terms
-        d = e[self._row] - rel
         slots = len(self.slots)
         terms[:slots], terms[slots:-1] = _products(self.Kc, d[:slots]), _products(self.Kr, d[slots:])
         np.multiply(self._w, terms[:-1], out=terms[:-1])
         np.copyto(terms[:-1], 0.0, where=~present[:, None])
         added = terms[self._order]  # (UAVs, terms per UAV, n)
+        u = added[:, 0] + 0.0 if added.shape[1] else np.zeros((len(self.uavs), self.n))
+        for k in range(1, added.shape[1]):
+            u += added[:, k]
+        return u
+
+    def _integral_commands(self, t: float, d: np.ndarray, present: np.ndarray) -> np.ndarray:
+        """The law with integral action (module docstring) from the terms' errors ``d``."""
+        t = float(t)
+        if self._t is not None and not t >= self._t:
+            raise ValueError(f"time must not decrease between calls of a law with integral action: "
+                             f"{t!r} after {self._t!r} s")
+        dt = 0.0 if self._t is None else t - self._t
+        slots = len(self.slots)
+        terms, integrand = self._terms, self._integrand
+        terms[:slots], terms[slots:-1] = _products(self._Kc_pv, d[:slots]), _products(self._Kr_pv, d[slots:])
+        integrand[:slots] = _products(self._Kc_q, d[:slots, :self.n])
+        integrand[slots:-1] = _products(self._Kr_q, d[slots:, :self.n])
+        proportional, s = (self._sum_per_uav(x, present) for x in (terms, integrand))
+        candidate = self._I + dt * s
+        if self.command_limit is None:
+            self._I = candidate
+            self._frozen[:] = False
+            u = proportional + self._I
+        else:
+            before = proportional + self._I  # the command without this step's increment
+            self._frozen = (np.linalg.norm(before, axis=1) >= self.command_limit) & (np.sum(s * before, axis=1) > 0)
+            self._I = np.where(self._frozen[:, None], self._I, candidate)
+            u = proportional + self._I
+            size = np.linalg.norm(u, axis=1)
+            over = size > self.command_limit
+            u[over] *= (self.command_limit / size[over])[:, None]
+        self._t = t
+        return u
+
+    def _sum_per_uav(self, products: np.ndarray, present: np.ndarray) -> np.ndarray:
+        """Each UAV's sum, in its order, of the terms' ``products`` (terms + 1, n: the last row
+        zero) weighted by w_ij (a missing term adds nothing); ``products`` is overwritten."""
+        np.multiply(self._w, products[:-1], out=products[:-1])
+        np.copyto(products[:-1], 0.0, where=~present[:, None])
+        added = products[self._order]
         u = added[:, 0] + 0.0 if added.shape[1] else np.zeros((len(self.uavs), self.n))
         for k in range(1, added.shape[1]):
             u += added[:, k]
@@ -256,17 +378,28 @@ def _extrapolated(states: np.ndarray, ages: np.ndarray | None, present: np.ndarr
 
 
 class FormationLaw:
-    """Eq. 4 for UAV ``uav`` with gains ``Kr``, ``Kc`` (n x 2n) on ``graph`` with ``plan``: the
-    per-UAV view of :class:`FormationLaws` (the same arithmetic), for one controller."""
+    """Eq. 4 for UAV ``uav`` with gains ``Kr``, ``Kc`` (n x 2n; n x 3n with integral action) on
+    ``graph`` with ``plan``: the per-UAV view of :class:`FormationLaws` (the same arithmetic, the
+    same integrator and ``command_limit``), for one controller."""
 
     def __init__(self, uav: int, graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray, plan: FormationPlan,
-                 compensation: str = COMPENSATIONS[0]) -> None:
-        self._laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=(uav,))
+                 compensation: str = COMPENSATIONS[0], *, command_limit: float | None = None) -> None:
+        self._laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=(uav,), command_limit=command_limit)
         self.uav = uav
         self.n = self._laws.n
         self.Kr, self.Kc, self.plan, self.compensation = self._laws.Kr, self._laws.Kc, plan, compensation
         self.theta = bool(graph.theta[uav - 1])
         self.weights: dict[int, float] = {j: float(w) for (_, j), w in zip(self._laws.slots, self._laws.weights[:, 0])}
+        self.integral = self._laws.integral
+
+    def reset(self) -> None:
+        """Integral action: the integrator to 0 (:meth:`FormationLaws.reset`)."""
+        self._laws.reset()
+
+    @property
+    def integrator(self) -> np.ndarray:
+        """Integral action: ``I_i`` (n, m/s^2), the integral part of the command."""
+        return self._laws.integrators[0]
 
     def command(self, t: float, own: State, neighbours: Mapping[int, State], leader: State | None, *,
                 ages: Mapping[int, float] | None = None, leader_age: float = 0.0) -> np.ndarray:
