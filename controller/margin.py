@@ -40,6 +40,19 @@ possible above :meth:`AxisLoop.high_frequency_limit`, where ``g (||K_own|| + ||K
 w^2 / 2``; that is where the search stops. Tangencies (``|mu|`` touching 1 without passing)
 and two crossings closer than the grid spacing (150 points per decade) are not resolved.
 
+With integral action (gains n x 3n ``[K_q, K_p, K_v]``, controller/law.py) the law adds
+``kr_q / s`` and ``kc_q / s`` to ``kr(s)`` and ``kc(s)``; the integral of a neighbour's relative
+error is formed from its delayed state, so it is delayed with it (``q_ij = (p_i - e^{-s tau}
+p_j) / s``). Multiplied through by s, the characteristic matrix keeps its form with
+
+    M = s^3 I - P (Theta kr~ + D kc~),   N = P kc~ W,   kr~(s) = s kr(s) = kr_q + kr_p s + kr_v s^2
+
+(and kc~ alike): ``s^k`` with ``k`` = :attr:`AxisLoop.order` (2, or 3 with integral action)
+everywhere below, ``det Delta ~ s^{kN}`` at infinity, and ``M(0) = -P(0) (Theta kr_q + D kc_q)``
+(every UAV needs integral feedback there; a loop with zero integral gains has a root at s = 0,
+the integrator it does not feed back, and is refused by :func:`unstable_roots`). The high-frequency
+limit solves ``g (a + b w + c w^2) = w^3 / 2`` (its one positive root) instead.
+
 Units: s, rad/s; the plant response ``P(j w)`` is given for ``w >= 0`` with
 ``P(-j w) = conj(P(j w))`` (a real system).
 """
@@ -153,31 +166,62 @@ class AxisLoop:
     """The linearised loop of one formation axis (module docstring).
 
     ``theta`` (N,) 0/1, ``W`` (N x N) the weighted adjacency (``W[i, j] = w_ij``), ``kr`` and
-    ``kc`` the axis's (position 1/s^2, velocity 1/s) gains of Kr and Kc.
+    ``kc`` the axis's (position 1/s^2, velocity 1/s) gains of Kr and Kc; with integral action
+    three each, (integral 1/s^3, position, velocity).
     """
 
     axis: str
     theta: np.ndarray
     W: np.ndarray
-    kr: tuple[float, float]
-    kc: tuple[float, float]
+    kr: tuple[float, ...]
+    kc: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.kr) not in (2, 3) or len(self.kc) != len(self.kr):
+            raise ValueError(f"kr and kc must both be (position, velocity) or both (integral, position, velocity), "
+                             f"got {self.kr!r} and {self.kc!r}")
 
     @property
     def size(self) -> int:
         """N, the number of UAVs."""
         return len(self.theta)
 
+    @property
+    def integral(self) -> bool:
+        """Whether the gains have integral action (three per axis)."""
+        return len(self.kr) == 3
+
+    @property
+    def order(self) -> int:
+        """The power of s of the own-state term: 2 (double integrator), 3 with integral action
+        (the equation multiplied through by s)."""
+        return len(self.kr)
+
+    @staticmethod
+    def _gain(k: tuple[float, ...], s: np.ndarray) -> np.ndarray:
+        """``k(s) = k_p + k_v s``, or with integral action ``s k(s) = k_q + k_p s + k_v s^2``."""
+        if len(k) == 2:
+            return k[0] + k[1] * s
+        return k[0] + (k[1] + k[2] * s) * s
+
     def own(self, s: np.ndarray) -> np.ndarray:
-        """``theta_i kr(s) + d_i kc(s)`` (..., N): the undelayed gain of each UAV's own state."""
+        """``theta_i kr(s) + d_i kc(s)`` (..., N): the undelayed gain of each UAV's own state
+        (times s with integral action: ``theta_i kr~(s) + d_i kc~(s)``)."""
         s = np.asarray(s)[..., None]
         d = self.W.sum(axis=1)
-        return self.theta * (self.kr[0] + self.kr[1] * s) + d * (self.kc[0] + self.kc[1] * s)
+        if not self.integral:
+            return self.theta * (self.kr[0] + self.kr[1] * s) + d * (self.kc[0] + self.kc[1] * s)
+        return self.theta * self._gain(self.kr, s) + d * self._gain(self.kc, s)
 
     def matrices(self, omega: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(diag M, N)`` at ``s = j omega`` for plant values ``P = P(j omega)``: shapes
         (..., N) and (..., N, N)."""
         s = 1j * np.asarray(omega, dtype=float)
         P = np.asarray(P, dtype=complex)
+        if self.integral:
+            m = s[..., None] ** 3 - P[..., None] * self.own(s)
+            n = (P * self._gain(self.kc, s))[..., None, None] * self.W
+            return m, n
         m = s[..., None] ** 2 - P[..., None] * self.own(s)
         n = (P * (self.kc[0] + self.kc[1] * s))[..., None, None] * self.W
         return m, n
@@ -200,11 +244,18 @@ class AxisLoop:
         return np.where(bad[..., None], np.inf, mu)
 
     def high_frequency_limit(self, gain_bound: float) -> float:
-        """``w_b`` (rad/s): above it ``g (||K_own(j w)|| + ||K_recv(j w)||) <= w^2 / 2`` for
-        ``|P| <= g = gain_bound``, so ``|mu| < 1`` and ``Delta`` is ``s^2 (I - Y)`` with
-        ``||Y|| <= 1/2``: no crossing and no root on the axis."""
+        """``w_b`` (rad/s): above it ``g (||K_own(j w)|| + ||K_recv(j w)||) <= w^k / 2`` for
+        ``|P| <= g = gain_bound`` (k = :attr:`order`), so ``|mu| < 1`` and ``Delta`` is
+        ``s^k (I - Y)`` with ``||Y|| <= 1/2``: no crossing and no root on the axis."""
         d = self.W.sum(axis=1)
         wn = float(np.linalg.norm(self.W, 2)) if self.W.any() else 0.0
+        if self.integral:  # g (a + b w + c w^2) <= w^3 / 2 above the cubic's one positive root
+            a, b, c = (float(np.max(np.abs(self.theta * self.kr[k] + d * self.kc[k]))) + wn * abs(self.kc[k])
+                       for k in range(3))
+            g = float(gain_bound)
+            roots = np.roots([1.0, -2 * g * c, -2 * g * b, -2 * g * a])
+            top = max((r.real for r in roots if abs(r.imag) <= 1e-9 * max(1.0, abs(r))), default=0.0)
+            return max(float(top) * (1 + 1e-12), 1e-3)
         a = float(np.max(np.abs(self.theta * self.kr[0] + d * self.kc[0]))) + wn * abs(self.kc[0])
         b = float(np.max(np.abs(self.theta * self.kr[1] + d * self.kc[1]))) + wn * abs(self.kc[1])
         g = float(gain_bound)
@@ -212,18 +263,34 @@ class AxisLoop:
 
 
 def axis_loops(graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray) -> tuple[AxisLoop, ...]:
-    """One :class:`AxisLoop` per formation axis from gains ``Kr``, ``Kc`` (n x 2n each).
+    """One :class:`AxisLoop` per formation axis from gains ``Kr``, ``Kc`` (n x 2n each, or n x 3n
+    each with integral action: ``[K_q, K_p, K_v]``).
 
     Raises ValueError when the shapes are wrong or the gains couple the axes (an off-diagonal
-    entry of a position or velocity block), which the per-axis analysis does not cover.
+    entry of an integral, position or velocity block), which the per-axis analysis does not cover.
     """
     Kr, Kc = np.asarray(Kr, dtype=float), np.asarray(Kc, dtype=float)
     n = Kr.shape[0] if Kr.ndim == 2 else 0
-    if n not in (1, 2, 3) or Kr.shape != (n, 2 * n) or Kc.shape != (n, 2 * n):
-        raise ValueError(f"Kr and Kc must both be n x 2n with n = 1, 2 or 3, got {Kr.shape} and {Kc.shape}")
+    integral = n in (1, 2, 3) and Kr.shape == (n, 3 * n) and Kc.shape == (n, 3 * n)
+    if not integral and (n not in (1, 2, 3) or Kr.shape != (n, 2 * n) or Kc.shape != (n, 2 * n)):
+        raise ValueError(f"Kr and Kc must both be n x 2n with n = 1, 2 or 3 (or both n x 3n: integral action), "
+                         f"got {Kr.shape} and {Kc.shape}")
     if not (np.all(np.isfinite(Kr)) and np.all(np.isfinite(Kc))):
         raise ValueError("Kr and Kc must be finite")
     scale = max(float(np.abs(Kr).max()), float(np.abs(Kc).max()), 1e-300)
+    parts = (("integral", 0), ("position", 1), ("velocity", 2)) if integral else (("position", 0), ("velocity", 1))
+    if integral:
+        for name, K in (("Kr", Kr), ("Kc", Kc)):
+            for part, k in parts:
+                block = K[:, k * n:(k + 1) * n]
+                off = block - np.diag(np.diag(block))
+                if np.abs(off).max() > 1e-9 * scale:
+                    raise ValueError(f"{name}'s {part} block couples the axes ({block.tolist()}); the delay "
+                                     "margin needs per-axis (diagonal) gains")
+        return tuple(AxisLoop(AXES[a] if n > 1 else "x", np.asarray(graph.theta, dtype=float), graph.W,
+                              tuple(float(Kr[a, k * n + a]) for _, k in parts),
+                              tuple(float(Kc[a, k * n + a]) for _, k in parts))
+                     for a in range(n))
     for name, K in (("Kr", Kr), ("Kc", Kc)):
         for part, block in (("position", K[:, :n]), ("velocity", K[:, n:])):
             off = block - np.diag(np.diag(block))
@@ -303,8 +370,9 @@ def unstable_roots(loop: AxisLoop, response: PlantResponse = IDEAL, tau: float =
     principle along the imaginary axis (no model of ``P`` off the axis needed, only that it is
     stable and bounded there).
 
-    ``det Delta`` behaves like ``s^{2N}`` on a large half circle, so the count is
-    ``N - (change of arg det Delta(j w) from w = 0 to infinity) / pi``; the sweep stops at the
+    ``det Delta`` behaves like ``s^{kN}`` on a large half circle (k = :attr:`AxisLoop.order`: 2,
+    or 3 with integral action), so the count is
+    ``k N / 2 - (change of arg det Delta(j w) from w = 0 to infinity) / pi``; the sweep stops at the
     high-frequency limit, above which the remaining change is that of ``det(I - Y)`` with
     ``||Y|| <= 1/2``, taken exactly from its eigenvalues. Raises ValueError when a root lies
     on the axis (within rounding) or the sweep cannot resolve the phase.
@@ -335,9 +403,9 @@ def unstable_roots(loop: AxisLoop, response: PlantResponse = IDEAL, tau: float =
     change = float(np.sum(np.angle(np.exp(1j * np.diff(phi)))))
     s = 1j * top
     P = response(np.array([top]))[0]
-    Y = np.eye(loop.size) - loop.characteristic(np.array([top]), tau, np.array([P]))[0] / s**2
+    Y = np.eye(loop.size) - loop.characteristic(np.array([top]), tau, np.array([P]))[0] / s**loop.order
     change -= float(np.sum(np.angle(np.linalg.eigvals(np.eye(loop.size) - Y))))
-    count = loop.size - change / math.pi
+    count = (loop.size if loop.order == 2 else loop.size * loop.order / 2) - change / math.pi
     if abs(count - round(count)) > 0.05:
         raise ValueError(f"the root count did not come out whole ({count:.3f}, tau = {tau:.6g} s)")
     return int(round(count))
@@ -381,7 +449,8 @@ class DelayMargin:
 
 def delay_margin(graph: CommGraph, Kr: np.ndarray, Kc: np.ndarray,
                  response: PlantResponse | Sequence[PlantResponse] = IDEAL) -> DelayMargin:
-    """The delay margin (module docstring) for gains ``Kr``, ``Kc`` (n x 2n) on ``graph``.
+    """The delay margin (module docstring) for gains ``Kr``, ``Kc`` (n x 2n, or n x 3n with
+    integral action) on ``graph``.
 
     ``response``: the plant response of every axis, or one per axis (n of them). Axes with the
     same gains and the same response are analysed once.
