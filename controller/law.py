@@ -48,12 +48,15 @@ constant delay; docs/synthesis.md). A term missing from what was received adds n
 ``(t_k - t_{k-1}) s_i(t_k)`` at each call (rectangle rule with the current sample; 0 at the
 first call, after :meth:`FormationLaws.reset`).
 
-Anti-windup (``command_limit`` L, m/s^2; None: none, the integrators always run): the law
-saturates its command to the Euclidean norm ``|u_i| <= L`` over the n axes (direction kept),
-and integrates conditionally: UAV i's integrator holds while its command without this step's
-increment is at the limit (``|u_i| >= L``) and the increment points outwards (``s_i . u_i >
-0``); it runs again as soon as the command is inside the limit or the error turns the increment
-back. (It passes the limit by at most one step's increment, which the saturation clips.)
+Anti-windup (``command_limit`` L, m/s^2, one for every axis or one per axis; None: none, the
+integrators always run): the law saturates each axis of its command to ``|u_i,a| <= L_a`` and
+integrates conditionally, axis by axis: UAV i's integrator on axis a holds while its command on
+that axis without this step's increment is at the limit (``|u_i,a| >= L_a``) and the increment
+points outwards (``s_i,a u_i,a > 0``); it runs again as soon as the command is inside the limit
+or the error turns the increment back (so it passes the limit by at most one step's increment,
+which the saturation clips). Per axis, because the tilt-rotor makes each horizontal axis's
+acceleration with its own pair of tilting rotors (docs/plant.md: about 3.4 m/s^2 per axis at
+hover) and the gains act on each axis alone.
 """
 
 from __future__ import annotations
@@ -178,20 +181,26 @@ class RelativeMotion:
         return (self.p0_i + self.v_i * t) - (self.p0_j + self.v_j * t), self.v_i - self.v_j
 
 
-def check_command_limit(command_limit: float | None) -> None:
-    """ValueError unless ``command_limit`` is None or a finite number > 0 (m/s^2)."""
+def check_command_limit(command_limit: float | Sequence[float] | None, n: int) -> np.ndarray | None:
+    """``command_limit`` (m/s^2) as one limit per axis (n,), or None; ValueError unless it is
+    None, a finite number > 0 or n of them."""
     if command_limit is None:
-        return
-    if isinstance(command_limit, bool) or not isinstance(command_limit, (int, float, np.floating, np.integer)) \
-            or not (np.isfinite(command_limit) and command_limit > 0):
-        raise ValueError(f"command_limit must be None or a finite number > 0 (m/s^2), got {command_limit!r}")
+        return None
+    values = list(command_limit) if isinstance(command_limit, (list, tuple, np.ndarray)) else [command_limit] * n
+    if len(values) != n or not all(
+            not isinstance(v, bool) and isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v > 0
+            for v in values):
+        raise ValueError(f"command_limit must be None, a finite number > 0 (m/s^2) or {n} of them (one per axis), "
+                         f"got {command_limit!r}")
+    return np.array(values, dtype=float)
 
 
 class FormationLaws:
     """Eq. 4 for the UAVs ``uavs`` (default: every UAV of ``graph``) at once, with gains ``Kr``,
     ``Kc`` (n x 2n; n x 3n with integral action, module docstring) on ``graph`` with ``plan``:
-    one evaluation per step for the whole formation. ``command_limit`` (m/s^2, integral gains
-    only): the saturation of the command and the anti-windup (module docstring).
+    one evaluation per step for the whole formation. ``command_limit`` (m/s^2, one or one per
+    axis; integral gains only): the saturation of the command and the anti-windup (module
+    docstring).
 
     What the UAVs receive is laid out in *terms*, one row each: first a *slot* per edge
     ``i <- j`` of a UAV i of ``uavs`` (:attr:`slots`, by receiver in ``uavs`` order, then in
@@ -215,13 +224,14 @@ class FormationLaws:
         if not integral and (n == 0 or Kr.shape != (n, 2 * n) or Kc.shape != (n, 2 * n)):
             raise ValueError(f"Kr and Kc must both be n x 2n (or both n x 3n: integral action), "
                              f"got {Kr.shape} and {Kc.shape}")
-        check_command_limit(command_limit)
-        if command_limit is not None and not integral:
+        limit = check_command_limit(command_limit, max(n, 1))
+        if limit is not None and not integral:
             raise ValueError("command_limit is the anti-windup of integral action: it needs n x 3n gains")
         self.n, self.Kr, self.Kc, self.plan, self.compensation = n, Kr, Kc, plan, compensation
         self.integral: bool = integral
         """Whether the gains have integral action (n x 3n, module docstring)."""
-        self.command_limit: float | None = None if command_limit is None else float(command_limit)
+        self.command_limit: np.ndarray | None = limit
+        """The saturation of each axis of the command (n,), m/s^2; None: none (module docstring)."""
         self.uavs: tuple[int, ...] = tuple(range(1, graph.N + 1)) if uavs is None else tuple(uavs)
         row_of = {i: r for r, i in enumerate(self.uavs)}
         edges = sorted((e for e in graph.edges if e.receiver in row_of), key=lambda e: row_of[e.receiver])
@@ -263,7 +273,7 @@ class FormationLaws:
         effect without integral gains)."""
         if self.integral:
             self._I = np.zeros((len(self.uavs), self.n))
-            self._frozen = np.zeros(len(self.uavs), dtype=bool)
+            self._frozen = np.zeros((len(self.uavs), self.n), dtype=bool)
             self._t: float | None = None
 
     @property
@@ -276,7 +286,8 @@ class FormationLaws:
 
     @property
     def frozen(self) -> np.ndarray:
-        """Integral action: which UAVs' integrators held at the last call (anti-windup). A copy."""
+        """Integral action: which UAVs' integrators held at the last call, per axis (UAVs, n;
+        anti-windup). A copy."""
         if not self.integral:
             raise AttributeError("the law has no integral action (n x 2n gains)")
         return self._frozen.copy()
@@ -336,13 +347,11 @@ class FormationLaws:
             self._frozen[:] = False
             u = proportional + self._I
         else:
+            limit = self.command_limit
             before = proportional + self._I  # the command without this step's increment
-            self._frozen = (np.linalg.norm(before, axis=1) >= self.command_limit) & (np.sum(s * before, axis=1) > 0)
-            self._I = np.where(self._frozen[:, None], self._I, candidate)
-            u = proportional + self._I
-            size = np.linalg.norm(u, axis=1)
-            over = size > self.command_limit
-            u[over] *= (self.command_limit / size[over])[:, None]
+            self._frozen = (np.abs(before) >= limit) & (s * before > 0)
+            self._I = np.where(self._frozen, self._I, candidate)
+            u = np.clip(proportional + self._I, -limit, limit)
         self._t = t
         return u
 

@@ -120,7 +120,7 @@ def test_every_uav_law_is_the_formation_law_bit_for_bit(compensation, limit) -> 
             assert alone.tobytes() == u[row].tobytes(), (k, i)
             assert single[i].integrator.tobytes() == laws.integrators[row].tobytes()
     if limit is not None:
-        assert np.linalg.norm(u, axis=1).max() <= limit * (1 + 1e-12)
+        assert np.abs(u).max() <= limit
 
 
 def test_a_missing_term_holds_its_share_and_the_plan_needs_nothing() -> None:
@@ -155,7 +155,7 @@ def test_anti_windup_stops_the_integrator_at_the_limit() -> None:
         u = limited.command(0.01 * k, own, {}, leader)
         free.command(0.01 * k, own, {}, leader)
         history.append(limited.integrator.copy())
-        assert np.linalg.norm(u) == pytest.approx(2.0) and u[0] < 0
+        assert u[0] == -2.0 and u[1] == 0.0
     assert np.all(np.array(history) == 0.0)  # the proportional part alone exceeds the limit: never integrated
     assert free.integrator[0] == pytest.approx(0.99 * Kr[0, 0] * 10.0)
     # close to the leader the proportional command is inside the limit: the integrator runs until
@@ -174,6 +174,17 @@ def test_anti_windup_stops_the_integrator_at_the_limit() -> None:
     assert near.integrator[0] > stopped[0]
 
 
+def test_the_limit_is_per_axis() -> None:
+    """Each axis saturates and holds its integrator on its own: x at its limit, y inside."""
+    law = FormationLaw(1, ALONE, KR, KC, ALONE_PLAN, command_limit=(2.0, 3.0))
+    own, leader = (np.array([10.0, 0.1]), np.zeros(2)), (np.zeros(2), np.zeros(2))
+    for k in range(50):
+        u = law.command(0.01 * k, own, {}, leader)
+    assert u[0] == -2.0 and -3.0 < u[1] < 0
+    assert law.integrator[0] == 0.0 and law.integrator[1] < 0
+    assert law._laws.frozen.tolist() == [[True, False]]
+
+
 def test_anti_windup_cuts_the_overshoot_of_a_saturated_flight() -> None:
     """One UAV, 20 m off, its acceleration saturated at 1 m/s^2 (Euler, 10 ms): told the limit the
     law settles in 40 s with an overshoot of under 3 m; when the saturation is the plant's alone
@@ -183,8 +194,7 @@ def test_anti_windup_cuts_the_overshoot_of_a_saturated_flight() -> None:
         p, v, overshoot, dt = np.array([20.0, 0.0]), np.zeros(2), 0.0, 0.01
         for k in range(4000):
             u = law.command(k * dt, (p, v), {}, (np.zeros(2), np.zeros(2)))
-            size = np.linalg.norm(u)
-            u = u if size <= 1.0 else u / size  # the plant's saturation
+            u = np.clip(u, -1.0, 1.0)  # the plant's saturation
             p, v = p + dt * v, v + dt * u
             overshoot = max(overshoot, -p[0])
         return overshoot, float(abs(p[0]))
@@ -199,8 +209,8 @@ def test_arguments_are_checked() -> None:
         FormationLaws(PAPER, KR, KC[:, :4], PLAN)
     with pytest.raises(ValueError, match="needs n x 3n gains"):
         FormationLaws(PAPER, PAPER_KR, PAPER_KC, PLAN, command_limit=2.0)
-    for bad in (0.0, -1.0, float("inf"), float("nan"), True):
-        with pytest.raises(ValueError, match="command_limit must be None or a finite number > 0"):
+    for bad in (0.0, -1.0, float("inf"), float("nan"), True, (1.0, 2.0, 3.0), (1.0, 0.0)):
+        with pytest.raises(ValueError, match="command_limit must be None, a finite number > 0"):
             FormationLaws(PAPER, KR, KC, PLAN, command_limit=bad)
     laws = FormationLaws(PAPER, KR, KC, PLAN)
     laws.commands(1.0, np.zeros((6, 4)), np.zeros((8, 4)), np.ones(8, dtype=bool))
