@@ -29,11 +29,12 @@ the position blocks, and the position and velocity gains do not enter:
 
 The integrators settle where they cancel the proportional terms' share (``I_i = -(theta_i
 Kr_p (e_i + v_i tau_l) + sum_j w_ij Kc_p (e_i - e_j + v_j tau_n))``). On the paper's graph the
-integral design has ``kc_q / kr_q = 0.387``, close to the position ratio 0.392. Its lag is
-``-1.387 v tau`` for UAVs 1-2 and ``-2.387 v tau`` for UAVs 3-6: the same as without integral
-action, to 0.5 %. Integral action removes the error that a UAV can measure, and a delayed state
-measures a lagging formation as a correct one. ``compensation = "predict"`` removes the lag with
-integral action too: the integrands are then the true errors.
+integral design has ``kc_q / kr_q = 0.387``, close to ``kc_p / kr_p = 0.392`` of the design
+without integral action. Its lag is ``-1.387 v tau`` for UAVs 1-2 and ``-2.387 v tau`` for UAVs
+3-6, within 0.4 % of the lag without integral action. Integral action removes the error that
+a UAV can measure, and a delayed state measures a lagging formation as a correct one.
+``compensation = "predict"`` removes the lag with integral action too: the integrands are then
+the true errors.
 """
 
 from __future__ import annotations

@@ -170,7 +170,9 @@ def synthesize(
     The problem without them is solved first; when its optimum already satisfies the
     constraints' LMIs (with its own J), it is the constrained optimum too and is returned as it
     is (``constrained`` False: the constraints are inactive); otherwise the constrained problem
-    is solved (``constrained`` True). Either way the certificate checks the constraints.
+    is solved (``constrained`` True). With integral action the constrained problem is solved
+    directly (its unconstrained optimum is never one to keep). Either way the certificate checks
+    the constraints.
 
     Raises :class:`InfeasibleSynthesis` when the LMI has no solution, :class:`SynthesisError`
     when no backend returns a certified point, ``ValueError`` for a bad ``solver`` name.
@@ -182,6 +184,12 @@ def synthesize(
         return _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
     lmi = Theorem1LMI(graph, weights, constraints)
     started = time.perf_counter()
+    if weights.integral:
+        # With integral action the unconstrained optimum runs off to gains of 10^3-10^5 and
+        # eigenvalues far beyond any disk (docs/synthesis.md): never a point to keep, and casadi's
+        # barrier takes seconds to find that out. Solve the constrained problem directly.
+        result = _solve(lmi, solver, eps, max_gamma)
+        return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
     try:
         free = _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
     except InfeasibleSynthesis:
