@@ -32,6 +32,8 @@ the commands held (zero-order hold).
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import casadi as ca
@@ -50,6 +52,7 @@ __all__ = [
     "STATE_NAMES",
     "Parameter",
     "Signal",
+    "acceleration_limits",
     "parameter_vector",
     "tiltrotor_functions",
 ]
@@ -218,6 +221,19 @@ def parameter_vector(**overrides: float) -> np.ndarray:
             raise KeyError(f"unknown plant parameter {name!r}")
         p[_INDEX[name]] = value
     return p
+
+
+def acceleration_limits(parameters: Mapping[str, float], n: int) -> tuple[float, ...]:
+    """The commanded acceleration the airframe can realise per formation axis (m/s^2, ENU x, y[, z])
+    near hover: each horizontal axis is made by the pair of rotors that tilt towards it (rotors 2
+    and 4 for x, 1 and 3 for y, :func:`_rotor_geometry`), each carrying a quarter of the weight
+    and tilting at most ``tilt_ref_limit``: ``(g / 2) tan(tilt_ref_limit)``; the vertical axis
+    (n = 3) the thrust left above the weight, ``4 f_max / m - g``. ``parameters``: the FMU's
+    (``Scenario.plant_parameters()``)."""
+    g, tilt = float(parameters["gravity"]), float(parameters["tilt_ref_limit"])
+    horizontal = 0.5 * g * math.tan(tilt)
+    vertical = 4.0 * float(parameters["f_max"]) / float(parameters["mass"]) - g
+    return (horizontal, horizontal, vertical)[:n]
 
 
 def _rot_x(a: ca.SX) -> ca.SX:

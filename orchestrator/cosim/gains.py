@@ -37,6 +37,9 @@ def _paper_chosen(scenario: Scenario, gains: str | None = None) -> bool:
     if (n := scenario.formation.dimension) != PAPER_DIMENSION:
         raise ScenarioError(f"the paper's gains are for a planar formation (n = {PAPER_DIMENSION}); "
                             f"this scenario has formation.dimension = {n}")
+    if scenario.controller.integral:
+        raise ScenarioError("the paper's gains have no integral action; controller.integral = true needs "
+                            "synthesis.gains = \"synthesize\"")
     return True
 
 
@@ -46,7 +49,8 @@ def synthesized_gains(scenario: Scenario, solver: str | None = None) -> Synthesi
     default: the scenario's ``synthesis.solver``."""
     spec = scenario.synthesis
     return cached_synthesize(scenario.graph, scenario.design_weights(), solver=solver or spec.solver,
-                             max_gamma=spec.max_gamma, constraints=spec.constraints())
+                             max_gamma=spec.max_gamma, constraints=spec.constraints(),
+                             integral=scenario.controller.integral)
 
 
 def design_gains(scenario: Scenario) -> DesignedGains:

@@ -36,7 +36,14 @@ from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import COMPENSATIONS, FormationLaws, FormationPlan
 from uavform.controller.model import DesignWeights
-from uavform.orchestrator.cosim.columns import COMMANDS, DISTURBANCE_COLUMNS, LOG_COLUMNS, PERFORMANCE_COLUMNS, PLANT_OUTPUTS
+from uavform.orchestrator.cosim.columns import (
+    COMMANDS,
+    DISTURBANCE_COLUMNS,
+    INTEGRAL_COLUMNS,
+    LOG_COLUMNS,
+    PERFORMANCE_COLUMNS,
+    PLANT_OUTPUTS,
+)
 from uavform.orchestrator.cosim.disturbances import DisturbanceField
 from uavform.orchestrator.runs.signals import deferred
 from uavform.plant.fmu_runner import ExtractedFMU, PlantError, PlantInstance
@@ -104,6 +111,7 @@ def fly(
     turbulence: TurbulenceSpec | None = None,
     seed: int = 0,
     weights: DesignWeights | None = None,
+    command_limit: Sequence[float] | None = None,
 ) -> FlightLog:
     """Fly the formation for ``duration`` s in steps of ``step`` s; return the log.
 
@@ -135,12 +143,15 @@ def fly(
     ``disturbances``: the external disturbances Omega (:mod:`uavform.orchestrator.cosim.disturbances`),
     sampled at every step and held over it; the log's commands are the law's, without them.
     ``weights``: the design weights (C, D, Dd) of the performance output z the log holds
-    (None: :meth:`uavform.controller.model.DesignWeights.default`).
+    (None: :meth:`uavform.controller.model.DesignWeights.default`; for n x 3n gains, integral
+    action, the integral model's, its q~ the master's integral of the ground-truth error).
+    ``command_limit`` (m/s^2 per formation axis): with integral gains, the law's saturation and
+    anti-windup (:class:`uavform.controller.law.FormationLaws`); unused otherwise.
     """
     n = plan.dimension
-    if np.shape(Kr) != (n, 2 * n) or np.shape(Kc) != (n, 2 * n):
-        raise ValueError(f"Kr and Kc must be {n} x {2 * n} for a formation of dimension {n}, "
-                         f"got {np.shape(Kr)} and {np.shape(Kc)}")
+    if not (np.shape(Kr) == np.shape(Kc) and np.shape(Kr) in ((n, 2 * n), (n, 3 * n))):
+        raise ValueError(f"Kr and Kc must be {n} x {2 * n} (or {n} x {3 * n}: integral action) for a formation "
+                         f"of dimension {n}, got {np.shape(Kr)} and {np.shape(Kc)}")
     params = dict(plant_parameters or {})
     if n == 3 and params.get("alt_hold") != 0.0:
         raise ValueError("a 3-D formation commands z itself: plant_parameters must set alt_hold = 0")
@@ -149,7 +160,9 @@ def fly(
         clock.setdefault(phase, 0.0)
     now = time.perf_counter
     uav_ids = list(range(1, graph.N + 1))
-    laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=uav_ids)
+    integral = np.shape(Kr) == (n, 3 * n)
+    laws = FormationLaws(graph, Kr, Kc, plan, compensation, uavs=uav_ids,
+                         command_limit=command_limit if integral else None)
     commanded = COMMANDS[:n]
     uavs = _plant_instances(fmu, uav_ids, params, uav_parameters or {}, initial_positions, altitude, n, wind)
     flight = FlightLog(sink=log_sink)
@@ -173,7 +186,7 @@ def fly(
     disturbed = omega.has_command or omega.has_force or omega.varying_wind
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
     received = _Received(network, laws, own_columns)
-    log_block = _LogBlock(uav_ids, n, flight, weights or DesignWeights.default(n))
+    log_block = _LogBlock(uav_ids, n, flight, weights or DesignWeights.default(n), laws if integral else None)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
         return {i: uavs[i].get(names) for i in uav_ids}
@@ -357,7 +370,8 @@ class _LogBlock:
     hand-over with SIGINT and SIGTERM held back (:func:`uavform.orchestrator.runs.signals.deferred`),
     so that an interrupt never cuts a block in two."""
 
-    def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog, weights: DesignWeights) -> None:
+    def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog, weights: DesignWeights,
+                 laws: FormationLaws | None = None) -> None:
         self.ids = np.array(uav_ids, dtype=float)
         self.n = n
         self.flight = flight
@@ -371,6 +385,13 @@ class _LogBlock:
         e, u, w = self.e, self.u, self.w
         self.xi_columns = [*range(e, e + n), *range(e + 3, e + 3 + n)]  # xi~ = [p~; v~] on the n axes
         self.u_columns, self.omega_columns = slice(u, u + n), slice(w + 3, w + 3 + n)
+        # Integral action: the law's integrators (the integral part of each command) are logged, and
+        # z = C [q~; p~; v~] + D u with q~ the integral of the ground-truth error (rectangle rule,
+        # as the law's); its 3n components fit the z columns for n = 2 only (n = 3: NaN).
+        self.laws = laws
+        self.i = LOG_COLUMNS.index(INTEGRAL_COLUMNS[0])
+        self.q = np.zeros((len(uav_ids), n))
+        self.t_prev: float | None = None
         self.rows = self._new()
         self.used = 0
 
@@ -378,6 +399,8 @@ class _LogBlock:
         rows = np.empty((LOG_BLOCK_STEPS, len(self.ids), len(LOG_COLUMNS)))
         rows[:, :, 1] = self.ids
         rows[:, :, self.u + self.n:self.u + len(COMMANDS)] = 0.0  # commands beyond the n axes
+        integrated = 0 if self.laws is None else self.n
+        rows[:, :, self.i + integrated:self.i + len(INTEGRAL_COLUMNS)] = 0.0  # no integral action, or beyond n
         rows[:, :, self.z + 2 * self.n:self.z + len(PERFORMANCE_COLUMNS)] = 0.0  # z beyond 2n
         return rows
 
@@ -396,12 +419,26 @@ class _LogBlock:
         block[:, w:w + 3] = field.wind
         block[:, w + 3:w + 6] = field.omega
         block[:, w + 6] = field.acting
+        if self.laws is not None:
+            block[:, self.i:self.i + n] = self.laws.integrators
+            if self.t_prev is not None:
+                self.q += (t - self.t_prev) * error_p[:, :n]
+            self.t_prev = t
+            width = len(PERFORMANCE_COLUMNS)
+            if 3 * n <= width:
+                xi = np.hstack([self.q, error_p[:, :n], error_v[:, :n]])
+                block[:, self.z:self.z + 3 * n] = xi @ self.Ct + commands @ self.Dt + field.omega[:, :n] @ self.Ddt
+            else:
+                block[:, self.z:self.z + width] = np.nan
         self.used += 1
         if self.used == LOG_BLOCK_STEPS:
             self.flush()
 
     def _performance(self, rows: np.ndarray) -> None:
-        """Fill z (Eq. 2) of ``rows`` from their errors, commands and Omega, all rows at once."""
+        """Fill z (Eq. 2) of ``rows`` from their errors, commands and Omega, all rows at once
+        (integral action: filled step by step in :meth:`add`)."""
+        if self.laws is not None:
+            return
         rows[:, self.z:self.z + 2 * self.n] = (rows[:, self.xi_columns] @ self.Ct + rows[:, self.u_columns] @ self.Dt
                                                + rows[:, self.omega_columns] @ self.Ddt)
 

@@ -41,6 +41,7 @@ from uavform.orchestrator.runs.verdict import Criterion, Verdict
 from uavform.orchestrator.scenario import Scenario
 from uavform.plant.fmu_build import build_fmu, cached_fmu, fmu_sha256
 from uavform.plant.fmu_runner import ExtractedFMU
+from uavform.plant.tiltrotor import acceleration_limits
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 if TYPE_CHECKING:
@@ -259,6 +260,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                          compensation=scenario.controller.compensation, wind=scenario.wind.steady,
                          disturbances=scenario.disturbances, gusts=scenario.wind.gusts,
                          turbulence=scenario.wind.turbulence, seed=scenario.seed,
+                         command_limit=acceleration_limits(scenario.plant_parameters(), scenario.formation.dimension),
                          weights=scenario.design_weights())
             flight_wall = time.perf_counter() - started
             with timings("records"):

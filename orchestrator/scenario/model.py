@@ -140,9 +140,12 @@ class DisturbanceSpec:
 @dataclass(frozen=True)
 class ControllerSpec:
     """The ``[controller]`` settings: ``compensation``, one of
-    :data:`uavform.controller.law.COMPENSATIONS` (its default is in :data:`SCHEMA`)."""
+    :data:`uavform.controller.law.COMPENSATIONS`, and integral action (``integral``, its weight
+    ``integral_weight`` c_q, 1/s); their defaults are in :data:`SCHEMA`."""
 
     compensation: str
+    integral: bool = False
+    integral_weight: float = 0.3
 
 
 @dataclass(frozen=True, eq=False)
@@ -365,13 +368,16 @@ class Scenario:
                 for i, base in self.base_positions().items()}
 
     def design_weights(self) -> DesignWeights:
-        """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults."""
+        """The H-infinity weights C, D, Dd: the scenario's, or the documented defaults; with
+        ``controller.integral`` those for the integral model (``integral_weight`` on q~)."""
         from uavform.controller.model import DesignWeights
 
         defaults = DesignWeights.default(self.formation.dimension)
         spec = self.synthesis
-        return DesignWeights(
+        weights = DesignWeights(
             C=defaults.C if spec.C is None else spec.C,
             D=defaults.D if spec.D is None else spec.D,
             Dd=defaults.Dd if spec.Dd is None else spec.Dd,
         )
+        # With integral action: z gains the block c_q q~ (DesignWeights.with_integral)
+        return weights.with_integral(self.controller.integral_weight) if self.controller.integral else weights

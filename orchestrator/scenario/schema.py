@@ -20,6 +20,7 @@ from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT
 from uavform.controller.constraints import TIMESCALE_SEPARATION
 from uavform.controller.graph import Edge
 from uavform.controller.law import COMPENSATIONS
+from uavform.controller.model import DEFAULT_INTEGRAL_WEIGHT
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.orchestrator.scenario.bounds import (
     MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
@@ -330,6 +331,15 @@ SCHEMA: tuple[KeySpec, ...] = (
                 'law); "predict": each is extrapolated at constant velocity by its age (the '
                 "sender's sampling time travels in the message), which removes the steady lag "
                 "of a communication delay (beyond the paper)."),
+    KeySpec("controller.integral", Kind.BOOLEAN, False,
+            doc="Integral action (beyond the paper): each UAV's law also integrates the position errors it forms "
+                "from its own and received states, with gains from Theorem 1 on the integral model "
+                "(docs/synthesis.md), so a constant disturbance or a steady wind leaves no offset; the "
+                "anti-windup holds an axis's integrator while its command is at the plant's limit."),
+    KeySpec("controller.integral_weight", Kind.NUMBER, DEFAULT_INTEGRAL_WEIGHT, unit="1/s",
+            allowed="finite, > 0", minimum=0,
+            doc="Weight c_q of the integral state in the performance output (z gains a block c_q q~; with "
+                "controller.integral only)."),
     # [wind]
     KeySpec("wind", Kind.TABLE, {}, default_text="calm",
             doc="The wind the UAVs fly in (the FMUs' wind inputs: translational drag acts on the "
