@@ -181,6 +181,9 @@ def synthesize(
     check_max_gamma(max_gamma)
     weights = synthesis_weights(weights, integral)
     if constraints is None or not constraints.active:
+        if weights.integral:
+            log.warning("synthesis: integral action without design constraints: Theorem 1's optimum runs off to "
+                        "very large gains (give a max_frequency)")
         return _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
     lmi = Theorem1LMI(graph, weights, constraints)
     started = time.perf_counter()

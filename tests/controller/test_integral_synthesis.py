@@ -132,10 +132,13 @@ def test_the_integral_design_on_the_paper_graph(integral_design) -> None:
     assert r.gamma > synthesize(PAPER, solver="clarabel").gamma  # integral action costs a little gamma
 
 
-def test_unconstrained_the_integral_optimum_runs_off() -> None:
+def test_unconstrained_the_integral_optimum_runs_off(caplog) -> None:
     """Why integral action goes with the disk: without it, Theorem 1's optimum has gains in the
-    thousands and eigenvalues far beyond any inner loop (certified on the model all the same)."""
-    r = synthesize(PAPER, solver="clarabel", integral=True)
+    thousands and eigenvalues far beyond any inner loop (certified on the model all the same;
+    synthesize warns)."""
+    with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis"):
+        r = synthesize(PAPER, solver="clarabel", integral=True)
+    assert "integral action without design constraints" in caplog.text
     weights = DesignWeights.default_integral()
     figures = pole_figures(closed_loop(PAPER, weights, r.Kr, r.Kc).A, r.Kr, r.Kc)
     assert r.certificate.passed and not r.constrained
@@ -207,3 +210,14 @@ def test_integral_action_leaves_no_steady_offset(integral_design) -> None:
     for _ in range(steps):
         x = F @ x + G @ omega
     np.testing.assert_allclose(x.reshape(6, 6)[:, 2:4], 0.0, atol=1e-4)
+
+
+def test_given_integral_gains_get_their_own_bound_back(integral_design) -> None:
+    """gain_bound.lmi_bound on the integral model: the synthesized gains' own gamma (to the
+    solvers' accuracy), at least the true norm."""
+    from uavform.controller.gain_bound import lmi_bound
+
+    r = integral_design
+    bound = lmi_bound(PAPER, DesignWeights.default_integral(), r.Kr, r.Kc)
+    assert bound is not None and bound.passed and bound.J.shape == (6, 6)
+    assert bound.gamma == pytest.approx(r.gamma, rel=1e-5) and bound.gamma >= r.certificate.hinf_norm
