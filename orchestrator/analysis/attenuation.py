@@ -199,6 +199,9 @@ def design_attenuation(scenario: Scenario, frequencies: Sequence[float],
     from uavform.orchestrator.cosim.gains import flight_gains
 
     amplitude = check_amplitude(amplitude)
+    if scenario.controller.integral:
+        raise ValueError("attenuation: integral action (controller.integral) is not supported yet: its linear "
+                         "prediction has no DC gain from Omega to the integral state")
     Kr, Kc, info = flight_gains(scenario)
     graph, weights, step = scenario.graph, scenario.design_weights(), scenario.run.step
     if info.get("source") == "synthesized" and info.get("gain_scale") == 1.0:

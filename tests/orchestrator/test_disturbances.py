@@ -156,3 +156,35 @@ def test_a_sine_with_a_phase_per_axis() -> None:
         with pytest.raises(ScenarioError) as raised:
             load_scenario(None, {"disturbances": f"[{text}]"})
         assert message in str(raised.value) and "\n" not in str(raised.value), str(raised.value)
+
+
+@pytest.mark.slow  # a 40 s flight
+def test_integral_action_removes_a_constant_disturbance_in_flight(tmp_path) -> None:
+    """controller.integral = true on the paper scenario with 1 m/s^2 east on every UAV: every UAV
+    within 1 cm at the end (without integral action: 0.69 m and 2.44 m for ever); the logged
+    integral part of the command cancels the disturbance; z is C [q~; p~; v~] + D u with the
+    integral model's weights."""
+    scenario = load_scenario(None, {"controller.integral": "true", "run.duration": "40",
+                                    "disturbances": '[{kind = "command", amplitude = [1, 0, 0]}]'})
+    Kr, Kc, info = flight_gains(scenario)
+    assert Kr.shape == (2, 6) and info["constrained"] and info["certificate"]["max_frequency"] <= 25.0
+    outcome = run_scenario(scenario, tmp_path, figures=False)
+    traj = pd.read_csv(outcome.path / "trajectories.csv")
+    end = traj[traj["time"] >= 38.0]
+    assert np.hypot(end["ex"], end["ey"]).max() < 0.01
+    assert end["ax_int"].mean() == pytest.approx(-1.0, abs=0.01) and traj["az_int"].eq(0).all()
+    assert end["ax_int"].to_numpy() == pytest.approx(-1.0, abs=0.03)
+    weights = scenario.design_weights()
+    assert weights.integral and weights.C.shape == (6, 6)
+    one = traj[traj["uav"] == 3]
+    dt = np.diff(one["time"].to_numpy())
+    # q~ by the rectangle rule with the current sample, as the master and the law integrate
+    q = [np.concatenate([[0.0], np.cumsum(dt * one[axis].to_numpy()[1:])]) for axis in ("ex", "ey")]
+    xi = np.column_stack([*q, one["ex"], one["ey"], one["evx"], one["evy"]])
+    z = xi @ weights.C.T + one[["ax_cmd", "ay_cmd"]].to_numpy() @ weights.D.T
+    assert np.allclose(one[["z1", "z2", "z3", "z4", "z5", "z6"]].to_numpy(), z, atol=1e-6)
+
+
+def test_integral_action_refuses_the_paper_gains() -> None:
+    with pytest.raises(ScenarioError, match="the paper's gains have no integral action"):
+        flight_gains(load_scenario(None, {"controller.integral": "true", "synthesis.gains": '"paper"'}))
