@@ -5,14 +5,11 @@ simulation of the law with delayed states."""
 
 from __future__ import annotations
 
-import cmath
-import math
-
 import numpy as np
 import pytest
-import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 
+from tests.controller.test_margin import chen_gu_nett
 from uavform.controller.closed_loop import closed_loop
 from uavform.controller.delay import steady_delay_lag
 from uavform.controller.graph import CommGraph, Edge, paper_graph
@@ -85,26 +82,13 @@ def test_the_root_count_of_the_integral_design_on_the_paper_graph() -> None:
 
 def _cgn_integral(loop) -> list[tuple[float, float]]:
     """Imaginary-axis roots (w, tau) of x' = A0 x + A1 x(t - tau), x = [q; p; v] (3N) of one
-    axis, by the Chen-Gu-Nett pencil (as tests/controller/test_margin.py for [p; v])."""
+    axis, by the Chen-Gu-Nett pencil of tests/controller/test_margin.py."""
     N, W = loop.size, loop.W
     own = [loop.theta * loop.kr[c] + W.sum(axis=1) * loop.kc[c] for c in range(3)]
     Z, I = np.zeros((N, N)), np.eye(N)
     A0 = np.block([[Z, I, Z], [Z, Z, I], [np.diag(own[0]), np.diag(own[1]), np.diag(own[2])]])
     A1 = np.block([[Z, Z, Z], [Z, Z, Z], [-loop.kc[0] * W, -loop.kc[1] * W, -loop.kc[2] * W]])
-    n = len(A0)
-    E = np.eye(n)
-    C2, C1, C0 = np.kron(A1, E), np.kron(A0, E) + np.kron(E, A0), np.kron(E, A1)
-    m = n * n
-    lhs = np.block([[np.zeros((m, m)), np.eye(m)], [-C0, -C1]])
-    rhs = np.block([[np.eye(m), np.zeros((m, m))], [np.zeros((m, m)), C2]])
-    out = []
-    for z in scipy.linalg.eigvals(lhs, rhs):
-        if not np.isfinite(z) or abs(abs(z) - 1) > 1e-6:
-            continue
-        for lam in np.linalg.eigvals(A0 + z * A1):
-            if abs(lam.real) < 1e-6 and lam.imag > 1e-9:
-                out.append((lam.imag, (-cmath.phase(z)) % (2 * math.pi) / lam.imag))
-    return sorted(out, key=lambda wt: wt[1])
+    return chen_gu_nett(A0, A1)
 
 
 def test_the_delay_margin_with_integral_gains_against_pade_and_the_pencil() -> None:
