@@ -117,12 +117,18 @@ def _fig_trajectories(traj: pd.DataFrame, leaders: pd.DataFrame | None) -> Figur
 
 
 def _fig_errors(traj: pd.DataFrame, dimension: int) -> Figure:
-    """Fig. 5: position and velocity formation errors, one column per formation axis."""
+    """Fig. 5: position and velocity formation errors, one column per formation axis; with
+    integral action (nonzero ``ax_int``...) a third row, the integral part of the command."""
     axes_names = ("x", "y", "z")[:dimension]
-    fig, axes = plt.subplots(2, dimension, figsize=(5 * dimension, 7), sharex=True, squeeze=False)
+    integral = all(f"a{a}_int" in traj for a in axes_names) and bool(
+        traj[[f"a{a}_int" for a in axes_names]].abs().to_numpy().max(initial=0.0) > 0)
+    rows = 3 if integral else 2
+    fig, axes = plt.subplots(rows, dimension, figsize=(5 * dimension, 3.5 * rows), sharex=True, squeeze=False)
     for col_index, a in enumerate(axes_names):
         panels = ((f"e{a}", f"Position error $e_{a}$", f"$e_{a}$ [m]"),
                   (f"ev{a}", f"Velocity error $e_{{v{a}}}$", f"$e_{{v{a}}}$ [m/s]"))
+        if integral:
+            panels += ((f"a{a}_int", f"Integral part of the command $a_{{{a},int}}$", f"$a_{{{a},int}}$ [m/s$^2$]"),)
         for row_index, (col, title, ylabel) in enumerate(panels):
             ax = axes[row_index, col_index]
             for uav, g in traj.groupby("uav", sort=True):
@@ -131,10 +137,10 @@ def _fig_errors(traj: pd.DataFrame, dimension: int) -> Figure:
             ax.set_title(title)
             ax.set_ylabel(ylabel)
             ax.grid(True, alpha=0.3)
-    for ax in axes[1]:
+    for ax in axes[-1]:
         ax.set_xlabel("time [s]")
     axes[0, 0].legend(loc="best", fontsize="small")
-    fig.suptitle("Formation tracking errors")
+    fig.suptitle("Formation tracking errors" + (" and integral action" if integral else ""))
     fixed_margins(fig, top=0.8)
     return fig
 
