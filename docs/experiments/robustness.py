@@ -168,11 +168,12 @@ def monte_carlo(out: Path, samples: int, workers: int) -> None:
     offsets = summary.loc[~cycling & ~diverged, "max_steady_offset_window"]
     print(f"largest steady offset over the UAVs (steady runs): median {offsets.median():.3f} m, 5-95 % "
           f"[{offsets.quantile(0.05):.3f}, {offsets.quantile(0.95):.3f}] m, range [{offsets.min():.3f}, {offsets.max():.3f}] m")
-    summary["predicted"] = [
-        float(np.linalg.norm(predicted_offsets({**fixed, "plant.mass": str(m), "plant.drag": str(d)},
+    summary["predicted"] = [  # each sample's own design: the default pole region follows its bandwidth
+        float(np.linalg.norm(predicted_offsets({**fixed, "plant.mass": str(m), "plant.drag": str(d),
+                                                "plant.tilt_ref_bandwidth": str(b)},
                                                airframe_omega(np.array([3.0, 0.0]), np.array([1.0, 0.2]))),
                              axis=1).max())
-        for m, d in zip(summary["plant.mass"], summary["plant.drag"])]
+        for m, d, b in zip(summary["plant.mass"], summary["plant.drag"], summary["plant.tilt_ref_bandwidth"])]
     steady = ~cycling & ~diverged
     ratio = summary.loc[steady, "max_steady_offset_window"] / summary.loc[steady, "predicted"]
     print(f"measured / predicted largest offset (steady runs): median {ratio.median():.4f}, "
