@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import minimize_scalar
+from uavform.controller.closed_loop import closed_loop
 from uavform.controller.graph import CommGraph
 from uavform.controller.margin import IDEAL, PlantResponse
 from uavform.controller.model import DesignWeights
@@ -69,12 +70,12 @@ _SINGULAR_COND = 1e13
 
 
 def _gains(weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    n = weights.n
+    n, m = weights.n, weights.m
     out = []
     for name, K in (("Kr", Kr), ("Kc", Kc)):
         K = np.asarray(K, dtype=float)
-        if K.shape != (n, 2 * n):
-            raise ValueError(f"{name} must be {n} x {2 * n} (n x 2n with n = {n} from the weights), got shape {K.shape}")
+        if K.shape != (n, m):
+            raise ValueError(f"{name} must be {n} x {m} (n x {m // n}n with n = {n} from the weights), got shape {K.shape}")
         if not np.all(np.isfinite(K)):
             raise ValueError(f"{name} has non-finite entries")
         out.append(K)
@@ -104,6 +105,8 @@ def disturbance_response(graph: CommGraph, weights: DesignWeights, Kr: np.ndarra
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     if w.ndim != 1 or not np.all(np.isfinite(w)) or np.any(w < 0):
         raise ValueError(f"omega must be a 1-D array of finite frequencies >= 0 rad/s, got {np.asarray(omega)!r}")
+    if weights.integral:
+        return _integral_response(graph, weights, Kr, Kc, w, per_axis)
     I_N, Theta, L = np.eye(N), graph.Theta, graph.L
     Kp = np.kron(Theta, Kr[:, :n]) + np.kron(L, Kc[:, :n])   # nN x nN, 1/s^2
     Kv = np.kron(Theta, Kr[:, n:]) + np.kron(L, Kc[:, n:])   # nN x nN, 1/s
@@ -122,6 +125,47 @@ def disturbance_response(graph: CommGraph, weights: DesignWeights, Kr: np.ndarra
                          f"{cond[np.flatnonzero(bad)[0]]:.3g}): no unique response to Omega there")
     T = np.linalg.solve(M, P[:, None, :] * np.eye(n * N))    # p~ = T Omega
     return (Cp + s * Cv + Dk @ K) @ T + Ddk
+
+
+def _integral_response(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray, w: np.ndarray,
+                       per_axis: list[PlantResponse]) -> np.ndarray:
+    """:func:`disturbance_response` with integral action: gains ``[K_q, K_p, K_v]`` (n x 3n) and
+    the state ``[q~; p~; v~]`` with ``q~ = p~ / s``, so ``K(s) = Theta (x) (Kr_q / s + Kr_p + s Kr_v)
+    + L (x) (...)`` and ``z = (C_q / s + C_p + s C_v + D K) p~``. At w = 0, where ``p~ -> 0`` but
+    ``q~`` does not, the closed loop of Eq. 6 on the integral model gives ``G(0) = -C A^-1 B + D``
+    (the plant's DC gain must be 1, as every response here has: checked)."""
+    n, N = weights.n, graph.N
+    I_N, Theta, L = np.eye(N), graph.Theta, graph.L
+
+    def block(k: int) -> np.ndarray:
+        return np.kron(Theta, Kr[:, k * n:(k + 1) * n]) + np.kron(L, Kc[:, k * n:(k + 1) * n])
+
+    Kq, Kp, Kv = block(0), block(1), block(2)
+    Cq, Cp, Cv = (np.kron(I_N, weights.C[:, k * n:(k + 1) * n]) for k in range(3))
+    Dk, Ddk = np.kron(I_N, weights.D), np.kron(I_N, weights.Dd)
+    out = np.zeros((len(w), weights.m * N, n * N), dtype=complex)
+    dc = w == 0
+    if dc.any():
+        if not all(abs(complex(r(np.array([0.0]))[0]) - 1.0) < 1e-9 for r in per_axis):
+            raise ValueError("with integral action the DC response needs plant responses of unit DC gain")
+        loop = closed_loop(graph, weights, Kr, Kc)
+        try:
+            out[dc] = -loop.C @ np.linalg.solve(loop.A, loop.B) + loop.D
+        except np.linalg.LinAlgError:
+            raise ValueError("the closed loop with integral action has no DC response (A is singular)") from None
+    if (~dc).any():
+        wf = w[~dc]
+        s = (1j * wf)[:, None, None]
+        K = Kq / s + Kp + s * Kv
+        P = np.tile(np.stack([r(wf) for r in per_axis], axis=-1), (1, N))
+        M = s**2 * np.eye(n * N) - P[:, :, None] * K
+        cond = np.linalg.cond(M)
+        bad = ~(np.isfinite(cond) & (cond < _SINGULAR_COND))
+        if np.any(bad):
+            raise ValueError(f"s^2 I - P K is singular at w = {float(wf[np.flatnonzero(bad)[0]]):.6g} rad/s")
+        T = np.linalg.solve(M, P[:, None, :] * np.eye(n * N))
+        out[~dc] = (Cq / s + Cp + s * Cv + Dk @ K) @ T + Ddk
+    return out
 
 
 @dataclass(frozen=True)

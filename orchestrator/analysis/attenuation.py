@@ -199,9 +199,8 @@ def design_attenuation(scenario: Scenario, frequencies: Sequence[float],
     from uavform.orchestrator.cosim.gains import flight_gains
 
     amplitude = check_amplitude(amplitude)
-    if scenario.controller.integral:
-        raise ValueError("attenuation: integral action (controller.integral) is not supported yet: its linear "
-                         "prediction has no DC gain from Omega to the integral state")
+    if scenario.controller.integral and scenario.formation.dimension == 3:
+        raise ValueError("attenuation: integral action in 3-D has 9 components of z, more than the log's z1..z6")
     Kr, Kc, info = flight_gains(scenario)
     graph, weights, step = scenario.graph, scenario.design_weights(), scenario.run.step
     if info.get("source") == "synthesized" and info.get("gain_scale") == 1.0:
@@ -323,7 +322,7 @@ def measure_attenuation(design: AttenuationDesign, directory: Path) -> Attenuati
     reference subtracted (module docstring)."""
     scenario = design.scenario
     n, N, step = scenario.formation.dimension, scenario.graph.N, scenario.run.step
-    z_cols = [f"z{k}" for k in range(1, 2 * n + 1)]
+    z_cols = [f"z{k}" for k in range(1, scenario.design_weights().m + 1)]  # 2n, or 3n with integral action
     omega_cols = ["omega_x", "omega_y", "omega_z"][:n]
     runs = directory / "runs"
     reference_path = runs / f"{len(design.points):05d}" / "trajectories.csv"

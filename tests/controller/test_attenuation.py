@@ -225,3 +225,22 @@ def test_sine_terms_realise_the_worst_direction(paper_graph, n) -> None:
         sine_terms(case, -1.0, n)
     with pytest.raises(ValueError, match="dividing"):
         sine_terms(WorstCase(1.0, 1.0, np.ones(5, dtype=complex), np.ones(10, dtype=complex)), 1.0, 2)
+
+
+def test_the_integral_design_s_response_is_its_closed_loop_s() -> None:
+    """With integral action (gains n x 3n on [q~; p~; v~]) G(j w) with the ideal plant is the
+    transfer function of Eq. 6 on the integral model, at DC too (where p~ -> 0 but q~ does not)."""
+    from uavform.controller.constraints import DesignConstraints
+    from uavform.controller.graph import paper_graph
+    from uavform.controller.synthesis import synthesize
+
+    weights = DesignWeights.default_integral(2)
+    result = synthesize(paper_graph(), weights, solver="clarabel", constraints=DesignConstraints(max_frequency=25.0),
+                        integral=True)
+    loop = closed_loop(paper_graph(), weights, result.Kr, result.Kc)
+    system = control.ss(loop.A, loop.B, loop.C, loop.D)
+    w = np.array([0.0, 0.05, 1.0, 7.0, 40.0])
+    G = disturbance_response(paper_graph(), weights, result.Kr, result.Kc, w)
+    for k, wk in enumerate(w):
+        expected = (-loop.C @ np.linalg.solve(loop.A, loop.B) + loop.D) if wk == 0 else system(1j * wk)
+        assert np.abs(G[k] - expected).max() <= 1e-9 * np.abs(expected).max()
