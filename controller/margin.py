@@ -90,6 +90,11 @@ AXES = ("x", "y", "z")
 GRID_PER_DECADE = 150
 #: The grid spans this many decades below the high-frequency limit (then w = 0).
 GRID_DECADES = 5.0
+#: The root count's sweep spans this many decades below the high-frequency limit: with very high
+#: gains (Theorem 1 alone on a chain of 20: |lambda| up to 26,000 rad/s, the slowest mode at
+#: 0.0074 rad/s) five decades start above the slow roots, whose whole turn of phase the first
+#: step then skips, and the count comes out wrong (10 for a stable loop).
+ROOT_COUNT_DECADES = 9.0
 #: Largest phase step (rad) between neighbouring points of the root count's sweep.
 MAX_PHASE_STEP = 0.3
 
@@ -320,9 +325,9 @@ class Crossing:
                 "repeats_every": 2 * math.pi / self.omega, "axes": list(self.axes)}
 
 
-def _grid(top: float) -> np.ndarray:
-    count = int(GRID_DECADES * GRID_PER_DECADE) + 1
-    return np.concatenate([[0.0], np.geomspace(top * 10.0 ** -GRID_DECADES, top, count)])
+def _grid(top: float, decades: float = GRID_DECADES) -> np.ndarray:
+    count = int(decades * GRID_PER_DECADE) + 1
+    return np.concatenate([[0.0], np.geomspace(top * 10.0 ** -decades, top, count)])
 
 
 def crossings(loop: AxisLoop, response: PlantResponse = IDEAL) -> list[Crossing]:
@@ -380,7 +385,7 @@ def unstable_roots(loop: AxisLoop, response: PlantResponse = IDEAL, tau: float =
     if not (math.isfinite(tau) and tau >= 0):
         raise ValueError(f"the delay must be finite and >= 0 s, got {tau!r}")
     top = loop.high_frequency_limit(response.gain_bound)
-    w = _grid(top)
+    w = _grid(top, ROOT_COUNT_DECADES)
 
     def phases(x: np.ndarray) -> np.ndarray:
         sign, _ = np.linalg.slogdet(loop.characteristic(x, tau, response(x)))

@@ -197,3 +197,18 @@ def test_bad_gains_are_rejected(paper_graph) -> None:
         delay_margin(paper_graph, PAPER_KR, PAPER_KC, [IDEAL])
     with pytest.raises(ValueError, match="delay must be"):
         unstable_roots(axis_loops(paper_graph, PAPER_KR, PAPER_KC)[0], IDEAL, -1.0)
+
+
+def test_the_root_count_sees_slow_roots_under_very_high_gains() -> None:
+    """A chain of 20 with gains of 10^4 (what Theorem 1 alone gives it): its loop is stable, the
+    slowest mode at 0.0074 rad/s, seven decades below the fastest; the count must be 0."""
+    from uavform.controller.closed_loop import closed_loop
+    from uavform.controller.graph import chain_graph
+    from uavform.controller.model import DesignWeights
+
+    graph = chain_graph(20)
+    Kr = np.kron([[-191.44, -25903.9]], np.eye(2))
+    Kc = np.kron([[-95.72, -12951.8]], np.eye(2))
+    eigenvalues = np.linalg.eigvals(closed_loop(graph, DesignWeights.default(), Kr, Kc).A)
+    assert eigenvalues.real.max() < 0 and np.abs(eigenvalues).min() < 0.01
+    assert unstable_roots(axis_loops(graph, Kr, Kc)[0]) == 0
