@@ -114,17 +114,24 @@ def disturbance_response(graph: CommGraph, weights: DesignWeights, Kr: np.ndarra
     Dk, Ddk = np.kron(I_N, weights.D), np.kron(I_N, weights.Dd)
     s = (1j * w)[:, None, None]
     K = Kp + s * Kv                                           # (F, nN, nN)
-    P = np.stack([r(w) for r in per_axis], axis=-1)           # (F, n)
-    P = np.tile(P, (1, N))                                    # (F, nN): UAV-major, axes inside
-    M = s**2 * np.eye(n * N) - P[:, :, None] * K
+    T = _positions(w, s, K, per_axis, N)                     # p~ = T Omega
+    return (Cp + s * Cv + Dk @ K) @ T + Ddk
+
+
+def _positions(w: np.ndarray, s: np.ndarray, K: np.ndarray, per_axis: list[PlantResponse], N: int) -> np.ndarray:
+    """``T(j w) = (s^2 I - P K)^-1 P`` (F, nN, nN) with ``p~ = T Omega``: ``K`` (F, nN, nN) the
+    law's K(s), ``P`` the plant response of each axis repeated per UAV (UAV-major, axes inside).
+    ValueError when ``s^2 I - P K`` is singular at a frequency of ``w`` (rad/s)."""
+    nN = K.shape[-1]
+    P = np.tile(np.stack([r(w) for r in per_axis], axis=-1), (1, N))   # (F, nN)
+    M = s**2 * np.eye(nN) - P[:, :, None] * K
     cond = np.linalg.cond(M)
     bad = ~(np.isfinite(cond) & (cond < _SINGULAR_COND))
     if np.any(bad):
         where = float(w[np.flatnonzero(bad)[0]])
         raise ValueError(f"s^2 I - P K is singular at w = {where:.6g} rad/s (condition number "
                          f"{cond[np.flatnonzero(bad)[0]]:.3g}): no unique response to Omega there")
-    T = np.linalg.solve(M, P[:, None, :] * np.eye(n * N))    # p~ = T Omega
-    return (Cp + s * Cv + Dk @ K) @ T + Ddk
+    return np.linalg.solve(M, P[:, None, :] * np.eye(nN))
 
 
 def _integral_response(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray, w: np.ndarray,
@@ -157,14 +164,7 @@ def _integral_response(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray,
         wf = w[~dc]
         s = (1j * wf)[:, None, None]
         K = Kq / s + Kp + s * Kv
-        P = np.tile(np.stack([r(wf) for r in per_axis], axis=-1), (1, N))
-        M = s**2 * np.eye(n * N) - P[:, :, None] * K
-        cond = np.linalg.cond(M)
-        bad = ~(np.isfinite(cond) & (cond < _SINGULAR_COND))
-        if np.any(bad):
-            raise ValueError(f"s^2 I - P K is singular at w = {float(wf[np.flatnonzero(bad)[0]]):.6g} rad/s")
-        T = np.linalg.solve(M, P[:, None, :] * np.eye(n * N))
-        out[~dc] = (Cq / s + Cp + s * Cv + Dk @ K) @ T + Ddk
+        out[~dc] = (Cq / s + Cp + s * Cv + Dk @ K) @ _positions(wf, s, K, per_axis, N) + Ddk
     return out
 
 

@@ -237,14 +237,8 @@ class Theorem1LMI:
         """``(G, m0, size)`` per block with ``vec(F_b(x)) = m0 + G x`` (column-major, exact)."""
         out = []
         for name, F in self.blocks:
-            if name == "theorem1":
-                out.append((*self.affine_basis, self.size))
-                continue
-            v = ca.vec(ca.densify(F))
-            jac = ca.Function(f"affine_{name}", [self.x], [ca.jacobian(v, self.x), v])
-            G, m0 = jac(np.zeros(self.n_vars))
-            G = sp.csc_matrix(G.sparse()) if hasattr(G, "sparse") else sp.csc_matrix(G.full())
-            out.append((G, np.asarray(m0.full()).ravel(), F.shape[0]))
+            G, m0 = self.affine_basis if name == "theorem1" else self._affine(F, f"affine_{name}")
+            out.append((G, m0, F.shape[0]))
         return out
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
@@ -254,8 +248,12 @@ class Theorem1LMI:
     @cached_property
     def affine_basis(self) -> tuple[sp.csc_matrix, np.ndarray]:
         """``(G, m0)`` with ``vec(M(x)) = m0 + G x`` (column-major vec, exact: M is affine)."""
-        v = ca.vec(ca.densify(self.symbolic))
-        jac = ca.Function("lmi_affine", [self.x], [ca.jacobian(v, self.x), v])
+        return self._affine(self.symbolic, "lmi_affine")
+
+    def _affine(self, F: ca.SX, name: str) -> tuple[sp.csc_matrix, np.ndarray]:
+        """``(G, f0)`` with ``vec(F(x)) = f0 + G x`` for a matrix ``F`` affine in :attr:`x`."""
+        v = ca.vec(ca.densify(F))
+        jac = ca.Function(name, [self.x], [ca.jacobian(v, self.x), v])
         G, m0 = jac(np.zeros(self.n_vars))
         G = sp.csc_matrix(G.sparse()) if hasattr(G, "sparse") else sp.csc_matrix(G.full())
         return G, np.asarray(m0.full()).ravel()

@@ -186,7 +186,8 @@ def fly(
     disturbed = omega.has_command or omega.has_force or omega.varying_wind
     own_columns = [*range(n), *range(3, 3 + n)]  # [p, v] on the n formation axes
     received = _Received(network, laws, own_columns)
-    log_block = _LogBlock(uav_ids, n, flight, weights or DesignWeights.default(n), laws if integral else None)
+    log_block = _LogBlock(uav_ids, n, flight, weights or DesignWeights.default(n), omega, disturbed,
+                          laws if integral else None)
 
     def read_outputs(names: Sequence[str]) -> dict[int, np.ndarray]:
         return {i: uavs[i].get(names) for i in uav_ids}
@@ -220,7 +221,7 @@ def fly(
             status = _check(t, uav_ids, outputs, error_p, max_distance, n)
             if disturbed:  # Omega at t, held over the step
                 omega.at(t)
-            log_block.add(t, outputs, inputs, error_p, error_v, omega)
+            log_block.add(t, outputs, inputs, error_p, error_v)
             t4 = now()
             clock["plant"] += t1 - t0
             clock["controllers"] += t3 - t2
@@ -267,9 +268,10 @@ def fly(
 
 
 def _plant_instances(fmu: ExtractedFMU, uav_ids: Sequence[int], params: Mapping[str, float],
-                     own: Mapping[int, Mapping[str, float]], initial_positions: Mapping[int, tuple[float, float, float]], altitude: float,
-                     n: int, wind: Sequence[float]) -> dict[int, PlantInstance]:
-    """One FMU instance per UAV, ``params`` (with the UAV's ``own`` overrides) and its start (x0, y0, z0; m, ENU) set, at rest,
+                     own: Mapping[int, Mapping[str, float]], initial_positions: Mapping[int, tuple[float, float, float]],
+                     altitude: float, n: int, wind: Sequence[float]) -> dict[int, PlantInstance]:
+    """One FMU instance per UAV, ``params`` (with the UAV's ``own`` overrides) and its start
+    (x0, y0, z0; m, ENU) set, at rest,
     commanding no vertical acceleration, in the steady ``wind`` (m/s, ENU: held on the wind
     inputs for the whole flight); n = 2 holds ``altitude`` (m)."""
     steady = dict(zip(("wind_x", "wind_y", "wind_z"), map(float, wind), strict=True)) if any(wind) else {}
@@ -371,7 +373,7 @@ class _LogBlock:
     so that an interrupt never cuts a block in two."""
 
     def __init__(self, uav_ids: Sequence[int], n: int, flight: FlightLog, weights: DesignWeights,
-                 laws: FormationLaws | None = None) -> None:
+                 field: DisturbanceField, varying: bool, laws: FormationLaws | None = None) -> None:
         self.ids = np.array(uav_ids, dtype=float)
         self.n = n
         self.flight = flight
@@ -388,6 +390,9 @@ class _LogBlock:
         # Integral action: the law's integrators (the integral part of each command) are logged, and
         # z = C [q~; p~; v~] + D u with q~ the integral of the ground-truth error (rectangle rule,
         # as the law's); its 3n components fit the z columns for n = 2 only (n = 3: NaN).
+        # The disturbance columns come from ``field``: copied at every step where it ``varying``,
+        # else constant (the steady wind, no Omega), filled once per block.
+        self.field, self.varying = field, varying
         self.laws = laws
         self.i = LOG_COLUMNS.index(INTEGRAL_COLUMNS[0])
         self.q = np.zeros((len(uav_ids), n))
@@ -402,23 +407,32 @@ class _LogBlock:
         integrated = 0 if self.laws is None else self.n
         rows[:, :, self.i + integrated:self.i + len(INTEGRAL_COLUMNS)] = 0.0  # no integral action, or beyond n
         rows[:, :, self.z + 2 * self.n:self.z + len(PERFORMANCE_COLUMNS)] = 0.0  # z beyond 2n
+        if not self.varying:
+            self._disturbances(rows)
         return rows
 
+    def _disturbances(self, rows: np.ndarray) -> None:
+        """Copy the field's wind (m/s), Omega (m/s^2) and flag into ``rows`` (..., UAVs, columns)."""
+        w, field = self.w, self.field
+        rows[..., w:w + 3] = field.wind
+        rows[..., w + 3:w + 6] = field.omega
+        rows[..., w + 6] = field.acting
+
     def add(self, t: float, outputs: np.ndarray, commands: np.ndarray, error_p: np.ndarray,
-            error_v: np.ndarray, field: DisturbanceField) -> None:
+            error_v: np.ndarray) -> None:
         """One step's rows: t, UAV, outputs, commands (0 beyond the formation's n axes),
         ground-truth errors of position (m) and velocity (m/s), ENU, the wind (m/s), Omega
-        (m/s^2) and whether a disturbance acts (``field``), and z (Eq. 2)."""
+        (m/s^2) and whether a disturbance acts (the field, as it is at ``t``), and z (Eq. 2)."""
         block = self.rows[self.used]
-        y, u, e, w, n = self.y, self.u, self.e, self.w, self.n
+        y, u, e, n = self.y, self.u, self.e, self.n
+        field = self.field
         block[:, 0] = t
         block[:, y:y + outputs.shape[1]] = outputs
         block[:, u:u + n] = commands
         block[:, e:e + 3] = error_p
         block[:, e + 3:e + 6] = error_v
-        block[:, w:w + 3] = field.wind
-        block[:, w + 3:w + 6] = field.omega
-        block[:, w + 6] = field.acting
+        if self.varying:
+            self._disturbances(block)
         if self.laws is not None:
             block[:, self.i:self.i + n] = self.laws.integrators
             if self.t_prev is not None:
