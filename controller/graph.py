@@ -166,6 +166,20 @@ class CommGraph:
         """Ids of the UAVs that receive from ``uav``, ascending."""
         return sorted(e.receiver for e in self.edges if e.sender == uav)
 
+    @cached_property
+    def depths(self) -> np.ndarray:
+        """Hops from the nearest leader-informed UAV along sender -> receiver paths (N ints:
+        0 for theta_i = 1); every UAV is reachable, so every depth is finite."""
+        depth = {i: 0 for i in self.leader_informed}
+        queue = deque(depth)
+        while queue:
+            j = queue.popleft()
+            for i in self.receivers_of(j):
+                if i not in depth:
+                    depth[i] = depth[j] + 1
+                    queue.append(i)
+        return np.array([depth[i] for i in range(1, self.n_uavs + 1)], dtype=int)
+
     def unreachable(self) -> list[int]:
         """UAVs not reached from any leader-informed UAV along sender -> receiver paths."""
         reached = set(self.leader_informed)

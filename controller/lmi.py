@@ -10,6 +10,16 @@ Eq. 2, 3n with integral action; every size below follows from m, n and N). With
     [ *                                         -mu I_Nn     (I_N(x)Dd)^T                           ]  < 0
     [ *                                         *            -I_Nm                                  ]
 
+**Depth weighting** (an extension, ``depth_weight`` rho in (0, 1]; 1 is the paper's theorem):
+the Lyapunov matrix ``P = Delta (x) J^-1`` with ``Delta = diag(rho^(d_i - d_max))``, ``d_i`` the
+hops from UAV i to the nearest leader-informed UAV (:attr:`CommGraph.depths`). The congruence
+with ``Delta^-1 (x) J`` keeps the LMI affine in the same unknowns: with ``S = Delta^-1``
+(:attr:`Theorem1LMI.scaling`) every ``I_N``, ``Theta``, ``L`` in front of ``J``, ``Yr``, ``Yc``
+above becomes ``S``, ``Theta S``, ``L S``. A common, unweighted P makes every UAV's storage
+count alike, which for a deep graph (a chain behind one leader) is very conservative: the
+bound of a directed chain of 10 is 15.8 with rho = 1 against 6.3 with rho = 0.8, the true
+H-infinity norms of both designs 3.8 (docs/synthesis.md, "Deep graphs").
+
 The rows are then permuted so that the 2m + n rows that belong to UAV i (its m state, n
 disturbance and m output rows; 5n for Eq. 2) are contiguous: a symmetric permutation does not change
 definiteness, and in this order the matrix has the block sparsity of the undirected graph,
@@ -32,8 +42,18 @@ import scipy.sparse as sp
 from uavform.controller.constraints import DesignConstraints, constraint_blocks
 from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights
+from uavform.errors import KeyedError
 
-__all__ = ["Theorem1LMI", "Theorem1Point"]
+__all__ = ["Theorem1LMI", "Theorem1Point", "check_depth_weight"]
+
+
+def check_depth_weight(depth_weight: float) -> None:
+    """:class:`uavform.errors.KeyedError` (a ValueError, keyed ``depth_weight``) unless
+    ``depth_weight`` is a number in (0, 1]."""
+    if isinstance(depth_weight, bool) or not isinstance(depth_weight, (int, float, np.floating)) or not (
+            0 < depth_weight <= 1):
+        raise KeyedError("synthesize", "depth_weight",
+                         f"must be a number in (0, 1] (1: the paper's Lyapunov matrix), got {depth_weight!r}")
 
 
 @dataclass(frozen=True)
@@ -85,10 +105,14 @@ class Theorem1LMI:
     entries per UAV. ``size`` = (2m + n) N rows (5nN for Eq. 2); ``n_vars`` = 1 + m(m+1)/2 +
     2nm unknowns (27 for n = 2 and Eq. 2, 46 with integral action), one more (the gain bound's
     ``j``, last) with ``constraints.max_gain``. :attr:`blocks` are every matrix that must be
-    ``<= -eps I``: the bounded-real LMI first, then the constraints'.
+    ``<= -eps I``: the bounded-real LMI first, then the constraints'. ``depth_weight``: the
+    Lyapunov matrix's weighting by depth (module docstring; 1: the paper's ``I_N (x) J^-1``).
     """
 
-    def __init__(self, graph: CommGraph, weights: DesignWeights, constraints: DesignConstraints | None = None) -> None:
+    def __init__(self, graph: CommGraph, weights: DesignWeights, constraints: DesignConstraints | None = None,
+                 depth_weight: float = 1.0) -> None:
+        check_depth_weight(depth_weight)
+        self.depth_weight = float(depth_weight)
         self.graph = graph
         self.weights = weights
         self.constraints = constraints if constraints is not None and constraints.active else None
@@ -181,16 +205,32 @@ class Theorem1LMI:
         C, D, Dd = self.weights.C, self.weights.D, self.weights.Dd
         N, n, m = self.N, self.n, self.m
         IN = _sparse(np.eye(N))
-        Theta = _sparse(self.graph.Theta)
-        L = _sparse(self.graph.L)
-        X = ca.kron(IN, A @ J) + ca.kron(Theta, B @ Yr) + ca.kron(L, B @ Yc)
-        Z = ca.kron(IN, C @ J) + ca.kron(Theta, D @ Yr) + ca.kron(L, D @ Yc)  # output row
+        X = self._times_X(A, B, J, Yr, Yc)
+        Z = self._times_X(C, D, J, Yr, Yc)  # output row
         IBd = ca.kron(IN, _sparse(Bd))
         IDd = ca.kron(IN, _sparse(Dd))
         top = ca.horzcat(X + X.T, IBd, Z.T)
         mid = ca.horzcat(IBd.T, -mu * ca.SX.eye(N * n), IDd.T)
         bot = ca.horzcat(Z, IDd, -ca.SX.eye(N * m))
         return ca.vertcat(top, mid, bot)
+
+    @cached_property
+    def scaling(self) -> np.ndarray:
+        """``S = Delta^-1`` (N entries in (0, 1]): ``rho^(d_max - d_i)``; all ones for rho = 1."""
+        d = self.graph.depths
+        return self.depth_weight ** (d.max() - d).astype(float)
+
+    def _times_X(self, F: np.ndarray, G: np.ndarray, J: ca.SX, Yr: ca.SX, Yc: ca.SX) -> ca.SX:
+        """``(I_N (x) F + Theta (x) G Kr + L (x) G Kc) (S (x) J)`` written in ``J``, ``Yr``,
+        ``Yc``: ``S (x) F J + Theta S (x) G Yr + L S (x) G Yc`` (``S = I_N`` for rho = 1, the
+        paper's expression as it is). With ``(F, G) = (A, B)`` the closed loop times X, with
+        ``(C, D)`` the output row."""
+        if self.depth_weight == 1.0:
+            S, Theta, L = np.eye(self.N), self.graph.Theta, self.graph.L
+        else:
+            S = np.diag(self.scaling)
+            Theta, L = self.graph.Theta @ S, self.graph.L @ S
+        return ca.kron(_sparse(S), F @ J) + ca.kron(_sparse(Theta), G @ Yr) + ca.kron(_sparse(L), G @ Yc)
 
     @cached_property
     def symbolic(self) -> ca.SX:
@@ -211,11 +251,10 @@ class Theorem1LMI:
         out = [("theorem1", self.symbolic)]
         if self.constraints is None:
             return out
-        mu, J, Yr, Yc = self.split(self.x)
-        A, B, N = self.A, self.B, self.N
-        W = (ca.kron(_sparse(np.eye(N)), A @ J) + ca.kron(_sparse(self.graph.Theta), B @ Yr)
-             + ca.kron(_sparse(self.graph.L), B @ Yc))
-        X = ca.kron(_sparse(np.eye(N)), J)
+        _, J, Yr, Yc = self.split(self.x)
+        N = self.N
+        W = self._times_X(self.A, self.B, J, Yr, Yc)
+        X = ca.kron(_sparse(np.diag(self.scaling)), J)
         j = self.x[-1] if self.has_j else None
         return out + constraint_blocks(W, X, J, ca.vertcat(Yr, Yc), j, N, self.constraints)
 

@@ -32,15 +32,24 @@ from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasi
 from uavform.controller.certificate import Certificate, certify
 from uavform.controller.constraints import DesignConstraints
 from uavform.controller.graph import CommGraph
-from uavform.controller.lmi import Theorem1LMI, Theorem1Point
+from uavform.controller.lmi import Theorem1LMI, Theorem1Point, check_depth_weight
 from uavform.controller.model import DesignWeights
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.errors import KeyedError
 
-__all__ = ["DEFAULT_EPS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
+__all__ = ["DEFAULT_EPS", "DEPTH_SEARCH_FROM", "DEPTH_WEIGHTS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
            "synthesis_weights", "synthesize"]
 
 log = logging.getLogger(__name__)
+
+#: The depth weights rho the automatic choice tries, in this order, when rho = 1 (the paper's
+#: Theorem 1) gives no certified gains (docs/synthesis.md, "Deep graphs": a chain of 20 behind
+#: one leader has its smallest bound near 0.9, a chain of 10 near 0.8; below 0.5 the scaling
+#: spans too many decades for the solvers).
+DEPTH_WEIGHTS = (0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.6, 0.5)
+#: The automatic choice searches the depth weight on graphs at least this deep even when rho = 1
+#: has a certified design (a chain of 14: gamma 30.9 with rho = 1, 8.2 with rho = 0.85).
+DEPTH_SEARCH_FROM = 2
 
 #: Strictness margin of the LMI where none is given: ``M(x) <= -eps I``, ``J >= eps I``.
 DEFAULT_EPS = 1e-6
@@ -74,6 +83,9 @@ class SynthesisResult:
     constrained: bool = False
     """Whether the design constraints were imposed on the solve (False: none requested, or the
     unconstrained optimum already satisfied them)."""
+    depth_weight: float = 1.0
+    """The Lyapunov matrix's depth weight rho of the point (:mod:`uavform.controller.lmi`; 1:
+    the paper's Theorem 1)."""
 
     @property
     def Kr(self) -> np.ndarray:  # noqa: N802
@@ -103,6 +115,7 @@ class SynthesisResult:
             "certificate": self.certificate.as_dict(),
             "seconds": self.seconds,
             "constrained": self.constrained,
+            "depth_weight": self.depth_weight,
         }
 
 
@@ -156,8 +169,18 @@ def synthesize(
     eps: float = DEFAULT_EPS,
     constraints: DesignConstraints | None = None,
     integral: bool | None = None,
+    depth_weight: float | None = None,
 ) -> SynthesisResult:
     """Minimise the H-infinity bound of Theorem 1 and return certified gains.
+
+    ``depth_weight`` rho (:mod:`uavform.controller.lmi`, "Depth weighting"): a number in (0, 1]
+    solves with that weight; None (auto) solves the paper's Theorem 1 (rho = 1) first. That design
+    is kept on graphs of depth 1 (every UAV at most one hop from a leader-informed one: the
+    paper's structure, whose published design stays as published). On deeper graphs, or when
+    rho = 1 gives no certified gains (and some UAV is not leader-informed), the weights of
+    :data:`DEPTH_WEIGHTS` are tried from the largest down, and the smallest certified bound is
+    kept (the search stops once a bound is larger than the best so far; a weight that gives no
+    certified gains is skipped). The result records the weight.
 
     ``weights`` default to :meth:`DesignWeights.default` for n = 2. ``integral``: Theorem 1 on
     the error model with integral action (:func:`uavform.controller.model.integral_error_model`,
@@ -180,21 +203,63 @@ def synthesize(
     check_solver(solver)
     check_max_gamma(max_gamma)
     weights = synthesis_weights(weights, integral)
+    if depth_weight is not None:
+        check_depth_weight(depth_weight)
+        return _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, float(depth_weight))
+    depth = int(graph.depths.max())
+    started = time.perf_counter()
+    best: SynthesisResult | None = None
+    first: SynthesisError | None = None
+    try:
+        best = _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, 1.0)
+    except SynthesisError as exc:
+        if depth == 0:  # every UAV leader-informed: the weighting is the identity
+            raise
+        first = exc
+    if best is not None and depth < DEPTH_SEARCH_FROM:
+        return best
+    for rho in DEPTH_WEIGHTS:
+        try:
+            result = _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, rho, free_first=False)
+        except SynthesisError as exc:  # a numerical failure at one weight says nothing of the next
+            log.info("synthesis: depth weight %g: %s", rho, exc)
+            continue
+        log.info("synthesis: depth weight %g: gamma = %.6g", rho, result.gamma)
+        if best is not None and result.mu >= best.mu:
+            break
+        best = result
+    if best is None:
+        raise type(first)(f"{first} (and with every depth weight {', '.join(f'{r:g}' for r in DEPTH_WEIGHTS)})")
+    if first is not None:
+        log.warning("synthesis: Theorem 1 with a common Lyapunov matrix gave no certified gains (%s); depth weight "
+                    "%g does (gamma = %.4g)", first, best.depth_weight, best.gamma)
+    else:
+        log.info("synthesis: depth weight %g kept (gamma = %.6g)", best.depth_weight, best.gamma)
+    return dataclasses.replace(best, seconds=time.perf_counter() - started)
+
+
+def _synthesize_at(graph: CommGraph, weights: DesignWeights, solver: str, max_gamma: float | None, eps: float,
+                   constraints: DesignConstraints | None, depth_weight: float,
+                   free_first: bool = True) -> SynthesisResult:
+    """:func:`synthesize` with one depth weight (its constraint logic). ``free_first`` False:
+    the constrained problem is solved directly (the depth search: the unconstrained optimum is
+    tried first only so that designs the constraints do not touch stay as they were)."""
     if constraints is None or not constraints.active:
         if weights.integral:
             log.warning("synthesis: integral action without design constraints: Theorem 1's optimum runs off to "
                         "very large gains (give a max_frequency)")
-        return _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
-    lmi = Theorem1LMI(graph, weights, constraints)
+        return _solve(Theorem1LMI(graph, weights, depth_weight=depth_weight), solver, eps, max_gamma)
+    lmi = Theorem1LMI(graph, weights, constraints, depth_weight)
     started = time.perf_counter()
-    if weights.integral:
+    if weights.integral or not free_first:
         # With integral action the unconstrained optimum runs off to gains of 10^3-10^5 and
         # eigenvalues far beyond any disk (docs/synthesis.md): never a point to keep, and casadi's
-        # barrier takes seconds to find that out. Solve the constrained problem directly.
+        # barrier takes seconds to find that out. Solve the constrained problem directly; so
+        # does the depth search (there is no earlier design of its problems to keep).
         result = _solve(lmi, solver, eps, max_gamma)
         return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
     try:
-        free = _solve(Theorem1LMI(graph, weights), solver, eps, max_gamma)
+        free = _solve(Theorem1LMI(graph, weights, depth_weight=depth_weight), solver, eps, max_gamma)
     except InfeasibleSynthesis:
         raise  # the constrained problem is a restriction of it: infeasible too
     except SynthesisError as exc:  # no certified unconstrained point: the constrained problem may have one
@@ -240,14 +305,15 @@ def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -
                 seconds = time.perf_counter() - start
                 log.info("synthesis: %s, mu = %.6g after %.3f s", name, point.mu, seconds)
                 return SynthesisResult(
-                    point, certificate, name, outcome.status, outcome.iterations, fallback_reason, seconds
+                    point, certificate, name, outcome.status, outcome.iterations, fallback_reason, seconds,
+                    depth_weight=lmi.depth_weight,
                 )
             if name == order[-1] and certificate.passed:
                 # The last backend is inaccurate but its point is certified: usable, say so.
                 log.warning("synthesis: %s", reason)
                 return SynthesisResult(
                     point, certificate, name, outcome.status, outcome.iterations,
-                    fallback_reason or reason, time.perf_counter() - start,
+                    fallback_reason or reason, time.perf_counter() - start, depth_weight=lmi.depth_weight,
                 )
         log.warning("synthesis: %s", reason)
         fallback_reason = reason

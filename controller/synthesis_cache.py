@@ -13,19 +13,31 @@ The cache directory is ``$XDG_CACHE_HOME/uavform/synthesis`` (or
 ``~/.cache/uavform/synthesis``); removing it clears the cache. Files are written atomically
 (temporary file, then ``os.replace``).
 
-A file is never trusted: one larger than :data:`MAX_FILE_BYTES`, not JSON, of another key,
-with a vector of the wrong length or non-finite entries, or whose point fails the independent
-certificate (:func:`uavform.controller.certificate.certify`, re-run on every hit) is logged
-and the problem solved again (and the file replaced).
+A file is never trusted. It is used only when it proves that its point is this problem's
+optimum: with the point ``x`` it stores a dual point ``Z`` (Clarabel's, solved on a miss for
+the program the winning backend solved, its margin ``dual_margin``), and a hit checks, without
+any solver, that x passes the independent certificate
+(:func:`uavform.controller.certificate.certify`) and that the pair has a duality gap of at most
+1e-5 of mu (:mod:`uavform.controller.optimality`). A file that is not a regular file of this
+user, is writable by others, larger than :data:`MAX_FILE_BYTES`, not JSON, of another key, with
+a vector of the wrong length or non-finite entries, or fails either check is logged and the
+problem solved again (and the file replaced). A solve whose dual point does not prove it
+optimal is not stored. The directory is created 0700 (and made so when it is not), the files
+0600. docs/security.md says what this proves and what it does not (the gains on the optimum's
+flat face).
 """
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import logging
 import math
+import os
+import stat
 import time
+from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -35,11 +47,13 @@ import numpy as np
 from uavform import __version__
 from uavform.atomic_files import write_atomically
 from uavform.caches import cache_root
+from uavform.controller.backends.clarabel_sdp import MARGIN_FACTOR, cone_bases, dual_point
 from uavform.controller.certificate import certify
 from uavform.controller.constraints import DesignConstraints
 from uavform.controller.graph import CommGraph
-from uavform.controller.lmi import Theorem1LMI
+from uavform.controller.lmi import Theorem1LMI, check_depth_weight
 from uavform.controller.model import DesignWeights
+from uavform.controller.optimality import check_optimality
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.controller.synthesis import (
     DEFAULT_EPS,
@@ -55,9 +69,9 @@ __all__ = ["MAX_FILE_BYTES", "cached_synthesize", "default_cache_dir", "synthesi
 log = logging.getLogger(__name__)
 
 #: Bump when the file layout or what a hit returns changes: older files are then not read.
-FORMAT = 2
-#: A cache file larger than this (bytes) is not read.
-MAX_FILE_BYTES = 64 * 1024
+FORMAT = 3
+#: A cache file larger than this (bytes) is not read (the dual point of N = 50 takes about 3 MB, of N = 100 about 16 MB).
+MAX_FILE_BYTES = 32 * 1024 * 1024
 #: Packages whose versions can change a solve's last bits: part of the key.
 _NUMERICAL_PACKAGES = ("numpy", "scipy", "casadi", "clarabel")
 #: Longest ``status`` / ``fallback_reason`` string accepted from a file.
@@ -81,7 +95,8 @@ def _version(package: str) -> str | None:
 
 
 def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str, max_gamma: float | None,
-                        eps: float, constraints: DesignConstraints | None = None) -> dict[str, Any]:
+                        eps: float, constraints: DesignConstraints | None = None,
+                        depth_weight: float | None = None) -> dict[str, Any]:
     """Everything a synthesis reads, as plain JSON (floats exact): equal keys, equal results.
 
     The error model is named (``"model": "integral"``) when it is not Eq. 2's, whose keys are
@@ -100,6 +115,8 @@ def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str
     }
     if weights.model.integral:
         key["model"] = weights.model.name
+    if depth_weight is not None:  # asked for; absent: the automatic choice (as before it existed)
+        key["depth_weight"] = float(depth_weight)
     return key
 
 
@@ -119,10 +136,40 @@ def _text(value: Any, name: str, optional: bool = False) -> str | None:
     return value
 
 
-def _read(path: Path, key: dict[str, Any], lmi: Theorem1LMI, mu_max: float | None) -> SynthesisResult:
-    """The result stored in ``path`` for ``key``, certified again; :class:`_Invalid` otherwise."""
+def _floats(value: Any, size: int, name: str) -> np.ndarray:
+    if (not isinstance(value, list) or len(value) != size
+            or not all(isinstance(v, float) and math.isfinite(v) for v in value)):
+        raise _Invalid(f"{name} is not a list of {size} finite floats")
+    return np.array(value, dtype=float)
+
+
+def _open_private(path: Path) -> int:
+    """A descriptor of ``path`` for reading, refused unless it is a regular file (no symlink,
+    no FIFO) of this user that nobody else can write."""
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    st = os.fstat(fd)
+    problem = ("not a regular file" if not stat.S_ISREG(st.st_mode) else
+               "owned by another user" if st.st_uid != os.getuid() else
+               "writable by others" if st.st_mode & 0o022 else None)
+    if problem:
+        os.close(fd)
+        raise _Invalid(problem)
+    return fd
+
+
+def _read(path: Path, key: dict[str, Any], problem: Callable[[float], Theorem1LMI],
+          mu_max: float | None) -> SynthesisResult:
+    """The result stored in ``path`` for ``key``, certified again on ``problem(depth_weight)``
+    (the entry's weight: 1 when absent, the requested one when the key names it) and proven
+    optimal by its dual point; :class:`_Invalid` otherwise."""
     started = time.perf_counter()
-    with open(path, "rb") as f:
+    try:
+        fd = _open_private(path)
+    except OSError as exc:
+        if exc.errno == errno.ENOENT:
+            raise FileNotFoundError(path) from None
+        raise _Invalid(f"cannot be opened ({exc.strerror})") from None
+    with os.fdopen(fd, "rb") as f:
         raw = f.read(MAX_FILE_BYTES + 1)
     if len(raw) > MAX_FILE_BYTES:
         raise _Invalid(f"larger than {MAX_FILE_BYTES} bytes")
@@ -132,10 +179,13 @@ def _read(path: Path, key: dict[str, Any], lmi: Theorem1LMI, mu_max: float | Non
         raise _Invalid(f"not JSON ({exc})") from None
     if not isinstance(data, dict) or data.get("key") != key:
         raise _Invalid("not the entry of this problem (its key differs)")
-    x = data.get("x")
-    if (not isinstance(x, list) or len(x) != lmi.n_vars
-            or not all(isinstance(v, float) and math.isfinite(v) for v in x)):
-        raise _Invalid(f"x is not a list of {lmi.n_vars} finite floats")
+    depth_weight = data.get("depth_weight", 1.0)
+    if isinstance(depth_weight, bool) or not isinstance(depth_weight, float) or not 0 < depth_weight <= 1:
+        raise _Invalid(f"depth_weight {depth_weight!r} is not a number in (0, 1]")
+    if "depth_weight" in key and depth_weight != key["depth_weight"]:
+        raise _Invalid(f"depth_weight {depth_weight!r} is not the requested {key['depth_weight']!r}")
+    lmi = problem(depth_weight)
+    x = _floats(data.get("x"), lmi.n_vars, "x")
     solver = data.get("solver")
     if solver not in SOLVERS[1:]:
         raise _Invalid(f"solver {solver!r} is not one of {', '.join(SOLVERS[1:])}")
@@ -144,29 +194,63 @@ def _read(path: Path, key: dict[str, Any], lmi: Theorem1LMI, mu_max: float | Non
         raise _Invalid(f"iterations {iterations!r} is not an integer >= 0")
     status = _text(data.get("status"), "status")
     fallback_reason = _text(data.get("fallback_reason"), "fallback_reason", optional=True)
-    point = lmi.point(np.array(x, dtype=float))
+    point = lmi.point(x)
     if mu_max is not None and not point.mu <= mu_max:
         raise _Invalid(f"mu = {point.mu!r} exceeds max_gamma^2 = {mu_max!r}")
     certificate = certify(lmi, point)
     if not certificate.passed:
         raise _Invalid(f"certificate fails: {'; '.join(certificate.failures)}")
+    margin = data.get("dual_margin")
+    eps = key["eps"]
+    if margin not in (eps, MARGIN_FACTOR * eps) or not isinstance(margin, float):
+        raise _Invalid(f"dual_margin {margin!r} is neither eps nor {MARGIN_FACTOR:g} eps")
+    dual = data.get("dual")
+    sizes = [size * (size + 1) // 2 for *_, size in cone_bases(lmi)]
+    if not isinstance(dual, list) or len(dual) != len(sizes):
+        raise _Invalid(f"dual is not a list of {len(sizes)} blocks")
+    optimality = check_optimality(lmi, x, [_floats(z, n, "a dual block") for z, n in zip(dual, sizes)], margin)
+    if not optimality.passed:
+        raise _Invalid(f"not proven optimal: {'; '.join(optimality.failures)}")
     constrained = data.get("constrained")
     if not isinstance(constrained, bool):
         raise _Invalid(f"constrained {constrained!r} is not a boolean")
     return SynthesisResult(point, certificate, solver, status, iterations, fallback_reason,
-                           time.perf_counter() - started, constrained)
+                           time.perf_counter() - started, constrained, depth_weight)
 
 
-def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisResult) -> None:
-    """Store ``result`` for ``key`` atomically; a failure to write is logged, not raised."""
+def _private_directory(folder: Path) -> None:
+    """Create ``folder`` 0700 (its parents as usual), or make an existing one of this user
+    0700; OSError when it is not a directory of this user."""
+    folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+    st = os.lstat(folder)
+    if not stat.S_ISDIR(st.st_mode) or st.st_uid != os.getuid():
+        raise OSError(errno.EPERM, f"{folder} is not a directory of this user")
+    if stat.S_IMODE(st.st_mode) != 0o700:
+        os.chmod(folder, 0o700)
+
+
+def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisResult, eps: float) -> None:
+    """Store ``result`` for ``key`` atomically, with the dual point that proves it optimal (not
+    stored when none does); a failure to write is logged, not raised."""
     p = result.point
-    entry = {"key": key, "x": lmi.join(p.mu, p.J, p.Yr, p.Yc).tolist(), "solver": result.solver,
+    x = lmi.join(p.mu, p.J, p.Yr, p.Yc)
+    margin = MARGIN_FACTOR * eps if result.solver == "clarabel" else eps  # the program the backend solved
+    dual = dual_point(lmi, eps=margin)
+    if dual is None:
+        log.info("synthesis cache: not stored (no dual point to prove the optimum)")
+        return
+    optimality = check_optimality(lmi, x, dual, margin)
+    if not optimality.passed:
+        log.info("synthesis cache: not stored (%s)", "; ".join(optimality.failures))
+        return
+    entry = {"key": key, "x": x.tolist(), "solver": result.solver,
              "status": result.status, "iterations": int(result.iterations),
-             "fallback_reason": result.fallback_reason, "constrained": result.constrained}
+             "fallback_reason": result.fallback_reason, "constrained": result.constrained,
+             "depth_weight": result.depth_weight, "dual_margin": margin, "dual": [z.tolist() for z in dual]}
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        _private_directory(path.parent)
         text = json.dumps(entry, allow_nan=False)
-        write_atomically(path, lambda tmp: tmp.write_text(text))
+        write_atomically(path, lambda tmp: tmp.write_text(text), mode=0o600)
     except (OSError, ValueError) as exc:
         log.warning("synthesis cache: cannot write %s (%s)", path, exc)
     else:
@@ -176,19 +260,21 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
 def cached_synthesize(graph: CommGraph, weights: DesignWeights | None = None, *, solver: str = DEFAULT_SOLVER,
                       max_gamma: float | None = None, eps: float = DEFAULT_EPS,
                       constraints: DesignConstraints | None = None, cache_dir: Path | None = None,
-                      integral: bool | None = None) -> SynthesisResult:
+                      integral: bool | None = None, depth_weight: float | None = None) -> SynthesisResult:
     """:func:`uavform.controller.synthesis.synthesize` (same arguments, same result bit for bit),
     through the cache in ``cache_dir`` (default :func:`default_cache_dir`). ``seconds`` is the
     time of this call (a hit: reading and certifying). Raises what ``synthesize`` raises."""
     check_solver(solver)  # before anything is hashed or read
     check_max_gamma(max_gamma)
     weights = synthesis_weights(weights, integral)
-    key = synthesis_cache_key(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints)
+    if depth_weight is not None:
+        check_depth_weight(depth_weight)
+    key = synthesis_cache_key(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints,
+                              depth_weight=depth_weight)
     path = (cache_dir if cache_dir is not None else default_cache_dir()) / f"{_digest(key)}.json"
-    lmi = Theorem1LMI(graph, weights, constraints)
     mu_max = None if max_gamma is None else float(max_gamma) ** 2
     try:
-        result = _read(path, key, lmi, mu_max)
+        result = _read(path, key, lambda rho: Theorem1LMI(graph, weights, constraints, rho), mu_max)
     except FileNotFoundError:
         log.info("synthesis cache miss: %s", path.name)
     except (OSError, _Invalid) as exc:
@@ -196,6 +282,7 @@ def cached_synthesize(graph: CommGraph, weights: DesignWeights | None = None, *,
     else:
         log.info("synthesis cache hit: %s, mu = %.6g", path.name, result.mu)
         return result
-    result = synthesize(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints)
-    _write(path, key, lmi, result)
+    result = synthesize(graph, weights, solver=solver, max_gamma=max_gamma, eps=eps, constraints=constraints,
+                        depth_weight=depth_weight)
+    _write(path, key, Theorem1LMI(graph, weights, constraints, result.depth_weight), result, eps)
     return result

@@ -21,18 +21,18 @@ def _umask() -> int:
     return mask
 
 
-def write_atomically(path: Path, write: Callable[[Path], object]) -> Path:
+def write_atomically(path: Path, write: Callable[[Path], object], mode: int | None = None) -> Path:
     """Write ``path`` through ``write(tmp)``, which fills the temporary file ``tmp`` (a unique
     hidden name in the same directory), then rename it into place. On any error or interrupt
     the temporary file is removed and ``path`` is left as it was. The file gets the usual
-    ``0o666 & ~umask`` permissions (mkstemp alone would leave 0o600)."""
+    ``0o666 & ~umask`` permissions (mkstemp alone would leave 0o600), or ``mode``."""
     path = Path(path)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp = Path(name)
     try:
         write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())
+        os.chmod(tmp, 0o666 & ~_umask() if mode is None else mode)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)

@@ -42,6 +42,10 @@ __all__ = ["solve"]
 
 log = logging.getLogger(__name__)
 
+#: Phase 1 stops as stalled when the slack, above 0, changed by less than this fraction in each
+#: of the last two stages.
+_PHASE1_STALL = 1e-2
+
 #: Upper bound on mu used when the caller gives none; phase 1 starts from it.
 DEFAULT_MU_MAX = 1e6
 
@@ -169,9 +173,11 @@ def _solve(lmi: Theorem1LMI, interrupts: _InterruptsNoted, *, eps: float, mu_max
     lbx[0] = ubx[0] = mu0
     nu1 = _rows(lmi) + n2 + 1
     t = 1.0
+    slacks: list[float] = []
     for _ in range(max_stages):
         z, status = centre(z, t, (0.0, 1.0), lbx, ubx)
         x = z[:nv]
+        log.debug("casadi barrier: phase 1, t = %.3g, slack %.6g (%s)", t, z[-1], status)
         if z[-1] < 0 and -_max_eig(lmi, x) > eps and _min_eig(lmi.split(x)[1]) > eps:
             break
         if status in _CENTRED and z[-1] - nu1 / t > 0:
@@ -179,6 +185,15 @@ def _solve(lmi: Theorem1LMI, interrupts: _InterruptsNoted, *, eps: float, mu_max
             raise LMIInfeasible(
                 f"Theorem 1's LMI is infeasible with {bound}: the best margin found is {z[-1]:.3g} > 0"
             )
+        slacks.append(float(z[-1]))
+        if len(slacks) >= 3 and slacks[-1] > 0 and all(
+                abs(a - b) < _PHASE1_STALL * abs(b) for a, b in zip(slacks[-3:], slacks[-2:])):
+            # The slack has settled above 0 while IPOPT no longer centres (its iteration limit):
+            # the problem is very likely infeasible, but without a centred point that is no proof.
+            # Measured on a directed chain of 20 with the 25 rad/s disk: the slack sat at 0.0348
+            # from the 6th stage on, and the remaining 34 stages took another 110 s.
+            raise BackendError(f"phase 1 stalled with the margin at {slacks[-1]:.3g} > 0 ({status}): no strictly "
+                               "feasible point")
         t *= factor
     else:
         raise BackendError(f"phase 1 found no strictly feasible point in {max_stages} stages")

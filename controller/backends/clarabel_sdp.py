@@ -27,7 +27,7 @@ import scipy.sparse as sp
 from uavform.controller.backends import BackendError, BackendOutcome, LMIInfeasible
 from uavform.controller.lmi import Theorem1LMI
 
-__all__ = ["solve", "svec_indices"]
+__all__ = ["cone_bases", "dual_point", "solve", "svec_indices", "svec_map"]
 
 log = logging.getLogger(__name__)
 
@@ -43,12 +43,67 @@ def svec_indices(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return rows, cols, scale
 
 
-def _svec_map(G: sp.csc_matrix, m0: np.ndarray, m: int) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
+def svec_map(G: sp.csc_matrix, m0: np.ndarray, m: int) -> tuple[sp.csc_matrix, np.ndarray, np.ndarray]:
     """``svec(M(x)) = g0 + Gs x`` from ``vec(M(x)) = m0 + G x``; also ``svec(I)``."""
     rows, cols, scale = svec_indices(m)
     idx = cols * m + rows  # column-major position of entry (row, col)
     Gs = (sp.diags(scale) @ G.tocsr()[idx, :]).tocsc()
     return Gs, scale * m0[idx], (rows == cols).astype(float)
+
+
+def cone_bases(lmi: Theorem1LMI) -> list[tuple[sp.csc_matrix, np.ndarray, int]]:
+    """``(G, m0, size)`` with ``vec(F(x)) = m0 + G x`` for every matrix that must be ``<= -eps
+    I``: the LMI's :attr:`Theorem1LMI.blocks`, then ``F = -J`` (``J >= eps I``); the cones of
+    the program in this order (the dual point of :func:`dual_point` too)."""
+    J_cols = [lmi.split(np.eye(lmi.n_vars)[k])[1] for k in range(lmi.n_vars)]
+    vec_J = np.column_stack([Jk.ravel(order="F") for Jk in J_cols])
+    return [*lmi.block_bases(), (-sp.csc_matrix(vec_J), np.zeros(lmi.m * lmi.m), lmi.m)]
+
+
+def _program(lmi: Theorem1LMI, eps: float, restriction: sp.csc_matrix | None) -> tuple:
+    """``(P, q, A, b, cones)`` of ``min mu`` with every cone of :func:`cone_bases` at margin eps:
+    ``-F_b(x) - eps I = s_b`` in a PSD cone, i.e. ``Gs x + s = -g0 - eps svec(I)``."""
+    bases = cone_bases(lmi)
+    if restriction is not None:
+        bases = [((G @ restriction).tocsc(), m0, size) for G, m0, size in bases]
+    nv = bases[0][0].shape[1]
+    rows, rhs = [], []
+    for G, m0, size in bases:
+        Gs, g0, eye = svec_map(G, m0, size)
+        rows.append(Gs)
+        rhs.append(-g0 - eps * eye)
+    A, b = sp.vstack(rows).tocsc(), np.concatenate(rhs)
+    cones = [clarabel.PSDTriangleConeT(size) for _, _, size in bases]
+    q = np.zeros(nv)
+    q[0] = 1.0
+    return sp.csc_matrix((nv, nv)), q, A, b, cones
+
+
+def _settings(rtol: float) -> clarabel.DefaultSettings:
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = rtol
+    # Clarabel splits the PSD cone along the LMI's chordal sparsity (the graph's blocks). Its
+    # default clique-graph merging stalls on formation graphs (minutes and GBs at N = 12);
+    # parent-child merging solves N = 50 in under a second.
+    settings.chordal_decomposition_merge_method = "parent_child"
+    return settings
+
+
+def dual_point(lmi: Theorem1LMI, *, eps: float = 1e-6, rtol: float = 1e-8) -> list[np.ndarray] | None:
+    """Clarabel's dual point of the synthesis program: one ``svec(Z_b)`` per cone of
+    :func:`cone_bases` (``Z_b >= 0``, ``e_0 + sum_b Gs_b^T svec(Z_b) = 0``), for a proof of
+    optimality checked elsewhere (:mod:`uavform.controller.optimality`); None when Clarabel does
+    not solve the program. Solved with the caller's margin ``eps`` (the dual's bound is then
+    one for the program the synthesis solves) and tight tolerances."""
+    P, q, A, b, cones = _program(lmi, eps, None)
+    solution = clarabel.DefaultSolver(P, q, A, b, cones, _settings(rtol)).solve()
+    if str(solution.status) not in ("Solved", "AlmostSolved"):
+        log.info("clarabel: no dual point (%s)", solution.status)
+        return None
+    z = np.asarray(solution.z, dtype=float)
+    sizes = [size * (size + 1) // 2 for *_, size in cone_bases(lmi)]
+    return np.split(z, np.cumsum(sizes)[:-1])
 
 
 def solve(
@@ -65,39 +120,8 @@ def solve(
     ``restriction``: ``T`` with ``x = T z`` and ``z[0] = mu`` (e.g.
     :meth:`Theorem1LMI.fixed_gains_map`): the program is solved over ``z`` instead; the
     outcome's ``x`` is ``T z`` all the same."""
-    bases = lmi.block_bases()  # the bounded-real LMI, then the design constraints
-    if restriction is None:  # over x itself (the synthesis): G and the unit vectors as they are
-        x_of = np.eye(lmi.n_vars)
-    else:
-        bases = [((G @ restriction).tocsc(), m0, size) for G, m0, size in bases]
-        x_of = restriction.toarray().T  # rows: x of each unit z
-    nv, n2 = x_of.shape[0], lmi.m  # n2: J is m x m (2n for Eq. 2)
-    eps = MARGIN_FACTOR * eps
-    # -F_b(x) - eps I = s  <=>  Gs x + s = -g0 - eps svec(I), one PSD cone per block
-    rows_lmi, rhs_lmi = [], []
-    for G, m0, size in bases:
-        Gs, g0, eye = _svec_map(G, m0, size)
-        rows_lmi.append(Gs)
-        rhs_lmi.append(-g0 - eps * eye)
-    A_lmi, b_lmi = sp.vstack(rows_lmi).tocsc(), np.concatenate(rhs_lmi)
-    # J - eps I = s  <=>  -svec(J(x)) + s = -eps svec(I)
-    J_cols = [lmi.split(x_of[k])[1] for k in range(nv)]
-    vec_J = np.column_stack([Jk.ravel(order="F") for Jk in J_cols])
-    GJ, _, eyeJ = _svec_map(sp.csc_matrix(vec_J), np.zeros(n2 * n2), n2)
-    A_J, b_J = -GJ, -eps * eyeJ
-    A = sp.vstack([A_lmi, A_J]).tocsc()
-    b = np.concatenate([b_lmi, b_J])
-    cones = [*(clarabel.PSDTriangleConeT(size) for _, _, size in bases), clarabel.PSDTriangleConeT(n2)]
-    q = np.zeros(nv)
-    q[0] = 1.0
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = rtol
-    # Clarabel splits the PSD cone along the LMI's chordal sparsity (the graph's blocks). Its
-    # default clique-graph merging stalls on formation graphs (minutes and GBs at N = 12);
-    # parent-child merging solves N = 50 in under a second.
-    settings.chordal_decomposition_merge_method = "parent_child"
-    P = sp.csc_matrix((nv, nv))
+    P, q, A, b, cones = _program(lmi, MARGIN_FACTOR * eps, restriction)
+    settings = _settings(rtol)
     solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
     status = str(solution.status)
     log.debug("clarabel: %s after %d iterations", status, solution.iterations)

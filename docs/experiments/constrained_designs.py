@@ -7,9 +7,11 @@ Graphs: the paper's; a bidirectional ring of 6 (uavform/scenarios/ring6.toml); t
 graph of 6 (the paper's theta, groups and offsets); ten UAVs on a directed cycle with two leaders
 (uavform/scenarios/formation10.toml); a directed chain of 20 behind one leader. Each is designed
 unconstrained (``synthesis.max_frequency = inf``) and with the defaults (|lambda| <= 25 rad/s);
-for each design: gamma, the largest |lambda|, the gains' norm, the delay margin with the plant
-measured on the FMU (``uavform margin --plant measured``) and a 60 s flight (verdict,
-saturation after 5 s, settling time) through `run_scenario`.
+for each design: gamma and the depth weight of the design (docs/synthesis.md, "Deep graphs"),
+the largest |lambda|, the gains' norm, the delay margin with the plant measured on the FMU
+(``uavform margin --plant measured``), the pre-flight check's verdict (a refused design flies
+anyway, with ``run.preflight = "warn"``) and a 60 s flight (verdict, saturation after 5 s,
+settling time) through `run_scenario`.
 """
 
 from __future__ import annotations
@@ -65,8 +67,13 @@ def case(args: tuple[str, str, str, str]) -> dict:
     from uavform.orchestrator.runs.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario, resolve_scenario
 
+    from uavform.orchestrator.analysis.preflight import preflight
+
     graph, source, variant, out = args
     overrides = {"synthesis.max_frequency": "inf"} if variant == "unconstrained" else {}
+    # The pre-flight check is recorded in its own column; a design it refuses flies anyway
+    # (run.preflight = "warn"), so that the table shows what the check spares the user.
+    overrides["run.preflight"] = '"warn"'
     row = {"graph": graph, "variant": variant}
     try:
         scenario = load_scenario(resolve_scenario(source), overrides)
@@ -74,7 +81,9 @@ def case(args: tuple[str, str, str, str]) -> dict:
     except Exception as exc:  # noqa: BLE001 - a design that cannot be made is a row
         return {**row, "error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:120]}"}
     figures = pole_figures(closed_loop(scenario.graph, scenario.design_weights(), Kr, Kc).A, Kr, Kc)
-    row.update(gamma=info["gamma"], constrained=info.get("constrained"), **figures,
+    check = preflight(scenario, Kr, Kc)
+    row["preflight"] = "passes" if check.ok else f"refuses: {check.refusal.removeprefix('pre-flight: ')}"
+    row.update(gamma=info["gamma"], constrained=info.get("constrained"), depth_weight=info.get("depth_weight"), **figures,
                kr=[float(Kr[0, 0]), float(Kr[0, 2])], kc=[float(Kc[0, 0]), float(Kc[0, 2])])
     try:
         report = margin_report(scenario, ("measured",))
@@ -102,20 +111,22 @@ def main() -> None:
     jobs = [(g, sources[g], v, str(out)) for g in GRAPHS for v in ("unconstrained", "default")]
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(pool.map(case, jobs))
-    print("| graph | design | gamma | largest abs(lambda) (rad/s) | gain norm | Kr, Kc (p, v) | delay margin, measured plant |"
-          " 60 s flight | force / tilt saturation after 5 s | settling (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| graph | design | gamma (depth weight) | largest abs(lambda) (rad/s) | gain norm | Kr, Kc (p, v) |"
+          " delay margin, measured plant | pre-flight check | 60 s flight | force / tilt saturation after 5 s |"
+          " settling (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "error" in r:
-            print(f"| {r['graph']} | {r['variant']} | {r['error']} | | | | | | | |")
+            print(f"| {r['graph']} | {r['variant']} | {r['error']} | | | | | | | | |")
             continue
         margin = r["delay_margin"]
         margin = ("none (delay-independent)" if margin is None else f"{1e3 * margin:.1f} ms"
                   if isinstance(margin, float) else margin)
         flight = "converged" if r["converged"] else f"{r['status']}, not converged ({r['reason']})"
-        print(f"| {r['graph']} | {r['variant']}{' (active)' if r['constrained'] else ''} | {r['gamma']:.3f} | "
+        print(f"| {r['graph']} | {r['variant']}{' (active)' if r['constrained'] else ''} | {r['gamma']:.3f} "
+              f"({r['depth_weight']:g}) | "
               f"{r['max_frequency']:.1f} | {r['gain_norm']:.1f} | [{r['kr'][0]:.2f}, {r['kr'][1]:.1f}], "
-              f"[{r['kc'][0]:.2f}, {r['kc'][1]:.1f}] | {margin} | {flight} | {100 * r['saturation_after_5s']:.1f} % / "
+              f"[{r['kc'][0]:.2f}, {r['kc'][1]:.1f}] | {margin} | {r['preflight']} | {flight} | {100 * r['saturation_after_5s']:.1f} % / "
               f"{100 * r['tilt_saturation_after_5s']:.1f} % | {r['settling']:.1f} |")
 
 

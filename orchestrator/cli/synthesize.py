@@ -82,6 +82,8 @@ def _print_synthesized(result: SynthesisResult, name: str) -> None:
         ("  spectral abscissa", f"{cert.spectral_abscissa:.6f} 1/s  (< 0)"),
         ("  true H-inf norm", f"{cert.hinf_norm:.6f}  (<= gamma)"),
         *_constraint_rows(result),
+        ("depth weight", "1 (the paper's Lyapunov matrix)" if result.depth_weight == 1
+         else f"{result.depth_weight:g} (P = diag(rho^(d_i - d_max)) (x) J^-1, docs/synthesis.md)"),
         ("time", f"{result.seconds:.3f} s"),
     ])
 

@@ -50,7 +50,7 @@ def synthesized_gains(scenario: Scenario, solver: str | None = None) -> Synthesi
     spec = scenario.synthesis
     return cached_synthesize(scenario.graph, scenario.design_weights(), solver=solver or spec.solver,
                              max_gamma=spec.max_gamma, constraints=spec.constraints(),
-                             integral=scenario.controller.integral)
+                             integral=scenario.controller.integral, depth_weight=spec.depth_weight)
 
 
 def design_gains(scenario: Scenario) -> DesignedGains:
@@ -62,7 +62,8 @@ def design_gains(scenario: Scenario) -> DesignedGains:
     result = synthesized_gains(scenario)
     return result.Kr, result.Kc, {"source": "synthesized", "mu": result.mu, "gamma": result.gamma,
                                   "backend": result.solver, "fallback_reason": result.fallback_reason,
-                                  "constrained": result.constrained, "certificate": result.certificate.as_dict()}
+                                  "constrained": result.constrained, "depth_weight": result.depth_weight,
+                                  "certificate": result.certificate.as_dict()}
 
 
 def judged_gains(scenario: Scenario, *, gains: str | None = None,

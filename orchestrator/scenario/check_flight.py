@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from uavform.controller.constraints import TIMESCALE_SEPARATION, DesignConstraints
+from uavform.controller.lmi import check_depth_weight
 from uavform.controller.synthesis import check_max_gamma
 from uavform.orchestrator.scenario.bounds import (
     MAX_DISTURBANCE_FREQUENCY,
@@ -202,8 +203,11 @@ def check_synthesis(c: Checker, raw: dict[str, Any], n: int, plant: Mapping[str,
     constraints = {"max_gain": raw["max_gain"], "min_decay": raw["min_decay"], "max_frequency": frequency,
                    "min_damping": raw["min_damping"]}
     c.build("synthesis", DesignConstraints, **constraints)  # the rules synthesize() applies
+    depth_weight = raw["depth_weight"]
+    if depth_weight is not None:
+        c.build("synthesis", check_depth_weight, depth_weight)
     return SynthesisSpec(solver=raw["solver"], gains=raw["gains"], max_gamma=max_gamma,
-                         gain_scale=raw["gain_scale"], **matrices, **constraints)
+                         gain_scale=raw["gain_scale"], **matrices, **constraints, depth_weight=depth_weight)
 
 
 def _three(c: Checker, key: str, values: Any, unit: str) -> tuple[float, float, float]:

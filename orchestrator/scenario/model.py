@@ -165,13 +165,15 @@ class SynthesisSpec:
     """Resolved: the scenario's, or the plant's tilt-reference bandwidth over
     :data:`uavform.controller.constraints.TIMESCALE_SEPARATION`; inf: no bound."""
     min_damping: float = 0.0
+    depth_weight: float | None = None
+    """The Lyapunov matrix's depth weight (None: automatic), :mod:`uavform.controller.lmi`."""
 
     def _matrices(self) -> tuple[np.ndarray | None, ...]:
         return (self.C, self.D, self.Dd)
 
     def _scalars(self) -> tuple[Any, ...]:
         return (self.solver, self.gains, self.max_gamma, self.gain_scale, self.max_gain, self.min_decay,
-                self.max_frequency, self.min_damping)
+                self.max_frequency, self.min_damping, self.depth_weight)
 
     def constraints(self) -> DesignConstraints:
         """The design constraints of Theorem 1 (:mod:`uavform.controller.constraints`)."""

@@ -471,6 +471,12 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("synthesis.min_damping", Kind.NUMBER, 0.0, allowed="in [0, 1)", minimum=0,
             doc="Pole region: every closed-loop eigenvalue has a damping ratio -Re(lambda) / |lambda| >= "
                 "min_damping (a conic sector; 0: none)."),
+    KeySpec("synthesis.depth_weight", Kind.NUMBER, None, allowed="in (0, 1]", minimum=0, maximum=1,
+            default_text="absent: automatic (1, the paper's Theorem 1; a search below 1 only when that has no "
+                         "certified design)",
+            doc="Weight rho of the Lyapunov matrix by each UAV's hops from a leader-informed UAV (P = "
+                "diag(rho^(d_i - d_max)) (x) J^-1): below 1 it makes deep graphs such as long chains "
+                "synthesizable (docs/synthesis.md, \"Deep graphs\")."),
     # [run]
     KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
             doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "

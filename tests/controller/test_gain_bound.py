@@ -34,7 +34,7 @@ def test_the_bound_of_synthesized_gains_is_their_gamma(graph, n, paper_graph) ->
     synthesis by the other backend, CasADi's barrier method: an independent solve)."""
     graph = paper_graph if graph == "paper" else graph
     weights = DesignWeights.default(n)
-    result = synthesize(graph, weights, solver="casadi")
+    result = synthesize(graph, weights, solver="casadi", depth_weight=1.0)  # the bound is for rho = 1
     bound = lmi_bound(graph, weights, result.Kr, result.Kc)
     assert bound is not None and bound.passed
     assert bound.gamma == pytest.approx(result.gamma, rel=2e-4)

@@ -58,7 +58,8 @@ def test_auto_uses_casadi_without_fallback(paper_graph, default_weights) -> None
     r = synthesize(paper_graph, default_weights)
     assert r.solver == "casadi" and r.fallback_reason is None
     assert set(r.as_dict()) == {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds",
-                                "constrained"}
+                                "constrained", "depth_weight"}
+    assert r.depth_weight == 1.0
 
 
 @pytest.mark.parametrize("solver", ["casadi", "clarabel"])

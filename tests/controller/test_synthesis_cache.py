@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from uavform.controller.certificate import certify
 from uavform.controller.model import DesignWeights
 from uavform.controller.synthesis import SynthesisResult, synthesize
 from uavform.controller.synthesis_cache import MAX_FILE_BYTES, cached_synthesize, default_cache_dir
@@ -165,3 +166,69 @@ def test_a_constrained_design_is_its_own_entry_and_comes_back_whole(tmp_path: Pa
     entry.write_text(json.dumps(data))
     again = cached_synthesize(paper_graph, solver="clarabel", constraints=constraints, cache_dir=tmp_path)
     assert again.constrained and again.mu == first.mu
+
+
+# -- an entry must prove its point optimal (issue 21): another certifying point, a changed mu --
+
+def test_another_certifying_point_is_not_the_optimum(cache: Path, spoil_and_check, paper_graph) -> None:
+    """A feasible, certified, but not optimal point (the design with a 10 rad/s disk, gamma 3.30:
+    it satisfies the free problem's LMI too) in place of the entry: its certificate passes, the
+    duality gap against the entry's dual point does not."""
+    from uavform.controller.constraints import DesignConstraints
+    from uavform.controller.lmi import Theorem1LMI
+
+    other = synthesize(paper_graph, constraints=DesignConstraints(max_frequency=10.0), solver="clarabel")
+    lmi = Theorem1LMI(paper_graph, DesignWeights.default())
+    assert certify(lmi, other.point).passed and other.Kr[0, 2] != pytest.approx(-12.745, rel=0.1)
+    x = lmi.join(other.mu, other.point.J, other.point.Yr, other.point.Yc).tolist()
+    spoil_and_check(_tampered(_entry(cache), x=x), "not proven optimal: duality gap")
+
+
+def test_a_doubled_mu_is_not_the_optimum(cache: Path, spoil_and_check) -> None:
+    x = json.loads(_entry(cache).read_text())["x"]
+    x[0] *= 2  # still certified (a larger mu only loosens the LMI); gamma 4.51 if trusted
+    spoil_and_check(_tampered(_entry(cache), x=x), "not proven optimal: duality gap")
+
+
+def test_a_dual_point_that_is_not_one_is_rejected(cache: Path, spoil_and_check) -> None:
+    data = json.loads(_entry(cache).read_text())
+    dual = data["dual"]
+    spoil_and_check(_tampered(_entry(cache), dual=[[-v for v in z] for z in dual]), "not proven optimal")
+    spoil_and_check(_tampered(_entry(cache), dual=dual[:-1]), "blocks")
+    spoil_and_check(_tampered(_entry(cache), dual_margin=1.0), "dual_margin")
+
+
+def test_the_cache_is_private(tmp_path: Path, fresh: SynthesisResult, paper_graph,
+                              caplog: pytest.LogCaptureFixture) -> None:
+    import os
+    import stat
+
+    cache = tmp_path / "open"
+    cache.mkdir(mode=0o755)
+    os.chmod(cache, 0o777)
+    _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
+    entry = _entry(cache)
+    assert stat.S_IMODE(cache.stat().st_mode) == 0o700 and stat.S_IMODE(entry.stat().st_mode) == 0o600
+    os.chmod(entry, 0o666)  # writable by anyone: not trusted, solved again and written 0600
+    with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
+        _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
+    assert "writable by others" in caplog.text and stat.S_IMODE(entry.stat().st_mode) == 0o600
+
+
+@pytest.mark.parametrize("kind", ["symlink", "fifo", "directory"])
+def test_an_entry_that_is_not_a_regular_file_is_not_read(cache: Path, fresh: SynthesisResult, paper_graph,
+                                                         caplog: pytest.LogCaptureFixture, kind: str) -> None:
+    import os
+
+    path = _entry(cache)
+    real = cache / "elsewhere.json"
+    path.rename(real)
+    if kind == "symlink":
+        path.symlink_to(real)
+    elif kind == "fifo":
+        os.mkfifo(path)  # opened without O_NONBLOCK this would hang
+    else:
+        path.mkdir()
+    with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
+        _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
+    assert f"ignoring {path}" in caplog.text
