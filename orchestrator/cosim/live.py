@@ -116,26 +116,52 @@ class MavlinkMirror:
     """A live UDP destination ``(host, port)`` for the ground-station stream (a
     :class:`uavform.comms.ground_station.PacketSink`): each packet is one datagram.
 
-    ``host`` is resolved once, here (:func:`resolve_destination`: IPv4, unicast), and every
-    packet goes to the resolved address: no name lookup per packet. ValueError for a bad
-    destination. A send that fails (nobody listening, a full queue) is logged at debug level
-    and skipped: an absent ground station must not stop the flight.
+    ``host`` is resolved once, here (:func:`resolve_destination`: IPv4, unicast), and the socket
+    is connected to the resolved address: every packet goes there (no name lookup per packet),
+    and the kernel drops datagrams from any other source instead of queueing them (the mirror
+    never reads). For a loopback destination (127.0.0.0/8) the socket is bound to 127.0.0.1
+    first, so it is never reachable from the network; otherwise the kernel binds it to the
+    address of the route to the destination. ValueError (one line) for a bad destination or
+    one the socket cannot be connected to (no route). A send that fails is counted and skipped:
+    an absent ground station must not stop the flight. A refused send (ECONNREFUSED, the ICMP
+    "port unreachable" of an earlier datagram: nobody listens there) counts in ``refused``,
+    any other failure (a full queue, a route lost) in ``failed``.
     """
 
     def __init__(self, host: str, port: int) -> None:
         self.address = resolve_destination(host, port)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.packets = 0
         """Datagrams handed to the OS so far."""
+        self.refused = 0
+        """Sends refused because nobody listened at the destination (ECONNREFUSED)."""
+        self.failed = 0
+        """Sends that failed otherwise (full queue, lost route...)."""
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if ipaddress.IPv4Address(self.address[0]).is_loopback:
+                self.sock.bind(("127.0.0.1", 0))
+            self.sock.connect(self.address)
+        except OSError as exc:
+            self.sock.close()
+            raise ValueError(f"--mavlink-out {host}:{port}: cannot send to "
+                             f"{self.address[0]}:{self.address[1]} "
+                             f"({exc.strerror or exc})") from None
 
     def write(self, t: float, packet: bytes) -> None:
         """Send one packet of simulation time ``t`` (s) now."""
         try:
-            self.sock.sendto(packet, self.address)
+            self.sock.send(packet)
             self.packets += 1
-        except OSError as exc:  # an absent listener must not stop the flight
+        except ConnectionRefusedError:  # ICMP port unreachable for an earlier datagram
+            self.refused += 1
+            log.debug("mavlink-out at t = %.3f s: nobody listens at %s:%d", t, *self.address)
+        except OSError as exc:  # a full queue, a lost route: the flight goes on
+            self.failed += 1
             log.debug("mavlink-out at t = %.3f s: %s", t, exc)
 
     def close(self) -> None:
-        """Close the socket (idempotent)."""
+        """Close the socket (idempotent); log how many sends failed, if any."""
+        if self.sock.fileno() != -1 and (self.refused or self.failed):
+            log.info("mavlink-out %s:%d: %d packets sent, %d refused (nobody listening), "
+                     "%d failed", *self.address, self.packets, self.refused, self.failed)
         self.sock.close()
