@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -43,6 +43,7 @@ from uavform.plant.fmu_spec import in_range, range_text
 
 __all__ = [
     "ACTUATOR_NAMES",
+    "FLIGHT_RANGES",
     "INNER_STEP",
     "INPUTS",
     "INPUT_NAMES",
@@ -53,6 +54,7 @@ __all__ = [
     "Parameter",
     "Signal",
     "acceleration_limits",
+    "flight_parameter",
     "parameter_vector",
     "tiltrotor_functions",
 ]
@@ -211,6 +213,51 @@ PARAMETERS += tuple(
               f"{p.name} unless the airframe is to differ from its model)", p.min, p.max, p.min_exclusive, p.assumed)
     for p in PARAMETERS if p.name in MODELLED)
 _INDEX = {p.name: k for k, p in enumerate(PARAMETERS)}
+
+#: The range of each parameter a scenario may set (``[plant]``, ``[plant.assumed]``,
+#: ``[plant.uav.N]``): measured to fly, not just to be defined. At both ends of each range, with
+#: every other parameter at its default (and the inner loops' model exact), the FMU holds its
+#: hover within 0.1 m for 5 s and then follows a 1 m/s^2 ``ax_cmd`` step (the realised
+#: acceleration within 0.1 m/s^2 of it over 1-3 s after the step, the altitude and y within 0.1 m):
+#: tests/plant/test_plant_ranges.py. The FMU itself accepts the wider model ranges above (where
+#: the equations are defined). Measured outside (hover drift / step error, issue 21): ``mass``
+#: 0.25 kg: step error 0.81 m/s^2, 25 kg: cannot hover (20 N per propeller); ``arm_length``
+#: 0.0025 m: 0.51; ``gravity`` 2.94: 0.39, 98.1: falls; ``drag`` 2.5: 0.81 (the tilt saturates
+#: on the drag feed-forward); ``k_tau`` 0: drifts 66 m in hover (no yaw authority), 1.6: 0.51;
+#: ``tilt_inertia`` 2e-7: the state becomes non-finite, 0.2: 9.9; ``tilt_damping`` 2: non-finite;
+#: ``tilt_limit`` and ``tilt_ref_limit`` 0.2 rad: 1 m/s^2 needs atan(2 a / g) = 0.2 rad of tilt;
+#: ``alt_ki`` 1500, ``alt_kd`` 5000, ``att_lambda`` 1e4, ``att_k1`` 400, ``att_k2`` 6000,
+#: ``att_beta`` 2000, ``yaw_lambda`` 4000, ``yaw_k1`` 200, ``yaw_k2`` 2000, ``yaw_beta`` 1000,
+#: ``tilt_lambda`` 5000, ``tilt_k1`` 6000, ``tilt_k2`` 2e4, ``tilt_beta`` 2000: unstable at the
+#: 1 ms inner step; ``tilt_ref_bandwidth`` 1 rad/s: 0.69 (too slow to follow a step); ``tilt_ref_damping``
+#: 0.007: 13 (the reference filter's explicit Euler is unstable below zeta = h w_f / 2). The
+#: end stop's stiffness and damping are bounded by the 1 ms RK4 step instead (the stop is not
+#: touched in hover or a 1 m/s^2 step): 200 N.m/rad and 0.5 N.m.s/rad on the default tilt inertia
+#: are a natural frequency of 1000 rad/s and a damping rate of 2500 1/s, inside RK4's stability
+#: limit (2.8 / h). ``tilt_ref_bandwidth`` above 200 rad/s hovers and follows the step, but not
+#: the saturating commands of a formation's start: the paper's scenario started at the planned
+#: positions (UAV 2 commanded 12.7 m/s^2 at t = 0) goes below the ground at 5.09 s at 400 rad/s;
+#: replaying UAV 2's first 0.6 s of commands into one FMU tilts its body 16.6 deg at 400, 4.3 at
+#: 350, 2.4 at 300, 1.1 at 250 and 0.16 deg at 200 rad/s (0.01 at 150).
+FLIGHT_RANGES: Mapping[str, tuple[float, float]] = {
+    "mass": (0.5, 7.0), "arm_length": (0.05, 2.0), "Ixx": (1e-4, 10.0), "Iyy": (1e-4, 10.0),
+    "Izz": (1e-4, 10.0), "gravity": (4.0, 25.0), "drag": (0.0, 1.0), "rot_drag": (0.0, 1.0),
+    "k_tau": (1e-3, 0.1), "tilt_inertia": (1e-5, 5e-3), "tilt_damping": (0.0, 0.1),
+    "tilt_limit": (0.35, 1.5), "stop_stiffness": (0.0, 200.0), "stop_damping": (0.0, 0.5),
+    "alt_kp": (0.0, 100.0), "alt_ki": (0.0, 50.0), "alt_kd": (0.0, 100.0), "alt_i_max": (0.0, 100.0),
+    "att_lambda": (0.1, 300.0), "att_k1": (0.1, 40.0), "att_k2": (0.1, 200.0), "att_beta": (0.1, 50.0),
+    "yaw_lambda": (0.1, 100.0), "yaw_k1": (0.1, 20.0), "yaw_k2": (0.1, 100.0), "yaw_beta": (0.1, 50.0),
+    "tilt_ref_bandwidth": (10.0, 200.0), "tilt_ref_damping": (0.3, 2.0), "tilt_lambda": (1.0, 300.0),
+    "tilt_k1": (0.1, 100.0), "tilt_k2": (0.1, 500.0), "tilt_beta": (0.1, 50.0),
+    "tilt_ref_limit": (0.3, 1.5),
+}
+
+
+def flight_parameter(name: str) -> Parameter:
+    """The parameter ``name`` with its :data:`FLIGHT_RANGES` range (closed) in place of the
+    model's: what a scenario may set. KeyError for a parameter without a flight range."""
+    lo, hi = FLIGHT_RANGES[name]
+    return replace(PARAMETERS[_INDEX[name]], min=lo, max=hi, min_exclusive=False)
 
 
 def parameter_vector(**overrides: float) -> np.ndarray:

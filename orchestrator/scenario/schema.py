@@ -30,7 +30,7 @@ from uavform.orchestrator.scenario.bounds import (
 )
 from uavform.orchestrator.scenario.errors import bound, toml_literal
 from uavform.orchestrator.scenario.model import DISTURBANCE_KINDS, DISTURBANCE_SHAPES, TURBULENCE_INTENSITIES
-from uavform.plant.tiltrotor import MODELLED, PARAMETERS, Parameter
+from uavform.plant.tiltrotor import MODELLED, PARAMETERS, Parameter, flight_parameter
 
 
 class Kind(Enum):
@@ -202,8 +202,9 @@ PLANT_SET_ELSEWHERE: Mapping[str, str] = {
     "alt_hold": "it is derived from formation.dimension (1 for n = 2, 0 for n = 3)",
     **{f"assumed_{name}": f"what the inner loops assume is plant.assumed.{name}" for name in MODELLED},
 }
-#: The plant parameters ``[plant]`` can set, by name, as the model declares them.
-PLANT_KEYS: Mapping[str, Parameter] = {p.name: p for p in PARAMETERS
+#: The plant parameters ``[plant]`` can set, by name, as the model declares them but with the
+#: range measured to fly (``uavform.plant.tiltrotor.FLIGHT_RANGES``), not the model's.
+PLANT_KEYS: Mapping[str, Parameter] = {p.name: flight_parameter(p.name) for p in PARAMETERS
                                        if p.name not in PLANT_SET_ELSEWHERE}
 
 

@@ -25,8 +25,8 @@ def test_an_assumed_value_makes_the_model_wrong_in_that_one_parameter() -> None:
 
 
 @pytest.mark.parametrize("overrides, message", [
-    ({"plant.assumed.mass": "0"}, "plant.assumed.mass (set by override): must be > 0 (kg), got 0.0"),
-    ({"plant.assumed.drag": "-1"}, "plant.assumed.drag (set by override): must be >= 0"),
+    ({"plant.assumed.mass": "0"}, "plant.assumed.mass (set by override): must be in [0.5, 7] (kg), got 0.0"),
+    ({"plant.assumed.drag": "-1"}, "plant.assumed.drag (set by override): must be in [0, 1]"),
     ({"plant.assumed.gravity": "9"}, "unknown key plant.assumed.gravity"),
     ({"plant.assumed_mass": "2"}, "what the inner loops assume is plant.assumed.mass"),
     ({"plant.assumed.mass": '"heavy"'}, "plant.assumed.mass (set by override): expected a number"),
@@ -66,10 +66,10 @@ def test_a_uav_table_in_a_file(tmp_path) -> None:
     ({"plant.uav.03.mass": "3"}, "not a key path"),
     ({"plant.uav.3.mas": "3"}, "did you mean 'mass'?"),
     ({"plant.uav.3.assumed.gravity": "9"}, "unknown key plant.uav.3.assumed.gravity"),
-    ({"plant.uav.3.mass": "30"}, "plant.uav.3.mass (UAV 3, set by override): the plant cannot hover"),
+    ({"plant.uav.3.mass": "7", "plant.uav.3.gravity": "12"}, "plant.uav.3.mass (UAV 3, set by override): the plant cannot hover"),
     ({"plant.uav.3.x0": "1"}, "not a [plant] key: each UAV's start is run.initial_positions"),
     ({"plant.uav.3": "3"}, "plant.uav.3 (set by override): expected a table"),
-    ({"plant.uav.3.assumed.mass": "0"}, "plant.uav.3.assumed.mass (set by override): must be > 0 (kg), got 0.0"),
+    ({"plant.uav.3.assumed.mass": "0"}, "plant.uav.3.assumed.mass (set by override): must be in [0.5, 7] (kg), got 0.0"),
     ({"plant.uav": '{ "three" = { mass = 3.0 } }'},
      "expected a table named by a UAV id (1, 2, ...), got the name 'three'"),
 ])

@@ -82,7 +82,7 @@ def test_plant_override_reaches_the_fmu(tmp_path: Path, tiltrotor_fmu) -> None:
 
 def test_out_of_range_plant_value(tmp_path: Path, error_of) -> None:
     message = error_of(paper_with(tmp_path, "[plant]\nmass = -1\n"))
-    assert message == f"{tmp_path / 'x.toml'}: plant.mass: must be > 0 (kg), got -1.0"
+    assert message == f"{tmp_path / 'x.toml'}: plant.mass: must be in [0.5, 7] (kg), got -1.0"
     # A parameter with an upper bound (whichever the model has): its max is exceeded.
     bounded = next(p for p in PLANT_KEYS.values() if p.max is not None)
     message = error_of(None, {f"plant.{bounded.name}": repr(bounded.max + 1.0)})
@@ -107,10 +107,10 @@ def test_plant_parameters_set_elsewhere_are_rejected(tmp_path: Path, name: str, 
 
 def test_plant_that_cannot_hover(tmp_path: Path, error_of) -> None:
     g = DEFAULTS["gravity"]
-    heavy = 4 * 20.0 / g * 1.25  # needs 25 N per propeller
-    message = error_of(paper_with(tmp_path, f"[plant]\nmass = {heavy!r}\n"))
+    # Both in their flight ranges (each alone flies), together 7 kg * 12 m/s^2 / 4 = 21 N per propeller.
+    message = error_of(paper_with(tmp_path, "[plant]\nmass = 7.0\ngravity = 12.0\n"))
     assert "plant.mass: the plant cannot hover" in message
-    assert "25 N per propeller" in message and "limit 20 N" in message
+    assert "21 N per propeller" in message and "limit 20 N" in message
     light_limit = DEFAULTS["mass"] * g / 4 * 0.9
     message = error_of(None, {"saturation.propeller_force": f"[0.0, {light_limit!r}]"})
     assert "saturation.propeller_force (set by override): the plant cannot hover" in message
@@ -127,7 +127,7 @@ def test_cli_rejects_bad_plant_values(tmp_path: Path, cli) -> None:
     assert code == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0] == (f"uavform: error: {PAPER_SCENARIO}: plant.mass (set by override): "
-                                            "must be > 0 (kg), got -1.0"), err
+                                            "must be in [0.5, 7] (kg), got -1.0"), err
     assert not any(tmp_path.iterdir())
 
 

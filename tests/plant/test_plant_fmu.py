@@ -175,18 +175,21 @@ def test_cli_check_fmu_bad_path(tmp_path, cli) -> None:
 
 
 def test_model_card_lists_every_parameter() -> None:
-    """docs/plant.md's parameter table matches uavform.plant.tiltrotor.PARAMETERS (name, default, unit)."""
+    """docs/plant.md's parameter table matches uavform.plant.tiltrotor.PARAMETERS (name, default,
+    unit) and FLIGHT_RANGES (the range a scenario accepts; assumed_<name> has <name>'s)."""
 
-    from uavform.plant.tiltrotor import PARAMETERS
+    from uavform.plant.tiltrotor import FLIGHT_RANGES, PARAMETERS
 
     rows = {}
     for line in (REPO / "docs" / "plant.md").read_text().splitlines():
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 6 and cells[0].startswith("`"):
+        if len(cells) == 7 and cells[0].startswith("`"):
             rows[cells[0].strip("`")] = cells
     assert set(rows) == {p.name for p in PARAMETERS}
     for p in PARAMETERS:
         assert float(rows[p.name][1]) == pytest.approx(p.default) and rows[p.name][2] == p.unit
+        flies = FLIGHT_RANGES.get(p.name.removeprefix("assumed_"))
+        assert rows[p.name][4] == ("-" if flies is None else f"[{flies[0]:g}, {flies[1]:g}]"), p.name
 
 
 def test_an_airframe_heavier_than_its_model_realises_less_acceleration(tiltrotor_fmu) -> None:
