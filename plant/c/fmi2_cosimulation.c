@@ -6,7 +6,8 @@
  *
  * Every model-specific fact (sizes, value references, start values, parameter ranges,
  * function names) comes from the generated "model_config.h". Written once, in the spirit
- * of the Modelica Reference-FMUs; C99, no global mutable state: each instance owns its
+ * of the Modelica Reference-FMUs; C99, no global mutable state but the registry of live
+ * instances (which refuses calls on a freed instance): each instance owns its
  * state, its CasADi work area and its CasADi memory slots, so any number of instances can
  * live in one process.
  *
@@ -149,7 +150,53 @@ typedef struct {
     casadi_real *w;
     int mem[N_FN];
     int mem_valid[N_FN];
+
+    void *next_live;           /* the registry of live instances (live_instances) */
 } instance_t;
+
+/* ---- the registry of live instances -------------------------------------------------------- */
+
+/* Every instance from fmi2Instantiate until fmi2FreeInstance, in a list guarded by a spin lock:
+ * the one piece of global state, so that a call with a pointer that is not (or no longer) a live
+ * instance of this binary -- fmi2FreeInstance twice, fmi2DoStep after fmi2FreeInstance -- is
+ * refused with fmi2Error (fmi2FreeInstance: ignored) instead of touching freed memory. FMI 2.0
+ * leaves such calls undefined; they crashed the process. Nothing can be logged for them: the
+ * logger was the freed instance's. The lock uses the GCC/Clang __atomic builtins. */
+static instance_t *live_instances = NULL;
+#if defined(__GNUC__) || defined(__clang__)
+static char live_lock = 0;
+static void lock_live(void) { while (__atomic_test_and_set(&live_lock, __ATOMIC_ACQUIRE)) { } }
+static void unlock_live(void) { __atomic_clear(&live_lock, __ATOMIC_RELEASE); }
+#else
+static void lock_live(void) { }
+static void unlock_live(void) { }
+#endif
+
+static void register_instance(instance_t *inst)
+{
+    lock_live();
+    inst->next_live = live_instances;
+    live_instances = inst;
+    unlock_live();
+}
+
+/* 1 if c is a live instance (and, with remove, take it out of the registry). */
+static int live_instance(const void *c, int remove)
+{
+    instance_t **link;
+    int found = 0;
+    if (c == NULL) return 0;
+    lock_live();
+    for (link = &live_instances; *link != NULL; link = (instance_t **)&(*link)->next_live) {
+        if (*link == c) {
+            found = 1;
+            if (remove) *link = (instance_t *)(*link)->next_live;
+            break;
+        }
+    }
+    unlock_live();
+    return found;
+}
 
 /* ---- logging ----------------------------------------------------------------------------- */
 
@@ -183,11 +230,11 @@ static void log_message(const instance_t *inst, fmi2Status status, const char *c
 #define LOG_WARNING(inst, ...) log_message((inst), fmi2Warning, "logStatusWarning", __VA_ARGS__)
 #define LOG_CALL(inst, ...) log_message((inst), fmi2OK, "logCalls", __VA_ARGS__)
 
-/* Check that the instance exists and that fn may be called in its current mode
+/* Check that the instance is live (the registry) and that fn may be called in its current mode
  * (allowed: bit mask of 1 << instance_mode_t). */
 static int allowed(const instance_t *inst, const char *fn, unsigned allowed_modes)
 {
-    if (inst == NULL) return 0;
+    if (!live_instance(inst, 0)) return 0; /* NULL, freed or not an instance: nothing to log to */
     if (!(allowed_modes & (1u << inst->s.mode))) {
         LOG_ERROR(inst, "%s must not be called in state '%s'", fn, MODE_NAMES[inst->s.mode]);
         return 0;
@@ -555,6 +602,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     }
 
     set_start_values(inst);
+    register_instance(inst);
     LOG_CALL(inst, "fmi2Instantiate: %s, %d states, %d inputs, %d parameters, %d outputs, inner step %g s",
              MODEL_IDENTIFIER_STRING, MODEL_N_X, MODEL_N_U, MODEL_N_P, MODEL_N_OUTPUTS,
              MODEL_INNER_STEP);
@@ -564,7 +612,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
 void fmi2FreeInstance(fmi2Component c)
 {
     instance_t *inst = (instance_t *)c;
-    if (inst == NULL) return;
+    if (!live_instance(inst, 1)) return; /* NULL, already freed or not an instance: ignored */
     LOG_CALL(inst, "fmi2FreeInstance");
     free_instance(inst);
 }
@@ -921,7 +969,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
 
 static fmi2Status not_supported(instance_t *inst, const char *fn, const char *why)
 {
-    if (inst == NULL) return fmi2Error;
+    if (!live_instance(inst, 0)) return fmi2Error;
     LOG_ERROR(inst, "%s is not supported (%s)", fn, why);
     return fmi2Error;
 }
