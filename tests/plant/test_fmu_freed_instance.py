@@ -60,7 +60,7 @@ SCRIPT = textwrap.dedent('''
 
 def test_calls_on_a_freed_instance_are_errors_not_crashes(tiltrotor_fmu_path, tmp_path) -> None:
     done = subprocess.run([sys.executable, "-c", SCRIPT, str(tiltrotor_fmu_path), str(tmp_path / "fmu")],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, check=False)
     assert done.returncode == 0, (f"the process ended with {done.returncode} after {done.stdout.splitlines()!r}: "
                                   f"{done.stderr.strip()[-500:]}")
     result = json.loads(done.stdout.splitlines()[-1])
