@@ -1,10 +1,14 @@
-"""The CSV files of a run: one float format, streamed writers (written to a temporary name, renamed
-when complete), the trajectory reader and the latency table (columns: docs/results.md).
+"""The CSV files of a run: one float format, the one rule for text cells (:func:`safe_cells`:
+no cell read as a spreadsheet formula), streamed writers (written to a temporary name, renamed
+when complete; kept as ``<name>.partial`` when the disk fills), the trajectory reader and the
+latency table (columns: docs/results.md).
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import re
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -14,8 +18,60 @@ import pandas as pd
 
 from uavform.orchestrator.cosim.columns import LOG_COLUMNS
 
+log = logging.getLogger(__name__)
+
 #: How floats are written in every CSV (enough digits to round-trip the log's precision).
 FLOAT_FORMAT = "%.10g"
+
+#: The first characters that make a spreadsheet read a text cell as a formula (OWASP, "CSV
+#: injection"): such a cell is written with a single quote before it (:func:`safe_cell`).
+FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
+
+#: Text that is a number as written ("-1.5", "+2e-3", "-inf"): not a formula, never changed.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*(?:[eE][+-]?\d+)?|\.\d+(?:[eE][+-]?\d+)?|inf|nan)", re.IGNORECASE)
+
+
+def safe_cell(value: Any) -> Any:
+    """``value`` as a CSV cell no spreadsheet runs: a text starting with one of
+    :data:`FORMULA_PREFIXES` gets a ``'`` before it unless it is a number as written; numbers
+    and every other value are returned as they are."""
+    if isinstance(value, str) and value.startswith(FORMULA_PREFIXES) and not _NUMBER.fullmatch(value):
+        return "'" + value
+    return value
+
+
+def _safe_labels(labels: pd.Index) -> pd.Index:
+    if isinstance(labels, pd.MultiIndex) or not any(isinstance(v, str) and v.startswith(FORMULA_PREFIXES)
+                                                    and safe_cell(v) != v for v in labels):
+        return labels
+    return pd.Index([safe_cell(v) for v in labels], name=labels.name)
+
+
+def safe_cells(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` with every text cell (and text header or index label) through
+    :func:`safe_cell`: the one rule of every CSV ``uavform`` writes. Numeric columns are not
+    touched, so a frame without such text is returned unchanged (the same object)."""
+    changed: dict[Any, pd.Series] = {}
+    for column in frame.columns:
+        values = frame[column]
+        if pd.api.types.is_object_dtype(values.dtype) or pd.api.types.is_string_dtype(values.dtype):
+            safe = values.map(safe_cell)
+            if not safe.equals(values):
+                changed[column] = safe.astype(object)
+    columns, index = _safe_labels(frame.columns), _safe_labels(frame.index)
+    if not changed and columns is frame.columns and index is frame.index:
+        return frame
+    out = frame.copy()
+    for column, safe in changed.items():
+        out[column] = safe
+    out.columns, out.index = columns, index
+    return out
+
+
+def csv_text(frame: pd.DataFrame, *, index: bool = False) -> str:
+    """``frame`` as the text of a ``uavform`` CSV: :func:`safe_cells`, :data:`FLOAT_FORMAT`
+    floats, ``\\n`` line ends."""
+    return safe_cells(frame).to_csv(index=index, float_format=FLOAT_FORMAT, lineterminator="\n")
 
 
 class CsvStreamWriter:
@@ -55,6 +111,26 @@ class CsvStreamWriter:
             self._file.close()
             os.replace(self._tmp, self.path)
         return self.path
+
+    @property
+    def partial_path(self) -> Path:
+        """Where :meth:`keep_partial` keeps what was written: ``<name>.partial``."""
+        return self.path.with_name(f"{self.path.name}.partial")
+
+    def keep_partial(self) -> Path | None:
+        """After a write error (a full disk): close the file, losing what could not be flushed,
+        and keep what was written as :attr:`partial_path` (it may end within a row); returns
+        that path, or None if nothing could be kept. Never raises an OSError."""
+        try:
+            self._file.close()
+        except OSError:
+            pass  # the buffer that did not fit: the file is closed all the same
+        try:
+            os.replace(self._tmp, self.partial_path)
+        except OSError as exc:
+            log.info("%s: cannot keep what was written: %s", self._tmp, exc.strerror or exc)
+            return None
+        return self.partial_path
 
     def discard(self) -> None:
         """Close and remove the temporary file."""
