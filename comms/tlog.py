@@ -43,27 +43,60 @@ def tlog_timestamp_us(t: float) -> int:
 
 
 class TlogWriter:
-    """Appends timestamped packets to a new .tlog file (truncated if it exists)."""
+    """Appends timestamped packets to a new .tlog file (truncated if it exists).
+
+    A write error (a full disk) never reaches the caller: the log stops there, what was written
+    is kept as ``<name>.tlog.partial`` (it may end within a packet; ``error`` says why) and
+    later packets are dropped (counted in ``dropped``)."""
 
     def __init__(self, path: str | os.PathLike[str]) -> None:
         self.path = Path(path)
         self._file = open(self.path, "wb")  # noqa: SIM115 - closed by close()/__exit__
         self.packets = 0
+        self.dropped = 0
+        self.error: OSError | None = None
         self._t, self._stamp = math.nan, b""  # the last packet's time (s) and its stamp
         logger.debug("tlog %s opened", self.path)
 
     def write(self, t: float, packet: bytes) -> None:
         """Log one packet delivered at simulation time ``t`` (s)."""
+        if self.error is not None:
+            self.dropped += 1
+            return
         if t != self._t:  # a deliver call writes many packets of one time: stamp it once
             self._t, self._stamp = t, _STAMP.pack(tlog_timestamp_us(t))
-        self._file.write(self._stamp + packet)
+        try:
+            self._file.write(self._stamp + packet)
+        except OSError as exc:
+            self.dropped += 1
+            self._failed(exc)
+            return
         self.packets += 1
 
     def close(self) -> None:
         """Flush and close (idempotent)."""
         if not self._file.closed:
-            self._file.close()
+            try:
+                self._file.close()
+            except OSError as exc:  # the last buffer did not fit: the file is closed all the same
+                self._failed(exc)
+                return
             logger.debug("tlog %s closed: %d packets", self.path, self.packets)
+
+    def _failed(self, exc: OSError) -> None:
+        """Stop the log after the write error ``exc``: close it and keep it as ``.partial``."""
+        self.error = exc
+        try:
+            self._file.close()
+        except OSError:
+            pass
+        partial = self.path.with_name(f"{self.path.name}.partial")
+        try:
+            os.replace(self.path, partial)
+            self.path = partial
+        except OSError:
+            pass
+        logger.info("tlog %s: %s; stopped after %d packets", self.path, exc.strerror or exc, self.packets)
 
     def __enter__(self) -> TlogWriter:
         return self

@@ -23,8 +23,11 @@ SCENARIO is expected, a file path or the name of a bundled scenario (``paper3d``
 
 Exit codes: 0 success (``run``: the flight completed and converged), 1 failure (the solvers
 produced no certified result; ``run``: the flight diverged or did not converge), 2 bad input
-(a rejected scenario, bad arguments, an infeasible problem), 130 interrupted by SIGINT (Ctrl-C),
-143 by SIGTERM (both handled alike: what was flown is kept). Errors are one line on stderr.
+(a rejected scenario, bad arguments, an infeasible problem), 3 results that could not all be
+written (``run`` on a full disk: what was written is kept, ``files_missing`` names the rest), 130
+interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (both handled alike: what was flown is kept), 141
+when the reader of stdout went away (``uavform analyze ... | head``: no message, as Unix tools
+do). Errors are one line on stderr.
 
 The package: :mod:`.parser` (the subcommands and their options), :mod:`.exit_codes` (the codes
 and the one table from an error to its code and message), :mod:`.inputs` (SCENARIO and
@@ -38,10 +41,11 @@ what it needs when it runs (numpy, pandas, scipy, casadi, matplotlib, dask...): 
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
-from uavform.orchestrator.cli.exit_codes import EXIT_USAGE, exit_for, fail, interrupted
+from uavform.orchestrator.cli.exit_codes import EXIT_BROKEN_PIPE, EXIT_USAGE, exit_for, fail, interrupted
 from uavform.orchestrator.cli.parser import build_parser
 
 __all__ = ["main"]
@@ -60,8 +64,24 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     with signals.handle_termination():  # SIGTERM interrupts like Ctrl-C: same clean-up, exit 143
         try:
-            return int(args.handler(args))
+            code = int(args.handler(args))
+            sys.stdout.flush()  # a closed pipe shows here, not at the interpreter's exit
+            return code
+        except BrokenPipeError:  # `uavform analyze ... | head`: the reader is gone; end quietly
+            return _stdout_gone()
         except KeyboardInterrupt:
             return fail("interrupted", interrupted())
         except Exception as exc:  # noqa: BLE001 - exit_for re-raises what its table does not know
             return exit_for(exc, args.command)
+
+
+def _stdout_gone() -> int:
+    """What a Unix tool does when its reader closed the pipe: no message, stdout pointed at
+    /dev/null (so that the flush at exit does not fail again), exit code 141 (128 + SIGPIPE)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):  # stdout without a file descriptor (captured)
+        pass
+    return EXIT_BROKEN_PIPE

@@ -35,7 +35,7 @@ def _show(table: pd.DataFrame, csv: bool, text: Callable[[], None], *, index: bo
     :mod:`uavform.orchestrator.analysis.plots`; an OSError is bad input, ``unwritable`` the
     start of its message), then print ``table`` as CSV to stdout (``csv``) or as ``text``,
     and the plots written (``label: a.png, b.png``)."""
-    from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+    from uavform.orchestrator.runs.csv_files import csv_text
 
     plots: Sequence[Path] = ()
     if draw is not None:
@@ -46,7 +46,7 @@ def _show(table: pd.DataFrame, csv: bool, text: Callable[[], None], *, index: bo
         except OSError as exc:
             raise InputError(f"{unwritable}: {exc.strerror or exc}") from None
     if csv:
-        table.to_csv(sys.stdout, index=index, float_format=FLOAT_FORMAT, lineterminator="\n")
+        sys.stdout.write(csv_text(table, index=index))  # text cells never read as formulas
         return EXIT_OK
     text()
     if plots:
@@ -116,6 +116,9 @@ def runs_command(args: argparse.Namespace) -> int:
             print(f"{args.root}: no run or sweep directories")
         else:
             print(index.drop(columns=["path"]).map(cell).to_string(index=False))
+        if skipped := index.attrs.get("skipped"):
+            print(f"{len(skipped)} entr{'y' if len(skipped) == 1 else 'ies'} skipped (cannot be read): "
+                  f"{', '.join(skipped)}")
 
     index = analysis.run_index(args.root)
     return _show(index, args.csv, text)

@@ -2,8 +2,11 @@
 
 Exit codes: :data:`EXIT_OK` 0, :data:`EXIT_FAILED` 1 (no certified result, a flight that did not
 converge, a failed FMU check), :data:`EXIT_USAGE` 2 (bad input: arguments, a rejected scenario,
-an infeasible problem, a loop the pre-flight check refuses, a host that cannot build the FMU), 130 / 143 interrupted by SIGINT /
-SIGTERM (:func:`interrupted`). An error is one line on stderr, ``uavform: error: <message>``
+an infeasible problem, a loop the pre-flight check refuses, a host that cannot build the FMU), :data:`EXIT_IO` 3
+(results that could not all be written: a full disk, an I/O error; what was written is kept and
+``run.json``'s ``files_missing`` names the rest), 130 / 143 interrupted by SIGINT / SIGTERM
+(:func:`interrupted`), :data:`EXIT_BROKEN_PIPE` 141 when the reader of stdout went away (``| head``;
+no message). An error is one line on stderr, ``uavform: error: <message>``
 (:func:`fail`); a raised exception gets its code and message from :data:`ERROR_EXITS`
 (:func:`exit_for`), and one that the table does not know propagates (a bug: its traceback).
 
@@ -16,10 +19,18 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 
-__all__ = ["ERROR_EXITS", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE", "ErrorExit", "InputError",
-           "error_exit", "exit_for", "fail", "interrupted"]
+__all__ = ["ERROR_EXITS", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_IO", "EXIT_OK", "EXIT_USAGE",
+           "ErrorExit",
+           "InputError", "error_exit", "exit_for", "fail", "interrupted"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+#: Results that could not all be written (a full disk, an I/O error): one line names what is missing.
+EXIT_IO = 3
+
+#: stdout's reader went away (``uavform analyze ... | head``): 128 + SIGPIPE, as a shell reports a
+#: tool that SIGPIPE ended; no message.
+EXIT_BROKEN_PIPE = 141
 
 
 class InputError(ValueError):
@@ -66,6 +77,9 @@ ERROR_EXITS: tuple[ErrorExit, ...] = (
     ErrorExit("uavform.plant.fmu_errors.BuildHostError", EXIT_USAGE),
     ErrorExit("uavform.plant.fmu_errors.FmuBuildError", EXIT_FAILED, subject=True),
     ErrorExit("builtins.OSError", EXIT_USAGE, "cannot write the FMU: ", commands=("build-fmu",)),
+    # A run's files that cannot be written (the FMU copy on a full disk, a run that cannot be
+    # renamed into place): one line, what was written kept.
+    ErrorExit("uavform.orchestrator.runs.directory.RunWriteError", EXIT_IO),
     # Any other refused input: an FMU file, gains the margin analysis cannot take, a --mavlink-out address...
     ErrorExit("builtins.ValueError", EXIT_USAGE, subject=True),
 )

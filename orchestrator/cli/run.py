@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
-from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, exit_for, interrupted
+from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, EXIT_OK, exit_for, fail, interrupted
 from uavform.orchestrator.cli.inputs import scenario_of
 from uavform.orchestrator.cli.tables import print_run_table
 
@@ -16,7 +16,8 @@ __all__ = ["register", "run_command"]
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """Exit 0 when the flight completed and converged, 1 when it did not, 130/143 interrupted."""
+    """Exit 0 when the flight completed and converged, 1 when it did not, 3 when its results could
+    not all be written (the line, on stderr, names what is missing), 130/143 interrupted."""
     from uavform.orchestrator.runs.run import run_scenario
 
     scenario = scenario_of(args)
@@ -33,8 +34,13 @@ def run_command(args: argparse.Namespace) -> int:
         return exit_for(exc, args.command, scenario.name)
     if not args.quiet and outcome.verdict is not None:
         print_run_table(outcome.summary, outcome.verdict.as_dict())
+    if outcome.status == "interrupted":
+        print(outcome.line)
+        return interrupted()
+    if outcome.write_error:  # a full disk: what was written is kept, the line names what is missing
+        return fail(outcome.line, EXIT_IO)
     print(outcome.line)
-    if outcome.status == "interrupted" or outcome.files_missing:
+    if outcome.files_missing:
         return interrupted()
     return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
 
@@ -48,7 +54,8 @@ def register(add: AddCommand) -> None:
         "telemetry logs (tlogs/<node>.tlog, gcs.tlog) and the paper's figures. Exit code 0 when the flight completed and converged (the "
         "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
         "it diverged or did not converge, 130 when interrupted, 2 on bad input or a loop the pre-flight check "
-        "refuses (run.preflight).",
+        "refuses (run.preflight), 3 when the results could not all be written (a full disk: what was written "
+        "is kept, run.json's files_missing names the rest).",
     )
     scenario_argument(run)
     set_argument(run, "override a scenario key (TOML value), e.g. --set run.duration=10")

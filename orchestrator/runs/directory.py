@@ -20,13 +20,24 @@ import numpy as np
 import pandas as pd
 
 from uavform.atomic_files import write_atomically
-from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT, safe_cells
 from uavform.orchestrator.runs.ownership import OWNER_FILE, owner_state, write_owner
 
 log = logging.getLogger(__name__)
 
 class RunDirectoryError(ValueError):
     """The output root cannot hold a run directory (one-line message naming the path)."""
+
+
+class RunWriteError(OSError):
+    """A run's files could not be written (a full disk, an I/O error): one-line message naming
+    the path and what was kept (exit code 3, ``EXIT_IO``)."""
+
+
+def write_error_text(exc: OSError) -> str:
+    """An OSError of a write as one short line: its reason (``No space left on device``)."""
+    text = str(exc.strerror or exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def check_root(root: Path) -> None:
@@ -86,7 +97,11 @@ class RunDirectory:
         else:
             raise RunDirectoryError(f"{root}: no free run directory name for {name!r}")
         self.final, self.path = final, partial
-        write_owner(partial / OWNER_FILE)
+        try:
+            write_owner(partial / OWNER_FILE)
+        except OSError as exc:
+            shutil.rmtree(partial, ignore_errors=True)
+            raise RunWriteError(f"{partial}: cannot write a run directory: {write_error_text(exc)}") from None
 
     def _clear_stale(self, keep: bool) -> None:
         """Report (and unless ``keep``, remove) partial run directories whose process is gone."""
@@ -108,9 +123,11 @@ class RunDirectory:
         return write_atomically(self.path / name, write)
 
     def write_csv(self, name: str, frame: pd.DataFrame) -> Path:
-        """Write ``frame`` as ``name`` (deterministic text: same data, same bytes)."""
-        return self._atomic(name, lambda tmp: frame.to_csv(tmp, index=False, float_format=FLOAT_FORMAT,
-                                                           lineterminator="\n"))
+        """Write ``frame`` as ``name`` (deterministic text: same data, same bytes; text cells
+        through :func:`~uavform.orchestrator.runs.csv_files.safe_cells`)."""
+        safe = safe_cells(frame)  # no text cell read as a formula (docs/results.md)
+        return self._atomic(name, lambda tmp: safe.to_csv(tmp, index=False, float_format=FLOAT_FORMAT,
+                                                          lineterminator="\n"))
 
     def write_json(self, name: str, data: Mapping[str, Any]) -> Path:
         """Write ``data`` as indented, key-sorted JSON."""

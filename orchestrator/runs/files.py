@@ -116,7 +116,11 @@ def _write_summary(out: FlightOutput) -> None:
     """``summary.csv``, and the verdict judged from it (``out.summary``, ``out.verdict``)."""
     summary = out.statistics.table(out.link_rows, completed=out.status == "completed")
     judged = verdict(summary, out.status, out.message, Criterion.of(out.scenario.run))
-    out.run_dir.write_csv("summary.csv", summary)
+    try:
+        out.run_dir.write_csv("summary.csv", summary)
+    except OSError:  # a full disk: the summary and the verdict are known all the same
+        out.summary, out.verdict = summary, judged
+        raise
     out.summary, out.verdict = summary, judged
 
 

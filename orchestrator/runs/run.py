@@ -31,8 +31,8 @@ from uavform.orchestrator.cosim.live import MavlinkMirror, WallClockPacer
 from uavform.orchestrator.cosim.master import FlightLog, fly
 from uavform.orchestrator.cosim.phases import PhaseTimer
 from uavform.orchestrator.runs.csv_files import TrajectoryWriter
-from uavform.orchestrator.runs.directory import RunDirectory, check_root
-from uavform.orchestrator.runs.files import FIGURES, RUN_FILES, FlightOutput, result_file, written_after
+from uavform.orchestrator.runs.directory import RunDirectory, RunWriteError, check_root, write_error_text
+from uavform.orchestrator.runs.files import FIGURES, RESULT_FILES, RUN_FILES, FlightOutput, result_file, written_after
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.provenance import source_revision, versions
 from uavform.orchestrator.runs.signals import deferred
@@ -62,18 +62,20 @@ class RunOutcome:
     verdict: Verdict | None
     files_missing: tuple[str, ...] = ()
     warnings: tuple[str, ...] = ()
+    write_error: str = ""
 
     @property
     def line(self) -> str:
         """One line: ``completed, converged: <path>``, ``<status>, NOT converged (<reason>): <path>``
-        or, when writing the results was interrupted, what is missing; the pre-flight warnings
-        in brackets before the path."""
+        or, when writing the results was interrupted or failed (``write_error``: the first
+        file that could not be written and why, e.g. ``trajectories.csv: No space left on
+        device``), what is missing; the pre-flight warnings in brackets before the path."""
         warned = "".join(f" [{w}]" for w in self.warnings)
+        why = f"write error: {self.write_error}" if self.write_error else "interrupted while writing"
         if self.verdict is None:
-            return (f"{self.status}, results incomplete (interrupted while writing; missing: "
-                    f"{', '.join(self.files_missing)}){warned}: {self.path}")
+            return f"{self.status}, results incomplete ({why}; missing: {', '.join(self.files_missing)}){warned}: {self.path}"
         judged = "converged" if self.verdict.converged else f"NOT converged ({self.verdict.reason})"
-        missing = f" (interrupted while writing; missing: {', '.join(self.files_missing)})" if self.files_missing else ""
+        missing = f" ({why}; missing: {', '.join(self.files_missing)})" if self.files_missing else ""
         return f"{self.status}, {judged}{missing}{warned}: {self.path}"
 
 
@@ -112,7 +114,15 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     then are the other files written, each atomically. An interrupt (Ctrl-C, SIGTERM) during
     that writing stops it; ``run.json``'s ``files_missing`` names what was not written, and the
     outcome's ``files_missing`` too. Before the flight starts (FMU build, network set-up) an
-    error or an interrupt removes the partial directory: nothing was flown.
+    error or an interrupt removes the partial directory: nothing was flown (a file that cannot
+    be written then, the FMU copy on a full disk, raises :class:`RunWriteError`).
+
+    A file that cannot be written (a full disk, an I/O error) never ends the run: a streamed
+    file keeps what was written as ``<name>.partial`` (``trajectories.csv.partial``,
+    ``tlogs/<node>.tlog.partial``) and the flight goes on (its summary is folded in from
+    every step); a file written after it is left out and the next one tried. Each is named in
+    ``files_missing`` and ``run.json``'s ``write_errors``; the outcome's ``write_error`` is the
+    first one.
     """
     from uavform.orchestrator.analysis.preflight import checked_preflight
 
@@ -130,12 +140,14 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     meta = _metadata(scenario, setup, flown, realtime=realtime, timings=timings, keep=keep, figures=figures,
                      preflight=checked)
     pending = written_after(keep, figures)
-    path = _secure_flight(run_dir, flown.sink.writer, meta, pending, timings)
-    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings)
+    errors = _WriteErrors()
+    path = _secure_flight(run_dir, flown.sink, meta, pending, timings, errors)
+    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings, errors)
     judged = out.verdict if out is not None else None
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flown.flight.status, flown.flight.message, out.summary if out is not None else None,
-                      judged, tuple(pending), checked.warnings if checked is not None else ())
+                      judged, tuple(errors.missing(pending)), checked.warnings if checked is not None else (),
+                      errors.first)
 
 
 def _checked_keep(keep: Iterable[str], figures: bool) -> frozenset[str]:
@@ -170,7 +182,11 @@ def _prepare(scenario: Scenario, run_dir: RunDirectory, keep: frozenset[str], ga
             if fmu is not None:
                 fmu_path = Path(fmu)
             elif "TiltRotorUAV.fmu" in keep:
-                fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
+                try:
+                    fmu_path = build_fmu(tiltrotor_spec(), run_dir.path / "TiltRotorUAV.fmu")
+                except OSError as exc:  # a full disk: nothing flown yet, nothing kept
+                    raise RunWriteError(f"{run_dir.final}: cannot write TiltRotorUAV.fmu: {write_error_text(exc)}; "
+                                        "nothing was flown") from None
             else:
                 fmu_path = cached_fmu(tiltrotor_spec())
         with timings("network"):
@@ -182,10 +198,56 @@ def _prepare(scenario: Scenario, run_dir: RunDirectory, keep: frozenset[str], ga
     return _Setup(Kr, Kc, gains_info, fmu_path, network)
 
 
+class _WriteErrors:
+    """The files of a run that could not be written (a full disk, an I/O error), in the order
+    they failed: each a name of :data:`RUN_FILES` (or ``run.json``) and why."""
+
+    def __init__(self) -> None:
+        self.failed: dict[str, str] = {}
+
+    def add(self, name: str, exc: OSError | str) -> None:
+        why = exc if isinstance(exc, str) else write_error_text(exc)
+        if name not in self.failed:
+            log.info("%s: not written: %s", name, why)  # the CLI reports it, in one line
+            self.failed[name] = why
+
+    @property
+    def first(self) -> str:
+        """``<name>: <why>`` of the first file that failed ("" if none did)."""
+        return next((f"{name}: {why}" for name, why in self.failed.items()), "")
+
+    def texts(self) -> list[str]:
+        """``run.json``'s ``write_errors``: ``<name>: <why>`` of each."""
+        return [f"{name}: {why}" for name, why in self.failed.items()]
+
+    def missing(self, pending: Iterable[str]) -> list[str]:
+        """What a run lacks: the files that failed and the ``pending`` ones, in table order."""
+        names = {*self.failed, *pending}
+        order = [f.name for f in RESULT_FILES]
+        return sorted(names, key=lambda n: order.index(n) if n in order else len(order))
+
+    def into(self, meta: dict[str, Any], pending: Iterable[str]) -> dict[str, Any]:
+        """``meta`` with ``files_missing`` (and ``write_errors`` when a file failed)."""
+        missing = self.missing(pending)
+        if "run.json" in missing:  # it is being written: what it lacks is the rest
+            missing.remove("run.json")
+        return {**meta, "files_missing": missing, **({"write_errors": self.texts()} if self.failed else {})}
+
+
+def _streamed_failures(run_dir: RunDirectory, errors: _WriteErrors) -> None:
+    """Name in ``errors`` the tlogs the flight could not write (kept as ``.tlog.partial`` by
+    :class:`~uavform.comms.tlog.TlogWriter`)."""
+    for name, pattern in (("tlogs", "tlogs/*.tlog.partial"), ("gcs.tlog", "gcs.tlog.partial")):
+        partial = sorted(run_dir.path.glob(pattern))
+        if partial:
+            errors.add(name, f"kept incomplete as {', '.join(str(p.relative_to(run_dir.path)) for p in partial)}")
+
+
 class _LogSink:
     """The master's ``log_sink``: every step's rows folded into the summary statistics, every
     ``run.log_every``-th step (from t = 0) streamed to ``trajectories.csv`` (``writer``; None:
-    not kept)."""
+    not kept). A write error (a full disk) stops the file, keeping what was written as
+    ``trajectories.csv.partial`` (``failed``: why), and the flight goes on."""
 
     def __init__(self, scenario: Scenario, writer: TrajectoryWriter | None, timings: PhaseTimer) -> None:
         sat, plant_parameters = scenario.saturation, scenario.plant_parameters()
@@ -193,6 +255,7 @@ class _LogSink:
             dimension=scenario.formation.dimension, criterion=Criterion.of(scenario.run),
             limits=Limits(force=sat.propeller_force, tilt=plant_parameters["tilt_ref_limit"]))
         self.writer, self._timings = writer, timings
+        self.failed: OSError | None = None
         self._every, self._uavs, self._steps_seen = scenario.run.log_every, scenario.graph.N, 0
 
     def __call__(self, rows: np.ndarray) -> None:
@@ -200,12 +263,23 @@ class _LogSink:
         with self._timings(STREAMED_PHASE):
             self.statistics(rows)
             steps = len(rows) // self._uavs
-            if self.writer is not None:
+            if self.writer is not None and self.failed is None:
                 every = self._every
                 logged = (self._steps_seen + np.arange(steps)) % every == 0  # every ``every``-th step from t = 0
-                self.writer(rows if every == 1
-                            else rows.reshape(steps, self._uavs, -1)[logged].reshape(-1, rows.shape[1]))
+                try:
+                    self.writer(rows if every == 1
+                                else rows.reshape(steps, self._uavs, -1)[logged].reshape(-1, rows.shape[1]))
+                except OSError as exc:
+                    self.fail(exc)
             self._steps_seen += steps
+
+    def fail(self, exc: OSError) -> None:
+        """Stop ``trajectories.csv`` after the write error ``exc``, keeping what was written."""
+        assert self.writer is not None
+        self.failed = exc
+        kept = self.writer.keep_partial()
+        log.info("%s: %s; %s, the flight goes on", self.writer.path, write_error_text(exc),
+                 f"kept what was written as {kept.name}" if kept else "nothing kept")
 
 
 @dataclass(frozen=True)
@@ -313,26 +387,42 @@ def _metadata(scenario: Scenario, setup: _Setup, flown: _Flown, *, realtime: boo
     return meta
 
 
-def _secure_flight(run_dir: RunDirectory, writer: TrajectoryWriter | None, meta: dict[str, Any],
-                   pending: list[str], timings: PhaseTimer) -> Path:
+def _secure_flight(run_dir: RunDirectory, sink: _LogSink, meta: dict[str, Any], pending: list[str],
+                   timings: PhaseTimer, errors: _WriteErrors) -> Path:
     """Make the flight's data safe, with SIGINT and SIGTERM held back: close the trajectory,
-    write ``run.json`` (naming ``pending`` as missing) and rename the run into place; returns
-    its final path."""
+    write ``run.json`` (naming ``pending`` and the files that could not be written as missing)
+    and rename the run into place; returns its final path. A write error is named in
+    ``errors`` and the rest goes on; a run that cannot be renamed into place raises
+    :class:`RunWriteError` naming where its files are."""
     with deferred():
         with timings("trajectories.csv"):
-            if writer is not None:
-                writer.close()
+            if sink.writer is not None and sink.failed is None:
+                try:
+                    sink.writer.close()
+                except OSError as exc:
+                    sink.fail(exc)
+            if sink.failed is not None:
+                errors.add("trajectories.csv", sink.failed)
+        _streamed_failures(run_dir, errors)
         with timings("run.json"):
-            run_dir.write_json("run.json", {**meta, "files_missing": pending})
-            return run_dir.finish()
+            try:
+                run_dir.write_json("run.json", errors.into(meta, pending))
+            except OSError as exc:
+                errors.add("run.json", exc)
+            try:
+                return run_dir.finish()
+            except OSError as exc:
+                raise RunWriteError(f"{run_dir.path}: the run could not be renamed into place "
+                                    f"({write_error_text(exc)}); what was written is kept there") from None
 
 
 def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown, meta: dict[str, Any],
-                        pending: list[str], timings: PhaseTimer) -> FlightOutput | None:
+                        pending: list[str], timings: PhaseTimer, errors: _WriteErrors) -> FlightOutput | None:
     """Write the ``pending`` files by their writers (:data:`RESULT_FILES`), each removed from
-    ``pending`` once written; an interrupt stops the writing. ``run.json`` is rewritten last,
-    with the verdict, the timings and what is still missing. None if the network's records
-    were lost to an interrupt (nothing could be written)."""
+    ``pending`` once written; an interrupt stops the writing, a write error (named in
+    ``errors``) only that file's (the figures are not drawn without ``trajectories.csv``).
+    ``run.json`` is rewritten last, with the verdict, the timings and what is still missing.
+    None if the network's records were lost to an interrupt (nothing could be written)."""
     out = None
     try:
         if flown.records is None:
@@ -341,11 +431,16 @@ def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown
         out = FlightOutput(run_dir, scenario, flown.records, flown.flight.steps_logged, flown.sink.statistics,
                            flown.flight.status, flown.flight.message, timings)
         for name in list(pending):
+            if name == FIGURES and "trajectories.csv" in errors.failed:
+                continue  # nothing to draw them from
             timings.start(name)
             writer = result_file(name).write
             assert writer is not None  # pending holds only files written after the flight
-            writer(out)
-            pending.remove(name)
+            try:
+                writer(out)
+                pending.remove(name)
+            except OSError as exc:  # a full disk: this file is missing, the next may fit
+                errors.add(name, exc)
             if out.verdict is not None:
                 meta["verdict"] = out.verdict.as_dict()
         timings.stop()
@@ -355,7 +450,11 @@ def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown
         with deferred():
             timings.stop()
             with timings("run.json"):
-                run_dir.write_json("run.json", {**meta, "timings_seconds": timings.seconds, "files_missing": pending})
+                errors.failed.pop("run.json", None)  # written now, or named again
+                try:
+                    run_dir.write_json("run.json", errors.into({**meta, "timings_seconds": timings.seconds}, pending))
+                except OSError as exc:  # the one written after the flight stays (it names more as missing)
+                    errors.add("run.json", exc)
     return out
 
 
