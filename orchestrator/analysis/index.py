@@ -88,20 +88,31 @@ def run_index(root: str | Path = "results") -> pd.DataFrame:
     ``scenario`` (name), ``overrides`` (a run: the keys where its scenario differs from its
     source file as that loads now; a sweep: its axes and seeds), ``status``, ``verdict``,
     ``path``. An entry that cannot be read is listed with status ``unreadable`` and why;
-    hidden entries (``.*``, e.g. partial runs) and other directories are left out."""
+    hidden entries (``.*``, e.g. partial runs) and other directories are left out. An entry
+    that cannot even be looked at (a symlink loop, a dangling or unreadable mount) is skipped
+    with a warning (naming why) and its name is in ``attrs["skipped"]``: the rest is listed."""
     root = Path(root)
     if not root.is_dir():
         what = "no such directory" if not root.exists() else "not a directory"
         raise ValueError(f"{root}: {what} (expected an output root holding run or sweep directories, e.g. results)")
-    entries = []
-    with os.scandir(root) as scan:
-        for n, entry in enumerate(scan):
-            if n >= MAX_INDEX_ENTRIES:
-                log.warning("%s: more than %d entries; the index lists the first %d read", root, MAX_INDEX_ENTRIES,
-                            MAX_INDEX_ENTRIES)
-                break
-            if not entry.name.startswith(".") and entry.is_dir():
-                entries.append(Path(entry.path))
+    entries: list[Path] = []
+    skipped: list[tuple[str, str]] = []
+    try:
+        with os.scandir(root) as scan:
+            for n, entry in enumerate(scan):
+                if n >= MAX_INDEX_ENTRIES:
+                    log.warning("%s: more than %d entries; the index lists the first %d read", root, MAX_INDEX_ENTRIES,
+                                MAX_INDEX_ENTRIES)
+                    break
+                if entry.name.startswith("."):
+                    continue
+                try:
+                    if entry.is_dir():
+                        entries.append(Path(entry.path))
+                except OSError as exc:  # a symlink loop (ELOOP), a stale mount...
+                    skipped.append((entry.name, str(exc.strerror or exc)))
+    except OSError as exc:
+        raise ValueError(f"{root}: cannot read the directory: {exc.strerror or exc}") from None
     cache: dict[str, dict[str, Any] | None] = {}
     rows = []
     for path in sorted(entries):
@@ -109,12 +120,20 @@ def run_index(root: str | Path = "results") -> pd.DataFrame:
             kind = directory_kind(path)
         except ValueError:
             continue
+        except OSError as exc:
+            skipped.append((path.name, str(exc.strerror or exc)))
+            continue
         try:
             row = _sweep_entry(path) if kind == "sweep" else _run_entry(path, cache)
-        except ValueError as exc:
+        except (ValueError, OSError) as exc:
+            why = str(exc) if isinstance(exc, ValueError) else f"{path}: cannot read: {exc.strerror or exc}"
             row = {"kind": kind, "date": "", "scenario": "", "overrides": "", "status": "unreadable",
-                   "verdict": str(exc)}
+                   "verdict": why}
         rows.append({"name": path.name, **row, "path": str(path)})
+    if skipped:
+        log.warning("%s: %d entr%s skipped, cannot be read: %s", root, len(skipped), "y" if len(skipped) == 1 else "ies",
+                    "; ".join(f"{name} ({why})" for name, why in sorted(skipped)[:5]) + ("; ..." if len(skipped) > 5 else ""))
     frame = pd.DataFrame(rows, columns=list(INDEX_COLUMNS))
-    return frame.sort_values(["date", "name"], kind="stable", ignore_index=True)
-
+    frame = frame.sort_values(["date", "name"], kind="stable", ignore_index=True)
+    frame.attrs["skipped"] = sorted(name for name, _ in skipped)
+    return frame

@@ -32,35 +32,53 @@ PNG_COMPRESS_LEVEL = 1
 #: At most this many time steps are drawn; longer runs are decimated (every k-th step).
 MAX_PLOTTED_STEPS = 20_000
 
+#: At most about this many rows (time steps x UAVs) are drawn: a run of many UAVs is decimated
+#: further, so that reading a ``trajectories.csv`` of any size for the figures (``uavform
+#: analyze``) takes bounded memory (docs/analysis.md).
+MAX_PLOTTED_ROWS = 400_000
+
+#: Rows of every column read at a time (a chunk of ``trajectories.csv`` is about 40 MB in memory).
+READ_CHUNK_ROWS = 100_000
+
 
 def read_decimated(path: Path, required: Sequence[str], *, columns: Sequence[str] | None = None,
-                   max_steps: int | None = MAX_PLOTTED_STEPS) -> pd.DataFrame:
+                   max_steps: int | None = MAX_PLOTTED_STEPS, max_rows: int | None = None) -> pd.DataFrame:
     """Read a CSV with a ``time`` column (s), check the ``required`` columns, and keep every k-th
-    time step so that at most ``max_steps`` are left (None: every step); read in chunks, so a
-    long run never has all its rows in memory. ``columns``: read only these (default: all)."""
+    time step so that at most ``max_steps`` steps (None: every step, every row) and about
+    ``max_rows`` rows (default :data:`MAX_PLOTTED_ROWS`) are left; read in chunks, so a long run
+    never has all its rows in memory. ``columns``: read only these (default: all)."""
+    max_rows = MAX_PLOTTED_ROWS if max_rows is None else max_rows
     header = pd.read_csv(path, nrows=0).columns
     for col in required:
         if col not in header:
             raise ValueError(f"{path.name}: missing required column '{col}'")
     usecols = None if columns is None else list(dict.fromkeys(["time", *columns]))
     if max_steps is None:
-        return pd.concat(pd.read_csv(path, usecols=usecols, chunksize=500_000), ignore_index=True)
+        return pd.concat(pd.read_csv(path, usecols=usecols, chunksize=READ_CHUNK_ROWS), ignore_index=True)
     # One pass while every step is kept (the usual case); a second pass only to decimate.
     chunks: list[pd.DataFrame] = []
     seen: set[float] = set()
-    for chunk in pd.read_csv(path, usecols=usecols, chunksize=500_000):
+    rows = 0
+    for chunk in pd.read_csv(path, usecols=usecols, chunksize=READ_CHUNK_ROWS):
         seen.update(chunk["time"].unique().tolist())
-        if len(seen) > max(1, max_steps):
+        rows += len(chunk)
+        if len(seen) > max(1, max_steps) or rows > max(1, max_rows):
             break
         chunks.append(chunk)
     else:
         if chunks:
             return pd.concat(chunks)
     chunks.clear()
-    times = pd.concat(c["time"].drop_duplicates() for c in pd.read_csv(path, usecols=["time"], chunksize=500_000))
-    kept = times.drop_duplicates().to_numpy()
-    kept = kept[:: max(1, -(-len(kept) // max(1, max_steps)))]
-    return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, usecols=usecols, chunksize=500_000))
+    seen.clear()
+    times, rows = [], 0
+    for part in pd.read_csv(path, usecols=["time"], chunksize=500_000):
+        times.append(part["time"].drop_duplicates())
+        rows += len(part)
+    kept = pd.concat(times).drop_duplicates().to_numpy()
+    del times
+    stride = max(1, -(-len(kept) // max(1, max_steps)), -(-rows // max(1, max_rows)))
+    kept = kept[::stride]
+    return pd.concat(c[c["time"].isin(kept)] for c in pd.read_csv(path, usecols=usecols, chunksize=READ_CHUNK_ROWS))
 
 
 def fixed_margins(fig: Figure, *, left: float = 0.9, right: float = 0.25, bottom: float = 0.6, top: float = 0.45,
