@@ -230,16 +230,27 @@ def _finish(
     return HinfResult(norm=lb, peak_frequency=peak, iterations=iterations)
 
 
+#: At most this many test frequencies from the poles (besides 0 and the most lightly damped
+#: pole's): the lower bound only seeds the Hamiltonian iteration, which finds the peak from any
+#: seed. Measured on Theorem 1's loop of formation_graph(100) (400 states, 200 inputs, 600
+#: outputs): 305 frequencies took 13.3 of the norm's 13.9 s; 48 of them give the same norm.
+MAX_TEST_FREQUENCIES = 48
+
+
 def _test_frequencies(poles: np.ndarray) -> list[float]:
     """Initial test frequencies (rad/s) from the poles (n,): 0, |Im p| of the complex poles,
-    |p| of the real ones, and |p| of the most lightly damped complex pole."""
+    |p| of the real ones (at most :data:`MAX_TEST_FREQUENCIES` of these, evenly spread over
+    their sorted list), and |p| of the most lightly damped complex pole."""
     cplx = poles[poles.imag != 0.0]
     real = poles[poles.imag == 0.0]
-    ws = [np.abs(cplx.imag), np.abs(real.real)]
+    ws = np.unique(np.concatenate([np.abs(cplx.imag), np.abs(real.real)]))
+    if ws.size > MAX_TEST_FREQUENCIES:
+        ws = ws[np.unique(np.linspace(0, ws.size - 1, MAX_TEST_FREQUENCIES).round().astype(int))]
+    extra = []
     if cplx.size:
         ratio = np.abs(cplx.imag / cplx.real) / np.abs(cplx)
-        ws.append(np.abs(cplx[np.argmax(ratio)]).reshape(1))
-    return [0.0, *np.unique(np.concatenate(ws)).tolist()]
+        extra = [float(np.abs(cplx[np.argmax(ratio)]))]
+    return [0.0, *np.unique(np.concatenate([ws, extra])).tolist()]
 
 
 class _FrequencyEvaluator:

@@ -12,7 +12,8 @@ Backends (``solver``):
   certificate fails. The result records which backend produced it and why the fallback was taken.
   A problem with active design constraints (:mod:`uavform.controller.constraints`) tries
   clarabel first, then casadi: its cones take the extra blocks at 1.5-2x the cost, casadi's
-  barrier at 3-4x.
+  barrier at 3-4x. A formation of more than :data:`CASADI_FIRST_UP_TO` UAVs takes clarabel
+  alone.
 
 The strict LMI ``M(x) < 0`` is imposed as ``M(x) <= -eps I`` and ``J >= eps I``, and both
 backends solve it to a relative accuracy of about ``rtol`` in mu; the gains are well defined
@@ -36,17 +37,24 @@ from uavform.controller.lmi import Theorem1LMI, Theorem1Point, check_depth_weigh
 from uavform.controller.model import DesignWeights
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.errors import KeyedError
+from uavform.progress import Heartbeat
 
-__all__ = ["DEFAULT_EPS", "DEPTH_SEARCH_FROM", "DEPTH_WEIGHTS", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
+__all__ = ["CASADI_FIRST_UP_TO", "DEFAULT_EPS", "DEPTH_RANGES", "DEPTH_SEARCH_FROM", "depth_weights", "DEFAULT_SOLVER", "SOLVERS", "SynthesisError", "SynthesisResult", "InfeasibleSynthesis", "check_max_gamma", "check_solver",
            "synthesis_weights", "synthesize"]
 
 log = logging.getLogger(__name__)
 
-#: The depth weights rho the automatic choice tries, in this order, when rho = 1 (the paper's
-#: Theorem 1) gives no certified gains (docs/synthesis.md, "Deep graphs": a chain of 20 behind
-#: one leader has its smallest bound near 0.9, a chain of 10 near 0.8; below 0.5 the scaling
-#: spans too many decades for the solvers).
-DEPTH_WEIGHTS = (0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.6, 0.5)
+#: ``auto`` tries casadi first up to this many UAVs (unconstrained problems), Clarabel alone
+#: above: formation_graph(50) took casadi 12.4 s and Clarabel 2.1 s; at 100 UAVs casadi gave up
+#: after about 240 s (Clarabel: 3 s for the solve). No bundled scenario has more than 10 UAVs.
+CASADI_FIRST_UP_TO = 30
+
+#: The automatic choice tries the depth weights rho = R^(1 / d_max) for these ranges R (the
+#: weight of the leader-informed UAVs against the deepest one), in this order, when rho = 1
+#: does not do (docs/synthesis.md, "Deep graphs"). The best bound sat at R = 0.12-0.14 on
+#: directed chains of 10, 14 and 20 UAVs (rho = 0.8, 0.85, 0.9), at 0.32-0.56 on the bundled
+#: ring of 6 and formation of 10; a range below about 1e-4 is too much for the solvers.
+DEPTH_RANGES = (0.7, 0.5, 0.35, 0.25, 0.18, 0.12, 0.08, 0.05, 0.02)
 #: The automatic choice searches the depth weight on graphs at least this deep even when rho = 1
 #: has a certified design (a chain of 14: gamma 30.9 with rho = 1, 8.2 with rho = 0.85).
 DEPTH_SEARCH_FROM = 2
@@ -178,7 +186,7 @@ def synthesize(
     is kept on graphs of depth 1 (every UAV at most one hop from a leader-informed one: the
     paper's structure, whose published design stays as published). On deeper graphs, or when
     rho = 1 gives no certified gains (and some UAV is not leader-informed), the weights of
-    :data:`DEPTH_WEIGHTS` are tried from the largest down, and the smallest certified bound is
+    :func:`depth_weights` are tried from the largest down, and the smallest certified bound is
     kept (the search stops once a bound is larger than the best so far; a weight that gives no
     certified gains is skipped). The result records the weight.
 
@@ -205,8 +213,23 @@ def synthesize(
     weights = synthesis_weights(weights, integral)
     if depth_weight is not None:
         check_depth_weight(depth_weight)
-        return _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, float(depth_weight))
+    with Heartbeat(f"synthesis of the gains for {graph.N} UAVs (Theorem 1)") as heartbeat:
+        if depth_weight is not None:
+            return _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, float(depth_weight))
+        return _synthesize_auto(graph, weights, solver, max_gamma, eps, constraints, heartbeat)
+
+
+def depth_weights(depth: int) -> list[float]:
+    """The depth weights the automatic choice tries on a graph of ``depth`` (>= 1) hops:
+    ``R^(1 / depth)`` for the ranges R of :data:`DEPTH_RANGES`."""
+    return [float(R ** (1.0 / depth)) for R in DEPTH_RANGES]
+
+
+def _synthesize_auto(graph: CommGraph, weights: DesignWeights, solver: str, max_gamma: float | None, eps: float,
+                     constraints: DesignConstraints | None, heartbeat: Heartbeat) -> SynthesisResult:
+    """:func:`synthesize` with the automatic depth weight (its docstring)."""
     depth = int(graph.depths.max())
+    heartbeat.note("depth weight 1, the paper's Lyapunov matrix")
     started = time.perf_counter()
     best: SynthesisResult | None = None
     first: SynthesisError | None = None
@@ -218,7 +241,9 @@ def synthesize(
         first = exc
     if best is not None and depth < DEPTH_SEARCH_FROM:
         return best
-    for rho in DEPTH_WEIGHTS:
+    for rho in depth_weights(depth):
+        heartbeat.note(f"depth weight {rho:g}" + (f", best gamma {best.gamma:.4g} at {best.depth_weight:g}" if best
+                                                   else ""))
         try:
             result = _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, rho, free_first=False)
         except SynthesisError as exc:  # a numerical failure at one weight says nothing of the next
@@ -229,7 +254,7 @@ def synthesize(
             break
         best = result
     if best is None:
-        raise type(first)(f"{first} (and with every depth weight {', '.join(f'{r:g}' for r in DEPTH_WEIGHTS)})")
+        raise type(first)(f"{first} (and with every depth weight {', '.join(f'{r:.4g}' for r in depth_weights(depth))})")
     if first is not None:
         log.warning("synthesis: Theorem 1 with a common Lyapunov matrix gave no certified gains (%s); depth weight "
                     "%g does (gamma = %.4g)", first, best.depth_weight, best.gamma)
@@ -281,7 +306,11 @@ def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -
     mu_max = None if max_gamma is None else float(max_gamma) ** 2
     start = time.perf_counter()
     order = ["casadi", "clarabel"] if solver == "auto" else [solver]
-    if solver == "auto" and lmi.constraints is not None:
+    if solver == "auto" and lmi.N > CASADI_FIRST_UP_TO:
+        # Large formations: Clarabel alone. The barrier's dense log-det terms grow with
+        # (5nN)^3; at 100 UAVs casadi gave up after about 240 s, no fallback worth waiting for.
+        order = ["clarabel"]
+    elif solver == "auto" and lmi.constraints is not None:
         # With constraint blocks Clarabel first: a PSD cone each costs it 1.5-2x, while casadi's
         # log-det barrier over them takes 3-4x the unconstrained time and ends on its iteration
         # limit at N = 50 (formation_graph, max_frequency 25: 63 s, inaccurate; Clarabel 2.6 s).

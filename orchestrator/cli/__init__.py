@@ -57,6 +57,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="uavform: %(levelname)s: %(message)s", stream=sys.stderr)
+    _show_progress(quiet=bool(getattr(args, "quiet", False)))
     if args.command is None:
         parser.print_help(sys.stderr)
         return EXIT_USAGE
@@ -73,6 +74,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             return fail("interrupted", interrupted())
         except Exception as exc:  # noqa: BLE001 - exit_for re-raises what its table does not know
             return exit_for(exc, args.command)
+
+
+def _show_progress(quiet: bool) -> None:
+    """Progress lines of long work (:mod:`uavform.progress`) on stderr, also without ``-v``;
+    none with ``--quiet``."""
+    from uavform.progress import progress
+
+    progress.propagate = False
+    progress.handlers.clear()
+    if quiet:
+        progress.setLevel(logging.WARNING)
+        return
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("uavform: %(message)s"))
+    progress.addHandler(handler)
+    progress.setLevel(logging.INFO)
 
 
 def _stdout_gone() -> int:

@@ -94,7 +94,7 @@ def test_auto_keeps_the_papers_design_on_depth_one_and_searches_deeper_graphs() 
     common = synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)
     auto = synthesize(graph, constraints=DISK, solver="clarabel")
     assert auto.depth_weight < 1 and auto.gamma < 0.75 * common.gamma and auto.certificate.passed
-    for rho in (auto.depth_weight + 0.05, auto.depth_weight - 0.05):  # its neighbours on the grid do worse
+    for rho in (auto.depth_weight ** 0.7, auto.depth_weight ** 1.4):  # a range of R^0.7 and R^1.4 does worse
         assert synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=rho).mu >= auto.mu
 
 
@@ -123,3 +123,11 @@ def test_auto_searches_below_one_when_the_paper_theorem_fails(tmp_path: Path) ->
 def test_a_bad_depth_weight_is_refused(bad) -> None:
     with pytest.raises(KeyedError, match="depth_weight"):
         Theorem1LMI(chain_graph(3), DesignWeights.default(), depth_weight=bad)
+
+
+def test_a_gamma_bound_the_paper_theorem_cannot_meet_is_met_with_a_depth_weight() -> None:
+    """max_gamma = 2 on the paper's graph: infeasible with rho = 1 (optimum 3.19); the search
+    certifies a design below it (measured: rho = 0.05, gamma 1.79, true norm 1.78)."""
+    result = synthesize(paper_graph(), solver="clarabel", max_gamma=2.0)
+    assert result.depth_weight < 1 and result.gamma <= 2.0 and result.certificate.passed
+    assert result.certificate.hinf_norm <= result.gamma

@@ -73,9 +73,10 @@ def test_three_dimensional_formation(solver) -> None:
 
 @pytest.mark.parametrize("solver", ["casadi", "clarabel"])
 def test_infeasible_gamma_bound(paper_graph, default_weights, solver) -> None:
-    """A gamma bound below the optimum (about 3.19 for the defaults) is infeasible in both backends."""
+    """A gamma bound below the optimum (about 3.19 for the defaults) is infeasible in both backends
+    (for the paper's Lyapunov matrix: with a depth weight 2.0 is reached, tests/controller/test_depth_weight.py)."""
     with pytest.raises(InfeasibleSynthesis, match="infeasible"):
-        synthesize(paper_graph, default_weights, solver=solver, max_gamma=2.0)
+        synthesize(paper_graph, default_weights, solver=solver, max_gamma=2.0, depth_weight=1.0)
 
 
 def test_feasible_gamma_bound_is_respected(paper_graph, default_weights) -> None:
