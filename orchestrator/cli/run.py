@@ -17,10 +17,11 @@ __all__ = ["register", "run_command"]
 
 def run_command(args: argparse.Namespace) -> int:
     """Exit 0 when the flight completed and converged, 1 when it did not, 130/143 interrupted."""
+    from uavform.orchestrator.runs.directory import check_root
     from uavform.orchestrator.runs.run import run_scenario
 
     scenario = scenario_of(args)
-    out_root = Path(args.out) if args.out else Path("results")
+    out_root = Path("results") if args.out is None else check_root(args.out)  # --out '' refused
     mavlink_out = None
     if args.mavlink_out:
         from uavform.orchestrator.cosim.live import parse_host_port

@@ -29,17 +29,22 @@ class RunDirectoryError(ValueError):
     """The output root cannot hold a run directory (one-line message naming the path)."""
 
 
-def check_root(root: Path) -> None:
-    """Raise :class:`RunDirectoryError` when ``root`` visibly cannot hold a run directory (a
-    file, not writable, under a file or an unwritable directory), creating nothing: the early
-    check of a run, before its synthesis. :class:`RunDirectory` checks again when it creates."""
+def check_root(root: str | Path) -> Path:
+    """``root`` as a path, or :class:`RunDirectoryError` when it visibly cannot hold a run or
+    sweep directory: the empty string (``Path("")`` would silently be the current directory),
+    a file, not writable (a read-only mount), under a file or an unwritable directory. Creates
+    nothing: the early check of ``uavform run`` and ``uavform sweep`` ``--out``, before any
+    synthesis. :class:`RunDirectory` (and the sweep) check again when they create."""
+    if isinstance(root, str) and not root.strip():
+        raise RunDirectoryError(f"{root!r}: an empty path names no directory; give a directory "
+                                f"(or leave --out out for the default)")
     root = Path(root)
     if root.exists():
         if not root.is_dir():
             raise RunDirectoryError(f"{root}: not a directory")
         if not os.access(root, os.W_OK | os.X_OK):
             raise RunDirectoryError(f"{root}: the output directory is not writable")
-        return
+        return root
     parent = root.absolute().parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
@@ -47,6 +52,7 @@ def check_root(root: Path) -> None:
         raise RunDirectoryError(f"{root}: cannot create the output directory: {os.strerror(errno.ENOTDIR)}")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise RunDirectoryError(f"{root}: cannot create the output directory: {os.strerror(errno.EACCES)}")
+    return root
 
 
 class RunDirectory:
