@@ -2,7 +2,9 @@
 
 Exit codes: :data:`EXIT_OK` 0, :data:`EXIT_FAILED` 1 (no certified result, a flight that did not
 converge, a failed FMU check), :data:`EXIT_USAGE` 2 (bad input: arguments, a rejected scenario,
-an infeasible problem, a loop the pre-flight check refuses, a host that cannot build the FMU), 130 / 143 interrupted by SIGINT /
+an infeasible problem, a loop the pre-flight check refuses, a host that cannot build the FMU),
+:data:`EXIT_IO` 3 (a result could not be written: a full disk, a failing file system; what was
+written is kept and the message says what is missing), 130 / 143 interrupted by SIGINT /
 SIGTERM (:func:`interrupted`). An error is one line on stderr, ``uavform: error: <message>``
 (:func:`fail`); a raised exception gets its code and message from :data:`ERROR_EXITS`
 (:func:`exit_for`), and one that the table does not know propagates (a bug: its traceback).
@@ -16,10 +18,12 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 
-__all__ = ["ERROR_EXITS", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_OK", "EXIT_USAGE", "ErrorExit", "InputError",
+__all__ = ["ERROR_EXITS", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_IO", "EXIT_OK", "EXIT_USAGE", "ErrorExit", "InputError",
            "error_exit", "exit_for", "fail", "interrupted"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+#: A result could not be written (ENOSPC, EDQUOT, EIO): the input was fine, the disk was not.
+EXIT_IO = 3
 
 
 class InputError(ValueError):
@@ -54,6 +58,7 @@ ERROR_EXITS: tuple[ErrorExit, ...] = (
     ErrorExit("uavform.orchestrator.scenario.errors.ScenarioError", EXIT_USAGE),
     ErrorExit("uavform.orchestrator.sweeps.spec.SweepSpecError", EXIT_USAGE),
     ErrorExit("uavform.orchestrator.sweeps.plan.SweepError", EXIT_USAGE),
+    ErrorExit("uavform.orchestrator.sweeps.plan.SweepIOError", EXIT_IO),
     ErrorExit("uavform.orchestrator.runs.directory.RunDirectoryError", EXIT_USAGE, "--out ", commands=("run",)),
     ErrorExit("uavform.orchestrator.runs.directory.RunDirectoryError", EXIT_USAGE),
     ErrorExit("uavform.controller.synthesis.InfeasibleSynthesis", EXIT_USAGE, subject=True),

@@ -5,9 +5,10 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from collections.abc import Callable
 
 from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument, workers_arguments
-from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_OK, interrupted
+from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, EXIT_OK, fail, interrupted
 from uavform.orchestrator.cli.inputs import check_backend, overrides_of
 from uavform.orchestrator.sweeps.sampling import MAX_SAMPLES, SAMPLERS
 
@@ -15,9 +16,41 @@ __all__ = ["register", "sweep_command"]
 
 log = logging.getLogger(__name__)
 
+#: A plan of at least this many distinct scenarios to validate (about 8 ms each) is announced
+#: on stderr before its validation starts; any validation longer than a few seconds reports its
+#: progress (:data:`uavform.orchestrator.sweeps.plan.PROGRESS_SECONDS`).
+ANNOUNCE_POINTS = 500
+
+
+def _announcer(runs: int, shape: str) -> Callable[[int, int], None]:
+    """``progress(done, total)`` for :func:`~uavform.orchestrator.sweeps.plan.plan_sweep`: one
+    line on stderr before a large validation, then one per progress call."""
+
+    def progress(done: int, total: int) -> None:
+        if done == 0:
+            if total >= ANNOUNCE_POINTS:
+                print(f"uavform: sweep of {runs} runs ({shape}): validating {total} distinct scenarios",
+                      file=sys.stderr, flush=True)
+        else:
+            print(f"uavform: sweep: validated {done} of {total} scenarios", file=sys.stderr, flush=True)
+
+    return progress
+
+
+def _quiet_dask() -> None:
+    """Dask's own loggers at WARNING: distributed sets its ``distributed`` logger to INFO when
+    imported, and its records reach the root handler (``uavform: INFO: Start Nanny at ...``)."""
+    try:
+        import distributed  # noqa: F401 - the import configures its loggers; set them after it
+    except ImportError:
+        return  # plan_sweep says how to install it
+    for name in ("distributed", "dask"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
 
 def sweep_command(args: argparse.Namespace) -> int:
-    """Exit 0 when every run has its row, 1 when a run failed, 130/143 when interrupted."""
+    """Exit 0 when every run has its row, 1 when a run failed, 3 when a run or a file could not
+    be written (a full disk), 130/143 when interrupted."""
     from uavform.orchestrator.scenario import load_scenario, resolve_scenario
     from uavform.orchestrator.sweeps.engine import run_sweep
     from uavform.orchestrator.sweeps.figures import sweep_figures
@@ -25,13 +58,15 @@ def sweep_command(args: argparse.Namespace) -> int:
     from uavform.orchestrator.sweeps.spec import sweep_spec
 
     check_backend(args)
+    if args.dask is not None and not getattr(args, "verbose", False):
+        _quiet_dask()
     fixed = overrides_of(args.overrides)
     source = resolve_scenario(args.scenario)
     spec = sweep_spec(args.grid, args.zip, file=args.file, seeds=args.seeds, seed_list=args.seed_list,
                       default_seed=load_scenario(source, fixed).seed, samples=args.sample, n_samples=args.samples,
                       sampler=args.sampler, sample_seed=args.sample_seed)
     plan = plan_sweep(source, spec, out=args.out, label=args.name, workers=args.workers, dask=args.dask,
-                      keep_runs=args.keep_runs, fixed=fixed)
+                      keep_runs=args.keep_runs, fixed=fixed, progress=_announcer(spec.size, spec.shape))
     result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
     if not result.interrupted and result.done:
         try:
@@ -41,6 +76,11 @@ def sweep_command(args: argparse.Namespace) -> int:
     print(result.line)
     if result.interrupted:
         return interrupted()
+    if result.lost:
+        first, why = next(iter(sorted(result.lost.items())))
+        more = f" ({len(result.lost) - 1} more)" if len(result.lost) > 1 else ""
+        return fail(f"{len(result.lost)} of {result.runs} runs have no row: sweep run {first}: {why}{more}; "
+                    f"rerun the same command to fly them", EXIT_IO if result.lost_to_io else EXIT_FAILED)
     return EXIT_FAILED if result.statuses.get("failed") else EXIT_OK
 
 
@@ -53,7 +93,8 @@ def register(add: AddCommand) -> None:
         "co-simulation as 'uavform run' flies it, and write summary.csv (one row per run), "
         "timings.csv and sweep.json (docs/sweeps.md). Every point is validated before any run "
         "starts. The same command with the same --out resumes an interrupted sweep. Exit code 0 "
-        "when every run has its row, 1 when a run failed, 130/143 when interrupted, 2 on bad input.",
+        "when every run has its row, 1 when a run failed (or has no row), 2 on bad input, 3 when a run "
+        "or a file could not be written (a full disk; what was written is kept), 130/143 when interrupted.",
     )
     scenario_argument(sweep)
     set_argument(sweep, "override a scenario key for every run (as for run), e.g. --set run.duration=30")

@@ -10,18 +10,26 @@ a refused point refuses the sweep. Then it runs the missing points on local
 worker processes (``concurrent.futures.ProcessPoolExecutor``, forkserver) or on a Dask
 cluster, each with :func:`uavform.orchestrator.runs.run.run_scenario`, the code of ``uavform run``.
 Each run is written under ``runs/.work/`` and renamed to ``runs/<run:05d>`` when complete,
-so a resumed sweep skips exactly the runs whose directory exists. ``summary.csv`` (one row
+so a resumed sweep skips exactly the runs whose directory is complete: a real directory (not a
+symlink) whose run.json (a regular file, read bounded) is this point's, by its overrides and
+seed (:func:`read_run`); anything else found under that name is set aside as
+``runs/.invalid-<run>`` and the point flown again, with a warning. ``summary.csv`` (one row
 per run, :mod:`uavform.orchestrator.sweeps.rows`) and ``timings.csv`` are rebuilt from the
-run directories, in run order, whenever a run finishes. The format: docs/sweeps.md.
+run directories, in run order, whenever a run finishes. A run that could not be kept (a full
+disk) is ``lost``: the sweep's result names it and the command does not exit 0. The format:
+docs/sweeps.md.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
+import os
 import shutil
+import stat
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -29,17 +37,27 @@ import numpy as np
 import pandas as pd
 
 from uavform.atomic_files import write_text_atomically
+from uavform.orchestrator.analysis.reading import MAX_TABLE_BYTES, read_json
 from uavform.orchestrator.cosim.gains import design_gains, flight_gains
 from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 from uavform.orchestrator.runs.files import RESULT_FILES
-from uavform.orchestrator.runs.ownership import exclusive
+from uavform.orchestrator.runs.metadata import plain_data
+from uavform.orchestrator.runs.ownership import LOCK_FILE, exclusive
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.sweeps.executors import run_on_dask, run_on_processes
-from uavform.orchestrator.sweeps.plan import SweepError, SweepPlan, normalised_json
-from uavform.orchestrator.sweeps.rows import failed_row, sweep_columns, sweep_row
+from uavform.orchestrator.sweeps.plan import (
+    FILE_KINDS,
+    SweepError,
+    SweepPlan,
+    entry_type,
+    io_error,
+    normalised_json,
+    scenario_fingerprint,
+)
+from uavform.orchestrator.sweeps.rows import STATUSES, failed_row, sweep_columns, sweep_row
 from uavform.orchestrator.sweeps.spec import Point
-from uavform.orchestrator.sweeps.worker import TIMING_FILE, WORK_DIR
+from uavform.orchestrator.sweeps.worker import IO_ERRNOS, TIMING_FILE, WORK_DIR, io_errno
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +78,11 @@ class SweepResult:
     statuses: Mapping[str, int]
     converged: int
     interrupted: bool
+    lost: Mapping[int, str] = field(default_factory=dict)
+    """Runs flown but not kept (run -> why: a full disk, a rename that failed), and runs of an
+    uninterrupted sweep that have no row; the sweep is complete only without them."""
+    lost_to_io: bool = False
+    """Whether a lost run is the file system's fault (a full disk, another file system)."""
 
     @property
     def line(self) -> str:
@@ -73,21 +96,78 @@ class SweepResult:
         return f"{head}: {', '.join(parts)}: {self.directory}"
 
 
-def _row(point: Point, run_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The summary.csv and timings.csv rows of a finished run, from its files."""
-    meta = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
+class InvalidRun(Exception):
+    """What is found under a run's name is not that run's complete directory (the reason)."""
+
+
+def _regular(path: Path) -> Path:
+    """``path`` when it is a regular file (lstat: no symlink, FIFO or device), else InvalidRun."""
+    kind = entry_type(path)
+    if kind != stat.S_IFREG:
+        raise InvalidRun(f"its {path.name} is {'missing' if kind is None else FILE_KINDS.get(kind, 'not a file')}")
+    return path
+
+
+def read_run(plan: SweepPlan, point: Point) -> tuple[dict[str, Any], dict[str, Any]] | None:
+    """The summary.csv and timings.csv rows of ``point``'s finished run, from its files; None
+    when nothing is under its name. Raises :class:`InvalidRun` when what is there is not this
+    point's complete run: not a real directory (a symlink, a file), a run.json that is not a
+    regular file or not JSON, not UTF-8, not an object, without a status, of other overrides or
+    another seed than the point's, a run summary missing or unreadable."""
+    run_dir = plan.runs_dir / f"{point.run:05d}"
     try:
-        timing = json.loads((run_dir / TIMING_FILE).read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        timing = {}
-    overrides = dict(point.overrides)
-    if meta["status"] == "failed":
-        row = failed_row(point.run, overrides, point.seed, meta.get("message", "failed"))
-    else:
-        row = sweep_row(point.run, overrides, point.seed, pd.read_csv(run_dir / "summary.csv"), meta)
+        kind = entry_type(run_dir)
+        if kind is None:
+            return None
+        if kind != stat.S_IFDIR:
+            raise InvalidRun(f"it is {FILE_KINDS.get(kind, 'not a directory')}, not a run directory")
+        try:
+            meta = read_json(_regular(run_dir / "run.json"))
+        except ValueError as exc:
+            raise InvalidRun(f"its {str(exc).replace(f'{run_dir}/', '')}") from None
+        if meta.get("status") not in STATUSES:
+            raise InvalidRun(f"its run.json has no run status ({', '.join(STATUSES)})")
+        _check_identity(plan, point, meta)
+        try:
+            timing = read_json(run_dir / TIMING_FILE) if entry_type(run_dir / TIMING_FILE) == stat.S_IFREG else {}
+        except ValueError:
+            timing = {}
+        overrides = dict(point.overrides)
+        if meta["status"] == "failed":
+            row = failed_row(point.run, overrides, point.seed, str(meta.get("message", "failed")))
+        else:
+            summary = _regular(run_dir / "summary.csv")
+            if summary.stat().st_size > MAX_TABLE_BYTES:
+                raise InvalidRun(f"its summary.csv is larger than {MAX_TABLE_BYTES} bytes")
+            try:
+                row = sweep_row(point.run, overrides, point.seed, pd.read_csv(summary), meta)
+            except (ValueError, KeyError, TypeError, AttributeError) as exc:  # UnicodeDecodeError too
+                first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+                raise InvalidRun(f"its summary.csv and run.json are not a run's ({first})") from None
+    except OSError as exc:
+        raise InvalidRun(f"cannot be read: {exc.strerror or exc}") from None
     times = {"run": point.run, "wall_seconds": timing.get("wall_seconds", np.nan),
              "flight_wall_seconds": meta.get("flight_wall_seconds", np.nan), "worker": timing.get("worker", "")}
     return row, times
+
+
+def _check_identity(plan: SweepPlan, point: Point, meta: Mapping[str, Any]) -> None:
+    """InvalidRun unless run.json is ``point``'s: a failed run by its recorded overrides (the
+    seed among them), a flown one by its resolved scenario and seed (e.g. ``runs/00001`` a copy
+    of ``runs/00000``, or of another sweep's run)."""
+    if meta["status"] == "failed":
+        if meta.get("overrides") != plan.overrides_of(point):
+            raise InvalidRun("its run.json is of other overrides than this point's")
+        return
+    scenario = meta.get("scenario")
+    if meta.get("seed") != point.seed or not isinstance(scenario, dict) or scenario.get("seed") != point.seed:
+        raise InvalidRun(f"its run.json is not of seed {point.seed}")
+    expected = plan.fingerprint(point)
+    if expected is None:  # a plan that was not a resume: load the point's scenario
+        expected = scenario_fingerprint(normalised_json(plain_data(load_scenario(plan.source,
+                                                                                 plan.overrides_of(point)))))
+    if scenario_fingerprint(scenario) != expected:
+        raise InvalidRun("its run.json is of another scenario than this point's (other overrides)")
 
 
 def _cell(value: Any) -> Any:
@@ -102,19 +182,31 @@ class _Tables:
         self.plan = plan
         self.rows: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}
 
-    def add(self, point: Point) -> dict[str, Any]:
-        self.rows[point.run] = _row(point, self.plan.runs_dir / f"{point.run:05d}")
-        return self.rows[point.run][0]
+    def add(self, point: Point) -> dict[str, Any] | None:
+        """Take ``point``'s run directory's row (InvalidRun if it is not its complete run); None
+        when there is none."""
+        found = read_run(self.plan, point)
+        if found is None:
+            return None
+        self.rows[point.run] = found
+        return found[0]
 
     def write(self) -> None:
+        """Write both tables; :class:`~uavform.orchestrator.sweeps.plan.SweepIOError` when the
+        file system refuses (the tables as they were are left)."""
         order = sorted(self.rows)
         keys = self.plan.spec.keys
         summary = pd.DataFrame([{k: _cell(v) if k in keys else v for k, v in self.rows[r][0].items()}
                                 for r in order], columns=sweep_columns(keys))
         timings = pd.DataFrame([self.rows[r][1] for r in order], columns=list(TIMING_COLUMNS))
         for name, frame in (("summary.csv", summary), ("timings.csv", timings)):
-            write_text_atomically(self.plan.directory / name,
-                          frame.to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n"))
+            path = self.plan.directory / name
+            try:
+                write_text_atomically(path, frame.to_csv(index=False, float_format=FLOAT_FORMAT,
+                                                         lineterminator="\n"))
+            except OSError as exc:
+                raise io_error(path, exc, f"{len(self.rows)} of {len(self.plan.points)} runs are kept in "
+                                          f"{self.plan.runs_dir}") from None
 
 
 def kept_files(*, keep_runs: bool, log_rate: float | None) -> list[str]:
@@ -193,60 +285,171 @@ def _preflight(plan: SweepPlan, points: list[Point],
 
 def run_sweep(plan: SweepPlan, *, progress: bool = False,
               on_done: Callable[[int, dict[str, Any]], None] | None = None) -> SweepResult:
-    """Run the points of ``plan`` whose run directory is missing; ``progress``: a tqdm bar on
+    """Run the points of ``plan`` without a complete run directory; ``progress``: a tqdm bar on
     stderr. Ctrl-C / SIGTERM (KeyboardInterrupt): stop submitting, cancel what is pending,
     stop the running workers, write the tables of what is done, and return (``interrupted``).
 
-    Before anything is written, the gains of the missing points are designed and their
-    pre-flight check made (:func:`_preflight`): a refused point raises ``PreflightRefused``."""
-    missing = [p for p in plan.points if not (plan.runs_dir / f"{p.run:05d}").is_dir()]
+    Before anything is written, the sweep directory's entries are checked (``runs/`` and the
+    lock must be what a sweep makes, else :class:`SweepError`), the gains of the missing points
+    are designed and their pre-flight check made (:func:`_preflight`): a refused point raises
+    ``PreflightRefused``. A sweep's own file that cannot be written raises
+    :class:`~uavform.orchestrator.sweeps.plan.SweepIOError` (what was written is kept)."""
+    _check_entries(plan)
+    found = _found(plan)
+    missing = [p for p in plan.points if p.run not in found or found[p.run] is not None]
     designed = _design(plan, {plan.synthesis[p.run] for p in missing})
     checks = _preflight(plan, missing, designed)
-    plan.runs_dir.mkdir(parents=True, exist_ok=True)
+    _make_directory(plan)
+    try:
+        return _run(plan, progress, on_done, found, designed, checks)
+    except OSError as exc:  # the lock, a rename...: a full disk is one line (SweepIOError has no errno)
+        if io_errno(exc) is None:
+            raise
+        raise io_error(plan.directory, exc) from None
+
+
+def _run(plan: SweepPlan, progress: bool, on_done: Callable[[int, dict[str, Any]], None] | None,
+         found: Mapping[int, str | None], designed: dict[str, dict[str, Any]],
+         checks: Mapping[int, dict[str, Any] | None]) -> SweepResult:
+    """:func:`run_sweep` once the sweep directory exists: under its lock."""
     with exclusive(plan.directory, "sweep", SweepError):
         tables = _Tables(plan)
-        todo = _start(plan, tables)
+        todo = _start(plan, tables, found)
         interrupted = False
-        collect = None
+        collect = _Collector(plan, tables, progress and bool(todo), on_done)
         try:
             if todo:
                 tasks = _tasks(plan, todo, designed, checks)
-                collect = _Collector(plan, tables, progress, on_done)
                 execute = run_on_dask if plan.dask else run_on_processes
                 execute(plan, tasks, collect)
         except KeyboardInterrupt:
             interrupted = True
-            log.warning("sweep interrupted: %d of %d runs done", len(tables.rows), len(plan.points))
         finally:
-            if collect is not None:
-                collect.close()
+            collect.close()
             for point in todo:  # finished by a worker, not yet collected (an interrupt came first)
-                if point.run not in tables.rows and (plan.runs_dir / f"{point.run:05d}").is_dir():
-                    tables.add(point)
-            tables.write()
-            if plan.client is not None:
-                plan.client.close()
-            if plan.cluster is not None:
-                plan.cluster.close()
-    return _result(plan, tables, interrupted)
+                if point.run not in tables.rows:
+                    collect.adopt(point)
+            try:
+                tables.write()
+            finally:
+                if plan.client is not None:
+                    plan.client.close()
+                if plan.cluster is not None:
+                    plan.cluster.close()
+    if interrupted:  # counted after the runs finished meanwhile were taken
+        log.warning("sweep interrupted: %d of %d runs done", len(tables.rows), len(plan.points))
+    return _result(plan, tables, interrupted, collect.lost)
 
 
-def _start(plan: SweepPlan, tables: _Tables) -> list[Point]:
-    """Write ``sweep.json``, drop the runs cut short before, take the rows of the runs already
-    done into ``tables`` (written at once) and return the points still to run."""
-    write_text_atomically(plan.directory / "sweep.json",
-                          json.dumps(normalised_json(plan.description()), indent=2, sort_keys=True) + "\n")
-    shutil.rmtree(plan.runs_dir / WORK_DIR, ignore_errors=True)  # runs cut short before: run again
+def _check_entries(plan: SweepPlan) -> None:
+    """``runs/`` a real directory (or absent) and the lock a small regular file (or absent),
+    checked with lstat before anything is opened (a FIFO lock would hang its reading)."""
+    runs = entry_type(plan.runs_dir)
+    if runs not in (None, stat.S_IFDIR):
+        raise SweepError(f"{plan.runs_dir}: is {FILE_KINDS.get(runs, 'not a directory')}, not the runs directory a "
+                         f"sweep makes; give another --out")
+    lock = plan.directory / LOCK_FILE
+    kind = entry_type(lock)
+    if kind not in (None, stat.S_IFREG) or (kind == stat.S_IFREG and lock.stat().st_size > 4096):
+        what = "larger than a lock" if kind == stat.S_IFREG else FILE_KINDS.get(kind, "not a file")
+        raise SweepError(f"{lock}: is {what}, not the lock file a sweep writes; remove it if no sweep runs "
+                         f"there, or give another --out")
+
+
+def _found(plan: SweepPlan) -> dict[int, str | None]:
+    """The runs with something under their name in ``runs/``: None for a complete run directory
+    of the point, else why it is not (it is set aside and the point flown again)."""
+    if not plan.runs_dir.is_dir():
+        return {}
+    try:
+        names = {e.name for e in os.scandir(plan.runs_dir)}
+    except OSError as exc:
+        raise SweepError(f"{plan.runs_dir}: cannot list: {exc.strerror or exc}") from None
+    found: dict[int, str | None] = {}
+    for point in plan.points:
+        if f"{point.run:05d}" in names:
+            try:
+                found[point.run] = None if read_run(plan, point) is not None else "vanished"
+            except InvalidRun as exc:
+                found[point.run] = str(exc)
+    return found
+
+
+def _make_directory(plan: SweepPlan) -> None:
+    """Create the sweep directory and its ``runs/``: a bad --out (exit 2) or a full disk."""
+    try:
+        plan.runs_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        if exc.errno in IO_ERRNOS - {errno.EROFS}:
+            raise io_error(plan.runs_dir, exc) from None
+        raise SweepError(f"--out {plan.directory}: cannot create the sweep directory: {exc.strerror or exc}") from None
+
+
+def _set_aside(plan: SweepPlan, name: str, why: str) -> Path:
+    """Rename ``runs/<name>`` (whatever it is: a symlink is moved, not followed) to the first
+    free ``runs/.invalid-<name>[-k]``: nothing found is deleted or overwritten."""
+    source = plan.runs_dir / name
+    for k in range(1, 10_000):
+        target = plan.runs_dir / (f".invalid-{name}" if k == 1 else f".invalid-{name}-{k}")
+        if os.path.lexists(target):
+            continue
+        try:
+            os.rename(source, target)
+        except OSError as exc:
+            raise SweepError(f"{source}: {why}, and it cannot be set aside: {exc.strerror or exc}") from None
+        return target
+    raise SweepError(f"{source}: {why}, and no free name to set it aside")
+
+
+def _start(plan: SweepPlan, tables: _Tables, found: Mapping[int, str | None]) -> list[Point]:
+    """Write ``sweep.json``, drop the runs cut short before (``runs/.work``), set aside what is
+    not a point's complete run, take the rows of the runs already done into ``tables`` (written
+    at once) and return the points still to run."""
+    path = plan.directory / "sweep.json"
+    try:
+        write_text_atomically(path, json.dumps(normalised_json(plan.description()), indent=2, sort_keys=True) + "\n")
+    except OSError as exc:
+        raise io_error(path, exc) from None
+    _fresh_work(plan)
     todo = []
     for point in plan.points:
-        if (plan.runs_dir / f"{point.run:05d}").is_dir():
-            tables.add(point)
-        else:
+        name = f"{point.run:05d}"
+        if point.run in found and found[point.run] is not None:
+            moved = _set_aside(plan, name, found[point.run])
+            log.warning("sweep run %d: runs/%s: %s; moved to runs/%s, the run is flown again", point.run, name,
+                        found[point.run], moved.name)
+        try:
+            row = tables.add(point) if point.run in found else None
+        except InvalidRun as exc:  # changed since it was looked at
+            _set_aside(plan, name, str(exc))
+            row = None
+        if row is None:
             todo.append(point)
     if tables.rows:
         log.info("resuming %s: %d of %d runs done", plan.directory, len(tables.rows), len(plan.points))
     tables.write()
     return todo
+
+
+def _fresh_work(plan: SweepPlan) -> None:
+    """An empty ``runs/.work`` of this file system: runs cut short before are removed; anything
+    else there (a symlink, perhaps to another file system, where a finished run could not be
+    renamed into ``runs/``) is set aside."""
+    work = plan.runs_dir / WORK_DIR
+    kind = entry_type(work)
+    if kind == stat.S_IFDIR:
+        shutil.rmtree(work, ignore_errors=True)  # runs cut short before: run again
+    elif kind is not None:
+        moved = _set_aside(plan, WORK_DIR, "not a directory")
+        log.warning("%s: is %s, not the sweep's work directory; moved to runs/%s", work,
+                    FILE_KINDS.get(kind, "not a directory"), moved.name)
+    try:
+        work.mkdir(exist_ok=True)
+    except OSError as exc:
+        raise io_error(work, exc) from None
+    if entry_type(work) != stat.S_IFDIR or os.stat(work).st_dev != os.stat(plan.runs_dir).st_dev:
+        raise SweepError(f"{work}: not a directory of {plan.runs_dir}'s file system (the runs could not be "
+                         f"renamed into place); remove it")
 
 
 def _tasks(plan: SweepPlan, todo: list[Point], designed: dict[str, dict[str, Any]],
@@ -270,12 +473,13 @@ def _tasks(plan: SweepPlan, todo: list[Point], designed: dict[str, dict[str, Any
 
 class _Collector:
     """Called with each task's result as it finishes: its row into the tables (rewritten), the
-    progress bar, ``on_done(run, row)``."""
+    progress bar, ``on_done(run, row)``; a run without a row is noted in :attr:`lost`."""
 
     def __init__(self, plan: SweepPlan, tables: _Tables, progress: bool,
                  on_done: Callable[[int, dict[str, Any]], None] | None) -> None:
         self.plan, self.tables, self.on_done = plan, tables, on_done
         self.counts = {"failed": 0, "diverged": 0}
+        self.lost: dict[int, tuple[str, bool]] = {}
         self.bar = None
         if progress:
             from tqdm import tqdm
@@ -284,9 +488,21 @@ class _Collector:
 
     def __call__(self, result: dict[str, Any]) -> None:
         run = int(result["run"])
-        if result["status"] == "interrupted" or not (self.plan.runs_dir / f"{run:05d}").is_dir():
+        if result["status"] == "interrupted":
             return
-        row = self.tables.add(self.plan.points[run])
+        if result["status"] == "lost":
+            self.lost[run] = (str(result.get("message", "not kept")), bool(result.get("io")))
+            return
+        try:
+            row = self.tables.add(self.plan.points[run])
+        except InvalidRun as exc:
+            row, why = None, f"runs/{run:05d}: {exc}"
+        else:
+            why = f"runs/{run:05d}: missing after its run"
+        if row is None:
+            log.warning("sweep run %d not kept: %s", run, why)
+            self.lost[run] = (why, False)
+            return
         self.tables.write()
         if row["status"] in self.counts:
             self.counts[row["status"]] += 1
@@ -297,17 +513,36 @@ class _Collector:
         if self.on_done is not None:
             self.on_done(run, row)
 
+    def adopt(self, point: Point) -> None:
+        """Take the row of a run that a worker finished but that was not collected (an
+        interrupt came first), if its directory is complete."""
+        try:
+            self.tables.add(point)
+        except InvalidRun:
+            pass
+
     def close(self) -> None:
         """Close the progress bar."""
         if self.bar is not None:
             self.bar.close()
 
 
-def _result(plan: SweepPlan, tables: _Tables, interrupted: bool) -> SweepResult:
-    """The sweep's outcome from its tables' rows."""
+def _result(plan: SweepPlan, tables: _Tables, interrupted: bool,
+            lost: Mapping[int, tuple[str, bool]]) -> SweepResult:
+    """The sweep's outcome from its tables' rows; an uninterrupted sweep's points without a row
+    are lost (with why, when known)."""
     statuses: dict[str, int] = {}
     converged = 0
     for row, _ in tables.rows.values():
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
         converged += bool(row["converged"])
-    return SweepResult(plan.directory, len(plan.points), len(tables.rows), statuses, converged, interrupted)
+    missing: dict[int, str] = {}
+    io = False
+    if not interrupted:
+        for point in plan.points:
+            if point.run not in tables.rows:
+                why, by_io = lost.get(point.run, ("its run was not kept", False))
+                missing[point.run] = why
+                io = io or by_io
+    return SweepResult(plan.directory, len(plan.points), len(tables.rows), statuses, converged, interrupted,
+                       missing, io)

@@ -19,14 +19,15 @@ def run_on_processes(plan: SweepPlan, tasks: list[dict[str, Any]],
     context = multiprocessing.get_context("forkserver" if "forkserver" in multiprocessing.get_all_start_methods()
                                           else "spawn")
     pool = ProcessPoolExecutor(max_workers=min(plan.workers, len(tasks)), mp_context=context,
-                               initializer=init_worker)
+                               initializer=init_worker, initargs=(os.getpid(),))
     pending: set[Future[dict[str, Any]]] = set()
     try:
-        pending = {pool.submit(execute_run, task) for task in tasks}
+        runs = {pool.submit(execute_run, task): int(task["run"]) for task in tasks}
+        pending = set(runs)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for future in done:
-                finished(future.result())
+                finished(_result(future, runs[future]))
     except BaseException:
         for future in pending:
             future.cancel()
@@ -41,6 +42,15 @@ def run_on_processes(plan: SweepPlan, tasks: list[dict[str, Any]],
     pool.shutdown(wait=True)
 
 
+def _result(future: Any, run: int) -> dict[str, Any]:
+    """A finished task's result; a task that raised (a worker process that died) is ``lost``."""
+    try:
+        return future.result()
+    except Exception as exc:  # noqa: BLE001 - BrokenProcessPool, a Dask worker lost...: that run has no row
+        message = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        return {"run": run, "status": "lost", "message": f"{type(exc).__name__}: {message}", "io": False}
+
+
 def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable[[dict[str, Any]], None]) -> None:
     """``tasks`` on the Dask cluster of ``plan.client``, one task per run."""
     from distributed import as_completed
@@ -49,8 +59,9 @@ def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable
     futures = [client.submit(execute_run, task, key=f"uavform-sweep-run-{task['run']}-{os.getpid()}", pure=False)
                for task in tasks]
     try:
+        runs = {future.key: int(task["run"]) for future, task in zip(futures, tasks, strict=True)}
         for future in as_completed(futures):
-            finished(future.result())
+            finished(_result(future, runs[future.key]))
     except BaseException:
         client.cancel(futures, force=True)
         raise

@@ -12,6 +12,7 @@ values themselves are checked by the scenario's own validation when the sweep is
 from __future__ import annotations
 
 import itertools
+import math
 import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -23,11 +24,16 @@ from uavform.orchestrator.scenario.errors import ScenarioError, first_line, toml
 from uavform.orchestrator.scenario.files import read_scenario_text
 from uavform.orchestrator.scenario.overrides import _parse_value
 
-__all__ = ["SEED_KEY", "Axis", "Point", "SweepSpec", "SweepSpecError", "check_values", "is_delay_key",
+__all__ = ["MAX_RUNS", "SEED_KEY", "Axis", "Point", "SweepSpec", "SweepSpecError", "check_values", "is_delay_key",
            "parse_assignment", "parse_seeds", "read_sweep_file", "split_option", "split_values", "sweep_spec"]
 
 #: The key a sweep sets from its seeds (not allowed in a grid).
 SEED_KEY = "seed"
+
+#: The most runs (points times seeds) a sweep may have. Every run is a full flight (a second or
+#: more of wall time each), so 100,000 runs is already days of work on a few cores; planning
+#: more (a 1000 x 1000 grid) would spend its time validating, so it is refused up front.
+MAX_RUNS = 100_000
 
 
 def is_delay_key(key: str) -> bool:
@@ -91,6 +97,19 @@ class SweepSpec:
         return [k for axis in self.axes for k in axis.keys]
 
     @property
+    def size(self) -> int:
+        """The number of runs: the product of the axes' lengths times the seeds (no point built)."""
+        return math.prod(len(a.rows) for a in self.axes) * len(self.seeds)
+
+    @property
+    def shape(self) -> str:
+        """``2 x 3 = 6 points x 5 seeds``: how :attr:`size` comes about, for messages."""
+        points = self.size // len(self.seeds)
+        values = " x ".join(str(len(a.rows)) for a in self.axes)
+        seeds = len(self.seeds)
+        return f"{values} = {points} point{'s' * (points != 1)} x {seeds} seed{'s' * (seeds != 1)}"
+
+    @property
     def points(self) -> list[Point]:
         """Every run: the product of the axes' rows, then the seeds, numbered from 0."""
         points = []
@@ -147,6 +166,29 @@ def check_values(option: str, key: str, values: Sequence[Any]) -> list[Any]:
     return list(values)
 
 
+def _same_key(value: Any) -> Any:
+    """A hashable key under which values that fly the same point are equal (``0`` and ``0.0``,
+    ``[1, 2]`` and ``[1.0, 2.0]``)."""
+    if isinstance(value, list):
+        return ("array", tuple(_same_key(v) for v in value))
+    if isinstance(value, dict):
+        return ("table", tuple(sorted((k, _same_key(v)) for k, v in value.items())))
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+def check_distinct(option: str, key: str, values: Sequence[Any]) -> None:
+    """Refuse a grid value given twice (the same point would be flown twice)."""
+    seen: set[Any] = set()
+    for value in values:
+        same = _same_key(value)
+        if same in seen:
+            raise SweepSpecError(f"{option} {key}: the value {toml_literal(value)} is given twice; "
+                                 f"give each value once (a grid flies each value once)")
+        seen.add(same)
+
+
 def split_option(text: str, option: str, form: str, role: str) -> tuple[str, str]:
     """``"KEY=REST"`` -> ``(KEY, REST)`` for ``option``, written ``form``; the seed key is refused
     (``role``: how it would be given, in the message)."""
@@ -175,7 +217,16 @@ def _zipped(option: str, pairs: Sequence[tuple[str, Sequence[Any]]]) -> Axis:
     if len(set(lengths.values())) > 1:
         shown = ", ".join(f"{k} has {n}" for k, n in lengths.items())
         raise SweepSpecError(f"{option}: zipped keys need as many values each, got {shown}")
-    return Axis(tuple(k for k, _ in pairs), tuple(zip(*(v for _, v in pairs), strict=True)))
+    rows = tuple(zip(*(v for _, v in pairs), strict=True))
+    seen: set[Any] = set()
+    for row in rows:
+        same = tuple(_same_key(v) for v in row)
+        if same in seen:
+            shown = ", ".join(f"{k}={toml_literal(v)}" for (k, _), v in zip(pairs, row, strict=True))
+            raise SweepSpecError(f"{option}: the zipped values {shown} are given twice; give each "
+                                 f"combination once (it would be flown twice)")
+        seen.add(same)
+    return Axis(tuple(k for k, _ in pairs), rows)
 
 
 def parse_seeds(count: int | None, seed_list: str | Sequence[int] | None, default: int) -> tuple[int, ...]:
@@ -219,7 +270,7 @@ def _flatten(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]
     return out
 
 
-def _file_pairs(label: str, table: Any) -> list[tuple[str, list[Any]]]:
+def _file_pairs(label: str, table: Any, *, grid: bool = False) -> list[tuple[str, list[Any]]]:
     if not isinstance(table, dict):
         raise SweepSpecError(f"{label}: must be a table of KEY = [values], got {toml_literal(table)}")
     pairs = []
@@ -229,6 +280,8 @@ def _file_pairs(label: str, table: Any) -> list[tuple[str, list[Any]]]:
         if key == SEED_KEY:
             raise SweepSpecError(f"{label}: {key}: the seeds are sweep.seeds, not a grid key")
         pairs.append((key, check_values(label, key, values)))
+        if grid:
+            check_distinct(label, key, values)
     return pairs
 
 
@@ -252,7 +305,7 @@ def read_sweep_file(path: str | Path) -> tuple[list[Axis], int | list[int] | Non
     if unknown:
         raise SweepSpecError(f"{label}: sweep.{unknown[0]}: unknown key (allowed in [sweep]: grid, zip, seeds)")
     axes = [Axis((k,), tuple((v,) for v in values)) for k, values in _file_pairs(f"{label}: sweep.grid",
-                                                                                sweep.get("grid", {}))]
+                                                                                sweep.get("grid", {}), grid=True)]
     zips = sweep.get("zip", [])
     if not isinstance(zips, list):
         raise SweepSpecError(f"{label}: sweep.zip: must be an array of tables ([[sweep.zip]])")
@@ -284,6 +337,7 @@ def sweep_spec(grids: Iterable[str] = (), zips: Iterable[str] = (), *, file: str
         axes = []
         for text in grids:
             key, values = parse_assignment(text, "--grid")
+            check_distinct("--grid", key, values)
             axes.append(Axis((key,), tuple((v,) for v in values)))
         if zips:
             axes.append(_zipped("--zip", [parse_assignment(text, "--zip") for text in zips]))
@@ -304,4 +358,8 @@ def sweep_spec(grids: Iterable[str] = (), zips: Iterable[str] = (), *, file: str
             seed_list = file_seeds  # type: ignore[assignment]
         else:
             seeds = file_seeds
-    return SweepSpec(tuple(axes), parse_seeds(seeds, seed_list, default_seed))
+    spec = SweepSpec(tuple(axes), parse_seeds(seeds, seed_list, default_seed))
+    if spec.size > MAX_RUNS:
+        raise SweepSpecError(f"the sweep has {spec.size} runs ({spec.shape}); a sweep has at most {MAX_RUNS} "
+                             f"runs: sweep fewer values or seeds, or split it into several sweeps")
+    return spec

@@ -1,14 +1,19 @@
 """The worker side of a sweep: one point flown (the code of ``uavform run``) into
-``runs/.work/<run>`` and renamed to ``runs/<run:05d>`` when complete.
+``runs/.work/<run>`` and renamed to ``runs/<run:05d>`` when complete. A run that could not be
+written (a full disk, a rename that failed) is reported ``lost``, never taken for a row.
 """
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import os
+import select
 import shutil
 import signal
+import stat
+import threading
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -19,6 +24,7 @@ import numpy as np
 from uavform.atomic_files import write_text_atomically
 from uavform.orchestrator.analysis.preflight import PreflightReport
 from uavform.orchestrator.runs.directory import RunDirectory
+from uavform.orchestrator.runs.ownership import alive
 from uavform.orchestrator.runs.provenance import versions
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
@@ -45,12 +51,68 @@ def _worker_fmu() -> Path:
     return _FMU[0]
 
 
-def init_worker() -> None:
-    """A local worker process: Ctrl-C is the parent's to handle; one BLAS thread per worker."""
+def init_worker(parent: int | None = None) -> None:
+    """A local worker process: Ctrl-C is the parent's to handle; one BLAS thread per worker;
+    the worker dies with the sweep's process ``parent`` (:func:`die_with`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
+    if parent is not None:
+        die_with(parent)
+
+
+def die_with(parent: int) -> None:
+    """Kill this process as soon as process ``parent`` ends, from a daemon thread.
+
+    Measured (2 workers, SIGKILL to the sweep's main process alone, e.g. ``kill -9 PID`` or the
+    OOM killer): without this, each worker flew its current run to the end, renamed it into
+    ``runs/`` and then waited forever, and so did the forkserver. A forkserver worker's parent is
+    the forkserver, not the sweep, so ``prctl(PR_SET_PDEATHSIG)`` would not fire; the forkserver
+    itself waits for its ``alive`` pipe, whose write end every worker holds; and a worker waits on
+    the call queue, whose write end it holds too, so it never sees an end of file. (SIGKILL to
+    the whole process group killed everything within 0.15 s.) So the worker watches the sweep
+    process itself: a pidfd (Linux >= 5.3: readable when that process ends, no pid reuse), else
+    a poll every 0.5 s. The run being flown is left in ``runs/.work/``, which a resumed sweep
+    clears."""
+
+    def watch() -> None:
+        try:
+            fd = os.pidfd_open(parent)
+        except ProcessLookupError:
+            fd = None
+            os.kill(os.getpid(), signal.SIGKILL)  # already gone
+        except (AttributeError, OSError):  # no pidfd (not Linux, an old kernel): poll
+            fd = None
+        if fd is not None:
+            select.select([fd], [], [])
+        else:
+            while alive(parent):
+                time.sleep(0.5)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    threading.Thread(target=watch, name="uavform-sweep-parent", daemon=True).start()
+
+
+#: The errors of a file system that cannot take the run (not the run's fault): its run is
+#: ``lost`` (flown again on resume), not a ``failed`` row.
+IO_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EIO, errno.EROFS})
+
+
+def io_errno(exc: BaseException) -> int | None:
+    """The errno of :data:`IO_ERRNOS` that ``exc`` is, or was caused by, else None."""
+    seen = 0
+    while exc is not None and seen < 10:
+        if isinstance(exc, OSError) and exc.errno in IO_ERRNOS:
+            return exc.errno
+        exc = exc.__cause__ or exc.__context__  # type: ignore[assignment]
+        seen += 1
+    return None
+
+
+def _lost(run: int, message: str, io: bool = True) -> dict[str, Any]:
+    """The result of a run not kept (the sweep's process reports it)."""
+    return {"run": run, "status": "lost", "message": message, "io": io}
 
 
 def _worker_name() -> str:
@@ -69,7 +131,20 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
     (the point's pre-flight report as a dict, or None: checked here unless "off"). A run that
     raises is written as a ``failed`` run (run.json with its message); an interrupted one is
-    not kept (a resumed sweep runs it again)."""
+    not kept (a resumed sweep runs it again). A run that could not be written or moved into
+    place (a full disk: :data:`IO_ERRNOS`; ``runs/<run:05d>`` taken by something that is not a
+    run directory) is ``lost``, with a ``message`` (and ``io``: whether the file system is to
+    blame): nothing of it is kept."""
+    run = int(task["run"])
+    try:
+        return _execute(task)
+    except Exception as exc:  # noqa: BLE001 - e.g. the failed run's own files could not be written
+        message = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        return _lost(run, f"{type(exc).__name__}: {message}", io=io_errno(exc) is not None or
+                     isinstance(exc, OSError))
+
+
+def _execute(task: Mapping[str, Any]) -> dict[str, Any]:
     started = time.perf_counter()
     run, runs_dir = int(task["run"]), Path(task["runs_dir"])
     name = f"{run:05d}"
@@ -85,9 +160,14 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
                                preflight=PreflightReport.from_dict(checked) if checked else None)
         if outcome.status == "interrupted" or outcome.files_missing:
             shutil.rmtree(outcome.path, ignore_errors=True)
+            if outcome.status != "interrupted":
+                return _lost(run, f"not written: {', '.join(outcome.files_missing)}")
             return {"run": run, "status": "interrupted"}
         path, status = outcome.path, outcome.status
     except Exception as exc:  # noqa: BLE001 - any failure of a run is that run's row, not the sweep's end
+        if (code := io_errno(exc)) is not None:  # the disk's fault, not the point's: no failed row
+            shutil.rmtree(work / name, ignore_errors=True)
+            return _lost(run, f"cannot be written: {os.strerror(code)}")
         message = task.get("error") or (f"{type(exc).__name__}: "
                                         f"{(str(exc).strip().splitlines() or ['failed'])[0]}")
         log.warning("sweep run %d failed: %s", run, message)
@@ -97,9 +177,16 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
         path, status = failed.finish(), "failed"
     write_text_atomically(path / TIMING_FILE, json.dumps({"wall_seconds": time.perf_counter() - started,
                                                   "worker": _worker_name()}) + "\n")
+    target = runs_dir / name
     try:
-        os.rename(path, runs_dir / name)
-    except OSError:  # another process finished this run meanwhile: keep the first
+        os.rename(path, target)
+    except OSError as exc:
         shutil.rmtree(path, ignore_errors=True)
+        try:
+            taken = stat.S_ISDIR(os.lstat(target).st_mode)
+        except OSError:
+            taken = False
+        if not taken:  # a file, a symlink, another file system (EXDEV): the run is lost
+            return _lost(run, f"cannot move it to {target}: {exc.strerror or exc}")
+        # else another process finished this run meanwhile: keep the first
     return {"run": run, "status": status}
-
