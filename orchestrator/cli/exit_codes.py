@@ -24,7 +24,6 @@ __all__ = ["ERROR_EXITS", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERRUPTED",
            "InputError", "error_exit", "exit_for", "fail", "interrupted"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
-
 #: Results that could not all be written (a full disk, an I/O error): one line names what is missing.
 EXIT_IO = 3
 
@@ -65,6 +64,7 @@ ERROR_EXITS: tuple[ErrorExit, ...] = (
     ErrorExit("uavform.orchestrator.scenario.errors.ScenarioError", EXIT_USAGE),
     ErrorExit("uavform.orchestrator.sweeps.spec.SweepSpecError", EXIT_USAGE),
     ErrorExit("uavform.orchestrator.sweeps.plan.SweepError", EXIT_USAGE),
+    ErrorExit("uavform.orchestrator.sweeps.plan.SweepIOError", EXIT_IO),
     ErrorExit("uavform.orchestrator.runs.directory.RunDirectoryError", EXIT_USAGE, "--out ", commands=("run",)),
     ErrorExit("uavform.orchestrator.runs.directory.RunDirectoryError", EXIT_USAGE),
     ErrorExit("uavform.controller.synthesis.InfeasibleSynthesis", EXIT_USAGE, subject=True),
