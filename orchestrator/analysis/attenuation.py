@@ -298,10 +298,9 @@ class AttenuationReport:
 
     def write(self) -> list[Path]:
         """attenuation.csv, attenuation.json and attenuation.png in the sweep directory."""
-        from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+        from uavform.orchestrator.runs.csv_files import csv_text
 
-        csv = write_text_atomically(self.directory / "attenuation.csv",
-                                    self.frame().to_csv(index=False, float_format=FLOAT_FORMAT, lineterminator="\n"))
+        csv = write_text_atomically(self.directory / "attenuation.csv", csv_text(self.frame()))
         meta = write_text_atomically(self.directory / "attenuation.json",
                                      json.dumps(self.as_dict(), indent=2, allow_nan=False) + "\n")
         return [csv, meta, attenuation_figure(self, self.directory / "attenuation.png")]

@@ -39,7 +39,7 @@ import pandas as pd
 from uavform.atomic_files import write_text_atomically
 from uavform.orchestrator.analysis.reading import MAX_TABLE_BYTES, read_json
 from uavform.orchestrator.cosim.gains import design_gains, flight_gains
-from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
+from uavform.orchestrator.runs.csv_files import csv_text
 from uavform.orchestrator.runs.files import RESULT_FILES
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.ownership import LOCK_FILE, exclusive
@@ -202,8 +202,7 @@ class _Tables:
         for name, frame in (("summary.csv", summary), ("timings.csv", timings)):
             path = self.plan.directory / name
             try:
-                write_text_atomically(path, frame.to_csv(index=False, float_format=FLOAT_FORMAT,
-                                                         lineterminator="\n"))
+                write_text_atomically(path, csv_text(frame))  # text cells neutralised (docs/results.md)
             except OSError as exc:
                 raise io_error(path, exc, f"{len(self.rows)} of {len(self.plan.points)} runs are kept in "
                                           f"{self.plan.runs_dir}") from None

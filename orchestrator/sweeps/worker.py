@@ -161,7 +161,8 @@ def _execute(task: Mapping[str, Any]) -> dict[str, Any]:
         if outcome.status == "interrupted" or outcome.files_missing:
             shutil.rmtree(outcome.path, ignore_errors=True)
             if outcome.status != "interrupted":
-                return _lost(run, f"not written: {', '.join(outcome.files_missing)}")
+                why = f" ({outcome.write_error})" if outcome.write_error else ""
+                return _lost(run, f"not written: {', '.join(outcome.files_missing)}{why}")
             return {"run": run, "status": "interrupted"}
         path, status = outcome.path, outcome.status
     except Exception as exc:  # noqa: BLE001 - any failure of a run is that run's row, not the sweep's end

@@ -20,8 +20,8 @@ def test_the_default_design_is_within_the_inner_loops_reach(name: str, unconstra
     Kr, Kc, info = flight_gains(scenario)
     figures = pole_figures(closed_loop(scenario.graph, scenario.design_weights(), Kr, Kc).A, Kr, Kc)
     assert info["constrained"] and figures["max_frequency"] <= 25.0 and info["certificate"]["max_frequency"] <= 25.0
-    free = load_scenario(resolve_scenario(name), {"synthesis.max_frequency": "inf"})
-    Kr0, Kc0, info0 = flight_gains(free)
+    free = load_scenario(resolve_scenario(name), {"synthesis.max_frequency": "inf", "synthesis.depth_weight": "1.0"})
+    Kr0, Kc0, info0 = flight_gains(free)  # Theorem 1 as the paper states it
     assert pole_figures(closed_loop(free.graph, free.design_weights(), Kr0, Kc0).A, Kr0, Kc0)[
         "max_frequency"] > unconstrained_frequency  # what Theorem 1 alone asks of the plant
     assert info["gamma"] < 1.1 * info0["gamma"]

@@ -15,7 +15,7 @@ import pytest
 from uavform.orchestrator.cli import main
 from uavform.orchestrator.scenario import PAPER_SCENARIO
 
-REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds", "constrained"}
+REQUIRED_KEYS = {"Kr", "Kc", "mu", "gamma", "solver", "fallback_reason", "certificate", "seconds", "constrained", "depth_weight"}
 CERT_KEYS = {"lmi_max_eig", "J_min_eig", "spectral_abscissa", "hinf_norm",
              "max_frequency", "min_damping", "gain_norm", "constraints"}  # the default max_frequency: checked
 
@@ -114,12 +114,14 @@ def test_weight_matrix_of_wrong_shape(tmp_path) -> None:
 
 
 def test_infeasible_problem(tmp_path) -> None:
-    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0')
-    assert_clean_error(uavform("synthesize", str(path)), "infeasible")
+    """No gains reach gamma 1.4: at DC the command cancels Omega, so z holds 1.5 Omega (D's
+    1.5 I), whatever the Lyapunov matrix's depth weight."""
+    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 1.4')
+    assert_clean_error(uavform("synthesize", str(path)), "infeasible", "every depth weight")
 
 
 def test_infeasible_problem_with_clarabel_names_best_gamma(tmp_path) -> None:
-    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0')
+    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0\ndepth_weight = 1.0')
     assert_clean_error(uavform("synthesize", str(path), "--solver", "clarabel"),
                        "infeasible with gamma <= 2", "smallest achievable gamma is 3.1")
 

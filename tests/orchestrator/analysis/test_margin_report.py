@@ -129,7 +129,7 @@ def test_cli_bad_input_is_one_line_exit_2(cli, tmp_path) -> None:
     assert_one_line_error(*cli("margin", "--amplitude", "0"), "--amplitude", "> 0 m/s^2")
     assert_one_line_error(*cli("margin", "--amplitude", "inf"), "--amplitude")
     path = tmp_path / "infeasible.toml"
-    path.write_text(PAPER_SCENARIO.read_text().replace('gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0'))
+    path.write_text(PAPER_SCENARIO.read_text().replace('gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 2.0\ndepth_weight = 1.0'))
     assert_one_line_error(*cli("margin", str(path), "--plant", "ideal"), "infeasible")
     with pytest.raises(SystemExit) as exc:
         cli("margin", "--plant", "bogus")

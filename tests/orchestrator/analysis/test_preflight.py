@@ -202,7 +202,7 @@ def test_every_bundled_scenario_passes_with_its_defaults(name) -> None:
 def test_theorem_1_alone_on_formation10_is_refused() -> None:
     """Without the default pole region its design asks 234 rad/s of the plant: certified on the
     model, unstable with the inner loops (the flight diverges at 20 s, docs/synthesis.md)."""
-    scenario = load_scenario(resolve_scenario("formation10"), {"synthesis.max_frequency": "inf"})
+    scenario = load_scenario(resolve_scenario("formation10"), {"synthesis.max_frequency": "inf", "synthesis.depth_weight": "1.0"})
     Kr, Kc, _ = flight_gains(scenario)
     report = preflight(scenario, Kr, Kc)
     assert not report.stable and report.unstable_roots > 0 and "unstable without delay" in report.refusal
@@ -216,7 +216,7 @@ def test_a_sliver_of_margin_is_refused_and_a_held_state_counts_as_delay() -> Non
     from uavform.orchestrator.cosim.gains import flight_gains
     from uavform.orchestrator.scenario import load_scenario, resolve_scenario
 
-    free = load_scenario(resolve_scenario("ring6"), {"synthesis.max_frequency": "inf"})
+    free = load_scenario(resolve_scenario("ring6"), {"synthesis.max_frequency": "inf", "synthesis.depth_weight": "1.0"})
     report = preflight(free, *flight_gains(free)[:2])
     assert report.delay_margin == pytest.approx(1.27e-4, rel=0.05)
     assert report.refusal is not None and "0.127 ms, not above the largest link delay 0 ms" in report.refusal
