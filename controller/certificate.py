@@ -81,9 +81,7 @@ class Certificate:
         """The checks that fail, in words (empty when the certificate passes)."""
         out = []
         if self.constraints is not None:
-            out += self.constraints.failures({"spectral_abscissa": self.spectral_abscissa,
-                                              "max_frequency": self.max_frequency,
-                                              "min_damping": self.min_damping, "gain_norm": self.gain_norm})
+            out += self.constraints.failures(self.figures())
         if not self.J_min_eig > 0:
             out.append(f"J is not positive definite (smallest eigenvalue {self.J_min_eig:.3g})")
         if not self.lmi_max_eig < 0:
@@ -98,6 +96,11 @@ class Certificate:
     def passed(self) -> bool:
         """True when every check holds."""
         return not self.failures
+
+    def figures(self) -> dict[str, float]:
+        """The closed loop's pole figures (:func:`uavform.controller.constraints.pole_figures`'s keys)."""
+        return {"spectral_abscissa": self.spectral_abscissa, "max_frequency": self.max_frequency,
+                "min_damping": self.min_damping, "gain_norm": self.gain_norm}
 
     def as_dict(self) -> dict:
         """The four figures of the certificate, plain JSON."""

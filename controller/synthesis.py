@@ -198,10 +198,11 @@ def synthesize(
     disk). ``max_gamma`` (optional)
     bounds gamma from above: the synthesis is infeasible when no gains achieve it.
     ``constraints`` (:mod:`uavform.controller.constraints`): a gain bound and a pole region.
-    The problem without them is solved first; when its optimum already satisfies the
-    constraints' LMIs (with its own J), it is the constrained optimum too and is returned as it
-    is (``constrained`` False: the constraints are inactive); otherwise the constrained problem
-    is solved (``constrained`` True). With integral action the constrained problem is solved
+    The constrained problem is solved first; when its optimum sits on a constraint
+    (:meth:`DesignConstraints.pressed`) it is returned (``constrained`` True). Otherwise the
+    problem without them is solved too, and when its optimum satisfies the constraints' LMIs
+    (with its own J) it is the constrained optimum as well and is returned as it is
+    (``constrained`` False: the constraints are inactive; the paper's design). With integral action the constrained problem is solved
     directly (its unconstrained optimum is never one to keep). Either way the certificate checks
     the constraints.
 
@@ -283,21 +284,36 @@ def _synthesize_at(graph: CommGraph, weights: DesignWeights, solver: str, max_ga
         # does the depth search (there is no earlier design of its problems to keep).
         result = _solve(lmi, solver, eps, max_gamma)
         return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
+    # The constrained problem first: when its optimum presses on a constraint (the usual case of
+    # a constraint that matters), that is the design, at the cost of one solve (formation_graph(50):
+    # 1.6-1.9x the free solve; the free one first as well made it 2.4-3.4x). Otherwise the
+    # constraints may be inactive: the free optimum, if it satisfies their LMIs with its own J,
+    # is the constrained optimum too and is kept, so that designs the constraints do not touch
+    # (the paper's) stay bit for bit what Theorem 1 alone gives.
+    try:
+        result = _solve(lmi, solver, eps, max_gamma)
+    except InfeasibleSynthesis:
+        raise
+    except SynthesisError as exc:  # no certified constrained point: the free one may satisfy the constraints
+        log.info("synthesis: no constrained optimum (%s); trying the unconstrained one", exc)
+        result, failure = None, exc
+    else:
+        pressed = constraints.pressed(result.certificate.figures())
+        if pressed:
+            log.info("synthesis: constraints active (%s)", ", ".join(pressed))
+            return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
     try:
         free = _solve(Theorem1LMI(graph, weights, depth_weight=depth_weight), solver, eps, max_gamma)
-    except InfeasibleSynthesis:
-        raise  # the constrained problem is a restriction of it: infeasible too
-    except SynthesisError as exc:  # no certified unconstrained point: the constrained problem may have one
-        log.info("synthesis: no unconstrained optimum to keep (%s); solving the constrained LMI", exc)
+    except SynthesisError as exc:
+        log.info("synthesis: no unconstrained optimum to keep (%s)", exc)
     else:
         p = free.point
         held = lmi.max_eigenvalues(lmi.join(p.mu, p.J, p.Yr, p.Yc))
         if all(value <= -eps for value in held.values()):
             log.info("synthesis: the constraints hold at the unconstrained optimum (inactive)")
             return dataclasses.replace(free, certificate=certify(lmi, p), constrained=False)
-        log.info("synthesis: constraints active (%s); solving the constrained LMI",
-                 ", ".join(name for name, value in held.items() if value > -eps))
-    result = _solve(lmi, solver, eps, max_gamma)
+    if result is None:
+        raise failure
     return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
 
 
