@@ -34,6 +34,51 @@ if TYPE_CHECKING:
 threadpool_limits(limits=1, user_api="blas")  # also if a plugin imported numpy before this file
 
 
+#: The slowest test files, slowest first (measured on 2 busy cores, warm and cold synthesis
+#: cache). pyproject's addopts run the suite with ``--dist loadfile --no-loadscope-reorder``, so
+#: pytest-xdist hands out whole files in collection order: these go first (longest processing
+#: time first) and the many short files fill in behind them, instead of a long file starting
+#: last and leaving the other worker idle (xdist's own reorder sorts files by their number of
+#: tests, which puts these near the end). Only the order changes: every file still runs whole on
+#: one worker, its tests in their order. A file not listed keeps its place after these.
+SLOW_FILES_FIRST = (
+    "tests/orchestrator/analysis/test_preflight.py",
+    "tests/orchestrator/analysis/test_preflight_theorem1_alone.py",
+    "tests/controller/test_constraints.py",
+    "tests/orchestrator/test_sweep.py",
+    "tests/controller/test_synthesis.py",
+    "tests/controller/test_synthesis_cache.py",
+    "tests/orchestrator/test_run_lifecycle.py",
+    "tests/controller/test_depth_weight.py",
+    "tests/orchestrator/test_analysis.py",
+    "tests/plant/test_plant_fmu.py",
+    "tests/test_wheel.py",
+    "tests/orchestrator/test_run.py",
+    "tests/orchestrator/test_cli.py",
+    "tests/orchestrator/analysis/test_attenuation_command.py",
+    "tests/orchestrator/analysis/test_margin_report.py",
+    "tests/orchestrator/test_security_live.py",
+    "tests/orchestrator/test_disturbances.py",
+    "tests/comms/test_ground_station.py",
+    "tests/orchestrator/test_compensation.py",
+)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The files of :data:`SLOW_FILES_FIRST` first, in that order; a stable sort by file, so
+    each file's tests stay together and in their order."""
+    rank = {name: k for k, name in enumerate(SLOW_FILES_FIRST)}
+    first_seen: dict[str, int] = {}
+    for item in items:
+        first_seen.setdefault(item.nodeid.split("::", 1)[0], len(first_seen))
+
+    def key(item: pytest.Item) -> tuple[int, int]:
+        path = item.nodeid.split("::", 1)[0]
+        return rank.get(path, len(rank)), first_seen[path]
+
+    items.sort(key=key)
+
+
 @pytest.fixture(scope="session")
 def paper_graph() -> CommGraph:
     """The paper's graph (``controller.graph.paper_graph()``): six UAVs, edges 1<-2, 2<-1, 3<-1,
