@@ -242,11 +242,14 @@ def _synthesize_auto(graph: CommGraph, weights: DesignWeights, solver: str, max_
         first = exc
     if best is not None and depth < DEPTH_SEARCH_FROM:
         return best
+    # The search takes Clarabel for auto: on a depth-weighted problem casadi's barrier ends on its
+    # iteration limit (about 2.5 s a weight on the paper's graph in 3-D) before Clarabel solves it.
+    search_solver = "clarabel" if solver == "auto" else solver
     for rho in depth_weights(depth):
         heartbeat.note(f"depth weight {rho:g}" + (f", best gamma {best.gamma:.4g} at {best.depth_weight:g}" if best
                                                    else ""))
         try:
-            result = _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, rho, free_first=False)
+            result = _synthesize_at(graph, weights, search_solver, max_gamma, eps, constraints, rho, free_first=False)
         except SynthesisError as exc:  # a numerical failure at one weight says nothing of the next
             log.info("synthesis: depth weight %g: %s", rho, exc)
             continue

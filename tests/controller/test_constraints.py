@@ -69,8 +69,10 @@ def test_an_inactive_constraint_leaves_the_design_bit_for_bit(free) -> None:
 def test_the_ring_gets_a_loop_its_inner_loops_can_follow() -> None:
     """A bidirectional ring of 6: unconstrained, velocity gains of -32 and eigenvalues near
     75 rad/s; within 25 rad/s for a few percent of gamma."""
-    free = synthesize(ring(6))  # Clarabel ends 3e-5 short of negative definite on this unconstrained one
-    bounded = synthesize(ring(6), solver="clarabel", constraints=DesignConstraints(max_frequency=25.0))
+    # Theorem 1 as the paper states it (depth weight 1); Clarabel ends 3e-5 short of negative
+    # definite on this unconstrained one
+    free = synthesize(ring(6), depth_weight=1.0)
+    bounded = synthesize(ring(6), solver="clarabel", constraints=DesignConstraints(max_frequency=25.0), depth_weight=1.0)
     assert free.certificate.passed and abs(free.Kr[0, 2]) > 25
     assert pole_figures(closed_loop(ring(6), DesignWeights.default(), free.Kr, free.Kc).A, free.Kr, free.Kc)[
         "max_frequency"] > 60

@@ -66,7 +66,7 @@ def test_auto_uses_casadi_without_fallback(paper_graph, default_weights) -> None
 def test_three_dimensional_formation(solver) -> None:
     """n = 3 works: gains are 3 x 6 and the result is certified."""
     graph = CommGraph(3, [Edge(2, 1), Edge(3, 2)], [1, 0, 0])
-    r = synthesize(graph, DesignWeights.default(3), solver=solver)
+    r = synthesize(graph, DesignWeights.default(3), solver=solver, depth_weight=1.0)  # the paper's theorem
     assert r.Kr.shape == (3, 6) and r.Kc.shape == (3, 6)
     assert r.certificate.passed, r.certificate.failures
 
