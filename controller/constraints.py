@@ -91,11 +91,6 @@ class DesignConstraints:
         d["max_frequency"] = None if math.isinf(self.max_frequency) else self.max_frequency
         return d
 
-    def pressed(self, figures: dict[str, float], rtol: float = 1e-3) -> list[str]:
-        """The constraints the closed loop's ``figures`` (:func:`pole_figures`) sit on, within
-        ``rtol`` of their bound: those that shape a design (names, as the keys)."""
-        return _pressed_names(self, figures, rtol)
-
     def failures(self, figures: dict[str, float], rtol: float = 1e-6) -> list[str]:
         """What the closed loop's ``figures`` (:func:`pole_figures`) violate, in words."""
         out = []
@@ -111,19 +106,6 @@ class DesignConstraints:
         if self.max_gain is not None and not figures["gain_norm"] <= self.max_gain * (1 + rtol):
             out.append(f"the gain norm ||[Kr; Kc]|| = {figures['gain_norm']:.6g} exceeds max_gain = {self.max_gain:g}")
         return out
-
-
-def _pressed_names(constraints: DesignConstraints, figures: dict[str, float], rtol: float) -> list[str]:
-    out = []
-    if constraints.min_decay > 0 and figures["spectral_abscissa"] >= -constraints.min_decay * (1 - rtol):
-        out.append("min_decay")
-    if math.isfinite(constraints.max_frequency) and figures["max_frequency"] >= constraints.max_frequency * (1 - rtol):
-        out.append("max_frequency")
-    if constraints.min_damping > 0 and figures["min_damping"] <= constraints.min_damping * (1 + rtol):
-        out.append("min_damping")
-    if constraints.max_gain is not None and figures["gain_norm"] >= constraints.max_gain * (1 - rtol):
-        out.append("max_gain")
-    return out
 
 
 def pole_figures(A_cl: np.ndarray, Kr: np.ndarray, Kc: np.ndarray) -> dict[str, float]:

@@ -59,6 +59,12 @@ DEPTH_RANGES = (0.7, 0.5, 0.35, 0.25, 0.18, 0.12, 0.08, 0.05, 0.02)
 #: has a certified design (a chain of 14: gamma 30.9 with rho = 1, 8.2 with rho = 0.85).
 DEPTH_SEARCH_FROM = 2
 
+#: A constraint LMI whose largest eigenvalue at the constrained optimum is above -PRESSED_MARGIN
+#: eps shapes the design (an interior-point optimum leaves an active block at its margin, -1e-5
+#: for Clarabel's 10 eps; measured: the disk of 25 rad/s at -1.0e-5 to -3.6e-5 on formations of
+#: 20 and 50 and the ring of 6, at -0.0215 on the paper's graph, where it does not shape it).
+PRESSED_MARGIN = 100.0
+
 #: Strictness margin of the LMI where none is given: ``M(x) <= -eps I``, ``J >= eps I``.
 DEFAULT_EPS = 1e-6
 
@@ -198,8 +204,8 @@ def synthesize(
     disk). ``max_gamma`` (optional)
     bounds gamma from above: the synthesis is infeasible when no gains achieve it.
     ``constraints`` (:mod:`uavform.controller.constraints`): a gain bound and a pole region.
-    The constrained problem is solved first; when its optimum sits on a constraint
-    (:meth:`DesignConstraints.pressed`) it is returned (``constrained`` True). Otherwise the
+    The constrained problem is solved first; when its optimum presses on a constraint (a
+    constraint LMI within :data:`PRESSED_MARGIN` eps of 0) it is returned (``constrained`` True). Otherwise the
     problem without them is solved too, and when its optimum satisfies the constraints' LMIs
     (with its own J) it is the constrained optimum as well and is returned as it is
     (``constrained`` False: the constraints are inactive; the paper's design). With integral action the constrained problem is solved
@@ -287,9 +293,10 @@ def _synthesize_at(graph: CommGraph, weights: DesignWeights, solver: str, max_ga
         # does the depth search (there is no earlier design of its problems to keep).
         result = _solve(lmi, solver, eps, max_gamma)
         return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
-    # The constrained problem first: when its optimum presses on a constraint (the usual case of
-    # a constraint that matters), that is the design, at the cost of one solve (formation_graph(50):
-    # 1.6-1.9x the free solve; the free one first as well made it 2.4-3.4x). Otherwise the
+    # The constrained problem first: when its optimum presses on a constraint (a constraint LMI
+    # within PRESSED_MARGIN eps of 0: the usual case of a constraint that matters), that is the
+    # design, at the cost of one solve (the free one first as well made it 2.4-3.4x the free
+    # solve at N = 20-50). Otherwise the
     # constraints may be inactive: the free optimum, if it satisfies their LMIs with its own J,
     # is the constrained optimum too and is kept, so that designs the constraints do not touch
     # (the paper's) stay bit for bit what Theorem 1 alone gives.
@@ -301,7 +308,9 @@ def _synthesize_at(graph: CommGraph, weights: DesignWeights, solver: str, max_ga
         log.info("synthesis: no constrained optimum (%s); trying the unconstrained one", exc)
         result, failure = None, exc
     else:
-        pressed = constraints.pressed(result.certificate.figures())
+        p = result.point
+        pressed = [name for name, value in lmi.max_eigenvalues(lmi.join(p.mu, p.J, p.Yr, p.Yc)).items()
+                   if name != "theorem1" and value > -PRESSED_MARGIN * eps]
         if pressed:
             log.info("synthesis: constraints active (%s)", ", ".join(pressed))
             return dataclasses.replace(result, constrained=True, seconds=time.perf_counter() - started)
