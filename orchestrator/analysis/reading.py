@@ -61,9 +61,9 @@ def _read_bytes(path: Path, limit: int) -> bytes:
     return b"".join(chunks)
 
 
-def read_json(path: Path) -> dict[str, Any]:
-    """The JSON object in ``path`` (bounded; ValueError naming the path otherwise)."""
-    data = _read_bytes(path, MAX_JSON_BYTES)
+def read_json(path: Path, limit: int = MAX_JSON_BYTES) -> dict[str, Any]:
+    """The JSON object in ``path``, at most ``limit`` bytes (ValueError naming the path otherwise)."""
+    data = _read_bytes(path, limit)
     try:
         value = json.loads(data.decode("utf-8"))
     except (UnicodeDecodeError, ValueError, RecursionError) as exc:

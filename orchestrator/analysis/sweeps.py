@@ -13,16 +13,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from uavform.orchestrator.analysis.reading import MAX_TABLE_ROWS, as_text, read_json, read_table, typed
+from uavform.orchestrator.analysis.reading import MAX_JSON_BYTES, MAX_TABLE_ROWS, as_text, read_json, read_table, typed
 from uavform.orchestrator.analysis.runs import SWEEP_EXPECTED, directory_kind, load_run
+from uavform.orchestrator.sweeps.plan import SWEEP_JSON_BYTES_PER_RUN
 from uavform.orchestrator.sweeps.rows import METRICS, STATUSES, sweep_columns, sweep_row
+from uavform.orchestrator.sweeps.spec import MAX_RUNS
 
 log = logging.getLogger(__name__)
 
 def read_sweep_meta(path: Path) -> dict[str, Any]:
     """``sweep.json`` checked: axes (keys, value rows), seeds, runs and points agree."""
     where = path / "sweep.json"
-    meta = read_json(where)
+    meta = read_json(where, MAX_JSON_BYTES + SWEEP_JSON_BYTES_PER_RUN * MAX_RUNS)  # as large as a sweep writes
     axes, seeds, runs, points = meta.get("axes"), meta.get("seeds"), meta.get("runs"), meta.get("points")
     if not isinstance(axes, list) or not all(
             isinstance(a, dict) and isinstance(a.get("keys"), list) and a["keys"]
