@@ -26,14 +26,17 @@ from uavform.orchestrator.sweeps.spec import MAX_RUNS, SweepSpecError, sweep_spe
 pytestmark = pytest.mark.slow  # most tests here sweep (real flights)
 
 AXES = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--grid", 'synthesis.gains="paper"']
-# The finished sweep that resumes are tried on: 4 runs, so that one resume can fly 3 again.
-SWEEP = ["--grid", "comms.default.delay=0,0.05,0.1,0.15", *AXES[2:], "--workers", "1", "--quiet"]
+# The finished sweep that resumes are tried on: 16 runs (delays 0 to 0.15 s), so that one resume
+# can fly again the 15 runs of FLOWN_AGAIN (runs 1 to 15; run 0 is left as it is).
+RUNS = 16
+SWEEP = ["--grid", "comms.default.delay=" + ",".join(f"{0.01 * r:.2f}" for r in range(RUNS)), *AXES[2:],
+         "--workers", "1", "--quiet"]
 MAIN = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
 @pytest.fixture(scope="module")
 def done(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A finished 4-run sweep directory (read it, never change it: copy it)."""
+    """A finished 16-run sweep directory (read it, never change it: copy it)."""
     from uavform.orchestrator.cli import main
 
     out = tmp_path_factory.mktemp("done")
@@ -248,8 +251,8 @@ def _file(out: Path, run: int, name: str) -> Path:
     return _run_dir(out, run) / name
 
 
-#: What is found in place of run directory ``run`` (1 to 3; run 0 is left as it is), and the
-#: warning's reason: the run is set aside and flown again.
+#: What is found in place of run directory ``run`` (1 to 15, a case each; run 0 is left as it
+#: is), and the warning's reason: the run is set aside and flown again.
 FLOWN_AGAIN: dict[str, tuple[Callable[[Path, int], object], str]] = {
     "run.json '{'": (lambda out, r: _file(out, r, "run.json").write_text("{"), "its run.json: not valid JSON"),
     "run.json {}": (lambda out, r: _file(out, r, "run.json").write_text("{}"), "its run.json has no run status"),
@@ -274,18 +277,18 @@ FLOWN_AGAIN: dict[str, tuple[Callable[[Path, int], object], str]] = {
                                                                                m["scenario"].update(seed=7))),
                               "its run.json is not of seed 0"),
 }
-_CASES = list(FLOWN_AGAIN)
-#: Three cases per resume (on runs 1, 2 and 3): one pool of workers for three runs flown again.
-GROUPS = [_CASES[i:i + 3] for i in range(0, len(_CASES), 3)]
+#: Every case in one resume, on runs 1 to 15 (a case per run): one sweep start (plan, pool of
+#: workers, figures) for all the runs flown again, instead of one per group of three cases.
+CASES = list(FLOWN_AGAIN)
+assert len(CASES) == RUNS - 1
 
 
-@pytest.mark.parametrize("cases", GROUPS, ids=[" + ".join(g) for g in GROUPS])
-def test_a_resume_flies_again_a_run_that_is_not_its_points(cli, done: Path, copy: Path, cases: list[str],
-                                                           caplog) -> None:
+def test_a_resume_flies_again_a_run_that_is_not_its_points(cli, done: Path, copy: Path, caplog) -> None:
+    cases = CASES
     for run, case in enumerate(cases, start=1):
         FLOWN_AGAIN[case][0](copy, run)
     code, stdout, err = _resume(cli, copy)
-    assert code == 0 and "4 of 4 runs" in stdout, err
+    assert code == 0 and f"{RUNS} of {RUNS} runs" in stdout, err
     sweep = copy / "paper-sweep"
     for run, case in enumerate(cases, start=1):
         assert f"sweep run {run}: runs/{run:05d}: {FLOWN_AGAIN[case][1]}" in caplog.text, case
@@ -307,7 +310,7 @@ def test_a_work_directory_on_another_file_system_is_set_aside(cli, done: Path, c
         shutil.rmtree(runs / ".work")
         (runs / ".work").symlink_to(elsewhere)
         code, stdout, err = _resume(cli, copy)
-        assert code == 0 and "4 of 4 runs" in stdout, err  # today: exit 0 with 3 rows of 4
+        assert code == 0 and f"{RUNS} of {RUNS} runs" in stdout, err  # today: exit 0 with 15 rows of 16
         assert "runs/.work: is a symbolic link" in caplog.text
         assert (copy / "paper-sweep" / "summary.csv").read_bytes() == (done / "paper-sweep" / "summary.csv").read_bytes()
     finally:
@@ -320,13 +323,13 @@ def test_a_work_directory_on_another_file_system_is_set_aside(cli, done: Path, c
 def test_a_resume_with_other_seeds_is_refused(cli, copy: Path) -> None:
     code, _, err = _resume(cli, copy, "--seed-list", "3")
     assert code == 2 and "holds another sweep (the seeds differ)" in _one_line(err), err
-    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(4))]
+    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(RUNS))]
 
 
 def test_a_resume_with_another_set_base_is_refused(cli, copy: Path) -> None:
     code, _, err = _resume(cli, copy, "--set", "run.tolerance=1")
     assert code == 2 and "holds another sweep (the base scenario differs)" in _one_line(err), err
-    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(4))]
+    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(RUNS))]
 
 
 # -- 5: a full disk ---------------------------------------------------------------------------
@@ -346,7 +349,7 @@ def test_a_full_disk_writing_the_tables_is_one_line_and_exit_3(cli, tmp_path, mo
     code, _, err = cli("sweep", *SWEEP, "--out", str(tmp_path))
     assert code == EXIT_IO == 3, err
     line = _one_line(err)
-    assert "summary.csv: No space left on device; 0 of 4 runs are kept in" in line and "rerun the same command" in line
+    assert f"summary.csv: No space left on device; 0 of {RUNS} runs are kept in" in line and "rerun the same command" in line
     assert not (tmp_path / "paper-sweep" / ".lock").exists()  # the lock is released
 
 
