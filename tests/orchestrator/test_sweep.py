@@ -1,5 +1,10 @@
 """Sweeps flown for real (short flights): the same summary.csv on 1 or 2 local workers and on
-a Dask LocalCluster, resume after an interrupt, a failed run as a row."""
+a Dask LocalCluster, resume after an interrupt (a failed run as a row:
+test_sweep_failed_runs.py, a file of its own so that pytest-xdist runs it beside this one).
+
+Three 4-run sweeps: the reference on two local workers, the same on a Dask LocalCluster, and an
+interrupted sweep on one worker resumed (its summary.csv compared with the reference's: one
+worker and two give the same bytes)."""
 
 from __future__ import annotations
 
@@ -33,11 +38,12 @@ def _sweep(cli, out: Path, *extra: str) -> Path:
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    """The 4-run sweep on one local worker."""
+    """The 4-run sweep on two local workers (the interrupted sweep's one worker gives its bytes:
+    test_an_interrupted_sweep_resumes_without_repeating_a_run)."""
     from uavform.orchestrator.cli import main
 
-    out = tmp_path_factory.mktemp("sweep1")
-    assert main(["sweep", *GRID, "--workers", "1", "--out", str(out)]) == 0
+    out = tmp_path_factory.mktemp("sweep2")
+    assert main(["sweep", *GRID, "--workers", "2", "--out", str(out)]) == 0
     return out / "paper-sweep"
 
 
@@ -68,9 +74,9 @@ def test_the_sweep_directory(reference: Path) -> None:
 
 
 def test_two_workers_and_dask_give_the_same_summary(reference: Path, cli, tmp_path) -> None:
-    two = _sweep(cli, tmp_path / "two", "--workers", "2")
-    assert (two / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
-    assert len(set(pd.read_csv(two / "timings.csv")["worker"])) == 2  # both workers flew
+    # The reference flew on two workers; one worker gives the same bytes (the interrupted and
+    # resumed sweep of test_an_interrupted_sweep_resumes_without_repeating_a_run, on one worker).
+    assert len(set(pd.read_csv(reference / "timings.csv")["worker"])) == 2  # both workers flew
     dask = _sweep(cli, tmp_path / "dask", "--dask", "local", "--workers", "2")
     assert (dask / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
     assert json.loads((dask / "sweep.json").read_text())["backend"] == "dask"
@@ -100,6 +106,7 @@ def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, t
     after = {p.name: (p / "run.json").stat().st_mtime_ns for p in runs.iterdir() if not p.name.startswith(".")}
     assert sorted(after) == ["00000", "00001", "00002", "00003"]
     assert all(after[r] == t for r, t in first.items())  # no finished run was flown again
+    # one worker (interrupted, then resumed) gives the bytes of the reference's two workers
     assert (out / "paper-sweep" / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
 
 
@@ -107,17 +114,3 @@ def test_resume_refuses_another_grid(reference: Path, cli) -> None:
     code, _, err = cli("sweep", "--grid", "comms.default.delay=0,0.1", "--grid", "run.duration=1",
                        "--out", str(reference))
     assert code == 2 and "holds another sweep (the grid" in err, err
-
-
-def test_a_failed_and_a_diverged_run_are_rows(tmp_path, cli) -> None:
-    code, stdout, err = cli("sweep", "--grid", "synthesis.max_gamma=1e-6,1000", "--grid", "run.duration=1",
-                            "--grid", "run.max_distance=2,1000",
-                            "--quiet", "--workers", "2", "--out", str(tmp_path))
-    assert code == 1, err  # a run failed
-    summary = pd.read_csv(tmp_path / "paper-sweep" / "summary.csv")
-    assert summary["status"].tolist()[:2] == ["failed", "failed"]
-    assert summary["reason"][0].startswith("synthesis failed: InfeasibleSynthesis")
-    assert summary["max_rms_position_error"][:2].isna().all()
-    assert summary["status"][2] == "diverged" and "planned position" in summary["reason"][2]
-    assert summary["status"][3] == "completed"
-    assert "1 not converged, 1 diverged, 2 failed" in stdout
