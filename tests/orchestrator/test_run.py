@@ -105,8 +105,10 @@ def test_realtime_run_with_live_mavlink_output(tmp_path, cli) -> None:
 
     thread = threading.Thread(target=listen, daemon=True)
     thread.start()
+    # --no-figures: drawn after the flight (not paced, not streamed), they are not checked here
+    # (test_two_runs_same_seed_identical_and_never_overwritten checks them).
     code, stdout, err = cli("run", "--realtime", "--mavlink-out", f"127.0.0.1:{port}", *SHORT,
-                            "--quiet", "--out", str(tmp_path))
+                            "--quiet", "--no-figures", "--out", str(tmp_path))
     done.set()
     thread.join(timeout=5)
     listener.close()

@@ -33,7 +33,9 @@ from pymavlink.dialects.v20 import common as mavlink
 from uavform.comms.messages import frame_packet, payload_of
 from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S, sign_packet, signing_timestamp
 
-ARGS = ("run", "--set", "run.duration=8", "--set", 'synthesis.gains="paper"', "--quiet")
+# --no-figures: the figures are drawn after the flight, from its files (nothing here reads them);
+# the flight, its sockets and every file compared below are the same with or without them.
+ARGS = ("run", "--set", "run.duration=8", "--set", 'synthesis.gains="paper"', "--quiet", "--no-figures")
 NODES = 8  # the paper's network: 6 UAVs, 2 leaders, one socket each
 
 
