@@ -1,7 +1,9 @@
 """`uavform sweep` against what it finds and where it writes (issue 21, items 2-5, 12, 13): bad
 --out paths, sweep size, a resume that checks every file it reads (sweep.json, the lock, each run
-directory), a full disk, duplicate grid values, the interrupt count, Dask's log lines, workers
-that die with their sweep. Real sweeps of two 1 s runs with the paper's gains, one worker."""
+directory), a full disk writing the tables, duplicate grid values. Real sweeps of 1 s runs with the
+paper's gains, one worker. (A sweep on a full tmpfs, the interrupt count, Dask's log lines and the
+workers that die with their sweep: test_sweep_hardening_processes.py, a file of its own so that
+pytest-xdist runs it beside this one.)"""
 
 from __future__ import annotations
 
@@ -12,13 +14,11 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from uavform.orchestrator.sweeps.spec import MAX_RUNS, SweepSpecError, sweep_spec
@@ -31,7 +31,6 @@ AXES = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--g
 RUNS = 16
 SWEEP = ["--grid", "comms.default.delay=" + ",".join(f"{0.01 * r:.2f}" for r in range(RUNS)), *AXES[2:],
          "--workers", "1", "--quiet"]
-MAIN = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
 @pytest.fixture(scope="module")
@@ -351,101 +350,3 @@ def test_a_full_disk_writing_the_tables_is_one_line_and_exit_3(cli, tmp_path, mo
     line = _one_line(err)
     assert f"summary.csv: No space left on device; 0 of {RUNS} runs are kept in" in line and "rerun the same command" in line
     assert not (tmp_path / "paper-sweep" / ".lock").exists()  # the lock is released
-
-
-@pytest.fixture()
-def tiny_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 64 kB tmpfs (root only, where mount works; else the test is skipped)."""
-    mount = tmp_path / "tiny"
-    mount.mkdir()
-    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)], capture_output=True, check=False)
-    if made.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
-    try:
-        yield mount
-    finally:
-        subprocess.run(["umount", str(mount)], check=True)
-
-
-def test_a_sweep_on_a_full_disk_never_exits_0_without_every_row(cli, tiny_disk: Path) -> None:
-    axes = ["--grid", "run.duration=1,2,3", "--grid", 'synthesis.gains="paper"', "--workers", "1", "--quiet"]
-    code, stdout, err = cli("sweep", *axes, "--out", str(tiny_disk))
-    assert code == 3, (stdout, err)
-    assert "No space left on device" in _one_line(err) and "Traceback" not in err
-    summary = tiny_disk / "paper-sweep" / "summary.csv"
-    if summary.exists():  # what is there is whole: the rows of the runs kept
-        rows = pd.read_csv(summary)
-        kept = sorted(int(p.name) for p in (tiny_disk / "paper-sweep" / "runs").iterdir() if p.name.isdigit())
-        assert rows["run"].tolist() == kept and len(kept) < 3
-
-
-# -- 12: the interrupt's count, Dask's log, workers that die with the sweep ---------------------
-
-
-def test_the_interrupt_message_counts_the_runs_kept(tmp_path, monkeypatch, caplog) -> None:
-    """A worker finished run 0 (renamed into runs/) but the interrupt came before its result
-    was collected: run 0 is kept, and the message says so."""
-    from uavform.orchestrator.sweeps import engine
-    from uavform.orchestrator.sweeps.plan import plan_sweep
-    from uavform.orchestrator.sweeps.worker import execute_run
-
-    def interrupted_after_one(plan, tasks, finished):
-        execute_run(tasks[0])  # a real flight, not reported: the interrupt comes first
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(engine, "run_on_processes", interrupted_after_one)
-    spec = sweep_spec(AXES[1::2])
-    plan = plan_sweep(None, spec, out=tmp_path, workers=1)
-    with caplog.at_level("WARNING", logger="uavform.orchestrator.sweeps.engine"):
-        result = engine.run_sweep(plan)
-    assert result.interrupted and result.done == 1
-    assert "sweep interrupted: 1 of 2 runs done" in caplog.text
-
-
-def test_dask_local_prints_no_info_lines_without_v(tmp_path) -> None:
-    pytest.importorskip("distributed")
-    argv = [sys.executable, "-c", MAIN, "sweep", *AXES, "--dask", "local", "--workers", "1", "--quiet",
-            "--out", str(tmp_path)]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=180, check=False)
-    assert done.returncode == 0, done.stderr
-    assert "INFO" not in done.stderr, done.stderr
-    assert "2 of 2 runs" in done.stdout
-
-
-def _group(pgid: int) -> list[int]:
-    """The live (not zombie) processes of process group ``pgid``."""
-    members = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            members.append(int(entry.name))
-    return members
-
-
-@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
-def test_workers_die_with_a_killed_sweep(tmp_path) -> None:
-    argv = [sys.executable, "-c", MAIN, "sweep", "--grid", "run.duration=20,21", "--grid", 'synthesis.gains="paper"',
-            "--workers", "2", "--quiet", "--out", str(tmp_path)]
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    try:
-        work = tmp_path / "paper-sweep" / "runs" / ".work"
-        limit = time.monotonic() + 90
-        while not (work.is_dir() and len(list(work.iterdir())) == 2):  # both workers are flying
-            assert proc.poll() is None and time.monotonic() < limit
-            time.sleep(0.05)
-        assert len(_group(proc.pid)) >= 3  # the sweep, its forkserver and workers
-        proc.send_signal(signal.SIGKILL)  # the sweep's process alone (kill -9 PID, the OOM killer)
-        proc.wait(timeout=10)
-        limit = time.monotonic() + 5
-        while _group(proc.pid) and time.monotonic() < limit:
-            time.sleep(0.05)
-        assert _group(proc.pid) == []  # today: the workers fly on, then wait forever
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=10)
