@@ -1,7 +1,9 @@
 """`uavform sweep` against what it finds and where it writes (issue 21, items 2-5, 12, 13): bad
 --out paths, sweep size, a resume that checks every file it reads (sweep.json, the lock, each run
-directory), a full disk, duplicate grid values, the interrupt count, Dask's log lines, workers
-that die with their sweep. Real sweeps of two 1 s runs with the paper's gains, one worker."""
+directory), a full disk writing the tables, duplicate grid values. Real sweeps of 1 s runs with the
+paper's gains, one worker. (A sweep on a full tmpfs, the interrupt count, Dask's log lines and the
+workers that die with their sweep: test_sweep_hardening_processes.py, a file of its own so that
+pytest-xdist runs it beside this one.)"""
 
 from __future__ import annotations
 
@@ -12,13 +14,11 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from uavform.orchestrator.sweeps.spec import MAX_RUNS, SweepSpecError, sweep_spec
@@ -26,14 +26,16 @@ from uavform.orchestrator.sweeps.spec import MAX_RUNS, SweepSpecError, sweep_spe
 pytestmark = pytest.mark.slow  # most tests here sweep (real flights)
 
 AXES = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--grid", 'synthesis.gains="paper"']
-# The finished sweep that resumes are tried on: 4 runs, so that one resume can fly 3 again.
-SWEEP = ["--grid", "comms.default.delay=0,0.05,0.1,0.15", *AXES[2:], "--workers", "1", "--quiet"]
-MAIN = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))"
+# The finished sweep that resumes are tried on: 16 runs (delays 0 to 0.15 s), so that one resume
+# can fly again the 15 runs of FLOWN_AGAIN (runs 1 to 15; run 0 is left as it is).
+RUNS = 16
+SWEEP = ["--grid", "comms.default.delay=" + ",".join(f"{0.01 * r:.2f}" for r in range(RUNS)), *AXES[2:],
+         "--workers", "1", "--quiet"]
 
 
 @pytest.fixture(scope="module")
 def done(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A finished 4-run sweep directory (read it, never change it: copy it)."""
+    """A finished 16-run sweep directory (read it, never change it: copy it)."""
     from uavform.orchestrator.cli import main
 
     out = tmp_path_factory.mktemp("done")
@@ -248,8 +250,8 @@ def _file(out: Path, run: int, name: str) -> Path:
     return _run_dir(out, run) / name
 
 
-#: What is found in place of run directory ``run`` (1 to 3; run 0 is left as it is), and the
-#: warning's reason: the run is set aside and flown again.
+#: What is found in place of run directory ``run`` (1 to 15, a case each; run 0 is left as it
+#: is), and the warning's reason: the run is set aside and flown again.
 FLOWN_AGAIN: dict[str, tuple[Callable[[Path, int], object], str]] = {
     "run.json '{'": (lambda out, r: _file(out, r, "run.json").write_text("{"), "its run.json: not valid JSON"),
     "run.json {}": (lambda out, r: _file(out, r, "run.json").write_text("{}"), "its run.json has no run status"),
@@ -274,18 +276,18 @@ FLOWN_AGAIN: dict[str, tuple[Callable[[Path, int], object], str]] = {
                                                                                m["scenario"].update(seed=7))),
                               "its run.json is not of seed 0"),
 }
-_CASES = list(FLOWN_AGAIN)
-#: Three cases per resume (on runs 1, 2 and 3): one pool of workers for three runs flown again.
-GROUPS = [_CASES[i:i + 3] for i in range(0, len(_CASES), 3)]
+#: Every case in one resume, on runs 1 to 15 (a case per run): one sweep start (plan, pool of
+#: workers, figures) for all the runs flown again, instead of one per group of three cases.
+CASES = list(FLOWN_AGAIN)
+assert len(CASES) == RUNS - 1
 
 
-@pytest.mark.parametrize("cases", GROUPS, ids=[" + ".join(g) for g in GROUPS])
-def test_a_resume_flies_again_a_run_that_is_not_its_points(cli, done: Path, copy: Path, cases: list[str],
-                                                           caplog) -> None:
+def test_a_resume_flies_again_a_run_that_is_not_its_points(cli, done: Path, copy: Path, caplog) -> None:
+    cases = CASES
     for run, case in enumerate(cases, start=1):
         FLOWN_AGAIN[case][0](copy, run)
     code, stdout, err = _resume(cli, copy)
-    assert code == 0 and "4 of 4 runs" in stdout, err
+    assert code == 0 and f"{RUNS} of {RUNS} runs" in stdout, err
     sweep = copy / "paper-sweep"
     for run, case in enumerate(cases, start=1):
         assert f"sweep run {run}: runs/{run:05d}: {FLOWN_AGAIN[case][1]}" in caplog.text, case
@@ -307,7 +309,7 @@ def test_a_work_directory_on_another_file_system_is_set_aside(cli, done: Path, c
         shutil.rmtree(runs / ".work")
         (runs / ".work").symlink_to(elsewhere)
         code, stdout, err = _resume(cli, copy)
-        assert code == 0 and "4 of 4 runs" in stdout, err  # today: exit 0 with 3 rows of 4
+        assert code == 0 and f"{RUNS} of {RUNS} runs" in stdout, err  # today: exit 0 with 15 rows of 16
         assert "runs/.work: is a symbolic link" in caplog.text
         assert (copy / "paper-sweep" / "summary.csv").read_bytes() == (done / "paper-sweep" / "summary.csv").read_bytes()
     finally:
@@ -320,13 +322,13 @@ def test_a_work_directory_on_another_file_system_is_set_aside(cli, done: Path, c
 def test_a_resume_with_other_seeds_is_refused(cli, copy: Path) -> None:
     code, _, err = _resume(cli, copy, "--seed-list", "3")
     assert code == 2 and "holds another sweep (the seeds differ)" in _one_line(err), err
-    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(4))]
+    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(RUNS))]
 
 
 def test_a_resume_with_another_set_base_is_refused(cli, copy: Path) -> None:
     code, _, err = _resume(cli, copy, "--set", "run.tolerance=1")
     assert code == 2 and "holds another sweep (the base scenario differs)" in _one_line(err), err
-    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(4))]
+    assert sorted(p.name for p in (copy / "paper-sweep" / "runs").iterdir()) == [".work", *(f"{r:05d}" for r in range(RUNS))]
 
 
 # -- 5: a full disk ---------------------------------------------------------------------------
@@ -346,103 +348,5 @@ def test_a_full_disk_writing_the_tables_is_one_line_and_exit_3(cli, tmp_path, mo
     code, _, err = cli("sweep", *SWEEP, "--out", str(tmp_path))
     assert code == EXIT_IO == 3, err
     line = _one_line(err)
-    assert "summary.csv: No space left on device; 0 of 4 runs are kept in" in line and "rerun the same command" in line
+    assert f"summary.csv: No space left on device; 0 of {RUNS} runs are kept in" in line and "rerun the same command" in line
     assert not (tmp_path / "paper-sweep" / ".lock").exists()  # the lock is released
-
-
-@pytest.fixture()
-def tiny_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 64 kB tmpfs (root only, where mount works; else the test is skipped)."""
-    mount = tmp_path / "tiny"
-    mount.mkdir()
-    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)], capture_output=True, check=False)
-    if made.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
-    try:
-        yield mount
-    finally:
-        subprocess.run(["umount", str(mount)], check=True)
-
-
-def test_a_sweep_on_a_full_disk_never_exits_0_without_every_row(cli, tiny_disk: Path) -> None:
-    axes = ["--grid", "run.duration=1,2,3", "--grid", 'synthesis.gains="paper"', "--workers", "1", "--quiet"]
-    code, stdout, err = cli("sweep", *axes, "--out", str(tiny_disk))
-    assert code == 3, (stdout, err)
-    assert "No space left on device" in _one_line(err) and "Traceback" not in err
-    summary = tiny_disk / "paper-sweep" / "summary.csv"
-    if summary.exists():  # what is there is whole: the rows of the runs kept
-        rows = pd.read_csv(summary)
-        kept = sorted(int(p.name) for p in (tiny_disk / "paper-sweep" / "runs").iterdir() if p.name.isdigit())
-        assert rows["run"].tolist() == kept and len(kept) < 3
-
-
-# -- 12: the interrupt's count, Dask's log, workers that die with the sweep ---------------------
-
-
-def test_the_interrupt_message_counts_the_runs_kept(tmp_path, monkeypatch, caplog) -> None:
-    """A worker finished run 0 (renamed into runs/) but the interrupt came before its result
-    was collected: run 0 is kept, and the message says so."""
-    from uavform.orchestrator.sweeps import engine
-    from uavform.orchestrator.sweeps.plan import plan_sweep
-    from uavform.orchestrator.sweeps.worker import execute_run
-
-    def interrupted_after_one(plan, tasks, finished):
-        execute_run(tasks[0])  # a real flight, not reported: the interrupt comes first
-        raise KeyboardInterrupt
-
-    monkeypatch.setattr(engine, "run_on_processes", interrupted_after_one)
-    spec = sweep_spec(AXES[1::2])
-    plan = plan_sweep(None, spec, out=tmp_path, workers=1)
-    with caplog.at_level("WARNING", logger="uavform.orchestrator.sweeps.engine"):
-        result = engine.run_sweep(plan)
-    assert result.interrupted and result.done == 1
-    assert "sweep interrupted: 1 of 2 runs done" in caplog.text
-
-
-def test_dask_local_prints_no_info_lines_without_v(tmp_path) -> None:
-    pytest.importorskip("distributed")
-    argv = [sys.executable, "-c", MAIN, "sweep", *AXES, "--dask", "local", "--workers", "1", "--quiet",
-            "--out", str(tmp_path)]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=180, check=False)
-    assert done.returncode == 0, done.stderr
-    assert "INFO" not in done.stderr, done.stderr
-    assert "2 of 2 runs" in done.stdout
-
-
-def _group(pgid: int) -> list[int]:
-    """The live (not zombie) processes of process group ``pgid``."""
-    members = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            members.append(int(entry.name))
-    return members
-
-
-@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
-def test_workers_die_with_a_killed_sweep(tmp_path) -> None:
-    argv = [sys.executable, "-c", MAIN, "sweep", "--grid", "run.duration=20,21", "--grid", 'synthesis.gains="paper"',
-            "--workers", "2", "--quiet", "--out", str(tmp_path)]
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    try:
-        work = tmp_path / "paper-sweep" / "runs" / ".work"
-        limit = time.monotonic() + 90
-        while not (work.is_dir() and len(list(work.iterdir())) == 2):  # both workers are flying
-            assert proc.poll() is None and time.monotonic() < limit
-            time.sleep(0.05)
-        assert len(_group(proc.pid)) >= 3  # the sweep, its forkserver and workers
-        proc.send_signal(signal.SIGKILL)  # the sweep's process alone (kill -9 PID, the OOM killer)
-        proc.wait(timeout=10)
-        limit = time.monotonic() + 5
-        while _group(proc.pid) and time.monotonic() < limit:
-            time.sleep(0.05)
-        assert _group(proc.pid) == []  # today: the workers fly on, then wait forever
-    finally:
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=10)
