@@ -19,6 +19,8 @@ from uavform.controller.model import DesignWeights
 from uavform.controller.synthesis import synthesize
 from uavform.errors import KeyedError
 
+from .synthesis_memo import memo_synthesize
+
 PAPER = paper_graph()
 
 
@@ -39,7 +41,7 @@ def free() -> object:
     DesignConstraints(max_gain=8.0),
 ], ids=["disk", "disk+decay", "disk+sector", "gain"])
 def test_each_constraint_holds_on_the_loop_at_a_small_cost(constraints: DesignConstraints, free) -> None:
-    result = synthesize(PAPER, solver="clarabel", constraints=constraints)
+    result = memo_synthesize(PAPER, solver="clarabel", constraints=constraints)
     assert result.constrained and result.certificate.passed, result.certificate.failures
     figures = pole_figures(closed_loop(PAPER, DesignWeights.default(), result.Kr, result.Kc).A, result.Kr, result.Kc)
     assert figures["max_frequency"] <= constraints.max_frequency
@@ -51,7 +53,7 @@ def test_each_constraint_holds_on_the_loop_at_a_small_cost(constraints: DesignCo
 
 def test_both_backends_reach_the_same_constrained_optimum() -> None:
     constraints = DesignConstraints(max_frequency=20.0)
-    casadi, clarabel = (synthesize(PAPER, solver=s, constraints=constraints) for s in ("casadi", "clarabel"))
+    casadi, clarabel = (memo_synthesize(PAPER, solver=s, constraints=constraints) for s in ("casadi", "clarabel"))
     assert casadi.gamma == pytest.approx(clarabel.gamma, rel=1e-4)
     assert casadi.gamma == pytest.approx(3.1922, abs=2e-4)  # documented: paper 3.1898 -> 3.1922 at 20 rad/s
     assert casadi.Kr == pytest.approx(clarabel.Kr, abs=2e-3) and casadi.Kc == pytest.approx(clarabel.Kc, abs=2e-3)
@@ -98,7 +100,9 @@ def _planted(point: Theorem1Point, position: float, velocity: float) -> Theorem1
 ], ids=["disk", "gain", "decay", "sector"])
 def test_the_certificate_fails_gains_planted_outside_the_request(constraints: DesignConstraints, position: float,
                                                                    velocity: float, failure: str) -> None:
-    result = synthesize(PAPER, solver="clarabel", constraints=constraints)
+    # the constrained designs of the tests above (disk: the backends' test; gain, decay, sector:
+    # test_each_constraint_holds...), solved once in this file (tests/controller/synthesis_memo.py)
+    result = memo_synthesize(PAPER, solver="clarabel", constraints=constraints)
     lmi = Theorem1LMI(PAPER, DesignWeights.default(), constraints)
     assert certify(lmi, result.point).passed
     planted = certify(lmi, _planted(result.point, position, velocity))

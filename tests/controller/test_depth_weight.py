@@ -19,8 +19,11 @@ from uavform.controller.hinf import hinf_norm
 from uavform.controller.lmi import Theorem1LMI
 from uavform.controller.model import DesignWeights
 from uavform.controller.synthesis import InfeasibleSynthesis, synthesize
+from uavform.controller import synthesis_cache
 from uavform.controller.synthesis_cache import cached_synthesize
 from uavform.errors import KeyedError
+
+from .synthesis_memo import memo_synthesize
 
 DISK = DesignConstraints(max_frequency=25.0)
 
@@ -77,7 +80,8 @@ def test_rho_one_is_the_papers_lmi_bit_for_bit() -> None:
 
 def test_a_weight_below_one_certifies_a_smaller_bound_on_a_chain() -> None:
     graph = chain_graph(8)
-    common = synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)
+    # the chain's rho = 1 design, solved once in this file (also the next test's; tests/controller/synthesis_memo.py)
+    common = memo_synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)
     weighted = synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=0.8)
     assert weighted.depth_weight == 0.8 and weighted.certificate.passed
     assert weighted.gamma < 0.75 * common.gamma  # measured: 7.5 against 11.2
@@ -91,18 +95,22 @@ def test_auto_keeps_the_papers_design_on_depth_one_and_searches_deeper_graphs() 
     assert paper.depth_weight == 1.0  # depth 1: the paper's design, although 0.8 bounds it lower
     assert synthesize(paper_graph(), solver="clarabel", depth_weight=0.8).gamma < paper.gamma
     graph = chain_graph(8)
-    common = synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)
+    common = memo_synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)  # the test above's
     auto = synthesize(graph, constraints=DISK, solver="clarabel")
     assert auto.depth_weight < 1 and auto.gamma < 0.75 * common.gamma and auto.certificate.passed
     for rho in (auto.depth_weight ** 0.7, auto.depth_weight ** 1.4):  # a range of R^0.7 and R^1.4 does worse
         assert synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=rho).mu >= auto.mu
 
 
-def test_auto_searches_below_one_when_the_paper_theorem_fails(tmp_path: Path) -> None:
+def test_auto_searches_below_one_when_the_paper_theorem_fails(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     graph = chain_graph(8)
     with pytest.raises(InfeasibleSynthesis):
         synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0, depth_weight=1.0)
-    auto = synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0)
+    # The search solved once: a miss and a rejected entry of the cache solve the very problem of
+    # ``auto`` (the same arguments: tests/controller/synthesis_memo.py), which each searched the
+    # weights again; what is checked below is what the cache stores, reads and rejects.
+    monkeypatch.setattr(synthesis_cache, "synthesize", memo_synthesize)
+    auto = memo_synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0)
     assert auto.depth_weight < 1 and auto.gamma <= 8.0 and auto.certificate.passed
     # The cache stores the weight, and a hit is the same design.
     first = cached_synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0, cache_dir=tmp_path)

@@ -14,7 +14,21 @@ import pytest
 from uavform.controller.certificate import certify
 from uavform.controller.model import DesignWeights
 from uavform.controller.synthesis import SynthesisResult, synthesize
+from uavform.controller import synthesis_cache
 from uavform.controller.synthesis_cache import MAX_FILE_BYTES, cached_synthesize, default_cache_dir
+
+from .synthesis_memo import memo_synthesize
+
+
+@pytest.fixture(autouse=True)
+def _solve_each_problem_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The cache's solve on a miss or a rejected entry (``synthesize`` as the cache module calls
+    it) solved once per problem in this file (tests/controller/synthesis_memo.py: keyed on every
+    argument): the tests below spoil the paper graph's entry a dozen times, and each rejection
+    solved the same problem again for the same result. What they check is the cache: the entry
+    ignored with its warning, the result that of a solve (``fresh``: synthesize called directly,
+    never memoized, against the first real solve by the cache) and the file rewritten."""
+    monkeypatch.setattr(synthesis_cache, "synthesize", memo_synthesize)
 
 
 def _same(a: SynthesisResult, b: SynthesisResult) -> None:
