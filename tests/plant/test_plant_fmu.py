@@ -3,6 +3,8 @@ suite's ``tiltrotor_fmu_path`` and ``tiltrotor_fmu`` fixtures)."""
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import os
 import subprocess
 import sys
@@ -14,6 +16,7 @@ from fmpy import read_model_description, simulate_fmu
 
 import uavform
 from tests import REPO
+from uavform.plant import checks
 from uavform.plant.checks import CHECKS, OUT, simulate
 from uavform.plant.fmu_build import build_fmu
 from uavform.plant.fmu_runner import PlantInstance
@@ -22,11 +25,37 @@ from uavform.plant.tiltrotor import INPUTS, OUTPUTS, parameter_vector
 from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 
+#: The outcome of each check on an FMU file, by (check, sha256 of the file): a check reads the
+#: FMU file and nothing else (check_deterministic: the same file, the same outputs), so the
+#: two ``uavform check-fmu`` tests below (the session's FMU and the cached build, the same
+#: bytes) print the results test_fmu_check got for those bytes instead of running every check
+#: again (6 s each); an FMU with other bytes, or a check not run yet, runs for real. A check
+#: that raises is not remembered.
+_CHECKED: dict[tuple[str, str], object] = {}
+
+
+def _remembered(check):
+    """``check`` run once per FMU file content in this module (see :data:`_CHECKED`)."""
+    @functools.wraps(check)
+    def run(fmu):
+        key = (check.__name__, hashlib.sha256(fmu.path.read_bytes()).hexdigest())
+        if key not in _CHECKED:
+            _CHECKED[key] = check(fmu)
+        return _CHECKED[key]
+    return run
+
+
+@pytest.fixture
+def checks_run_once(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``run_checks`` (what ``uavform check-fmu`` calls) runs the checks through :func:`_remembered`."""
+    monkeypatch.setattr(checks, "CHECKS", tuple(_remembered(c) for c in CHECKS))
+
+
 @pytest.mark.parametrize("check", [pytest.param(c, marks=pytest.mark.slow) if c.__name__ == "check_acceleration_tracking" else c
                                    for c in CHECKS], ids=lambda c: c.__name__)
 def test_fmu_check(tiltrotor_fmu, check) -> None:
     """Every check of ``uavform check-fmu`` (must show 5), run as a test."""
-    result = check(tiltrotor_fmu)
+    result = _remembered(check)(tiltrotor_fmu)
     assert result.passed, f"{result.name}: {result.detail}"
 
 
@@ -119,14 +148,14 @@ def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_cli_check_fmu(tiltrotor_fmu_path, cli) -> None:
+def test_cli_check_fmu(tiltrotor_fmu_path, cli, checks_run_once) -> None:
     code, out, err = cli("check-fmu", str(tiltrotor_fmu_path))
     assert code == 0, out + err
     assert out.count("PASS") == len(CHECKS) and "FAIL" not in out
 
 
 @pytest.mark.slow
-def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli) -> None:
+def test_cli_check_fmu_without_path_writes_nothing_here(tmp_path, monkeypatch, cli, checks_run_once) -> None:
     """Without PATH, check-fmu checks the cached build: the current directory stays empty."""
     monkeypatch.chdir(tmp_path)
     code, out, err = cli("check-fmu")
