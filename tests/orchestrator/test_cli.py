@@ -159,11 +159,11 @@ def test_progress_bar_only_on_a_terminal(tmp_path, cli) -> None:
     import struct
     import termios
 
-    code, _, err = cli("run", "--set", "run.duration=0.3", "--out", str(tmp_path / "pipe"))
+    code, _, err = cli("run", "--set", "run.duration=0.3", "--no-figures", "--out", str(tmp_path / "pipe"))
     assert code in (0, 1) and "step/s" not in err and "\r" not in err
     primary, secondary = pty.openpty()
     fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))  # a real terminal's size
-    proc = subprocess.Popen([sys.executable, "-m", "uavform", "run", "--set", "run.duration=0.3", "--out",
+    proc = subprocess.Popen([sys.executable, "-m", "uavform", "run", "--set", "run.duration=0.3", "--no-figures", "--out",
                              str(tmp_path / "tty")], stdout=subprocess.DEVNULL, stderr=secondary)
     os.close(secondary)
     drawn = b""
