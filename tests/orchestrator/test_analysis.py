@@ -206,10 +206,26 @@ def test_sweep_metrics_aggregate_over_the_other_runs(sweep_dir) -> None:
         sweep_metrics(sweep, by=["nonsense"])
 
 
+@pytest.fixture(scope="module")
+def analyzed_sweep(sweep_dir, tmp_path_factory) -> tuple[Path, int, str, str]:
+    """``uavform analyze`` (in this process) on a copy of the test sweep: (the copy, exit code,
+    stdout, stderr). Its plots are those of ``plot_sweep`` without a prediction (the CLI calls
+    ``plots.plot_sweep(sweep)``): the analyze test checks them, the prediction test compares
+    its predicted plots with them instead of drawing every plot a third time. Read only."""
+    import contextlib
+
+    from uavform.orchestrator.cli import main
+
+    copy = Path(shutil.copytree(sweep_dir[0], tmp_path_factory.mktemp("analyzed") / "sweep"))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["analyze", str(copy)])
+    return copy, code, out.getvalue(), err.getvalue()
+
+
 @pytest.mark.slow
-def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, sweep_dir, tmp_path) -> None:
-    copy = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
-    code, out, err = cli("analyze", str(copy))
+def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, analyzed_sweep) -> None:
+    copy, code, out, err = analyzed_sweep
     assert code == 0, err
     lines = out.splitlines()
     assert lines[0].startswith(f"{copy}: 4/4 runs, 1 seed(s)") and "rms_m" in lines[1] and "conv" in lines[1]
@@ -229,11 +245,10 @@ def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, sweep_dir, t
 
 
 @pytest.mark.slow
-def test_the_prediction_is_drawn_against_a_delay(sweep_dir, tmp_path) -> None:
+def test_the_prediction_is_drawn_against_a_delay(sweep_dir, analyzed_sweep, tmp_path) -> None:
     sweep = load_sweep(sweep_dir[0])
-    plain, predicted = tmp_path / "plain", tmp_path / "predicted"
-    plain.mkdir(), predicted.mkdir()
-    plot_sweep(sweep, plain)
+    plain, predicted = analyzed_sweep[0], tmp_path / "predicted"  # plain: plot_sweep(sweep) by `uavform analyze`
+    predicted.mkdir()
     paths = plot_sweep(sweep, predicted, {"margin_s": {"ideal plant": 0.03, "measured plant": 0.02},
                                           "lag_per_s": -2.4})
     changed = {p.name for p in paths if p.read_bytes() != (plain / p.name).read_bytes()}
