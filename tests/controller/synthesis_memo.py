@@ -3,27 +3,53 @@
 ``synthesize`` is deterministic (the same arguments give the same result bit for bit: the
 synthesis cache relies on it, tests/controller/test_synthesis_cache.py checks it on real
 solves), so a test that needs a design another test of its file already solved can take that
-result instead of solving again. The memo is keyed on every argument (pickled: the graph, the
-weights' matrices, the solver, gamma bound, eps, constraints, integral and depth weight), so
-two calls share a result only when ``synthesize`` was called with the very same arguments; an
-exception is not remembered (the next call raises it again, solving again). The results are
+result instead of solving again. The key holds every argument, defaults filled in, by value:
+the graph's and the constraints' fields, the weights' matrices (``weights=None`` and the
+``integral`` flag resolved as ``synthesize`` resolves them first, ``synthesis_weights``), the
+solver, the gamma bound, eps and the depth weight; two calls share a result only when
+``synthesize`` would solve the very same problem. An exception is not remembered (the next call
+raises it again, solving again), nor is a call whose weights do not resolve. The results are
 read, never changed, by the tests that share them.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import pickle
 from typing import Any
+
+import numpy as np
 
 from uavform.controller import synthesis
 
 _MEMO: dict[bytes, Any] = {}
 _real_synthesize = synthesis.synthesize
+_SIGNATURE = inspect.signature(_real_synthesize)
 
 
-def memo_synthesize(graph, weights=None, **kwargs):
-    """``synthesize(graph, weights, **kwargs)``, solved once per process for those arguments."""
-    key = pickle.dumps((graph, weights, sorted(kwargs.items())))
+def _value(obj: Any) -> Any:
+    """``obj`` as plain data: a dataclass by its fields (not its cached properties), an array by
+    dtype, shape and bytes."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return (type(obj).__qualname__, tuple((f.name, _value(getattr(obj, f.name))) for f in dataclasses.fields(obj)))
+    if isinstance(obj, np.ndarray):
+        return ("ndarray", obj.dtype.str, obj.shape, obj.tobytes())
+    if isinstance(obj, (list, tuple)):
+        return (type(obj).__name__, tuple(_value(v) for v in obj))
+    return obj
+
+
+def memo_synthesize(*args: Any, **kwargs: Any) -> Any:
+    """``synthesize(*args, **kwargs)``, solved once per process for that problem."""
+    bound = _SIGNATURE.bind(*args, **kwargs)
+    bound.apply_defaults()
+    call = dict(bound.arguments)
+    try:
+        call["weights"] = synthesis.synthesis_weights(call["weights"], call.pop("integral"))
+    except ValueError:
+        return _real_synthesize(*args, **kwargs)
+    key = pickle.dumps(sorted((name, _value(v)) for name, v in call.items()))
     if key not in _MEMO:
-        _MEMO[key] = _real_synthesize(graph, weights, **kwargs)
+        _MEMO[key] = _real_synthesize(*args, **kwargs)
     return _MEMO[key]
