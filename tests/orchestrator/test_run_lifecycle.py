@@ -61,12 +61,22 @@ def writing_results(out: Path) -> bool:
 
 @pytest.mark.slow
 def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
-    proc = start_run(tmp_path)
-    assert wait_for(lambda: writing_results(tmp_path)), "the run never reached its results"
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    # The window (leaders.csv written until the figures are done) is about 1.5 s; on a loaded
+    # host the signal can arrive after it, when the run has ended whole: then try again.
+    for attempt in range(3):
+        out_dir = tmp_path / f"attempt{attempt}"
+        out_dir.mkdir()
+        proc = start_run(out_dir)
+        assert wait_for(lambda: writing_results(out_dir)), "the run never reached its results"
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+        [run] = run_dirs(out_dir)
+        if proc.returncode in (0, 1) and not json.loads((run / "run.json").read_text())["files_missing"]:
+            continue  # the signal came after the results were all written
+        break
+    else:
+        pytest.fail("three times the signal came after the results were written")
     assert proc.returncode == 130, err
-    [run] = run_dirs(tmp_path)
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "completed" and meta["files_missing"], meta["files_missing"]
     traj = pd.read_csv(run / "trajectories.csv")
