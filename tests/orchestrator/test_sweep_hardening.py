@@ -104,18 +104,23 @@ def test_run_refuses_an_empty_out_too(cli, tmp_path, monkeypatch) -> None:
     assert not (tmp_path / "results").exists()
 
 
-@pytest.fixture()
-def read_only(tmp_path: Path) -> Iterator[Path]:
-    """A read-only tmpfs mount (root only, where mount works; else the test is skipped)."""
-    mount = tmp_path / "ro"
+def tmpfs(mount: Path, options: str) -> Iterator[Path]:
+    """A tmpfs mounted at the new directory ``mount`` with ``options`` for the test's length
+    (root only, where mount works; else the test is skipped)."""
     mount.mkdir()
-    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(mount)], capture_output=True, check=False)
+    made = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(mount)], capture_output=True, check=False)
     if made.returncode != 0:
         pytest.skip("cannot mount a tmpfs here (needs root)")
     try:
         yield mount
     finally:
         subprocess.run(["umount", str(mount)], check=True)
+
+
+@pytest.fixture()
+def read_only(tmp_path: Path) -> Iterator[Path]:
+    """A read-only 64 kB tmpfs."""
+    yield from tmpfs(tmp_path / "ro", "ro,size=64k")
 
 
 def test_a_read_only_out_is_one_line(cli, read_only: Path) -> None:

@@ -18,7 +18,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from tests.orchestrator.test_sweep_hardening import AXES, _one_line
+from tests.orchestrator.test_sweep_hardening import AXES, _one_line, tmpfs
 from uavform.orchestrator.sweeps.spec import sweep_spec
 
 pytestmark = pytest.mark.slow  # most tests here sweep (real flights)
@@ -31,16 +31,8 @@ MAIN = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys
 
 @pytest.fixture()
 def tiny_disk(tmp_path: Path) -> Iterator[Path]:
-    """A 64 kB tmpfs (root only, where mount works; else the test is skipped)."""
-    mount = tmp_path / "tiny"
-    mount.mkdir()
-    made = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)], capture_output=True, check=False)
-    if made.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here (needs root)")
-    try:
-        yield mount
-    finally:
-        subprocess.run(["umount", str(mount)], check=True)
+    """A 64 kB tmpfs."""
+    yield from tmpfs(tmp_path / "tiny", "size=64k")
 
 
 def test_a_sweep_on_a_full_disk_never_exits_0_without_every_row(cli, tiny_disk: Path) -> None:
