@@ -68,8 +68,9 @@ __all__ = ["MAX_FILE_BYTES", "cached_synthesize", "default_cache_dir", "synthesi
 
 log = logging.getLogger(__name__)
 
-#: Bump when the file layout or what a hit returns changes: older files are then not read.
-FORMAT = 3
+#: Bump when the file layout or what a hit returns changes: older files are then not read
+#: (4: the automatic depth weight's search over ranges, the constrained problem solved first).
+FORMAT = 4
 #: A cache file larger than this (bytes) is not read (the dual point of N = 50 takes about 3 MB, of N = 100 about 16 MB).
 MAX_FILE_BYTES = 32 * 1024 * 1024
 #: Packages whose versions can change a solve's last bits: part of the key.
