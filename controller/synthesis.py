@@ -12,8 +12,8 @@ Backends (``solver``):
   certificate fails. The result records which backend produced it and why the fallback was taken.
   A problem with active design constraints (:mod:`uavform.controller.constraints`) tries
   clarabel first, then casadi: its cones take the extra blocks at 1.5-2x the cost, casadi's
-  barrier at 3-4x. A formation of more than :data:`CASADI_FIRST_UP_TO` UAVs takes clarabel
-  alone.
+  barrier at 3-4x; so does a depth-weighted problem. A formation of more than
+  :data:`CASADI_FIRST_UP_TO` UAVs takes clarabel alone.
 
 The strict LMI ``M(x) < 0`` is imposed as ``M(x) <= -eps I`` and ``J >= eps I``, and both
 backends solve it to a relative accuracy of about ``rtol`` in mu; the gains are well defined
@@ -248,14 +248,11 @@ def _synthesize_auto(graph: CommGraph, weights: DesignWeights, solver: str, max_
         first = exc
     if best is not None and depth < DEPTH_SEARCH_FROM:
         return best
-    # The search takes Clarabel for auto: on a depth-weighted problem casadi's barrier ends on its
-    # iteration limit (about 2.5 s a weight on the paper's graph in 3-D) before Clarabel solves it.
-    search_solver = "clarabel" if solver == "auto" else solver
     for rho in depth_weights(depth):
         heartbeat.note(f"depth weight {rho:g}" + (f", best gamma {best.gamma:.4g} at {best.depth_weight:g}" if best
                                                    else ""))
         try:
-            result = _synthesize_at(graph, weights, search_solver, max_gamma, eps, constraints, rho, free_first=False)
+            result = _synthesize_at(graph, weights, solver, max_gamma, eps, constraints, rho, free_first=False)
         except SynthesisError as exc:  # a numerical failure at one weight says nothing of the next
             log.info("synthesis: depth weight %g: %s", rho, exc)
             continue
@@ -338,10 +335,12 @@ def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -
         # Large formations: Clarabel alone. The barrier's dense log-det terms grow with
         # (5nN)^3; at 100 UAVs casadi gave up after about 240 s, no fallback worth waiting for.
         order = ["clarabel"]
-    elif solver == "auto" and lmi.constraints is not None:
+    elif solver == "auto" and (lmi.constraints is not None or lmi.depth_weight != 1.0):
         # With constraint blocks Clarabel first: a PSD cone each costs it 1.5-2x, while casadi's
         # log-det barrier over them takes 3-4x the unconstrained time and ends on its iteration
         # limit at N = 50 (formation_graph, max_frequency 25: 63 s, inaccurate; Clarabel 2.6 s).
+        # A depth-weighted problem too: casadi's barrier ends on its iteration limit there (about
+        # 2.5 s a weight on the paper's graph in 3-D) where Clarabel solves it.
         order = ["clarabel", "casadi"]
     fallback_reason: str | None = None
     for name in order:
