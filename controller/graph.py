@@ -167,9 +167,9 @@ class CommGraph:
         return sorted(e.receiver for e in self.edges if e.sender == uav)
 
     @cached_property
-    def depths(self) -> np.ndarray:
-        """Hops from the nearest leader-informed UAV along sender -> receiver paths (N ints:
-        0 for theta_i = 1); every UAV is reachable, so every depth is finite."""
+    def _hops(self) -> dict[int, int]:
+        """Hops from the nearest leader-informed UAV of every UAV reached along sender ->
+        receiver paths (breadth first)."""
         depth = {i: 0 for i in self.leader_informed}
         queue = deque(depth)
         while queue:
@@ -178,19 +178,17 @@ class CommGraph:
                 if i not in depth:
                     depth[i] = depth[j] + 1
                     queue.append(i)
-        return np.array([depth[i] for i in range(1, self.n_uavs + 1)], dtype=int)
+        return depth
+
+    @cached_property
+    def depths(self) -> np.ndarray:
+        """Hops from the nearest leader-informed UAV along sender -> receiver paths (N ints:
+        0 for theta_i = 1); every UAV is reachable, so every depth is finite."""
+        return np.array([self._hops[i] for i in range(1, self.n_uavs + 1)], dtype=int)
 
     def unreachable(self) -> list[int]:
         """UAVs not reached from any leader-informed UAV along sender -> receiver paths."""
-        reached = set(self.leader_informed)
-        queue = deque(reached)
-        while queue:
-            j = queue.popleft()
-            for i in self.receivers_of(j):
-                if i not in reached:
-                    reached.add(i)
-                    queue.append(i)
-        return [i for i in range(1, self.n_uavs + 1) if i not in reached]
+        return [i for i in range(1, self.n_uavs + 1) if i not in self._hops]
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, CommGraph):

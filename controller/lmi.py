@@ -274,11 +274,17 @@ class Theorem1LMI:
 
     def block_bases(self) -> list[tuple[sp.csc_matrix, np.ndarray, int]]:
         """``(G, m0, size)`` per block with ``vec(F_b(x)) = m0 + G x`` (column-major, exact)."""
+        return list(self._block_bases)
+
+    @cached_property
+    def _block_bases(self) -> tuple[tuple[sp.csc_matrix, np.ndarray, int], ...]:
+        # Cached: the solve, its dual point and the cache's optimality check each ask for them,
+        # and every constraint block's basis is a CasADi Jacobian of a (4nN)^2 matrix.
         out = []
         for name, F in self.blocks:
             G, m0 = self.affine_basis if name == "theorem1" else self._affine(F, f"affine_{name}")
             out.append((G, m0, F.shape[0]))
-        return out
+        return tuple(out)
 
     def evaluate(self, x: np.ndarray) -> np.ndarray:
         """``M(x)`` as a dense numpy array (rows grouped by UAV)."""
