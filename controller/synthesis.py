@@ -25,7 +25,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -100,6 +100,9 @@ class SynthesisResult:
     depth_weight: float = 1.0
     """The Lyapunov matrix's depth weight rho of the point (:mod:`uavform.controller.lmi`; 1:
     the paper's Theorem 1)."""
+    dual: tuple[np.ndarray, ...] | None = field(default=None, repr=False, compare=False)
+    """The backend's dual point of the program it solved (Clarabel's; None from casadi), which
+    the synthesis cache checks as the proof of optimality it stores (:mod:`uavform.controller.optimality`)."""
 
     @property
     def Kr(self) -> np.ndarray:  # noqa: N802
@@ -362,7 +365,7 @@ def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -
                 log.info("synthesis: %s, mu = %.6g after %.3f s", name, point.mu, seconds)
                 return SynthesisResult(
                     point, certificate, name, outcome.status, outcome.iterations, fallback_reason, seconds,
-                    depth_weight=lmi.depth_weight,
+                    depth_weight=lmi.depth_weight, dual=outcome.dual,
                 )
             if name == order[-1] and certificate.passed:
                 # The last backend is inaccurate but its point is certified: usable, say so.
@@ -370,6 +373,7 @@ def _solve(lmi: Theorem1LMI, solver: str, eps: float, max_gamma: float | None) -
                 return SynthesisResult(
                     point, certificate, name, outcome.status, outcome.iterations,
                     fallback_reason or reason, time.perf_counter() - start, depth_weight=lmi.depth_weight,
+                    dual=outcome.dual,
                 )
         log.warning("synthesis: %s", reason)
         fallback_reason = reason

@@ -37,7 +37,7 @@ import math
 import os
 import stat
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -53,7 +53,7 @@ from uavform.controller.constraints import DesignConstraints
 from uavform.controller.graph import CommGraph
 from uavform.controller.lmi import Theorem1LMI, check_depth_weight
 from uavform.controller.model import DesignWeights
-from uavform.controller.optimality import check_optimality
+from uavform.controller.optimality import OptimalityCheck, check_optimality
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.controller.synthesis import (
     DEFAULT_EPS,
@@ -69,8 +69,9 @@ __all__ = ["MAX_FILE_BYTES", "cached_synthesize", "default_cache_dir", "synthesi
 log = logging.getLogger(__name__)
 
 #: Bump when the file layout or what a hit returns changes: older files are then not read
-#: (4: the automatic depth weight's search over ranges, the constrained problem solved first).
-FORMAT = 4
+#: (4: the automatic depth weight's search over ranges, the constrained problem solved first;
+#: 5: Clarabel solves again with tighter tolerances when its point is not strictly feasible).
+FORMAT = 5
 #: A cache file larger than this (bytes) is not read (the dual point of N = 50 takes about 3 MB, of N = 100 about 16 MB).
 MAX_FILE_BYTES = 32 * 1024 * 1024
 #: Packages whose versions can change a solve's last bits: part of the key.
@@ -236,11 +237,17 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
     p = result.point
     x = lmi.join(p.mu, p.J, p.Yr, p.Yc)
     margin = MARGIN_FACTOR * eps if result.solver == "clarabel" else eps  # the program the backend solved
-    dual = dual_point(lmi, eps=margin)
-    if dual is None:
-        log.info("synthesis cache: not stored (no dual point to prove the optimum)")
-        return
-    optimality = check_optimality(lmi, x, dual, margin)
+    # Clarabel's own dual point when it proves this point optimal (it is a dual of this very
+    # program unless the point came from another: the unconstrained one, or a fixed-gain solve);
+    # otherwise Clarabel solves for one (a casadi point, or a dual that does not prove it).
+    optimality = _proof(lmi, x, result.dual, margin) if result.solver == "clarabel" else None
+    dual = result.dual
+    if optimality is None or not optimality.passed:
+        dual = dual_point(lmi, eps=margin)
+        if dual is None:
+            log.info("synthesis cache: not stored (no dual point to prove the optimum)")
+            return
+        optimality = check_optimality(lmi, x, dual, margin)
     if not optimality.passed:
         log.info("synthesis cache: not stored (%s)", "; ".join(optimality.failures))
         return
@@ -256,6 +263,17 @@ def _write(path: Path, key: dict[str, Any], lmi: Theorem1LMI, result: SynthesisR
         log.warning("synthesis cache: cannot write %s (%s)", path, exc)
     else:
         log.debug("synthesis cache: wrote %s", path)
+
+
+def _proof(lmi: Theorem1LMI, x: np.ndarray, dual: Sequence[np.ndarray] | None, margin: float) -> OptimalityCheck | None:
+    """:func:`check_optimality` of ``x`` with ``dual``; None without a dual point or when it is
+    not one of this program (other blocks)."""
+    if dual is None:
+        return None
+    try:
+        return check_optimality(lmi, x, list(dual), margin)
+    except ValueError:
+        return None
 
 
 def cached_synthesize(graph: CommGraph, weights: DesignWeights | None = None, *, solver: str = DEFAULT_SOLVER,

@@ -138,7 +138,7 @@ def test_wheel_installs_and_runs_anywhere(wheel, tmp_path) -> None:
     assert [line.split()[0] for line in listing.stdout.splitlines()] == ["formation10", "paper", "paper3d", "ring6"]
 
     # An empty FMU cache: the FMU is compiled from the wheel's C files (package data).
-    run = _run([str(uavform), "run", "--set", "run.duration=2", "--quiet"], cwd=work,
+    run = _run([str(uavform), "run", "--set", "run.duration=2", "--quiet", "--no-figures"], cwd=work,
                extra_env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
     assert run.returncode in (0, 1), run.stdout + run.stderr  # 2 s from spread starts: not converged
     out = work / "results" / "paper-seed0"

@@ -6,7 +6,7 @@ Each backend exposes ``solve(lmi, *, eps, mu_max, rtol) -> BackendOutcome`` and 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -26,10 +26,14 @@ class BackendOutcome:
     """A backend's answer: the decision vector ``x = [mu; vech(J); vec(Yr); vec(Yc)]``.
 
     ``accurate`` is False when the solver stopped short of its tolerance; ``status`` is the
-    solver's own word for how it ended, ``iterations`` its iteration count.
+    solver's own word for how it ended, ``iterations`` its iteration count. ``dual``: the
+    solver's dual point when it has one (Clarabel: one ``svec(Z_b)`` per cone of
+    :func:`uavform.controller.backends.clarabel_sdp.cone_bases`, for the program with its margin),
+    kept so that the synthesis cache need not solve again for it.
     """
 
     x: np.ndarray
     status: str
     iterations: int
     accurate: bool
+    dual: tuple[np.ndarray, ...] | None = field(default=None, repr=False, compare=False)

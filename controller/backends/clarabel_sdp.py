@@ -19,6 +19,7 @@ the returned point must still have ``M(x) <= -eps I`` when checked independently
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 import clarabel
 import numpy as np
@@ -33,6 +34,16 @@ log = logging.getLogger(__name__)
 
 #: Clarabel's cones carry this many times the requested margin eps (see the module docstring).
 MARGIN_FACTOR = 10.0
+
+#: Clarabel's tolerances (gap and feasibility) for a synthesis, and the tighter ones of a second
+#: solve when the first one's point does not satisfy the strict LMIs (``F_b(x) < 0``: the margin
+#: is not always enough). Measured on the ring of 6 with the default disk: at depth weights 0.71
+#: and 0.59 the point of 1e-6 left the LMI's largest eigenvalue at +5.7e-6 and +9.7e-6, the one of
+#: 1e-8 at -1.0e-5 after 3-4 more iterations (about 0.9 s each; before, the failed certificate
+#: sent the synthesis to casadi for 4-7 s). Not 1e-8 always: on formation10 at 0.71 it ends
+#: "AlmostSolved", where 1e-6 solves it.
+RTOL = 1e-6
+TIGHT_RTOL = 1e-8
 
 
 def svec_indices(m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -90,7 +101,23 @@ def _settings(rtol: float) -> clarabel.DefaultSettings:
     return settings
 
 
-def dual_point(lmi: Theorem1LMI, *, eps: float = 1e-6, rtol: float = 1e-8) -> list[np.ndarray] | None:
+def _dual_blocks(lmi: Theorem1LMI, z: Any) -> tuple[np.ndarray, ...]:
+    """Clarabel's dual vector split into one ``svec(Z_b)`` per cone of :func:`cone_bases`."""
+    sizes = [size * (size + 1) // 2 for *_, size in cone_bases(lmi)]
+    return tuple(np.split(np.asarray(z, dtype=float), np.cumsum(sizes)[:-1]))
+
+
+def _strict(lmi: Theorem1LMI, x: np.ndarray) -> bool:
+    """Whether ``x`` satisfies every cone's matrix strictly, ``F_b(x) < 0`` (the LMI blocks and
+    ``-J``), whatever the margin: what the certificate will ask of the LMI and of J."""
+    for G, m0, size in cone_bases(lmi):
+        F = (m0 + G @ x).reshape(size, size, order="F")
+        if not np.linalg.eigvalsh(0.5 * (F + F.T))[-1] < 0:
+            return False
+    return True
+
+
+def dual_point(lmi: Theorem1LMI, *, eps: float = 1e-6, rtol: float = TIGHT_RTOL) -> list[np.ndarray] | None:
     """Clarabel's dual point of the synthesis program: one ``svec(Z_b)`` per cone of
     :func:`cone_bases` (``Z_b >= 0``, ``e_0 + sum_b Gs_b^T svec(Z_b) = 0``), for a proof of
     optimality checked elsewhere (:mod:`uavform.controller.optimality`); None when Clarabel does
@@ -101,9 +128,7 @@ def dual_point(lmi: Theorem1LMI, *, eps: float = 1e-6, rtol: float = 1e-8) -> li
     if str(solution.status) not in ("Solved", "AlmostSolved"):
         log.info("clarabel: no dual point (%s)", solution.status)
         return None
-    z = np.asarray(solution.z, dtype=float)
-    sizes = [size * (size + 1) // 2 for *_, size in cone_bases(lmi)]
-    return np.split(z, np.cumsum(sizes)[:-1])
+    return list(_dual_blocks(lmi, solution.z))
 
 
 def solve(
@@ -111,25 +136,28 @@ def solve(
     *,
     eps: float = 1e-6,
     mu_max: float | None = None,
-    rtol: float = 1e-6,
+    rtol: float | None = None,
     restriction: sp.csc_matrix | None = None,
 ) -> BackendOutcome:
     """Minimise mu subject to ``M(x) <= -eps I`` (every block of the LMI: the design
     constraints too), ``J >= eps I`` (and ``mu <= mu_max`` if given).
 
-    ``restriction``: ``T`` with ``x = T z`` and ``z[0] = mu`` (e.g.
-    :meth:`Theorem1LMI.fixed_gains_map`): the program is solved over ``z`` instead; the
-    outcome's ``x`` is ``T z`` all the same."""
+    ``rtol``: Clarabel's tolerances; None: :data:`RTOL`, solved again with :data:`TIGHT_RTOL`
+    when that point does not satisfy the LMIs strictly. ``restriction``: ``T`` with
+    ``x = T z`` and ``z[0] = mu`` (e.g. :meth:`Theorem1LMI.fixed_gains_map`): the program is
+    solved over ``z`` instead; the outcome's ``x`` is ``T z`` all the same (and it has no dual
+    point)."""
     P, q, A, b, cones = _program(lmi, MARGIN_FACTOR * eps, restriction)
-    settings = _settings(rtol)
-    solution = clarabel.DefaultSolver(P, q, A, b, cones, settings).solve()
+    solution = clarabel.DefaultSolver(P, q, A, b, cones, _settings(RTOL if rtol is None else rtol)).solve()
+    if (rtol is None and str(solution.status) == "Solved"
+            and not _strict(lmi, _full(np.asarray(solution.x, dtype=float), restriction))):
+        log.info("clarabel: the point of tolerance %g is not strictly feasible; solving with %g", RTOL, TIGHT_RTOL)
+        solution = clarabel.DefaultSolver(P, q, A, b, cones, _settings(TIGHT_RTOL)).solve()
     status = str(solution.status)
     log.debug("clarabel: %s after %d iterations", status, solution.iterations)
     if "Infeasible" in status and "Dual" not in status:
         raise LMIInfeasible(f"Theorem 1's LMI is infeasible: Clarabel reports {status}")
-    x = np.asarray(solution.x, dtype=float)
-    if restriction is not None:
-        x = restriction @ x
+    x = _full(np.asarray(solution.x, dtype=float), restriction)
     if status not in ("Solved", "AlmostSolved") or not np.all(np.isfinite(x)):
         raise BackendError(f"Clarabel ended with status {status}")
     if mu_max is not None and x[0] > mu_max:
@@ -137,4 +165,12 @@ def solve(
             f"Theorem 1's LMI is infeasible with gamma <= {np.sqrt(mu_max):g}: the smallest "
             f"achievable gamma is {np.sqrt(x[0]):.6g}"
         )
-    return BackendOutcome(x=x, status=status, iterations=int(solution.iterations), accurate=status == "Solved")
+    dual = None if restriction is not None else _dual_blocks(lmi, solution.z)
+    return BackendOutcome(x=x, status=status, iterations=int(solution.iterations), accurate=status == "Solved",
+                          dual=dual)
+
+
+def _full(x: np.ndarray, restriction: sp.csc_matrix | None) -> np.ndarray:
+    """The decision vector ``x = T z`` of a restricted program's solution ``z`` (``x`` itself
+    without a restriction)."""
+    return x if restriction is None else restriction @ x

@@ -53,7 +53,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     be written (a full disk), 130/143 when interrupted."""
     from uavform.orchestrator.scenario import load_scenario, resolve_scenario
     from uavform.orchestrator.sweeps.engine import run_sweep
-    from uavform.orchestrator.sweeps.figures import sweep_figures
+    from uavform.orchestrator.sweeps.figures import sweep_figures, sweep_prediction
     from uavform.orchestrator.sweeps.plan import plan_sweep
     from uavform.orchestrator.sweeps.spec import sweep_spec
 
@@ -70,7 +70,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
     if not result.interrupted and result.done:
         try:
-            sweep_figures(plan)
+            sweep_prediction(plan) if args.no_plots else sweep_figures(plan)
         except (OSError, ValueError) as exc:
             log.warning("%s: figures not written: %s", plan.directory, exc)
     print(result.line)
@@ -127,3 +127,5 @@ def register(add: AddCommand) -> None:
     sweep.add_argument("--name", default=None, metavar="LABEL",
                        help="the sweep's label (default: <scenario name>-sweep)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar (drawn only when stderr is a terminal)")
+    sweep.add_argument("--no-plots", action="store_true",
+                       help="draw no figures (prediction.json is still written when a delay is swept)")

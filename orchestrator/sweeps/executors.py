@@ -12,12 +12,22 @@ from typing import Any
 from uavform.orchestrator.sweeps.plan import SweepPlan
 from uavform.orchestrator.sweeps.worker import execute_run, init_worker
 
+#: The module a local worker runs (preloaded by the forkserver).
+WORKER_MODULE = execute_run.__module__
+
 
 def run_on_processes(plan: SweepPlan, tasks: list[dict[str, Any]],
                       finished: Callable[[dict[str, Any]], None]) -> None:
     """``tasks`` on ``plan.workers`` local processes (forkserver: safe under threads and pytest)."""
     context = multiprocessing.get_context("forkserver" if "forkserver" in multiprocessing.get_all_start_methods()
                                           else "spawn")
+    if context.get_start_method() == "forkserver":
+        # The forkserver imports the worker's modules (numpy, casadi, fmpy, the run's code: about
+        # 1.7 s of CPU) once, and every worker forks with them loaded, instead of each worker
+        # importing them again; the forkserver lives as long as this process, so the sweeps a
+        # process runs after its first start their workers without importing anything. Takes
+        # effect when the forkserver starts (the first sweep of the process).
+        context.set_forkserver_preload([WORKER_MODULE])
     pool = ProcessPoolExecutor(max_workers=min(plan.workers, len(tasks)), mp_context=context,
                                initializer=init_worker, initargs=(os.getpid(),))
     pending: set[Future[dict[str, Any]]] = set()

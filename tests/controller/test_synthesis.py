@@ -152,6 +152,23 @@ def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weig
     assert np.linalg.eigvalsh(M)[-1] <= -1e-6 * (1 - 1e-6)
     assert certify(lmi, lmi.point(out.x)).passed
 
+def test_clarabel_solves_again_tighter_when_its_point_is_not_strictly_feasible(paper_graph, default_weights,
+                                                                                monkeypatch, caplog) -> None:
+    """A Clarabel point that misses the strict LMI (here: its usual tolerance loosened to 1e-3,
+    which leaves the LMI's largest eigenvalue at +3e-4) is solved again with TIGHT_RTOL, and
+    that point certifies; its dual point proves it optimal (what the synthesis cache stores)."""
+    from uavform.controller.optimality import check_optimality
+
+    lmi = Theorem1LMI(paper_graph, default_weights)
+    monkeypatch.setattr(clarabel_sdp, "RTOL", 1e-3)
+    assert not certify(lmi, lmi.point(clarabel_sdp.solve(lmi, rtol=1e-3).x)).passed
+    with caplog.at_level("INFO", logger="uavform.controller.backends.clarabel_sdp"):
+        out = clarabel_sdp.solve(lmi)
+    assert "not strictly feasible; solving with 1e-08" in caplog.text
+    assert out.accurate and certify(lmi, lmi.point(out.x)).passed
+    assert check_optimality(lmi, out.x, list(out.dual), clarabel_sdp.MARGIN_FACTOR * 1e-6).passed
+
+
 
 @pytest.mark.parametrize(("max_gamma", "message"), [(0.0, "must be > 0, got 0.0"), (float("nan"), "must be finite, got nan")])
 def test_bad_max_gamma(paper_graph, max_gamma, message) -> None:

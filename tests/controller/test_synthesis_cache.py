@@ -159,11 +159,17 @@ def test_the_default_directory_follows_xdg_cache_home(tmp_path: Path, monkeypatc
     assert default_cache_dir() == tmp_path / "uavform" / "synthesis"
 
 
-def test_a_constrained_design_is_its_own_entry_and_comes_back_whole(tmp_path: Path, paper_graph) -> None:
+def test_a_constrained_design_is_its_own_entry_and_comes_back_whole(tmp_path: Path, paper_graph,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
     """The constraints are part of the key; a hit returns the constrained point, its flag and a
     certificate that checked the constraints again; an entry whose flag is not a boolean is
-    solved again."""
+    solved again. A Clarabel design is stored with Clarabel's own dual point (no second solve)."""
     from uavform.controller.constraints import DesignConstraints
+
+    def solved_again(*args: object, **kwargs: object) -> None:
+        raise AssertionError("Clarabel solved again for the dual point of its own design")
+
+    monkeypatch.setattr(synthesis_cache, "dual_point", solved_again)
 
     constraints = DesignConstraints(max_frequency=20.0)
     first = cached_synthesize(paper_graph, solver="clarabel", constraints=constraints, cache_dir=tmp_path)

@@ -79,7 +79,7 @@ def test_a_sweep_with_a_refused_point_is_refused_before_any_run(tmp_path, cli) -
 def test_a_warned_sweep_flies_with_the_warnings_in_each_run_json(tmp_path, cli, caplog) -> None:
     code, stdout, err = cli("sweep", *SLOW, "--set", "run.duration=1",
                             "--set", 'run.preflight="warn"', "--grid", "comms.default.delay=0,0.03",
-                            "--quiet", "--workers", "1", "--out", str(tmp_path))
+                            "--quiet", "--no-plots", "--workers", "1", "--out", str(tmp_path))
     assert code == 0 and "2 of 2 runs" in stdout, err
     runs = Path(tmp_path, "paper-sweep", "runs")
     first, second = (json.loads((runs / f"{k:05d}" / "run.json").read_text())["preflight"] for k in (0, 1))

@@ -34,10 +34,10 @@ SHORT = ("--set", "run.duration=3")
 def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> None:
     """Also the verdict of a flight that completes but does not converge: 3 s from the spread
     starts leave errors far above the 5 cm tolerance, so the exit code is 1. The first run is
-    a real process, the second this one: the same files from two processes."""
+    a real process, the second this one (without figures): the same files from two processes."""
     args = ("run", *SHORT, "--quiet", "--out", str(tmp_path))
     first = uavform(*args)
-    second = subprocess.CompletedProcess(args, *cli(*args))
+    second = subprocess.CompletedProcess(args, *cli(*args, "--no-figures"))
     assert first.returncode == 1, first.stderr
     assert second.returncode == 1, second.stderr
     a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
@@ -46,7 +46,7 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> No
     # 3 s are far below the predicted settling time: the pre-flight warning, in brackets, before the path
     assert first.stdout.rstrip().endswith(f" 0.05 m)]: {a}") and " [pre-flight: run.duration 3 s " in first.stdout
     for name in FILES:
-        assert (a / name).is_file() and (b / name).is_file(), name
+        assert (a / name).is_file() and (b / name).is_file() is not name.endswith(".png"), name
     for name in ("trajectories.csv", "comms.csv", "summary.csv", "gcs.tlog"):  # gcs.tlog: unsigned
         assert sha(a / name) == sha(b / name), name
     # A fresh random signing key per run: the .tlogs' signatures differ (identical only with comms.key).

@@ -104,11 +104,12 @@ def test_two_ctrl_c_during_the_flight_keep_the_interrupted_run(tmp_path) -> None
 @pytest.mark.slow
 def test_an_interrupted_flight_is_kept_complete(tmp_path, signum, code) -> None:
     """SIGTERM is handled like SIGINT: the flight ends as interrupted, every file is written,
-    no partial directory or temporary file is left, exit 128 + the signal number."""
+    no partial directory or temporary file is left, exit 128 + the signal number. (Without
+    figures: an interrupt while they are drawn is test_ctrl_c_while_writing_the_results_keeps_the_run.)"""
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     out = tmp_path / "out"
-    proc = start_run(out, "--set", "run.duration=60", env={**os.environ, "TMPDIR": str(tmp)})
+    proc = start_run(out, "--set", "run.duration=60", "--no-figures", env={**os.environ, "TMPDIR": str(tmp)})
     assert wait_for(lambda: out.exists() and flying(out))
     time.sleep(0.3)
     proc.send_signal(signum)

@@ -29,11 +29,8 @@ GRID = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--g
         "--seeds", "2", "--quiet"]
 
 
-def _sweep(cli, out: Path, *extra: str) -> Path:
-    code, stdout, err = cli("sweep", *GRID, *extra, "--out", str(out))
-    assert code == 0, err
-    assert "4 of 4 runs" in stdout
-    return out / "paper-sweep"
+#: ``uavform ARGS`` in a process of its own.
+MAIN = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))"
 
 
 @pytest.fixture(scope="module")
@@ -73,19 +70,30 @@ def test_the_sweep_directory(reference: Path) -> None:
     assert (timings["wall_seconds"] > timings["flight_wall_seconds"]).all()
 
 
-def test_two_workers_and_dask_give_the_same_summary(reference: Path, cli, tmp_path) -> None:
+def test_two_workers_and_dask_give_the_same_summary(reference: Path, tmp_path) -> None:
+    """Also: `--dask local` keeps Dask's INFO lines (scheduler, nannies) to itself without -v (a
+    process of its own: Dask configures its loggers when first imported)."""
     # The reference flew on two workers; one worker gives the same bytes (the interrupted and
     # resumed sweep of test_an_interrupted_sweep_resumes_without_repeating_a_run, on one worker).
     assert len(set(pd.read_csv(reference / "timings.csv")["worker"])) == 2  # both workers flew
-    dask = _sweep(cli, tmp_path / "dask", "--dask", "local", "--workers", "2")
+    pytest.importorskip("distributed")
+    argv = [sys.executable, "-c", MAIN, "sweep", *GRID, "--dask", "local", "--workers", "2", "--no-plots",
+            "--out", str(tmp_path / "dask")]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=180, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "INFO" not in done.stderr and "4 of 4 runs" in done.stdout, done.stderr
+    dask = tmp_path / "dask" / "paper-sweep"
     assert (dask / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
     assert json.loads((dask / "sweep.json").read_text())["backend"] == "dask"
+    # --no-plots: no figure, the prediction all the same (a delay is swept)
+    assert not list(dask.glob("*.png")) and (dask / "prediction.json").read_bytes() == (
+        reference / "prediction.json").read_bytes()
 
 
-def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, tmp_path) -> None:
+def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, tmp_path, cli) -> None:
+    """Interrupted (SIGINT to its own process), then resumed by the same command (in this one)."""
     out = tmp_path / "sw"
-    argv = [sys.executable, "-c", "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))",
-            "sweep", *GRID, "--workers", "1", "--out", str(out)]
+    argv = [sys.executable, "-c", MAIN, "sweep", *GRID, "--workers", "1", "--out", str(out), "--no-plots"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     runs = out / "paper-sweep" / "runs"
@@ -101,8 +109,8 @@ def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, t
     assert 1 <= len(first) < 4, first  # stopped midway
     partial = pd.read_csv(out / "paper-sweep" / "summary.csv")
     assert partial["run"].tolist() == sorted(int(r) for r in first)
-    resumed = subprocess.run(proc.args, env=env, capture_output=True, text=True, timeout=120)
-    assert resumed.returncode == 0, resumed.stderr
+    code, _, err = cli(*argv[3:])
+    assert code == 0, err
     after = {p.name: (p / "run.json").stat().st_mtime_ns for p in runs.iterdir() if not p.name.startswith(".")}
     assert sorted(after) == ["00000", "00001", "00002", "00003"]
     assert all(after[r] == t for r, t in first.items())  # no finished run was flown again

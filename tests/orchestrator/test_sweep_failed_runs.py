@@ -13,7 +13,7 @@ pytestmark = pytest.mark.slow  # every test here sweeps (real flights)
 def test_a_failed_and_a_diverged_run_are_rows(tmp_path, cli) -> None:
     code, stdout, err = cli("sweep", "--grid", "synthesis.max_gamma=1e-6,1000", "--grid", "run.duration=1",
                             "--grid", "run.max_distance=2,1000",
-                            "--quiet", "--workers", "2", "--out", str(tmp_path))
+                            "--quiet", "--no-plots", "--workers", "2", "--out", str(tmp_path))
     assert code == 1, err  # a run failed
     summary = pd.read_csv(tmp_path / "paper-sweep" / "summary.csv")
     assert summary["status"].tolist()[:2] == ["failed", "failed"]

@@ -30,7 +30,7 @@ AXES = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--g
 # can fly again the 15 runs of FLOWN_AGAIN (runs 1 to 15; run 0 is left as it is).
 RUNS = 16
 SWEEP = ["--grid", "comms.default.delay=" + ",".join(f"{0.01 * r:.2f}" for r in range(RUNS)), *AXES[2:],
-         "--workers", "1", "--quiet"]
+         "--workers", "1", "--quiet", "--no-plots"]
 
 
 @pytest.fixture(scope="module")

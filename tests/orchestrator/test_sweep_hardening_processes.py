@@ -1,6 +1,6 @@
 """`uavform sweep` against what it finds and where it writes (issue 21, items 5 and 12), the part
 that needs no finished sweep: a sweep on a full disk (a 64 kB tmpfs), the interrupt's count,
-Dask's log lines, workers that die with their sweep. Real sweeps of 1 s runs with the paper's
+workers that die with their sweep. Real sweeps of 1 s runs with the paper's
 gains. (Split from test_sweep_hardening.py, unchanged, so that pytest-xdist runs the two files on
 its two workers.)"""
 
@@ -68,16 +68,6 @@ def test_the_interrupt_message_counts_the_runs_kept(tmp_path, monkeypatch, caplo
         result = engine.run_sweep(plan)
     assert result.interrupted and result.done == 1
     assert "sweep interrupted: 1 of 2 runs done" in caplog.text
-
-
-def test_dask_local_prints_no_info_lines_without_v(tmp_path) -> None:
-    pytest.importorskip("distributed")
-    argv = [sys.executable, "-c", MAIN, "sweep", *AXES, "--dask", "local", "--workers", "1", "--quiet",
-            "--out", str(tmp_path)]
-    done = subprocess.run(argv, capture_output=True, text=True, timeout=180, check=False)
-    assert done.returncode == 0, done.stderr
-    assert "INFO" not in done.stderr, done.stderr
-    assert "2 of 2 runs" in done.stdout
 
 
 def _group(pgid: int) -> list[int]:

@@ -109,16 +109,21 @@ def test_check_fmu_on_files_that_are_not_fmus(tmp_path: Path, tiltrotor_fmu_path
             assert fragment in lines[0], (case, lines[0])
 
 
-def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path, tiltrotor_fmu_path: Path) -> None:
+def test_extracted_fmu_raises_value_error_and_leaves_no_directory(tmp_path: Path, tiltrotor_fmu_path: Path,
+                                                                   monkeypatch: pytest.MonkeyPatch) -> None:
     import tempfile
 
     from uavform.plant.fmu_runner import ExtractedFMU
 
-    before = set(Path(tempfile.gettempdir()).glob("uavform-fmu-*"))
+    # A temporary directory of this test's own: other tests (another pytest-xdist worker) extract
+    # FMUs into the shared one at the same time.
+    own = tmp_path / "tmp"
+    own.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(own))
     bad = _replaced(tiltrotor_fmu_path, tmp_path / "nobinary.fmu", BINARY, None)
     with pytest.raises(ValueError, match=re.escape(BINARY)):
         ExtractedFMU(bad)
-    assert set(Path(tempfile.gettempdir()).glob("uavform-fmu-*")) == before
+    assert list(own.iterdir()) == []
 
 
 # --- D. the C layer -----------------------------------------------------------------------------

@@ -27,7 +27,7 @@ def test_theorem_1_alone_on_formation10_is_refused() -> None:
 
 def test_a_sliver_of_margin_is_refused_and_a_held_state_counts_as_delay() -> None:
     """Theorem 1 alone on the ring of 6: a model margin of 0.127 ms, not above 0 ms plus a tenth
-    of a step (that design limit-cycles with ideal links); its default design passes. A state
+    of a step (that design limit-cycles with ideal links). A state
     published at 25 Hz is up to 30 ms old at use: that counts, unless the law predicts."""
     from uavform.orchestrator.analysis.preflight import largest_link_delay, preflight
     from uavform.orchestrator.cosim.gains import flight_gains
@@ -37,8 +37,7 @@ def test_a_sliver_of_margin_is_refused_and_a_held_state_counts_as_delay() -> Non
     report = preflight(free, *flight_gains(free)[:2])
     assert report.delay_margin == pytest.approx(1.27e-4, rel=0.05)
     assert report.refusal is not None and "0.127 ms, not above the largest link delay 0 ms" in report.refusal
-    default = load_scenario(resolve_scenario("ring6"))
-    assert preflight(default, *flight_gains(default)[:2]).refusal is None
+    # (its default design passes: test_preflight.py, test_every_bundled_scenario_passes_with_its_defaults)
     slow = load_scenario(None, {"comms.rate": "25", "comms.default.delay": "0.01"})
     assert largest_link_delay(slow) == (pytest.approx(0.04), "comms.default.delay + the publication interval 1 / comms.rate")
     predicting = load_scenario(None, {"comms.rate": "25", "controller.compensation": '"predict"'})

@@ -100,7 +100,7 @@ def test_a_bad_sample_on_the_command_line_exits_2_and_writes_nothing(cli, tmp_pa
 def test_a_sampled_sweep_flies_and_its_values_are_columns(cli, tmp_path) -> None:
     code, out, err = cli("sweep", "--sample", "plant.tilt_ref_bandwidth=uniform(60, 140)", "--samples", "2",
                          "--set", "run.duration=0.5", "--set", 'synthesis.gains="paper"', "--workers", "1",
-                         "--quiet", "--out", str(tmp_path))
+                         "--quiet", "--no-plots", "--out", str(tmp_path))
     assert code == 0, err
     import pandas as pd
 
