@@ -140,7 +140,7 @@ def test_wheel_installs_and_runs_anywhere(wheel, tmp_path) -> None:
     # An empty FMU cache: the FMU is compiled from the wheel's C files (package data).
     run = _run([str(uavform), "run", "--set", "run.duration=2", "--quiet", "--no-figures"], cwd=work,
                extra_env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
-    assert run.returncode in (0, 1), run.stdout + run.stderr  # 2 s from spread starts: not converged
+    assert run.returncode == 6, run.stdout + run.stderr  # 2 s from spread starts: not settled
     out = work / "results" / "paper-seed0"
     assert (out / "trajectories.csv").is_file(), run.stdout + run.stderr
     meta = json.loads((out / "run.json").read_text())

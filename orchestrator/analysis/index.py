@@ -14,6 +14,7 @@ import pandas as pd
 
 from uavform.orchestrator.analysis.runs import ABSENT, directory_kind, load_run, modified_utc, scenario_keys
 from uavform.orchestrator.analysis.sweeps import load_sweep, read_sweep_meta
+from uavform.orchestrator.runs.verdict import category_of
 from uavform.orchestrator.sweeps.rows import STATUSES
 
 log = logging.getLogger(__name__)
@@ -63,8 +64,8 @@ def _run_entry(path: Path, cache: dict[str, dict[str, Any] | None]) -> dict[str,
     missing = run.meta.get("files_missing") or []
     status = run.status + (f" (missing: {', '.join(map(str, missing))})" if missing else "")
     verdict = run.verdict
-    judged = ("no verdict" if verdict is None else "converged" if verdict.get("converged")
-              else f"NOT converged ({verdict.get('reason', '')})")
+    judged = "no verdict" if verdict is None else category_of(verdict) + (
+        f" ({verdict['reason']})" if verdict.get("reason") else "")
     return {"kind": "run", "date": modified_utc(path / "run.json"), "scenario": str(run.scenario.get("name", "")),
             "overrides": _run_overrides(run.meta, cache), "status": status, "verdict": judged}
 
@@ -79,7 +80,7 @@ def _sweep_entry(path: Path) -> dict[str, Any]:
     return {"kind": "sweep", "date": modified_utc(path / "sweep.json"), "scenario": str(scenario.get("name", "")),
             "overrides": f"{axes + '; ' if axes else ''}seeds ({len(meta['seeds'])})",
             "status": f"{len(frame)}/{meta['runs']} runs" + (f": {done}" if done else ""),
-            "verdict": f"{int(frame['converged'].sum())} of {len(frame)} converged"}
+            "verdict": ", ".join(f"{int(n)} {v}" for v, n in frame["verdict"].value_counts().items()) or "no run"}
 
 
 def run_index(root: str | Path = "results") -> pd.DataFrame:

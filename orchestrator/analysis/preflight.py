@@ -24,6 +24,7 @@ warning) or ``"off"`` (no check). ``run.duration`` shorter than the predicted se
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import logging
@@ -38,7 +39,7 @@ from uavform.controller.closed_loop import closed_loop
 from uavform.controller.margin import delay_margin
 from uavform.orchestrator.scenario import Scenario
 
-__all__ = ["JITTER_FACTOR", "LoopPrediction", "PreflightRefused", "PreflightReport", "checked_preflight",
+__all__ = ["JITTER_FACTOR", "LoopPrediction", "PreflightRefused", "PreflightReport", "auto_duration", "checked_preflight",
            "initial_error", "largest_link_delay", "loop_key", "predict_loop", "preflight", "settling_time"]
 
 log = logging.getLogger(__name__)
@@ -287,6 +288,32 @@ def preflight(scenario: Scenario, Kr: np.ndarray, Kc: np.ndarray, loop: LoopPred
     return PreflightReport(run.preflight, loop.stable, loop.unstable_roots, loop.delay_margin,
                            loop.crossing_frequency, loop.margin_error, largest, source, loop.spectral_abscissa,
                            error, settle, refusal, tuple(warnings), seconds)
+
+
+def auto_duration(scenario: Scenario, Kr: np.ndarray, Kc: np.ndarray,
+                  report: PreflightReport | None = None) -> Scenario:
+    """``scenario`` with ``run.duration = "auto"`` resolved (``scenario`` itself otherwise): the
+    predicted settling time (``report``'s, or :func:`predict_loop`'s for these gains) times
+    ``AUTO_DURATION_MARGIN`` plus ``run.verdict_window``, rounded up to a whole second and to a
+    whole number of ``run.step``, at most ``AUTO_DURATION_LIMIT`` s. :class:`PreflightRefused`
+    when the loop is not stable (nothing settles)."""
+    from uavform.orchestrator.scenario.bounds import AUTO_DURATION_LIMIT, AUTO_DURATION_MARGIN
+
+    run = scenario.run
+    if not run.duration_auto:
+        return scenario
+    if report is not None:
+        settle = report.predicted_settling_time
+    else:
+        loop = predict_loop(scenario, Kr, Kc)
+        settle = settling_time(loop.spectral_abscissa, initial_error(scenario), run.tolerance) if loop.stable else None
+    if settle is None:
+        raise PreflightRefused('run.duration = "auto": the closed loop is not stable, so it has no settling time '
+                               "to fly to; set run.duration in s")
+    wanted = min(math.ceil(AUTO_DURATION_MARGIN * settle + run.verdict_window), AUTO_DURATION_LIMIT)
+    duration = math.ceil(wanted / run.step - 1e-9) * run.step
+    log.info("%s: run.duration auto: %.6g s (predicted settling time %.3g s)", scenario.name, duration, settle)
+    return dataclasses.replace(scenario, run=dataclasses.replace(run, duration=duration))
 
 
 def checked_preflight(scenario: Scenario, Kr: np.ndarray, Kc: np.ndarray,

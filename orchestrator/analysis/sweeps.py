@@ -15,8 +15,16 @@ import pandas as pd
 
 from uavform.orchestrator.analysis.reading import MAX_JSON_BYTES, MAX_TABLE_ROWS, as_text, read_json, read_table, typed
 from uavform.orchestrator.analysis.runs import SWEEP_EXPECTED, directory_kind, load_run
+from uavform.orchestrator.runs.verdict import CATEGORIES
 from uavform.orchestrator.sweeps.plan import SWEEP_JSON_BYTES_PER_RUN
-from uavform.orchestrator.sweeps.rows import METRICS, STATUSES, sweep_columns, sweep_row
+from uavform.orchestrator.sweeps.rows import (
+    METRICS,
+    STATUSES,
+    VERDICT_COLUMNS,
+    sweep_columns,
+    sweep_columns_before_categories,
+    sweep_row,
+)
 from uavform.orchestrator.sweeps.spec import MAX_RUNS
 
 log = logging.getLogger(__name__)
@@ -65,6 +73,24 @@ def _sweep_rows_from_runs(path: Path, meta: Mapping[str, Any], swept: Sequence[s
     return frame.apply(as_text)  # as the CSV's text, typed by the caller
 
 
+#: What a sweep's ``verdict`` column holds: a category, ``failed`` (the run raised), or ``not
+#: converged`` (a run judged before the categories).
+SWEEP_VERDICTS = (*CATEGORIES, "failed", "not converged")
+
+
+def _with_categories(table: pd.DataFrame) -> pd.DataFrame:
+    """A summary.csv of a sweep made before the verdict categories, with the columns
+    :data:`~uavform.orchestrator.sweeps.rows.VERDICT_COLUMNS` as its run.json verdicts give them
+    (``converged``, ``not converged`` or the status: those verdicts had no category), as text."""
+    table = table.copy()
+    converged = table["converged"].astype(str).str.strip().str.lower().eq("true")
+    table["verdict"] = np.where(table["status"].eq("completed"),
+                                np.where(converged, "converged", "not converged"), table["status"])
+    for column in VERDICT_COLUMNS[1:]:
+        table[column] = ""
+    return table
+
+
 def _key_column(values: pd.Series) -> pd.Series:
     """A swept key's column: numbers if every value is one, else the text."""
     text = as_text(values)
@@ -89,6 +115,8 @@ def load_sweep(path: str | Path) -> pd.DataFrame:
     csv_path = path / "summary.csv"
     if csv_path.exists():
         table = read_table(csv_path)
+        if list(table.columns) == sweep_columns_before_categories(swept):  # written before the categories
+            table = _with_categories(table)
         if list(table.columns) != sweep_columns(swept):
             expected = sweep_columns(swept)
             first = next((i for i, (a, b) in enumerate(zip(table.columns, expected)) if a != b),
@@ -101,13 +129,18 @@ def load_sweep(path: str | Path) -> pd.DataFrame:
         log.info("%s: no summary.csv; rows rebuilt from the finished runs in runs/", path)
         table = _sweep_rows_from_runs(path, meta, swept)
         csv_path = path / "runs"
-    frame = typed(table, csv_path, text=("status", "reason", *swept), ints=("run", "seed"), bools=("converged",))
+    frame = typed(table, csv_path, text=("status", "reason", "verdict", *swept), ints=("run", "seed"),
+                  bools=("converged",))
     for key in swept:
         frame[key] = _key_column(frame[key])
     bad_status = ~frame["status"].isin(STATUSES)
     if bad_status.any():
         raise ValueError(f"{csv_path}: status {frame['status'][bad_status].iloc[0][:40]!r}, expected one of "
                          f"{', '.join(STATUSES)}")
+    bad_verdict = ~frame["verdict"].isin(SWEEP_VERDICTS)
+    if bad_verdict.any():
+        raise ValueError(f"{csv_path}: verdict {frame['verdict'][bad_verdict].iloc[0][:40]!r}, expected one of "
+                         f"{', '.join(SWEEP_VERDICTS)}")
     runs = frame["run"].to_numpy()
     if len(runs) and (runs.min() < 0 or runs.max() >= meta["runs"] or np.any(np.diff(runs) <= 0)):
         raise ValueError(f"{csv_path}: runs must be distinct, ascending and in 0..{meta['runs'] - 1}")

@@ -6,8 +6,8 @@ scenario (default: the paper's, the bundled ``paper``).
 
 ``uavform run [SCENARIO] [--set KEY=VALUE ...] [--out DIR] [--realtime] [--mavlink-out HOST:PORT]
 [--quiet] [--no-figures]`` flies a scenario into a new run directory and prints a summary table and one line
-with how the flight ended and its verdict (``completed, converged: <dir>`` or
-``<status>, NOT converged (<reason>): <dir>``).
+with how the flight ended and its verdict (``completed, converged: <dir>``, ``completed,
+<category> (<reason>): <dir>`` or ``diverged (<reason>): <dir>``).
 
 ``uavform sweep [SCENARIO] --grid KEY=V1,V2,... [--zip ...] [--file SWEEP.toml] [--seeds K |
 --seed-list ...] [--workers W | --dask ADDRESS|local] [--out DIR] [--keep-runs] [--name LABEL]``
@@ -22,7 +22,8 @@ SCENARIO is expected, a file path or the name of a bundled scenario (``paper3d``
 ``uavform check-fmu [PATH]`` runs the FMU unit checks on it (or on any FMU at PATH).
 
 Exit codes: 0 success (``run``: the flight completed and converged), 1 failure (the solvers
-produced no certified result; ``run``: the flight diverged or did not converge), 2 bad input
+produced no certified result; ``run``: the flight diverged), 4 / 5 / 6 (``run``: a steady
+offset / oscillating / not settled), 2 bad input
 (a rejected scenario, bad arguments, an infeasible problem), 3 results that could not all be
 written (``run`` on a full disk: what was written is kept, ``files_missing`` names the rest), 130
 interrupted by SIGINT (Ctrl-C), 143 by SIGTERM (both handled alike: what was flown is kept), 141

@@ -72,10 +72,10 @@ def analyze_command(args: argparse.Namespace) -> int:
 
 
 def _print_run(run: RunData) -> None:
+    from uavform.orchestrator.runs.verdict import verdict_line
+
     verdict = run.verdict
-    judged = ("no verdict" if verdict is None else "converged" if verdict["converged"]
-              else f"NOT converged ({verdict['reason']})")
-    print(f"{run.path}: {run.status}, {judged}")
+    print(f"{run.path}: {verdict_line(run.status, verdict)}")
     if verdict is not None:
         print_run_table(run.summary, verdict)
 

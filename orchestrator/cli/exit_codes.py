@@ -1,7 +1,8 @@
 """The exit codes of ``uavform`` and the one table from an error to its exit code and message.
 
-Exit codes: :data:`EXIT_OK` 0, :data:`EXIT_FAILED` 1 (no certified result, a flight that did not
-converge, a failed FMU check), :data:`EXIT_USAGE` 2 (bad input: arguments, a rejected scenario,
+Exit codes: :data:`EXIT_OK` 0, :data:`EXIT_FAILED` 1 (no certified result, a flight that
+diverged, a failed FMU check), 4 / 5 / 6 a flight that settled with a steady offset / oscillates /
+had not settled (:data:`FLIGHT_EXITS`), :data:`EXIT_USAGE` 2 (bad input: arguments, a rejected scenario,
 an infeasible problem, a loop the pre-flight check refuses, a host that cannot build the FMU), :data:`EXIT_IO` 3
 (results that could not all be written: a full disk, an I/O error; what was written is kept and
 ``run.json``'s ``files_missing`` names the rest), 130 / 143 interrupted by SIGINT / SIGTERM
@@ -19,13 +20,18 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 
-__all__ = ["ERROR_EXITS", "EXIT_BROKEN_PIPE", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_IO", "EXIT_OK", "EXIT_USAGE",
+__all__ = ["ERROR_EXITS", "EXIT_BROKEN_PIPE", "FLIGHT_EXITS", "EXIT_FAILED", "EXIT_INTERRUPTED", "EXIT_IO", "EXIT_OK", "EXIT_USAGE",
            "ErrorExit",
            "InputError", "error_exit", "exit_for", "fail", "interrupted"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 #: Results that could not all be written (a full disk, an I/O error): one line names what is missing.
 EXIT_IO = 3
+
+#: ``uavform run``'s exit code by the verdict's category (docs/results.md, "Verdict"): 0 converged,
+#: 1 diverged, 4 a steady offset, 5 oscillating, 6 not settled; a flight whose verdict is not its
+#: category's (datagrams lost by the OS) exits 1.
+FLIGHT_EXITS = {"converged": EXIT_OK, "diverged": EXIT_FAILED, "steady offset": 4, "oscillating": 5, "not settled": 6}
 
 #: stdout's reader went away (``uavform analyze ... | head``): 128 + SIGPIPE, as a shell reports a
 #: tool that SIGPIPE ended; no message.

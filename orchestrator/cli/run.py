@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
-from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, EXIT_OK, exit_for, fail, interrupted
+from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, FLIGHT_EXITS, exit_for, fail, interrupted
 from uavform.orchestrator.cli.inputs import scenario_of
 from uavform.orchestrator.cli.tables import print_run_table
 
@@ -16,8 +16,9 @@ __all__ = ["register", "run_command"]
 
 
 def run_command(args: argparse.Namespace) -> int:
-    """Exit 0 when the flight completed and converged, 1 when it did not, 3 when its results could
-    not all be written (the line, on stderr, names what is missing), 130/143 interrupted."""
+    """Exit by the verdict (:data:`FLIGHT_EXITS`: 0 converged, 1 diverged, 4 steady offset, 5
+    oscillating, 6 not settled), 3 when its results could not all be written (the line, on
+    stderr, names what is missing), 130/143 interrupted."""
     from uavform.orchestrator.runs.directory import check_root
     from uavform.orchestrator.runs.run import run_scenario
 
@@ -43,7 +44,10 @@ def run_command(args: argparse.Namespace) -> int:
     print(outcome.line)
     if outcome.files_missing:
         return interrupted()
-    return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
+    judged = outcome.verdict
+    if outcome.status == "completed" and judged.category == "converged" and not judged.converged:
+        return EXIT_FAILED  # judged converged, but the OS lost datagrams: not the scenario's flight
+    return FLIGHT_EXITS.get(judged.category, EXIT_FAILED)
 
 
 def register(add: AddCommand) -> None:
@@ -52,9 +56,9 @@ def register(add: AddCommand) -> None:
         "run", run_command, help="fly a scenario: FMUs, formation controllers and MAVLink links in lockstep",
         description="Fly the formation of a scenario (default: the paper's) in lockstep "
         "co-simulation and write a new run directory with CSV results, run.json, MAVLink "
-        "telemetry logs (tlogs/<node>.tlog, gcs.tlog) and the paper's figures. Exit code 0 when the flight completed and converged (the "
-        "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window), 1 when "
-        "it diverged or did not converge, 130 when interrupted, 2 on bad input or a loop the pre-flight check "
+        "telemetry logs (tlogs/<node>.tlog, gcs.tlog) and the paper's figures. Exit code by the verdict (the "
+        "scenario's run.tolerance, run.oscillation_tolerance over run.verdict_window): 0 converged, 1 "
+        "diverged, 4 a steady offset, 5 oscillating, 6 not settled; 130 when interrupted, 2 on bad input or a loop the pre-flight check "
         "refuses (run.preflight), 3 when the results could not all be written (a full disk: what was written "
         "is kept, run.json's files_missing names the rest).",
     )

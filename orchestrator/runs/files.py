@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import pandas as pd
@@ -27,6 +27,9 @@ from uavform.orchestrator.runs.statistics import StreamingSummary
 from uavform.orchestrator.runs.verdict import Criterion, Verdict, verdict
 from uavform.orchestrator.scenario import Scenario
 
+if TYPE_CHECKING:
+    from uavform.orchestrator.analysis.steady_offset import SteadyPrediction
+
 __all__ = ["FIGURES", "RESULT_FILES", "RUN_FILES", "FlightOutput", "ResultFile", "result_file", "written_after"]
 
 
@@ -34,7 +37,8 @@ __all__ = ["FIGURES", "RESULT_FILES", "RUN_FILES", "FlightOutput", "ResultFile",
 class FlightOutput:
     """What the writers of the files written after the flight read: the run directory, the
     scenario flown, the network's records (and their per-link rows), the steps logged, the
-    folded-in statistics and how the flight ended. The summary's writer fills ``summary`` and
+    folded-in statistics and how the flight ended, and the steady offsets the model predicts
+    (``prediction``, None: not predicted). The summary's writer fills ``summary`` and
     ``verdict``."""
 
     run_dir: RunDirectory
@@ -48,6 +52,7 @@ class FlightOutput:
     link_rows: list[dict[str, object]] = field(init=False)
     summary: pd.DataFrame | None = None
     verdict: Verdict | None = None
+    prediction: SteadyPrediction | None = None
 
     def __post_init__(self) -> None:
         self.link_rows = self.records.link_rows()
@@ -115,7 +120,7 @@ def _write_nodes(out: FlightOutput) -> None:
 def _write_summary(out: FlightOutput) -> None:
     """``summary.csv``, and the verdict judged from it (``out.summary``, ``out.verdict``)."""
     summary = out.statistics.table(out.link_rows, completed=out.status == "completed")
-    judged = verdict(summary, out.status, out.message, Criterion.of(out.scenario.run))
+    judged = verdict(summary, out.status, out.message, Criterion.of(out.scenario.run), out.prediction)
     try:
         out.run_dir.write_csv("summary.csv", summary)
     except OSError:  # a full disk: the summary and the verdict are known all the same

@@ -46,6 +46,7 @@ from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
 if TYPE_CHECKING:
     from uavform.orchestrator.analysis.preflight import PreflightReport
+    from uavform.orchestrator.analysis.steady_offset import SteadyPrediction
 
 log = logging.getLogger(__name__)
 
@@ -66,17 +67,16 @@ class RunOutcome:
 
     @property
     def line(self) -> str:
-        """One line: ``completed, converged: <path>``, ``<status>, NOT converged (<reason>): <path>``
-        or, when writing the results was interrupted or failed (``write_error``: the first
+        """One line: ``completed, converged: <path>``, ``completed, <category> (<reason>): <path>``,
+        ``diverged (<reason>): <path>`` (:meth:`Verdict.line`) or, when writing the results was interrupted or failed (``write_error``: the first
         file that could not be written and why, e.g. ``trajectories.csv: No space left on
         device``), what is missing; the pre-flight warnings in brackets before the path."""
         warned = "".join(f" [{w}]" for w in self.warnings)
         why = f"write error: {self.write_error}" if self.write_error else "interrupted while writing"
         if self.verdict is None:
             return f"{self.status}, results incomplete ({why}; missing: {', '.join(self.files_missing)}){warned}: {self.path}"
-        judged = "converged" if self.verdict.converged else f"NOT converged ({self.verdict.reason})"
         missing = f" ({why}; missing: {', '.join(self.files_missing)})" if self.files_missing else ""
-        return f"{self.status}, {judged}{missing}{warned}: {self.path}"
+        return f"{self.verdict.line(self.status)}{missing}{warned}: {self.path}"
 
 
 #: The phase of ``timings_seconds`` that is spent inside the flight: the log rows folded into the
@@ -124,7 +124,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     ``files_missing`` and ``run.json``'s ``write_errors``; the outcome's ``write_error`` is the
     first one.
     """
-    from uavform.orchestrator.analysis.preflight import checked_preflight
+    from uavform.orchestrator.analysis.preflight import auto_duration, checked_preflight
 
     keep = _checked_keep(keep, figures)
     check_root(out_root)  # a bad --out before the synthesis; RunDirectory below creates it
@@ -133,21 +133,35 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
         gains = flight_gains(scenario, designed=designed)
     with timings("preflight"):
         checked = checked_preflight(scenario, gains[0], gains[1], preflight)
+        requested, scenario = scenario, auto_duration(scenario, gains[0], gains[1], checked)
     run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
     setup = _prepare(scenario, run_dir, keep, gains, fmu, timings)
     flown = _fly(scenario, setup, run_dir, keep, timings, progress=progress, realtime=realtime,
                  mavlink_out=mavlink_out)
     meta = _metadata(scenario, setup, flown, realtime=realtime, timings=timings, keep=keep, figures=figures,
-                     preflight=checked)
+                     preflight=checked, requested=requested)
     pending = written_after(keep, figures)
     errors = _WriteErrors()
     path = _secure_flight(run_dir, flown.sink, meta, pending, timings, errors)
-    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings, errors)
+    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings, errors,
+                              _predicted(scenario, setup))
     judged = out.verdict if out is not None else None
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flown.flight.status, flown.flight.message, out.summary if out is not None else None,
                       judged, tuple(errors.missing(pending)), checked.warnings if checked is not None else (),
                       errors.first)
+
+
+def _predicted(scenario: Scenario, setup: _Setup) -> SteadyPrediction | None:
+    """The steady offsets the model predicts for the flight (the verdict's), None when the loop
+    has no unique steady state."""
+    from uavform.orchestrator.analysis.steady_offset import steady_prediction
+
+    try:
+        return steady_prediction(scenario, setup.Kr, setup.Kc)
+    except ValueError as exc:
+        log.info("%s: no steady-offset prediction (%s)", scenario.name, exc)
+        return None
 
 
 def _checked_keep(keep: Iterable[str], figures: bool) -> frozenset[str]:
@@ -359,13 +373,16 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
 
 
 def _metadata(scenario: Scenario, setup: _Setup, flown: _Flown, *, realtime: bool, timings: PhaseTimer,
-              keep: frozenset[str], figures: bool, preflight: PreflightReport | None) -> dict[str, Any]:
-    """``run.json`` as the flight left it (docs/results.md), before the verdict."""
+              keep: frozenset[str], figures: bool, preflight: PreflightReport | None,
+              requested: Scenario) -> dict[str, Any]:
+    """``run.json`` as the flight left it (docs/results.md), before the verdict: ``scenario`` is
+    the one flown, ``requested`` as given (they differ in ``run.duration = "auto"`` alone)."""
     with timings("metadata"):
         records = flown.records
         meta: dict[str, Any] = {
-            "scenario": plain_data(scenario),
+            "scenario": plain_data(requested),
             "seed": scenario.seed,
+            "duration": {"seconds": scenario.run.duration, "auto": scenario.run.duration_auto},
             "gains": {"Kr": np.asarray(setup.Kr).tolist(), "Kc": np.asarray(setup.Kc).tolist(), **setup.gains_info},
             "fmu_sha256": fmu_sha256(setup.fmu_path),
             "plant_parameters": scenario.plant_parameters(),
@@ -417,7 +434,8 @@ def _secure_flight(run_dir: RunDirectory, sink: _LogSink, meta: dict[str, Any], 
 
 
 def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown, meta: dict[str, Any],
-                        pending: list[str], timings: PhaseTimer, errors: _WriteErrors) -> FlightOutput | None:
+                        pending: list[str], timings: PhaseTimer, errors: _WriteErrors,
+                        prediction: SteadyPrediction | None = None) -> FlightOutput | None:
     """Write the ``pending`` files by their writers (:data:`RESULT_FILES`), each removed from
     ``pending`` once written; an interrupt stops the writing, a write error (named in
     ``errors``) only that file's (the figures are not drawn without ``trajectories.csv``).
@@ -429,7 +447,7 @@ def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown
             raise KeyboardInterrupt("the network's records were lost to an interrupt")
         timings.start("records")
         out = FlightOutput(run_dir, scenario, flown.records, flown.flight.steps_logged, flown.sink.statistics,
-                           flown.flight.status, flown.flight.message, timings)
+                           flown.flight.status, flown.flight.message, timings, prediction=prediction)
         for name in list(pending):
             if name == FIGURES and "trajectories.csv" in errors.failed:
                 continue  # nothing to draw them from

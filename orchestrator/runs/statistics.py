@@ -37,6 +37,18 @@ class Limits:
     tilt: float
 
 
+def _drift(times: np.ndarray, errors: np.ndarray) -> float:
+    """``|mean e over the last quarter - mean e over the first quarter|`` (m) of the error
+    vectors ``errors`` (rows: samples at ``times``, s; columns: axes) over their time span:
+    how far the error still moves, with the noise of the samples averaged out; NaN with fewer
+    than two samples."""
+    if len(times) < 2:
+        return float("nan")
+    quarter = (times[-1] - times[0]) / 4.0
+    first, last = times <= times[0] + quarter + 1e-9, times >= times[-1] - quarter - 1e-9
+    return float(np.linalg.norm(errors[last].mean(axis=0) - errors[first].mean(axis=0)))
+
+
 def _norm(frame: pd.DataFrame, columns: Sequence[str]) -> np.ndarray:
     """Row-wise Euclidean norm of ``columns``."""
     return np.sqrt(np.sum(frame[list(columns)].to_numpy() ** 2, axis=1))
@@ -284,6 +296,11 @@ def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]],
             "max_position_error_disturbed": acc["peak_disturbed"],
             "rms_position_error_disturbed": _rms(acc["disturbed_err2"], acc["disturbed"]),
             "rms_omega_disturbed": _rms(acc["disturbed_omega2"], acc["disturbed"]),
+            # Whether the error is steady over the verdict window: how far its mean moved from the
+            # window's first quarter to its last, and the mean error per axis (what a predicted
+            # steady offset is checked against, docs/results.md "Status and verdict").
+            "position_error_drift_window": _drift(wt, w[stats.e_cols].to_numpy()),
+            **{f"mean_{c}_window": float(w[c].mean()) if len(w) else float("nan") for c in stats.e_cols},
         })
     return pd.DataFrame(rows)
 

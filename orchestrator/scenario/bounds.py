@@ -25,6 +25,11 @@ MAX_ALTITUDE: float = 1e4
 MAX_DISTANCE: float = 1e6
 #: run.duration, run.verdict_window and outage instants, s (27.8 h).
 MAX_DURATION: float = 1e5
+#: ``run.duration = "auto"``: the longest flight it chooses (s), and the factor on the predicted
+#: settling time (the slowest mode's prediction ignores the plant's lag and the nonlinear start:
+#: measured on the paper's scenario, predicted 35.2 s, settled 31-39 s).
+AUTO_DURATION_LIMIT: float = 600.0
+AUTO_DURATION_MARGIN: float = 1.25
 #: run.step range, s.
 MIN_STEP: float = 1e-4
 MAX_STEP: float = 1.0

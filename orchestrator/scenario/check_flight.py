@@ -14,6 +14,7 @@ from uavform.controller.constraints import TIMESCALE_SEPARATION, DesignConstrain
 from uavform.controller.lmi import check_depth_weight
 from uavform.controller.synthesis import check_max_gamma
 from uavform.orchestrator.scenario.bounds import (
+    AUTO_DURATION_LIMIT,
     MAX_DISTURBANCE_FREQUENCY,
     MAX_FORCE,
     MAX_STEP,
@@ -43,7 +44,12 @@ if TYPE_CHECKING:
 
 
 def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
-    """``[run]``: positive settings, a step that divides the duration, the starts (m, ENU)."""
+    """``[run]``: positive settings, a step that divides the duration, the starts (m, ENU).
+    ``duration = "auto"`` is checked as :data:`AUTO_DURATION_LIMIT` (the longest it can be) and
+    resolved before the flight (:func:`uavform.orchestrator.analysis.preflight.auto_duration`)."""
+    auto = raw["duration"] == "auto"
+    if auto:
+        raw = {**raw, "duration": AUTO_DURATION_LIMIT}
     for name in ("duration", "step", "altitude", "max_distance", "verdict_window", "tolerance",
                  "oscillation_tolerance"):
         if not raw[name] > 0:
@@ -89,7 +95,8 @@ def check_run(c: Checker, raw: dict[str, Any], n_uavs: int, n: int) -> RunSpec:
             if n == 3 and not row[2] > 0:
                 raise c.fail(key, f"start at or below the ground: z must be > 0 m, "
                                   f"got {row[2]!r}", who)
-    return RunSpec(**{f.name: raw.get(f.name) for f in dataclasses.fields(RunSpec)})
+    return RunSpec(**{f.name: raw.get(f.name) for f in dataclasses.fields(RunSpec) if f.name != "duration_auto"},
+                   duration_auto=auto)
 
 
 def check_plant(c: Checker, raw: dict[str, Any], saturation: SaturationSpec,

@@ -116,6 +116,10 @@ class Checker:
             self.range(raw, key, spec)
             return raw
         if kind in (Kind.INTEGER, Kind.NUMBER):
+            if isinstance(raw, str) and spec.words:
+                if raw in spec.words:
+                    return raw
+                raise self.fail(key, f"expected a number or {' or '.join(repr(w) for w in spec.words)}, got {given(raw)}")
             return self.scalar(raw, key, spec)
         if kind in (Kind.INTEGERS, Kind.NUMBERS):
             if not isinstance(raw, list):

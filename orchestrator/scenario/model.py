@@ -242,6 +242,9 @@ class RunSpec:
     """The pre-flight check's mode: "refuse", "warn" or "off" (uavform.orchestrator.analysis.preflight)."""
     log_rate: float | None = None
     """Hz, rate of the logged trajectory rows (None: every step)."""
+    duration_auto: bool = False
+    """``run.duration = "auto"``: ``duration`` is ``bounds.AUTO_DURATION_LIMIT`` until the run
+    resolves it from the predicted settling time."""
 
     @property
     def log_every(self) -> int:

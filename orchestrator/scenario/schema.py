@@ -24,7 +24,7 @@ from uavform.controller.law import COMPENSATIONS
 from uavform.controller.model import DEFAULT_INTEGRAL_WEIGHT
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
 from uavform.orchestrator.scenario.bounds import (
-    MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
+    AUTO_DURATION_LIMIT, AUTO_DURATION_MARGIN, MAX_ACCELERATION, MAX_ALTITUDE, MAX_DELAY, MAX_DISTANCE, MAX_DURATION, MAX_FORCE,
     MAX_GAIN_SCALE, MAX_NAME_LENGTH, MAX_POSITION, MAX_RATE, MAX_SEED, MAX_SPEED, MAX_SPREAD,
     MAX_STEP, MAX_STEPS, MAX_TORQUE, MAX_WEIGHT, MAX_WIND, MIN_STEP, MAX_DISTURBANCE_FREQUENCY,
     MAX_TURBULENCE_ALTITUDE, MAX_TURBULENCE_SCALE, MIN_TURBULENCE_AIRSPEED,
@@ -85,6 +85,8 @@ class KeySpec:
     reason: str = ""
     unbounded: bool = False
     """A number key that also takes ``inf`` (TOML's infinity): no bound."""
+    words: tuple[str, ...] = ()
+    """Strings a number key also takes (``run.duration = "auto"``)."""
 
     @property
     def default_repr(self) -> str:
@@ -484,9 +486,11 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "
                 "verdict."),
     KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s",
-            allowed=f"> 0, <= {bound(MAX_DURATION)}; a whole number of run.step",
-            maximum=MAX_DURATION,
-            doc="Simulated time of the flight."),
+            allowed=f'> 0, <= {bound(MAX_DURATION)}; a whole number of run.step; or "auto"',
+            maximum=MAX_DURATION, words=("auto",),
+            doc='Simulated time of the flight. "auto": the predicted settling time (docs/analysis.md, '
+                f'"Pre-flight check") times {AUTO_DURATION_MARGIN:g} plus run.verdict_window, rounded up to a '
+                f"whole second, at most {bound(AUTO_DURATION_LIMIT)} s; run.json's duration says what was flown."),
     KeySpec("run.step", Kind.NUMBER, 0.01, unit="s",
             allowed=f"in [{bound(MIN_STEP)}, {bound(MAX_STEP)}], <= duration; at most "
                     f"{bound(MAX_STEPS)} steps (duration / step)",

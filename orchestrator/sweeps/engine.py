@@ -83,14 +83,19 @@ class SweepResult:
     uninterrupted sweep that have no row; the sweep is complete only without them."""
     lost_to_io: bool = False
     """Whether a lost run is the file system's fault (a full disk, another file system)."""
+    verdicts: Mapping[str, int] = field(default_factory=dict)
+    """The runs done by verdict (the ``verdict`` column: a category, ``failed``)."""
 
     @property
     def line(self) -> str:
-        """One line: ``75 of 75 runs: 60 converged, 10 not converged, 4 diverged, 1 failed: <dir>``
-        (not converged: completed, but not by the verdict)."""
-        c = dict(self.statuses)
-        parts = [f"{self.converged} converged", f"{c.get('completed', 0) - self.converged} not converged"]
-        parts += [f"{c[s]} {s}" for s in ("diverged", "interrupted", "failed") if c.get(s)]
+        """One line: ``75 of 75 runs: 60 converged, 8 steady offset, 2 oscillating, 4 diverged,
+        1 failed: <dir>`` (the runs by verdict, :data:`~uavform.orchestrator.analysis.sweeps.SWEEP_VERDICTS`
+        order; converged always named)."""
+        from uavform.orchestrator.analysis.sweeps import SWEEP_VERDICTS
+
+        v = dict(self.verdicts)
+        parts = [f"{self.converged} converged"]
+        parts += [f"{v[s]} {s}" for s in SWEEP_VERDICTS if s != "converged" and v.get(s)]
         head = f"{self.done} of {self.runs} runs" + (" (interrupted; rerun the same command to resume)"
                                                       if self.interrupted else "")
         return f"{head}: {', '.join(parts)}: {self.directory}"
@@ -531,9 +536,11 @@ def _result(plan: SweepPlan, tables: _Tables, interrupted: bool,
     """The sweep's outcome from its tables' rows; an uninterrupted sweep's points without a row
     are lost (with why, when known)."""
     statuses: dict[str, int] = {}
+    verdicts: dict[str, int] = {}
     converged = 0
     for row, _ in tables.rows.values():
         statuses[row["status"]] = statuses.get(row["status"], 0) + 1
+        verdicts[row["verdict"]] = verdicts.get(row["verdict"], 0) + 1
         converged += bool(row["converged"])
     missing: dict[int, str] = {}
     io = False
@@ -544,4 +551,4 @@ def _result(plan: SweepPlan, tables: _Tables, interrupted: bool,
                 missing[point.run] = why
                 io = io or by_io
     return SweepResult(plan.directory, len(plan.points), len(tables.rows), statuses, converged, interrupted,
-                       missing, io)
+                       missing, io, verdicts)

@@ -14,7 +14,10 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["METRICS", "RUN_COLUMNS", "STATUSES", "failed_row", "sweep_columns", "sweep_row"]
+from uavform.orchestrator.runs.verdict import category_of
+
+__all__ = ["METRICS", "RUN_COLUMNS", "STATUSES", "VERDICT_COLUMNS", "failed_row", "sweep_columns",
+           "sweep_columns_before_categories", "sweep_row"]
 
 #: The run's status in a sweep: the flight's own status, or ``failed`` when the run raised.
 STATUSES = ("completed", "diverged", "interrupted", "failed")
@@ -48,9 +51,20 @@ METRICS: dict[str, tuple[str, str]] = {
 }
 _LIMIT_CYCLE = "limit_cycle_hz"  # Hz, from run.json's verdict; empty when none
 
+#: The verdict's category (:data:`uavform.orchestrator.runs.verdict.CATEGORIES`, ``failed`` for
+#: a run that raised) and, for a steady offset, the worst UAV's predicted offset and the
+#: largest residual (m, from run.json's verdict; empty otherwise). Written after the columns of
+#: sweeps made before the categories, which are still read (:func:`sweep_columns_before_categories`).
+VERDICT_COLUMNS = ("verdict", "predicted_offset", "offset_residual")
+
 
 def sweep_columns(swept_keys: Sequence[str]) -> list[str]:
     """The columns of ``summary.csv`` for these swept keys (dotted scenario keys), in order."""
+    return [*sweep_columns_before_categories(swept_keys), *VERDICT_COLUMNS]
+
+
+def sweep_columns_before_categories(swept_keys: Sequence[str]) -> list[str]:
+    """The columns of a ``summary.csv`` written before :data:`VERDICT_COLUMNS` were added."""
     return ["run", *swept_keys, "seed", *RUN_COLUMNS, *METRICS, _LIMIT_CYCLE]
 
 
@@ -79,6 +93,10 @@ def sweep_row(run: int, overrides: Mapping[str, Any], seed: int, summary: pd.Dat
         row[column] = _reduce(summary[source], how) if source in summary else math.nan
     cycle = verdict.get(_LIMIT_CYCLE)
     row[_LIMIT_CYCLE] = math.nan if cycle is None else float(cycle)
+    row["verdict"] = category_of(verdict) if verdict else meta["status"]
+    for column in VERDICT_COLUMNS[1:]:
+        value = verdict.get(column)
+        row[column] = math.nan if value is None else float(value)
     return row
 
 
@@ -86,4 +104,5 @@ def failed_row(run: int, overrides: Mapping[str, Any], seed: int, message: str) 
     """The row of a run that raised instead of flying to an end (status ``failed``)."""
     first_line = (message.strip().splitlines() or ["failed"])[0]
     return {"run": run, **overrides, "seed": seed, "status": "failed", "converged": False,
-            "reason": first_line, **{c: math.nan for c in METRICS}, _LIMIT_CYCLE: math.nan}
+            "reason": first_line, **{c: math.nan for c in METRICS}, _LIMIT_CYCLE: math.nan,
+            "verdict": "failed", **{c: math.nan for c in VERDICT_COLUMNS[1:]}}

@@ -5,6 +5,7 @@
 
 from __future__ import annotations
 
+import csv
 import io
 import itertools
 import json
@@ -321,7 +322,7 @@ def test_runs_indexes_runs_and_sweeps(cli, run_copy, sweep_dir) -> None:
     sweep = index.set_index("name").loc["paper-sweep"]
     assert sweep["kind"] == "sweep" and sweep["status"] == "4/4 runs: 4 completed"
     assert sweep["overrides"] == "comms.default.delay (2 values); comms.default.loss (2 values); seeds (1)"
-    assert sweep["verdict"] == "0 of 4 converged"
+    assert sweep["verdict"] == "4 not settled"
     code, out, err = cli("runs", str(root))
     assert code == 0, err
     assert out.splitlines()[0].split()[:3] == ["name", "kind", "date"] and len(out.splitlines()) == 3
@@ -386,7 +387,9 @@ def test_compare_and_runs_bad_paths_exit_2_with_one_line(cli, bad_paths, run_cop
 def test_a_cut_row_and_a_foreign_header_are_refused(sweep_dir, tmp_path, monkeypatch) -> None:
     sweep = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
     lines = (sweep / "summary.csv").read_text().splitlines(keepends=True)
-    (sweep / "summary.csv").write_text("".join(lines[:-1]) + ",".join(lines[-1].split(",")[:10]) + "\n")
+    cut = io.StringIO()
+    csv.writer(cut, lineterminator="\n").writerow(next(csv.reader([lines[-1]]))[:10])  # the last row cut to 10 fields
+    (sweep / "summary.csv").write_text("".join(lines[:-1]) + cut.getvalue())
     with pytest.raises(ValueError, match=r"line 5 has 10 fields, the header \d+ \(truncated or corrupt\)"):
         load_sweep(sweep)
     (sweep / "summary.csv").write_text(lines[0].replace("seed", "sd") + "".join(lines[1:]))

@@ -43,7 +43,7 @@ def test_an_unstable_loop_is_refused_as_unstable(tmp_path, cli, overrides) -> No
 @pytest.mark.slow
 def test_warn_flies_with_the_warnings_in_run_json_and_the_line(tmp_path, cli) -> None:
     code, stdout, err = cli("run", *REFUSED, *SHORT, "--set", 'run.preflight="warn"', "--out", str(tmp_path))
-    assert code == 1, err  # flown: 2 s do not settle
+    assert code == 6, err  # flown: 2 s do not settle
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     check = meta["preflight"]
     assert check["mode"] == "warn" and check["stable"] is True
@@ -59,7 +59,7 @@ def test_warn_flies_with_the_warnings_in_run_json_and_the_line(tmp_path, cli) ->
 @pytest.mark.slow
 def test_off_skips_the_check(tmp_path, cli, caplog) -> None:
     code, stdout, err = cli("run", *REFUSED, *SHORT, "--set", 'run.preflight="off"', "--out", str(tmp_path))
-    assert code == 1, err
+    assert code == 6, err  # not settled
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["preflight"] is None
     assert "pre-flight" not in stdout + err + caplog.text

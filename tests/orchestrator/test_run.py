@@ -33,15 +33,15 @@ SHORT = ("--set", "run.duration=3")
 @pytest.mark.slow
 def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> None:
     """Also the verdict of a flight that completes but does not converge: 3 s from the spread
-    starts leave errors far above the 5 cm tolerance, so the exit code is 1. The first run is
+    starts leave errors far above the 5 cm tolerance and still moving: not settled, exit code 6. The first run is
     a real process, the second this one (without figures): the same files from two processes."""
     args = ("run", *SHORT, "--quiet", "--out", str(tmp_path))
     first = uavform(*args)
     second = subprocess.CompletedProcess(args, *cli(*args, "--no-figures"))
-    assert first.returncode == 1, first.stderr
-    assert second.returncode == 1, second.stderr
+    assert first.returncode == 6, first.stderr
+    assert second.returncode == 6, second.stderr
     a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
-    assert first.stdout.startswith("completed, NOT converged (UAV ") and "(not settled)" in first.stdout
+    assert first.stdout.startswith("completed, not settled (UAV ") and "(not settled)" in first.stdout
     assert len(first.stdout.splitlines()) == 1
     # 3 s are far below the predicted settling time: the pre-flight warning, in brackets, before the path
     assert first.stdout.rstrip().endswith(f" 0.05 m)]: {a}") and " [pre-flight: run.duration 3 s " in first.stdout
@@ -112,7 +112,7 @@ def test_realtime_run_with_live_mavlink_output(tmp_path, cli) -> None:
     done.set()
     thread.join(timeout=5)
     listener.close()
-    assert code == 1 and stdout.startswith("completed, NOT converged"), err
+    assert code == 6 and stdout.startswith("completed, not settled"), err
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["mode"] == "realtime"
     assert 2.95 <= meta["flight_wall_seconds"] < 4.5  # paced to the wall clock, within a step
@@ -133,7 +133,7 @@ def test_diverging_run_stops_with_its_status(tmp_path, cli) -> None:
     code, stdout, err = cli("run", "--set", "synthesis.gain_scale=-1", "--set", "run.max_distance=20", "--quiet",
                             "--set", 'run.preflight="off"', "--out", str(tmp_path))
     assert code == 1, err
-    assert stdout.startswith("diverged, NOT converged (UAV ")
+    assert stdout.startswith("diverged (UAV ")
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["status"] == "diverged" and "UAV" in meta["message"]
     assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"] == meta["message"]

@@ -118,7 +118,7 @@ def test_an_interrupted_flight_is_kept_complete(tmp_path, signum, code) -> None:
     [run] = run_dirs(out)
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "interrupted" and meta["files_missing"] == []
-    assert stdout.startswith("interrupted, NOT converged (interrupted at t = ")
+    assert stdout.startswith("interrupted (interrupted at t = ")
     assert meta["verdict"]["converged"] is False and meta["verdict"]["reason"].startswith("interrupted at t = ")
     assert 0 < pd.read_csv(run / "trajectories.csv")["time"].max() < 60.0
     assert not list(out.glob(".*.partial")) and not list(tmp.iterdir())  # no temporary files left

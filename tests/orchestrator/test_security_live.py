@@ -116,7 +116,7 @@ def test_forged_and_preplayed_packets_from_a_local_process_do_not_change_a_live_
             if proc.poll() is None:
                 proc.kill()
                 proc.wait(timeout=10)
-    assert reference.returncode == attacked.returncode == 1, err_ref + err_att  # 8 s: not settled
+    assert reference.returncode == attacked.returncode == 6, err_ref + err_att  # 8 s: not settled
     a, b = tmp_path / "reference" / "paper-seed0", tmp_path / "attacked" / "paper-seed0"
     # Every attack datagram reached the attacked run while it flew, and was refused.
     nodes = pd.read_csv(b / "nodes.csv")

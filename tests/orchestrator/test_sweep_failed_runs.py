@@ -21,4 +21,5 @@ def test_a_failed_and_a_diverged_run_are_rows(tmp_path, cli) -> None:
     assert summary["max_rms_position_error"][:2].isna().all()
     assert summary["status"][2] == "diverged" and "planned position" in summary["reason"][2]
     assert summary["status"][3] == "completed"
-    assert "1 not converged, 1 diverged, 2 failed" in stdout
+    assert summary["verdict"].tolist() == ["failed", "failed", "diverged", "not settled"]
+    assert "0 converged, 1 not settled, 1 diverged, 2 failed" in stdout

@@ -128,7 +128,9 @@ def test_verdict_converged_and_reasons() -> None:
     d = v.as_dict()
     assert set(d) == {"converged", "window", "tolerance", "oscillation_tolerance", "worst_position_error",
                       "worst_position_error_uav", "worst_command_std", "worst_command_std_uav", "limit_cycle_hz",
-                      "reason"}
+                      "reason", "category", "steady_offset", "steady_offset_uav", "predicted_offset",
+                      "offset_residual", "prediction"}
+    assert d["category"] == "converged" and d["steady_offset"] is None
     assert (d["window"], d["tolerance"], d["oscillation_tolerance"]) == (5.0, 0.05, 0.1)
 
     wobble = 1.0 * np.sin(2 * np.pi * T)
@@ -144,7 +146,12 @@ def test_verdict_converged_and_reasons() -> None:
     assert v.limit_cycle_hz == pytest.approx(1.0, abs=0.2)
     v = verdict(summary(traj).reset_index(), "completed", "",
                 Criterion(window=5.0, tolerance=0.05, oscillation_tolerance=1.0))
-    assert v.reason == "UAV 1: position error up to 0.2 m over the last 5 s >= 0.05 m (not settled)"
+    assert v.category == "steady offset"  # a constant 0.2 m: held, not a transient
+    assert v.reason == "UAV 1: a steady offset of 0.2 m over the last 5 s"
+    moving = frame(uav1={"ex": 0.2 + 0.1 * (T - 15.0)}, uav2={"ex": 0.01 + 0 * T})  # 0.5 m over the window
+    v = verdict(summary(moving).reset_index(), "completed", "", Criterion(window=5.0, tolerance=0.05,
+                                                                           oscillation_tolerance=1.0))
+    assert v.category == "not settled" and v.reason.startswith("UAV 1: position error up to 0.7 m over the last 5 s")
 
     message = "UAV 2: below the ground (z = -0.01 m) at t = 3.10 s"
     v = verdict(summary(frame(uav1=settled), completed=False).reset_index(), "diverged", message, CRITERION)

@@ -49,7 +49,7 @@ def limit_cycle(tiltrotor_fmu):
 @pytest.mark.slow
 def test_converged_flight(short_run) -> None:
     v = short_run.verdict
-    assert short_run.status == "completed" and v.converged and v.reason == ""
+    assert short_run.status == "completed" and v.converged and v.reason == "" and v.category == "converged"
     assert short_run.line == f"completed, converged: {short_run.path}"
     meta = json.loads((short_run.path / "run.json").read_text())
     assert meta["status"] == "completed" and meta["verdict"] == v.as_dict()
@@ -77,7 +77,7 @@ def test_converged_flight(short_run) -> None:
 @pytest.mark.slow
 def test_limit_cycle_completes_but_is_not_converged(limit_cycle, short_run) -> None:
     flight, summary, v = limit_cycle
-    assert flight.status == "completed" and not v.converged
+    assert flight.status == "completed" and not v.converged and v.category == "oscillating"
     assert v.reason.startswith("UAV ") and "(sustained oscillation: a limit cycle at" in v.reason
     assert v.limit_cycle_hz is not None and v.limit_cycle_hz > 1.0
     assert short_run.verdict.limit_cycle_hz is None
