@@ -15,6 +15,7 @@ import pandas as pd
 
 from uavform.orchestrator.analysis.reading import read_json, read_table, require_columns, typed
 from uavform.orchestrator.runs.csv_files import LATENCY_COLUMNS
+from uavform.orchestrator.runs.statistics import NEVER_SETTLED
 from uavform.orchestrator.sweeps.rows import METRICS, sweep_row
 
 #: The flight's status in ``run.json``.
@@ -143,12 +144,16 @@ SUMMARY_REQUIRED = ("uav", "converged", *dict.fromkeys(source for source, _ in M
 def run_metrics(path: str | Path) -> pd.DataFrame:
     """The per-UAV table of a run (``summary.csv``, docs/results.md): ``uav`` and the
     ``messages_*`` counts int, ``converged`` bool, every other column float (m, m/s, m/s^2, s,
-    N, rad, fractions)."""
+    N, rad, fractions); ``settling_time`` inf for a UAV that never settled (NEVER_SETTLED, also
+    from the files of earlier versions, which wrote NaN)."""
     csv_path, table = _run_table(path, "summary.csv", "the run's results were not all written: see run.json's "
                                  "files_missing")
     require_columns(table, SUMMARY_REQUIRED, csv_path)
     counts = [c for c in table.columns if c.startswith("messages_")]
-    return typed(table, csv_path, ints=("uav", *counts), bools=("converged",))
+    frame = typed(table, csv_path, ints=("uav", *counts), bools=("converged",))
+    # Every row is a UAV that flew: an empty settling time (earlier versions) is "never settled".
+    frame["settling_time"] = frame["settling_time"].fillna(NEVER_SETTLED)
+    return frame
 
 
 def link_latencies(path: str | Path) -> pd.DataFrame:

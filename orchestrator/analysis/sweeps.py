@@ -15,6 +15,7 @@ import pandas as pd
 
 from uavform.orchestrator.analysis.reading import MAX_JSON_BYTES, MAX_TABLE_ROWS, as_text, read_json, read_table, typed
 from uavform.orchestrator.analysis.runs import SWEEP_EXPECTED, directory_kind, load_run
+from uavform.orchestrator.runs.statistics import NEVER_SETTLED
 from uavform.orchestrator.sweeps.plan import SWEEP_JSON_BYTES_PER_RUN
 from uavform.orchestrator.sweeps.rows import METRICS, STATUSES, sweep_columns, sweep_row
 from uavform.orchestrator.sweeps.spec import MAX_RUNS
@@ -77,7 +78,8 @@ def _key_column(values: pd.Series) -> pd.Series:
 def load_sweep(path: str | Path) -> pd.DataFrame:
     """A sweep's ``summary.csv`` (one row per run, :mod:`uavform.orchestrator.sweeps.rows`),
     typed: ``run`` and ``seed`` int, ``converged`` bool, ``status`` and ``reason`` text, the
-    metrics float, each swept key numbers when all its values are. ``attrs``: ``swept`` (the
+    metrics float (``max_settling_time`` inf when a UAV never settled, also in the files of
+    earlier versions, which wrote NaN), each swept key numbers when all its values are. ``attrs``: ``swept`` (the
     swept keys), ``axes`` (sweep.json's), ``seeds``, ``runs`` (the sweep's count; the frame may
     have fewer rows while the sweep runs), ``label``, ``path``. Without ``summary.csv`` (a sweep
     still running or stopped) the rows are rebuilt from the finished runs in ``runs/``."""
@@ -104,6 +106,10 @@ def load_sweep(path: str | Path) -> pd.DataFrame:
     frame = typed(table, csv_path, text=("status", "reason", *swept), ints=("run", "seed"), bools=("converged",))
     for key in swept:
         frame[key] = _key_column(frame[key])
+    # Earlier versions wrote "never settled" as an empty max_settling_time: in a run whose summary
+    # was read (its message counts, sums, are numbers; a failed run's are empty) it is inf.
+    never = frame["messages_sent"].notna() & frame["max_settling_time"].isna()
+    frame.loc[never, "max_settling_time"] = NEVER_SETTLED
     bad_status = ~frame["status"].isin(STATUSES)
     if bad_status.any():
         raise ValueError(f"{csv_path}: status {frame['status'][bad_status].iloc[0][:40]!r}, expected one of "
@@ -130,14 +136,74 @@ def _as_sweep(sweep: pd.DataFrame | str | Path) -> pd.DataFrame:
     return sweep if isinstance(sweep, pd.DataFrame) else load_sweep(sweep)
 
 
+#: What ``sweep_metrics(stat=...)`` may lead with: the median (with min and max) or the mean
+#: (with its t-interval).
+STATS = ("median", "mean")
+
+#: The statistics ``sweep_metrics`` gives of each metric, in their columns' order: ``<metric>_median``
+#: ... (the first three before the others: the columns of earlier versions come first).
+METRIC_STATS = ("median", "min", "max", "mean", "std", "n", "ci_low", "ci_high")
+
+
+def check_stat(stat: Any) -> str:
+    """``stat`` if it is one of :data:`STATS`; ValueError naming it otherwise."""
+    if not isinstance(stat, str) or stat not in STATS:
+        raise ValueError(f"stat must be one of {', '.join(STATS)}, got {stat!r}")
+    return stat
+
+
+def check_level(ci: Any) -> float:
+    """``ci`` as a confidence level: a number strictly between 0 and 1 (0.95 for 95 %);
+    ValueError naming it otherwise."""
+    if isinstance(ci, bool) or not isinstance(ci, (int, float, np.integer, np.floating)) or not 0.0 < ci < 1.0:
+        raise ValueError(f"ci must be a confidence level strictly between 0 and 1 (e.g. 0.95), got {ci!r}")
+    return float(ci)
+
+
+def mean_interval(values: np.ndarray, level: float) -> tuple[float, float, int, float, float]:
+    """``(mean, std, n, low, high)`` of the finite ``values``: the mean, the sample standard
+    deviation (ddof 1), their count and the two-sided Student-t interval of the mean at
+    ``level`` (``mean -+ t_{(1 + level) / 2, n - 1} std / sqrt(n)``, as
+    ``scipy.stats.t.interval``). n = 1: std and the interval NaN; n = 0: all NaN, but the mean
+    inf when every value is inf (no run settled); values that are all equal: std 0 exactly and
+    an interval of zero width."""
+    values = np.asarray(values, dtype=float)
+    finite = values[np.isfinite(values)]
+    n = int(finite.size)
+    if n == 0:
+        mean = math.inf if values.size and np.all(np.isposinf(values)) else math.nan
+        return mean, math.nan, 0, math.nan, math.nan
+    if np.all(finite == finite[0]):  # no round-off: a zero std, a zero-width interval
+        mean, std = float(finite[0]), 0.0 if n > 1 else math.nan
+    else:
+        with np.errstate(over="ignore", invalid="ignore"):  # hostile magnitudes: inf, not a warning
+            mean, std = float(finite.mean()), float(finite.std(ddof=1))
+    if n == 1:
+        return mean, std, n, math.nan, math.nan
+    # Student's t quantile: scipy.stats.t.ppf's own function, without importing scipy.stats (1 s).
+    from scipy.special import stdtrit
+
+    half = float(stdtrit(n - 1, 0.5 + level / 2.0)) * std / math.sqrt(n)
+    return mean, std, n, mean - half, mean + half
+
+
 def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = None,
-                  metrics: Sequence[str] | None = None) -> pd.DataFrame:
+                  metrics: Sequence[str] | None = None, stat: str = "median", ci: float = 0.95) -> pd.DataFrame:
     """One row per grid point of a sweep (:func:`load_sweep`, or its path), over the seeds:
     the keys ``by`` (default: every swept key; fewer aggregates over the others too), ``runs``,
     ``converged`` (count), ``failed`` (count), ``non_convergence_rate`` (1 - converged / runs),
-    and ``<metric>_median``, ``_min``, ``_max`` of each of ``metrics`` (default: every column of
+    ``<metric>_median``, ``_min``, ``_max`` of each of ``metrics`` (default: every column of
     :data:`~uavform.orchestrator.sweeps.rows.METRICS`) over the runs that have it (failed
-    runs have none). A settling time of NaN in a run that flew (never settled) counts as inf."""
+    runs have none), then ``never_settled`` (runs whose ``max_settling_time`` is inf: a UAV
+    never settled) and ``<metric>_mean``, ``_std`` (sample, ddof 1), ``_n``, ``_ci_low``,
+    ``_ci_high`` (the Student-t interval of the mean at level ``ci``, 0 < ci < 1) over the
+    runs whose value is finite (:func:`mean_interval`): a settling time's mean is over the runs
+    that settled (inf when none did), its median, min and max over all that flew (the median
+    inf when half of them or more never settled).
+    ``stat`` (:data:`STATS`): the statistic the readable table leads with (``uavform analyze
+    --stat``); every column is there whatever it is. ``attrs``: the sweep's, ``by``, ``stat``,
+    ``ci``."""
+    stat, ci = check_stat(stat), check_level(ci)
     frame = _as_sweep(sweep)
     keys = list(frame.attrs.get("swept", []) if by is None else by)
     metrics = list(METRICS if metrics is None else metrics)
@@ -145,11 +211,7 @@ def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = N
     if unknown:
         raise ValueError(f"sweep_metrics: unknown column(s) {', '.join(unknown)} (swept keys: "
                          f"{', '.join(frame.attrs.get('swept', [])) or 'none'}; metrics: {', '.join(METRICS)})")
-    work = frame.copy()
-    if "max_settling_time" in work:
-        never = work["status"].ne("failed") & work["max_settling_time"].isna()
-        work.loc[never, "max_settling_time"] = math.inf
-    groups = work.groupby(keys, sort=False) if keys else [((), work)]
+    groups = frame.groupby(keys, sort=False) if keys else [((), frame)]
     rows = []
     for key, group in groups:
         values = key if isinstance(key, tuple) else (key,)
@@ -157,15 +219,23 @@ def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = N
         row: dict[str, Any] = {**dict(zip(keys, values)), "runs": runs, "converged": converged,
                                "failed": int(group["status"].eq("failed").sum()),
                                "non_convergence_rate": 1.0 - converged / runs}
+        if "max_settling_time" in group:
+            row["never_settled"] = int(np.isposinf(group["max_settling_time"].to_numpy(dtype=float)).sum())
         for metric in metrics:
             present = group[metric].dropna().to_numpy(dtype=float)
             row[f"{metric}_median"] = float(np.median(present)) if present.size else math.nan
             row[f"{metric}_min"] = float(present.min()) if present.size else math.nan
             row[f"{metric}_max"] = float(present.max()) if present.size else math.nan
+            estimate = mean_interval(present, ci)
+            for name, value in zip(METRIC_STATS[3:], estimate, strict=True):
+                row[f"{metric}_{name}"] = value
         rows.append(row)
     columns = [*keys, "runs", "converged", "failed", "non_convergence_rate",
-               *(f"{m}_{s}" for m in metrics for s in ("median", "min", "max"))]
+               *(f"{m}_{s}" for m in metrics for s in METRIC_STATS[:3]),
+               *(["never_settled"] if "max_settling_time" in frame else []),
+               *(f"{m}_{s}" for m in metrics for s in METRIC_STATS[3:])]
     out = pd.DataFrame(rows, columns=columns)
-    out.attrs.update(frame.attrs, by=keys)
+    out = out.astype({f"{m}_n": np.int64 for m in metrics} | ({"never_settled": np.int64} if "never_settled" in out
+                                                              else {}))
+    out.attrs.update(frame.attrs, by=keys, stat=stat, ci=ci)
     return out
-

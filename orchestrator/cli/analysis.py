@@ -4,22 +4,21 @@ directories (docs/analysis.md). A refused directory is a ValueError: exit code 2
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
 
-from uavform.orchestrator.cli.arguments import AddCommand
+from uavform.orchestrator.cli.arguments import AddCommand, statistics_arguments, table_format_argument
 from uavform.orchestrator.cli.exit_codes import EXIT_OK, InputError
-from uavform.orchestrator.cli.tables import cell, print_run_table, spread
+from uavform.orchestrator.cli.tables import Estimate, Spread, print_run_table, render_table, run_table, write_table
 
 if TYPE_CHECKING:
     import pandas as pd
 
     from uavform.orchestrator.analysis import RunData
 
-__all__ = ["SWEEP_TABLE_METRICS", "analyze_command", "compare_command", "register", "runs_command"]
+__all__ = ["SWEEP_TABLE_METRICS", "analyze_command", "compare_command", "register", "runs_command", "sweep_table"]
 
 #: Sweep metrics that ``uavform analyze`` prints for a sweep, and their short headers.
 SWEEP_TABLE_METRICS = {
@@ -28,15 +27,14 @@ SWEEP_TABLE_METRICS = {
 }
 
 
-def _show(table: pd.DataFrame, csv: bool, text: Callable[[], None], *, index: bool = False,
-          draw: Callable[[ModuleType], Sequence[Path]] | None = None, unwritable: str = "",
+def _show(table: pd.DataFrame, fmt: str, text: Callable[[], None], readable: Callable[[], pd.DataFrame], *,
+          index: bool = False, draw: Callable[[ModuleType], Sequence[Path]] | None = None, unwritable: str = "",
           label: str = "plots") -> int:
     """The skeleton of the three commands: draw the plots (``draw``, given
     :mod:`uavform.orchestrator.analysis.plots`; an OSError is bad input, ``unwritable`` the
-    start of its message), then print ``table`` as CSV to stdout (``csv``) or as ``text``,
-    and the plots written (``label: a.png, b.png``)."""
-    from uavform.orchestrator.runs.csv_files import csv_text
-
+    start of its message), then print, in format ``fmt`` (:data:`TABLE_FORMATS`), ``table``
+    as CSV or the ``readable`` table as Markdown or LaTeX (nothing else on stdout), or as
+    ``text`` with the plots written (``label: a.png, b.png``)."""
     plots: Sequence[Path] = ()
     if draw is not None:
         from uavform.orchestrator.analysis import plots as plots_module
@@ -45,8 +43,8 @@ def _show(table: pd.DataFrame, csv: bool, text: Callable[[], None], *, index: bo
             plots = draw(plots_module)
         except OSError as exc:
             raise InputError(f"{unwritable}: {exc.strerror or exc}") from None
-    if csv:
-        sys.stdout.write(csv_text(table, index=index))  # text cells never read as formulas
+    if fmt != "text":
+        write_table(table, readable() if fmt != "csv" else table, fmt, index=index)
         return EXIT_OK
     text()
     if plots:
@@ -63,12 +61,13 @@ def analyze_command(args: argparse.Namespace) -> int:
         run = analysis.load_run(args.path)
         if run.summary is None:
             analysis.run_metrics(args.path)  # raises: names the missing summary.csv
-        return _show(run.summary, args.csv, lambda: _print_run(run), unwritable=unwritable,
-                     draw=None if args.no_plots else lambda plots: plots.ensure_run_figures(run))
+        return _show(run.summary, args.format, lambda: _print_run(run), lambda: run_table(run.summary),
+                     unwritable=unwritable, draw=None if args.no_plots else lambda plots: plots.ensure_run_figures(run))
     sweep = analysis.load_sweep(args.path)
-    table = analysis.sweep_metrics(sweep)
-    return _show(table, args.csv, lambda: _print_sweep(args.path, sweep, table), unwritable=unwritable,
-                 draw=None if args.no_plots else lambda plots: plots.plot_sweep(sweep))
+    given = {name: value for name in ("stat", "ci") if (value := getattr(args, name)) is not None}
+    table = analysis.sweep_metrics(sweep, **given)  # sweep_metrics' defaults unless --stat / --ci
+    return _show(table, args.format, lambda: _print_sweep(args.path, sweep, table), lambda: sweep_table(table),
+                 unwritable=unwritable, draw=None if args.no_plots else lambda plots: plots.plot_sweep(sweep))
 
 
 def _print_run(run: RunData) -> None:
@@ -80,18 +79,38 @@ def _print_run(run: RunData) -> None:
         print_run_table(run.summary, verdict)
 
 
-def _print_sweep(path: str, sweep: pd.DataFrame, table: pd.DataFrame) -> None:
+def sweep_table(table: pd.DataFrame) -> pd.DataFrame:
+    """The readable table of ``sweep_metrics``' ``table``: its keys, ``conv`` (converged / runs),
+    :data:`SWEEP_TABLE_METRICS` under their short headers as ``median [min, max]`` cells
+    (:class:`Spread`) or, with ``stat="mean"``, ``mean +- half-width (n)`` (:class:`Estimate`),
+    and ``never_settled`` (runs in which a UAV never settled)."""
     import pandas as pd
 
-    a = sweep.attrs
-    print(f"{path}: {len(sweep)}/{a['runs']} runs, {len(a['seeds'])} seed(s) per grid point; cells: median "
-          f"[min, max] over the seeds (columns: docs/analysis.md)")
     keys = list(table.attrs["by"])
-    rows = {**{k: table[k] for k in keys}, "conv": table["converged"].astype(str) + "/" + table["runs"].astype(str)}
+    columns = {**{k: table[k] for k in keys}, "conv": table["converged"].astype(str) + "/" + table["runs"].astype(str)}
+    mean = table.attrs.get("stat") == "mean"
     for metric, short in SWEEP_TABLE_METRICS.items():
-        rows[short] = [spread(*v) for v in zip(table[f"{metric}_median"], table[f"{metric}_min"],
-                                               table[f"{metric}_max"], strict=True)]
-    print(pd.DataFrame(rows).to_string(index=False) if len(table) else "no run has finished yet")
+        if mean:
+            half = (table[f"{metric}_ci_high"] - table[f"{metric}_ci_low"]) / 2.0
+            columns[short] = [Estimate(*v) for v in zip(table[f"{metric}_mean"], half, table[f"{metric}_n"], strict=True)]
+        else:
+            columns[short] = [Spread(*v) for v in zip(table[f"{metric}_median"], table[f"{metric}_min"],
+                                                      table[f"{metric}_max"], strict=True)]
+        if metric == "max_settling_time":
+            columns["never_settled"] = table["never_settled"]
+    return pd.DataFrame(columns, index=table.index)
+
+
+def _print_sweep(path: str, sweep: pd.DataFrame, table: pd.DataFrame) -> None:
+    a = sweep.attrs
+    cells = (f"mean +- half-width of its {100 * table.attrs['ci']:.4g} % t-interval (n runs with a value; "
+             f"settle_s: those that settled)" if table.attrs["stat"] == "mean" else "median [min, max]")
+    print(f"{path}: {len(sweep)}/{a['runs']} runs, {len(a['seeds'])} seed(s) per grid point; cells: {cells} over "
+          f"the seeds (columns: docs/analysis.md)")
+    if len(table):
+        print(render_table(sweep_table(table), "text"), end="")
+    else:
+        print("no run has finished yet")
 
 
 def compare_command(args: argparse.Namespace) -> int:
@@ -100,11 +119,11 @@ def compare_command(args: argparse.Namespace) -> int:
 
     def text() -> None:
         print(f"{len(table)} runs; scenario keys that differ: {', '.join(table.attrs['differing']) or 'none'}")
-        print(table.T.map(cell).to_string())
+        print(render_table(table.T, "text", index=True), end="")
 
     table = analysis.compare_runs(args.runs)
-    return _show(table, args.csv, text, index=True, unwritable=f"--plot {args.plot}: cannot write", label="plot",
-                 draw=None if args.no_plots else lambda plots: [plots.plot_compare_errors(args.runs, Path(args.plot))])
+    return _show(table, args.format, text, lambda: table.T, index=True, unwritable=f"--plot {args.plot}: cannot write",
+                 label="plot", draw=None if args.no_plots else lambda plots: [plots.plot_compare_errors(args.runs, Path(args.plot))])
 
 
 def runs_command(args: argparse.Namespace) -> int:
@@ -115,13 +134,13 @@ def runs_command(args: argparse.Namespace) -> int:
         if index.empty:
             print(f"{args.root}: no run or sweep directories")
         else:
-            print(index.drop(columns=["path"]).map(cell).to_string(index=False))
+            print(render_table(index.drop(columns=["path"]), "text"), end="")
         if skipped := index.attrs.get("skipped"):
             print(f"{len(skipped)} entr{'y' if len(skipped) == 1 else 'ies'} skipped (cannot be read): "
                   f"{', '.join(skipped)}")
 
     index = analysis.run_index(args.root)
-    return _show(index, args.csv, text)
+    return _show(index, args.format, text, lambda: index.drop(columns=["path"]))
 
 
 def register(add: AddCommand) -> None:
@@ -129,12 +148,14 @@ def register(add: AddCommand) -> None:
     analyze = add(
         "analyze", analyze_command, help="metrics table and plots of a run or sweep directory",
         description="Print the metrics of a run directory (one row per UAV) or of a sweep directory "
-        "(one row per grid point: median [min, max] over the seeds, the non-convergence rate) and "
+        "(one row per grid point over the seeds: median [min, max], or with --stat mean the mean and "
+        "its t-interval, and the non-convergence rate) and "
         "write the plots next to the data: a sweep's heatmaps and metrics against each swept key, a "
         "run's figures if they are missing (docs/analysis.md). Exit 2 when PATH is neither.",
     )
     analyze.add_argument("path", metavar="PATH", help="a run directory (run.json) or a sweep directory (sweep.json)")
-    analyze.add_argument("--csv", action="store_true", help="print the table as CSV (every column, full names)")
+    table_format_argument(analyze, "the table", csv_alias=True)
+    statistics_arguments(analyze)
     analyze.add_argument("--no-plots", action="store_true", help="write no plots")
     compare = add(
         "compare", compare_command, help="runs side by side: differing scenario keys, metrics, overlaid errors",
@@ -142,7 +163,7 @@ def register(add: AddCommand) -> None:
         "side by side, and plot their position errors overlaid (docs/analysis.md).",
     )
     compare.add_argument("runs", nargs="+", metavar="RUN", help="two or more run directories")
-    compare.add_argument("--csv", action="store_true", help="print the table as CSV (one row per run)")
+    table_format_argument(compare, "the table (csv: one row per run)", csv_alias=True)
     compare.add_argument("--plot", default="compare_errors.png", metavar="PATH",
                          help="where to write the overlaid error plot (default: compare_errors.png here)")
     compare.add_argument("--no-plots", action="store_true", help="write no plot")
@@ -153,4 +174,4 @@ def register(add: AddCommand) -> None:
     )
     runs.add_argument("root", nargs="?", default="results", metavar="DIR",
                       help="the output root to index (default: results)")
-    runs.add_argument("--csv", action="store_true", help="print the index as CSV (cells in full)")
+    table_format_argument(runs, "the index (csv: with the path, cells in full)", csv_alias=True)

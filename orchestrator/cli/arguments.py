@@ -1,5 +1,5 @@
 """What the subcommands' parsers share: the one-line error format, ``-v`` after the subcommand,
-and the SCENARIO, ``--set`` and ``--json`` arguments. Each command module's ``register(add)``
+and the SCENARIO, ``--set``, ``--json``, ``--format`` and statistics arguments. Each command module's ``register(add)``
 adds its subcommands through ``add`` (:data:`AddCommand`, :func:`uavform.orchestrator.cli.parser.build_parser`)."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from collections.abc import Callable
 
 from uavform.orchestrator.cli.exit_codes import EXIT_USAGE
 
-__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "verbose_parent",
-           "workers_arguments"]
+__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "statistics_arguments",
+           "table_format_argument", "verbose_parent", "workers_arguments"]
 
 #: ``add(name, handler, help=..., description=...)``: a new subcommand whose ``args.handler`` is ``handler``.
 AddCommand = Callable[..., argparse.ArgumentParser]
@@ -55,3 +55,48 @@ def workers_arguments(command: argparse.ArgumentParser) -> None:
     command.add_argument("--dask", default=None, metavar="ADDRESS|local",
                          help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
                          "LocalCluster of W workers (needs uavform[cluster])")
+
+
+def table_format_argument(command: argparse.ArgumentParser, what: str, csv_alias: bool = False) -> None:
+    """``--format text|csv|md|latex`` (``args.format``, :data:`~uavform.orchestrator.cli.tables.TABLE_FORMATS`),
+    and with ``csv_alias`` ``--csv``, the same as ``--format csv``."""
+    from uavform.orchestrator.cli.tables import TABLE_FORMATS
+
+    formats = command.add_mutually_exclusive_group()
+    formats.add_argument("--format", choices=TABLE_FORMATS, default="text", metavar="|".join(TABLE_FORMATS),
+                         help=f"how to print {what}: text (default), csv (every column, full names), md (a "
+                         f"Markdown pipe table), latex (a booktabs tabular); not text: only the table on stdout")
+    if csv_alias:
+        formats.add_argument("--csv", dest="format", action="store_const", const="csv", default="text",
+                             help="the same as --format csv")
+
+
+def _stat(text: str) -> str:
+    """``--stat``'s value, checked as ``sweep_metrics`` checks ``stat`` (imported only when given)."""
+    from uavform.orchestrator.analysis.sweeps import check_stat
+
+    try:
+        return check_stat(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("stat ")) from None
+
+
+def _confidence_level(text: str) -> float:
+    """``--ci``'s value, checked as ``sweep_metrics`` checks ``ci`` (imported only when given)."""
+    from uavform.orchestrator.analysis.sweeps import check_level
+
+    try:
+        return check_level(float(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a confidence level strictly between 0 and 1 (e.g. 0.95), "
+                                         f"got {text!r}") from None
+
+
+def statistics_arguments(command: argparse.ArgumentParser) -> None:
+    """``--stat median|mean`` and ``--ci LEVEL`` (``args.stat``, ``args.ci``; None when not given:
+    ``sweep_metrics``' defaults): what a sweep's table shows over the seeds."""
+    command.add_argument("--stat", type=_stat, default=None, metavar="median|mean",
+                         help="a sweep's cells: median [min, max] (default) or mean +- the half-width of its "
+                         "t-interval (n)")
+    command.add_argument("--ci", type=_confidence_level, default=None, metavar="LEVEL",
+                         help="the level of the mean's t-interval, strictly between 0 and 1 (default: 0.95)")

@@ -7,7 +7,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
+from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument, table_format_argument
 from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, EXIT_OK, exit_for, fail, interrupted
 from uavform.orchestrator.cli.inputs import scenario_of
 from uavform.orchestrator.cli.tables import print_run_table
@@ -34,13 +34,14 @@ def run_command(args: argparse.Namespace) -> int:
     except Exception as exc:  # noqa: BLE001 - exit_for re-raises what its table does not know
         return exit_for(exc, args.command, scenario.name)
     if not args.quiet and outcome.verdict is not None:
-        print_run_table(outcome.summary, outcome.verdict.as_dict())
+        print_run_table(outcome.summary, outcome.verdict.as_dict(), args.format)
+    line_to = sys.stdout if args.format == "text" else sys.stderr  # --format md > table.md: only the table
     if outcome.status == "interrupted":
-        print(outcome.line)
+        print(outcome.line, file=line_to)
         return interrupted()
     if outcome.write_error:  # a full disk: what was written is kept, the line names what is missing
         return fail(outcome.line, EXIT_IO)
-    print(outcome.line)
+    print(outcome.line, file=line_to)
     if outcome.files_missing:
         return interrupted()
     return EXIT_OK if outcome.status == "completed" and outcome.verdict.converged else EXIT_FAILED
@@ -67,6 +68,7 @@ def register(add: AddCommand) -> None:
                      "positions and attitude) live to this UDP address")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table (the bar draws only when stderr is a terminal)")
     run.add_argument("--no-figures", action="store_true", help="do not draw the four PNG figures (faster)")
+    table_format_argument(run, "the per-UAV table (csv: summary.csv's columns; not text: the line on stderr)")
     run.add_argument("--keep-partial", action="store_true",
                      help="keep stale partial run directories left by processes that are gone "
                      "(by default they are reported and removed)")

@@ -28,6 +28,14 @@ FORCE_AT_LIMIT = 1e-3
 TILT_AT_LIMIT = 0.99
 
 
+#: The settling time (s) of a UAV that never settled (its position error still at or above
+#: ``run.tolerance`` at the end of the flight): the one representation of "never settled" in
+#: ``summary.csv`` (written ``inf``), a sweep's rows and every table and API of the analysis.
+#: NaN (an empty cell) is "no value" (a run that failed has none). Files of earlier versions
+#: wrote NaN for "never settled": the analysis reads them as this (docs/results.md).
+NEVER_SETTLED = float("inf")
+
+
 @dataclass(frozen=True)
 class Limits:
     """Actuator limits the saturation fractions count against: ``force`` (f_min, f_max) in N and
@@ -260,7 +268,7 @@ def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]],
             "command_std_window": command_std,
             "command_peak_share_window": peak_share,
             "command_peak_frequency_window": peak_hz,
-            "settling_time": acc["settled"],
+            "settling_time": NEVER_SETTLED if np.isnan(acc["settled"]) else acc["settled"],
             "min_separation": acc["min_separation"],
             "max_force": acc["max_force"],
             "min_force": acc["min_force"],

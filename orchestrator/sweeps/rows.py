@@ -29,7 +29,7 @@ METRICS: dict[str, tuple[str, str]] = {
     "max_rms_position_error_window": ("rms_position_error_window", "max"),     # m
     "max_position_error_window": ("max_position_error_window", "max"),         # m
     "max_command_std_window": ("command_std_window", "max"),                   # m/s^2
-    "max_settling_time": ("settling_time", "max"),                             # s, NaN: never settled
+    "max_settling_time": ("settling_time", "max"),                             # s, inf: never settled
     "max_force_saturation_fraction": ("force_saturation_fraction", "max"),
     "max_force_saturation_fraction_after_5s": ("force_saturation_fraction_after_5s", "max"),
     "max_tilt_saturation_fraction": ("tilt_saturation_fraction", "max"),
@@ -55,8 +55,8 @@ def sweep_columns(swept_keys: Sequence[str]) -> list[str]:
 
 
 def _reduce(values: pd.Series, how: str) -> float:
-    """Worst case over the UAVs; a settling time of NaN (never settled) makes the max NaN;
-    ``nanmax`` leaves NaN (not applicable to that UAV) out."""
+    """Worst case over the UAVs (a settling time of inf, never settled, makes the max inf); a
+    NaN (no value) makes it NaN, but ``nanmax`` leaves NaN (not applicable to that UAV) out."""
     values = pd.to_numeric(values, errors="coerce")
     if how == "sum":
         return float(values.sum())

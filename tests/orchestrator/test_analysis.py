@@ -206,6 +206,94 @@ def test_sweep_metrics_aggregate_over_the_other_runs(sweep_dir) -> None:
         sweep_metrics(sweep, by=["nonsense"])
 
 
+@pytest.mark.slow
+def test_sweep_statistics_on_the_real_sweep(sweep_dir) -> None:
+    """Mean, std, n and the 95 % t-interval over the two runs of each delay, against scipy;
+    over one run (each grid point): no interval."""
+    from scipy import stats
+
+    sweep = load_sweep(sweep_dir[0])
+    metric = "max_rms_position_error"
+    by_delay = sweep_metrics(sweep, by=["comms.default.delay"], metrics=[metric], stat="mean").set_index(
+        "comms.default.delay")
+    for delay, row in by_delay.iterrows():
+        values = sweep.loc[sweep["comms.default.delay"] == delay, metric].to_numpy()
+        assert len(values) == row[f"{metric}_n"] == 2 and values[0] != values[1]
+        assert row[f"{metric}_mean"] == pytest.approx(values.sum() / 2, rel=1e-12)
+        assert row[f"{metric}_std"] == pytest.approx(abs(values[0] - values[1]) / np.sqrt(2), rel=1e-12)
+        interval = stats.ttest_1samp(values, 0.0).confidence_interval(0.95)
+        assert (row[f"{metric}_ci_low"], row[f"{metric}_ci_high"]) == pytest.approx((interval.low, interval.high))
+        assert row[f"{metric}_median"] == pytest.approx(np.median(values))  # the columns of before, unchanged
+    per_point = sweep_metrics(sweep)
+    assert (per_point[f"{metric}_n"] == 1).all() and per_point[f"{metric}_ci_low"].isna().all()
+    assert per_point[f"{metric}_mean"].tolist() == sweep[metric].tolist()
+
+
+def _field(path: Path, column: str) -> list[str]:
+    """A column of a CSV file as the text written."""
+    table = pd.read_csv(path, dtype=str, keep_default_na=False)
+    return table[column].tolist()
+
+
+@pytest.mark.slow
+def test_never_settled_is_inf_in_every_file_table_and_api(cli, sweep_dir, tmp_path) -> None:
+    """The test sweep's 1-s flights from the spread starts never settle into 5 cm: one
+    representation, inf, from the run's summary.csv to the sweep's, analyze and compare."""
+    out, flown = sweep_dir
+    runs = sorted(p for p in flown.iterdir() if p.is_dir())
+    tolerance = json.loads((runs[0] / "run.json").read_text())["verdict"]["tolerance"]
+    for run in runs:  # the flights end outside the tolerance: never settled
+        assert (run_metrics(run)["final_position_error"] >= tolerance).all()
+        assert set(_field(run / "summary.csv", "settling_time")) == {"inf"}
+        assert np.isposinf(load_run(run).summary["settling_time"]).all()
+    assert set(_field(out / "summary.csv", "max_settling_time")) == {"inf"}
+    sweep = load_sweep(out)
+    assert np.isposinf(sweep["max_settling_time"]).all()
+    table = sweep_metrics(sweep)
+    assert (table["never_settled"] == table["runs"]).all() and np.isposinf(table["max_settling_time_median"]).all()
+    assert np.isposinf(table["max_settling_time_mean"]).all() and (table["max_settling_time_n"] == 0).all()
+    code, text, err = cli("analyze", str(runs[0]), "--no-plots")
+    assert code == 0, err
+    settle = text.splitlines()[2].split().index("settle_s")
+    assert {line.split()[settle] for line in text.splitlines()[3:]} == {"inf"}
+    code, text, err = cli("analyze", str(out), "--no-plots", "--stat", "mean", "--format", "md")
+    assert code == 0, err
+    header, *rows = [line.strip("|").split(" | ") for line in text.splitlines() if not line.startswith("| ---")]
+    header = [h.strip() for h in header]
+    assert {r[header.index("settle_s")].strip() for r in rows} == {"inf"}
+    assert {r[header.index("never_settled")].strip() for r in rows} == {"1"}
+    code, text, err = cli("compare", str(runs[0]), str(runs[1]), "--no-plots")
+    assert code == 0, err
+    assert [line.split()[1:] for line in text.splitlines() if line.startswith("max_settling_time ")] == [["inf", "inf"]]
+    code, text, err = cli("compare", str(runs[0]), str(runs[1]), "--no-plots", "--csv")
+    assert code == 0, err
+    assert np.isposinf(pd.read_csv(io.StringIO(text))["max_settling_time"]).all()
+    assert np.isposinf(compare_runs([runs[0], runs[1]])["max_settling_time"]).all()
+
+
+@pytest.mark.slow
+def test_files_of_earlier_versions_read_never_settled_as_inf(sweep_dir, tmp_path) -> None:
+    """Earlier versions wrote "never settled" as an empty cell: read as inf, in a run's table and
+    a sweep's; a failed run's empty metrics stay NaN (no value)."""
+    out, flown = sweep_dir
+    run = Path(shutil.copytree(min(p for p in flown.iterdir() if p.is_dir()), tmp_path / "run"))
+    old = pd.read_csv(run / "summary.csv", dtype=str, keep_default_na=False)
+    old["settling_time"] = ""
+    old.to_csv(run / "summary.csv", index=False, lineterminator="\n")
+    assert np.isposinf(run_metrics(run)["settling_time"]).all()
+    assert np.isposinf(compare_runs([run, run])["max_settling_time"]).all()
+    sweep = Path(shutil.copytree(out, tmp_path / "sweep"))
+    old = pd.read_csv(sweep / "summary.csv", dtype=str, keep_default_na=False)
+    old["max_settling_time"] = ""
+    metrics = [c for c in old.columns if c in METRICS]
+    old.loc[3, ["status", "reason", *metrics]] = ["failed", "FMU refused the step", *[""] * len(metrics)]
+    old.to_csv(sweep / "summary.csv", index=False, lineterminator="\n")
+    settle = load_sweep(sweep)["max_settling_time"]
+    assert np.isposinf(settle[:3]).all() and np.isnan(settle[3])
+    table = sweep_metrics(sweep, by=[])
+    assert (table.loc[0, "never_settled"], table.loc[0, "failed"], table.loc[0, "max_settling_time_n"]) == (3, 1, 0)
+
+
 @pytest.fixture(scope="module")
 def analyzed_sweep(sweep_dir, tmp_path_factory) -> tuple[Path, int, str, str]:
     """``uavform analyze`` (in this process) on a copy of the test sweep: (the copy, exit code,

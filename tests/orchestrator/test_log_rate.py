@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -39,7 +40,8 @@ def test_a_decimated_summary_differs_from_one_of_the_decimated_file(tmp_path) ->
     resolution, which a 10 Hz log cannot give."""
     thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10", "run.tolerance": "2.2"}),
                         tmp_path, figures=False)
-    settle = pd.read_csv(thin.path / "summary.csv")["settling_time"].dropna()
+    settle = pd.read_csv(thin.path / "summary.csv")["settling_time"]
+    settle = settle[np.isfinite(settle)]  # inf: never settled
     assert not settle.empty
     assert any(abs(s * 10 - round(s * 10)) > 1e-6 for s in settle), settle.tolist()
 

@@ -59,7 +59,7 @@ def test_errors_settling_and_separation() -> None:
     assert s.loc[2, "final_position_error"] == 0.0 and s.loc[2, "settling_time"] == 0.0
     s3 = summary(traj, dimension=3)
     assert s3.loc[2, "final_position_error"] == pytest.approx(0.5)
-    assert np.isnan(s3.loc[2, "settling_time"])  # outside the band at the end
+    assert s3.loc[2, "settling_time"] == np.inf  # outside the band at the end: never settled (NEVER_SETTLED)
     # UAV 2 closes in on UAV 1 from (3, 4) along -y: nearest at the end, hypot(3, 2) m.
     assert s.loc[1, "min_separation"] == s.loc[2, "min_separation"] == pytest.approx(np.hypot(3.0, 2.0))
     assert s.loc[1, "messages_sent"] == 10 and s.loc[1, "messages_dropped"] == 2

@@ -27,10 +27,13 @@ def test_row_from_a_real_run(short_run) -> None:
 
 
 @pytest.mark.slow
-def test_a_uav_that_never_settles_makes_the_settling_time_nan(short_run) -> None:
+def test_a_uav_that_never_settles_makes_the_settling_time_inf(short_run) -> None:
+    """inf (never settled) is the worst; NaN (no value) leaves the run without one."""
     summary = pd.read_csv(short_run.path / "summary.csv")
-    summary.loc[0, "settling_time"] = math.nan
     meta = json.loads((short_run.path / "run.json").read_text())
+    summary.loc[0, "settling_time"] = math.inf
+    assert sweep_row(0, {}, 0, summary, meta)["max_settling_time"] == math.inf
+    summary.loc[0, "settling_time"] = math.nan
     assert math.isnan(sweep_row(0, {}, 0, summary, meta)["max_settling_time"])
 
 
