@@ -68,7 +68,7 @@ def table_format_argument(command: argparse.ArgumentParser, what: str, csv_alias
                          f"Markdown pipe table), latex (a booktabs tabular); not text: only the table on stdout")
     if csv_alias:
         formats.add_argument("--csv", dest="format", action="store_const", const="csv", default="text",
-                             help="the same as --format csv")
+                             help=argparse.SUPPRESS)  # the same as --format csv (kept for scripts: docs/analysis.md)
 
 
 def _stat(text: str) -> str:
