@@ -45,11 +45,13 @@ from uavform.controller.attenuation import (
 from uavform.controller.closed_loop import closed_loop
 from uavform.controller.margin import IDEAL
 from uavform.orchestrator.analysis.margin_report import model_responses
+from uavform.orchestrator.runs.fields import NO_UNIT, CsvTable, column
 from uavform.orchestrator.scenario import Scenario
 from uavform.orchestrator.scenario.bounds import MAX_DURATION
 from uavform.orchestrator.sweeps.spec import Axis, SweepSpec
 
 __all__ = [
+    "ATTENUATION_TABLE",
     "DEFAULT_AMPLITUDE",
     "AttenuationDesign",
     "AttenuationReport",
@@ -234,6 +236,26 @@ def design_attenuation(scenario: Scenario, frequencies: Sequence[float],
                              amplitude, float(settle), tuple(points), reference)
 
 
+_GAIN = "mixed"  # z per m/s^2 of Omega: z's components are the design weights' (docs/results.md, z1 ... z6)
+
+#: ``attenuation.csv`` described (its sweep directory's ``datapackage.json``).
+ATTENUATION_TABLE = CsvTable("attenuation.csv", "The gain from Omega to z at every frequency: one row per frequency, "
+                             "ascending, beside the linear predictions (docs/robustness.md).", (
+    column("frequency", "number", "rad/s", "Frequency w of the disturbance Omega (0: a step, DC)."),
+    column("ideal", "number", _GAIN, "sigma_max of the linear closed loop's response from Omega to z at w, "
+           "with the ideal plant (a double integrator)."),
+    column("model", "number", _GAIN, "The same with the plant model of `uavform margin` (tilt-reference filter, "
+           "the hold of the communication step, half an inner step)."),
+    column("measured", "number", _GAIN, "The gain measured on the co-simulation, `||Z|| / ||W||` of the first "
+           "harmonics fitted after settling, the reference run's z subtracted; empty when the run was not measured."),
+    column("measured_over_model", "number", "1", "`measured / model`; empty when not measured."),
+    column("duration", "number", "s", "The run's `run.duration`: the settling time and whole periods."),
+    column("log_rate", "number", "Hz", "The run's `run.log_rate`."),
+    column("run", "integer", NO_UNIT, "The sweep run of this frequency: `runs/<run:05d>`."),
+    column("status", "string", NO_UNIT, "That run's status (its run.json's), `missing` when it has none."),
+), primary_key=("frequency",), home="uavform.orchestrator.analysis.attenuation")
+
+
 @dataclass(frozen=True)
 class AttenuationReport:
     """The measured table (``rows``: frequency rad/s, ideal, model, measured, measured / model,
@@ -272,8 +294,7 @@ class AttenuationReport:
 
     def frame(self) -> pd.DataFrame:
         """``attenuation.csv``: one row per frequency."""
-        return pd.DataFrame(self.rows, columns=["frequency", "ideal", "model", "measured", "measured_over_model",
-                                                "duration", "log_rate", "run", "status"])
+        return pd.DataFrame(self.rows, columns=[n for spec in ATTENUATION_TABLE.columns for n in spec.names])
 
     def lines(self) -> list[str]:
         """The table as printed, then one verdict line."""

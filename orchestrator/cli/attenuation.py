@@ -31,6 +31,7 @@ def attenuation_command(args: argparse.Namespace) -> int:
     """Exit 0 when every measured gain is below gamma, 1 when one is not (or a run failed, or no
     gamma is certified), 130/143 when interrupted, 2 on bad input."""
     from uavform.orchestrator.analysis.attenuation import (
+        ATTENUATION_TABLE,
         check_amplitude,
         default_frequencies,
         design_attenuation,
@@ -38,6 +39,7 @@ def attenuation_command(args: argparse.Namespace) -> int:
         parse_frequencies,
     )
     from uavform.orchestrator.scenario import load_scenario, resolve_scenario
+    from uavform.orchestrator.sweeps.datapackage import sweep_tables, write_sweep_package
     from uavform.orchestrator.sweeps.engine import run_sweep
     from uavform.orchestrator.sweeps.plan import plan_sweep
 
@@ -65,6 +67,7 @@ def attenuation_command(args: argparse.Namespace) -> int:
         return interrupted()
     report = measure_attenuation(design, plan.directory)
     report.write()
+    write_sweep_package(plan, (*sweep_tables(plan), ATTENUATION_TABLE))  # with attenuation.csv
     print(json.dumps(report.as_dict()) if args.json else "\n".join(report.lines()))
     return EXIT_FAILED if report.exceeded else EXIT_OK
 

@@ -22,6 +22,7 @@ from uavform.comms.records import CommsRecords
 from uavform.orchestrator.cosim.columns import LEADER_COLUMNS
 from uavform.orchestrator.cosim.phases import PhaseTimer
 from uavform.orchestrator.runs.csv_files import CsvStreamWriter, latency_table
+from uavform.orchestrator.runs.datapackage import PACKAGE_FILE, run_package, write_package
 from uavform.orchestrator.runs.directory import RunDirectory
 from uavform.orchestrator.runs.statistics import StreamingSummary
 from uavform.orchestrator.runs.verdict import Criterion, Verdict, verdict
@@ -124,6 +125,18 @@ def _write_summary(out: FlightOutput) -> None:
     out.summary, out.verdict = summary, judged
 
 
+def _write_package(out: FlightOutput) -> None:
+    """``datapackage.json``: the Table Schema (types, units, definitions) of every CSV file of
+    the run directory written so far (docs/results.md, "`datapackage.json`")."""
+    scenario = out.scenario
+    about = scenario.description.strip()
+    about = f"{about}{'' if about.endswith(('.', '!', '?')) else '.'} " if about else ""
+    write_package(out.path, run_package(
+        out.path, f"uavform run {out.path.name}: scenario {scenario.name}, seed {scenario.seed}",
+        f"{about}Result tables of one uavform co-simulation run: SI units, positions and velocities in the ENU "
+        "world frame, times in s of simulation time (docs/results.md)."))
+
+
 def _draw_figures(out: FlightOutput) -> None:
     """The paper's Figs. 4-7 (and the altitudes for n = 3) from the files just written."""
     out.timings.start("matplotlib")
@@ -150,6 +163,8 @@ RESULT_FILES: tuple[ResultFile, ...] = (
     ResultFile("nodes.csv", "Receive-side traffic per network node.", "after", write=_write_nodes),
     ResultFile("summary.csv", "One row of performance metrics per UAV.", "after", switch="always",
                write=_write_summary),
+    ResultFile(PACKAGE_FILE, "Frictionless Data Package: the Table Schema (type, unit, definition of every column) "
+               "of each CSV file above.", "after", switch="always", write=_write_package),
     ResultFile("run.json", "Scenario, seed, gains, FMU hash, key fingerprint, status, verdict, package versions.",
                "after", switch="always"),
     ResultFile("tlogs", "`tlogs/<node>.tlog`: what each receiving node received (`tlogs/uav1.tlog` ... "

@@ -3,11 +3,11 @@
 ``run_scenario`` designs (or takes) the gains, builds the plant FMU (cached), flies the
 formation with :func:`uavform.orchestrator.cosim.master.fly` over the MAVLink network, and writes the run
 directory (:mod:`uavform.orchestrator.runs.files`): ``trajectories.csv``, ``leaders.csv``,
-``comms.csv``, ``latencies.csv``, ``nodes.csv``, ``summary.csv``, ``run.json``, the figures, and
-two kinds of MAVLink telemetry logs: ``tlogs/<node>.tlog``, what each receiving node of the formation's
-network received (:class:`uavform.comms.network.CommsNetwork`), and ``gcs.tlog``, the
-ground-station stream of every UAV (:mod:`uavform.comms.ground_station`; the same packets go
-live to ``--mavlink-out``).
+``comms.csv``, ``latencies.csv``, ``nodes.csv``, ``summary.csv``, ``datapackage.json`` (their
+Table Schemas), ``run.json``, the figures, and two kinds of MAVLink telemetry logs:
+``tlogs/<node>.tlog``, what each receiving node of the formation's network received
+(:class:`uavform.comms.network.CommsNetwork`), and ``gcs.tlog``, the ground-station stream of
+every UAV (:mod:`uavform.comms.ground_station`; the same packets go live to ``--mavlink-out``).
 """
 
 from __future__ import annotations

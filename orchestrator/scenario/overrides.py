@@ -39,11 +39,17 @@ def _parse_value(text: str) -> Any:
     return parsed["v"]
 
 
-def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -> None:
-    """Set ``key`` in the parsed TOML ``raw``; the key must be in :data:`SCHEMA`."""
-    parts = _parse_key(key, label)
-    # Check the path against the schema: names must be keys; an index may follow an array of
-    # tables (then a key), or an array-valued key (then only more indices).
+def key_spec(key: str, label: str = "--set") -> KeySpec:
+    """The :data:`SCHEMA` entry of the dotted ``key`` (``"graph.edges[0].weight"``: the spec of
+    ``graph.edges[].weight``; an index into an array-valued key: that key's spec);
+    :class:`ScenarioError` naming ``label`` when it is no key."""
+    return _checked_path(_parse_key(key, label), key, label)
+
+
+def _checked_path(parts: list[str | int], key: str, label: str) -> KeySpec:
+    """The spec at the end of ``parts``, checked against the schema: names must be keys; an
+    index may follow an array of tables (then a key), or an array-valued key (then only more
+    indices)."""
     pattern = ""
     spec: KeySpec | None = None
     for k, part in enumerate(parts):
@@ -75,6 +81,14 @@ def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -
             )
         spec = found
         pattern = spec.path
+    assert spec is not None  # a key path has at least one name
+    return spec
+
+
+def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -> None:
+    """Set ``key`` in the parsed TOML ``raw``; the key must be in :data:`SCHEMA`."""
+    parts = _parse_key(key, label)
+    _checked_path(parts, key, label)
     # Walk the parsed document, creating missing tables on the way.
     node: Any = raw
     for k, part in enumerate(parts):

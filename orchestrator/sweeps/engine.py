@@ -40,11 +40,13 @@ from uavform.atomic_files import write_text_atomically
 from uavform.orchestrator.analysis.reading import MAX_TABLE_BYTES, read_json
 from uavform.orchestrator.cosim.gains import design_gains, flight_gains
 from uavform.orchestrator.runs.csv_files import csv_text
+from uavform.orchestrator.runs.datapackage import PACKAGE_FILE
 from uavform.orchestrator.runs.files import RESULT_FILES
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.ownership import LOCK_FILE, exclusive
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.scenario.errors import toml_literal
+from uavform.orchestrator.sweeps.datapackage import sweep_tables, write_sweep_package
 from uavform.orchestrator.sweeps.executors import run_on_dask, run_on_processes
 from uavform.orchestrator.sweeps.plan import (
     FILE_KINDS,
@@ -55,13 +57,12 @@ from uavform.orchestrator.sweeps.plan import (
     normalised_json,
     scenario_fingerprint,
 )
-from uavform.orchestrator.sweeps.rows import STATUSES, failed_row, sweep_columns, sweep_row
+from uavform.orchestrator.sweeps.rows import STATUSES, TIMING_COLUMNS, failed_row, sweep_columns, sweep_row
 from uavform.orchestrator.sweeps.spec import Point
 from uavform.orchestrator.sweeps.worker import IO_ERRNOS, TIMING_FILE, WORK_DIR, io_errno
 
 log = logging.getLogger(__name__)
 
-TIMING_COLUMNS = ("run", "wall_seconds", "flight_wall_seconds", "worker")
 #: The key whose value (a point's own, else the base scenario's) decides whether a run keeps
 #: its trajectories.csv.
 LOG_RATE_KEY = "run.log_rate"
@@ -176,11 +177,13 @@ def _cell(value: Any) -> Any:
 
 
 class _Tables:
-    """summary.csv and timings.csv of the runs finished so far, rewritten atomically."""
+    """summary.csv and timings.csv of the runs finished so far, and the datapackage.json that
+    describes them, rewritten atomically."""
 
     def __init__(self, plan: SweepPlan) -> None:
         self.plan = plan
         self.rows: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}
+        self.described = sweep_tables(plan)  # the same columns at every write
 
     def add(self, point: Point) -> dict[str, Any] | None:
         """Take ``point``'s run directory's row (InvalidRun if it is not its complete run); None
@@ -192,20 +195,25 @@ class _Tables:
         return found[0]
 
     def write(self) -> None:
-        """Write both tables; :class:`~uavform.orchestrator.sweeps.plan.SweepIOError` when the
-        file system refuses (the tables as they were are left)."""
+        """Write both tables, then their ``datapackage.json``;
+        :class:`~uavform.orchestrator.sweeps.plan.SweepIOError` when the file system refuses (the
+        files as they were are left)."""
         order = sorted(self.rows)
         keys = self.plan.spec.keys
         summary = pd.DataFrame([{k: _cell(v) if k in keys else v for k, v in self.rows[r][0].items()}
                                 for r in order], columns=sweep_columns(keys))
         timings = pd.DataFrame([self.rows[r][1] for r in order], columns=list(TIMING_COLUMNS))
+        done = f"{len(self.rows)} of {len(self.plan.points)} runs are kept in {self.plan.runs_dir}"
         for name, frame in (("summary.csv", summary), ("timings.csv", timings)):
             path = self.plan.directory / name
             try:
                 write_text_atomically(path, csv_text(frame))  # text cells neutralised (docs/results.md)
             except OSError as exc:
-                raise io_error(path, exc, f"{len(self.rows)} of {len(self.plan.points)} runs are kept in "
-                                          f"{self.plan.runs_dir}") from None
+                raise io_error(path, exc, done) from None
+        try:  # their Table Schemas (docs/sweeps.md)
+            write_sweep_package(self.plan, self.described)
+        except OSError as exc:
+            raise io_error(self.plan.directory / PACKAGE_FILE, exc, done) from None
 
 
 def kept_files(*, keep_runs: bool, log_rate: float | None) -> list[str]:

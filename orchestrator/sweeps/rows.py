@@ -1,9 +1,11 @@
-"""One row of a sweep's ``summary.csv``: a run's per-UAV summary reduced to its worst case.
+"""One row of a sweep's ``summary.csv``: a run's per-UAV summary reduced to its worst case; and
+the columns of its ``timings.csv``.
 
 The sweep engine writes these rows and the analysis reads them, so the columns live here only
-(documented in docs/sweeps.md). Metrics are the worst over the run's UAVs (largest error,
-smallest separation); message counts are sums over the UAVs. A run that failed before or
-during its flight has no summary: its metrics are NaN and ``converged`` is False.
+(documented in docs/sweeps.md), described (type, unit, definition) for ``datapackage.json`` by
+:func:`summary_table` and :data:`TIMINGS`. Metrics are the worst over the run's UAVs (largest
+error, smallest separation); message counts are sums over the UAVs. A run that failed before
+or during its flight has no summary: its metrics are NaN and ``converged`` is False.
 """
 
 from __future__ import annotations
@@ -14,7 +16,11 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["METRICS", "RUN_COLUMNS", "STATUSES", "failed_row", "sweep_columns", "sweep_row"]
+from uavform.orchestrator.runs.fields import NO_UNIT, SUMMARY, ColumnSpec, CsvTable
+from uavform.orchestrator.runs.fields import column as described  # not `column`: a loop name below
+
+__all__ = ["METRICS", "RUN_COLUMNS", "STATUSES", "TIMINGS", "TIMING_COLUMNS", "failed_row", "summary_table",
+           "sweep_columns", "sweep_row"]
 
 #: The run's status in a sweep: the flight's own status, or ``failed`` when the run raised.
 STATUSES = ("completed", "diverged", "interrupted", "failed")
@@ -52,6 +58,55 @@ _LIMIT_CYCLE = "limit_cycle_hz"  # Hz, from run.json's verdict; empty when none
 def sweep_columns(swept_keys: Sequence[str]) -> list[str]:
     """The columns of ``summary.csv`` for these swept keys (dotted scenario keys), in order."""
     return ["run", *swept_keys, "seed", *RUN_COLUMNS, *METRICS, _LIMIT_CYCLE]
+
+
+#: How each reduction of :data:`METRICS` reads in a column's definition.
+_REDUCED = {"max": "The largest over the run's UAVs (empty when one UAV's is empty, e.g. never settled)",
+            "min": "The smallest over the run's UAVs", "sum": "The sum over the run's UAVs",
+            "nanmax": "The largest over the UAVs a disturbance reaches (empty when it reaches none)"}
+_HOME = "uavform.orchestrator.sweeps.rows"
+
+
+def _metric(name: str, source: str, how: str) -> ColumnSpec:
+    """The description of metric ``name``: the type and unit of the run's ``source`` column."""
+    spec = SUMMARY.spec(source)
+    return ColumnSpec((name,), spec.type, spec.unit,
+                      f"{_REDUCED[how]} of `{source}` in the run's summary.csv: {spec.description} "
+                      "Empty for a failed run.")
+
+
+def summary_table(swept: Sequence[ColumnSpec]) -> CsvTable:
+    """``summary.csv`` of a sweep described, its swept keys' columns described by ``swept`` (in
+    order; :func:`uavform.orchestrator.sweeps.datapackage.swept_column`)."""
+    return CsvTable("summary.csv", "One row per run of the sweep, in run order: its swept values, seed, status, "
+                    "verdict and metrics reduced over its UAVs (the worst case; message counts summed).", (
+        described("run", "integer", NO_UNIT, "The run's number: its directory is `runs/<run:05d>`."),
+        *swept,
+        described("seed", "integer", NO_UNIT, "The run's random seed."),
+        described("status", "string", NO_UNIT,
+               "How the run ended: the flight's status, or `failed` when the run raised (a synthesis that failed, "
+               "an FMU that refused; `reason` holds its message).", enum=STATUSES),
+        described("converged", "boolean", NO_UNIT, "The run's verdict (`verdict.converged` of its run.json); `False` "
+               "for a failed run."),
+        described("reason", "string", NO_UNIT, "Why the run is not converged, one line (empty when it is); a failed "
+               "run's message."),
+        *(_metric(name, source, how) for name, (source, how) in METRICS.items()),
+        described(_LIMIT_CYCLE, "number", "Hz", "The frequency of the limit cycle of the run's verdict "
+               "(`verdict.limit_cycle_hz` of its run.json); empty when there is none."),
+    ), primary_key=("run",), home=_HOME)
+
+
+#: ``timings.csv`` described: one row per run, its wall times (not reproducible: not in summary.csv).
+TIMINGS = CsvTable("timings.csv", "Wall times of every run of the sweep: one row per run, in run order.", (
+    described("run", "integer", NO_UNIT, "The run's number, as in summary.csv."),
+    described("wall_seconds", "number", "s", "Wall time of the whole run in its worker (empty if not recorded)."),
+    described("flight_wall_seconds", "number", "s", "Wall time of the flight alone (`flight_wall_seconds` of its "
+           "run.json; empty for a failed run)."),
+    described("worker", "string", NO_UNIT, "Who flew it: the worker's process id, or the Dask worker's name."),
+), primary_key=("run",), home=_HOME)
+
+#: The columns of ``timings.csv``, in order.
+TIMING_COLUMNS: tuple[str, ...] = tuple(name for spec in TIMINGS.columns for name in spec.names)
 
 
 def _reduce(values: pd.Series, how: str) -> float:

@@ -60,3 +60,18 @@ def test_summary_uses_the_3d_error(flight) -> None:
     summary = outcome.summary.set_index("uav")
     np.testing.assert_allclose(summary["final_position_error"], norm[summary.index])
     assert not outcome.verdict.converged  # 3 s from 1 to 3 m off: not within 5 cm
+
+
+def test_the_datapackage_validates_the_3d_run_whole(flight) -> None:
+    """frictionless validates every file of the run, every row (trajectories.csv: 1,800), against
+    datapackage.json, whose fields are each file's header."""
+    frictionless = pytest.importorskip("frictionless")
+    from uavform.orchestrator.runs.datapackage import csv_header
+
+    _, outcome, _ = flight
+    report = frictionless.validate(outcome.path / "datapackage.json")
+    assert report.valid, report.flatten(["type", "rowNumber", "fieldName", "note"])
+    package = json.loads((outcome.path / "datapackage.json").read_text())
+    assert sorted(r["path"] for r in package["resources"]) == sorted(p.name for p in outcome.path.glob("*.csv"))
+    for resource in package["resources"]:
+        assert [f["name"] for f in resource["schema"]["fields"]] == csv_header(outcome.path / resource["path"])

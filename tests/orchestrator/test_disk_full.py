@@ -118,6 +118,8 @@ def test_files_written_after_the_flight_that_do_not_fit_are_named(tmp_path, monk
     meta = json.loads((outcome.path / "run.json").read_text())
     assert meta["files_missing"] == ["comms.csv", "summary.csv"] and "verdict" in meta
     assert (outcome.path / "trajectories.csv").is_file() and (outcome.path / "nodes.csv").is_file()
+    package = json.loads((outcome.path / "datapackage.json").read_text())  # what was written, only
+    assert [r["path"] for r in package["resources"]] == ["trajectories.csv", "leaders.csv", "latencies.csv", "nodes.csv"]
 
 
 def test_run_json_that_does_not_fit_still_keeps_the_run(tmp_path, cli, monkeypatch) -> None:

@@ -59,8 +59,8 @@ def test_the_sweep_directory(reference: Path) -> None:
                                                          "synthesis.gains": "paper"}, "seed": 1}
     runs = sorted(p.name for p in (reference / "runs").iterdir() if not p.name.startswith("."))
     assert runs == ["00000", "00001", "00002", "00003"]
-    assert sorted(p.name for p in (reference / "runs" / "00002").iterdir()) == ["run.json", "summary.csv",
-                                                                                 "timing.json"]
+    assert sorted(p.name for p in (reference / "runs" / "00002").iterdir()) == ["datapackage.json", "run.json",
+                                                                                 "summary.csv", "timing.json"]
     # a delay is swept: the prediction of `uavform margin` (paper gains: delay-independent) and the figures
     prediction = json.loads((reference / "prediction.json").read_text())
     assert prediction["margin_s"] == {} and prediction["lag_per_s"] == pytest.approx(2.392 * np.hypot(1.0, 0.2), rel=5e-3)
@@ -68,6 +68,28 @@ def test_the_sweep_directory(reference: Path) -> None:
     timings = pd.read_csv(reference / "timings.csv")
     assert list(timings.columns) == ["run", "wall_seconds", "flight_wall_seconds", "worker"]
     assert (timings["wall_seconds"] > timings["flight_wall_seconds"]).all()
+
+
+def test_the_sweep_datapackage_validates(reference: Path) -> None:
+    """datapackage.json describes summary.csv, its swept keys typed as written (a delay of 0
+    and 0.05: number; run.duration = 1: integer; a string), and timings.csv; frictionless
+    validates them, and a run's own package."""
+    frictionless = pytest.importorskip("frictionless")
+    from uavform.orchestrator.runs.datapackage import csv_header
+
+    for package in (reference / "datapackage.json", reference / "runs" / "00003" / "datapackage.json"):
+        report = frictionless.validate(package)
+        assert report.valid, (package, report.flatten(["type", "rowNumber", "fieldName", "note"]))
+    described = {r["path"]: r["schema"] for r in json.loads((reference / "datapackage.json").read_text())["resources"]}
+    assert sorted(described) == ["summary.csv", "timings.csv"]
+    for name, schema in described.items():
+        assert [f["name"] for f in schema["fields"]] == csv_header(reference / name)
+    fields = {f["name"]: f for f in described["summary.csv"]["fields"]}
+    assert [fields[k]["type"] for k in ("comms.default.delay", "run.duration", "synthesis.gains")] == [
+        "number", "integer", "string"]
+    assert fields["comms.default.delay"]["unit"] == "s" and "one-way latency" in fields["comms.default.delay"]["description"]
+    assert fields["max_settling_time"]["unit"] == "s" and fields["messages_sent"]["type"] == "integer"
+    assert fields["status"]["constraints"] == {"enum": ["completed", "diverged", "interrupted", "failed"]}
 
 
 def test_two_workers_and_dask_give_the_same_summary(reference: Path, tmp_path) -> None:

@@ -8,7 +8,7 @@ from uavform.orchestrator.runs.files import FIGURES, RESULT_FILES, RUN_FILES, re
 def test_run_files_are_the_files_a_run_may_leave_out() -> None:
     assert RUN_FILES == ("trajectories.csv", "leaders.csv", "comms.csv", "latencies.csv", "nodes.csv", "tlogs",
                          "gcs.tlog", "TiltRotorUAV.fmu")
-    assert {f.name for f in RESULT_FILES if f.switch == "always"} == {"summary.csv", "run.json"}
+    assert {f.name for f in RESULT_FILES if f.switch == "always"} == {"summary.csv", "datapackage.json", "run.json"}
 
 
 def test_every_file_written_after_the_flight_has_a_writer_and_only_those() -> None:
@@ -19,11 +19,11 @@ def test_every_file_written_after_the_flight_has_a_writer_and_only_those() -> No
 def test_written_after_follows_keep_and_the_figures_switch() -> None:
     everything = frozenset(RUN_FILES)
     assert written_after(everything, True) == ["leaders.csv", "comms.csv", "latencies.csv", "nodes.csv",
-                                               "summary.csv", FIGURES]
+                                               "summary.csv", "datapackage.json", FIGURES]
     assert written_after(everything, False) == ["leaders.csv", "comms.csv", "latencies.csv", "nodes.csv",
-                                                "summary.csv"]
-    assert written_after(frozenset(), False) == ["summary.csv"]
-    assert written_after(frozenset({"comms.csv", "tlogs"}), False) == ["comms.csv", "summary.csv"]
+                                                "summary.csv", "datapackage.json"]
+    assert written_after(frozenset(), False) == ["summary.csv", "datapackage.json"]
+    assert written_after(frozenset({"comms.csv", "tlogs"}), False) == ["comms.csv", "summary.csv", "datapackage.json"]
 
 
 def test_a_sweep_run_keeps_no_fmu_and_draws_no_figures() -> None:

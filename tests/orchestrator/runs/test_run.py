@@ -31,7 +31,7 @@ def test_designed_gains_are_scaled_and_files_left_out(tmp_path) -> None:
     designed = (2 * Kr, 2 * Kc, {**info, "source": "given"})  # not what the scenario would design
     outcome = run_scenario(scenario, tmp_path, designed=designed, figures=False, keep=(), name="00007")
     assert outcome.path.name == "00007"
-    assert sorted(p.name for p in outcome.path.iterdir()) == ["run.json", "summary.csv"]
+    assert sorted(p.name for p in outcome.path.iterdir()) == ["datapackage.json", "run.json", "summary.csv"]
     meta = json.loads((outcome.path / "run.json").read_text())
     assert np.allclose(meta["gains"]["Kr"], Kr) and meta["gains"]["source"] == "given"
     assert meta["gains"]["gain_scale"] == 0.5
