@@ -16,12 +16,12 @@ import pandas as pd
 from uavform.orchestrator.analysis.reading import MAX_JSON_BYTES, MAX_TABLE_ROWS, as_text, read_json, read_table, typed
 from uavform.orchestrator.analysis.runs import SWEEP_EXPECTED, directory_kind, load_run
 from uavform.orchestrator.runs.statistics import NEVER_SETTLED
-from uavform.orchestrator.runs.verdict import CATEGORIES
 from uavform.orchestrator.sweeps.plan import SWEEP_JSON_BYTES_PER_RUN
 from uavform.orchestrator.sweeps.rows import (
     METRICS,
     STATUSES,
     VERDICT_COLUMNS,
+    VERDICTS,
     sweep_columns,
     sweep_columns_before_categories,
     sweep_row,
@@ -72,11 +72,6 @@ def _sweep_rows_from_runs(path: Path, meta: Mapping[str, Any], swept: Sequence[s
         rows.append(sweep_row(point["run"], overrides, point["seed"], summary, run.meta))
     frame = pd.DataFrame(rows, columns=sweep_columns(swept), dtype=object)
     return frame.apply(as_text)  # as the CSV's text, typed by the caller
-
-
-#: What a sweep's ``verdict`` column holds: a category, ``failed`` (the run raised), or ``not
-#: converged`` (a run judged before the categories).
-SWEEP_VERDICTS = (*CATEGORIES, "failed", "not converged")
 
 
 def _with_categories(table: pd.DataFrame) -> pd.DataFrame:
@@ -143,10 +138,10 @@ def load_sweep(path: str | Path) -> pd.DataFrame:
     if bad_status.any():
         raise ValueError(f"{csv_path}: status {frame['status'][bad_status].iloc[0][:40]!r}, expected one of "
                          f"{', '.join(STATUSES)}")
-    bad_verdict = ~frame["verdict"].isin(SWEEP_VERDICTS)
+    bad_verdict = ~frame["verdict"].isin(VERDICTS)
     if bad_verdict.any():
         raise ValueError(f"{csv_path}: verdict {frame['verdict'][bad_verdict].iloc[0][:40]!r}, expected one of "
-                         f"{', '.join(SWEEP_VERDICTS)}")
+                         f"{', '.join(VERDICTS)}")
     runs = frame["run"].to_numpy()
     if len(runs) and (runs.min() < 0 or runs.max() >= meta["runs"] or np.any(np.diff(runs) <= 0)):
         raise ValueError(f"{csv_path}: runs must be distinct, ascending and in 0..{meta['runs'] - 1}")
