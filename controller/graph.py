@@ -21,7 +21,8 @@ import numpy as np
 
 from uavform.errors import KeyedError
 
-__all__ = ["CommGraph", "Edge", "GraphError", "chain_graph", "formation_graph", "paper_graph", "tree_graph"]
+__all__ = ["MIN_TOPOLOGY_UAVS", "TOPOLOGIES", "CommGraph", "Edge", "GraphError", "chain_graph", "formation_graph",
+           "paper_graph", "topology_edges", "topology_theta", "tree_graph"]
 
 
 class GraphError(KeyedError):
@@ -223,6 +224,75 @@ def chain_graph(n_uavs: int) -> CommGraph:
     """
     edges = [Edge(k, k - 1) for k in range(2, n_uavs + 1)]
     return CommGraph(n_uavs, edges, [1] + [0] * (n_uavs - 1))
+
+
+#: The named topologies of a scenario's ``graph.topology`` (:func:`topology_edges`).
+TOPOLOGIES = ("ring", "bidirectional-ring", "chain", "complete", "star", "paper")
+#: The fewest UAVs of each topology: below, a ring is a chain or a pair, and the paper's graph
+#: has exactly 6 UAVs.
+MIN_TOPOLOGY_UAVS = {"ring": 3, "bidirectional-ring": 3, "chain": 2, "complete": 2, "star": 2, "paper": 6}
+
+
+def _topology_pairs(topology: str, n: int) -> set[tuple[int, int]]:
+    """The ``(receiver, sender)`` pairs of ``topology`` on UAVs 1..n (checked by the caller)."""
+    after = {i: i % n + 1 for i in range(1, n + 1)}  # the next UAV on the ring (UAV 1 after N)
+    if topology == "ring":
+        return {(after[i], i) for i in after}
+    if topology == "bidirectional-ring":
+        return {(after[i], i) for i in after} | {(i, after[i]) for i in after}
+    if topology == "chain":
+        return {(i, i - 1) for i in range(2, n + 1)}
+    if topology == "complete":
+        return {(i, j) for i in range(1, n + 1) for j in range(1, n + 1) if i != j}
+    if topology == "star":
+        return {(i, 1) for i in range(2, n + 1)}
+    return {(e.receiver, e.sender) for e in paper_graph().edges}
+
+
+def _check_topology(topology: str, n_uavs: int, owner: str) -> None:
+    """GraphError unless ``topology`` is one of :data:`TOPOLOGIES` with enough UAVs."""
+    if topology not in TOPOLOGIES:
+        allowed = ", ".join(f'"{t}"' for t in TOPOLOGIES)
+        raise GraphError("topology", f"must be one of {allowed}, got {topology!r}", owner)
+    if isinstance(n_uavs, bool) or not isinstance(n_uavs, (int, np.integer)):
+        raise GraphError("n_uavs", f"must be an integer, got {n_uavs!r}", owner)
+    fewest = MIN_TOPOLOGY_UAVS[topology]
+    if topology == "paper" and n_uavs != fewest:
+        raise GraphError("topology", f'"paper" is Section 4\'s graph of {fewest} UAVs: it needs {{n_uavs}} = '
+                                     f"{fewest}, got {n_uavs}", owner)
+    if n_uavs < fewest:
+        raise GraphError("topology", f'"{topology}" needs {{n_uavs}} >= {fewest}, got {n_uavs}', owner)
+
+
+def topology_edges(topology: str, n_uavs: int, weight: float | None = None) -> tuple[Edge, ...]:
+    """The edges ``receiver <- sender`` of a named topology on UAVs 1..N, each of ``weight``
+    (None: :class:`Edge`'s default, 1), sorted by receiver, then sender (docs/scenario.md,
+    "Formation shorthand"):
+
+    * ``ring``: a directed cycle, UAV i receives from UAV i - 1 and UAV 1 from UAV N (N edges);
+    * ``bidirectional-ring``: the cycle both ways, UAV i receives from UAVs i - 1 and i + 1
+      (modulo N; 2N edges);
+    * ``chain``: UAV i receives from UAV i - 1, i = 2..N (N - 1 edges, :func:`chain_graph`);
+    * ``complete``: every UAV receives from every other (N (N - 1) edges);
+    * ``star``: UAV 1 is the hub, every other UAV receives from it (N - 1 edges);
+    * ``paper``: Section 4's graph (:func:`paper_graph`; N = 6).
+
+    Raises :class:`GraphError` for another topology, or fewer UAVs than :data:`MIN_TOPOLOGY_UAVS`
+    (``paper``: other than 6). The weight is checked by :class:`CommGraph`.
+    """
+    _check_topology(topology, n_uavs, "topology_edges")
+    pairs = sorted(_topology_pairs(topology, int(n_uavs)))
+    return tuple(Edge(i, j) if weight is None else Edge(i, j, weight) for i, j in pairs)
+
+
+def topology_theta(topology: str, n_uavs: int) -> tuple[int, ...]:
+    """The leader-informed UAVs of a named topology when none are given (N entries of 0 or 1):
+    UAV 1 (the chain's head, the star's hub, a ring's or the complete graph's first UAV), and
+    for ``paper`` UAVs 1 and 2, as in Section 4. Every UAV is reached from UAV 1 in each."""
+    _check_topology(topology, n_uavs, "topology_theta")
+    if topology == "paper":
+        return tuple(int(t) for t in paper_graph().theta)
+    return (1,) + (0,) * (int(n_uavs) - 1)
 
 
 def tree_graph(n_uavs: int, branching: int = 2) -> CommGraph:

@@ -14,6 +14,9 @@ y north, z up). UAV ids and leader numbers are 1-based, as in the paper. Indices
 (``graph.edges[2].weight``) are 0-based, as in Python; where an array is per UAV or per leader
 the message adds the id, e.g. ``formation.offsets[2] (UAV 3)``.
 
+The formation shorthand ``graph.topology`` and ``formation.shape`` expands inside the same
+validation (:mod:`.check_formation`) into the objects the explicit edges, theta and offsets give.
+
 Every problem raises :class:`ScenarioError` with a one-line message
 ``<file>: <dotted.key>: <problem>, got <value>``.
 
@@ -33,6 +36,7 @@ from uavform.orchestrator.scenario.files import (
     bundled_scenarios,
     load_scenario,
     resolve_scenario,
+    scenario_from_text,
 )
 from uavform.orchestrator.scenario.model import (
     DEFAULT_START_SHIFT,
@@ -71,5 +75,6 @@ __all__ = [
     "load_scenario",
     "plant_docs_table",
     "resolve_scenario",
+    "scenario_from_text",
     "update_plant_docs",
 ]

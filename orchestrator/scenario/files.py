@@ -77,8 +77,16 @@ def load_scenario(
             )
         path = PAPER_SCENARIO
     source = Path(path)
-    label = str(path)
-    text = read_scenario_text(source, label)
+    return scenario_from_text(read_scenario_text(source, str(path)), source, overrides, label=str(path))
+
+
+def scenario_from_text(text: str, source: Path, overrides: Mapping[str, str] | None = None,
+                       label: str | None = None) -> Scenario:
+    """The scenario of the TOML ``text`` of the file ``source`` (read, or about to be written:
+    ``uavform init`` validates a file before it writes it), overridden and validated as
+    :func:`load_scenario` does; ScenarioError (one line, naming ``label``, default ``source``)
+    if it is not valid."""
+    label = str(source) if label is None else label
     try:
         raw = tomllib.loads(text)
     except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits

@@ -16,10 +16,12 @@ from typing import Any
 
 from uavform.comms.emulation import GilbertElliott, LinkImpairment
 from uavform.comms.ground_station import DEFAULT_ORIGIN
+from uavform.comms.messages import MAX_SYSTEM_ID
 from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, STALE_POLICIES
 from uavform.comms.network import DEFAULT_HEARTBEAT_HZ, DEFAULT_RATE_HZ, DEFAULT_SIGNING
 from uavform.controller.constraints import TIMESCALE_SEPARATION
-from uavform.controller.graph import Edge
+from uavform.controller.formation_shapes import DEFAULT_SPACING, SHAPES
+from uavform.controller.graph import TOPOLOGIES, Edge
 from uavform.controller.law import COMPENSATIONS
 from uavform.controller.model import DEFAULT_INTEGRAL_WEIGHT
 from uavform.controller.solvers import DEFAULT_SOLVER, SOLVERS
@@ -272,14 +274,22 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Altitude of the ENU origin above mean sea level (z = 0 m; gcs.tlog's alt = origin.alt + z)."),
     # [graph]
     KeySpec("graph", Kind.TABLE, REQUIRED, doc="Communication graph between the UAVs."),
-    KeySpec("graph.uavs", Kind.INTEGER, REQUIRED, allowed=">= 1", minimum=1,
+    KeySpec("graph.uavs", Kind.INTEGER, REQUIRED, allowed=f">= 1, <= {MAX_SYSTEM_ID - 1}; N + L <= {MAX_SYSTEM_ID}",
+            minimum=1, maximum=MAX_SYSTEM_ID - 1, reason=f"MAVLink system ids: N + leaders <= {MAX_SYSTEM_ID}",
             doc="Number of UAVs N; UAV ids are 1..N."),
-    KeySpec("graph.theta", Kind.INTEGERS, REQUIRED, allowed="N entries, each 0 or 1",
-            choices=(0, 1),
+    KeySpec("graph.topology", Kind.STRING, None, allowed=f"{_either(TOPOLOGIES)}; not with graph.edges",
+            choices=TOPOLOGIES, default_text="absent: graph.edges as given",
+            doc="A named graph instead of graph.edges: its edges receiver <- sender and, when graph.theta is absent, "
+                "its leader-informed UAVs (\"Formation shorthand\" below)."),
+    KeySpec("graph.weight", Kind.NUMBER, DERIVED, default_text=f"{_field_default(Edge, 'weight')!r}",
+            allowed=f"> 0, <= {bound(MAX_WEIGHT)}; with graph.topology only", maximum=MAX_WEIGHT,
+            doc="Weight w_ij of every edge of graph.topology."),
+    KeySpec("graph.theta", Kind.INTEGERS, DERIVED, allowed="N entries, each 0 or 1",
+            choices=(0, 1), default_text='required without graph.topology; with it: UAV 1 ("paper": UAVs 1 and 2)',
             doc="theta[i-1] = 1 when UAV i receives its virtual leader's state (Theta_N, Eq. 5)."),
-    KeySpec("graph.edges", Kind.TABLES, (), default_text="[] (no links)",
+    KeySpec("graph.edges", Kind.TABLES, DERIVED, default_text="[] (no links); with graph.topology: its edges",
             allowed="no duplicate receiver/sender pairs; every UAV reachable from a UAV with "
-                    "theta = 1",
+                    "theta = 1; not with graph.topology",
             doc="Directed links: UAV `receiver` receives information from UAV `sender`."),
     KeySpec("graph.edges[].receiver", Kind.INTEGER, REQUIRED, allowed="UAV id in 1..N",
             doc="UAV i of w_ij: the UAV that receives."),
@@ -297,10 +307,19 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("formation.groups", Kind.INTEGERS, DERIVED, allowed="N entries, each a leader number "
             "1..L", minimum=1, default_text="every UAV in group 1",
             doc="groups[i-1] = number of the virtual leader UAV i follows."),
-    KeySpec("formation.offsets", Kind.ROWS, REQUIRED, unit="m",
-            allowed=f"N rows of n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
+    KeySpec("formation.offsets", Kind.ROWS, DERIVED, unit="m",
+            allowed=f"N rows of n numbers, {_POSITIONS}; not with formation.shape", magnitude=MAX_POSITION,
+            default_text="required without formation.shape; with it: the shape's",
             doc=f"offsets[i-1] = h_i, UAV i's desired position relative to its group's virtual "
                 f"leader ({_ENU})."),
+    KeySpec("formation.shape", Kind.STRING, None, allowed=f"{_either(SHAPES)}; not with formation.offsets",
+            choices=SHAPES, default_text="absent: formation.offsets as given",
+            doc="The offsets of each group's UAVs, in id order, as a line, circle, grid or V around their leader "
+                "(\"Formation shorthand\" below)."),
+    KeySpec("formation.spacing", Kind.NUMBER, DERIVED, unit="m", default_text=f"{DEFAULT_SPACING!r}",
+            allowed=f"> 0, finite; with formation.shape only; every offset within [-{bound(MAX_POSITION)}, "
+                    f"{bound(MAX_POSITION)}]",
+            doc="Distance between neighbouring UAVs of formation.shape (the smallest within a group)."),
     # [[leaders]]
     KeySpec("leaders", Kind.TABLES, REQUIRED, allowed="at least one; each used by a group",
             doc="Virtual leaders, numbered 1..L in file order: p_vl(t) = position + velocity * t."),
