@@ -65,7 +65,7 @@ def test_summary_uses_the_3d_error(flight) -> None:
 def test_the_datapackage_validates_the_3d_run_whole(flight) -> None:
     """frictionless validates every file of the run, every row (trajectories.csv: 1,800), against
     datapackage.json, whose fields are each file's header."""
-    frictionless = pytest.importorskip("frictionless")
+    import frictionless  # the test extra's: never skipped
     from uavform.orchestrator.runs.datapackage import csv_header
 
     _, outcome, _ = flight

@@ -365,7 +365,7 @@ def test_a_grid_of_9_from_uavform_init_flies(cli, tmp_path: Path, monkeypatch) -
     monkeypatch.chdir(tmp_path)
     assert cli("init", "grid9", "--uavs", "9", "--topology", "star", "--shape", "grid")[0] == 0
     code, _, err = cli("run", "grid9.toml", "--set", "run.duration=5", "--out", "out", "--no-figures", "--quiet")
-    assert code in (0, 1), err  # 5 s: completed, not yet converged
+    assert code == 6, err  # 5 s: completed, not settled yet
     run = json.loads((tmp_path / "out" / "grid9-seed0" / "run.json").read_text(encoding="utf-8"))
     assert run["status"] == "completed"
     summary = pd.read_csv(tmp_path / "out" / "grid9-seed0" / "summary.csv")

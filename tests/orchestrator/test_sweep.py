@@ -74,7 +74,7 @@ def test_the_sweep_datapackage_validates(reference: Path) -> None:
     """datapackage.json describes summary.csv, its swept keys typed as written (a delay of 0
     and 0.05: number; run.duration = 1: integer; a string), and timings.csv; frictionless
     validates them, and a run's own package."""
-    frictionless = pytest.importorskip("frictionless")
+    import frictionless  # the test extra's: never skipped
     from uavform.orchestrator.runs.datapackage import csv_header
 
     for package in (reference / "datapackage.json", reference / "runs" / "00003" / "datapackage.json"):

@@ -118,6 +118,6 @@ def test_the_measured_gain_is_the_plant_model_s(cli, tmp_path: Path) -> None:
     assert again[0] == 0 and json.loads(again[1]) == report
     described = json.loads((directory / "datapackage.json").read_text())["resources"]
     assert [r["path"] for r in described] == ["summary.csv", "timings.csv", "attenuation.csv"]
-    frictionless = pytest.importorskip("frictionless")
+    import frictionless  # the test extra's: never skipped
     validated = frictionless.validate(directory / "datapackage.json")
     assert validated.valid, validated.flatten(["type", "rowNumber", "fieldName", "note"])

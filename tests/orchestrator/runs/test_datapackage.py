@@ -85,7 +85,10 @@ def test_fields_carry_type_unit_description_and_missing_values() -> None:
 
 @pytest.fixture(scope="module")
 def frictionless():
-    return pytest.importorskip("frictionless")
+    """The frictionless package (the test extra's: a missing one fails, never skips)."""
+    import frictionless
+
+    return frictionless
 
 
 def _errors(report) -> list[list]:
