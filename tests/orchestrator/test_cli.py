@@ -160,7 +160,7 @@ def test_progress_bar_only_on_a_terminal(tmp_path, cli) -> None:
     import termios
 
     code, _, err = cli("run", "--set", "run.duration=0.3", "--no-figures", "--out", str(tmp_path / "pipe"))
-    assert code in (0, 1) and "step/s" not in err and "\r" not in err
+    assert code == 6 and "step/s" not in err and "\r" not in err
     primary, secondary = pty.openpty()
     fcntl.ioctl(secondary, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 80, 0, 0))  # a real terminal's size
     proc = subprocess.Popen([sys.executable, "-m", "uavform", "run", "--set", "run.duration=0.3", "--no-figures", "--out",
@@ -176,5 +176,5 @@ def test_progress_bar_only_on_a_terminal(tmp_path, cli) -> None:
             break
         drawn += chunk
     os.close(primary)
-    assert proc.wait(timeout=120) in (0, 1)
+    assert proc.wait(timeout=120) == 6  # 0.3 s: not settled
     assert b"step" in drawn and b"\r" in drawn

@@ -55,7 +55,7 @@ def two_runs(tmp_path_factory) -> list[str]:
     for text in HOSTILE[:2]:
         assert main(["run", "--set", "run.duration=0.3", "--set", 'run.preflight="off"', "--set",
                      'synthesis.gains="paper"', "--set", f"description={json.dumps(text)}", "--quiet", "--no-figures",
-                     "--out", str(root)]) in (0, 1)
+                     "--out", str(root)]) == 6  # 0.3 s: not settled
     return sorted(str(p) for p in root.iterdir())
 
 

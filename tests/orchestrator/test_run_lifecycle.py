@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 
 from uavform.orchestrator.cli import main
+from uavform.orchestrator.cli.exit_codes import FLIGHT_EXITS
 from uavform.orchestrator.runs.ownership import OWNER_FILE
 from uavform.orchestrator.runs.verdict import Criterion
 from uavform.orchestrator.runs.statistics import Limits, summary_table
@@ -71,7 +72,7 @@ def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
         proc.send_signal(signal.SIGINT)
         out, err = proc.communicate(timeout=60)
         [run] = run_dirs(out_dir)
-        if proc.returncode in (0, 1) and not json.loads((run / "run.json").read_text())["files_missing"]:
+        if proc.returncode in FLIGHT_EXITS.values() and not json.loads((run / "run.json").read_text())["files_missing"]:
             continue  # the signal came after the results were all written
         break
     else:
