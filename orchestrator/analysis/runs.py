@@ -199,13 +199,19 @@ def scenario_differences(scenarios: Sequence[Mapping[str, Any]]) -> dict[str, li
     return out
 
 
-def compare_runs(paths: Sequence[str | Path]) -> pd.DataFrame:
-    """Runs side by side: one row per run (index: the path as given), the scenario keys that
-    differ between them (:func:`scenario_differences`; listed in ``attrs["differing"]``), then
+def compare_runs(paths: Sequence[str | Path], labels: Sequence[str] | None = None) -> pd.DataFrame:
+    """Runs side by side: one row per run (index: the path as given), its ``label`` (``labels``,
+    one per run, checked by :func:`~uavform.orchestrator.analysis.labels.checked_labels`;
+    default: the values of the keys that differ, ``delay=0.1, loss=0.3``,
+    :func:`~uavform.orchestrator.analysis.labels.run_labels`), the scenario keys that differ
+    between them (:func:`scenario_differences`; listed in ``attrs["differing"]``), then
     ``status``, ``converged``, ``reason`` and the run's worst-case metrics over its UAVs (the
     columns of a sweep row, :data:`~uavform.orchestrator.sweeps.rows.METRICS`)."""
+    from uavform.orchestrator.analysis.labels import checked_labels, run_labels
+
     if len(paths) < 2:
         raise ValueError(f"compare needs at least two run directories, got {len(paths)}")
+    names = None if labels is None else checked_labels(labels, len(paths))  # before any run is read
     runs = [load_run(p) for p in paths]
     differing = scenario_differences([r.scenario for r in runs])
     rows = []
@@ -215,6 +221,7 @@ def compare_runs(paths: Sequence[str | Path]) -> pd.DataFrame:
         del row["run"], row["seed"]
         rows.append({**{k: v[i] for k, v in differing.items()}, **row})
     frame = pd.DataFrame(rows, index=pd.Index([str(p) for p in paths], name="run"))
+    frame.insert(0, "label", names if names is not None else run_labels(differing, len(runs), list(frame.index)))
     frame.attrs["differing"] = list(differing)
     return frame
 

@@ -5,13 +5,14 @@ designs (or, with ``--gains paper``, evaluates) the formation gains of Theorem 1
 scenario (default: the paper's, the bundled ``paper``).
 
 ``uavform run [SCENARIO] [--set KEY=VALUE ...] [--out DIR] [--realtime] [--mavlink-out HOST:PORT]
-[--quiet] [--no-figures]`` flies a scenario into a new run directory and prints a summary table and one line
+[--quiet] [--no-figures] [--figure-format png|pdf|svg]`` flies a scenario into a new run directory and prints a summary table and one line
 with how the flight ended and its verdict (``completed, converged: <dir>`` or
 ``<status>, NOT converged (<reason>): <dir>``).
 
 ``uavform sweep [SCENARIO] --grid KEY=V1,V2,... [--zip ...] [--file SWEEP.toml] [--seeds K |
---seed-list ...] [--workers W | --dask ADDRESS|local] [--out DIR] [--keep-runs] [--name LABEL]``
-flies the points of a grid (docs/sweeps.md) and prints one line with the runs done by outcome.
+--seed-list ...] [--workers W | --dask ADDRESS|local] [--out DIR] [--keep-runs] [--name LABEL]
+[--figure-format png|pdf|svg]`` flies the points of a grid (docs/sweeps.md) and prints one line with
+the runs done by outcome.
 
 ``uavform scenarios`` lists the bundled scenarios (name and description), ``uavform scenarios
 show NAME`` prints one, ``uavform init NAME [--from SCENARIO]`` writes an editable copy ``NAME.toml``

@@ -10,9 +10,10 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING
 
-from uavform.orchestrator.cli.arguments import AddCommand
+from uavform.orchestrator.cli.arguments import AddCommand, figure_format_argument
 from uavform.orchestrator.cli.exit_codes import EXIT_OK, InputError
 from uavform.orchestrator.cli.tables import cell, print_run_table, spread
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -59,16 +60,17 @@ def analyze_command(args: argparse.Namespace) -> int:
     from uavform.orchestrator import analysis
 
     unwritable = f"{args.path}: cannot write the plots"
+    fmt = args.figure_format or DEFAULT_FIGURE_FORMAT
     if analysis.directory_kind(args.path) == "run":
         run = analysis.load_run(args.path)
         if run.summary is None:
             analysis.run_metrics(args.path)  # raises: names the missing summary.csv
         return _show(run.summary, args.csv, lambda: _print_run(run), unwritable=unwritable,
-                     draw=None if args.no_plots else lambda plots: plots.ensure_run_figures(run))
+                     draw=None if args.no_plots else lambda plots: plots.ensure_run_figures(run, fmt))
     sweep = analysis.load_sweep(args.path)
     table = analysis.sweep_metrics(sweep)
     return _show(table, args.csv, lambda: _print_sweep(args.path, sweep, table), unwritable=unwritable,
-                 draw=None if args.no_plots else lambda plots: plots.plot_sweep(sweep))
+                 draw=None if args.no_plots else lambda plots: plots.plot_sweep(sweep, figure_format=fmt))
 
 
 def _print_run(run: RunData) -> None:
@@ -94,17 +96,40 @@ def _print_sweep(path: str, sweep: pd.DataFrame, table: pd.DataFrame) -> None:
     print(pd.DataFrame(rows).to_string(index=False) if len(table) else "no run has finished yet")
 
 
+def _compare_plot(args: argparse.Namespace) -> Path:
+    """Where ``compare`` writes its plot: ``--plot`` (its suffix names the format), else
+    ``compare_errors.<--figure-format>``; InputError when the two disagree."""
+    from uavform.orchestrator.runs.figure_formats import figure_format_of
+
+    if args.plot is None:
+        return Path(f"compare_errors.{args.figure_format or DEFAULT_FIGURE_FORMAT}")
+    try:
+        suffix = figure_format_of(args.plot)
+    except ValueError as exc:
+        raise InputError(f"--plot {exc}") from None
+    if args.figure_format is not None and suffix != args.figure_format:
+        raise InputError(f"--plot {args.plot}: a .{suffix} file, but --figure-format {args.figure_format}; "
+                         f"give one of them, or a --plot ending in .{args.figure_format}")
+    return Path(args.plot)
+
+
 def compare_command(args: argparse.Namespace) -> int:
-    """Runs side by side: the scenario keys that differ, their metrics, their errors overlaid."""
+    """Runs side by side under their labels: the scenario keys that differ, their metrics, their
+    errors overlaid."""
     from uavform.orchestrator import analysis
 
     def text() -> None:
         print(f"{len(table)} runs; scenario keys that differ: {', '.join(table.attrs['differing']) or 'none'}")
-        print(table.T.map(cell).to_string())
+        shown = table.drop(columns="label").set_axis(table["label"], axis=0)
+        shown.insert(0, "run", list(table.index))
+        print(shown.T.map(cell).to_string())
 
-    table = analysis.compare_runs(args.runs)
-    return _show(table, args.csv, text, index=True, unwritable=f"--plot {args.plot}: cannot write", label="plot",
-                 draw=None if args.no_plots else lambda plots: [plots.plot_compare_errors(args.runs, Path(args.plot))])
+    plot = None if args.no_plots else _compare_plot(args)
+    labels = None if args.labels is None else args.labels.split(",")
+    table = analysis.compare_runs(args.runs, labels)
+    return _show(table, args.csv, text, index=True, unwritable=f"--plot {plot}: cannot write", label="plot",
+                 draw=None if plot is None else lambda plots: [plots.plot_compare_errors(args.runs, plot,
+                                                                                       list(table["label"]))])
 
 
 def runs_command(args: argparse.Namespace) -> int:
@@ -136,6 +161,7 @@ def register(add: AddCommand) -> None:
     analyze.add_argument("path", metavar="PATH", help="a run directory (run.json) or a sweep directory (sweep.json)")
     analyze.add_argument("--csv", action="store_true", help="print the table as CSV (every column, full names)")
     analyze.add_argument("--no-plots", action="store_true", help="write no plots")
+    figure_format_argument(analyze, "the plots")
     compare = add(
         "compare", compare_command, help="runs side by side: differing scenario keys, metrics, overlaid errors",
         description="Print the scenario keys in which the runs differ and their worst-case metrics "
@@ -143,9 +169,14 @@ def register(add: AddCommand) -> None:
     )
     compare.add_argument("runs", nargs="+", metavar="RUN", help="two or more run directories")
     compare.add_argument("--csv", action="store_true", help="print the table as CSV (one row per run)")
-    compare.add_argument("--plot", default="compare_errors.png", metavar="PATH",
-                         help="where to write the overlaid error plot (default: compare_errors.png here)")
+    compare.add_argument("--labels", default=None, metavar="L1,L2,...",
+                         help="the runs' names in the table and the plot, one per run (default: the values of the "
+                         "scenario keys in which they differ, e.g. 'delay=0.1, loss=0.3')")
+    compare.add_argument("--plot", default=None, metavar="PATH",
+                         help="where to write the overlaid error plot, .png, .pdf or .svg (default: "
+                         "compare_errors.<figure format> here)")
     compare.add_argument("--no-plots", action="store_true", help="write no plot")
+    figure_format_argument(compare, "the plot")
     runs = add(
         "runs", runs_command, help="index of the run and sweep directories under results/",
         description="List the run and sweep directories directly under DIR (default: results): name, "

@@ -1,5 +1,5 @@
 """What the subcommands' parsers share: the one-line error format, ``-v`` after the subcommand,
-and the SCENARIO, ``--set`` and ``--json`` arguments. Each command module's ``register(add)``
+and the SCENARIO, ``--set``, ``--json`` and ``--figure-format`` arguments. Each command module's ``register(add)``
 adds its subcommands through ``add`` (:data:`AddCommand`, :func:`uavform.orchestrator.cli.parser.build_parser`)."""
 
 from __future__ import annotations
@@ -8,9 +8,10 @@ import argparse
 from collections.abc import Callable
 
 from uavform.orchestrator.cli.exit_codes import EXIT_USAGE
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT, FIGURE_FORMATS
 
-__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "verbose_parent",
-           "workers_arguments"]
+__all__ = ["AddCommand", "CommandParser", "figure_format_argument", "json_argument", "scenario_argument",
+           "set_argument", "verbose_parent", "workers_arguments"]
 
 #: ``add(name, handler, help=..., description=...)``: a new subcommand whose ``args.handler`` is ``handler``.
 AddCommand = Callable[..., argparse.ArgumentParser]
@@ -55,3 +56,11 @@ def workers_arguments(command: argparse.ArgumentParser) -> None:
     command.add_argument("--dask", default=None, metavar="ADDRESS|local",
                          help="run on the Dask cluster at ADDRESS (tcp://host:8786), or 'local' for a new "
                          "LocalCluster of W workers (needs uavform[cluster])")
+
+
+def figure_format_argument(command: argparse.ArgumentParser, what: str) -> None:
+    """``--figure-format png|pdf|svg``: the file format of the figures ``what`` names, into
+    ``args.figure_format`` (None when not given: :data:`DEFAULT_FIGURE_FORMAT`)."""
+    command.add_argument("--figure-format", choices=FIGURE_FORMATS, default=None, metavar="|".join(FIGURE_FORMATS),
+                         help=f"the file format of {what} (default: {DEFAULT_FIGURE_FORMAT}; pdf and svg are vector "
+                         f"files for a paper)")

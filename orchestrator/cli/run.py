@@ -7,10 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument
+from uavform.orchestrator.cli.arguments import AddCommand, figure_format_argument, scenario_argument, set_argument
 from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, EXIT_OK, exit_for, fail, interrupted
 from uavform.orchestrator.cli.inputs import scenario_of
 from uavform.orchestrator.cli.tables import print_run_table
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT
 
 __all__ = ["register", "run_command"]
 
@@ -30,7 +31,8 @@ def run_command(args: argparse.Namespace) -> int:
         mavlink_out = parse_host_port(args.mavlink_out)  # ValueError: bad input
     try:
         outcome = run_scenario(scenario, out_root, progress=not args.quiet and sys.stderr.isatty(), realtime=args.realtime,
-                               mavlink_out=mavlink_out, keep_partial=args.keep_partial, figures=not args.no_figures)
+                               mavlink_out=mavlink_out, keep_partial=args.keep_partial, figures=not args.no_figures,
+                               figure_format=args.figure_format or DEFAULT_FIGURE_FORMAT)
     except Exception as exc:  # noqa: BLE001 - exit_for re-raises what its table does not know
         return exit_for(exc, args.command, scenario.name)
     if not args.quiet and outcome.verdict is not None:
@@ -66,7 +68,8 @@ def register(add: AddCommand) -> None:
                      help="send the ground-station stream (gcs.tlog: every UAV's HEARTBEAT, origin, home, "
                      "positions and attitude) live to this UDP address")
     run.add_argument("--quiet", action="store_true", help="no progress bar and no summary table (the bar draws only when stderr is a terminal)")
-    run.add_argument("--no-figures", action="store_true", help="do not draw the four PNG figures (faster)")
+    run.add_argument("--no-figures", action="store_true", help="do not draw the paper's figures (faster)")
+    figure_format_argument(run, "the paper's figures")
     run.add_argument("--keep-partial", action="store_true",
                      help="keep stale partial run directories left by processes that are gone "
                      "(by default they are reported and removed)")

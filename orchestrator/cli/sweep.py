@@ -7,9 +7,16 @@ import logging
 import sys
 from collections.abc import Callable
 
-from uavform.orchestrator.cli.arguments import AddCommand, scenario_argument, set_argument, workers_arguments
+from uavform.orchestrator.cli.arguments import (
+    AddCommand,
+    figure_format_argument,
+    scenario_argument,
+    set_argument,
+    workers_arguments,
+)
 from uavform.orchestrator.cli.exit_codes import EXIT_FAILED, EXIT_IO, EXIT_OK, fail, interrupted
 from uavform.orchestrator.cli.inputs import check_backend, overrides_of
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT
 from uavform.orchestrator.sweeps.sampling import MAX_SAMPLES, SAMPLERS
 
 __all__ = ["register", "sweep_command"]
@@ -70,7 +77,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
     if not result.interrupted and result.done:
         try:
-            sweep_prediction(plan) if args.no_plots else sweep_figures(plan)
+            sweep_prediction(plan) if args.no_plots else sweep_figures(plan, args.figure_format or DEFAULT_FIGURE_FORMAT)
         except (OSError, ValueError) as exc:
             log.warning("%s: figures not written: %s", plan.directory, exc)
     print(result.line)
@@ -123,9 +130,11 @@ def register(add: AddCommand) -> None:
                        help="the sweep directory, or its parent (default: a new results/<label>); "
                        "an existing sweep there is resumed")
     sweep.add_argument("--keep-runs", action="store_true",
-                       help="keep every run's full directory (CSV files, tlogs; figures are never drawn)")
+                       help="keep every run's full directory (CSV files, tlogs; figures are never drawn); "
+                       "without it a run keeps run.json, summary.csv and a decimated trajectories.csv")
     sweep.add_argument("--name", default=None, metavar="LABEL",
                        help="the sweep's label (default: <scenario name>-sweep)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar (drawn only when stderr is a terminal)")
     sweep.add_argument("--no-plots", action="store_true",
                        help="draw no figures (prediction.json is still written when a delay is swept)")
+    figure_format_argument(sweep, "the sweep's figures")

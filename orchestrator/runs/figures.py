@@ -1,5 +1,6 @@
 """Figures 4-7 of the paper from a run's ``trajectories.csv`` and ``leaders.csv``, and for a 3-D
-formation (n = 3) the altitudes of the UAVs against their planned altitudes."""
+formation (n = 3) the altitudes of the UAVs against their planned altitudes; the one writer of
+every figure (:func:`save_figure`: PNG, PDF or SVG, :mod:`.figure_formats`)."""
 
 from __future__ import annotations
 
@@ -14,6 +15,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from uavform.orchestrator.runs.figure_formats import (
+    DEFAULT_FIGURE_FORMAT,
+    checked_figure_format,
+    figure_format_of,
+)
 
 from uavform.atomic_files import write_atomically  # noqa: E402
 
@@ -28,6 +34,20 @@ LEADER_COLUMNS: tuple[str, ...] = ("time", "leader", "x", "y")
 
 #: zlib level of the PNGs: 1 encodes these line plots about twice as fast as the default 6, files ~30 % larger.
 PNG_COMPRESS_LEVEL = 1
+
+#: Resolution of the PNGs (dots per inch); PDF and SVG are vector files.
+PNG_DPI = 120
+
+#: What each format is written with: no creation date (PDF, SVG) and fixed SVG element ids, so
+#: that the same data give the same bytes in every format; fonts embedded as TrueType (Type 42)
+#: in PDFs, which publishers' checks accept (matplotlib's default Type 3 is often refused), and
+#: drawn as paths in SVGs (the text of each label is kept as a comment beside its glyphs).
+SAVE_OPTIONS: dict[str, dict[str, object]] = {
+    "png": {"dpi": PNG_DPI, "pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}},
+    "pdf": {"metadata": {"CreationDate": None}},
+    "svg": {"metadata": {"Date": None}},
+}
+SAVE_RC: dict[str, dict[str, object]] = {"png": {}, "pdf": {"pdf.fonttype": 42}, "svg": {"svg.hashsalt": "uavform"}}
 
 #: At most this many time steps are drawn; longer runs are decimated (every k-th step).
 MAX_PLOTTED_STEPS = 20_000
@@ -94,11 +114,19 @@ def fixed_margins(fig: Figure, *, left: float = 0.9, right: float = 0.25, bottom
                         wspace=wgap / axes_w, hspace=hgap / axes_h)
 
 
-def save_figure(fig: Figure, path: Path) -> Path:
-    """Write a figure atomically: temporary file, then os.replace."""
+def save_figure(fig: Figure, path: Path, figure_format: str | None = None) -> Path:
+    """Write a figure atomically (temporary file, then os.replace) as ``path``, in
+    ``figure_format`` (default: the format ``path``'s suffix names, :func:`figure_format_of`);
+    ValueError (one line) for a format that is not one of
+    :data:`~uavform.orchestrator.runs.figure_formats.FIGURE_FORMATS`. The figure is closed."""
     try:
-        write_atomically(path, lambda tmp: fig.savefig(tmp, format="png", dpi=120,
-                                                       pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL}))
+        fmt = checked_figure_format(figure_format) if figure_format is not None else figure_format_of(path)
+
+        def write(tmp: Path) -> None:
+            with matplotlib.rc_context(SAVE_RC[fmt]):
+                fig.savefig(tmp, format=fmt, **SAVE_OPTIONS[fmt])
+
+        write_atomically(path, write)
     finally:
         plt.close(fig)
     logger.info("wrote %s", path)
@@ -207,15 +235,17 @@ def _fig_actuators(
     return fig
 
 
-#: The paper's figures, drawn for every run (docs/results.md).
-PAPER_FIGURES = ("fig4_trajectories.png", "fig5_errors.png", "fig6_forces.png", "fig7_torques.png")
+#: The paper's figures, drawn for every run (docs/results.md): file names without their suffix.
+PAPER_FIGURES = ("fig4_trajectories", "fig5_errors", "fig6_forces", "fig7_torques")
 #: The altitudes' figure, drawn for a 3-D formation (n = 3) only.
-ALTITUDE_FIGURE = "altitude.png"
+ALTITUDE_FIGURE = "altitude"
 
 
-def figure_names(dimension: int) -> tuple[str, ...]:
-    """The figures :func:`plot_run` draws for a formation of ``dimension`` n, in order."""
-    return PAPER_FIGURES + ((ALTITUDE_FIGURE,) if dimension == 3 else ())
+def figure_names(dimension: int, figure_format: str = DEFAULT_FIGURE_FORMAT) -> tuple[str, ...]:
+    """The files :func:`plot_run` writes for a formation of ``dimension`` n in ``figure_format``,
+    in order (``fig4_trajectories.png`` ...)."""
+    fmt = checked_figure_format(figure_format)
+    return tuple(f"{stem}.{fmt}" for stem in PAPER_FIGURES + ((ALTITUDE_FIGURE,) if dimension == 3 else ()))
 
 
 def plot_run(
@@ -224,10 +254,13 @@ def plot_run(
     dimension: int,
     force_limits: tuple[float, float],
     torque_limits: tuple[float, float],
+    figure_format: str = DEFAULT_FIGURE_FORMAT,
 ) -> list[Path]:
-    """Write the :func:`figure_names` PNGs (fig4..fig7, and ``altitude.png`` for ``dimension`` 3)
-    into ``run_dir`` and return their paths in order; ``force_limits`` in N, ``torque_limits`` in N.m."""
+    """Write the :func:`figure_names` files (fig4..fig7, and ``altitude`` for ``dimension`` 3) in
+    ``figure_format`` (png, pdf or svg) into ``run_dir`` and return their paths in order;
+    ``force_limits`` in N, ``torque_limits`` in N.m."""
     run_dir = Path(run_dir)
+    names = figure_names(dimension, figure_format)  # a bad format before any reading
     traj = read_decimated(run_dir / "trajectories.csv", TRAJ_COLUMNS)
     leaders_path = run_dir / "leaders.csv"
     leaders = read_decimated(leaders_path, LEADER_COLUMNS) if leaders_path.exists() else None
@@ -237,12 +270,12 @@ def plot_run(
     # Titles at a fixed height (axes.titley): matplotlib otherwise measures every axis's tick
     # labels to place them, about a third of the drawing time; these axes have none on top.
     with matplotlib.rc_context({"axes.titley": 1.0}):
-        return _draw_run(run_dir, traj, leaders, dimension, force_limits, torque_limits)
+        return _draw_run(run_dir, names, traj, leaders, dimension, force_limits, torque_limits)
 
 
-def _draw_run(run_dir: Path, traj: pd.DataFrame, leaders: pd.DataFrame | None, dimension: int,
-              force_limits: tuple[float, float], torque_limits: tuple[float, float]) -> list[Path]:
-    trajectories, errors, forces, torques = PAPER_FIGURES
+def _draw_run(run_dir: Path, names: tuple[str, ...], traj: pd.DataFrame, leaders: pd.DataFrame | None,
+              dimension: int, force_limits: tuple[float, float], torque_limits: tuple[float, float]) -> list[Path]:
+    trajectories, errors, forces, torques = names[:4]
     out = [
         save_figure(_fig_trajectories(traj, leaders), run_dir / trajectories),
         save_figure(_fig_errors(traj, dimension), run_dir / errors),
@@ -251,5 +284,5 @@ def _draw_run(run_dir: Path, traj: pd.DataFrame, leaders: pd.DataFrame | None, d
                     run_dir / torques),
     ]
     if dimension == 3:
-        out.append(save_figure(_fig_altitude(traj), run_dir / ALTITUDE_FIGURE))
+        out.append(save_figure(_fig_altitude(traj), run_dir / names[4]))
     return out

@@ -23,6 +23,7 @@ from uavform.orchestrator.cosim.columns import LEADER_COLUMNS
 from uavform.orchestrator.cosim.phases import PhaseTimer
 from uavform.orchestrator.runs.csv_files import CsvStreamWriter, latency_table
 from uavform.orchestrator.runs.directory import RunDirectory
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT
 from uavform.orchestrator.runs.statistics import StreamingSummary
 from uavform.orchestrator.runs.verdict import Criterion, Verdict, verdict
 from uavform.orchestrator.scenario import Scenario
@@ -34,8 +35,8 @@ __all__ = ["FIGURES", "RESULT_FILES", "RUN_FILES", "FlightOutput", "ResultFile",
 class FlightOutput:
     """What the writers of the files written after the flight read: the run directory, the
     scenario flown, the network's records (and their per-link rows), the steps logged, the
-    folded-in statistics and how the flight ended. The summary's writer fills ``summary`` and
-    ``verdict``."""
+    folded-in statistics, how the flight ended and the figures' format. The summary's writer
+    fills ``summary`` and ``verdict``."""
 
     run_dir: RunDirectory
     scenario: Scenario
@@ -48,6 +49,8 @@ class FlightOutput:
     link_rows: list[dict[str, object]] = field(init=False)
     summary: pd.DataFrame | None = None
     verdict: Verdict | None = None
+    figure_format: str = DEFAULT_FIGURE_FORMAT
+    """The format of the figures (:mod:`~uavform.orchestrator.runs.figure_formats`)."""
 
     def __post_init__(self) -> None:
         self.link_rows = self.records.link_rows()
@@ -132,7 +135,7 @@ def _draw_figures(out: FlightOutput) -> None:
     out.timings.start("figures")
     sat = out.scenario.saturation
     plot_run(out.path, dimension=out.scenario.formation.dimension, force_limits=sat.propeller_force,
-             torque_limits=sat.tilt_torque)
+             torque_limits=sat.tilt_torque, figure_format=out.figure_format)
 
 
 #: The figures' entry in :data:`RESULT_FILES` (drawn unless ``run_scenario(figures=False)``).
@@ -156,7 +159,8 @@ RESULT_FILES: tuple[ResultFile, ...] = (
                "`uav6.tlog`), standard telemetry-log format.", "flight"),
     ResultFile("gcs.tlog", "The ground-station stream: every UAV's HEARTBEAT, origin, home, positions (local and "
                "WGS-84) and attitude, as sent live to `--mavlink-out`.", "flight"),
-    ResultFile(FIGURES, "The paper's Figs. 4-7 as PNG files (and `altitude.png` for n = 3), listed below.", "after",
+    ResultFile(FIGURES, "The paper's Figs. 4-7 as PNG files (and `altitude.png` for n = 3), listed below; PDF or SVG "
+               "files with `--figure-format`.", "after",
                switch="figures", in_sweep_runs=False, write=_draw_figures),
     ResultFile("TiltRotorUAV.fmu", "The exact FMU (FMI co-simulation) the run flew; its sha256 is `fmu_sha256` in "
                "`run.json`.", "before", in_sweep_runs=False),

@@ -32,6 +32,7 @@ from uavform.orchestrator.cosim.master import FlightLog, fly
 from uavform.orchestrator.cosim.phases import PhaseTimer
 from uavform.orchestrator.runs.csv_files import TrajectoryWriter
 from uavform.orchestrator.runs.directory import RunDirectory, RunWriteError, check_root, write_error_text
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT, checked_figure_format
 from uavform.orchestrator.runs.files import FIGURES, RESULT_FILES, RUN_FILES, FlightOutput, result_file, written_after
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.provenance import source_revision, versions
@@ -89,14 +90,17 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                  mavlink_out: tuple[str, int] | None = None, keep_partial: bool = False,
                  designed: DesignedGains | None = None, figures: bool = True,
                  keep: Iterable[str] = RUN_FILES, name: str | None = None, fmu: Path | None = None,
-                 preflight: PreflightReport | None = None) -> RunOutcome:
+                 preflight: PreflightReport | None = None,
+                 figure_format: str = DEFAULT_FIGURE_FORMAT) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
 
     ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving the
     ground-station stream live (the packets of ``gcs.tlog``); ``keep_partial``: keep (only
-    report) stale partial run directories of processes that are gone, instead of removing them.
+    report) stale partial run directories of processes that are gone, instead of removing them;
+    ``figure_format``: the figures' format (png, pdf or svg; ValueError before anything is
+    flown for another).
     For sweeps: ``designed``: the gains as designed (:func:`design_gains`, computed once for
-    many runs; ``gain_scale`` is applied here); ``figures``: draw the PNGs; ``keep``: which of
+    many runs; ``gain_scale`` is applied here); ``figures``: draw the figures; ``keep``: which of
     :data:`RUN_FILES` to write; ``name``: the run directory's name (default
     ``<scenario>-seed<seed>``); ``fmu``: the plant FMU to fly (default: from the build cache,
     copied into the run directory if ``keep`` has it); ``preflight``: the pre-flight check
@@ -127,6 +131,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     from uavform.orchestrator.analysis.preflight import checked_preflight
 
     keep = _checked_keep(keep, figures)
+    figure_format = checked_figure_format(figure_format)
     check_root(out_root)  # a bad --out before the synthesis; RunDirectory below creates it
     timings = PhaseTimer()
     with timings("synthesis"):
@@ -142,7 +147,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     pending = written_after(keep, figures)
     errors = _WriteErrors()
     path = _secure_flight(run_dir, flown.sink, meta, pending, timings, errors)
-    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings, errors)
+    out = _write_after_flight(scenario, run_dir, flown, meta, pending, timings, errors, figure_format)
     judged = out.verdict if out is not None else None
     log.info("%s: %s", scenario.name, judged.reason or "converged" if judged else "results incomplete")
     return RunOutcome(path, flown.flight.status, flown.flight.message, out.summary if out is not None else None,
@@ -417,7 +422,8 @@ def _secure_flight(run_dir: RunDirectory, sink: _LogSink, meta: dict[str, Any], 
 
 
 def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown, meta: dict[str, Any],
-                        pending: list[str], timings: PhaseTimer, errors: _WriteErrors) -> FlightOutput | None:
+                        pending: list[str], timings: PhaseTimer, errors: _WriteErrors,
+                        figure_format: str) -> FlightOutput | None:
     """Write the ``pending`` files by their writers (:data:`RESULT_FILES`), each removed from
     ``pending`` once written; an interrupt stops the writing, a write error (named in
     ``errors``) only that file's (the figures are not drawn without ``trajectories.csv``).
@@ -429,7 +435,7 @@ def _write_after_flight(scenario: Scenario, run_dir: RunDirectory, flown: _Flown
             raise KeyboardInterrupt("the network's records were lost to an interrupt")
         timings.start("records")
         out = FlightOutput(run_dir, scenario, flown.records, flown.flight.steps_logged, flown.sink.statistics,
-                           flown.flight.status, flown.flight.message, timings)
+                           flown.flight.status, flown.flight.message, timings, figure_format=figure_format)
         for name in list(pending):
             if name == FIGURES and "trajectories.csv" in errors.failed:
                 continue  # nothing to draw them from

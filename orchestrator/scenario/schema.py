@@ -68,7 +68,9 @@ class KeySpec:
     ``choices``, ``minimum``, ``maximum`` (both inclusive) and ``magnitude`` (|value| <=
     magnitude) apply to a scalar or to each element of an array; ``reason`` is added to the
     message of a value above ``maximum``. ``allowed`` is the human-readable range, including
-    checks that involve other keys.
+    checks that involve other keys. ``label``: the quantity in a few words, without its unit
+    (``"communication delay"``), for the axes and legends of figures
+    (:mod:`uavform.orchestrator.analysis.labels`); empty: the figures show the key itself.
     """
 
     path: str
@@ -85,6 +87,7 @@ class KeySpec:
     reason: str = ""
     unbounded: bool = False
     """A number key that also takes ``inf`` (TOML's infinity): no bound."""
+    label: str = ""
 
     @property
     def default_repr(self) -> str:
@@ -143,39 +146,42 @@ def _impairment_keys(prefix: str, inherited: bool) -> tuple[KeySpec, ...]:
     p = prefix
     return (
         KeySpec(f"{p}.delay", Kind.NUMBER, **default(_IDEAL.delay), unit="s", allowed=_DURATION,
-                maximum=MAX_DELAY, doc="Constant one-way latency (simulation time)."),
+                maximum=MAX_DELAY, doc="Constant one-way latency (simulation time).", label="communication delay"),
         KeySpec(f"{p}.jitter", Kind.NUMBER, **default(_IDEAL.jitter), unit="s", allowed=_DURATION,
                 maximum=MAX_DELAY,
                 doc="Extra latency abs(N(0, jitter)): jitter is the std. dev. of the normal whose "
-                    "absolute value is added."),
+                    "absolute value is added.", label="delay jitter (std. dev.)"),
         KeySpec(f"{p}.loss", Kind.NUMBER, **default(_IDEAL.loss), unit="probability",
                 allowed=_PROBABILITY,
-                doc="Bernoulli loss probability per packet (on top of gilbert_elliott)."),
+                doc="Bernoulli loss probability per packet (on top of gilbert_elliott).",
+                label="packet loss probability"),
         KeySpec(f"{p}.duplicate", Kind.NUMBER, **default(_IDEAL.duplicate), unit="probability",
                 allowed=_PROBABILITY,
-                doc="Probability that a delivered packet is delivered twice."),
+                doc="Probability that a delivered packet is delivered twice.", label="packet duplication probability"),
         KeySpec(f"{p}.duplicate_delay", Kind.NUMBER, **default(_IDEAL.duplicate_delay), unit="s",
                 allowed=_DURATION, maximum=MAX_DELAY,
-                doc="Delay of the duplicate copy after the original."),
+                doc="Delay of the duplicate copy after the original.", label="delay of a duplicate"),
         KeySpec(f"{p}.reorder", Kind.NUMBER, **default(_IDEAL.reorder), unit="probability",
                 allowed=_PROBABILITY,
-                doc="Probability that a delivered packet gets the extra latency reorder_delay."),
+                doc="Probability that a delivered packet gets the extra latency reorder_delay.",
+                label="packet reordering probability"),
         KeySpec(f"{p}.reorder_delay", Kind.NUMBER, **default(_IDEAL.reorder_delay), unit="s", allowed=_DURATION,
                 maximum=MAX_DELAY,
-                doc="Extra latency of a reordered packet (later packets can overtake it)."),
+                doc="Extra latency of a reordered packet (later packets can overtake it).",
+                label="extra delay of a reordered packet"),
         KeySpec(f"{p}.gilbert_elliott", Kind.TABLE, **default(_IDEAL.gilbert_elliott, "absent: no bursty loss"),
                 doc="Bursty loss: a good/bad Markov chain stepped once per packet, starting "
                     "good (inline table; replaces the inherited one as a whole)."),
         KeySpec(f"{p}.gilbert_elliott.p_good_to_bad", Kind.NUMBER, REQUIRED,
                 unit="probability", allowed=_PROBABILITY,
-                doc="Probability per packet of moving good -> bad."),
+                doc="Probability per packet of moving good -> bad.", label="burst-loss probability good -> bad"),
         KeySpec(f"{p}.gilbert_elliott.p_bad_to_good", Kind.NUMBER, REQUIRED,
                 unit="probability", allowed=_PROBABILITY,
-                doc="Probability per packet of moving bad -> good."),
+                doc="Probability per packet of moving bad -> good.", label="burst-loss probability bad -> good"),
         KeySpec(f"{p}.gilbert_elliott.loss_good", Kind.NUMBER, _field_default(GilbertElliott, "loss_good"), unit="probability",
-                allowed=_PROBABILITY, doc="Loss probability in the good state."),
+                allowed=_PROBABILITY, doc="Loss probability in the good state.", label="loss probability, good state"),
         KeySpec(f"{p}.gilbert_elliott.loss_bad", Kind.NUMBER, _field_default(GilbertElliott, "loss_bad"), unit="probability",
-                allowed=_PROBABILITY, doc="Loss probability in the bad state."),
+                allowed=_PROBABILITY, doc="Loss probability in the bad state.", label="loss probability, bad state"),
         KeySpec(f"{p}.outages", Kind.TABLES, **default(_IDEAL.outages, "[] (none)"),
                 doc="Link outages: packets sent in [start, end) on the link are lost (an array "
                     "replaces the inherited one; [] clears it)."),
@@ -210,9 +216,9 @@ PLANT_KEYS: Mapping[str, Parameter] = {p.name: flight_parameter(p.name) for p in
 
 
 def _plant_number(path: str, name: str, default: Any, default_text: str, doc: str) -> KeySpec:
-    """The key ``path`` of the plant parameter ``name``: its unit and range are the model's."""
+    """The key ``path`` of the plant parameter ``name``: its unit, range and label are the model's."""
     parameter = PLANT_KEYS[name]
-    return KeySpec(path, Kind.NUMBER, default, unit=parameter.unit, default_text=default_text,
+    return KeySpec(path, Kind.NUMBER, default, unit=parameter.unit, default_text=default_text, label=parameter.description,
                    allowed=", ".join(filter(None, (parameter.range_text(), "finite"))), doc=doc)
 
 
@@ -257,7 +263,7 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("seed", Kind.INTEGER, 0, allowed=f">= 0, <= {bound(MAX_SEED)}", minimum=0,
             maximum=MAX_SEED, reason="the largest TOML integer",
             doc="Seed of the run: every random choice (link emulation, initial spread) "
-                "derives from it."),
+                "derives from it.", label="seed"),
     # [origin]
     KeySpec("origin", Kind.TABLE, {}, default_text="PX4 SITL's home (Zurich)",
             doc="Where the ENU origin (0, 0, 0) is on Earth, for the ground-station stream "
@@ -287,7 +293,7 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="UAV j of w_ij: the UAV that sends."),
     KeySpec("graph.edges[].weight", Kind.NUMBER, _field_default(Edge, "weight"), allowed=f"> 0, <= {bound(MAX_WEIGHT)}",
             maximum=MAX_WEIGHT,
-            doc="Weight w_ij of the link in the Laplacian."),
+            doc="Weight w_ij of the link in the Laplacian.", label="link weight"),
     # [formation]
     KeySpec("formation", Kind.TABLE, REQUIRED,
             doc="Groups and geometric offsets of the formation."),
@@ -300,28 +306,28 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("formation.offsets", Kind.ROWS, REQUIRED, unit="m",
             allowed=f"N rows of n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
             doc=f"offsets[i-1] = h_i, UAV i's desired position relative to its group's virtual "
-                f"leader ({_ENU})."),
+                f"leader ({_ENU}).", label="formation offsets"),
     # [[leaders]]
     KeySpec("leaders", Kind.TABLES, REQUIRED, allowed="at least one; each used by a group",
             doc="Virtual leaders, numbered 1..L in file order: p_vl(t) = position + velocity * t."),
     KeySpec("leaders[].position", Kind.NUMBERS, REQUIRED, unit="m",
             allowed=f"n numbers, {_POSITIONS}", magnitude=MAX_POSITION,
-            doc=f"Leader position at t = 0 ({_ENU})."),
+            doc=f"Leader position at t = 0 ({_ENU}).", label="leader position"),
     KeySpec("leaders[].velocity", Kind.NUMBERS, DERIVED, unit="m/s",
             allowed=f"n numbers, each in [-{bound(MAX_SPEED)}, {bound(MAX_SPEED)}]",
             magnitude=MAX_SPEED,
-            default_text="zeros (a fixed leader)", doc=f"Constant leader velocity ({_ENU})."),
+            default_text="zeros (a fixed leader)", doc=f"Constant leader velocity ({_ENU}).", label="leader velocity"),
     # [saturation]
     KeySpec("saturation", Kind.TABLE, {}, default_text="all defaults",
             doc="Actuator limits of every UAV's inner loop."),
     KeySpec("saturation.propeller_force", Kind.NUMBERS, (_PLANT["f_min"].default, _PLANT["f_max"].default),
             unit="N",
             allowed=f"[lower, upper], 0 <= lower < upper <= {bound(MAX_FORCE)}",
-            doc="Thrust range of each propeller (rotor frame, along the rotor axis)."),
+            doc="Thrust range of each propeller (rotor frame, along the rotor axis).", label="propeller force range"),
     KeySpec("saturation.tilt_torque", Kind.NUMBERS, (-_PLANT["tau_max"].default, _PLANT["tau_max"].default),
             unit="N.m",
             allowed=f"[-t, t] (symmetric), 0 < t <= {bound(MAX_TORQUE)}",
-            doc="Range of each rotor-inclination (tilt) torque, about the tilt axis."),
+            doc="Range of each rotor-inclination (tilt) torque, about the tilt axis.", label="tilt torque range"),
     # [plant]: generated from the model's parameter list
     *_plant_keys(),
     # [controller]
@@ -332,16 +338,17 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc='"none": received neighbour and leader states are used as they are (the paper\'s '
                 'law); "predict": each is extrapolated at constant velocity by its age (the '
                 "sender's sampling time travels in the message), which removes the steady lag "
-                "of a communication delay (beyond the paper)."),
+                "of a communication delay (beyond the paper).", label="delay compensation"),
     KeySpec("controller.integral", Kind.BOOLEAN, False,
             doc="Integral action (beyond the paper): each UAV's law also integrates the position errors it forms "
                 "from its own and received states, with gains from Theorem 1 on the integral model "
                 "(docs/synthesis.md), so a constant disturbance or a steady wind leaves no offset; the "
-                "anti-windup holds an axis's integrator while its command is at the plant's limit."),
+                "anti-windup holds an axis's integrator while its command is at the plant's limit.",
+                label="integral action"),
     KeySpec("controller.integral_weight", Kind.NUMBER, DEFAULT_INTEGRAL_WEIGHT, unit="1/s",
             allowed="finite, > 0", minimum=0,
             doc="Weight c_q of the integral state in the performance output (z gains a block c_q q~; with "
-                "controller.integral only)."),
+                "controller.integral only).", label="integral weight"),
     # [wind]
     KeySpec("wind", Kind.TABLE, {}, default_text="calm",
             doc="The wind the UAVs fly in (the FMUs' wind inputs: translational drag acts on the "
@@ -351,7 +358,7 @@ SCHEMA: tuple[KeySpec, ...] = (
             magnitude=MAX_WIND,
             doc="Steady wind velocity, the same for every UAV at every time. With the inner loop's drag "
                 "compensation of the ground velocity, it acts on each UAV as a constant acceleration "
-                "disturbance (drag / mass) * wind."),
+                "disturbance (drag / mass) * wind.", label="steady wind"),
     KeySpec("wind.turbulence", Kind.TABLE, None, default_text="absent: no turbulence",
             doc="Dryden turbulence (MIL-F-8785C, low altitude, as MATLAB's Dryden Wind Turbulence Model block) added "
                 "to the steady wind, drawn from the seed's own stream (docs/robustness.md): intensity, or sigma "
@@ -360,16 +367,16 @@ SCHEMA: tuple[KeySpec, ...] = (
             allowed=f"{_either(TURBULENCE_INTENSITIES)}; or sigma and length_scale, not both",
             default_text="absent: sigma and length_scale",
             doc="MIL-F-8785C low-altitude intensity: W20 (the wind 20 ft above ground) of 15, 30, 45 knots; "
-                "sigma and the length scales follow from it and the altitude."),
+                "sigma and the length scales follow from it and the altitude.", label="turbulence intensity"),
     KeySpec("wind.turbulence.sigma", Kind.NUMBERS, None, unit="m/s",
             allowed=f"3 numbers [u, v, w], each in [0, {bound(MAX_WIND)}]; with length_scale, without intensity",
             minimum=0, maximum=MAX_WIND, default_text="from intensity",
             doc="Standard deviations of the longitudinal (along the mean airflow), lateral and vertical "
-                "components."),
+                "components.", label="turbulence std. dev."),
     KeySpec("wind.turbulence.length_scale", Kind.NUMBERS, None, unit="m",
             allowed=f"3 numbers [L_u, L_v, L_w], each in (0, {bound(MAX_TURBULENCE_SCALE)}]; with sigma",
             maximum=MAX_TURBULENCE_SCALE, default_text="from intensity",
-            doc="Dryden length scales of the three components."),
+            doc="Dryden length scales of the three components.", label="turbulence length scale"),
     KeySpec("wind.turbulence.altitude", Kind.NUMBER, DERIVED, unit="m",
             allowed=f"in (0, {bound(MAX_TURBULENCE_ALTITUDE)}] (the low-altitude form, below 1000 ft)",
             default_text="run.altitude (n = 2), else the highest planned altitude at t = 0",
@@ -391,10 +398,10 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("wind.gusts[].start", Kind.NUMBER, REQUIRED, allowed=_START, minimum=0, **_INSTANT,
             doc="When the gust starts (simulation time)."),
     KeySpec("wind.gusts[].duration", Kind.NUMBER, REQUIRED, unit="s", allowed=f"> 0, <= {bound(MAX_DURATION)}",
-            maximum=MAX_DURATION, doc="How long it blows (its peak is at the middle)."),
+            maximum=MAX_DURATION, doc="How long it blows (its peak is at the middle).", label="gust duration"),
     KeySpec("wind.gusts[].amplitude", Kind.NUMBERS, REQUIRED, unit=f"m/s, {_ENU}",
             allowed=f"3 numbers [east, north, up], each in [-{bound(MAX_WIND)}, {bound(MAX_WIND)}]",
-            magnitude=MAX_WIND, doc="Peak gust velocity per axis."),
+            magnitude=MAX_WIND, doc="Peak gust velocity per axis.", label="gust amplitude"),
     KeySpec("wind.gusts[].uavs", Kind.INTEGERS, DERIVED, default_text="every UAV",
             allowed="UAV ids in 1..N, each once", doc="The UAVs it reaches."),
     # [[disturbances]]
@@ -415,10 +422,10 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("disturbances[].amplitude", Kind.NUMBERS, REQUIRED, unit=f"m/s2, {_ENU}",
             allowed=f"3 numbers [east, north, up], each in [-{bound(MAX_ACCELERATION)}, {bound(MAX_ACCELERATION)}]; "
                     'up = 0 for kind "command" with formation.dimension = 2',
-            magnitude=MAX_ACCELERATION, doc="Amplitude of Omega per axis."),
+            magnitude=MAX_ACCELERATION, doc="Amplitude of Omega per axis.", label="disturbance amplitude"),
     KeySpec("disturbances[].frequency", Kind.NUMBER, None, unit="rad/s",
             allowed=f'in (0, {bound(MAX_DISTURBANCE_FREQUENCY)}]; shape "sine" only (required there)',
-            doc="Angular frequency of a sine."),
+            doc="Angular frequency of a sine.", label="disturbance frequency"),
     KeySpec("disturbances[].phase", Kind.NUMBERS, [0.0, 0.0, 0.0], unit="rad",
             allowed='3 numbers [east, north, up], each in [-2 pi, 2 pi]; shape "sine" only',
             magnitude=2 * math.pi,
@@ -436,7 +443,7 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("synthesis", Kind.TABLE, {}, default_text="all defaults",
             doc="H-infinity gain synthesis (Theorem 1)."),
     KeySpec("synthesis.solver", Kind.STRING, DEFAULT_SOLVER, allowed=_either(SOLVERS), choices=SOLVERS,
-            doc="SDP solver for the LMI of Theorem 1."),
+            doc="SDP solver for the LMI of Theorem 1.", label="SDP solver"),
     KeySpec("synthesis.C", Kind.MATRIX, None, allowed="2n x 2n, finite",
             default_text="absent: controller.model defaults (diag(I_n, 1.75 I_n), docs/synthesis.md)",
             doc="Weight of the error state in z = C xi~ + D u + Dd Omega."),
@@ -448,37 +455,40 @@ SCHEMA: tuple[KeySpec, ...] = (
             doc="Weight of the disturbance Omega in z."),
     KeySpec("synthesis.gains", Kind.STRING, "synthesize", allowed='"synthesize" or "paper"',
             choices=("synthesize", "paper"),
-            doc='"synthesize": solve Theorem 1; "paper": use the published Kr, Kc (Eqs. 25-26).'),
+            doc='"synthesize": solve Theorem 1; "paper": use the published Kr, Kc (Eqs. 25-26).', label="gains"),
     KeySpec("synthesis.gain_scale", Kind.NUMBER, 1.0,
             allowed=f"in [-{bound(MAX_GAIN_SCALE)}, {bound(MAX_GAIN_SCALE)}]",
             magnitude=MAX_GAIN_SCALE,
             doc="Factor applied to Kr and Kc before flight (1: as designed; for robustness "
-                "studies, e.g. -1 to check that a destabilised run is caught)."),
+                "studies, e.g. -1 to check that a destabilised run is caught).", label="gain scale"),
     KeySpec("synthesis.max_gamma", Kind.NUMBER, None, allowed="> 0, finite",
             default_text="absent: no bound (gamma < 1000)",
             doc="Required H-infinity level: synthesis fails as infeasible when no gains reach "
-                "gamma <= max_gamma."),
+                "gamma <= max_gamma.", label="bound on the H-infinity level"),
     KeySpec("synthesis.max_gain", Kind.NUMBER, None, allowed="> 0, finite", minimum=0,
             default_text="absent: no bound",
             doc="Bound on the gains' norm ||[Kr; Kc]||_2 (per axis: the 2 x 2 matrix of position and velocity "
-                "gains, 1/s^2 and 1/s), imposed in Theorem 1's LMI (docs/synthesis.md)."),
+                "gains, 1/s^2 and 1/s), imposed in Theorem 1's LMI (docs/synthesis.md).",
+                label="bound on the gain norm"),
     KeySpec("synthesis.min_decay", Kind.NUMBER, 0.0, unit="1/s", allowed="finite, >= 0, below max_frequency",
             minimum=0, doc="Pole region: every closed-loop eigenvalue has Re(lambda) <= -min_decay (0: none). "
-                           "Alone it lets the gains grow without bound; use it with max_frequency."),
+                           "Alone it lets the gains grow without bound; use it with max_frequency.",
+                           label="minimum decay rate"),
     KeySpec("synthesis.max_frequency", Kind.NUMBER, DERIVED, unit="rad/s", allowed="> 0, or inf (no bound)",
             unbounded=True,
             default_text=f"plant.tilt_ref_bandwidth / {TIMESCALE_SEPARATION:g} (25 with the default plant)",
             doc="Pole region: every closed-loop eigenvalue has |lambda| <= max_frequency, so that the formation "
-                "loop stays slower than the inner loops its double-integrator model assumes ideal."),
+                "loop stays slower than the inner loops its double-integrator model assumes ideal.",
+                label="maximum pole frequency"),
     KeySpec("synthesis.min_damping", Kind.NUMBER, 0.0, allowed="in [0, 1)", minimum=0,
             doc="Pole region: every closed-loop eigenvalue has a damping ratio -Re(lambda) / |lambda| >= "
-                "min_damping (a conic sector; 0: none)."),
+                "min_damping (a conic sector; 0: none).", label="minimum damping ratio"),
     KeySpec("synthesis.depth_weight", Kind.NUMBER, None, allowed="in (0, 1]", minimum=0, maximum=1,
             default_text="absent: automatic (1, the paper's Theorem 1; a search below 1 only when that has no "
                          "certified design)",
             doc="Weight rho of the Lyapunov matrix by each UAV's hops from a leader-informed UAV (P = "
                 "diag(rho^(d_i - d_max)) (x) J^-1): below 1 it makes deep graphs such as long chains "
-                "synthesizable (docs/synthesis.md, \"Deep graphs\")."),
+                "synthesizable (docs/synthesis.md, \"Deep graphs\").", label="depth weight"),
     # [run]
     KeySpec("run", Kind.TABLE, {}, default_text="all defaults",
             doc="Co-simulation settings: duration, steps, altitude, initial conditions, bounds, "
@@ -486,21 +496,22 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("run.duration", Kind.NUMBER, 60.0, unit="s",
             allowed=f"> 0, <= {bound(MAX_DURATION)}; a whole number of run.step",
             maximum=MAX_DURATION,
-            doc="Simulated time of the flight."),
+            doc="Simulated time of the flight.", label="flight duration"),
     KeySpec("run.step", Kind.NUMBER, 0.01, unit="s",
             allowed=f"in [{bound(MIN_STEP)}, {bound(MAX_STEP)}], <= duration; at most "
                     f"{bound(MAX_STEPS)} steps (duration / step)",
-            doc="Communication step of the master (publish, deliver, control, step every FMU)."),
+            doc="Communication step of the master (publish, deliver, control, step every FMU).",
+            label="communication step"),
     KeySpec("run.log_rate", Kind.NUMBER, None, unit="Hz",
             allowed="> 0, <= 1 / run.step; 1 / (log_rate * run.step) a whole number of steps",
             default_text="absent: every step",
             doc="Rate of the rows of trajectories.csv (and leaders.csv): every k-th step is logged, "
                 "k = 1 / (log_rate * run.step), from t = 0. The summary and the verdict are "
-                "computed from every step whatever the rate."),
+                "computed from every step whatever the rate.", label="log rate"),
     KeySpec("run.altitude", Kind.NUMBER, 1.0, unit="m", allowed=f"> 0, <= {bound(MAX_ALTITUDE)}",
             maximum=MAX_ALTITUDE,
             doc="n = 2: altitude reference z_ref of every UAV (ENU up), held by the plant's "
-                "altitude loop; the UAVs start at rest at it. Not used for n = 3."),
+                "altitude loop; the UAVs start at rest at it. Not used for n = 3.", label="altitude reference"),
     KeySpec("run.initial_positions", Kind.ROWS, DERIVED, unit="m",
             allowed=f"N rows of n numbers, {_POSITIONS}; z > 0 for n = 3",
             magnitude=MAX_POSITION,
@@ -510,23 +521,23 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("run.initial_spread", Kind.NUMBER, 0.0, unit="m",
             allowed=f"in [0, {bound(MAX_SPREAD)}]", minimum=0, maximum=MAX_SPREAD,
             doc="Radius of a seeded random offset added to every UAV's start: uniform in a "
-                "horizontal disc for n = 2 (altitudes not spread), in a ball for n = 3."),
+                "horizontal disc for n = 2 (altitudes not spread), in a ball for n = 3.", label="initial spread"),
     KeySpec("run.max_distance", Kind.NUMBER, 1000.0, unit="m",
             allowed=f"> 0, <= {bound(MAX_DISTANCE)}", maximum=MAX_DISTANCE,
             doc="A UAV farther than this from its planned position (norm over the n formation "
-                "axes) stops the run as diverged."),
+                "axes) stops the run as diverged.", label="divergence distance"),
     KeySpec("run.verdict_window", Kind.NUMBER, 10.0, unit="s",
             allowed=f"> 0, <= {bound(MAX_DURATION)}", maximum=MAX_DURATION,
             doc="The verdict judges the last verdict_window seconds of the flight (the whole "
-                "flight when it is shorter)."),
+                "flight when it is shorter).", label="verdict window"),
     KeySpec("run.tolerance", Kind.NUMBER, 0.05, unit="m",
             allowed=f"> 0, <= {bound(MAX_DISTANCE)}", maximum=MAX_DISTANCE,
             doc="Converged needs every UAV's position error below this over the verdict window; "
-                "also the band of the settling time."),
+                "also the band of the settling time.", label="position tolerance"),
     KeySpec("run.oscillation_tolerance", Kind.NUMBER, 0.1, unit="m/s^2",
             allowed=f"> 0, <= {bound(MAX_ACCELERATION)}", maximum=MAX_ACCELERATION,
             doc="Converged needs every UAV's command std. dev. over the verdict window below "
-                "this (no sustained oscillation)."),
+                "this (no sustained oscillation).", label="oscillation tolerance"),
     KeySpec("run.preflight", Kind.STRING, "refuse", allowed='"refuse", "warn" or "off"',
             choices=("refuse", "warn", "off"),
             doc='Pre-flight check before anything is written (docs/analysis.md): "refuse" a loop that '
@@ -540,12 +551,12 @@ SCHEMA: tuple[KeySpec, ...] = (
                 "(uavform.comms.network.CommsNetwork)."),
     KeySpec("comms.rate", Kind.NUMBER, DEFAULT_RATE_HZ, unit="Hz", allowed=f"> 0, <= {bound(MAX_RATE)}",
             maximum=MAX_RATE, reason="time_boot_ms has 1 ms resolution",
-            doc="State publication rate of every node, in simulation time."),
+            doc="State publication rate of every node, in simulation time.", label="state publication rate"),
     KeySpec("comms.heartbeat_rate", Kind.NUMBER, DEFAULT_HEARTBEAT_HZ, unit="Hz",
             allowed=f"> 0, <= {bound(MAX_RATE)}", maximum=MAX_RATE,
-            doc="HEARTBEAT rate of every node, in simulation time."),
+            doc="HEARTBEAT rate of every node, in simulation time.", label="heartbeat rate"),
     KeySpec("comms.signing", Kind.BOOLEAN, DEFAULT_SIGNING, allowed="true or false",
-            doc="MAVLink 2 signing on every link, and rejection of unauthenticated packets."),
+            doc="MAVLink 2 signing on every link, and rejection of unauthenticated packets.", label="MAVLink signing"),
     KeySpec("comms.key", Kind.STRING, None, allowed="64 hex digits (32 bytes)",
             default_text="absent: a fresh random key per run",
             doc="The 32-byte MAVLink 2 signing key, only for byte-identical .tlog files: anyone who "
@@ -554,10 +565,10 @@ SCHEMA: tuple[KeySpec, ...] = (
     KeySpec("comms.stale_policy", Kind.STRING, DEFAULT_STALE_POLICY, allowed=_either(STALE_POLICIES),
             choices=STALE_POLICIES,
             doc='"hold": keep the last state of a neighbour, however old; "drop": leave it out '
-                "of the view once older than stale_timeout."),
+                "of the view once older than stale_timeout.", label="stale-neighbour policy"),
     KeySpec("comms.stale_timeout", Kind.NUMBER, DEFAULT_STALE_TIMEOUT, unit="s",
             allowed=f"> 0, <= {bound(MAX_DELAY)}", maximum=MAX_DELAY,
-            doc='Age after which a neighbour is stale (used by stale_policy = "drop").'),
+            doc='Age after which a neighbour is stale (used by stale_policy = "drop").', label="stale timeout"),
     KeySpec("comms.default", Kind.TABLE, {}, default_text="all defaults (ideal links)",
             doc="Impairment of every link without an override."),
     *_impairment_keys("comms.default", inherited=False),
@@ -584,7 +595,7 @@ SCHEMA: tuple[KeySpec, ...] = (
             allowed="leader number in 1..L, followed by a UAV with theta = 1",
             doc="Virtual leader whose outgoing links are overridden."),
     *(KeySpec(spec.path, spec.kind, spec.default, unit=spec.unit, allowed=spec.allowed,
-              doc=spec.doc, default_text="inherited (comms.default)" if spec.default is DERIVED
+              doc=spec.doc, label=spec.label, default_text="inherited (comms.default)" if spec.default is DERIVED
               else spec.default_text)
       for spec in _impairment_keys("comms.senders[]", inherited=True)),
     KeySpec("comms.node_outages", Kind.TABLES, (), default_text="[] (none)",
@@ -609,6 +620,25 @@ def child(pattern: str, name: str) -> KeySpec | None:
     if UAV_ID in keys and name.isascii() and name.isdigit() and not name.startswith("0"):
         return keys[UAV_ID]
     return None
+
+
+_KEY_PART = re.compile(r"([^.\[\]]+)((?:\[\d+\])*)")
+
+
+def key_spec(key: str) -> KeySpec | None:
+    """The :data:`SCHEMA` entry of a dotted key as ``--set`` spells it (``comms.default.delay``,
+    ``comms.senders[0].delay``, ``plant.uav.3.mass``; an element of an array key, ``[1]``, is
+    the array's entry), or None when it is no key. Not a validation (:mod:`.overrides` is)."""
+    pattern, spec = "", None
+    for part in key.split("."):
+        match = _KEY_PART.fullmatch(part)
+        if match is None or (spec is not None and spec.kind not in (Kind.TABLE, Kind.TABLES)):
+            return None
+        spec = child(pattern, match.group(1))
+        if spec is None:
+            return None
+        pattern = spec.path + ("[]" if spec.kind is Kind.TABLES and match.group(2) else "")
+    return spec
 
 
 def children(pattern: str) -> dict[str, KeySpec]:

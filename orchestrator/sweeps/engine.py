@@ -48,6 +48,7 @@ from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.sweeps.executors import run_on_dask, run_on_processes
 from uavform.orchestrator.sweeps.plan import (
     FILE_KINDS,
+    LOG_RATE_KEY,
     SweepError,
     SweepPlan,
     entry_type,
@@ -62,9 +63,6 @@ from uavform.orchestrator.sweeps.worker import IO_ERRNOS, TIMING_FILE, WORK_DIR,
 log = logging.getLogger(__name__)
 
 TIMING_COLUMNS = ("run", "wall_seconds", "flight_wall_seconds", "worker")
-#: The key whose value (a point's own, else the base scenario's) decides whether a run keeps
-#: its trajectories.csv.
-LOG_RATE_KEY = "run.log_rate"
 
 
 @dataclass(frozen=True)
@@ -211,7 +209,8 @@ class _Tables:
 def kept_files(*, keep_runs: bool, log_rate: float | None) -> list[str]:
     """The files a sweep's run keeps (:data:`~uavform.orchestrator.runs.files.RESULT_FILES`):
     with ``--keep-runs`` every file a run may leave out but those a sweep shares (the FMU);
-    otherwise ``trajectories.csv`` when ``run.log_rate`` (Hz) is set, else none."""
+    otherwise ``trajectories.csv`` when ``run.log_rate`` (Hz) is set (by default it is:
+    :func:`~uavform.orchestrator.sweeps.plan.sweep_defaults`), else none."""
     if keep_runs:
         return [f.name for f in RESULT_FILES if f.switch == "keep" and f.in_sweep_runs]
     return ["trajectories.csv"] if log_rate is not None else []

@@ -8,6 +8,7 @@ import logging
 from pathlib import Path
 
 from uavform.atomic_files import write_text_atomically
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT, checked_figure_format
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.sweeps.plan import SweepPlan
 from uavform.orchestrator.sweeps.spec import is_delay_key
@@ -37,10 +38,12 @@ def sweep_prediction(plan: SweepPlan) -> Path | None:
     return path
 
 
-def sweep_figures(plan: SweepPlan) -> list[Path]:
-    """The sweep's figures (:func:`uavform.orchestrator.analysis.plots.plot_sweep`), after it
-    ran, with the delay prediction of :func:`sweep_prediction` drawn in."""
+def sweep_figures(plan: SweepPlan, figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
+    """The sweep's figures (:func:`uavform.orchestrator.analysis.plots.plot_sweep`) in
+    ``figure_format`` (png, pdf or svg), after it ran, with the delay prediction of
+    :func:`sweep_prediction` drawn in."""
     from uavform.orchestrator.analysis.plots import plot_sweep
 
+    figure_format = checked_figure_format(figure_format)
     sweep_prediction(plan)
-    return plot_sweep(plan.directory)
+    return plot_sweep(plan.directory, figure_format=figure_format)

@@ -6,9 +6,11 @@ file, and compared) and, for Dask, the cluster connected, before anything runs.
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import hashlib
 import json
+import math
 import os
 import stat
 import time
@@ -17,8 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from uavform.orchestrator.analysis.reading import MAX_JSON_BYTES
-from uavform.orchestrator.analysis.reading import _read_bytes as read_bytes  # the one bounded reader
 from uavform.orchestrator.cosim.gains import synthesis_key
 from uavform.orchestrator.runs.directory import RunDirectoryError, check_root
 from uavform.orchestrator.runs.metadata import plain_data
@@ -43,6 +43,15 @@ SWEEP_JSON_BYTES_PER_RUN = 1024
 #: What a sweep directory may hold before its ``sweep.json`` is written (a sweep stopped
 #: between its ``mkdir`` and its first write); anything else there is not a sweep's.
 _FRESH = {"runs", ".lock"}
+
+#: The rate (Hz) at most of the trajectory every run of a sweep keeps (``run.log_rate``, every
+#: k-th step) when neither the scenario, ``--set`` nor an axis sets ``run.log_rate``: enough for
+#: ``uavform compare`` and its error plot on any sweep run, a tenth of the 100 Hz log. The
+#: metrics are computed from every step whatever the rate (summary.csv does not change).
+SWEEP_LOG_RATE = 10.0
+#: The key whose value (a point's own, else the base scenario's) decides whether a run keeps
+#: its trajectories.csv, and at what rate.
+LOG_RATE_KEY = "run.log_rate"
 
 
 class SweepError(ValueError):
@@ -78,6 +87,9 @@ class SweepPlan:
     keep_runs: bool
     fixed: Mapping[str, str] = field(default_factory=dict)
     """``--set`` overrides (key -> TOML value text) applied to every point; no swept key among them."""
+    defaults: Mapping[str, str] = field(default_factory=dict)
+    """What the sweep sets for every point that its scenario, ``--set`` and axes leave unset
+    (:func:`sweep_defaults`: the run.log_rate of :data:`SWEEP_LOG_RATE`)."""
     client: Any = field(default=None, repr=False)
     cluster: Any = field(default=None, repr=False)
     scenarios: dict[int, str] = field(default_factory=dict, repr=False)
@@ -89,8 +101,8 @@ class SweepPlan:
         return self.directory / "runs"
 
     def overrides_of(self, point: Point) -> dict[str, str]:
-        """Every override of ``point``'s run: the fixed ones, then its swept values."""
-        return {**self.fixed, **point.override_texts()}
+        """Every override of ``point``'s run: the sweep's defaults, the fixed ones, then its swept values."""
+        return {**self.defaults, **self.fixed, **point.override_texts()}
 
     def fingerprint(self, point: Point) -> str | None:
         """The :func:`scenario_fingerprint` of ``point``'s scenario (resumed sweeps only)."""
@@ -99,10 +111,25 @@ class SweepPlan:
     def description(self) -> dict[str, Any]:
         """``sweep.json``."""
         return {"label": self.directory.name, "scenario": plain_data(self.base), "set": dict(self.fixed),
+                "defaults": dict(self.defaults),
                 "axes": [a.as_dict() for a in self.spec.axes], "seeds": list(self.spec.seeds),
                 "runs": len(self.points), "points": [p.as_dict() for p in self.points],
                 "versions": versions(), "git": source_revision(), "workers": self.workers,
                 "backend": "dask" if self.dask else "processes"}
+
+
+def sweep_defaults(base: Scenario, swept: set[str] | frozenset[str], keep_runs: bool = False) -> dict[str, str]:
+    """What a sweep sets for every run unless told otherwise (key -> TOML value text): when
+    neither the ``base`` scenario (the file and ``--set``) nor a ``swept`` key sets
+    ``run.log_rate``, nor is ``run.step`` swept, nor are the runs kept whole (``keep_runs``:
+    their trajectories at every step, as ``uavform run`` writes them), the fastest rate of at
+    most :data:`SWEEP_LOG_RATE` that is a whole number of ``run.step``: 10 Hz at the default
+    0.01 s (every 10th step), every step when the step is 0.1 s or longer."""
+    if keep_runs or base.run.log_rate is not None or LOG_RATE_KEY in swept or "run.step" in swept:
+        return {}
+    step = base.run.step
+    every = max(1, math.ceil(1.0 / (SWEEP_LOG_RATE * step) - 1e-9))
+    return {LOG_RATE_KEY: repr(1.0 / (every * step))}
 
 
 def normalised_json(data: Any) -> Any:
@@ -211,15 +238,18 @@ def plan_sweep(source: Path | None, spec: SweepSpec, *, out: str | Path | None =
     if both := sorted(set(fixed) & {k for axis in spec.axes for k in axis.keys}):
         raise SweepError(f"--set {both[0]}: the key is also swept; set it in one place")
     base = load_scenario(source, fixed)
+    defaults = sweep_defaults(base, {k for axis in spec.axes for k in axis.keys}, keep_runs)
+    if defaults:  # what load_scenario(source, {**defaults, **fixed}) gives, without validating it again
+        base = dataclasses.replace(base, run=dataclasses.replace(base.run, log_rate=float(defaults[LOG_RATE_KEY])))
     directory, resumed = _sweep_directory(base, out, label)
     points = spec.points
     scenarios: dict[int, str] | None = {} if resumed else None
-    synthesis = _validate(source, fixed, points, len(spec.seeds), progress, scenarios)
+    synthesis = _validate(source, {**defaults, **fixed}, points, len(spec.seeds), progress, scenarios)
     representative: dict[str, int] = {}
     for point in points:
         representative.setdefault(synthesis[point.run], point.run)
     plan = SweepPlan(source, base, spec, points, synthesis, representative, directory, resumed, workers, dask,
-                     keep_runs, fixed, scenarios=scenarios or {})
+                     keep_runs, fixed, defaults, scenarios=scenarios or {})
     if resumed:
         _check_resumable(plan)
     if dask is not None:
@@ -260,6 +290,10 @@ def _check_resumable(plan: SweepPlan) -> None:
     :data:`~uavform.orchestrator.analysis.reading.MAX_JSON_BYTES` plus
     :data:`SWEEP_JSON_BYTES_PER_RUN` per run, a UTF-8 JSON object with the fields a sweep
     writes, and describes this sweep: the same axes, seeds and base scenario."""
+    # Imported here: the analysis package imports this module (its sweeps read SWEEP_JSON_BYTES_PER_RUN).
+    from uavform.orchestrator.analysis.reading import MAX_JSON_BYTES
+    from uavform.orchestrator.analysis.reading import _read_bytes as read_bytes  # the one bounded reader
+
     path = plan.directory / "sweep.json"
     kind = _entry_type(path)
     if kind != stat.S_IFREG:

@@ -14,7 +14,7 @@ from typing import Any
 
 import pandas as pd
 
-__all__ = ["METRICS", "RUN_COLUMNS", "STATUSES", "failed_row", "sweep_columns", "sweep_row"]
+__all__ = ["METRICS", "METRIC_LABELS", "RUN_COLUMNS", "STATUSES", "failed_row", "sweep_columns", "sweep_row"]
 
 #: The run's status in a sweep: the flight's own status, or ``failed`` when the run raised.
 STATUSES = ("completed", "diverged", "interrupted", "failed")
@@ -47,6 +47,32 @@ METRICS: dict[str, tuple[str, str]] = {
     "max_rms_omega_disturbed": ("rms_omega_disturbed", "nanmax"),              # m/s^2
 }
 _LIMIT_CYCLE = "limit_cycle_hz"  # Hz, from run.json's verdict; empty when none
+
+#: Each metric column (:data:`METRICS`, and ``limit_cycle_hz``) in words and its unit ("" for a
+#: fraction or a count), as the figures label their axes (docs/results.md defines the columns).
+METRIC_LABELS: dict[str, tuple[str, str]] = {
+    "max_final_position_error": ("final position error, worst UAV", "m"),
+    "max_rms_position_error": ("RMS position error, worst UAV", "m"),
+    "max_rms_position_error_window": ("RMS position error over the verdict window, worst UAV", "m"),
+    "max_position_error_window": ("max position error over the verdict window, worst UAV", "m"),
+    "max_command_std_window": ("command std. dev. over the verdict window (oscillation), worst UAV", "m/s^2"),
+    "max_settling_time": ("settling time, slowest UAV", "s"),
+    "max_force_saturation_fraction": ("fraction of steps at a propeller force limit, worst UAV", ""),
+    "max_force_saturation_fraction_after_5s": ("fraction of steps at a propeller force limit after 5 s, worst UAV", ""),
+    "max_tilt_saturation_fraction": ("fraction of steps at the tilt limit, worst UAV", ""),
+    "max_tilt_saturation_fraction_after_5s": ("fraction of steps at the tilt limit after 5 s, worst UAV", ""),
+    "min_separation": ("minimum separation between UAVs", "m"),
+    "messages_sent": ("messages sent, all UAVs", ""),
+    "messages_delivered": ("messages delivered, all UAVs", ""),
+    "messages_dropped": ("messages dropped, all UAVs", ""),
+    "messages_rejected": ("messages rejected, all UAVs", ""),
+    "messages_lost_by_os": ("messages lost by the OS, all UAVs", ""),
+    "max_steady_offset_window": ("steady offset over the verdict window, worst UAV", "m"),
+    "max_position_error_disturbed": ("max position error while disturbed, worst UAV", "m"),
+    "max_rms_position_error_disturbed": ("RMS position error while disturbed, worst UAV", "m"),
+    "max_rms_omega_disturbed": ("RMS disturbance Omega, worst UAV", "m/s^2"),
+    _LIMIT_CYCLE: ("limit-cycle frequency", "Hz"),
+}
 
 
 def sweep_columns(swept_keys: Sequence[str]) -> list[str]:

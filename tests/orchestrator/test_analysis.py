@@ -333,6 +333,102 @@ def test_runs_indexes_runs_and_sweeps(cli, run_copy, sweep_dir) -> None:
     assert run_index(root).set_index("name").loc["paper-seed0", "status"] == "unreadable"
 
 
+# ------------------------------------------------------------------------------ figures for a paper
+
+#: The first bytes of a file of each figure format.
+MAGIC = {"png": PNG_MAGIC, "pdf": b"%PDF-", "svg": b"<?xml"}
+
+
+@pytest.mark.slow
+def test_the_sweep_figures_are_labelled_in_words_with_units(sweep_dir) -> None:
+    """The Figures plot_sweep writes: axes, colour bar and title in words with units, not column
+    names; every heatmap cell annotated with the digits that tell the values apart."""
+    import matplotlib.pyplot as plt
+    from uavform.orchestrator.analysis.plots import cell_digits, heatmap_figure, metric_vs_key_figure
+
+    sweep = load_sweep(sweep_dir[0])
+    fig = heatmap_figure(sweep, "comms.default.delay", "comms.default.loss", "max_rms_position_error")
+    ax, bar = fig.axes
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("communication delay [s]", "packet loss probability")
+    assert bar.get_ylabel().replace("\n", " ") == "RMS position error, worst UAV [m], median over the seeds"
+    assert ax.get_title().splitlines()[0] == "RMS position error, worst UAV" and "_" not in ax.get_title()
+    values = sweep.set_index(["comms.default.delay", "comms.default.loss"])["max_rms_position_error"]
+    digits = cell_digits(values.to_numpy())
+    assert digits >= 3
+    assert sorted(t.get_text() for t in ax.texts) == sorted(f"{v:.{digits}g}" for v in values)
+    plt.close(fig)
+    fig = metric_vs_key_figure(sweep, "comms.default.delay", "max_position_error_window",
+                               group_by=["comms.default.loss"])
+    top, bottom = fig.axes
+    assert bottom.get_xlabel() == "communication delay [s]"
+    assert top.get_ylabel().replace("\n", " ") == "max position error over the verdict window, worst UAV [m]"
+    assert [t.get_text() for t in top.get_legend().get_texts()] == ["loss=0", "loss=0.3"]
+    assert "against communication delay" in top.get_title() and "_" not in top.get_title()
+    plt.close(fig)
+
+
+@pytest.mark.slow
+def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, sweep_dir, run_copy, tmp_path) -> None:
+    """A sweep's plots as SVG (the label text inside), a run's figures as PDF beside its PNGs."""
+    copy = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
+    code, out, err = cli("analyze", str(copy), "--figure-format", "svg")
+    assert code == 0, err
+    written = out.splitlines()[-1].removeprefix("plots: ").split(", ")
+    assert len(written) == 8 and all(w.endswith(".svg") for w in written) and not list(copy.glob("*.png"))
+    heatmap = (copy / "heatmap_max_rms_position_error.svg").read_text(encoding="utf-8")
+    assert heatmap.startswith("<?xml") and "<svg" in heatmap
+    assert "communication delay [s]" in heatmap and "packet loss probability" in heatmap
+    code, out, err = cli("analyze", str(run_copy), "--figure-format", "pdf")
+    assert code == 0, err
+    pdfs = sorted(p.name for p in run_copy.glob("*.pdf"))
+    assert pdfs == ["fig4_trajectories.pdf", "fig5_errors.pdf", "fig6_forces.pdf", "fig7_torques.pdf"]
+    assert all((run_copy / name).read_bytes().startswith(MAGIC["pdf"]) for name in pdfs)
+    assert f"plots: {run_copy / pdfs[0]}" in out
+    code, out, err = cli("analyze", str(run_copy), "--figure-format", "pdf")  # all there: none drawn again
+    assert code == 0 and "plots:" not in out, err
+    with pytest.raises(SystemExit) as stop:  # argparse's choices: exit 2, one line
+        cli("analyze", str(run_copy), "--figure-format", "jpg")
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and "invalid choice: 'jpg'" in err and err.count("\n") == 1, err
+
+
+@pytest.mark.slow
+def test_compare_labels_the_runs(cli, sweep_dir, tmp_path, monkeypatch) -> None:
+    """By default the values of the keys that differ name the runs, in the table, the CSV and the
+    plot's legend; --labels names them; the plot takes --figure-format or --plot's suffix."""
+    from uavform.orchestrator.analysis.plots import compare_errors_figure
+
+    flown = sorted(str(p) for p in sweep_dir[1].iterdir() if p.is_dir())
+    runs = [flown[0], flown[3]]  # delay 0, loss 0 and delay 0.05, loss 0.3
+    table = compare_runs(runs)
+    assert table["label"].tolist() == ["delay=0 s, loss=0", "delay=0.05 s, loss=0.3"]
+    fig = compare_errors_figure(runs, list(table["label"]))
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == table["label"].tolist()
+    assert fig.axes[1].get_xlabel() == "time [s]" and fig.axes[0].get_ylabel() == "position error, worst UAV [m]"
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    code, out, err = cli("compare", *runs, "--plot", str(tmp_path / "e.pdf"))
+    assert code == 0, err
+    header = out.splitlines()[1]
+    assert "delay=0 s, loss=0" in header and "delay=0.05 s, loss=0.3" in header and runs[0] not in header
+    assert (tmp_path / "e.pdf").read_bytes().startswith(MAGIC["pdf"])
+    code, out, err = cli("compare", *runs, "--labels", "ideal,$50 ms$", "--csv", "--no-plots")
+    assert code == 0, err
+    csv = pd.read_csv(io.StringIO(out))
+    assert list(csv.columns[:2]) == ["run", "label"] and csv["label"].tolist() == ["ideal", "$50 ms$"]
+    monkeypatch.chdir(tmp_path)  # the default plot is written into the current directory
+    code, out, err = cli("compare", *runs, "--labels", "ideal,$50 ms$", "--figure-format", "svg")
+    assert code == 0 and out.splitlines()[-1] == "plot: compare_errors.svg", err
+    svg = (tmp_path / "compare_errors.svg").read_text(encoding="utf-8")
+    assert svg.startswith("<?xml") and "ideal" in svg and "$50 ms$" in svg  # a $ is no mathtext
+    for argv, needle in ((["--labels", "one"], "--labels: 1 label for 2 runs"),
+                         (["--labels", "a,a"], "'a' names two runs"),
+                         (["--plot", "e.jpg"], "--plot e.jpg: a figure file must end in .png, .pdf, .svg"),
+                         (["--plot", "e.png", "--figure-format", "pdf"], "a .png file, but --figure-format pdf")):
+        one_line_error(*cli("compare", *runs, *argv), needle)
+
+
 # ------------------------------------------------------------------------------ bad input
 
 def _truncate(path: Path) -> None:

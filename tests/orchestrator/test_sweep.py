@@ -1,10 +1,12 @@
 """Sweeps flown for real (short flights): the same summary.csv on 1 or 2 local workers and on
-a Dask LocalCluster, resume after an interrupt (a failed run as a row:
-test_sweep_failed_runs.py, a file of its own so that pytest-xdist runs it beside this one).
+a Dask LocalCluster, and with the runs' trajectories at 10 Hz (the default) or at every step,
+resume after an interrupt (a failed run as a row: test_sweep_failed_runs.py, a file of its own
+so that pytest-xdist runs it beside this one).
 
-Three 4-run sweeps: the reference on two local workers, the same on a Dask LocalCluster, and an
-interrupted sweep on one worker resumed (its summary.csv compared with the reference's: one
-worker and two give the same bytes)."""
+Three 4-run sweeps: the reference on two local workers (its figures as SVG), the same on a Dask
+LocalCluster, and an interrupted sweep on one worker, its trajectories at every step, resumed
+(its summary.csv compared with the reference's: one worker and two, 100 Hz and 10 Hz give the
+same bytes)."""
 
 from __future__ import annotations
 
@@ -35,12 +37,12 @@ MAIN = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory) -> Path:
-    """The 4-run sweep on two local workers (the interrupted sweep's one worker gives its bytes:
-    test_an_interrupted_sweep_resumes_without_repeating_a_run)."""
+    """The 4-run sweep on two local workers, its figures as SVG (the interrupted sweep's one
+    worker gives its bytes: test_an_interrupted_sweep_resumes_without_repeating_a_run)."""
     from uavform.orchestrator.cli import main
 
     out = tmp_path_factory.mktemp("sweep2")
-    assert main(["sweep", *GRID, "--workers", "2", "--out", str(out)]) == 0
+    assert main(["sweep", *GRID, "--workers", "2", "--out", str(out), "--figure-format", "svg"]) == 0
     return out / "paper-sweep"
 
 
@@ -60,14 +62,33 @@ def test_the_sweep_directory(reference: Path) -> None:
     runs = sorted(p.name for p in (reference / "runs").iterdir() if not p.name.startswith("."))
     assert runs == ["00000", "00001", "00002", "00003"]
     assert sorted(p.name for p in (reference / "runs" / "00002").iterdir()) == ["run.json", "summary.csv",
-                                                                                 "timing.json"]
+                                                                                 "timing.json", "trajectories.csv"]
     # a delay is swept: the prediction of `uavform margin` (paper gains: delay-independent) and the figures
     prediction = json.loads((reference / "prediction.json").read_text())
     assert prediction["margin_s"] == {} and prediction["lag_per_s"] == pytest.approx(2.392 * np.hypot(1.0, 0.2), rel=5e-3)
-    assert (reference / "max_position_error_window_vs_comms.default.delay.png").is_file()
+    figure = (reference / "max_position_error_window_vs_comms.default.delay.svg").read_text(encoding="utf-8")
+    assert figure.startswith("<?xml") and "<svg" in figure and "communication delay [s]" in figure
+    assert not list(reference.glob("*.png"))
     timings = pd.read_csv(reference / "timings.csv")
     assert list(timings.columns) == ["run", "wall_seconds", "flight_wall_seconds", "worker"]
     assert (timings["wall_seconds"] > timings["flight_wall_seconds"]).all()
+
+
+def test_the_runs_keep_a_10_hz_trajectory_that_compare_plots(reference: Path, cli, tmp_path) -> None:
+    """No run.log_rate in the scenario, --set or the axes: the sweep sets 10 Hz for every run
+    (sweep.json's defaults, run.json's scenario), and `uavform compare` plots two sweep runs."""
+    assert json.loads((reference / "sweep.json").read_text())["defaults"] == {"run.log_rate": "10.0"}
+    runs = [reference / "runs" / name for name in ("00000", "00002")]
+    for run in runs:
+        assert json.loads((run / "run.json").read_text())["scenario"]["run"]["log_rate"] == 10.0
+        times = pd.read_csv(run / "trajectories.csv", usecols=["time", "uav"])
+        assert sorted(times["uav"].unique()) == [1, 2, 3, 4, 5, 6]
+        assert np.allclose(np.diff(times["time"].unique()), 0.1) and times["time"].max() == pytest.approx(1.0)
+    plot = tmp_path / "errors.png"
+    code, out, err = cli("compare", *map(str, runs), "--plot", str(plot))
+    assert code == 0, err
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.splitlines()[-1] == f"plot: {plot}"
+    assert "delay=0 s" in out.splitlines()[1] and "delay=0.05 s" in out.splitlines()[1]
 
 
 def test_two_workers_and_dask_give_the_same_summary(reference: Path, tmp_path) -> None:
@@ -91,9 +112,11 @@ def test_two_workers_and_dask_give_the_same_summary(reference: Path, tmp_path) -
 
 
 def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, tmp_path, cli) -> None:
-    """Interrupted (SIGINT to its own process), then resumed by the same command (in this one)."""
+    """Interrupted (SIGINT to its own process), then resumed by the same command (in this one);
+    its trajectories at every step (run.log_rate = 100 Hz), the reference's at 10 Hz."""
     out = tmp_path / "sw"
-    argv = [sys.executable, "-c", MAIN, "sweep", *GRID, "--workers", "1", "--out", str(out), "--no-plots"]
+    argv = [sys.executable, "-c", MAIN, "sweep", *GRID, "--workers", "1", "--out", str(out), "--no-plots",
+            "--set", "run.log_rate=100"]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(argv, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     runs = out / "paper-sweep" / "runs"
@@ -114,7 +137,9 @@ def test_an_interrupted_sweep_resumes_without_repeating_a_run(reference: Path, t
     after = {p.name: (p / "run.json").stat().st_mtime_ns for p in runs.iterdir() if not p.name.startswith(".")}
     assert sorted(after) == ["00000", "00001", "00002", "00003"]
     assert all(after[r] == t for r, t in first.items())  # no finished run was flown again
-    # one worker (interrupted, then resumed) gives the bytes of the reference's two workers
+    # one worker (interrupted, then resumed) gives the bytes of the reference's two workers, and
+    # a trajectory at every step those of the default 10 Hz: the metrics come from every step
+    assert len(pd.read_csv(runs / "00000" / "trajectories.csv")) == 6 * 101  # t = 0 ... 1 s
     assert (out / "paper-sweep" / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
 
 

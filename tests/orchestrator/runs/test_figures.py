@@ -94,3 +94,55 @@ def test_plot_run_3d_adds_the_altitudes_and_z_errors(tmp_path: Path, planar) -> 
 
     wide, narrow = mpimg.imread(tmp_path / "fig5_errors.png"), mpimg.imread(two / "fig5_errors.png")
     assert wide.shape[1] == pytest.approx(1.5 * narrow.shape[1], rel=0.01) and wide.shape[0] == narrow.shape[0]
+
+
+#: The first bytes of a file of each figure format.
+MAGIC = {"png": (PNG_MAGIC,), "pdf": (b"%PDF-",), "svg": (b"<?xml", b"<svg")}
+
+
+def test_figure_names_take_the_format() -> None:
+    from uavform.orchestrator.runs.figures import figure_names
+
+    assert figure_names(2) == tuple(NAMES)
+    assert figure_names(3, "svg") == tuple(n.replace(".png", ".svg") for n in NAMES) + ("altitude.svg",)
+    with pytest.raises(ValueError, match=r"figure format 'jpg': allowed png, pdf, svg"):
+        figure_names(2, "jpg")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", ["pdf", "svg"])
+def test_plot_run_writes_each_format(tmp_path: Path, fmt: str) -> None:
+    """Real files of the format (magic bytes) under the format's names, the axes in words with
+    units (an SVG keeps each label's text as a comment beside its glyphs)."""
+    _make_run(tmp_path)
+    paths = plot_run(tmp_path, dimension=2, **LIMITS, figure_format=fmt)
+    assert [p.name for p in paths] == [n.replace(".png", f".{fmt}") for n in NAMES]
+    for p in paths:
+        assert p.read_bytes().lstrip().startswith(MAGIC[fmt]), p.name
+    assert not list(tmp_path.glob("*.png"))
+    if fmt == "svg":
+        text = paths[1].read_text(encoding="utf-8")
+        assert "<svg" in text[:2000] and "time [s]" in text and "$e_x$ [m]" in text
+
+
+def test_save_figure_writes_the_format_its_path_names_reproducibly(tmp_path: Path) -> None:
+    """Each format's file (magic bytes), the same bytes when drawn twice (no creation date, fixed
+    SVG ids); another suffix is one line and closes the figure, writing nothing."""
+    import matplotlib.pyplot as plt
+    from uavform.orchestrator.runs.figures import save_figure
+
+    def draw(path: Path) -> bytes:
+        fig, ax = plt.subplots()
+        ax.plot([0, 1, 2], [0, 1, 4], label="UAV 1")
+        ax.set_xlabel("time [s]")
+        ax.legend()
+        return save_figure(fig, path).read_bytes()
+
+    for fmt, magic in MAGIC.items():
+        first = draw(tmp_path / f"a.{fmt}")
+        assert first.startswith(magic[0]) and draw(tmp_path / f"b.{fmt}") == first, fmt
+        assert b"CreationDate" not in first and b"<dc:date>" not in first, fmt  # equal also a second later
+    fig = plt.figure()
+    with pytest.raises(ValueError, match=r"c\.jpg: a figure file must end in \.png, \.pdf, \.svg"):
+        save_figure(fig, tmp_path / "c.jpg")
+    assert not plt.fignum_exists(fig.number) and not (tmp_path / "c.jpg").exists()

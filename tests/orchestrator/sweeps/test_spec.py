@@ -118,9 +118,34 @@ def test_set_applies_to_every_point(tmp_path) -> None:
     spec = sweep_spec(["comms.default.loss=0,0.1"], [], seeds=2, default_seed=0)
     plan = plan_sweep(None, spec, out=tmp_path / "sw", fixed={"run.duration": "7", "plant.tilt_ref_bandwidth": "50"})
     assert plan.base.run.duration == 7.0 and plan.base.plant["tilt_ref_bandwidth"] == 50.0
-    assert [plan.overrides_of(p) for p in plan.points][-1] == {"run.duration": "7", "plant.tilt_ref_bandwidth": "50",
+    assert [plan.overrides_of(p) for p in plan.points][-1] == {"run.log_rate": "10.0", "run.duration": "7",
+                                                               "plant.tilt_ref_bandwidth": "50",
                                                                "comms.default.loss": "0.1", "seed": "1"}
     assert plan.description()["set"] == {"run.duration": "7", "plant.tilt_ref_bandwidth": "50"}
+    assert plan.description()["defaults"] == {"run.log_rate": "10.0"} and plan.base.run.log_every == 10
+
+
+@pytest.mark.parametrize("argv, fixed, keep_runs, expected", [
+    (["run.tolerance=1,2"], {}, False, {"run.log_rate": "10.0"}),
+    (["run.tolerance=1,2"], {"run.step": "0.03"}, False, {"run.log_rate": "8.333333333333334"}),  # every 4th step
+    (["run.tolerance=1,2"], {"run.step": "0.2", "run.duration": "10"}, False, {"run.log_rate": "5.0"}),
+    (["run.tolerance=1,2"], {"run.log_rate": "25"}, False, {}),  # the user's rate
+    (["run.log_rate=5,10"], {}, False, {}),  # swept
+    (["run.step=0.01,0.02"], {}, False, {}),  # no rate suits every step
+    (["run.tolerance=1,2"], {}, True, {}),  # --keep-runs: whole runs, every step
+])
+def test_a_sweep_keeps_a_decimated_trajectory_unless_told_otherwise(tmp_path, argv, fixed, keep_runs,
+                                                                    expected) -> None:
+    from uavform.orchestrator.sweeps.plan import plan_sweep
+    from uavform.orchestrator.sweeps.spec import sweep_spec
+
+    plan = plan_sweep(None, sweep_spec(argv, [], default_seed=0), out=tmp_path / "sw", fixed=fixed,
+                      keep_runs=keep_runs)
+    assert dict(plan.defaults) == expected
+    if expected:  # the rate the runs fly: at most 10 Hz, a whole number of steps
+        run = plan.base.run
+        assert run.log_rate <= 10.0 and run.log_every * run.step * run.log_rate == pytest.approx(1)
+        assert all(plan.overrides_of(p)["run.log_rate"] == expected["run.log_rate"] for p in plan.points)
 
 
 def test_a_delay_key_is_one_whose_last_part_is_delay() -> None:
