@@ -146,3 +146,12 @@ def test_save_figure_writes_the_format_its_path_names_reproducibly(tmp_path: Pat
     with pytest.raises(ValueError, match=r"c\.jpg: a figure file must end in \.png, \.pdf, \.svg"):
         save_figure(fig, tmp_path / "c.jpg")
     assert not plt.fignum_exists(fig.number) and not (tmp_path / "c.jpg").exists()
+
+
+def test_run_scenario_refuses_another_format_before_anything(tmp_path: Path) -> None:
+    from uavform.orchestrator.runs.run import run_scenario
+    from uavform.orchestrator.scenario import load_scenario
+
+    with pytest.raises(ValueError, match=r"^figure format 'jpg': allowed png, pdf, svg$"):
+        run_scenario(load_scenario(None, {"run.duration": "1"}), tmp_path / "out", figure_format="jpg")
+    assert not (tmp_path / "out").exists()
