@@ -1,5 +1,6 @@
 """What the subcommands' parsers share: the one-line error format, ``-v`` after the subcommand,
-and the SCENARIO, ``--set``, ``--json``, ``--format`` and statistics arguments. Each command module's ``register(add)``
+and the SCENARIO, ``--set``, ``--json``, ``--format``, ``--figure-format`` and statistics arguments. Each command
+module's ``register(add)``
 adds its subcommands through ``add`` (:data:`AddCommand`, :func:`uavform.orchestrator.cli.parser.build_parser`)."""
 
 from __future__ import annotations
@@ -8,9 +9,10 @@ import argparse
 from collections.abc import Callable
 
 from uavform.orchestrator.cli.exit_codes import EXIT_USAGE
+from uavform.orchestrator.runs.figure_formats import DEFAULT_FIGURE_FORMAT, FIGURE_FORMATS
 
-__all__ = ["AddCommand", "CommandParser", "json_argument", "scenario_argument", "set_argument", "statistics_arguments",
-           "table_format_argument", "verbose_parent", "workers_arguments"]
+__all__ = ["AddCommand", "CommandParser", "figure_format_argument", "json_argument", "scenario_argument",
+           "set_argument", "statistics_arguments", "table_format_argument", "verbose_parent", "workers_arguments"]
 
 #: ``add(name, handler, help=..., description=...)``: a new subcommand whose ``args.handler`` is ``handler``.
 AddCommand = Callable[..., argparse.ArgumentParser]
@@ -100,3 +102,9 @@ def statistics_arguments(command: argparse.ArgumentParser) -> None:
                          "t-interval (n)")
     command.add_argument("--ci", type=_confidence_level, default=None, metavar="LEVEL",
                          help="the level of the mean's t-interval, strictly between 0 and 1 (default: 0.95)")
+def figure_format_argument(command: argparse.ArgumentParser, what: str) -> None:
+    """``--figure-format png|pdf|svg``: the file format of the figures ``what`` names, into
+    ``args.figure_format`` (None when not given: :data:`DEFAULT_FIGURE_FORMAT`)."""
+    command.add_argument("--figure-format", choices=FIGURE_FORMATS, default=None, metavar="|".join(FIGURE_FORMATS),
+                         help=f"the file format of {what} (default: {DEFAULT_FIGURE_FORMAT}; pdf and svg are vector "
+                         f"files for a paper)")

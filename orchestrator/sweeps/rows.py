@@ -20,8 +20,9 @@ from uavform.orchestrator.runs.fields import NO_UNIT, SUMMARY, ColumnSpec, CsvTa
 from uavform.orchestrator.runs.fields import column as described  # not `column`: a loop name below
 from uavform.orchestrator.runs.verdict import CATEGORIES, category_of
 
-__all__ = ["METRICS", "RUN_COLUMNS", "STATUSES", "TIMINGS", "TIMING_COLUMNS", "VERDICTS", "VERDICT_COLUMNS", "failed_row",
-           "summary_table", "sweep_columns", "sweep_columns_before_categories", "sweep_row"]
+__all__ = ["METRICS", "METRIC_LABELS", "RUN_COLUMNS", "STATUSES", "TIMINGS", "TIMING_COLUMNS", "VERDICTS",
+           "VERDICT_COLUMNS", "failed_row", "summary_table", "sweep_columns", "sweep_columns_before_categories",
+           "sweep_row"]
 
 #: The run's status in a sweep: the flight's own status, or ``failed`` when the run raised.
 STATUSES = ("completed", "diverged", "interrupted", "failed")
@@ -63,6 +64,32 @@ VERDICT_COLUMNS = ("verdict", "predicted_offset", "offset_residual")
 #: What the ``verdict`` column holds: a category, ``failed`` (the run raised), or ``not
 #: converged`` (a run judged before the categories).
 VERDICTS = (*CATEGORIES, "failed", "not converged")
+
+#: Each metric column (:data:`METRICS`, and ``limit_cycle_hz``) in words, as the figures label
+#: their axes; the units are the columns' own (:func:`summary_table`, from runs/fields.py).
+METRIC_WORDS: dict[str, str] = {
+    "max_final_position_error": "final position error, worst UAV",
+    "max_rms_position_error": "RMS position error, worst UAV",
+    "max_rms_position_error_window": "RMS position error over the verdict window, worst UAV",
+    "max_position_error_window": "max position error over the verdict window, worst UAV",
+    "max_command_std_window": "command std. dev. over the verdict window (oscillation), worst UAV",
+    "max_settling_time": "settling time, slowest UAV",
+    "max_force_saturation_fraction": "fraction of steps at a propeller force limit, worst UAV",
+    "max_force_saturation_fraction_after_5s": "fraction of steps at a propeller force limit after 5 s, worst UAV",
+    "max_tilt_saturation_fraction": "fraction of steps at the tilt limit, worst UAV",
+    "max_tilt_saturation_fraction_after_5s": "fraction of steps at the tilt limit after 5 s, worst UAV",
+    "min_separation": "minimum separation between UAVs",
+    "messages_sent": "messages sent, all UAVs",
+    "messages_delivered": "messages delivered, all UAVs",
+    "messages_dropped": "messages dropped, all UAVs",
+    "messages_rejected": "messages rejected, all UAVs",
+    "messages_lost_by_os": "messages lost by the OS, all UAVs",
+    "max_steady_offset_window": "steady offset over the verdict window, worst UAV",
+    "max_position_error_disturbed": "max position error while disturbed, worst UAV",
+    "max_rms_position_error_disturbed": "RMS position error while disturbed, worst UAV",
+    "max_rms_omega_disturbed": "RMS disturbance Omega, worst UAV",
+    _LIMIT_CYCLE: "limit-cycle frequency",
+}
 
 
 def sweep_columns(swept_keys: Sequence[str]) -> list[str]:
@@ -116,6 +143,18 @@ def summary_table(swept: Sequence[ColumnSpec]) -> CsvTable:
         described("offset_residual", "number", "m", "For a steady offset: the largest |mean error - predicted| over "
                   "the UAVs (`verdict.offset_residual`); empty otherwise."),
     ), primary_key=("run",), home=_HOME)
+
+
+def _axis_unit(unit: str) -> str:
+    """A column's unit as a figure's axis shows it: none for a fraction or a count."""
+    return "" if unit in ("1", "count", NO_UNIT) else unit
+
+
+#: Each metric column in words and its unit ("" for a fraction or a count), as the figures
+#: label their axes.
+METRIC_LABELS: dict[str, tuple[str, str]] = {
+    name: (words, "Hz" if name == _LIMIT_CYCLE else _axis_unit(SUMMARY.spec(METRICS[name][0]).unit))
+    for name, words in METRIC_WORDS.items()}
 
 
 #: ``timings.csv`` described: one row per run, its wall times (not reproducible: not in summary.csv).

@@ -188,7 +188,7 @@ def test_run_prints_its_table_alone_on_stdout(cli, tmp_path) -> None:
     header, _, rows = md_rows(out)
     assert len(rows) == 6 and header[5] == "settle_s"
     assert {r[5] for r in rows} == {"inf"}  # 1 s from the spread starts: no UAV settles into 5 cm
-    assert "NOT converged" in err.strip().splitlines()[-1]  # the line on stderr
+    assert "completed, not settled (" in err.strip().splitlines()[-1]  # the line on stderr
     (run,) = tmp_path.iterdir()
     code, out, err = cli("analyze", str(run), "--no-plots", "--format", "md")
     assert code == 0 and md_rows(out)[2] == rows, err  # the same table as analyze prints
