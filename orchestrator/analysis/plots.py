@@ -27,7 +27,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
-from matplotlib.colors import Colormap, LogNorm, Normalize  # noqa: E402
+from matplotlib.colors import BoundaryNorm, Colormap, ListedColormap, LogNorm, Normalize  # noqa: E402
 from matplotlib.figure import Figure
 
 from uavform.orchestrator.analysis import RunData, load_run, load_sweep, sweep_metrics  # noqa: E402
@@ -38,6 +38,7 @@ from uavform.orchestrator.runs.figure_formats import (
     figure_format_of,
 )
 from uavform.orchestrator.runs.figures import figure_names, plot_run, save_figure  # noqa: E402
+from uavform.orchestrator.sweeps.rows import VERDICTS  # noqa: E402
 from uavform.orchestrator.sweeps.spec import is_delay_key  # noqa: E402
 
 __all__ = ["HEATMAP_METRICS", "LINE_METRICS", "Prediction", "cell_digits", "compare_errors_figure", "draw_heatmap",
@@ -47,7 +48,12 @@ __all__ = ["HEATMAP_METRICS", "LINE_METRICS", "Prediction", "cell_digits", "comp
 log = logging.getLogger(__name__)
 
 #: Heatmaps of a sweep (over two swept keys): ``heatmap_<metric>.png``.
-HEATMAP_METRICS = ("max_rms_position_error", "non_convergence_rate")
+HEATMAP_METRICS = ("max_rms_position_error", "verdict")
+#: The colour of each verdict on the sweep figures (:data:`~uavform.orchestrator.sweeps.rows.VERDICTS`):
+#: green what settled, warm what did not, grey what did not fly to an end.
+VERDICT_COLOURS = {"converged": "#1a9850", "steady offset": "#a6d96a", "oscillating": "#f46d43",
+                   "not settled": "#fee08b", "diverged": "#a50026", "interrupted": "#bababa", "failed": "#4d4d4d",
+                   "not converged": "#e0e0e0"}
 #: Metrics drawn against each swept key: ``<metric>_vs_<key>.png``.
 LINE_METRICS = ("max_rms_position_error", "max_position_error_window", "max_command_std_window")
 #: The steady lag is drawn on this metric's plot (the error over the verdict window).
@@ -218,24 +224,58 @@ def draw_heatmap(grid: np.ndarray, xs: Sequence[Any], ys: Sequence[Any], x_key: 
     return fig
 
 
+def verdict_heatmap_figure(sweep: pd.DataFrame, x_key: str, y_key: str) -> tuple[Figure, pd.DataFrame]:
+    """The map of the verdicts over ``x_key`` x ``y_key``: each cell coloured by its runs' most
+    frequent verdict (the worse on a tie, :func:`~uavform.orchestrator.analysis.sweeps.verdict_of`)
+    and annotated with it, its count when the seeds disagree, and for a steady offset the median
+    offset (m), for an oscillation the median limit-cycle frequency (Hz). With the grid point's
+    table (:func:`~uavform.orchestrator.analysis.sweeps.sweep_metrics` by both keys)."""
+    agg = sweep_metrics(sweep, by=[x_key, y_key], metrics=["max_steady_offset_window", "limit_cycle_hz"])
+    code = {v: k for k, v in enumerate(VERDICTS)}
+    xs, ys, grid = heatmap_grid(agg.assign(_code=agg["verdict"].map(code).astype(float)), x_key, y_key, "_code")
+    fig = draw_heatmap(grid, xs, ys, x_key, y_key, norm=BoundaryNorm(np.arange(len(VERDICTS) + 1) - 0.5, len(VERDICTS)),
+                       cmap=ListedColormap([VERDICT_COLOURS[v] for v in VERDICTS]), colorbar_label="verdict",
+                       colorbar_ticks={float(code[v]): v for v in VERDICTS}, cell_text=lambda v: "",
+                       title=f"What the runs did (the most frequent verdict)\nover {_seeds(sweep)}"
+                             f"{_aggregated_note(sweep, (x_key, y_key))}")
+    if grid.size <= MAX_ANNOTATED_CELLS:
+        ax = fig.axes[0]
+        for _, row in agg.iterrows():
+            verdict, n = row["verdict"], int(row["runs"])
+            agree = int(sweep.loc[(sweep[x_key] == row[x_key]) & (sweep[y_key] == row[y_key]), "verdict"]
+                        .eq(verdict).sum())
+            text = verdict + (f" {agree}/{n}" if agree != n else "")
+            if verdict == "steady offset" and np.isfinite(row["max_steady_offset_window_median"]):
+                text += f"\n{row['max_steady_offset_window_median']:.3g} m"
+            if verdict == "oscillating" and np.isfinite(row["limit_cycle_hz_median"]):
+                text += f"\n{row['limit_cycle_hz_median']:.3g} Hz"
+            ax.text(xs.index(row[x_key]), ys.index(row[y_key]), _text(text), ha="center", va="center",
+                    fontsize="x-small", color="white" if verdict in ("diverged", "failed") else "black")
+    return fig, agg
+
+
 def heatmap_figure(sweep: pd.DataFrame, x_key: str, y_key: str, metric: str,
                    prediction: Prediction | None = None) -> Figure:
     """The Figure of :func:`plot_heatmap`."""
-    column = metric if metric == "non_convergence_rate" else f"{metric}_median"
-    agg = sweep_metrics(sweep, by=[x_key, y_key], metrics=[] if metric == "non_convergence_rate" else [metric])
-    xs, ys, grid = heatmap_grid(agg, x_key, y_key, column)
-    finite = grid[np.isfinite(grid)]
-    if metric == "non_convergence_rate":
-        norm: Normalize = Normalize(0.0, 1.0)
-    elif finite.size and finite.min() > 0 and finite.max() / finite.min() > 20:
-        norm = LogNorm(finite.min(), finite.max())
-    elif finite.size:
-        norm = Normalize(finite.min(), finite.max())
+    if metric == "verdict":
+        fig, agg = verdict_heatmap_figure(sweep, x_key, y_key)
+        xs, ys = _ordered(agg[x_key]), _ordered(agg[y_key])
     else:
-        norm = Normalize(0.0, 1.0)
-    bar = axis_label(metric) + ("" if metric == "non_convergence_rate" else ", median over the seeds")
-    fig = draw_heatmap(grid, xs, ys, x_key, y_key, norm=norm, colorbar_label=bar,
-                       title=f"{_text(words(metric))}\nover {_seeds(sweep)}{_aggregated_note(sweep, (x_key, y_key))}")
+        column = metric if metric == "non_convergence_rate" else f"{metric}_median"
+        agg = sweep_metrics(sweep, by=[x_key, y_key], metrics=[] if metric == "non_convergence_rate" else [metric])
+        xs, ys, grid = heatmap_grid(agg, x_key, y_key, column)
+        finite = grid[np.isfinite(grid)]
+        if metric == "non_convergence_rate":
+            norm: Normalize = Normalize(0.0, 1.0)
+        elif finite.size and finite.min() > 0 and finite.max() / finite.min() > 20:
+            norm = LogNorm(finite.min(), finite.max())
+        elif finite.size:
+            norm = Normalize(finite.min(), finite.max())
+        else:
+            norm = Normalize(0.0, 1.0)
+        bar = axis_label(metric) + ("" if metric == "non_convergence_rate" else ", median over the seeds")
+        fig = draw_heatmap(grid, xs, ys, x_key, y_key, norm=norm, colorbar_label=bar,
+                           title=f"{_text(words(metric))}\nover {_seeds(sweep)}{_aggregated_note(sweep, (x_key, y_key))}")
     ax = fig.axes[0]
     for key, values, vertical in ((x_key, xs, True), (y_key, ys, False)):
         if is_delay_key(key) and pd.api.types.is_numeric_dtype(agg[key]) and len(values) > 1:
@@ -273,7 +313,6 @@ def metric_vs_key_figure(sweep: pd.DataFrame, key: str, metric: str, prediction:
         (line,) = top.plot(g["_x"], g[f"{metric}_median"], "o-", ms=3, label=_text(name))
         top.fill_between(g["_x"], g[f"{metric}_min"], g[f"{metric}_max"], color=line.get_color(), alpha=0.2,
                          lw=0)
-        bottom.plot(g["_x"], g["non_convergence_rate"], "o-", ms=3, color=line.get_color())
     delay = is_delay_key(key) and numeric
     if delay and prediction is not None:
         _margins_on(top, prediction)
@@ -284,11 +323,12 @@ def metric_vs_key_figure(sweep: pd.DataFrame, key: str, metric: str, prediction:
                      label=f"predicted steady lag: {abs(prediction.lag_per_s):.3g} m per s of delay")
     if not numeric:
         bottom.set_xticks(range(len(order)), [_tick(v) for v in order])
+    _verdict_bars(bottom, sweep, key, order, numeric)
     top.set_ylabel(_axis_text(metric))
     top.grid(True, alpha=0.3)
     top.legend(loc="best", fontsize="x-small")
-    bottom.set_ylabel("not converged\n(fraction of runs)")
-    bottom.set_ylim(-0.05, 1.05)
+    bottom.set_ylabel("verdicts\n(fraction of runs)")
+    bottom.set_ylim(0.0, 1.0)
     bottom.set_xlabel(_axis_text(key))
     bottom.grid(True, alpha=0.3)
     top.set_title(f"{_text(words(metric))}\nagainst {_text(words(key))}: median and min-max band over "
@@ -296,11 +336,29 @@ def metric_vs_key_figure(sweep: pd.DataFrame, key: str, metric: str, prediction:
     return fig
 
 
+def _verdict_bars(ax: Any, sweep: pd.DataFrame, key: str, order: list[Any], numeric: bool) -> None:
+    """Stacked bars on ``ax``: at each value of ``key``, the fraction of the runs of each verdict
+    (:data:`VERDICT_COLOURS`), over every other swept key and the seeds."""
+    counts = sweep.groupby(key)["verdict"].value_counts().unstack(fill_value=0)
+    fractions = counts.div(counts.sum(axis=1), axis=0)
+    x = np.asarray(_positions(list(fractions.index), order, numeric), dtype=float)
+    spacing = np.diff(np.unique(x))
+    width = 0.7 * (spacing.min() if spacing.size else max(abs(x[0]) * 0.2, 0.05)) if numeric else 0.7
+    below = np.zeros(len(x))
+    for verdict in VERDICTS:
+        if verdict in fractions:
+            share = fractions[verdict].to_numpy(dtype=float)
+            ax.bar(x, share, width, bottom=below, color=VERDICT_COLOURS[verdict], label=verdict, edgecolor="white",
+                   linewidth=0.5)
+            below += share
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize="x-small")
+
+
 def plot_metric_vs_key(sweep: pd.DataFrame, key: str, metric: str, path: Path,
                        prediction: Prediction | None = None, group_by: Sequence[str] = ()) -> Path:
     """``metric`` against the swept ``key``: the median over the seeds (line) and its min-max
     band, one line per combination of ``group_by`` keys (the rest aggregated, said in the
-    title), and below the non-convergence rate. Against a delay key: the predicted margins
+    title), and below the fraction of the runs of each verdict (stacked bars). Against a delay key: the predicted margins
     (vertical lines) and, on :data:`LAG_METRIC`, the steady lag ``lag_per_s * delay``. Written
     as ``path`` (its suffix names the format: png, pdf, svg)."""
     return save_figure(metric_vs_key_figure(sweep, key, metric, prediction, group_by), path)

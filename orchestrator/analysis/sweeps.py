@@ -215,6 +215,16 @@ def mean_interval(values: np.ndarray, level: float) -> tuple[float, float, int, 
     return mean, std, n, mean - half, mean + half
 
 
+def verdict_of(verdicts: pd.Series) -> tuple[str, str]:
+    """``(verdict, verdicts)`` of a grid point's runs: the most frequent of their ``verdict``
+    column (on a tie the later of :data:`~uavform.orchestrator.sweeps.rows.VERDICTS`: the worse),
+    and every verdict with its count, most frequent first (``2 steady offset, 1 oscillating``)."""
+    counts = verdicts.value_counts()
+    rank = {v: k for k, v in enumerate(VERDICTS)}
+    ordered = sorted(counts.items(), key=lambda item: (-item[1], -rank.get(item[0], len(rank))))
+    return (ordered[0][0] if ordered else ""), ", ".join(f"{n} {v}" for v, n in ordered)
+
+
 def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = None,
                   metrics: Sequence[str] | None = None, stat: str = "median", ci: float = 0.95) -> pd.DataFrame:
     """One row per grid point of a sweep (:func:`load_sweep`, or its path), over the seeds:
@@ -223,7 +233,9 @@ def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = N
     ``<metric>_median``, ``_min``, ``_max`` of each of ``metrics`` (default: every column of
     :data:`~uavform.orchestrator.sweeps.rows.METRICS`) over the runs that have it (failed
     runs have none), then ``never_settled`` (runs whose ``max_settling_time`` is inf: a UAV
-    never settled) and ``<metric>_mean``, ``_std`` (sample, ddof 1), ``_n``, ``_ci_low``,
+    never settled), ``<metric>_mean`` ... below, and last ``verdict`` (the runs' most frequent
+    verdict category, the worse on a tie) and ``verdicts`` (each with its count, :func:`verdict_of`);
+    the statistics: ``<metric>_mean``, ``_std`` (sample, ddof 1), ``_n``, ``_ci_low``,
     ``_ci_high`` (the Student-t interval of the mean at level ``ci``, 0 < ci < 1) over the
     runs whose value is finite (:func:`mean_interval`): a settling time's mean is over the runs
     that settled (inf when none did), its median, min and max over all that flew (the median
@@ -249,6 +261,8 @@ def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = N
                                "non_convergence_rate": 1.0 - converged / runs}
         if "max_settling_time" in group:
             row["never_settled"] = int(np.isposinf(group["max_settling_time"].to_numpy(dtype=float)).sum())
+        if "verdict" in group:
+            row["verdict"], row["verdicts"] = verdict_of(group["verdict"])
         for metric in metrics:
             present = group[metric].dropna().to_numpy(dtype=float)
             row[f"{metric}_median"] = float(np.median(present)) if present.size else math.nan
@@ -261,7 +275,8 @@ def sweep_metrics(sweep: pd.DataFrame | str | Path, by: Sequence[str] | None = N
     columns = [*keys, "runs", "converged", "failed", "non_convergence_rate",
                *(f"{m}_{s}" for m in metrics for s in METRIC_STATS[:3]),
                *(["never_settled"] if "max_settling_time" in frame else []),
-               *(f"{m}_{s}" for m in metrics for s in METRIC_STATS[3:])]
+               *(f"{m}_{s}" for m in metrics for s in METRIC_STATS[3:]),
+               *(["verdict", "verdicts"] if "verdict" in frame else [])]
     out = pd.DataFrame(rows, columns=columns)
     out = out.astype({f"{m}_n": np.int64 for m in metrics} | ({"never_settled": np.int64} if "never_settled" in out
                                                               else {}))

@@ -92,7 +92,8 @@ def sweep_table(table: pd.DataFrame) -> pd.DataFrame:
     """The readable table of ``sweep_metrics``' ``table``: its keys, ``conv`` (converged / runs),
     :data:`SWEEP_TABLE_METRICS` under their short headers as ``median [min, max]`` cells
     (:class:`Spread`) or, with ``stat="mean"``, ``mean +- half-width (n)`` (:class:`Estimate`),
-    and ``never_settled`` (runs in which a UAV never settled)."""
+    ``never_settled`` (runs in which a UAV never settled) and ``verdicts`` (the runs by verdict
+    category)."""
     import pandas as pd
 
     keys = list(table.attrs["by"])
@@ -107,6 +108,7 @@ def sweep_table(table: pd.DataFrame) -> pd.DataFrame:
                                                       table[f"{metric}_max"], strict=True)]
         if metric == "max_settling_time":
             columns["never_settled"] = table["never_settled"]
+    columns["verdicts"] = table["verdicts"]
     return pd.DataFrame(columns, index=table.index)
 
 

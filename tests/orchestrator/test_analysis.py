@@ -319,7 +319,7 @@ def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, analyzed_swe
     lines = out.splitlines()
     assert lines[0].startswith(f"{copy}: 4/4 runs, 1 seed(s)") and "rms_m" in lines[1] and "conv" in lines[1]
     assert len(lines) == 2 + 4 + 1 and lines[-1].startswith("plots: ")
-    names = ["heatmap_max_rms_position_error.png", "heatmap_non_convergence_rate.png",
+    names = ["heatmap_max_rms_position_error.png", "heatmap_verdict.png",
              *(f"{m}_vs_comms.default.{k}.png" for k in ("delay", "loss")
                for m in ("max_rms_position_error", "max_position_error_window"))]
     for name in names:
@@ -342,7 +342,7 @@ def test_the_prediction_is_drawn_against_a_delay(sweep_dir, analyzed_sweep, tmp_
                                           "lag_per_s": -2.4})
     changed = {p.name for p in paths if p.read_bytes() != (plain / p.name).read_bytes()}
     # drawn on the plots against the delay and on the heatmaps (delay on x); not against the loss
-    assert changed == {"heatmap_max_rms_position_error.png", "heatmap_non_convergence_rate.png",
+    assert changed == {"heatmap_max_rms_position_error.png", "heatmap_verdict.png",
                        "max_rms_position_error_vs_comms.default.delay.png",
                        "max_position_error_window_vs_comms.default.delay.png",
                        "max_command_std_window_vs_comms.default.delay.png"}
