@@ -107,7 +107,10 @@ def synthesis_cache_key(graph: CommGraph, weights: DesignWeights, *, solver: str
     key = {
         "format": FORMAT,
         "graph": {"n_uavs": graph.n_uavs, "theta": [float(t) for t in graph.theta],
-                  "edges": [[int(e.receiver), int(e.sender), float(e.weight)] for e in graph.edges]},
+                  # in (receiver, sender) order: the synthesis reads the graph's matrices (W, L,
+                  # Theta), not the order its edges were listed in (the bundled ring6 and its
+                  # graph.topology = "bidirectional-ring" shorthand solve to the same bits)
+                  "edges": sorted([int(e.receiver), int(e.sender), float(e.weight)] for e in graph.edges)},
         "weights": {"C": weights.C.tolist(), "D": weights.D.tolist(), "Dd": weights.Dd.tolist()},
         "solver": solver,
         "max_gamma": None if max_gamma is None else float(max_gamma),

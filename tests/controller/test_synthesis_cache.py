@@ -252,3 +252,23 @@ def test_an_entry_that_is_not_a_regular_file_is_not_read(cache: Path, fresh: Syn
     with caplog.at_level(logging.WARNING, logger="uavform.controller.synthesis_cache"):
         _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
     assert f"ignoring {path}" in caplog.text
+
+
+def test_the_order_the_edges_are_listed_in_is_not_in_the_key(paper_graph) -> None:
+    """The synthesis reads the graph's matrices, so one graph listed in two orders (the bundled
+    ring6 and its shorthand) has one entry; a changed weight or theta has its own."""
+    from uavform.controller.graph import CommGraph
+    from uavform.controller.synthesis_cache import synthesis_cache_key
+
+    def key(graph: CommGraph) -> dict:
+        return synthesis_cache_key(graph, DesignWeights.default(), solver="auto", max_gamma=None, eps=1e-6)
+
+    edges = [(e.receiver, e.sender, e.weight) for e in paper_graph.edges]
+    theta = list(paper_graph.theta)
+    reversed_graph = CommGraph(paper_graph.n_uavs, edges[::-1], theta)
+    assert [e.receiver for e in reversed_graph.edges] != [e.receiver for e in paper_graph.edges]
+    np.testing.assert_array_equal(reversed_graph.L, paper_graph.L)
+    assert key(reversed_graph) == key(paper_graph)
+    heavier = CommGraph(paper_graph.n_uavs, [(*edges[0][:2], 2.0), *edges[1:]], theta)
+    assert key(heavier) != key(paper_graph)
+    assert key(CommGraph(paper_graph.n_uavs, edges, [1, 0, 0, 0, 0, 0])) != key(paper_graph)
