@@ -4,12 +4,15 @@
 from __future__ import annotations
 
 import multiprocessing
+import hashlib
 import os
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from pathlib import Path
 from typing import Any
 
-from uavform.orchestrator.sweeps.plan import SweepPlan
+from uavform.orchestrator.sweeps.plan import SweepError, SweepPlan
+from uavform.orchestrator.sweeps.remote import REFUSED, fly_on_worker, write_run
 from uavform.orchestrator.sweeps.worker import execute_run, init_worker
 
 #: The module a local worker runs (preloaded by the forkserver).
@@ -62,17 +65,40 @@ def _result(future: Any, run: int) -> dict[str, Any]:
 
 
 def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable[[dict[str, Any]], None]) -> None:
-    """``tasks`` on the Dask cluster of ``plan.client``, one task per run."""
+    """``tasks`` on the Dask cluster of ``plan.client``, one task per run, sharing nothing with
+    the workers (:mod:`uavform.orchestrator.sweeps.remote`): the plant FMU's bytes are scattered
+    to every worker once (``broadcast``: a worker that joins later fetches them from a peer), the
+    scenario's text, the designed gains and the pre-flight report go in each task, and each
+    task's files come back and are written here. A worker of another uavform version refuses
+    its task: :class:`~uavform.orchestrator.sweeps.plan.SweepError`, one line naming both."""
     from distributed import as_completed
 
+    from uavform import __version__
+    from uavform.orchestrator.scenario.files import read_scenario_text
+    from uavform.plant.fmu_build import cached_fmu
+    from uavform.plant.tiltrotor_fmu import tiltrotor_spec
+
     client = plan.client
-    futures = [client.submit(execute_run, task, key=f"uavform-sweep-run-{task['run']}-{os.getpid()}", pure=False)
+    fmu_path = cached_fmu(tiltrotor_spec())
+    fmu = fmu_path.read_bytes()
+    text = None if plan.source is None else read_scenario_text(Path(plan.source), str(plan.source))
+    shipped = {"scenario_text": text, "fmu_name": fmu_path.name, "fmu_sha256": hashlib.sha256(fmu).hexdigest()}
+    [fmu_future] = client.scatter([fmu], broadcast=True, hash=False)
+    futures = [client.submit(fly_on_worker, {**task, **shipped}, fmu_future, __version__,
+                             key=f"uavform-sweep-run-{task['run']}-{os.getpid()}", pure=False)
                for task in tasks]
     try:
         runs = {future.key: int(task["run"]) for future, task in zip(futures, tasks, strict=True)}
         for future in as_completed(futures):
-            finished(_result(future, runs[future.key]))
+            result = _result(future, runs[future.key])
+            future.release()  # its files are written: the cluster need not keep them
+            if result["status"] == REFUSED:
+                raise SweepError(str(result["message"]))
+            if "files" in result:
+                result = write_run(plan.runs_dir, int(result["run"]), str(result["status"]), result["files"])
+            finished(result)
     except BaseException:
         client.cancel(futures, force=True)
         raise
-
+    finally:
+        client.cancel([fmu_future], force=True)

@@ -28,6 +28,7 @@ from uavform.orchestrator.runs.ownership import alive
 from uavform.orchestrator.runs.provenance import versions
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import load_scenario
+from uavform.orchestrator.scenario.files import scenario_from_text
 
 log = logging.getLogger(__name__)
 
@@ -128,7 +129,8 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     """Fly one sweep point (in a worker) into ``runs/<run:05d>``; returns ``{"run", "status"}``.
 
     ``task``: ``run``, ``source`` (scenario file or None), ``overrides`` (TOML literals),
-    ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
+    ``scenario_text`` (optional: the TOML text of ``source``, read by the client), ``fmu``
+    (optional: the plant FMU's path, else the build cache's), ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
     (the point's pre-flight report as a dict, or None: checked here unless "off"). A run that
     raises is written as a ``failed`` run (run.json with its message); an interrupted one is
     not kept (a resumed sweep runs it again). A run that could not be written or moved into
@@ -153,10 +155,15 @@ def _execute(task: Mapping[str, Any]) -> dict[str, Any]:
         if task.get("error"):  # the synthesis of this point's gains failed up front
             raise RuntimeError(task["error"])
         Kr, Kc, info = task["designed"]
-        scenario = load_scenario(task["source"], task["overrides"])
+        if task.get("scenario_text") is not None:  # shipped by the client (a Dask worker has no copy of the file)
+            scenario = scenario_from_text(task["scenario_text"], Path(task["source"]), task["overrides"],
+                                          label=task["source"])
+        else:
+            scenario = load_scenario(task["source"], task["overrides"])
         checked = task.get("preflight")
         outcome = run_scenario(scenario, work, designed=(np.asarray(Kr), np.asarray(Kc), info), figures=False,
-                               keep=task["keep"], name=name, fmu=_worker_fmu(),
+                               keep=task["keep"], name=name,
+                               fmu=Path(task["fmu"]) if task.get("fmu") else _worker_fmu(),
                                preflight=PreflightReport.from_dict(checked) if checked else None)
         if outcome.status == "interrupted" or outcome.files_missing:
             shutil.rmtree(outcome.path, ignore_errors=True)
@@ -178,7 +185,15 @@ def _execute(task: Mapping[str, Any]) -> dict[str, Any]:
         path, status = failed.finish(), "failed"
     write_text_atomically(path / TIMING_FILE, json.dumps({"wall_seconds": time.perf_counter() - started,
                                                   "worker": _worker_name()}) + "\n")
-    target = runs_dir / name
+    return move_into_place(path, runs_dir, run, status)
+
+
+def move_into_place(path: Path, runs_dir: Path, run: int, status: str) -> dict[str, Any]:
+    """Rename the complete run directory ``path`` (under ``runs_dir/.work``) to
+    ``runs_dir/<run:05d>``: ``{"run", "status"}``, or ``lost`` when the name is taken by
+    something that is not a directory or the rename fails (nothing of it is kept); a directory
+    already there (another process finished this run meanwhile) is kept, ``path`` removed."""
+    target = runs_dir / f"{run:05d}"
     try:
         os.rename(path, target)
     except OSError as exc:

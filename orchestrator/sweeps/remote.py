@@ -1,0 +1,184 @@
+"""A sweep's run on a Dask worker that shares nothing with the client: the worker flies the run
+in a temporary directory of its own (removed when the task ends, also when it fails) with the
+FMU and the gains the client sent, and returns the run's files as bytes; the client checks
+them as it checks files on disk (relative paths only, bounded sizes) and writes them into
+``runs/.work/<run>``, renamed to ``runs/<run:05d>`` when complete, as a local worker does.
+
+A worker needs uavform at the client's version (a task of another version is refused with one
+line naming both), no C compiler, no build cache, no shared file system and no write access
+outside its temporary directory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import stat
+import tempfile
+import zlib
+from collections.abc import Mapping
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import uavform
+from uavform.orchestrator.sweeps.worker import WORK_DIR, execute_run, move_into_place
+
+#: At most this many files come back from one run (a run writes about ten).
+MAX_RUN_FILES = 64
+#: At most this many bytes (uncompressed, all files together) come back from one run: a 20 s
+#: flight of six UAVs logged at every step is about 30 MB of trajectories.csv.
+MAX_RUN_BYTES = 2 * 2**30
+#: A path of a run's file: at most this deep (``figures/x.png``) and this long.
+MAX_PATH_PARTS, MAX_PATH_CHARS = 4, 255
+#: A file is sent compressed (zlib, level 6) when that makes it at most this fraction of its size.
+COMPRESS_BELOW = 0.9
+
+#: The status of a task refused by its worker (another uavform version).
+REFUSED = "refused"
+
+
+class RunFilesError(ValueError):
+    """The files a worker sent for a run are not a run's (a bad path, size or encoding)."""
+
+
+def version_refusal(worker: str, installed: str, wanted: str) -> str:
+    """The one line of a worker whose uavform (``installed``) is not the client's (``wanted``)."""
+    return (f"Dask worker {worker} has uavform {installed}, the client {wanted}: install uavform {wanted} "
+            f"on the workers")
+
+
+def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str, Any]:
+    """Fly ``task`` (as :func:`~uavform.orchestrator.sweeps.worker.execute_run`) in a new
+    temporary directory with the plant FMU ``fmu`` (its bytes, as the client sent them) and
+    return its result with ``files``: the run directory's files (:func:`pack_run`). The
+    directory is removed when the task ends, whatever the outcome. ``version``: the client's
+    uavform version; another than this worker's is :data:`REFUSED` (one line, nothing flown)."""
+    run = int(task["run"])
+    if version != uavform.__version__:
+        return {"run": run, "status": REFUSED, "message": version_refusal(_worker(), uavform.__version__, version)}
+    if hashlib.sha256(fmu).hexdigest() != task["fmu_sha256"]:
+        return {"run": run, "status": "lost", "message": "the FMU received is not the client's (sha256)", "io": False}
+    with tempfile.TemporaryDirectory(prefix=f"uavform-run-{run:05d}-") as tmp:
+        root = Path(tmp)
+        fmu_path = root / task["fmu_name"]
+        fmu_path.write_bytes(fmu)
+        runs_dir = root / "runs"
+        (runs_dir / WORK_DIR).mkdir(parents=True)
+        result = execute_run({**task, "runs_dir": str(runs_dir), "fmu": str(fmu_path)})
+        if result["status"] not in ("lost", "interrupted"):
+            try:
+                result["files"] = pack_run(runs_dir / f"{run:05d}")
+            except (OSError, RunFilesError) as exc:
+                return {"run": run, "status": "lost", "message": f"cannot send its files: {exc}", "io": False}
+        return result
+
+
+def _worker() -> str:
+    try:
+        from distributed import get_worker
+
+        return str(get_worker().address)
+    except (ImportError, ValueError):
+        return f"process {os.getpid()}"
+
+
+def pack_run(run_dir: Path) -> dict[str, tuple[str, int, bytes]]:
+    """The regular files under ``run_dir``: relative POSIX path -> (``"zlib"`` or ``"raw"``,
+    size in bytes, data); :class:`RunFilesError` for a symlink or special file, or more than
+    :data:`MAX_RUN_FILES` files or :data:`MAX_RUN_BYTES` bytes."""
+    files: dict[str, tuple[str, int, bytes]] = {}
+    total = 0
+    for dirpath, dirnames, filenames in os.walk(run_dir):
+        for entry in sorted(dirnames + filenames):
+            path = Path(dirpath) / entry
+            mode = os.lstat(path).st_mode
+            if stat.S_ISDIR(mode):
+                continue
+            name = path.relative_to(run_dir).as_posix()
+            if not stat.S_ISREG(mode):
+                raise RunFilesError(f"{name} is not a regular file")
+            data = path.read_bytes()
+            total += len(data)
+            if len(files) >= MAX_RUN_FILES or total > MAX_RUN_BYTES:
+                raise RunFilesError(f"more than {MAX_RUN_FILES} files or {MAX_RUN_BYTES} bytes")
+            packed = zlib.compress(data, 6)
+            files[name] = (("zlib", len(data), packed) if len(packed) <= COMPRESS_BELOW * len(data)
+                           else ("raw", len(data), data))
+    return files
+
+
+def _checked_name(name: Any) -> PurePosixPath:
+    """``name`` as a relative path inside a run directory, else :class:`RunFilesError`."""
+    if not isinstance(name, str) or not name or len(name) > MAX_PATH_CHARS or "\0" in name or "\\" in name:
+        raise RunFilesError(f"a file name that is not a run's: {str(name)[:80]!r}")
+    path = PurePosixPath(name)
+    if (path.is_absolute() or len(path.parts) > MAX_PATH_PARTS or any(p in (".", "..") for p in path.parts)
+            or path.as_posix() != name):
+        raise RunFilesError(f"a file name that is not a run's: {name[:80]!r} (relative, no '..', at most "
+                            f"{MAX_PATH_PARTS} parts)")
+    return path
+
+
+def unpacked(files: Any) -> dict[PurePosixPath, bytes]:
+    """The files a worker sent (:func:`pack_run`), checked and decompressed: relative paths (no
+    absolute path, ``..``, ``.``, backslash or NUL; none both a file and a directory), at most
+    :data:`MAX_RUN_FILES` files and :data:`MAX_RUN_BYTES` bytes, each exactly its stated size
+    (decompression bounded by it); else :class:`RunFilesError`."""
+    if not isinstance(files, dict) or len(files) > MAX_RUN_FILES:
+        raise RunFilesError(f"not a dict of at most {MAX_RUN_FILES} files")
+    out: dict[PurePosixPath, bytes] = {}
+    total = 0
+    for name, value in files.items():
+        path = _checked_name(name)
+        if not (isinstance(value, tuple) and len(value) == 3 and value[0] in ("zlib", "raw")
+                and isinstance(value[1], int) and isinstance(value[2], bytes)):
+            raise RunFilesError(f"{name}: not (encoding, size, bytes)")
+        codec, size, data = value
+        total += size
+        if size < 0 or total > MAX_RUN_BYTES:
+            raise RunFilesError(f"{name}: more than {MAX_RUN_BYTES} bytes in all")
+        if codec == "zlib":
+            inflate = zlib.decompressobj()
+            try:
+                data = inflate.decompress(data, size + 1)
+            except zlib.error as exc:
+                raise RunFilesError(f"{name}: not zlib data ({exc})") from None
+            if not inflate.eof or inflate.unconsumed_tail or inflate.unused_data:
+                raise RunFilesError(f"{name}: larger than its stated {size} bytes, or cut short")
+        if len(data) != size:
+            raise RunFilesError(f"{name}: {len(data)} bytes, not its stated {size}")
+        out[path] = data
+    parents = {p for path in out for p in path.parents}
+    if clash := sorted(str(p) for p in out if p in parents):
+        raise RunFilesError(f"{clash[0]}: both a file and a directory")
+    return out
+
+
+def write_run(runs_dir: Path, run: int, status: str, files: Any) -> dict[str, Any]:
+    """Write the files a worker sent for ``run`` (:func:`unpacked`) into ``runs_dir/.work/<run>``
+    (new files, no symlink followed) and rename it to ``runs_dir/<run:05d>``
+    (:func:`~uavform.orchestrator.sweeps.worker.move_into_place`): ``{"run", "status"}``, or
+    ``lost`` (with why) when the files are not a run's or cannot be written."""
+    name = f"{run:05d}"
+    try:
+        checked = unpacked(files)
+    except RunFilesError as exc:
+        return {"run": run, "status": "lost", "message": f"its worker sent files that are not a run's: {exc}",
+                "io": False}
+    work = runs_dir / WORK_DIR / name
+    try:
+        if os.path.lexists(work):  # a leftover of this sweep's process (a task run twice)
+            shutil.rmtree(work) if not os.path.islink(work) else os.unlink(work)
+        work.mkdir()
+        for path, data in sorted(checked.items()):
+            target = work.joinpath(*path.parts)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(target, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+                         | getattr(os, "O_CLOEXEC", 0), 0o644)
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+    except OSError as exc:
+        shutil.rmtree(work, ignore_errors=True)
+        return {"run": run, "status": "lost", "message": f"cannot be written: {exc.strerror or exc}", "io": True}
+    return move_into_place(work, runs_dir, run, status)

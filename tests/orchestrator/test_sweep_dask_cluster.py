@@ -1,0 +1,132 @@
+"""A sweep on a real Dask cluster that shares nothing with the client (issue 23, must-show 1):
+a ``dask scheduler`` process and two ``dask worker`` processes, each started with its own empty
+HOME, XDG_CACHE_HOME, TMPDIR and working directory, no ``CC`` and a PATH of the venv's bin
+directory alone (no C compiler: the FMU comes from the client). The 2 x 2 x 2 sweep gives the
+summary.csv of ``--workers 1`` byte for byte, and afterwards those directories are empty: the
+only files the workers leave are Dask's own, in the ``--local-directory`` given them (a
+directory of its own, looked at too: nothing of uavform in it). A client of another uavform
+version is refused with one line naming both versions."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow  # real processes, real flights
+
+pytest.importorskip("distributed")
+
+# 8 runs of 1 s with the paper's gains (no synthesis): 2 delays x 2 losses x 2 seeds.
+GRID = ["--grid", "comms.default.delay=0,0.05", "--grid", "comms.default.loss=0,0.2", "--grid", "run.duration=1",
+        "--grid", 'synthesis.gains="paper"', "--seeds", "2", "--quiet", "--no-plots"]
+
+#: Each worker's own directories, which must be empty after the sweep.
+OWN = ("home", "cache", "tmp", "cwd")
+
+
+def _files(root: Path) -> list[str]:
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+class Cluster:
+    """The scheduler's address and each worker's directories (``OWN`` and ``scratch``, its
+    ``--local-directory``)."""
+
+    def __init__(self, address: str, workers: list[dict[str, Path]]) -> None:
+        self.address, self.workers = address, workers
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    root = tmp_path_factory.mktemp("cluster")
+    bin_dir = str(Path(sys.executable).parent)
+    for compiler in ("cc", "gcc", "clang"):
+        assert shutil.which(compiler, path=bin_dir) is None  # the workers' PATH has no compiler
+    base = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONPATH", "XDG_CACHE_HOME", "TMPDIR")}
+    processes: list[subprocess.Popen[bytes]] = []
+
+    def start(argv: list[str], name: str) -> dict[str, Path]:
+        dirs = {d: root / name / d for d in (*OWN, "scratch")}
+        for d in dirs.values():
+            d.mkdir(parents=True)
+        env = {**base, "HOME": str(dirs["home"]), "XDG_CACHE_HOME": str(dirs["cache"]), "TMPDIR": str(dirs["tmp"]), "PATH": bin_dir}
+        with open(root / f"{name}.log", "wb") as log:
+            processes.append(subprocess.Popen([sys.executable, "-m", *argv],
+                                              cwd=dirs["cwd"], env=env, stdout=log, stderr=subprocess.STDOUT,
+                                              start_new_session=True))
+        return dirs
+
+    scheduler_file = root / "scheduler.json"
+    try:
+        start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+               "--scheduler-file", str(scheduler_file)], "scheduler")
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists():
+            assert time.monotonic() < deadline and processes[0].poll() is None, (root / "scheduler.log").read_text()
+            time.sleep(0.1)
+        time.sleep(0.2)  # written, then read
+        import json
+
+        address = json.loads(scheduler_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        workers = [start(["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1",
+                          "--no-dashboard", "--name", f"w{i}", "--local-directory", str(root / f"worker{i}" / "scratch")],
+                         f"worker{i}") for i in range(2)]
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield Cluster(address, workers)
+    finally:
+        for process in processes[::-1]:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGTERM)
+        for process in processes[::-1]:
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+
+
+def test_a_sweep_on_workers_that_share_nothing(cluster: Cluster, tmp_path: Path, cli) -> None:
+    code, out, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path / "dask"))
+    assert code == 0, err
+    assert "8 of 8 runs" in out
+    code, _, err = cli("sweep", *GRID, "--workers", "1", "--out", str(tmp_path / "local"))
+    assert code == 0, err
+    dask, local = tmp_path / "dask" / "paper-sweep", tmp_path / "local" / "paper-sweep"
+    assert (dask / "summary.csv").read_bytes() == (local / "summary.csv").read_bytes()
+    assert sorted(p.name for p in (dask / "runs").glob("0*")) == sorted(p.name for p in (local / "runs").glob("0*"))
+    assert len(list((local / "runs").glob("0*"))) == 8
+    for run in (local / "runs").glob("0*"):  # every run's files came back (timing.json: another worker)
+        assert _files(dask / "runs" / run.name) == _files(run)
+        assert (dask / "runs" / run.name / "summary.csv").read_bytes() == (run / "summary.csv").read_bytes()
+    import pandas as pd
+
+    assert set(pd.read_csv(dask / "timings.csv")["worker"]) == {"w0", "w1"}  # both workers flew
+    for worker in cluster.workers:
+        for d in OWN:
+            assert _files(worker[d]) == [], (d, _files(worker[d]))
+        left = _files(worker["scratch"])  # Dask's own: worker-*/ (its spill storage), *.dirlock
+        assert not [f for f in left if "uavform" in f or f.endswith((".fmu", ".csv", ".json", ".so"))], left
+
+
+def test_a_worker_of_another_version_is_refused(cluster: Cluster, tmp_path: Path, cli, monkeypatch) -> None:
+    import uavform
+
+    installed = uavform.__version__
+    monkeypatch.setattr(uavform, "__version__", "9.9.9")  # the client's; the workers have the installed one
+    code, out, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "9.9.9" in lines[0] and f"uavform {installed}" in lines[0], err
+    assert not list((tmp_path / "paper-sweep" / "runs").glob("0*"))  # nothing flown
