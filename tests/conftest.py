@@ -55,6 +55,7 @@ SLOW_FILES_FIRST = (
     "tests/controller/test_synthesis_cache.py",
     "tests/controller/test_constraints.py",
     "tests/orchestrator/test_sweep_failed_runs.py",
+    "tests/orchestrator/test_sweep_dask_cluster.py",
     "tests/orchestrator/test_run.py",
     "tests/orchestrator/analysis/test_margin_report.py",
     "tests/plant/test_plant_fmu.py",

@@ -3,8 +3,8 @@
 
 from __future__ import annotations
 
-import multiprocessing
 import hashlib
+import multiprocessing
 import os
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait

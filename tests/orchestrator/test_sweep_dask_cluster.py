@@ -9,6 +9,7 @@ version is refused with one line naming both versions."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -73,8 +74,6 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
             assert time.monotonic() < deadline and processes[0].poll() is None, (root / "scheduler.log").read_text()
             time.sleep(0.1)
         time.sleep(0.2)  # written, then read
-        import json
-
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         workers = [start(["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1",
@@ -125,7 +124,7 @@ def test_a_worker_of_another_version_is_refused(cluster: Cluster, tmp_path: Path
 
     installed = uavform.__version__
     monkeypatch.setattr(uavform, "__version__", "9.9.9")  # the client's; the workers have the installed one
-    code, out, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path))
+    code, _, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path))
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "9.9.9" in lines[0] and f"uavform {installed}" in lines[0], err
