@@ -79,6 +79,7 @@ def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable
     from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     client = plan.client
+    _check_workers(client, __version__)
     fmu_path = cached_fmu(tiltrotor_spec())
     fmu = fmu_path.read_bytes()
     text = None if plan.source is None else read_scenario_text(Path(plan.source), str(plan.source))
@@ -94,6 +95,7 @@ def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable
             future.release()  # its files are written: the cluster need not keep them
             if result["status"] == REFUSED:
                 raise SweepError(str(result["message"]))
+
             if "files" in result:
                 result = write_run(plan.runs_dir, int(result["run"]), str(result["status"]), result["files"])
             finished(result)
@@ -102,3 +104,26 @@ def run_on_dask(plan: SweepPlan, tasks: list[dict[str, Any]], finished: Callable
         raise
     finally:
         client.cancel([fmu_future], force=True)
+
+
+
+def _check_workers(client: Any, version: str) -> None:
+    """:class:`~uavform.orchestrator.sweeps.plan.SweepError` (one line) unless every worker of
+    ``client`` now imports uavform's sweep code at ``version``. A worker that cannot import it
+    would not even read its tasks (Dask drops its connection and retries them elsewhere, then
+    forgets them), so the question goes by a function sent by value, which needs nothing of
+    uavform to arrive; a worker that joins later is checked by each task
+    (:func:`~uavform.orchestrator.sweeps.remote.fly_on_worker`)."""
+
+    def installed() -> str:  # a local function: cloudpickle sends it by value
+        try:
+            import uavform
+            import uavform.orchestrator.sweeps.remote  # the tasks' function
+        except ImportError as exc:
+            return f"no uavform sweep code ({type(exc).__name__}: {exc})"
+        return f"uavform {uavform.__version__}"
+
+    for worker, found in sorted(client.run(installed).items()):
+        if found != f"uavform {version}":
+            raise SweepError(f"Dask worker {worker} has {found}, the client uavform {version}: install "
+                             f"uavform {version} on the workers")

@@ -44,8 +44,8 @@ class RunFilesError(ValueError):
 
 def version_refusal(worker: str, installed: str, wanted: str) -> str:
     """The one line of a worker whose uavform (``installed``) is not the client's (``wanted``)."""
-    return (f"Dask worker {worker} has uavform {installed}, the client {wanted}: install uavform {wanted} "
-            f"on the workers")
+    return (f"Dask worker {worker} has uavform {installed}, the client uavform {wanted}: install uavform "
+            f"{wanted} on the workers")
 
 
 def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str, Any]:

@@ -5,7 +5,8 @@ directory alone (no C compiler: the FMU comes from the client). The 2 x 2 x 2 sw
 summary.csv of ``--workers 1`` byte for byte, and afterwards those directories are empty: the
 only files the workers leave are Dask's own, in the ``--local-directory`` given them (a
 directory of its own, looked at too: nothing of uavform in it). A client of another uavform
-version is refused with one line naming both versions."""
+version, a worker with another uavform installed and a worker that cannot import uavform's
+sweep code are each refused with one line naming both versions, before anything flies."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -45,9 +47,10 @@ class Cluster:
         self.address, self.workers = address, workers
 
 
-@pytest.fixture(scope="module")
-def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
-    root = tmp_path_factory.mktemp("cluster")
+@contextmanager
+def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None) -> Iterator[Cluster]:
+    """A ``dask scheduler`` and ``workers`` ``dask worker`` processes (one process, one thread
+    each) on 127.0.0.1, all killed when the block ends; ``pythonpath``: the workers' PYTHONPATH."""
     bin_dir = str(Path(sys.executable).parent)
     for compiler in ("cc", "gcc", "clang"):
         assert shutil.which(compiler, path=bin_dir) is None  # the workers' PATH has no compiler
@@ -58,11 +61,11 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
         dirs = {d: root / name / d for d in (*OWN, "scratch")}
         for d in dirs.values():
             d.mkdir(parents=True)
-        env = {**base, "HOME": str(dirs["home"]), "XDG_CACHE_HOME": str(dirs["cache"]), "TMPDIR": str(dirs["tmp"]), "PATH": bin_dir}
+        env = {**base, "HOME": str(dirs["home"]), "XDG_CACHE_HOME": str(dirs["cache"]), "TMPDIR": str(dirs["tmp"]),
+               "PATH": bin_dir, **({"PYTHONPATH": str(pythonpath)} if pythonpath and name != "scheduler" else {})}
         with open(root / f"{name}.log", "wb") as log:
-            processes.append(subprocess.Popen([sys.executable, "-m", *argv],
-                                              cwd=dirs["cwd"], env=env, stdout=log, stderr=subprocess.STDOUT,
-                                              start_new_session=True))
+            processes.append(subprocess.Popen([sys.executable, "-m", *argv], cwd=dirs["cwd"], env=env, stdout=log,
+                                              stderr=subprocess.STDOUT, start_new_session=True))
         return dirs
 
     scheduler_file = root / "scheduler.json"
@@ -76,14 +79,14 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
         time.sleep(0.2)  # written, then read
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
-        workers = [start(["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1",
-                          "--no-dashboard", "--name", f"w{i}", "--local-directory", str(root / f"worker{i}" / "scratch")],
-                         f"worker{i}") for i in range(2)]
+        dirs = [start(["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                       "--name", f"w{i}", "--local-directory", str(root / f"worker{i}" / "scratch")], f"worker{i}")
+                for i in range(workers)]
         from distributed import Client
 
         with Client(address, timeout=60) as client:
-            client.wait_for_workers(2, timeout=60)
-        yield Cluster(address, workers)
+            client.wait_for_workers(workers, timeout=60)
+        yield Cluster(address, dirs)
     finally:
         for process in processes[::-1]:
             if process.poll() is None:
@@ -94,6 +97,12 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
             except subprocess.TimeoutExpired:
                 os.killpg(process.pid, signal.SIGKILL)
                 process.wait()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
+    with _cluster(tmp_path_factory.mktemp("cluster")) as running:
+        yield running
 
 
 def test_a_sweep_on_workers_that_share_nothing(cluster: Cluster, tmp_path: Path, cli) -> None:
@@ -129,3 +138,38 @@ def test_a_worker_of_another_version_is_refused(cluster: Cluster, tmp_path: Path
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "9.9.9" in lines[0] and f"uavform {installed}" in lines[0], err
     assert not list((tmp_path / "paper-sweep" / "runs").glob("0*"))  # nothing flown
+
+
+def _old_uavform(root: Path, *, without_sweep_code: bool) -> Path:
+    """A PYTHONPATH directory whose ``uavform`` is version 0.0.1 (its ``__init__`` alone);
+    ``without_sweep_code``: the editable install's finder is dropped too (sitecustomize), so the
+    worker finds no ``uavform.orchestrator``, as with an install older than the sweep code."""
+    (root / "uavform").mkdir(parents=True)
+    (root / "uavform" / "__init__.py").write_text('__version__ = "0.0.1"\n')
+    if without_sweep_code:
+        (root / "sitecustomize.py").write_text(
+            "import sys\nsys.meta_path[:] = [f for f in sys.meta_path if not getattr(f, '__module__', '')"
+            ".startswith('__editable__')]\n")
+    return root
+
+
+def test_a_worker_with_another_installed_uavform_is_refused(tmp_path: Path, cli) -> None:
+    """The worker's own uavform (0.0.1, first on its PYTHONPATH) is not the client's: the line
+    names both, as the worker's check saw them."""
+    with _cluster(tmp_path / "cluster", workers=1,
+                  pythonpath=_old_uavform(tmp_path / "old", without_sweep_code=False)) as old:
+        code, _, err = cli("sweep", *GRID, "--dask", old.address, "--out", str(tmp_path / "out"))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "has uavform 0.0.1, the client uavform " in lines[0], err
+
+
+def test_a_worker_without_the_sweep_code_is_refused(tmp_path: Path, cli) -> None:
+    """A worker that cannot import the task's function: one line, not a lost run per task."""
+    with _cluster(tmp_path / "cluster", workers=1,
+                  pythonpath=_old_uavform(tmp_path / "old", without_sweep_code=True)) as old:
+        code, _, err = cli("sweep", *GRID, "--dask", old.address, "--out", str(tmp_path / "out"))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "has no uavform sweep code (ModuleNotFoundError: No module named 'uavform.orchestrator')" \
+        in lines[0] and "install uavform" in lines[0], err

@@ -97,7 +97,7 @@ def test_the_temporary_directory_goes_also_when_the_task_fails(tmp_path: Path, m
         remote.fly_on_worker(task, b"FMU", uavform.__version__)
     assert list(tmp_path.iterdir()) == []
     refused = remote.fly_on_worker(task, b"FMU", "0.0.0-other")
-    assert refused["status"] == remote.REFUSED and f"uavform {uavform.__version__}, the client 0.0.0-other" in \
+    assert refused["status"] == remote.REFUSED and f"uavform {uavform.__version__}, the client uavform 0.0.0-other" in \
         refused["message"]
     assert remote.fly_on_worker(task, b"not the FMU", uavform.__version__)["status"] == "lost"
     assert list(tmp_path.iterdir()) == []
