@@ -44,6 +44,7 @@ threadpool_limits(limits=1, user_api="blas")  # also if a plugin imported numpy 
 SLOW_FILES_FIRST = (
     "tests/orchestrator/test_analysis.py",
     "tests/orchestrator/analysis/test_preflight.py",
+    "tests/orchestrator/test_sweep_dask_cluster.py",
     "tests/orchestrator/test_sweep.py",
     "tests/orchestrator/test_run_lifecycle.py",
     "tests/orchestrator/test_sweep_hardening.py",
