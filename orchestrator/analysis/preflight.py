@@ -124,12 +124,7 @@ def largest_link_delay(scenario: Scenario) -> tuple[float, str]:
     ``comms.default``: :mod:`uavform.comms.plan`); ``source`` names the keys that set it
     (``comms.default.delay``, ``comms.links[2].delay + 3 comms.links[2].jitter``...), empty
     when no UAV receives from another."""
-    from uavform.comms.plan import NetworkPlan
-
-    kwargs = scenario.network_kwargs()
-    plan = NetworkPlan.build(kwargs["graph"], kwargs["leader_of"], impairment=kwargs["impairment"],
-                             link_impairments=kwargs["link_impairments"],
-                             sender_impairments=kwargs["sender_impairments"])
+    plan = scenario.network_plan()
     comms = scenario.comms
     link_keys = {(s, r): (f"comms.links[{k}]", imp) for k, (s, r, imp) in enumerate(comms.links)}
     sender_keys = {s: (f"comms.senders[{k}]", imp) for k, (s, imp) in enumerate(comms.senders)}

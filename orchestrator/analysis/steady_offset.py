@@ -67,13 +67,9 @@ def link_ages(scenario: Scenario) -> tuple[float | None, float | None, str]:
     """``(tau_n, tau_l, why)``: the one mean age (s) of every UAV-to-UAV link's received states
     and of every leader link's (module docstring; None: no such link), or None for both and
     ``why`` when the links' ages differ."""
-    from uavform.comms.plan import NetworkPlan
     from uavform.orchestrator.analysis.preflight import publication_hold
 
-    kwargs = scenario.network_kwargs()
-    plan = NetworkPlan.build(kwargs["graph"], kwargs["leader_of"], impairment=kwargs["impairment"],
-                             link_impairments=kwargs["link_impairments"],
-                             sender_impairments=kwargs["sender_impairments"])
+    plan = scenario.network_plan()
     hold = publication_hold(scenario) / 2.0
     ages: dict[str, list[float]] = {"uav": [], "leader": []}
     for link in plan.links:

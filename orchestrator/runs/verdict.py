@@ -172,14 +172,16 @@ def verdict(summary: pd.DataFrame, status: str, message: str, criterion: Criteri
         moving = [u for u in outside if not drift[u] <= DRIFT_SHARE * by_uav["steady_offset_window"][u]]
         periodic = [u for u in wobbling if periodic_line[u]]
         if periodic:
-            category, reason = "oscillating", _worst_oscillation(periodic, std, peak_share, peak_hz, criterion)
+            category, reason = "oscillating", _worst_oscillation(periodic, std, peak_share, peak_hz, periodic_line,
+                                                                 criterion)
         elif moving:
             u = max(moving, key=lambda u: err[u] if np.isfinite(err[u]) else np.inf)
             category = "not settled"
             reason = (f"UAV {u}: position error up to {err[u]:.3g} m over the last {w} s >= {criterion.tolerance:g} m, "
                       f"still drifting {drift[u]:.3g} m (not settled)")
         elif wobbling:
-            category, reason = "oscillating", _worst_oscillation(wobbling, std, peak_share, peak_hz, criterion)
+            category, reason = "oscillating", _worst_oscillation(wobbling, std, peak_share, peak_hz, periodic_line,
+                                                                 criterion)
         elif outside:
             category = "steady offset"
             offset = _steady_offset(by_uav, outside, prediction)
@@ -204,12 +206,13 @@ def verdict(summary: pd.DataFrame, status: str, message: str, criterion: Criteri
 
 
 def _worst_oscillation(uavs: list[Any], std: pd.Series, peak_share: pd.Series, peak_hz: pd.Series,
-                       criterion: Criterion) -> str:
-    """The reason of an oscillating run: the UAV whose command std exceeds its bound the most."""
+                       periodic: pd.Series, criterion: Criterion) -> str:
+    """The reason of an oscillating run: the UAV whose command std exceeds its bound the most
+    (``periodic``: whose command is a limit cycle, by UAV)."""
     u = max(uavs, key=lambda u: std[u] if np.isfinite(std[u]) else np.inf)
     share, hz, w = peak_share[u], peak_hz[u], f"{criterion.window:g}"
     kind = (f"sustained oscillation: a limit cycle at {hz:.3g} Hz, {share:.0%} of the command's variance in one "
-            f"spectral line" if share >= PERIODIC_SHARE and hz * criterion.window >= MIN_CYCLES else
+            f"spectral line" if periodic[u] else
             f"aperiodic command fluctuation, {share:.0%} of its variance in the strongest spectral line")
     return (f"UAV {u}: command std {std[u]:.3g} m/s^2 over the last {w} s >= {criterion.oscillation_tolerance:g} "
             f"m/s^2 ({kind})")

@@ -321,6 +321,16 @@ class Scenario:
             "stale_timeout": c.stale_timeout,
         }
 
+    def network_plan(self) -> Any:
+        """The :class:`uavform.comms.plan.NetworkPlan` of this scenario: every directed link with
+        its resolved impairment (link override over sender override over ``comms.default``)."""
+        from uavform.comms.plan import NetworkPlan
+
+        kwargs = self.network_kwargs()
+        return NetworkPlan.build(kwargs["graph"], kwargs["leader_of"], impairment=kwargs["impairment"],
+                                 link_impairments=kwargs["link_impairments"],
+                                 sender_impairments=kwargs["sender_impairments"])
+
     def plant_parameters(self, uav: int | None = None) -> dict[str, float]:
         """Every FMU parameter the scenario sets (SI): ``[plant]`` (and ``[plant.uav.N]`` for
         ``uav`` N; None: the common plant), the saturations (N, N.m) and ``alt_hold`` (1: the
