@@ -1,68 +1,136 @@
-"""Throughput of `uavform sweep` on the paper's scenario (full 60 s flights).
+"""Throughput of `uavform sweep`: a campaign on local worker processes and on a Dask cluster.
 
-    python benchmarks/sweep.py [--runs 6] [--duration 60] [--no-dask]
+    python benchmarks/sweep.py                          # 200 runs of 20 s flights (about 25 min here)
+    python benchmarks/sweep.py --runs 20 --duration 5   # a quick look
+    python benchmarks/sweep.py --configs local2,dask2
 
-Each configuration runs the same sweep (the paper's scenario, `--seeds RUNS`, one grid value
-`comms.default.delay=0`) into a fresh directory, through `plan_sweep` / `run_sweep` as the
-command line does: 1 local worker, 2 local workers, and a Dask `LocalCluster` of 2 workers.
-Reported: runs per minute (whole sweep wall time, start-up and synthesis included), the
-speed-up of 2 workers over 1, and the per-run overhead outside the flight (timings.csv:
-`wall_seconds - flight_wall_seconds`, median, and as a share of the median flight wall time;
-target <= 10 %). The Dask row's ratio compares its runs per minute to the 2 local workers'.
+Each configuration flies the same campaign (the paper's scenario, `--seeds RUNS`, one grid value
+`comms.default.delay=0`) into a fresh directory through `plan_sweep` / `run_sweep`, as the
+command line does: `local1` and `local2` on 1 and 2 local worker processes, `dask2` on a Dask
+cluster of separate processes (a `dask scheduler` and two `dask worker --nthreads 1`, on
+127.0.0.1), which share nothing with the client: the FMU goes to them once, every run's files
+come back as bytes and are written by the client (docs/sweeps.md). Reported per configuration:
+the campaign's wall time (planning, synthesis from the cache and start-up included), runs per
+minute, the median flight wall time and the median time of a run outside its flight in its worker
+(timings.csv: `wall_seconds - flight_wall_seconds`). Then the Dask overhead per run: the extra
+worker time a run costs on Dask over the same number of local processes, 2 x (wall of dask2 -
+wall of local2) / runs, as a share of the median flight wall time (the target: at most 5 %).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pandas as pd
 
-from uavform.orchestrator.sweeps.plan import plan_sweep
 from uavform.orchestrator.sweeps.engine import run_sweep
+from uavform.orchestrator.sweeps.plan import plan_sweep
 from uavform.orchestrator.sweeps.spec import sweep_spec
 
+CONFIGS = {"local1": ("1 local worker", 1, False), "local2": ("2 local workers", 2, False),
+           "dask2": ("Dask: scheduler + 2 worker processes", 2, True)}
 
-def one(out: Path, runs: int, duration: float, workers: int, dask: str | None) -> dict[str, float]:
+
+@contextmanager
+def dask_cluster(root: Path, workers: int) -> Iterator[str]:
+    """A `dask scheduler` and ``workers`` `dask worker` processes (one thread each) on 127.0.0.1;
+    yields the scheduler's address; all are stopped when the block ends."""
+    from distributed import Client
+
+    processes: list[subprocess.Popen[bytes]] = []
+
+    def start(*argv: str) -> None:
+        processes.append(subprocess.Popen([sys.executable, "-m", *argv], cwd=root, stdout=subprocess.DEVNULL,
+                                          stderr=subprocess.DEVNULL, start_new_session=True))
+
+    scheduler_file = root / "scheduler.json"
+    try:
+        start("distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+              "--scheduler-file", str(scheduler_file))
+        deadline = time.monotonic() + 60
+        while not scheduler_file.exists():
+            if time.monotonic() > deadline:
+                raise RuntimeError("the Dask scheduler did not start within 60 s")
+            time.sleep(0.1)
+        time.sleep(0.2)
+        address = json.loads(scheduler_file.read_text())["address"]
+        for i in range(workers):
+            start("distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
+                  "--name", f"w{i}", "--local-directory", str(root / f"worker{i}"))
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(workers, timeout=60)
+        yield address
+    finally:
+        for process in processes[::-1]:
+            if process.poll() is None:
+                os.killpg(process.pid, signal.SIGTERM)
+        for process in processes[::-1]:
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+
+
+def campaign(out: Path, runs: int, duration: float, workers: int, dask: str | None) -> dict[str, float]:
+    """One campaign of ``runs`` seeds of the paper's scenario flown ``duration`` s each."""
     spec = sweep_spec(["comms.default.delay=0", f"run.duration={duration:g}"], seeds=runs)
     started = time.perf_counter()
     plan = plan_sweep(None, spec, out=out, workers=workers, dask=dask)
     result = run_sweep(plan)
     wall = time.perf_counter() - started
-    assert result.done == runs, result.line
+    if result.done != runs or result.lost:
+        raise RuntimeError(result.line)
     timings = pd.read_csv(result.directory / "timings.csv")
-    overhead = timings["wall_seconds"] - timings["flight_wall_seconds"]
-    flight = float(timings["flight_wall_seconds"].median())
-    return {"wall": wall, "runs_per_min": 60.0 * runs / wall, "flight": flight,
-            "overhead": float(overhead.median()), "overhead_pct": 100.0 * float(overhead.median()) / flight}
+    outside = timings["wall_seconds"] - timings["flight_wall_seconds"]
+    return {"wall": wall, "runs_per_min": 60.0 * runs / wall, "flight": float(timings["flight_wall_seconds"].median()),
+            "outside": float(outside.median())}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=6)
-    parser.add_argument("--duration", type=float, default=60.0)
-    parser.add_argument("--no-dask", action="store_true")
+    parser.add_argument("--runs", type=int, default=200)
+    parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds per flight")
+    parser.add_argument("--configs", default=",".join(CONFIGS), help=f"comma-separated, of {', '.join(CONFIGS)}")
     args = parser.parse_args()
-    configs = [("1 local worker", 1, None), ("2 local workers", 2, None)]
-    if not args.no_dask:
-        configs.append(("Dask LocalCluster, 2 workers", 2, "local"))
-    rows = {}
+    chosen = args.configs.split(",")
+    if bad := [c for c in chosen if c not in CONFIGS]:
+        parser.error(f"--configs: unknown {bad[0]!r}; choose from {', '.join(CONFIGS)}")
+    rows: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for k, (label, workers, dask) in enumerate(configs):
-            rows[label] = one(Path(tmp) / str(k), args.runs, args.duration, workers, dask)
-    print(f"{args.runs} runs of the paper's scenario, {args.duration:g} s flights")
-    print("| configuration | sweep wall | runs/min | ratio | median flight wall | median overhead "
-          "outside the flight |")
+        for name in chosen:
+            label, workers, on_dask = CONFIGS[name]
+            out = Path(tmp) / name
+            if on_dask:
+                (Path(tmp) / "cluster").mkdir()
+                with dask_cluster(Path(tmp) / "cluster", workers) as address:
+                    rows[name] = campaign(out, args.runs, args.duration, workers, address)
+            else:
+                rows[name] = campaign(out, args.runs, args.duration, workers, None)
+            print(f"{label}: {rows[name]['wall']:.1f} s", file=sys.stderr, flush=True)
+    print(f"{args.runs} runs of the paper's scenario, {args.duration:g} s flights, {os.cpu_count()} cores")
+    print("| configuration | campaign wall | runs/min | vs 1 local worker | median flight wall | "
+          "median run outside its flight |")
     print("|---|---|---|---|---|---|")
-    base = rows["1 local worker"]["runs_per_min"]
-    local2 = rows["2 local workers"]["runs_per_min"]
-    for label, r in rows.items():
-        ratio = (f"{r['runs_per_min'] / base:.2f} x 1 worker" if "local" in label and "Dask" not in label
-                 else f"{r['runs_per_min'] / local2:.2f} x 2 local")
-        print(f"| {label} | {r['wall']:.1f} s | {r['runs_per_min']:.1f} | {ratio} | {r['flight']:.2f} s | "
-              f"{r['overhead']:.3f} s ({r['overhead_pct']:.1f} %) |")
+    for name, r in rows.items():
+        ratio = f"{r['runs_per_min'] / rows['local1']['runs_per_min']:.2f} x" if "local1" in rows else "-"
+        print(f"| {CONFIGS[name][0]} | {r['wall']:.1f} s | {r['runs_per_min']:.1f} | {ratio} | {r['flight']:.2f} s | "
+              f"{r['outside']:.3f} s |")
+    if "local2" in rows and "dask2" in rows:
+        extra = 2 * (rows["dask2"]["wall"] - rows["local2"]["wall"]) / args.runs
+        share = 100 * extra / rows["local2"]["flight"]
+        print(f"Dask overhead per run: {extra:+.3f} s of worker time, {share:+.1f} % of the median flight wall time "
+              f"({'PASS' if share <= 5 else 'FAIL'}: at most 5 %)")
 
 
 if __name__ == "__main__":

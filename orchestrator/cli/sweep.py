@@ -56,8 +56,8 @@ def _quiet_dask() -> None:
 
 
 def sweep_command(args: argparse.Namespace) -> int:
-    """Exit 0 when every run has its row, 1 when a run failed, 3 when a run or a file could not
-    be written (a full disk), 130/143 when interrupted."""
+    """Exit 0 when every run has its row, 1 when a run failed or has no row (its Dask scheduler
+    lost), 3 when a run or a file could not be written (a full disk), 130/143 when interrupted."""
     from uavform.orchestrator.scenario import load_scenario, resolve_scenario
     from uavform.orchestrator.sweeps.engine import run_sweep
     from uavform.orchestrator.sweeps.figures import sweep_figures, sweep_prediction
@@ -75,7 +75,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     plan = plan_sweep(source, spec, out=args.out, label=args.name, workers=args.workers, dask=args.dask,
                       keep_runs=args.keep_runs, fixed=fixed, progress=_announcer(spec.size, spec.shape))
     result = run_sweep(plan, progress=not args.quiet and sys.stderr.isatty())
-    if not result.interrupted and result.done:
+    if not result.interrupted and not result.stopped and result.done:
         try:
             sweep_prediction(plan) if args.no_plots else sweep_figures(plan, args.figure_format or DEFAULT_FIGURE_FORMAT)
         except (OSError, ValueError) as exc:
@@ -83,6 +83,9 @@ def sweep_command(args: argparse.Namespace) -> int:
     print(result.line)
     if result.interrupted:
         return interrupted()
+    if result.stopped:  # the Dask scheduler went away
+        return fail(f"{result.stopped}: {result.done} of {result.runs} runs are kept in {result.directory}; start the "
+                    f"scheduler again and rerun the same command to resume", EXIT_FAILED)
     if result.lost:
         first, why = next(iter(sorted(result.lost.items())))
         more = f" ({len(result.lost) - 1} more)" if len(result.lost) > 1 else ""
@@ -100,7 +103,8 @@ def register(add: AddCommand) -> None:
         "co-simulation as 'uavform run' flies it, and write summary.csv (one row per run), "
         "timings.csv and sweep.json (docs/sweeps.md). Every point is validated before any run "
         "starts. The same command with the same --out resumes an interrupted sweep. Exit code 0 "
-        "when every run has its row, 1 when a run failed (or has no row), 2 on bad input, 3 when a run "
+        "when every run has its row, 1 when a run failed (or has no row: the Dask scheduler lost), 2 on bad input, "
+        "3 when a run "
         "or a file could not be written (a full disk; what was written is kept), 130/143 when interrupted.",
     )
     scenario_argument(sweep)

@@ -25,10 +25,12 @@ from __future__ import annotations
 import errno
 import json
 import logging
+import math
 import os
 import shutil
 import stat
-from collections.abc import Callable, Mapping
+import time
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -47,7 +49,7 @@ from uavform.orchestrator.runs.ownership import LOCK_FILE, exclusive
 from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.sweeps.datapackage import sweep_tables, write_sweep_package
-from uavform.orchestrator.sweeps.executors import run_on_dask, run_on_processes
+from uavform.orchestrator.sweeps.executors import ClusterLost, run_on_dask, run_on_processes
 from uavform.orchestrator.sweeps.plan import (
     FILE_KINDS,
     LOG_RATE_KEY,
@@ -82,6 +84,9 @@ class SweepResult:
     """Whether a lost run is the file system's fault (a full disk, another file system)."""
     verdicts: Mapping[str, int] = field(default_factory=dict)
     """The runs done by verdict (the ``verdict`` column: a category, ``failed``)."""
+    stopped: str = ""
+    """Why the sweep stopped before its end when not interrupted (its Dask scheduler lost: one
+    line); the runs written are kept and the same command resumes."""
 
     @property
     def line(self) -> str:
@@ -92,7 +97,8 @@ class SweepResult:
         parts = [f"{self.converged} converged"]
         parts += [f"{v[s]} {s}" for s in VERDICTS if s != "converged" and v.get(s)]
         head = f"{self.done} of {self.runs} runs" + (" (interrupted; rerun the same command to resume)"
-                                                      if self.interrupted else "")
+                                                      if self.interrupted else " (stopped: the cluster was lost)"
+                                                      if self.stopped else "")
         return f"{head}: {', '.join(parts)}: {self.directory}"
 
 
@@ -175,14 +181,29 @@ def _cell(value: Any) -> Any:
     return toml_literal(value) if isinstance(value, (list, dict)) else value
 
 
+#: The sweep's tables are rewritten as runs finish, at most every this many seconds, or every
+#: :data:`WRITE_COST_RATIO` times the last write's own duration when that is longer (a table of
+#: 10,000 rows takes about 0.8 s to write, measured: rewriting it at every run would cost the client more
+#: than the runs). The run directories are the record: a resume rebuilds the tables from them.
+WRITE_EVERY_SECONDS = 1.0
+WRITE_COST_RATIO = 10.0
+
+
 class _Tables:
     """summary.csv and timings.csv of the runs finished so far, and the datapackage.json that
-    describes them, rewritten atomically."""
+    describes them, rewritten atomically (:meth:`write`; :meth:`write_due` as runs finish)."""
 
     def __init__(self, plan: SweepPlan) -> None:
         self.plan = plan
         self.rows: dict[int, tuple[dict[str, Any], dict[str, Any]]] = {}
         self.described = sweep_tables(plan)  # the same columns at every write
+        self.written, self.cost = -math.inf, 0.0  # when the last write ended, and how long it took (s)
+
+    def write_due(self) -> None:
+        """:meth:`write` when the last one is older than :data:`WRITE_EVERY_SECONDS` (or
+        :data:`WRITE_COST_RATIO` times its own duration)."""
+        if time.monotonic() - self.written >= max(WRITE_EVERY_SECONDS, WRITE_COST_RATIO * self.cost):
+            self.write()
 
     def add(self, point: Point) -> dict[str, Any] | None:
         """Take ``point``'s run directory's row (InvalidRun if it is not its complete run); None
@@ -197,6 +218,7 @@ class _Tables:
         """Write both tables, then their ``datapackage.json``;
         :class:`~uavform.orchestrator.sweeps.plan.SweepIOError` when the file system refuses (the
         files as they were are left)."""
+        started = time.monotonic()
         order = sorted(self.rows)
         keys = self.plan.spec.keys
         summary = pd.DataFrame([{k: _cell(v) if k in keys else v for k, v in self.rows[r][0].items()}
@@ -213,6 +235,8 @@ class _Tables:
             write_sweep_package(self.plan, self.described)
         except OSError as exc:
             raise io_error(self.plan.directory / PACKAGE_FILE, exc, done) from None
+        self.written = time.monotonic()
+        self.cost = self.written - started
 
 
 def kept_files(*, keep_runs: bool, log_rate: float | None) -> list[str]:
@@ -323,6 +347,7 @@ def _run(plan: SweepPlan, progress: bool, on_done: Callable[[int, dict[str, Any]
         tables = _Tables(plan)
         todo = _start(plan, tables, found)
         interrupted = False
+        stopped = ""
         collect = _Collector(plan, tables, progress and bool(todo), on_done)
         try:
             if todo:
@@ -331,6 +356,8 @@ def _run(plan: SweepPlan, progress: bool, on_done: Callable[[int, dict[str, Any]
                 execute(plan, tasks, collect)
         except KeyboardInterrupt:
             interrupted = True
+        except ClusterLost as exc:
+            stopped = str(exc)
         finally:
             collect.close()
             for point in todo:  # finished by a worker, not yet collected (an interrupt came first)
@@ -339,13 +366,25 @@ def _run(plan: SweepPlan, progress: bool, on_done: Callable[[int, dict[str, Any]
             try:
                 tables.write()
             finally:
-                if plan.client is not None:
-                    plan.client.close()
-                if plan.cluster is not None:
-                    plan.cluster.close()
+                _close_cluster(plan)
     if interrupted:  # counted after the runs finished meanwhile were taken
         log.warning("sweep interrupted: %d of %d runs done", len(tables.rows), len(plan.points))
-    return _result(plan, tables, interrupted, collect.lost)
+    return _result(plan, tables, interrupted, collect.lost, stopped)
+
+
+def _close_cluster(plan: SweepPlan) -> None:
+    """Close the Dask client (and the local cluster made for ``--dask local``); a client whose
+    scheduler went away is closed without waiting for it, its reconnection's log silenced."""
+    if plan.client is not None:
+        if plan.client.status != "running":
+            logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
+        plan.client.close(timeout=DASK_CLOSE_SECONDS)
+    if plan.cluster is not None:
+        plan.cluster.close()
+
+
+#: How long closing a Dask client may wait for its scheduler (s).
+DASK_CLOSE_SECONDS = 5
 
 
 def _check_entries(plan: SweepPlan) -> None:
@@ -460,22 +499,23 @@ def _fresh_work(plan: SweepPlan) -> None:
 
 
 def _tasks(plan: SweepPlan, todo: list[Point], designed: dict[str, dict[str, Any]],
-           checks: Mapping[int, dict[str, Any] | None]) -> list[dict[str, Any]]:
+           checks: Mapping[int, dict[str, Any] | None]) -> Iterator[dict[str, Any]]:
     """One task per point of ``todo`` (:func:`~uavform.orchestrator.sweeps.worker.execute_run`),
-    after the FMU is built (once, here, before the workers look it up), with the gains of its
-    synthesis input (``designed``, :func:`_design`) and its pre-flight report (``checks``,
-    :func:`_preflight`; a point without one is checked by its worker)."""
+    made as it is submitted, after the FMU is built (once, here, before the workers look it
+    up), with the gains of its synthesis input (``designed``, :func:`_design`) and its
+    pre-flight report (``checks``, :func:`_preflight`; a point without one is checked by its
+    worker)."""
     from uavform.plant.fmu_build import cached_fmu
     from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
     cached_fmu(tiltrotor_spec())
     if late := {plan.synthesis[p.run] for p in todo} - set(designed):  # missing points that appeared since
         designed = {**designed, **_design(plan, late)}
-    return [{"run": p.run, "source": None if plan.source is None else str(plan.source),
+    return ({"run": p.run, "source": None if plan.source is None else str(plan.source),
              "overrides": plan.overrides_of(p), "runs_dir": str(plan.runs_dir),
              "keep": kept_files(keep_runs=plan.keep_runs,
                                 log_rate=p.overrides.get(LOG_RATE_KEY, plan.base.run.log_rate)),
-             "preflight": checks.get(p.run), **designed[plan.synthesis[p.run]]} for p in todo]
+             "preflight": checks.get(p.run), **designed[plan.synthesis[p.run]]} for p in todo)
 
 
 class _Collector:
@@ -510,7 +550,7 @@ class _Collector:
             log.warning("sweep run %d not kept: %s", run, why)
             self.lost[run] = (why, False)
             return
-        self.tables.write()
+        self.tables.write_due()
         if row["status"] in self.counts:
             self.counts[row["status"]] += 1
         if self.bar is not None:
@@ -535,9 +575,9 @@ class _Collector:
 
 
 def _result(plan: SweepPlan, tables: _Tables, interrupted: bool,
-            lost: Mapping[int, tuple[str, bool]]) -> SweepResult:
-    """The sweep's outcome from its tables' rows; an uninterrupted sweep's points without a row
-    are lost (with why, when known)."""
+            lost: Mapping[int, tuple[str, bool]], stopped: str = "") -> SweepResult:
+    """The sweep's outcome from its tables' rows; the points without a row of a sweep neither
+    interrupted nor ``stopped`` (its cluster lost) are lost (with why, when known)."""
     statuses: dict[str, int] = {}
     verdicts: dict[str, int] = {}
     converged = 0
@@ -547,11 +587,11 @@ def _result(plan: SweepPlan, tables: _Tables, interrupted: bool,
         converged += bool(row["converged"])
     missing: dict[int, str] = {}
     io = False
-    if not interrupted:
+    if not interrupted and not stopped:
         for point in plan.points:
             if point.run not in tables.rows:
                 why, by_io = lost.get(point.run, ("its run was not kept", False))
                 missing[point.run] = why
                 io = io or by_io
     return SweepResult(plan.directory, len(plan.points), len(tables.rows), statuses, converged, interrupted,
-                       missing, io, verdicts)
+                       missing, io, verdicts, stopped)

@@ -11,18 +11,24 @@ outside its temporary directory.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
+import logging
 import os
 import shutil
 import stat
 import tempfile
+import time
 import zlib
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 import uavform
 from uavform.orchestrator.sweeps.worker import WORK_DIR, execute_run, move_into_place
+
+log = logging.getLogger(__name__)
 
 #: At most this many files come back from one run (a run writes about ten).
 MAX_RUN_FILES = 64
@@ -59,8 +65,8 @@ def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str
         return {"run": run, "status": REFUSED, "message": version_refusal(_worker(), uavform.__version__, version)}
     if hashlib.sha256(fmu).hexdigest() != task["fmu_sha256"]:
         return {"run": run, "status": "lost", "message": "the FMU received is not the client's (sha256)", "io": False}
-    with tempfile.TemporaryDirectory(prefix=f"uavform-run-{run:05d}-") as tmp:
-        root = Path(tmp)
+    remove_stale_run_dirs()
+    with _run_dir(run) as root:
         fmu_path = root / task["fmu_name"]
         fmu_path.write_bytes(fmu)
         runs_dir = root / "runs"
@@ -72,6 +78,72 @@ def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str
             except (OSError, RunFilesError) as exc:
                 return {"run": run, "status": "lost", "message": f"cannot send its files: {exc}", "io": False}
         return result
+
+
+#: A worker's temporary run directories: ``<TMPDIR>/uavform-run-<run:05d>-<random>``, each
+#: with the :data:`RUN_DIR_LOCK` its task holds (``flock``) while it lives.
+RUN_DIR_PREFIX = "uavform-run-"
+RUN_DIR_LOCK = ".uavform-task.lock"
+#: A run directory without its lock file (its process died between the two) is removed when older.
+UNLOCKED_GRACE_SECONDS = 3600.0
+
+
+@contextmanager
+def _run_dir(run: int) -> Iterator[Path]:
+    """A new temporary directory for ``run``, locked (:data:`RUN_DIR_LOCK`) while the block
+    runs and removed after it, whatever happens; one left by a worker process that was killed
+    is removed by :func:`remove_stale_run_dirs`."""
+    root = Path(tempfile.mkdtemp(prefix=f"{RUN_DIR_PREFIX}{run:05d}-"))
+    try:
+        # locked before it has its name, so that no one finds it unlocked
+        fd = os.open(root / f"{RUN_DIR_LOCK}.new", os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            os.rename(root / f"{RUN_DIR_LOCK}.new", root / RUN_DIR_LOCK)
+            yield root
+        finally:
+            os.close(fd)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def remove_stale_run_dirs() -> list[str]:
+    """Remove this user's temporary run directories (:data:`RUN_DIR_PREFIX`) that no live task
+    holds: a task's worker process killed (SIGKILL, the OOM killer) cannot remove its own, and
+    the kernel releases its ``flock`` when it dies. Returns the names removed. Called before
+    every task, and on every worker when a sweep ends."""
+    removed = []
+    tmp = Path(tempfile.gettempdir())
+    try:
+        entries = [e for e in os.scandir(tmp) if e.name.startswith(RUN_DIR_PREFIX)]
+    except OSError:
+        return removed
+    for entry in entries:
+        try:
+            if not entry.is_dir(follow_symlinks=False) or entry.stat(follow_symlinks=False).st_uid != os.getuid():
+                continue
+            fd = os.open(Path(entry.path) / RUN_DIR_LOCK, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+        except FileNotFoundError:  # no lock: its process died as it made the directory
+            try:
+                if time.time() - entry.stat(follow_symlinks=False).st_mtime > UNLOCKED_GRACE_SECONDS:
+                    shutil.rmtree(entry.path, ignore_errors=True)
+                    removed.append(entry.name)
+            except OSError:
+                pass
+            continue
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)  # taken: no task holds it
+            shutil.rmtree(entry.path, ignore_errors=True)
+            removed.append(entry.name)
+        except OSError:
+            pass  # a live task's
+        finally:
+            os.close(fd)
+    if removed:
+        log.info("removed %d temporary run directories of killed tasks: %s", len(removed), ", ".join(removed))
+    return removed
 
 
 def _worker() -> str:

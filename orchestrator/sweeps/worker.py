@@ -39,6 +39,32 @@ WORK_DIR = ".work"
 #: Written into each run directory last: the run's wall time and its worker.
 TIMING_FILE = "timing.json"
 
+#: ``runs/.work/<run:05d>.pid``: the process flying that run (its pid, written first, removed
+#: when the run ends), so that a sweep whose worker process died knows which run it was flying.
+PID_SUFFIX = ".pid"
+
+
+def flying_pid(work: Path, name: str) -> int | None:
+    """The pid in ``work/<name>.pid`` (the process that was flying run ``name``), else None."""
+    try:
+        with open(work / f"{name}{PID_SUFFIX}", "rb") as fh:
+            text = fh.read(32)
+        return int(text) if text.strip().isdigit() else None
+    except (OSError, ValueError):
+        return None
+
+
+def clear_work(work: Path, name: str) -> None:
+    """Remove what a run cut short left in ``work`` (its pid marker, its directories)."""
+    for leftover in (work / f"{name}{PID_SUFFIX}", work / name, work / f".{name}.partial"):
+        if leftover.is_dir() and not leftover.is_symlink():
+            shutil.rmtree(leftover, ignore_errors=True)
+        else:
+            try:
+                leftover.unlink()
+            except OSError:
+                pass
+
 
 _FMU: list[Path] = []  # this process's plant FMU (from the on-disk cache, keyed by hash), once
 
@@ -138,12 +164,22 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     run directory) is ``lost``, with a ``message`` (and ``io``: whether the file system is to
     blame): nothing of it is kept."""
     run = int(task["run"])
+    marker = Path(task["runs_dir"]) / WORK_DIR / f"{run:05d}{PID_SUFFIX}"
     try:
+        try:
+            marker.write_text(f"{os.getpid()}\n")
+        except OSError:
+            pass  # only a worker's death is then not put down to this run
         return _execute(task)
     except Exception as exc:  # noqa: BLE001 - e.g. the failed run's own files could not be written
         message = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
         return _lost(run, f"{type(exc).__name__}: {message}", io=io_errno(exc) is not None or
                      isinstance(exc, OSError))
+    finally:
+        try:
+            marker.unlink()
+        except OSError:
+            pass
 
 
 def _execute(task: Mapping[str, Any]) -> dict[str, Any]:

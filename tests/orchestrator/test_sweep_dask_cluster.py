@@ -14,8 +14,10 @@ import json
 import os
 import shutil
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -40,17 +42,18 @@ def _files(root: Path) -> list[str]:
 
 
 class Cluster:
-    """The scheduler's address and each worker's directories (``OWN`` and ``scratch``, its
-    ``--local-directory``)."""
+    """The scheduler's address and process, and each worker's directories (``OWN`` and
+    ``scratch``, its ``--local-directory``)."""
 
-    def __init__(self, address: str, workers: list[dict[str, Path]]) -> None:
-        self.address, self.workers = address, workers
+    def __init__(self, address: str, workers: list[dict[str, Path]], scheduler: subprocess.Popen[bytes]) -> None:
+        self.address, self.workers, self.scheduler = address, workers, scheduler
 
 
 @contextmanager
-def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None) -> Iterator[Cluster]:
-    """A ``dask scheduler`` and ``workers`` ``dask worker`` processes (one process, one thread
-    each) on 127.0.0.1, all killed when the block ends; ``pythonpath``: the workers' PYTHONPATH."""
+def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None, port: int = 0) -> Iterator[Cluster]:
+    """A ``dask scheduler`` (on ``port``, 0: any) and ``workers`` ``dask worker`` processes (one
+    process, one thread each, under their nanny) on 127.0.0.1, all killed when the block ends;
+    ``pythonpath``: the workers' PYTHONPATH."""
     bin_dir = str(Path(sys.executable).parent)
     for compiler in ("cc", "gcc", "clang"):
         assert shutil.which(compiler, path=bin_dir) is None  # the workers' PATH has no compiler
@@ -60,7 +63,7 @@ def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None) -> It
     def start(argv: list[str], name: str) -> dict[str, Path]:
         dirs = {d: root / name / d for d in (*OWN, "scratch")}
         for d in dirs.values():
-            d.mkdir(parents=True)
+            d.mkdir(parents=True, exist_ok=True)
         env = {**base, "HOME": str(dirs["home"]), "XDG_CACHE_HOME": str(dirs["cache"]), "TMPDIR": str(dirs["tmp"]),
                "PATH": bin_dir, **({"PYTHONPATH": str(pythonpath)} if pythonpath and name != "scheduler" else {})}
         with open(root / f"{name}.log", "wb") as log:
@@ -70,7 +73,7 @@ def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None) -> It
 
     scheduler_file = root / "scheduler.json"
     try:
-        start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+        start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
                "--scheduler-file", str(scheduler_file)], "scheduler")
         deadline = time.monotonic() + 60
         while not scheduler_file.exists():
@@ -86,7 +89,7 @@ def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None) -> It
 
         with Client(address, timeout=60) as client:
             client.wait_for_workers(workers, timeout=60)
-        yield Cluster(address, dirs)
+        yield Cluster(address, dirs, processes[0])
     finally:
         for process in processes[::-1]:
             if process.poll() is None:
@@ -105,13 +108,21 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
         yield running
 
 
-def test_a_sweep_on_workers_that_share_nothing(cluster: Cluster, tmp_path: Path, cli) -> None:
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The sweep directory of GRID flown on ``--workers 1``."""
+    from uavform.orchestrator.cli import main
+
+    out = tmp_path_factory.mktemp("reference")
+    assert main(["sweep", *GRID, "--workers", "1", "--out", str(out)]) == 0
+    return out / "paper-sweep"
+
+
+def test_a_sweep_on_workers_that_share_nothing(cluster: Cluster, reference: Path, tmp_path: Path, cli) -> None:
     code, out, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path / "dask"))
     assert code == 0, err
     assert "8 of 8 runs" in out
-    code, _, err = cli("sweep", *GRID, "--workers", "1", "--out", str(tmp_path / "local"))
-    assert code == 0, err
-    dask, local = tmp_path / "dask" / "paper-sweep", tmp_path / "local" / "paper-sweep"
+    dask, local = tmp_path / "dask" / "paper-sweep", reference
     assert (dask / "summary.csv").read_bytes() == (local / "summary.csv").read_bytes()
     assert sorted(p.name for p in (dask / "runs").glob("0*")) == sorted(p.name for p in (local / "runs").glob("0*"))
     assert len(list((local / "runs").glob("0*"))) == 8
@@ -173,3 +184,134 @@ def test_a_worker_without_the_sweep_code_is_refused(tmp_path: Path, cli) -> None
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "has no uavform sweep code (ModuleNotFoundError: No module named 'uavform.orchestrator')" \
         in lines[0] and "install uavform" in lines[0], err
+
+
+# -- item 3: faults ---------------------------------------------------------------------------
+
+
+def _runs_kept(sweep: Path) -> list[str]:
+    runs = sweep / "runs"
+    return sorted(p.name for p in runs.iterdir() if p.name.isdigit()) if runs.is_dir() else []
+
+
+def _worker_pid(address: str, name: str) -> int:
+    """The pid of the worker process (not its nanny) called ``name``."""
+    from distributed import Client
+
+    with Client(address, timeout=30) as client:
+        names = {a: w["name"] for a, w in client.scheduler_info()["workers"].items()}
+        return next(pid for a, pid in client.run(os.getpid).items() if names[a] == name)
+
+
+def _flying(tmp: Path) -> bool:
+    """A task of the worker whose TMPDIR is ``tmp`` is flying (its run directory has begun)."""
+    return any(p.name.startswith("uavform-run-") and list(p.glob("runs/.work/.*.partial")) for p in tmp.iterdir())
+
+
+def _when(condition, then, limit: float = 120.0) -> threading.Thread:
+    """A thread that calls ``then()`` once ``condition()`` holds (polled every 20 ms)."""
+
+    def watch() -> None:
+        deadline = time.monotonic() + limit
+        while time.monotonic() < deadline:
+            try:
+                if condition():
+                    then()
+                    return
+            except OSError:  # a directory that went as it was listed
+                pass
+            time.sleep(0.02)
+
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    return thread
+
+
+def test_a_worker_killed_mid_run_has_its_run_flown_elsewhere(cluster: Cluster, reference: Path, tmp_path: Path,
+                                                             cli) -> None:
+    """SIGKILL to worker w0's process during its first flight: Dask flies that task again (on
+    w1, or on w0 restarted by its nanny); none lost, none twice, and the directory the killed
+    task left in w0's TMPDIR is removed."""
+    pid = _worker_pid(cluster.address, "w0")
+    killed: list[int] = []
+    tmp = cluster.workers[0]["tmp"]
+    watcher = _when(lambda: _flying(tmp), lambda: (time.sleep(0.2), os.kill(pid, signal.SIGKILL), killed.append(pid)))
+    code, out, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path))
+    watcher.join(timeout=1)
+    assert killed == [pid] and code == 0, err
+    sweep = tmp_path / "paper-sweep"
+    assert (sweep / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+    assert _runs_kept(sweep) == _runs_kept(reference)
+    import pandas as pd
+
+    assert sorted(pd.read_csv(sweep / "timings.csv")["run"]) == list(range(8))
+    assert _files(tmp) == []  # the killed task's directory too
+    from distributed import Client
+
+    with Client(cluster.address, timeout=30) as client:
+        client.wait_for_workers(2, timeout=60)  # w0 is back for the next test
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_a_lost_scheduler_keeps_what_finished_and_the_same_command_resumes(reference: Path, tmp_path: Path, cli,
+                                                                          caplog) -> None:
+    port = _free_port()
+    sweep = tmp_path / "out" / "paper-sweep"
+    with _cluster(tmp_path / "first", workers=1, port=port) as first:
+        killer = _when(lambda: len(_runs_kept(sweep)) >= 3, lambda: os.killpg(first.scheduler.pid, signal.SIGKILL))
+        started = time.monotonic()
+        code, out, err = cli("sweep", *GRID, "--dask", first.address, "--out", str(tmp_path / "out"))
+        stopped = time.monotonic() - started
+        killer.join(timeout=1)
+    kept = _runs_kept(sweep)
+    assert code == 1 and 3 <= len(kept) < 8, (out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "connection to the Dask scheduler was lost mid-sweep" in lines[0], err
+    assert f"{len(kept)} of 8 runs are kept in {sweep}; start the scheduler again and rerun the same command" in lines[0]
+    assert "Traceback" not in err and stopped < 60
+    import pandas as pd
+
+    assert [f"{r:05d}" for r in pd.read_csv(sweep / "summary.csv")["run"]] == kept  # what finished has its row
+    before = {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept}
+    with _cluster(tmp_path / "second", workers=1, port=port) as second:
+        assert second.address == first.address
+        with caplog.at_level("INFO", logger="uavform.orchestrator.sweeps.engine"):
+            code, out, err = cli("sweep", *GRID, "--dask", second.address, "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    assert f"resuming {sweep}: {len(kept)} of 8 runs done" in caplog.text
+    assert (sweep / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+    assert {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept} == before  # not flown again
+
+
+def test_a_killed_client_loses_at_most_its_runs_in_flight(cluster: Cluster, reference: Path, tmp_path: Path, cli,
+                                                         caplog) -> None:
+    """SIGKILL to the sweep's own process (the client) mid-sweep: the runs it had written are
+    kept, and the same command flies only the others."""
+    main = "import sys; from uavform.orchestrator.cli import main; sys.exit(main(sys.argv[1:]))"
+    argv = [sys.executable, "-c", main, "sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path)]
+    sweep = tmp_path / "paper-sweep"
+    client = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while len(_runs_kept(sweep)) < 3:
+            assert client.poll() is None and time.monotonic() < deadline
+            time.sleep(0.02)
+        client.kill()
+        client.wait(timeout=10)
+    finally:
+        if client.poll() is None:
+            client.kill()
+            client.wait()
+    kept = _runs_kept(sweep)
+    before = {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept}
+    with caplog.at_level("INFO", logger="uavform.orchestrator.sweeps.engine"):
+        code, _, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path))
+    assert code == 0, err
+    assert f"resuming {sweep}: {len(kept)} of 8 runs done" in caplog.text
+    assert (sweep / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+    assert {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept} == before

@@ -11,6 +11,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -58,7 +59,7 @@ def test_the_interrupt_message_counts_the_runs_kept(tmp_path, monkeypatch, caplo
     from uavform.orchestrator.sweeps.worker import execute_run
 
     def interrupted_after_one(plan, tasks, finished):
-        execute_run(tasks[0])  # a real flight, not reported: the interrupt comes first
+        execute_run(next(iter(tasks)))  # a real flight, not reported: the interrupt comes first
         raise KeyboardInterrupt
 
     monkeypatch.setattr(engine, "run_on_processes", interrupted_after_one)
@@ -93,7 +94,7 @@ def test_workers_die_with_a_killed_sweep(tmp_path) -> None:
     try:
         work = tmp_path / "paper-sweep" / "runs" / ".work"
         limit = time.monotonic() + 90
-        while not (work.is_dir() and len(list(work.iterdir())) == 2):  # both workers are flying
+        while not (work.is_dir() and len(list(work.glob(".*.partial"))) == 2):  # both workers are flying
             assert proc.poll() is None and time.monotonic() < limit
             time.sleep(0.05)
         assert len(_group(proc.pid)) >= 3  # the sweep, its forkserver and workers
@@ -107,3 +108,69 @@ def test_workers_die_with_a_killed_sweep(tmp_path) -> None:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait(timeout=10)
+
+
+# -- issue 23, item 3: a local worker process killed mid-run ----------------------------------
+
+
+class _Killer(threading.Thread):
+    """Kills the worker process flying run ``run`` (its ``runs/.work/<run>.pid`` marker), once
+    its flight has started (its partial run directory exists), ``times`` times, each time a new
+    process; ``killed``: the pids killed."""
+
+    def __init__(self, work: Path, run: int, times: int) -> None:
+        super().__init__(daemon=True)
+        self.work, self.name_, self.times = work, f"{run:05d}", times
+        self.killed: list[int] = []
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        from uavform.orchestrator.sweeps.worker import flying_pid
+
+        while len(self.killed) < self.times and not self.stop.wait(0.02):
+            pid = flying_pid(self.work, self.name_)
+            if pid is None or pid in self.killed or not (self.work / f".{self.name_}.partial").exists():
+                continue
+            time.sleep(0.2)  # mid-flight
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+                self.killed.append(pid)
+
+
+def _sweep_killing(tmp_path: Path, run: int, times: int, caplog) -> tuple[object, _Killer, Path]:
+    from uavform.orchestrator.sweeps.engine import run_sweep
+    from uavform.orchestrator.sweeps.plan import plan_sweep
+
+    spec = sweep_spec(["run.duration=1,1.5,2", 'synthesis.gains="paper"'])
+    plan = plan_sweep(None, spec, out=tmp_path, workers=2)
+    killer = _Killer(plan.runs_dir / ".work", run, times)
+    killer.start()
+    try:
+        with caplog.at_level("WARNING", logger="uavform.orchestrator.sweeps.executors"):
+            result = run_sweep(plan)
+    finally:
+        killer.stop.set()
+        killer.join()
+    return result, killer, plan.runs_dir
+
+
+def test_a_killed_worker_s_run_is_flown_again_on_a_new_worker(tmp_path, caplog) -> None:
+    """SIGKILL to the worker flying run 1 breaks the process pool (its other worker is stopped
+    too): both runs go to a new pool, run 1 counted once; none lost, each kept once."""
+    result, killer, runs = _sweep_killing(tmp_path, 1, 1, caplog)
+    assert len(killer.killed) == 1
+    assert result.done == 3 and not result.lost and result.statuses == {"completed": 3}, result
+    assert "sweep run 1: its worker process died flying it (signal SIGKILL); flown again" in caplog.text
+    assert sorted(p.name for p in runs.iterdir()) == [".work", "00000", "00001", "00002"]
+    assert list((runs / ".work").iterdir()) == []
+    rows = pd.read_csv(runs.parent / "summary.csv")
+    assert rows["run"].tolist() == [0, 1, 2] and set(rows["status"]) == {"completed"}
+
+
+def test_a_run_whose_worker_dies_every_time_is_lost_after_three(tmp_path, caplog) -> None:
+    result, killer, runs = _sweep_killing(tmp_path, 0, 3, caplog)
+    assert len(killer.killed) == 3
+    assert result.done == 2 and set(result.lost) == {0}, result
+    assert result.lost[0] == "its worker process died flying it 3 times (the last by signal SIGKILL)"
+    assert sorted(p.name for p in runs.iterdir()) == [".work", "00001", "00002"]
+    assert list((runs / ".work").iterdir()) == []
