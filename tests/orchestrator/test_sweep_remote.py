@@ -101,3 +101,36 @@ def test_the_temporary_directory_goes_also_when_the_task_fails(tmp_path: Path, m
         refused["message"]
     assert remote.fly_on_worker(task, b"not the FMU", uavform.__version__)["status"] == "lost"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_only_the_directories_of_dead_tasks_are_removed(tmp_path: Path, monkeypatch) -> None:
+    """A live task's directory (its lock held) stays; one whose task's process died (SIGKILL:
+    the kernel released its lock) goes; one without a lock stays until it is an hour old."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    code = ("import sys, tempfile, time; tempfile.tempdir = sys.argv[1]\n"
+            "from uavform.orchestrator.sweeps.remote import _run_dir\n"
+            "with _run_dir(3) as root:\n    (root / 'data').write_text('x'); print(root, flush=True); time.sleep(60)\n")
+    dead = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    dead_dir = Path(dead.stdout.readline().strip())
+    os.kill(dead.pid, signal.SIGKILL)
+    dead.wait()
+    unlocked = tmp_path / f"{remote.RUN_DIR_PREFIX}00004-x"
+    unlocked.mkdir()
+    other = tmp_path / "uavform-other"
+    other.mkdir()
+    with remote._run_dir(5) as live:
+        assert dead_dir.is_dir() and (dead_dir / "data").exists()
+        assert remote.remove_stale_run_dirs() == [dead_dir.name]
+        assert live.is_dir() and unlocked.is_dir() and other.is_dir() and not dead_dir.exists()
+        old = time.time() - remote.UNLOCKED_GRACE_SECONDS - 10
+        os.utime(unlocked, (old, old))
+        assert remote.remove_stale_run_dirs() == [unlocked.name]
+        assert live.is_dir()
+    assert not live.exists() and sorted(p.name for p in tmp_path.iterdir()) == ["uavform-other"]
