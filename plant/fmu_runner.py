@@ -130,14 +130,15 @@ def _check_fmu_file(path: Path) -> Any:
 class ExtractedFMU:
     """An FMU unzipped once into a temporary directory; instances share it."""
 
-    def __init__(self, path: str | Path) -> None:
-        """Check and extract the FMU at ``path``. ValueError with a one-line message
+    def __init__(self, path: str | Path, unzip_in: Path | None = None) -> None:
+        """Check and extract the FMU at ``path`` into a new directory of ``unzip_in`` (default:
+        the system's temporary directory). ValueError with a one-line message
         ``<path>: <problem>`` when it is not a readable FMI 2.0 Co-Simulation FMU for this
         platform (a directory, a FIFO, an empty or non-zip file, no or a malformed
         modelDescription.xml, no binary); nothing is left behind then."""
         self.path = Path(path)
         self.model_description = _check_fmu_file(self.path)
-        directory = tempfile.mkdtemp(prefix="uavform-fmu-")
+        directory = tempfile.mkdtemp(prefix="uavform-fmu-", dir=unzip_in)
         try:
             self.directory = Path(extract(str(self.path), unzipdir=directory))
             self.vr = {v.name: v.valueReference for v in self.model_description.modelVariables}

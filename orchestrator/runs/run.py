@@ -91,7 +91,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
                  designed: DesignedGains | None = None, figures: bool = True,
                  keep: Iterable[str] = RUN_FILES, name: str | None = None, fmu: Path | None = None,
                  preflight: PreflightReport | None = None,
-                 figure_format: str = DEFAULT_FIGURE_FORMAT) -> RunOutcome:
+                 figure_format: str = DEFAULT_FIGURE_FORMAT, unzip_in: Path | None = None) -> RunOutcome:
     """Fly ``scenario`` and write a new run directory under ``out_root``.
 
     ``realtime``: pace the flight to the wall clock; ``mavlink_out``: (host, port) receiving the
@@ -104,7 +104,9 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     :data:`RUN_FILES` to write; ``name``: the run directory's name (default
     ``<scenario>-seed<seed>``); ``fmu``: the plant FMU to fly (default: from the build cache,
     copied into the run directory if ``keep`` has it); ``preflight``: the pre-flight check
-    already made for this scenario and these gains (a sweep's; None: made here). The summary
+    already made for this scenario and these gains (a sweep's; None: made here); ``unzip_in``:
+    where the FMU is unzipped for the flight (default: the system's temporary directory; a Dask
+    worker's task gives its own directory, which it cleans whatever happens). The summary
     and the verdict are computed from every step of the flight, whatever ``run.log_rate`` and
     ``keep``.
 
@@ -142,7 +144,7 @@ def run_scenario(scenario: Scenario, out_root: Path, *, progress: bool = False, 
     run_dir = RunDirectory(out_root, name or f"{scenario.name}-seed{scenario.seed}", keep_partial=keep_partial)
     setup = _prepare(scenario, run_dir, keep, gains, fmu, timings)
     flown = _fly(scenario, setup, run_dir, keep, timings, progress=progress, realtime=realtime,
-                 mavlink_out=mavlink_out)
+                 mavlink_out=mavlink_out, unzip_in=unzip_in)
     meta = _metadata(scenario, setup, flown, realtime=realtime, timings=timings, keep=keep, figures=figures,
                      preflight=checked, requested=requested)
     pending = written_after(keep, figures)
@@ -313,7 +315,7 @@ class _Flown:
 
 
 def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozenset[str], timings: PhaseTimer, *,
-         progress: bool, realtime: bool, mavlink_out: tuple[str, int] | None) -> _Flown:
+         progress: bool, realtime: bool, mavlink_out: tuple[str, int] | None, unzip_in: Path | None) -> _Flown:
     """The flight (:func:`uavform.orchestrator.cosim.master.fly`), with its progress bar, its
     wall-clock pacer and its ground-station stream. An error or interrupt before the flight loop
     ran discards the partial run; one after it (taking the records, closing sockets and files)
@@ -341,7 +343,7 @@ def _fly(scenario: Scenario, setup: _Setup, run_dir: RunDirectory, keep: frozens
                 pacer(t + run.step)
 
         entered = time.perf_counter()
-        with ExtractedFMU(setup.fmu_path) as plant_fmu, setup.network as net:
+        with ExtractedFMU(setup.fmu_path, unzip_in) as plant_fmu, setup.network as net:
             started = time.perf_counter()
             timings.add("network", started - entered)  # FMU extraction, sockets bound
             flight = fly(plant_fmu, scenario.graph, setup.Kr, setup.Kc, scenario.formation, net,

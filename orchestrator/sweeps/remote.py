@@ -71,7 +71,7 @@ def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str
         fmu_path.write_bytes(fmu)
         runs_dir = root / "runs"
         (runs_dir / WORK_DIR).mkdir(parents=True)
-        result = execute_run({**task, "runs_dir": str(runs_dir), "fmu": str(fmu_path)})
+        result = execute_run({**task, "runs_dir": str(runs_dir), "fmu": str(fmu_path), "unzip_in": str(root)})
         if result["status"] not in ("lost", "interrupted"):
             try:
                 result["files"] = pack_run(runs_dir / f"{run:05d}")

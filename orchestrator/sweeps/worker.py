@@ -156,7 +156,8 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
 
     ``task``: ``run``, ``source`` (scenario file or None), ``overrides`` (TOML literals),
     ``scenario_text`` (optional: the TOML text of ``source``, read by the client), ``fmu``
-    (optional: the plant FMU's path, else the build cache's), ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
+    (optional: the plant FMU's path, else the build cache's), ``unzip_in`` (optional: where it
+    is unzipped, else the system's temporary directory), ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
     (the point's pre-flight report as a dict, or None: checked here unless "off"). A run that
     raises is written as a ``failed`` run (run.json with its message); an interrupted one is
     not kept (a resumed sweep runs it again). A run that could not be written or moved into
@@ -200,7 +201,8 @@ def _execute(task: Mapping[str, Any]) -> dict[str, Any]:
         outcome = run_scenario(scenario, work, designed=(np.asarray(Kr), np.asarray(Kc), info), figures=False,
                                keep=task["keep"], name=name,
                                fmu=Path(task["fmu"]) if task.get("fmu") else _worker_fmu(),
-                               preflight=PreflightReport.from_dict(checked) if checked else None)
+                               preflight=PreflightReport.from_dict(checked) if checked else None,
+                               unzip_in=Path(task["unzip_in"]) if task.get("unzip_in") else None)
         if outcome.status == "interrupted" or outcome.files_missing:
             shutil.rmtree(outcome.path, ignore_errors=True)
             if outcome.status != "interrupted":
