@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import TypeVar
 
+from uavform.caches import LastResult
 from uavform.comms.emulation import LinkImpairment, Outage
 from uavform.comms.messages import NodeId, check_system_ids
 from uavform.comms.neighbours import DEFAULT_STALE_POLICY, DEFAULT_STALE_TIMEOUT, check_stale
@@ -213,7 +214,12 @@ def _checked_routes(graph: CommGraph, leader_of: Mapping[int, int] | None) -> tu
         if i not in informed:
             raise ValueError(f"leader_of: UAV {i!r} is not leader-informed (theta = 1: UAVs "
                              f"{', '.join(map(str, informed))})")
-    return routes(graph, leader_of)
+    pairs = repr(sorted((leader_of or {}).items()))  # what routes() reads, with the graph (repr: exact types)
+    return _LAST_ROUTES.get((graph, pairs), lambda: routes(graph, leader_of))
+
+
+#: :func:`_checked_routes`' last routes (a sweep plans one network per point, on one graph).
+_LAST_ROUTES: LastResult[tuple[Link, ...]] = LastResult()
 
 
 def _by_node(name: str, values: Mapping[NodeLike, _T] | None, nodes: Sequence[NodeId]) -> dict[NodeId, _T]:

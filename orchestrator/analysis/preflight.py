@@ -30,11 +30,12 @@ import json
 import logging
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from uavform.caches import LastResult
 from uavform.controller.closed_loop import closed_loop
 from uavform.controller.margin import delay_margin
 from uavform.orchestrator.scenario import Scenario
@@ -94,9 +95,18 @@ def loop_key(scenario: Scenario, Kr: np.ndarray, Kc: np.ndarray) -> str:
     common plant parameters, the communication step and the formation's dimension."""
     from uavform.orchestrator.runs.metadata import plain_data
 
-    return json.dumps({"Kr": np.asarray(Kr, dtype=float).tolist(), "Kc": np.asarray(Kc, dtype=float).tolist(),
-                       "graph": plain_data(scenario.graph), "plant": scenario.plant_parameters(),
-                       "step": scenario.run.step, "dimension": scenario.formation.dimension}, sort_keys=True)
+    def key() -> str:
+        return json.dumps({"Kr": np.asarray(Kr, dtype=float).tolist(), "Kc": np.asarray(Kc, dtype=float).tolist(),
+                           "graph": plain_data(scenario.graph), "plant": scenario.plant_parameters(),
+                           "step": scenario.run.step, "dimension": scenario.formation.dimension}, sort_keys=True)
+
+    # What it reads: the gain arrays, and the parts Scenario.plant_parameters reads (the run for its step)
+    return _LAST_LOOP_KEY.get((Kr, Kc, scenario.graph, scenario.plant, scenario.saturation, scenario.formation,
+                               scenario.run), key)
+
+
+#: :func:`loop_key`'s last key, by what it reads.
+_LAST_LOOP_KEY: LastResult[str] = LastResult()
 
 
 def predict_loop(scenario: Scenario, Kr: np.ndarray, Kc: np.ndarray) -> LoopPrediction:
@@ -170,10 +180,19 @@ def initial_error(scenario: Scenario) -> float:
     ``run.initial_spread``) and its planned position at t = 0."""
     plan = scenario.formation
     n = plan.dimension
-    errors = [float(np.linalg.norm(np.asarray(start[:n]) - np.asarray(plan.leaders[plan.groups[i - 1] - 1].position)
-                                   - np.asarray(plan.offsets[i - 1])))
-              for i, start in scenario.initial_positions().items()]
-    return max(errors, default=0.0)
+
+    def error() -> float:
+        errors = [float(np.linalg.norm(np.asarray(start[:n]) - np.asarray(plan.leaders[plan.groups[i - 1] - 1].position)
+                                       - np.asarray(plan.offsets[i - 1])))
+                  for i, start in scenario.initial_positions().items()]
+        return max(errors, default=0.0)
+
+    # What it reads: the formation, and the parts Scenario.initial_positions reads
+    return _LAST_INITIAL_ERROR.get((plan, scenario.run, scenario.graph, scenario.seed), error)
+
+
+#: :func:`initial_error`'s last error, by what it reads.
+_LAST_INITIAL_ERROR: LastResult[float] = LastResult()
 
 
 def settling_time(spectral_abscissa: float, error: float, tolerance: float) -> float | None:
@@ -224,7 +243,7 @@ class PreflightReport:
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON form (``run.json``'s ``preflight``)."""
-        return {**asdict(self), "warnings": list(self.warnings)}
+        return {**{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}, "warnings": list(self.warnings)}
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> PreflightReport:

@@ -23,7 +23,7 @@ __all__ = ["register", "sweep_command"]
 
 log = logging.getLogger(__name__)
 
-#: A plan of at least this many distinct scenarios to validate (about 8 ms each) is announced
+#: A plan of at least this many distinct scenarios to validate (about 0.3 ms each) is announced
 #: on stderr before its validation starts; any validation longer than a few seconds reports its
 #: progress (:data:`uavform.orchestrator.sweeps.plan.PROGRESS_SECONDS`).
 ANNOUNCE_POINTS = 500

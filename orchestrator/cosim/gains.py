@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from uavform.caches import LastResult
 from uavform.controller.paper_gains import (
     PAPER_DIMENSION,
     PAPER_KC,
@@ -79,9 +80,17 @@ def judged_gains(scenario: Scenario, *, gains: str | None = None,
 def synthesis_key(scenario: Scenario) -> str:
     """Everything :func:`design_gains` reads, as one string: the graph, the ``[synthesis]``
     table but ``gain_scale``, and the formation's dimension. Equal keys, equal gains."""
-    spec = {k: v for k, v in plain_data(scenario.synthesis).items() if k != "gain_scale"}
-    return json.dumps({"graph": plain_data(scenario.graph), "synthesis": spec,
-                       "dimension": scenario.formation.dimension}, sort_keys=True)
+
+    def key() -> str:
+        spec = {k: v for k, v in plain_data(scenario.synthesis).items() if k != "gain_scale"}
+        return json.dumps({"graph": plain_data(scenario.graph), "synthesis": spec,
+                           "dimension": scenario.formation.dimension}, sort_keys=True)
+
+    return _LAST_SYNTHESIS_KEY.get((scenario.graph, scenario.synthesis, scenario.formation.dimension), key)
+
+
+#: :func:`synthesis_key`'s last key, by what it reads.
+_LAST_SYNTHESIS_KEY: LastResult[str] = LastResult()
 
 
 def flight_gains(scenario: Scenario, designed: DesignedGains | None = None) -> DesignedGains:

@@ -21,7 +21,8 @@ Every problem raises :class:`ScenarioError` with a one-line message
 ``<file>: <dotted.key>: <problem>, got <value>``.
 
 Modules: :mod:`.schema` (the keys), :mod:`.bounds`, :mod:`.errors` (messages),
-:mod:`.files` (bundled files, reading, :func:`load_scenario`), :mod:`.overrides` (``--set``),
+:mod:`.files` (bundled files, reading, :func:`load_scenario`, :class:`ScenarioVariants`: one text's
+variants, a sweep's points), :mod:`.overrides` (``--set``),
 :mod:`.validation` with :mod:`.checker` and the ``check_*`` rules of each table, :mod:`.model`
 (the validated :class:`Scenario`) and :mod:`.docs` (the generated docs table).
 """
@@ -32,6 +33,7 @@ from uavform.orchestrator.scenario.errors import ScenarioError
 from uavform.orchestrator.scenario.files import (
     BUNDLED_DIR,
     PAPER_SCENARIO,
+    ScenarioVariants,
     bundled_scenario,
     bundled_scenarios,
     load_scenario,
@@ -68,6 +70,7 @@ __all__ = [
     "SaturationSpec",
     "Scenario",
     "ScenarioError",
+    "ScenarioVariants",
     "SynthesisSpec",
     "WindSpec",
     "bundled_scenario",

@@ -26,8 +26,9 @@ _SETTING_KEYS = {"rate_hz": "comms.rate", "heartbeat_hz": "comms.heartbeat_rate"
                  "policy": "comms.stale_policy", "timeout": "comms.stale_timeout"}
 
 
-def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationPlan) -> CommsSpec:
-    """``[comms]``: rates, key, and every override resolved (link over sender over default)."""
+def check_comms_settings(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationPlan) -> bytes | None:
+    """``[comms]``'s settings: the rates, the stale policy, the signing key (its bytes, None: a
+    fresh key per run), and system ids for every UAV and leader."""
     try:  # the rules of the network and of its neighbour tables
         check_rates(raw["rate"], raw["heartbeat_rate"])
         check_stale(raw["stale_policy"], raw["stale_timeout"])
@@ -47,8 +48,21 @@ def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: Fo
         check_system_ids(n_uavs, n_leaders)
     except SystemIdError as exc:
         raise c.fail("graph.uavs", str(exc)) from exc
-    routing = NetworkPlan.build(graph, leaders_of(graph, formation))  # its nodes, each receiver's senders
+    return key
 
+
+def network_routing(c: Checker, graph: CommGraph, formation: FormationPlan) -> NetworkPlan:
+    """The network's routing, with no override: its nodes, each receiver's senders (once the
+    system ids are checked, :func:`check_comms_settings`)."""
+    return NetworkPlan.build(graph, leaders_of(graph, formation))
+
+
+def check_comms(c: Checker, raw: dict[str, Any], graph: CommGraph, formation: FormationPlan, key: bytes | None,
+                routing: NetworkPlan) -> CommsSpec:
+    """``[comms]`` with its settings checked (``key``: :func:`check_comms_settings`) on the
+    network's ``routing`` (:func:`network_routing`): every override resolved (link over sender
+    over default)."""
+    n_uavs, n_leaders = graph.n_uavs, len(formation.leaders)
     default = _impairment(c, raw["default"], "comms.default", LinkImpairment())
 
     senders: dict[NodeId, LinkImpairment] = {}

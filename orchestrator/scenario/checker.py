@@ -3,6 +3,7 @@ errors every rule raises (:class:`Checker`)."""
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -16,9 +17,9 @@ from uavform.orchestrator.scenario.schema import (
     Kind,
     KeySpec,
     child,
-    children,
     set_elsewhere,
     suggestion,
+    table_keys,
 )
 
 T = TypeVar("T")
@@ -32,12 +33,23 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)
 
 
-class Checker:
-    """Checks values against :data:`SCHEMA` and makes the keyed errors of every rule."""
+#: ``reuse(key, raw, check)``: a top-level table's checked value, ``check()`` or the value an
+#: earlier check of an equal ``raw`` (TOML data; None when the table is absent) gave
+#: (:class:`~uavform.orchestrator.scenario.validation.ValidationMemo`).
+Reuse = Callable[[str, Any, Callable[[], Any]], Any]
 
-    def __init__(self, label: str, overridden: list[str]) -> None:
+#: What :meth:`Checker.table` leaves out of its result: a key whose default is derived.
+_LEFT_OUT = object()
+
+
+class Checker:
+    """Checks values against :data:`SCHEMA` and makes the keyed errors of every rule; ``reuse``
+    (optional) checks each top-level table (:data:`Reuse`)."""
+
+    def __init__(self, label: str, overridden: list[str], reuse: Reuse | None = None) -> None:
         self.label = label
         self.overridden = overridden
+        self.reuse = reuse
 
     def fail(self, key: str, problem: str, who: str = "") -> ScenarioError:
         """The error for ``key``; ``who`` names the UAV or leader of a per-UAV/leader entry."""
@@ -68,7 +80,7 @@ class Checker:
         """Check one table: unknown keys, required keys, types; fill plain defaults."""
         if not isinstance(raw, dict):
             raise self.fail(key or "<top level>", f"expected a table, got {given(raw)}")
-        keys = children(pattern)
+        keys = table_keys(pattern)
         for name in raw:
             if child(pattern, name) is None:
                 where = f"{key}.{name}" if key else name
@@ -83,19 +95,26 @@ class Checker:
             return {name: self.value(value, f"{key}.{name}", keys[UAV_ID]) for name, value in raw.items()}
         for name, spec in keys.items():
             where = f"{key}.{name}" if key else name
-            if name not in raw:
-                if spec.default is REQUIRED:
-                    what = "table" if spec.kind in (Kind.TABLE, Kind.TABLES) else "key"
-                    raise self.fail(where, f"required {what} is missing")
-                if spec.default is DERIVED:
-                    continue
-                if spec.kind is Kind.TABLE and spec.default is not None:
-                    out[name] = self.table({}, where, spec.path)
-                else:
-                    out[name] = spec.default
-                continue
-            out[name] = self.value(raw[name], where, spec)
+            if key or self.reuse is None or spec.kind not in (Kind.TABLE, Kind.TABLES):
+                value = self._entry(raw, name, where, spec)
+            else:  # a top-level table: checked once per distinct table (its check reads nothing else)
+                value = self.reuse(where, raw.get(name), functools.partial(self._entry, raw, name, where, spec))
+            if value is not _LEFT_OUT:
+                out[name] = value
         return out
+
+    def _entry(self, raw: dict[str, Any], name: str, where: str, spec: KeySpec) -> Any:
+        """The checked value of the key ``name`` of the table ``raw``: its default when absent."""
+        if name not in raw:
+            if spec.default is REQUIRED:
+                what = "table" if spec.kind in (Kind.TABLE, Kind.TABLES) else "key"
+                raise self.fail(where, f"required {what} is missing")
+            if spec.default is DERIVED:
+                return _LEFT_OUT
+            if spec.kind is Kind.TABLE and spec.default is not None:
+                return self.table({}, where, spec.path)
+            return spec.default
+        return self.value(raw[name], where, spec)
 
     def value(self, raw: Any, key: str, spec: KeySpec) -> Any:
         kind = spec.kind

@@ -14,7 +14,7 @@ from uavform.orchestrator.scenario.bounds import MAX_FILE_BYTES
 from uavform.orchestrator.scenario.errors import ScenarioError, first_line
 from uavform.orchestrator.scenario.model import Scenario
 from uavform.orchestrator.scenario.overrides import apply_override
-from uavform.orchestrator.scenario.validation import validate
+from uavform.orchestrator.scenario.validation import ValidationMemo, validate
 
 logger = logging.getLogger(__name__)
 
@@ -69,15 +69,7 @@ def load_scenario(
     literals (``"[1.0, 0.0]"``); text that is not a TOML literal is taken as a bare string.
     The result passes every check, including ``uavform.controller.graph``'s reachability check.
     """
-    if path is None:
-        if not PAPER_SCENARIO.is_file():
-            raise ScenarioError(
-                f"{PAPER_SCENARIO}: the paper's scenario file is missing; it ships as package "
-                "data in uavform/scenarios/ (reinstall uavform)"
-            )
-        path = PAPER_SCENARIO
-    source = Path(path)
-    return scenario_from_text(read_scenario_text(source, str(path)), source, overrides, label=str(path))
+    return ScenarioVariants.read(path).load(overrides)
 
 
 def scenario_from_text(text: str, source: Path, overrides: Mapping[str, str] | None = None,
@@ -86,22 +78,56 @@ def scenario_from_text(text: str, source: Path, overrides: Mapping[str, str] | N
     ``uavform init`` validates a file before it writes it), overridden and validated as
     :func:`load_scenario` does; ScenarioError (one line, naming ``label``, default ``source``)
     if it is not valid."""
-    label = str(source) if label is None else label
-    try:
-        raw = tomllib.loads(text)
-    except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
-        raise ScenarioError(f"{label}: invalid TOML: {first_line(exc)}") from exc
+    return ScenarioVariants(text, source, label).load(overrides)
 
-    overridden: list[str] = []
-    for key, value_text in (overrides or {}).items():
-        apply_override(raw, key, value_text, label)
-        overridden.append(key)
-    if overridden:
-        logger.info("scenario %s: overrides %s", label, ", ".join(overridden))
 
-    scenario = validate(raw, label, overridden, default_name=source.stem, source=source)
-    logger.debug("loaded scenario %r from %s", scenario.name, label)
-    return scenario
+class ScenarioVariants:
+    """The scenarios of one scenario file's ``text`` with one set of overrides or another (a
+    sweep's points): the text parsed once, each variant's overrides applied to its own copy of
+    the tables they change, and validated as :func:`load_scenario` validates it, with the
+    results of the validation's rules on tables no override changed reused
+    (:class:`~uavform.orchestrator.scenario.validation.ValidationMemo`). ``source`` is the file
+    (the scenario's default name and ``Scenario.source``), ``label`` names it in errors
+    (default ``source``); ScenarioError (one line) when the text is not TOML."""
+
+    def __init__(self, text: str, source: Path, label: str | None = None) -> None:
+        self.text = text
+        self.source = source
+        self.label = str(source) if label is None else label
+        try:
+            self._document = tomllib.loads(text)
+        except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4300 digits
+            raise ScenarioError(f"{self.label}: invalid TOML: {first_line(exc)}") from exc
+        self._memo = ValidationMemo(self._document)
+
+    @classmethod
+    def read(cls, path: str | Path | None = None) -> ScenarioVariants:
+        """The variants of the scenario file ``path`` (None: the paper's), read once
+        (:func:`read_scenario_text`)."""
+        if path is None:
+            if not PAPER_SCENARIO.is_file():
+                raise ScenarioError(
+                    f"{PAPER_SCENARIO}: the paper's scenario file is missing; it ships as package "
+                    "data in uavform/scenarios/ (reinstall uavform)"
+                )
+            path = PAPER_SCENARIO
+        source = Path(path)
+        return cls(read_scenario_text(source, str(path)), source, label=str(path))
+
+    def load(self, overrides: Mapping[str, str] | None = None) -> Scenario:
+        """The scenario with ``overrides`` (dotted key -> TOML literal, as :func:`load_scenario`
+        takes them); ScenarioError (one line, naming the label and the key) if it is not valid."""
+        raw = dict(self._document)  # the parsed text is never changed: each override copies its path
+        overridden: list[str] = []
+        for key, value_text in (overrides or {}).items():
+            apply_override(raw, key, value_text, self.label, copy_path=True)
+            overridden.append(key)
+        if overridden:
+            logger.info("scenario %s: overrides %s", self.label, ", ".join(overridden))
+        scenario = validate(raw, self.label, overridden, default_name=self.source.stem, source=self.source,
+                            memo=self._memo)
+        logger.debug("loaded scenario %r from %s", scenario.name, self.label)
+        return scenario
 
 
 def read_scenario_text(source: Path, label: str) -> str:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from uavform.caches import LastResult
 from uavform.comms.emulation import LinkImpairment, Outage
 from uavform.comms.ground_station import GeoOrigin
 from uavform.comms.messages import NodeId
@@ -326,10 +327,13 @@ class Scenario:
         its resolved impairment (link override over sender override over ``comms.default``)."""
         from uavform.comms.plan import NetworkPlan
 
-        kwargs = self.network_kwargs()
-        return NetworkPlan.build(kwargs["graph"], kwargs["leader_of"], impairment=kwargs["impairment"],
-                                 link_impairments=kwargs["link_impairments"],
-                                 sender_impairments=kwargs["sender_impairments"])
+        def build() -> Any:
+            kwargs = self.network_kwargs()
+            return NetworkPlan.build(kwargs["graph"], kwargs["leader_of"], impairment=kwargs["impairment"],
+                                     link_impairments=kwargs["link_impairments"],
+                                     sender_impairments=kwargs["sender_impairments"])
+
+        return _LAST_NETWORK_PLAN.get((self.graph, self.formation, self.comms), build)  # what it reads (frozen)
 
     def plant_parameters(self, uav: int | None = None) -> dict[str, float]:
         """Every FMU parameter the scenario sets (SI): ``[plant]`` (and ``[plant.uav.N]`` for
@@ -349,13 +353,17 @@ class Scenario:
         :data:`DEFAULT_START_SHIFT` (z = run.altitude for n = 2)."""
         n = self.formation.dimension
         altitude = self.run.altitude
-        if self.run.initial_positions is not None:
-            rows = [tuple(float(v) for v in r) for r in self.run.initial_positions]
-        else:
-            rows = [tuple(float(v) for v in np.asarray(self.formation.leaders[g - 1].position) + np.asarray(h)
-                          + np.asarray(DEFAULT_START_SHIFT[:n]))
-                    for g, h in zip(self.formation.groups, self.formation.offsets, strict=True)]
-        return {i + 1: (r[0], r[1], r[2] if n == 3 else altitude) for i, r in enumerate(rows)}
+
+        def positions() -> dict[int, tuple[float, float, float]]:
+            if self.run.initial_positions is not None:
+                rows = [tuple(float(v) for v in r) for r in self.run.initial_positions]
+            else:
+                rows = [tuple(float(v) for v in np.asarray(self.formation.leaders[g - 1].position) + np.asarray(h)
+                              + np.asarray(DEFAULT_START_SHIFT[:n]))
+                        for g, h in zip(self.formation.groups, self.formation.offsets, strict=True)]
+            return {i + 1: (r[0], r[1], r[2] if n == 3 else altitude) for i, r in enumerate(rows)}
+
+        return dict(_LAST_BASE_POSITIONS.get((self.formation, self.run), positions))  # what it reads (frozen)
 
     def spread_offsets(self) -> np.ndarray:
         """(N, 3) offsets of the starts (m, ENU x, y, z), drawn in UAV order from the seed's own
@@ -396,3 +404,9 @@ class Scenario:
         )
         # With integral action: z gains the block c_q q~ (DesignWeights.with_integral)
         return weights.with_integral(self.controller.integral_weight) if self.controller.integral else weights
+
+
+#: :meth:`Scenario.base_positions`' last positions, by the formation and the run.
+_LAST_BASE_POSITIONS: LastResult[dict[int, tuple[float, float, float]]] = LastResult()
+#: :meth:`Scenario.network_plan`'s last plan (a frozen value), by the graph, formation and comms.
+_LAST_NETWORK_PLAN: LastResult[Any] = LastResult()

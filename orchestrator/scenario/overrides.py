@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 import re
 import tomllib
 from typing import Any
@@ -15,6 +17,13 @@ _INDEX = re.compile(r"\[(\d+)\]")
 
 def _parse_key(key: str, label: str) -> list[str | int]:
     """``"graph.edges[2].weight"`` -> ``["graph", "edges", 2, "weight"]``."""
+    return list(_key_parts(key, label))
+
+
+@functools.lru_cache(maxsize=1024)
+def _key_parts(key: str, label: str) -> tuple[str | int, ...]:
+    # Cached: a sweep sets the same few keys on every point (an error is not cached: it is
+    # raised again, naming the label).
     parts: list[str | int] = []
     for segment in key.strip().split("."):
         match = _SEGMENT.fullmatch(segment)
@@ -25,11 +34,20 @@ def _parse_key(key: str, label: str) -> list[str | int]:
             )
         parts.append(match.group(1))
         parts.extend(int(i) for i in _INDEX.findall(match.group(2)))
-    return parts
+    return tuple(parts)
 
 
 def _parse_value(text: str) -> Any:
     """A TOML literal (``3``, ``[1.0, 2.0]``, ``"x"``, ``true``) or, failing that, the bare text."""
+    value = _cached_literal(text) if len(text) <= _CACHED_TEXT else _literal(text)
+    return copy.deepcopy(value) if isinstance(value, (list, dict)) else value  # each caller its own array
+
+
+#: The longest value text whose parsed value is cached (a sweep sets the same values again and again).
+_CACHED_TEXT = 256
+
+
+def _literal(text: str) -> Any:
     try:
         parsed = tomllib.loads(f"v = {text}")
     except ValueError:  # TOMLDecodeError, or an integer of more than 4300 digits
@@ -37,6 +55,9 @@ def _parse_value(text: str) -> Any:
     if set(parsed) != {"v"}:
         return text.strip()
     return parsed["v"]
+
+
+_cached_literal = functools.lru_cache(maxsize=4096)(_literal)
 
 
 def key_spec(key: str, label: str = "--set") -> KeySpec:
@@ -85,10 +106,20 @@ def _checked_path(parts: list[str | int], key: str, label: str) -> KeySpec:
     return spec
 
 
-def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -> None:
-    """Set ``key`` in the parsed TOML ``raw``; the key must be in :data:`SCHEMA`."""
-    parts = _parse_key(key, label)
+@functools.lru_cache(maxsize=1024)
+def _checked_parts(key: str, label: str) -> tuple[str | int, ...]:
+    """The parts of ``key``, checked against the schema (cached: see :func:`_key_parts`)."""
+    parts = list(_key_parts(key, label))
     _checked_path(parts, key, label)
+    return tuple(parts)
+
+
+def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str, *, copy_path: bool = False) -> None:
+    """Set ``key`` in the parsed TOML ``raw``; the key must be in :data:`SCHEMA`. With
+    ``copy_path``, each table and array on the key's path below ``raw`` is replaced by a copy
+    (shallow) before it is changed: ``raw`` (the caller's own) shares every other table with the
+    document it was copied from, and that document does not change."""
+    parts = list(_checked_parts(key, label))
     # Walk the parsed document, creating missing tables on the way.
     node: Any = raw
     for k, part in enumerate(parts):
@@ -109,6 +140,10 @@ def apply_override(raw: dict[str, Any], key: str, value_text: str, label: str) -
                     f"element [{nxt}]"
                 )
             node[part] = {}
+        elif copy_path and isinstance(node[part], dict):
+            node[part] = dict(node[part])
+        elif copy_path and isinstance(node[part], list):
+            node[part] = list(node[part])
         node = node[part]
 
 

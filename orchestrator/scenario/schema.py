@@ -639,7 +639,7 @@ SCHEMA: tuple[KeySpec, ...] = (
 def child(pattern: str, name: str) -> KeySpec | None:
     """The key ``name`` of the table ``pattern``, or None: a table whose keys are UAV ids
     (:data:`UAV_ID`, ``[plant.uav.3]``) takes any decimal id, checked against N later."""
-    keys = children(pattern)
+    keys = _children(pattern)  # read only
     if name in keys:
         return keys[name]
     if UAV_ID in keys and name.isascii() and name.isdigit() and not name.startswith("0"):
@@ -669,6 +669,11 @@ def key_spec(key: str) -> KeySpec | None:
 def children(pattern: str) -> dict[str, KeySpec]:
     """The keys directly inside the table ``pattern`` ("" for the top level); a new dict."""
     return dict(_children(pattern))
+
+
+def table_keys(pattern: str) -> Mapping[str, KeySpec]:
+    """:func:`children`, not copied: not to be changed."""
+    return _children(pattern)
 
 
 @functools.lru_cache(maxsize=None)

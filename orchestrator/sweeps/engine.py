@@ -44,7 +44,6 @@ from uavform.orchestrator.runs.datapackage import PACKAGE_FILE
 from uavform.orchestrator.runs.files import RESULT_FILES
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.ownership import LOCK_FILE, exclusive
-from uavform.orchestrator.scenario import load_scenario
 from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.sweeps.datapackage import sweep_tables, write_sweep_package
 from uavform.orchestrator.sweeps.executors import run_on_dask, run_on_processes
@@ -164,8 +163,7 @@ def _check_identity(plan: SweepPlan, point: Point, meta: Mapping[str, Any]) -> N
         raise InvalidRun(f"its run.json is not of seed {point.seed}")
     expected = plan.fingerprint(point)
     if expected is None:  # a plan that was not a resume: load the point's scenario
-        expected = scenario_fingerprint(normalised_json(plain_data(load_scenario(plan.source,
-                                                                                 plan.overrides_of(point)))))
+        expected = scenario_fingerprint(normalised_json(plain_data(plan.scenario(point))))
     if scenario_fingerprint(scenario) != expected:
         raise InvalidRun("its run.json is of another scenario than this point's (other overrides)")
 
@@ -232,7 +230,7 @@ def _design(plan: SweepPlan, keys: set[str]) -> dict[str, dict[str, Any]]:
     for key in sorted(keys, key=plan.representative.__getitem__):
         point = plan.points[plan.representative[key]]
         try:
-            Kr, Kc, info = design_gains(load_scenario(plan.source, plan.overrides_of(point)))
+            Kr, Kc, info = design_gains(plan.scenario(point))
             designed[key] = {"designed": (np.asarray(Kr).tolist(), np.asarray(Kc).tolist(), info)}
         except Exception as exc:  # noqa: BLE001 - infeasible or failed synthesis: those runs fail
             message = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
@@ -255,10 +253,21 @@ def _preflight(plan: SweepPlan, points: list[Point],
     ``run.preflight = "off"``). The loop of each distinct
     :func:`~uavform.orchestrator.analysis.preflight.loop_key` (gains, plant, step) is predicted
     once. Raises ``PreflightRefused`` naming the first refused point (``run.preflight =
-    "refuse"``), before anything is written."""
+    "refuse"``), before anything is written. The scenarios the plan validated are used, then
+    dropped (:meth:`~uavform.orchestrator.sweeps.plan.SweepPlan.forget_validated`)."""
+    try:
+        return _preflight_reports(plan, points, designed)
+    finally:
+        plan.forget_validated()
+
+
+def _preflight_reports(plan: SweepPlan, points: list[Point],
+                       designed: Mapping[str, dict[str, Any]]) -> dict[int, dict[str, Any] | None]:
+    """:func:`_preflight`'s reports."""
     from uavform.orchestrator.analysis.preflight import FLY_ANYWAY, PreflightRefused, loop_key, predict_loop, preflight
 
     loops: dict[str, Any] = {}
+    flown: dict[tuple[str, str], tuple[Any, Any]] = {}  # the flight gains of each design and gain_scale
     reports: dict[int, dict[str, Any] | None] = {}
     refused: list[str] = []
     warned: list[tuple[Point, str]] = []
@@ -266,11 +275,14 @@ def _preflight(plan: SweepPlan, points: list[Point],
         gains = designed.get(plan.synthesis[point.run], {})
         if "designed" not in gains:  # a failed synthesis: the run fails with it
             continue
-        scenario = load_scenario(plan.source, plan.overrides_of(point))
+        scenario = plan.scenario(point)
         if scenario.run.preflight == "off":
             reports[point.run] = None
             continue
-        Kr, Kc, _ = flight_gains(scenario, designed=gains["designed"])
+        scale = (plan.synthesis[point.run], repr(scenario.synthesis.gain_scale))
+        if scale not in flown:
+            flown[scale] = flight_gains(scenario, designed=gains["designed"])[:2]
+        Kr, Kc = flown[scale]
         key = loop_key(scenario, Kr, Kc)
         if key not in loops:
             loops[key] = predict_loop(scenario, Kr, Kc)

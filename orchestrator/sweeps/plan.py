@@ -1,5 +1,6 @@
-"""Planning a sweep: every point validated (``load_scenario`` with its overrides, the same
-validation as ``--set``; each distinct scenario once, not once per seed), the sweep directory
+"""Planning a sweep: every point validated (its overrides on the scenario file's text, read once,
+with the validation of ``--set``: :class:`~uavform.orchestrator.scenario.files.ScenarioVariants`;
+each distinct scenario once, not once per seed), the sweep directory
 chosen (or an existing one checked for resume: its ``sweep.json`` read bounded, as a regular
 file, and compared) and, for Dask, the cluster connected, before anything runs.
 """
@@ -23,7 +24,8 @@ from uavform.orchestrator.cosim.gains import synthesis_key
 from uavform.orchestrator.runs.directory import RunDirectoryError, check_root
 from uavform.orchestrator.runs.metadata import plain_data
 from uavform.orchestrator.runs.provenance import source_revision, versions
-from uavform.orchestrator.scenario import Scenario, load_scenario
+from uavform.orchestrator.scenario import Scenario
+from uavform.orchestrator.scenario.files import ScenarioVariants
 from uavform.orchestrator.scenario.errors import toml_literal
 from uavform.orchestrator.scenario.schema import NAME, NAME_RULE
 from uavform.orchestrator.sweeps.spec import Point, SweepSpec
@@ -95,6 +97,12 @@ class SweepPlan:
     scenarios: dict[int, str] = field(default_factory=dict, repr=False)
     """For a resumed sweep: the :func:`scenario_fingerprint` of each grid point's scenario, by the
     run number of its first seed (the run directories found are checked against it)."""
+    variants: ScenarioVariants | None = field(default=None, repr=False)
+    """The scenario file's text as the plan read it (once), to load every point's scenario
+    from (:meth:`scenario`); None: read ``source`` again."""
+    validated: dict[int, Scenario] = field(default_factory=dict, repr=False)
+    """The scenarios the plan validated, by run (the first seed of each grid point), until the
+    sweep's pre-flight has used them (:meth:`scenario`, :meth:`forget_validated`)."""
 
     @property
     def runs_dir(self) -> Path:
@@ -103,6 +111,20 @@ class SweepPlan:
     def overrides_of(self, point: Point) -> dict[str, str]:
         """Every override of ``point``'s run: the sweep's defaults, the fixed ones, then its swept values."""
         return {**self.defaults, **self.fixed, **point.override_texts()}
+
+    def scenario(self, point: Point) -> Scenario:
+        """``point``'s scenario (:meth:`overrides_of` on the plan's scenario text), validated:
+        the one the plan validated if it still holds it, else loaded."""
+        if (validated := self.validated.get(point.run)) is not None:
+            return validated
+        if self.variants is None:
+            self.variants = ScenarioVariants.read(self.source)
+        return self.variants.load(self.overrides_of(point))
+
+    def forget_validated(self) -> None:
+        """Drop the scenarios the plan validated (:attr:`validated`): a point's scenario is
+        loaded again when asked for."""
+        self.validated.clear()
 
     def fingerprint(self, point: Point) -> str | None:
         """The :func:`scenario_fingerprint` of ``point``'s scenario (resumed sweeps only)."""
@@ -237,19 +259,21 @@ def plan_sweep(source: Path | None, spec: SweepSpec, *, out: str | Path | None =
     fixed = dict(fixed or {})
     if both := sorted(set(fixed) & {k for axis in spec.axes for k in axis.keys}):
         raise SweepError(f"--set {both[0]}: the key is also swept; set it in one place")
-    base = load_scenario(source, fixed)
+    variants = ScenarioVariants.read(source)  # one text for every point, even if the file changes meanwhile
+    base = variants.load(fixed)
     defaults = sweep_defaults(base, {k for axis in spec.axes for k in axis.keys}, keep_runs)
     if defaults:  # what load_scenario(source, {**defaults, **fixed}) gives, without validating it again
         base = dataclasses.replace(base, run=dataclasses.replace(base.run, log_rate=float(defaults[LOG_RATE_KEY])))
     directory, resumed = _sweep_directory(base, out, label)
     points = spec.points
     scenarios: dict[int, str] | None = {} if resumed else None
-    synthesis = _validate(source, {**defaults, **fixed}, points, len(spec.seeds), progress, scenarios)
+    validated: dict[int, Scenario] = {}
+    synthesis = _validate(variants, {**defaults, **fixed}, points, len(spec.seeds), progress, scenarios, validated)
     representative: dict[str, int] = {}
     for point in points:
         representative.setdefault(synthesis[point.run], point.run)
     plan = SweepPlan(source, base, spec, points, synthesis, representative, directory, resumed, workers, dask,
-                     keep_runs, fixed, defaults, scenarios=scenarios or {})
+                     keep_runs, fixed, defaults, scenarios=scenarios or {}, variants=variants, validated=validated)
     if resumed:
         _check_resumable(plan)
     if dask is not None:
@@ -257,11 +281,13 @@ def plan_sweep(source: Path | None, spec: SweepSpec, *, out: str | Path | None =
     return plan
 
 
-def _validate(source: Path | None, fixed: Mapping[str, str], points: list[Point], seeds: int,
-              progress: Progress | None, scenarios: dict[int, str] | None) -> dict[int, str]:
+def _validate(variants: ScenarioVariants, fixed: Mapping[str, str], points: list[Point], seeds: int,
+              progress: Progress | None, scenarios: dict[int, str] | None,
+              validated: dict[int, Scenario]) -> dict[int, str]:
     """Every point's synthesis key, each distinct scenario (a grid point: ``seeds`` consecutive
-    points, seeds innermost) loaded once; ``ScenarioError`` naming the first bad point. With
-    ``scenarios`` (a resume), each grid point's :func:`scenario_fingerprint` is put there."""
+    points, seeds innermost) loaded once (into ``validated``, by run); ``ScenarioError`` naming
+    the first bad point. With ``scenarios`` (a resume), each grid point's
+    :func:`scenario_fingerprint` is put there."""
     synthesis: dict[int, str] = {}
     total = len(points) // seeds
     last = time.monotonic()
@@ -270,10 +296,11 @@ def _validate(source: Path | None, fixed: Mapping[str, str], points: list[Point]
     for done, first in enumerate(range(0, len(points), seeds)):
         point = points[first]
         try:
-            scenario = load_scenario(source, {**fixed, **point.override_texts()})
+            scenario = variants.load({**fixed, **point.override_texts()})
         except ValueError as exc:  # ScenarioError: the scenario's own message, naming the key
             shown = ", ".join(f"{k}={toml_literal(v)}" for k, v in point.overrides.items())
             raise type(exc)(f"{exc} (sweep run {point.run}: {shown}, seed {point.seed})") from None
+        validated[first] = scenario
         key = synthesis_key(scenario)  # the seed is no synthesis input
         if scenarios is not None:
             scenarios[first] = scenario_fingerprint(normalised_json(plain_data(scenario)))

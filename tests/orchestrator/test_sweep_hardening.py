@@ -143,16 +143,17 @@ def test_a_grid_of_a_million_points_is_refused_at_once() -> None:
 
 
 def test_each_distinct_scenario_is_validated_once_with_progress(monkeypatch) -> None:
-    from uavform.orchestrator.scenario import load_scenario
+    from uavform.orchestrator.scenario.files import ScenarioVariants
     from uavform.orchestrator.sweeps import plan as plan_module
 
     loaded: list[dict[str, str]] = []
+    load = ScenarioVariants.load
 
-    def counted(source, overrides=None):  # the real loader, counted
+    def counted(self, overrides=None):  # the real loader, counted
         loaded.append(dict(overrides or {}))
-        return load_scenario(source, overrides)
+        return load(self, overrides)
 
-    monkeypatch.setattr(plan_module, "load_scenario", counted)
+    monkeypatch.setattr(ScenarioVariants, "load", counted)
     monkeypatch.setattr(plan_module, "PROGRESS_SECONDS", 0.0)
     calls: list[tuple[int, int]] = []
     spec = sweep_spec(["comms.default.delay=0,0.05,0.1"], seeds=4)
