@@ -514,7 +514,8 @@ def _tasks(plan: SweepPlan, todo: list[Point], designed: dict[str, dict[str, Any
            checks: Mapping[int, dict[str, Any] | None]) -> Iterator[dict[str, Any]]:
     """One task per point of ``todo`` (:func:`~uavform.orchestrator.sweeps.worker.execute_run`),
     made as it is submitted, after the FMU is built (once, here, before the workers look it
-    up), with the gains of its synthesis input (``designed``, :func:`_design`) and its
+    up), with the scenario's text the plan validated (the file may change meanwhile), the gains
+    of its synthesis input (``designed``, :func:`_design`) and its
     pre-flight report (``checks``, :func:`_preflight`; a point without one is checked by its
     worker)."""
     from uavform.plant.fmu_build import cached_fmu
@@ -523,7 +524,8 @@ def _tasks(plan: SweepPlan, todo: list[Point], designed: dict[str, dict[str, Any
     cached_fmu(tiltrotor_spec())
     if late := {plan.synthesis[p.run] for p in todo} - set(designed):  # missing points that appeared since
         designed = {**designed, **_design(plan, late)}
-    return ({"run": p.run, "source": None if plan.source is None else str(plan.source),
+    text = None if plan.source is None or plan.variants is None else plan.variants.text  # the text validated
+    return ({"run": p.run, "source": None if plan.source is None else str(plan.source), "scenario_text": text,
              "overrides": plan.overrides_of(p), "runs_dir": str(plan.runs_dir),
              "keep": kept_files(keep_runs=plan.keep_runs,
                                 log_rate=p.overrides.get(LOG_RATE_KEY, plan.base.run.log_rate)),

@@ -176,7 +176,8 @@ def run_on_dask(plan: SweepPlan, tasks: Iterable[dict[str, Any]], finished: Call
     """``tasks`` on the Dask cluster of ``plan.client``, one task per run, sharing nothing with
     the workers (:mod:`uavform.orchestrator.sweeps.remote`): the plant FMU's bytes are scattered
     to every worker once (``broadcast``: a worker that joins later fetches them from a peer), the
-    scenario's text, the designed gains and the pre-flight report go in each task, and each
+    scenario's text (the one the plan validated), the designed gains and the pre-flight report go
+    in each task, and each
     task's files come back and are written here. At most :data:`TASKS_PER_WORKER` tasks per
     worker thread are submitted at a time (the cluster's size looked at again as tasks end).
     A worker of another uavform version refuses its task:
@@ -186,7 +187,6 @@ def run_on_dask(plan: SweepPlan, tasks: Iterable[dict[str, Any]], finished: Call
     from distributed import as_completed
 
     from uavform import __version__
-    from uavform.orchestrator.scenario.files import read_scenario_text
     from uavform.plant.fmu_build import cached_fmu
     from uavform.plant.tiltrotor_fmu import tiltrotor_spec
 
@@ -200,8 +200,7 @@ def run_on_dask(plan: SweepPlan, tasks: Iterable[dict[str, Any]], finished: Call
         checked = True
         fmu_path = cached_fmu(tiltrotor_spec())
         fmu = fmu_path.read_bytes()
-        text = None if plan.source is None else read_scenario_text(Path(plan.source), str(plan.source))
-        shipped = {"scenario_text": text, "fmu_name": fmu_path.name, "fmu_sha256": hashlib.sha256(fmu).hexdigest()}
+        shipped = {"fmu_name": fmu_path.name, "fmu_sha256": hashlib.sha256(fmu).hexdigest()}
         [fmu_future] = client.scatter([fmu], broadcast=True, hash=False)
         window = _DaskWindow(client)
 

@@ -155,7 +155,7 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
     """Fly one sweep point (in a worker) into ``runs/<run:05d>``; returns ``{"run", "status"}``.
 
     ``task``: ``run``, ``source`` (scenario file or None), ``overrides`` (TOML literals),
-    ``scenario_text`` (optional: the TOML text of ``source``, read by the client), ``fmu``
+    ``scenario_text`` (optional: the TOML text of ``source`` the sweep's plan validated), ``fmu``
     (optional: the plant FMU's path, else the build cache's), ``unzip_in`` (optional: where it
     is unzipped, else the system's temporary directory), ``runs_dir``, ``designed`` ((Kr, Kc, info) as lists), ``keep`` (files to keep), ``preflight``
     (the point's pre-flight report as a dict, or None: checked here unless "off"). A run that
@@ -192,7 +192,7 @@ def _execute(task: Mapping[str, Any]) -> dict[str, Any]:
         if task.get("error"):  # the synthesis of this point's gains failed up front
             raise RuntimeError(task["error"])
         Kr, Kc, info = task["designed"]
-        if task.get("scenario_text") is not None:  # shipped by the client (a Dask worker has no copy of the file)
+        if task.get("scenario_text") is not None:  # the text the plan validated (a Dask worker has no copy of the file)
             scenario = scenario_from_text(task["scenario_text"], Path(task["source"]), task["overrides"],
                                           label=task["source"])
         else:

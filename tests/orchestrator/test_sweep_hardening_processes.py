@@ -174,3 +174,24 @@ def test_a_run_whose_worker_dies_every_time_is_lost_after_three(tmp_path, caplog
     assert result.lost[0] == "its worker process died flying it 3 times (the last by signal SIGKILL)"
     assert sorted(p.name for p in runs.iterdir()) == [".work", "00001", "00002"]
     assert list((runs / ".work").iterdir()) == []
+
+
+def test_a_sweep_flies_the_text_it_validated(tmp_path) -> None:
+    """The scenario file edited after the plan: every run flies the text the plan validated
+    (the workers get it in their task), so its runs are the plan's points, none lost."""
+    import json
+
+    from uavform.orchestrator.scenario.files import PAPER_SCENARIO
+    from uavform.orchestrator.sweeps.engine import run_sweep
+    from uavform.orchestrator.sweeps.plan import plan_sweep
+
+    source = tmp_path / "mine.toml"
+    text = PAPER_SCENARIO.read_text()
+    source.write_text(text)
+    plan = plan_sweep(source, sweep_spec(["run.duration=0.5", 'synthesis.gains="paper"']), out=tmp_path / "out",
+                      workers=1)
+    source.write_text(text.replace('seed = 0 ', 'seed = 7 ').replace('description = "', 'description = "edited: '))
+    result = run_sweep(plan)
+    assert result.done == 1 and not result.lost, result
+    meta = json.loads((plan.runs_dir / "00000" / "run.json").read_text())
+    assert meta["scenario"]["description"].startswith("Section 4") and meta["seed"] == 0
