@@ -14,6 +14,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from uavform.orchestrator.runs.fields import NO_UNIT, SUMMARY, ColumnSpec, CsvTable
@@ -170,15 +171,25 @@ TIMINGS = CsvTable("timings.csv", "Wall times of every run of the sweep: one row
 TIMING_COLUMNS: tuple[str, ...] = tuple(name for spec in TIMINGS.columns for name in spec.names)
 
 
-def _reduce(values: pd.Series, how: str) -> float:
+def _numbers(values: list[Any]) -> np.ndarray:
+    """A column's cells as floats; a cell that is no number is NaN (as ``pd.to_numeric(...,
+    errors="coerce")``, which only such a column is given to: it costs ten times more)."""
+    try:
+        return np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        return pd.to_numeric(pd.Series(values), errors="coerce").to_numpy(dtype=float)
+
+
+def _reduce(values: np.ndarray, how: str) -> float:
     """Worst case over the UAVs (a settling time of inf, never settled, makes the max inf); a
-    NaN (no value) makes it NaN, but ``nanmax`` leaves NaN (not applicable to that UAV) out."""
-    values = pd.to_numeric(values, errors="coerce")
+    NaN (no value) makes it NaN, but ``nanmax`` leaves NaN (not applicable to that UAV) out; a
+    sum leaves NaN out."""
+    missing = np.isnan(values)
     if how == "sum":
-        return float(values.sum())
+        return float(values[~missing].sum())
     if how == "nanmax":
-        return float(values.max()) if values.notna().any() else math.nan
-    if values.isna().any():
+        return float(values[~missing].max()) if not missing.all() else math.nan
+    if missing.any() or not len(values):
         return math.nan
     return float(values.max() if how == "max" else values.min())
 
@@ -191,8 +202,9 @@ def sweep_row(run: int, overrides: Mapping[str, Any], seed: int, summary: pd.Dat
     row: dict[str, Any] = {"run": run, **overrides, "seed": seed, "status": meta["status"],
                            "converged": bool(verdict.get("converged", False)),
                            "reason": verdict.get("reason", meta.get("message", "")) or ""}
+    columns = summary.to_dict("list")  # per-UAV cells, read once (a Series per metric costs more than the run's read)
     for column, (source, how) in METRICS.items():
-        row[column] = _reduce(summary[source], how) if source in summary else math.nan
+        row[column] = _reduce(_numbers(columns[source]), how) if source in columns else math.nan
     cycle = verdict.get(_LIMIT_CYCLE)
     row[_LIMIT_CYCLE] = math.nan if cycle is None else float(cycle)
     row["verdict"] = category_of(verdict) if verdict else meta["status"]
