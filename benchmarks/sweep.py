@@ -11,16 +11,20 @@ cluster of separate processes (a `dask scheduler` and two `dask worker --nthread
 127.0.0.1), which share nothing with the client: the FMU goes to them once, every run's files
 come back as bytes and are written by the client (docs/sweeps.md). Reported per configuration:
 the campaign's wall time (planning, synthesis from the cache and start-up included), runs per
-minute, the median flight wall time and the median time of a run outside its flight in its worker
-(timings.csv: `wall_seconds - flight_wall_seconds`). Then the Dask overhead per run: the extra
-worker time a run costs on Dask over the same number of local processes, 2 x (wall of dask2 -
-wall of local2) / runs, as a share of the median flight wall time (the target: at most 5 %).
+minute, over the whole campaign and in the steady state (the runs between the 10th and the 90th
+percentile of the campaign finished: start-up and the tail left out), the median flight wall
+time and the median time of a run outside its flight in its worker (timings.csv: `wall_seconds -
+flight_wall_seconds`). Then the Dask overhead per run: the extra worker time a run costs on Dask
+over the same number of local processes, 2 x (wall of dask2 - wall of local2) / runs over the
+whole campaign (the workers' start-up included) and 2 x (1 / rate of dask2 - 1 / rate of
+local2) in the steady state, as a share of the median flight wall time (the target: at most 5 %).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -87,14 +91,17 @@ def campaign(out: Path, runs: int, duration: float, workers: int, dask: str | No
     spec = sweep_spec(["comms.default.delay=0", f"run.duration={duration:g}"], seeds=runs)
     started = time.perf_counter()
     plan = plan_sweep(None, spec, out=out, workers=workers, dask=dask)
-    result = run_sweep(plan)
+    ended: list[float] = []
+    result = run_sweep(plan, on_done=lambda run, row: ended.append(time.perf_counter()))
     wall = time.perf_counter() - started
     if result.done != runs or result.lost:
         raise RuntimeError(result.line)
     timings = pd.read_csv(result.directory / "timings.csv")
     outside = timings["wall_seconds"] - timings["flight_wall_seconds"]
-    return {"wall": wall, "runs_per_min": 60.0 * runs / wall, "flight": float(timings["flight_wall_seconds"].median()),
-            "outside": float(outside.median())}
+    first, last = int(0.1 * runs), int(0.9 * runs) - 1  # the steady state: start-up and the last runs left out
+    steady = 60.0 * (last - first) / (ended[last] - ended[first]) if last > first else math.nan
+    return {"wall": wall, "runs_per_min": 60.0 * runs / wall, "steady_per_min": steady,
+            "flight": float(timings["flight_wall_seconds"].median()), "outside": float(outside.median())}
 
 
 def main() -> None:
@@ -119,18 +126,20 @@ def main() -> None:
                 rows[name] = campaign(out, args.runs, args.duration, workers, None)
             print(f"{label}: {rows[name]['wall']:.1f} s", file=sys.stderr, flush=True)
     print(f"{args.runs} runs of the paper's scenario, {args.duration:g} s flights, {os.cpu_count()} cores")
-    print("| configuration | campaign wall | runs/min | vs 1 local worker | median flight wall | "
+    print("| configuration | campaign wall | runs/min | steady runs/min | vs 1 local worker | median flight wall | "
           "median run outside its flight |")
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for name, r in rows.items():
         ratio = f"{r['runs_per_min'] / rows['local1']['runs_per_min']:.2f} x" if "local1" in rows else "-"
-        print(f"| {CONFIGS[name][0]} | {r['wall']:.1f} s | {r['runs_per_min']:.1f} | {ratio} | {r['flight']:.2f} s | "
-              f"{r['outside']:.3f} s |")
+        print(f"| {CONFIGS[name][0]} | {r['wall']:.1f} s | {r['runs_per_min']:.1f} | {r['steady_per_min']:.1f} | {ratio} | "
+              f"{r['flight']:.2f} s | {r['outside']:.3f} s |")
     if "local2" in rows and "dask2" in rows:
-        extra = 2 * (rows["dask2"]["wall"] - rows["local2"]["wall"]) / args.runs
-        share = 100 * extra / rows["local2"]["flight"]
-        print(f"Dask overhead per run: {extra:+.3f} s of worker time, {share:+.1f} % of the median flight wall time "
-              f"({'PASS' if share <= 5 else 'FAIL'}: at most 5 %)")
+        local, dask = rows["local2"], rows["dask2"]
+        for what, extra in (("whole campaign", 2 * (dask["wall"] - local["wall"]) / args.runs),
+                            ("steady state", 2 * 60.0 * (1 / dask["steady_per_min"] - 1 / local["steady_per_min"]))):
+            share = 100 * extra / local["flight"]
+            print(f"Dask overhead per run ({what}): {extra:+.3f} s of worker time, {share:+.1f} % of the median "
+                  f"flight wall time ({'PASS' if share <= 5 else 'FAIL'}: at most 5 %)")
 
 
 if __name__ == "__main__":

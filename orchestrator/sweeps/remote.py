@@ -37,8 +37,13 @@ MAX_RUN_FILES = 64
 MAX_RUN_BYTES = 2 * 2**30
 #: A path of a run's file: at most this deep (``figures/x.png``) and this long.
 MAX_PATH_PARTS, MAX_PATH_CHARS = 4, 255
-#: A file is sent compressed (zlib, level 6) when that makes it at most this fraction of its size.
+#: A file is sent compressed (zlib, at :data:`COMPRESS_LEVEL`) when that makes it at most this
+#: fraction of its size.
 COMPRESS_BELOW = 0.9
+#: zlib's fastest level: measured on the 646 kB of a 20 s sweep run, level 1 takes 11 ms and
+#: leaves 282 kB, level 6 (zlib's default) 54 ms for 246 kB: 2.6 % of that run's 2.05 s flight,
+#: for 13 % fewer bytes on a cluster's network.
+COMPRESS_LEVEL = 1
 
 #: The status of a task refused by its worker (another uavform version).
 REFUSED = "refused"
@@ -65,6 +70,7 @@ def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str
         return {"run": run, "status": REFUSED, "message": version_refusal(_worker(), uavform.__version__, version)}
     if hashlib.sha256(fmu).hexdigest() != task["fmu_sha256"]:
         return {"run": run, "status": "lost", "message": "the FMU received is not the client's (sha256)", "io": False}
+    _one_blas_thread()
     remove_stale_run_dirs()
     with _run_dir(run) as root:
         fmu_path = root / task["fmu_name"]
@@ -78,6 +84,21 @@ def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str
             except (OSError, RunFilesError) as exc:
                 return {"run": run, "status": "lost", "message": f"cannot send its files: {exc}", "io": False}
         return result
+
+
+_LIMITED: list[bool] = []  # whether this worker process's BLAS pools are down to one thread
+
+
+def _one_blas_thread() -> None:
+    """One BLAS thread in this worker process, as a local worker has (``init_worker``): a run is
+    one lockstep loop of small matrices, which BLAS threads only slow down. Measured (200 runs
+    of 20 s flights, two single-threaded Dask workers on 2 cores): the median flight took 2.35 s
+    with OpenBLAS's default of a thread per core, against 2.05 s on local workers."""
+    if not _LIMITED:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+        _LIMITED.append(True)
 
 
 #: A worker's temporary run directories: ``<TMPDIR>/uavform-run-<run:05d>-<random>``, each
@@ -174,7 +195,7 @@ def pack_run(run_dir: Path) -> dict[str, tuple[str, int, bytes]]:
             total += len(data)
             if len(files) >= MAX_RUN_FILES or total > MAX_RUN_BYTES:
                 raise RunFilesError(f"more than {MAX_RUN_FILES} files or {MAX_RUN_BYTES} bytes")
-            packed = zlib.compress(data, 6)
+            packed = zlib.compress(data, COMPRESS_LEVEL)
             files[name] = (("zlib", len(data), packed) if len(packed) <= COMPRESS_BELOW * len(data)
                            else ("raw", len(data), data))
     return files
