@@ -91,9 +91,7 @@ _LIMITED: list[bool] = []  # whether this worker process's BLAS pools are down t
 
 def _one_blas_thread() -> None:
     """One BLAS thread in this worker process, as a local worker has (``init_worker``): a run is
-    one lockstep loop of small matrices, which BLAS threads only slow down. Measured (200 runs
-    of 20 s flights, two single-threaded Dask workers on 2 cores): the median flight took 2.35 s
-    with OpenBLAS's default of a thread per core, against 2.05 s on local workers."""
+    one lockstep loop of small matrices, and a worker process flies one run per thread."""
     if not _LIMITED:
         from threadpoolctl import threadpool_limits
 
