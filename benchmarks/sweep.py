@@ -3,6 +3,7 @@
     python benchmarks/sweep.py                          # 200 runs of 20 s flights (about 25 min here)
     python benchmarks/sweep.py --runs 20 --duration 5   # a quick look
     python benchmarks/sweep.py --configs local2,dask2
+    python benchmarks/sweep.py --memory                 # the client's memory with 10,000 planned runs
 
 Each configuration flies the same campaign (the paper's scenario, `--seeds RUNS`, one grid value
 `comms.default.delay=0`) into a fresh directory through `plan_sweep` / `run_sweep`, as the
@@ -18,6 +19,12 @@ flight_wall_seconds`). Then the Dask overhead per run: the extra worker time a r
 over the same number of local processes, 2 x (wall of dask2 - wall of local2) / runs over the
 whole campaign (the workers' start-up included) and 2 x (1 / rate of dask2 - 1 / rate of
 local2) in the steady state, as a share of the median flight wall time (the target: at most 5 %).
+
+`--memory` measures the client's memory instead: the campaign (`--runs`, 10,000 by default, of
+0.5 s flights) planned whole, then flown for `--seconds` on `local2` and `dask2` and interrupted
+as Ctrl-C does; printed: the client's VmRSS after planning and as the runs finish, its growth
+per 1,000 runs, and how many tasks were made (a task is made when it is submitted, at most two
+per worker ahead of the results).
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from uavform.orchestrator.sweeps import engine
 from uavform.orchestrator.sweeps.engine import run_sweep
 from uavform.orchestrator.sweeps.plan import plan_sweep
 from uavform.orchestrator.sweeps.spec import sweep_spec
@@ -104,13 +112,67 @@ def campaign(out: Path, runs: int, duration: float, workers: int, dask: str | No
             "flight": float(timings["flight_wall_seconds"].median()), "outside": float(outside.median())}
 
 
+def rss_mib() -> float:
+    """This process's resident set size (MiB), from /proc/self/status."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    raise RuntimeError("no VmRSS in /proc/self/status")
+
+
+def memory_campaign(out: Path, runs: int, duration: float, seconds: float, workers: int, dask: str | None) -> None:
+    """Plan ``runs`` runs, fly them for ``seconds``, print the client's memory along the way."""
+    made = [0]
+    tasks = engine._tasks
+
+    def counted(*args, **kwargs):  # the real tasks, counted as they are made
+        for task in tasks(*args, **kwargs):
+            made[0] += 1
+            yield task
+
+    engine._tasks = counted
+    spec = sweep_spec(["comms.default.delay=0", f"run.duration={duration:g}"], seeds=runs)
+    started = time.perf_counter()
+    plan = plan_sweep(None, spec, out=out, workers=workers, dask=dask)
+    planned = time.perf_counter() - started
+    print(f"  planned {runs} runs in {planned:.2f} s; RSS {rss_mib():.0f} MiB", flush=True)
+    samples: list[tuple[int, float]] = []
+    flying = time.monotonic()
+
+    def done(run: int, row: dict) -> None:
+        samples.append((len(samples) + 1, rss_mib()))
+        if time.monotonic() - flying > seconds:
+            raise KeyboardInterrupt  # as Ctrl-C: the sweep writes its tables and returns
+
+    try:
+        result = engine.run_sweep(plan, on_done=done)
+    finally:
+        engine._tasks = tasks
+    marks = sorted({1, 10, 50, 100, 200, 500, 1000, 2000, 5000, len(samples)} & set(range(1, len(samples) + 1)))
+    for k in marks:
+        print(f"  after {k:5d} runs: RSS {samples[k - 1][1]:.0f} MiB", flush=True)
+    if len(samples) >= 20:
+        first = samples[9]
+        last = samples[-1]
+        growth = (last[1] - first[1]) / (last[0] - first[0]) * 1000
+        print(f"  growth from run 10 to run {last[0]}: {growth:+.1f} MiB per 1,000 runs")
+    print(f"  {result.done} of {result.runs} runs done; {made[0]} tasks made", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=200)
-    parser.add_argument("--duration", type=float, default=20.0, help="simulated seconds per flight")
-    parser.add_argument("--configs", default=",".join(CONFIGS), help=f"comma-separated, of {', '.join(CONFIGS)}")
+    parser.add_argument("--runs", type=int, default=None, help="runs (default 200; --memory: 10000)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="simulated seconds per flight (default 20; --memory: 0.5)")
+    parser.add_argument("--configs", default=None, help=f"comma-separated, of {', '.join(CONFIGS)} "
+                        "(default: all; --memory: local2,dask2)")
+    parser.add_argument("--memory", action="store_true",
+                        help="measure the client's memory instead: plan --runs, fly for --seconds, interrupt")
+    parser.add_argument("--seconds", type=float, default=120.0, help="--memory: wall seconds of flying per configuration")
     args = parser.parse_args()
-    chosen = args.configs.split(",")
+    runs = args.runs or (10_000 if args.memory else 200)
+    duration = args.duration or (0.5 if args.memory else 20.0)
+    chosen = (args.configs or ("local2,dask2" if args.memory else ",".join(CONFIGS))).split(",")
     if bad := [c for c in chosen if c not in CONFIGS]:
         parser.error(f"--configs: unknown {bad[0]!r}; choose from {', '.join(CONFIGS)}")
     rows: dict[str, dict[str, float]] = {}
@@ -118,14 +180,25 @@ def main() -> None:
         for name in chosen:
             label, workers, on_dask = CONFIGS[name]
             out = Path(tmp) / name
+            if args.memory:
+                print(f"{name}:", flush=True)
+
+            def measure(address: str | None) -> None:
+                if args.memory:
+                    memory_campaign(out, runs, duration, args.seconds, workers, address)
+                else:
+                    rows[name] = campaign(out, runs, duration, workers, address)
+                    print(f"{label}: {rows[name]['wall']:.1f} s", file=sys.stderr, flush=True)
+
             if on_dask:
-                (Path(tmp) / "cluster").mkdir()
-                with dask_cluster(Path(tmp) / "cluster", workers) as address:
-                    rows[name] = campaign(out, args.runs, args.duration, workers, address)
+                (Path(tmp) / f"cluster-{name}").mkdir()
+                with dask_cluster(Path(tmp) / f"cluster-{name}", workers) as address:
+                    measure(address)
             else:
-                rows[name] = campaign(out, args.runs, args.duration, workers, None)
-            print(f"{label}: {rows[name]['wall']:.1f} s", file=sys.stderr, flush=True)
-    print(f"{args.runs} runs of the paper's scenario, {args.duration:g} s flights, {os.cpu_count()} cores")
+                measure(None)
+    if args.memory:
+        return
+    print(f"{runs} runs of the paper's scenario, {duration:g} s flights, {os.cpu_count()} cores")
     print("| configuration | campaign wall | runs/min | steady runs/min | vs 1 local worker | median flight wall | "
           "median run outside its flight |")
     print("|---|---|---|---|---|---|---|")
@@ -135,7 +208,7 @@ def main() -> None:
               f"{r['flight']:.2f} s | {r['outside']:.3f} s |")
     if "local2" in rows and "dask2" in rows:
         local, dask = rows["local2"], rows["dask2"]
-        for what, extra in (("whole campaign", 2 * (dask["wall"] - local["wall"]) / args.runs),
+        for what, extra in (("whole campaign", 2 * (dask["wall"] - local["wall"]) / runs),
                             ("steady state", 2 * 60.0 * (1 / dask["steady_per_min"] - 1 / local["steady_per_min"]))):
             share = 100 * extra / local["flight"]
             print(f"Dask overhead per run ({what}): {extra:+.3f} s of worker time, {share:+.1f} % of the median "

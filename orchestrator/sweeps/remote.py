@@ -12,6 +12,7 @@ outside its temporary directory.
 from __future__ import annotations
 
 import fcntl
+import functools
 import hashlib
 import logging
 import os
@@ -86,17 +87,13 @@ def fly_on_worker(task: Mapping[str, Any], fmu: bytes, version: str) -> dict[str
         return result
 
 
-_LIMITED: list[bool] = []  # whether this worker process's BLAS pools are down to one thread
-
-
+@functools.cache  # once per worker process
 def _one_blas_thread() -> None:
     """One BLAS thread in this worker process, as a local worker has (``init_worker``): a run is
     one lockstep loop of small matrices, and a worker process flies one run per thread."""
-    if not _LIMITED:
-        from threadpoolctl import threadpool_limits
+    from threadpoolctl import threadpool_limits
 
-        threadpool_limits(1)
-        _LIMITED.append(True)
+    threadpool_limits(1)
 
 
 #: A worker's temporary run directories: ``<TMPDIR>/uavform-run-<run:05d>-<random>``, each
