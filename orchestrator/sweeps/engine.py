@@ -388,9 +388,14 @@ def _close_cluster(plan: SweepPlan) -> None:
     """Close the Dask client (and the local cluster made for ``--dask local``); a client whose
     scheduler went away is closed without waiting for it, its reconnection's log silenced."""
     if plan.client is not None:
+        reconnecting = logging.getLogger("distributed.client")
+        level = reconnecting.level
         if plan.client.status != "running":
-            logging.getLogger("distributed.client").setLevel(logging.CRITICAL)
-        plan.client.close(timeout=DASK_CLOSE_SECONDS)
+            reconnecting.setLevel(logging.CRITICAL)
+        try:
+            plan.client.close(timeout=DASK_CLOSE_SECONDS)
+        finally:
+            reconnecting.setLevel(level)
     if plan.cluster is not None:
         plan.cluster.close()
 
