@@ -9,7 +9,9 @@ Each configuration flies the same campaign (the paper's scenario, `--seeds RUNS`
 `comms.default.delay=0`) into a fresh directory through `plan_sweep` / `run_sweep`, as the
 command line does: `local1` and `local2` on 1 and 2 local worker processes, `dask2` on a Dask
 cluster of separate processes (a `dask scheduler` and two `dask worker --nthreads 1`, on
-127.0.0.1), which share nothing with the client: the FMU goes to them once, every run's files
+127.0.0.1) with Dask's default settings, `dask2-cpu` on the same cluster started with the
+settings uavform gives for CPU-bound workers (orchestrator/sweeps/remote.py
+`CPU_BOUND_DASK_CONFIG`, as environment variables). The workers share nothing with the client: the FMU goes to them once, every run's files
 come back as bytes and are written by the client (docs/sweeps.md). Reported per configuration:
 the campaign's wall time (planning, synthesis from the cache and start-up included), runs per
 minute, over the whole campaign and in the steady state (the runs between the 10th and the 90th
@@ -47,22 +49,30 @@ import pandas as pd
 from uavform.orchestrator.sweeps import engine
 from uavform.orchestrator.sweeps.engine import run_sweep
 from uavform.orchestrator.sweeps.plan import plan_sweep
+from uavform.orchestrator.sweeps.remote import CPU_BOUND_DASK_CONFIG, dask_environment
 from uavform.orchestrator.sweeps.spec import sweep_spec
 
-CONFIGS = {"local1": ("1 local worker", 1, False), "local2": ("2 local workers", 2, False),
-           "dask2": ("Dask: scheduler + 2 worker processes", 2, True)}
+#: name: (label, workers, on Dask, the Dask processes' extra environment)
+CONFIGS: dict[str, tuple[str, int, bool, dict[str, str]]] = {
+    "local1": ("1 local worker", 1, False, {}), "local2": ("2 local workers", 2, False, {}),
+    "dask2": ("Dask: scheduler + 2 worker processes, Dask's defaults", 2, True, {}),
+    "dask2-cpu": ("Dask: scheduler + 2 worker processes, CPU_BOUND_DASK_CONFIG", 2, True,
+                  dask_environment(CPU_BOUND_DASK_CONFIG)),
+}
 
 
 @contextmanager
-def dask_cluster(root: Path, workers: int) -> Iterator[str]:
-    """A `dask scheduler` and ``workers`` `dask worker` processes (one thread each) on 127.0.0.1;
-    yields the scheduler's address; all are stopped when the block ends."""
+def dask_cluster(root: Path, workers: int, env: dict[str, str] | None = None) -> Iterator[str]:
+    """A `dask scheduler` and ``workers`` `dask worker` processes (one thread each) on 127.0.0.1,
+    with ``env`` added to their environment; yields the scheduler's address; all are stopped
+    when the block ends."""
     from distributed import Client
 
     processes: list[subprocess.Popen[bytes]] = []
 
     def start(*argv: str) -> None:
-        processes.append(subprocess.Popen([sys.executable, "-m", *argv], cwd=root, stdout=subprocess.DEVNULL,
+        processes.append(subprocess.Popen([sys.executable, "-m", *argv], cwd=root, env={**os.environ, **(env or {})},
+                                          stdout=subprocess.DEVNULL,
                                           stderr=subprocess.DEVNULL, start_new_session=True))
 
     scheduler_file = root / "scheduler.json"
@@ -178,7 +188,7 @@ def main() -> None:
     rows: dict[str, dict[str, float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         for name in chosen:
-            label, workers, on_dask = CONFIGS[name]
+            label, workers, on_dask, env = CONFIGS[name]
             out = Path(tmp) / name
             if args.memory:
                 print(f"{name}:", flush=True)
@@ -192,7 +202,7 @@ def main() -> None:
 
             if on_dask:
                 (Path(tmp) / f"cluster-{name}").mkdir()
-                with dask_cluster(Path(tmp) / f"cluster-{name}", workers) as address:
+                with dask_cluster(Path(tmp) / f"cluster-{name}", workers, env) as address:
                     measure(address)
             else:
                 measure(None)
@@ -206,12 +216,12 @@ def main() -> None:
         ratio = f"{r['runs_per_min'] / rows['local1']['runs_per_min']:.2f} x" if "local1" in rows else "-"
         print(f"| {CONFIGS[name][0]} | {r['wall']:.1f} s | {r['runs_per_min']:.1f} | {r['steady_per_min']:.1f} | {ratio} | "
               f"{r['flight']:.2f} s | {r['outside']:.3f} s |")
-    if "local2" in rows and "dask2" in rows:
-        local, dask = rows["local2"], rows["dask2"]
+    for name in [n for n in rows if CONFIGS[n][2] and "local2" in rows]:
+        local, dask = rows["local2"], rows[name]
         for what, extra in (("whole campaign", 2 * (dask["wall"] - local["wall"]) / runs),
                             ("steady state", 2 * 60.0 * (1 / dask["steady_per_min"] - 1 / local["steady_per_min"]))):
             share = 100 * extra / local["flight"]
-            print(f"Dask overhead per run ({what}): {extra:+.3f} s of worker time, {share:+.1f} % of the median "
+            print(f"{name}: Dask overhead per run ({what}): {extra:+.3f} s of worker time, {share:+.1f} % of the median "
                   f"flight wall time ({'PASS' if share <= 5 else 'FAIL'}: at most 5 %)")
 
 

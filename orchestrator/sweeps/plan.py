@@ -364,7 +364,12 @@ def _dask_client(address: str, workers: int) -> tuple[Any, Any]:
         raise SweepError("--dask needs dask.distributed, which is not installed: install uavform[cluster] "
                          "(pip install 'uavform[cluster]')") from None
     if address == "local":
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+        import dask
+
+        from uavform.orchestrator.sweeps.remote import CPU_BOUND_DASK_CONFIG
+
+        with dask.config.set(CPU_BOUND_DASK_CONFIG):  # the nannies hand it to their workers
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
         return Client(cluster), cluster
     try:
         return Client(address, timeout=DASK_CONNECT_TIMEOUT), None

@@ -31,6 +31,28 @@ from uavform.orchestrator.sweeps.worker import WORK_DIR, execute_run, move_into_
 
 log = logging.getLogger(__name__)
 
+#: Dask's settings for workers whose cores all fly (tasks of seconds of CPU-bound Python, one
+#: thread each): the workers' statistical profiler off (it takes every thread's stack 100 times a
+#: second, each time taking the GIL from the flight) and the event loop's health check, the
+#: system monitor and the memory monitor every 1 to 2 s instead of every 20, 500 and 100 ms. Idle,
+#: a scheduler and two workers under their nannies took 0.18 of a core with Dask's defaults and
+#: 0.015 with these (2026-12-22, docs/sweeps.md "Speed": what the flights lose to Dask on a full
+#: host). ``uavform sweep --dask local`` starts its cluster with them; a cluster of your own gets
+#: them as a Dask YAML file or as the environment variables of :func:`dask_environment`.
+CPU_BOUND_DASK_CONFIG: dict[str, object] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
+
+
+def dask_environment(config: Mapping[str, object]) -> dict[str, str]:
+    """``config`` (dotted Dask keys) as the environment variables Dask reads at start-up
+    (``distributed.admin.tick.interval`` -> ``DASK_DISTRIBUTED__ADMIN__TICK__INTERVAL``)."""
+    return {"DASK_" + key.upper().replace(".", "__").replace("-", "_"): str(value) for key, value in config.items()}
+
+
 #: At most this many files come back from one run (a run writes about ten).
 MAX_RUN_FILES = 64
 #: At most this many bytes (uncompressed, all files together) come back from one run: a 20 s
