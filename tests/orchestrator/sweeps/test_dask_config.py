@@ -37,3 +37,19 @@ def test_the_local_cluster_s_workers_run_with_the_settings() -> None:
     finally:
         client.close()
         cluster.close()
+
+
+def test_the_documented_configuration_file_holds_the_settings() -> None:
+    import re
+
+    import yaml
+
+    from tests import REPO
+
+    text = (REPO / "docs" / "sweeps.md").read_text()
+    block = re.search(r"```yaml\n# ~/.config/dask/uavform.yaml[^\n]*\n(.*?)```", text, re.S)
+    assert block, "docs/sweeps.md: the Dask configuration file's block"
+    with dask.config.set(yaml.safe_load(block.group(1))):
+        assert {key: dask.config.get(key) for key in CPU_BOUND_DASK_CONFIG} == CPU_BOUND_DASK_CONFIG
+    variables = " ".join(f"{k}={v}" for k, v in dask_environment(CPU_BOUND_DASK_CONFIG).items())
+    assert all(pair in " ".join(text.split()) for pair in variables.split()), variables
