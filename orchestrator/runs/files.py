@@ -10,6 +10,7 @@ flight's :class:`FlightOutput`.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +32,8 @@ from uavform.orchestrator.scenario import Scenario
 
 if TYPE_CHECKING:
     from uavform.orchestrator.analysis.steady_offset import SteadyPrediction
+
+log = logging.getLogger(__name__)
 
 __all__ = ["FIGURES", "RESULT_FILES", "RUN_FILES", "FlightOutput", "ResultFile", "result_file", "written_after"]
 
@@ -146,7 +149,11 @@ def _write_package(out: FlightOutput) -> None:
 
 
 def _draw_figures(out: FlightOutput) -> None:
-    """The paper's Figs. 4-7 (and the altitudes for n = 3) from the files just written."""
+    """The paper's Figs. 4-7 (and the altitudes for n = 3) from the files just written; none
+    when no step was logged (a flight interrupted before its first): there is nothing to draw."""
+    if out.summary is not None and out.summary.empty:
+        log.info("%s: no step was logged: no figures", out.path)
+        return
     out.timings.start("matplotlib")
     from uavform.orchestrator.runs.figures import plot_run  # matplotlib only when drawing
 

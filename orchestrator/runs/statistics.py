@@ -135,11 +135,7 @@ class _RunStatistics:
             tilt_limited = np.any(np.abs(u[:, alpha]) >= TILT_AT_LIMIT * self.limits.tilt, axis=1)
             late = t >= SATURATION_AFTER
             gaps = _min_gaps(grid, ids.index(i))
-            acc = self.uav.setdefault(i, {
-                "n": 0, "late": 0, "sum_err2": 0.0, "settled": 0.0, "min_separation": np.inf,
-                "max_force": -np.inf, "min_force": np.inf, "max_abs_torque": 0.0, "max_abs_tilt": 0.0,
-                "force_limited": 0, "force_limited_late": 0, "tilt_limited": 0, "tilt_limited_late": 0,
-                "disturbed": 0, "disturbed_err2": 0.0, "disturbed_omega2": 0.0, "peak_disturbed": np.nan})
+            acc = self.uav.setdefault(i, _new_accumulator())
             if self.disturbance is not None:  # rows where a disturbance acts; the peak from the first on
                 acting = u[:, column["disturbed"]] > 0
                 omega2 = np.sum(u[:, self.disturbance] ** 2, axis=1)
@@ -180,6 +176,15 @@ def _min_gaps(grid: np.ndarray, k: int) -> list[float]:
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: NaN, as pandas gives
         gaps = np.nanmin(np.sqrt(d2), axis=0)
     return [float(g) for m, g in enumerate(gaps) if m != k]
+
+
+def _new_accumulator() -> dict[str, float]:
+    """One UAV's running sums and extremes before its first logged step."""
+    return {"n": 0, "late": 0, "sum_err2": 0.0, "settled": 0.0, "min_separation": np.inf,
+            "max_force": -np.inf, "min_force": np.inf, "max_abs_torque": 0.0, "max_abs_tilt": 0.0,
+            "force_limited": 0, "force_limited_late": 0, "tilt_limited": 0, "tilt_limited_late": 0,
+            "disturbed": 0, "disturbed_err2": 0.0, "disturbed_omega2": 0.0, "peak_disturbed": np.nan,
+            "final_position_error": np.nan, "final_velocity_error": np.nan}
 
 
 def _rms(sum_of_squares: float, count: int) -> float:
@@ -257,7 +262,9 @@ def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]],
     window = pd.concat(stats.window, ignore_index=True) if stats.window else pd.DataFrame(columns=list(LOG_COLUMNS))
     window = window[window["time"].to_numpy() >= t_end - criterion.window - 1e-9]
     rows = []
-    for i, acc in sorted(stats.uav.items()):
+    # No step logged (interrupted before the first): no row, but the columns of one (a UAV 0
+    # that flew nothing), so that summary.csv has its header and the verdict its columns.
+    for i, acc in sorted(stats.uav.items()) or [(0, _new_accumulator())]:
         w = window[window["uav"].to_numpy() == i]
         err_w = _norm(w, stats.e_cols)
         commands = w[stats.u_cols].to_numpy()
@@ -275,7 +282,7 @@ def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]],
             "final_velocity_error": acc["final_velocity_error"],
             "max_position_error_window": max_err_w,
             "max_velocity_error_window": float(_norm(w, stats.ev_cols).max()) if len(w) else float("nan"),
-            "rms_position_error": float(np.sqrt(acc["sum_err2"] / acc["n"])),
+            "rms_position_error": _rms(acc["sum_err2"], acc["n"]),
             "rms_position_error_window": float(np.sqrt(np.mean(err_w**2))) if len(err_w) else float("nan"),
             "command_std_window": command_std,
             "command_peak_share_window": peak_share,
@@ -310,5 +317,5 @@ def _summary_rows(stats: _RunStatistics, link_rows: Sequence[Mapping[str, Any]],
             "position_error_drift_window": _drift(wt, w[stats.e_cols].to_numpy()),
             **{f"mean_{c}_window": float(w[c].mean()) if len(w) else float("nan") for c in stats.e_cols},
         })
-    return pd.DataFrame(rows)
+    return pd.DataFrame(rows) if stats.uav else pd.DataFrame(columns=list(rows[0]))
 

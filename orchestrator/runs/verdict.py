@@ -144,6 +144,11 @@ def verdict(summary: pd.DataFrame, status: str, message: str, criterion: Criteri
     names the worst violation of the category (largest ratio to its bound) or why the flight
     stopped.
     """
+    if summary.empty:  # no step was logged (interrupted before the first): nothing to judge but how it ended
+        category = "diverged" if status == "diverged" else "interrupted"
+        return Verdict(converged=False, criterion=criterion, worst_position_error=None, worst_position_error_uav=None,
+                       worst_command_std=None, worst_command_std_uav=None, limit_cycle_hz=None,
+                       reason=f"{message or status}; no step was logged", category=category)
     by_uav = summary.set_index("uav")
     err, std = by_uav["max_position_error_window"], by_uav["command_std_window"]
     peak_share, peak_hz = by_uav["command_peak_share_window"], by_uav["command_peak_frequency_window"]
