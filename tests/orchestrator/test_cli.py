@@ -113,10 +113,31 @@ def test_weight_matrix_of_wrong_shape(tmp_path) -> None:
     assert_clean_error(uavform("synthesize", str(path)), "synthesis.D", "expected a 4 x 2 matrix")
 
 
+#: Two UAVs (1 <- leader, 2 <- 1): the smallest graph with a follower. An infeasible synthesis
+#: solves the LMI for every depth weight; with the paper's six UAVs that took 9 s of IPOPT (and
+#: logged "still running" on a busy host), with two about 1 s less CPU and a third of the time.
+TWO_UAVS = """name = "two"
+[graph]
+uavs = 2
+theta = [1, 0]
+edges = [{ receiver = 2, sender = 1, weight = 1.0 }]
+[formation]
+groups = [1, 1]
+offsets = [[0.0, 0.0], [1.0, -1.0]]
+[[leaders]]
+position = [0.0, 0.0]
+velocity = [1.0, 0.2]
+[synthesis]
+gains = "synthesize"
+"""
+
+
 def test_infeasible_problem(tmp_path) -> None:
     """No gains reach gamma 1.4: at DC the command cancels Omega, so z holds 1.5 Omega (D's
-    1.5 I), whatever the Lyapunov matrix's depth weight."""
-    path = scenario_with(tmp_path, 'gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 1.4')
+    1.5 I), whatever the Lyapunov matrix's depth weight and whatever the graph (two UAVs here:
+    every depth weight is still solved, each a smaller LMI)."""
+    path = tmp_path / "two.toml"
+    path.write_text(TWO_UAVS.replace('gains = "synthesize"', 'gains = "synthesize"\nmax_gamma = 1.4'))
     assert_clean_error(uavform("synthesize", str(path)), "infeasible", "every depth weight")
 
 
