@@ -29,9 +29,16 @@ from dataclasses import dataclass, fields
 from enum import Enum
 
 import numpy as np
-from scipy.special import erfinv
 
 from uavform.errors import KeyedError
+
+def _erfinv(u: float) -> float:
+    """scipy.special.erfinv(u), imported at the first jittered packet: scipy.special costs a
+    `uavform run` about 0.3 s of start-up, and only links with jitter need it."""
+    from scipy.special import erfinv
+
+    return float(erfinv(u))
+
 
 __all__ = [
     "DRAWS_PER_PACKET",
@@ -281,7 +288,7 @@ class LinkEmulator:
         latency = imp.delay
         if imp.jitter > 0.0:
             # Inverse CDF of |N(0, 1)|: P(|Z| <= x) = erf(x / sqrt 2); finite because u < 1.
-            latency += imp.jitter * math.sqrt(2.0) * float(erfinv(u_jitter))
+            latency += imp.jitter * math.sqrt(2.0) * _erfinv(u_jitter)
         if u_reorder < imp.reorder:
             latency += imp.reorder_delay
             self.counters.reordered += 1

@@ -48,7 +48,6 @@ from dataclasses import dataclass
 import numpy as np
 from threadpoolctl import threadpool_limits
 import scipy.linalg as sla
-from scipy.optimize import minimize_scalar
 
 logger = logging.getLogger(__name__)
 
@@ -218,6 +217,10 @@ def _finish(
     the arithmetic allows. It never lowers ``lb``.
     """
     if bracket is not None and bracket[1] > bracket[0] and math.isfinite(peak):
+        # Imported here: scipy.optimize (with scipy.special, ~0.3 s) is needed only when a norm is
+        # computed, not by a `uavform run` whose gains come from the synthesis cache.
+        from scipy.optimize import minimize_scalar
+
         res = minimize_scalar(
             lambda w: -ev.sigma(float(w)),
             bounds=bracket,

@@ -65,8 +65,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.interpolate import CubicSpline
-from scipy.optimize import brentq
 
 from uavform.controller.graph import CommGraph
 
@@ -149,6 +147,8 @@ def tabulated_response(name: str, omega: Sequence[float], gain: Sequence[float],
         raise ValueError(f"tabulated frequencies must be finite, > 0 and increasing, got {w.tolist()}")
     if not (np.all(np.isfinite(g)) and np.all(g > 0) and np.all(np.isfinite(ph))):
         raise ValueError("tabulated gains must be finite and > 0, phases finite")
+    from scipy.interpolate import CubicSpline  # here: a run's pre-flight check imports this module, rarely this
+
     log_gain = CubicSpline(np.log(w), np.log(g), extrapolate=False)
     phase = CubicSpline(np.log(w), ph, extrapolate=False)
     slope_top = (ph[-1] - ph[-2]) / (w[-1] - w[-2])
@@ -340,6 +340,8 @@ def crossings(loop: AxisLoop, response: PlantResponse = IDEAL) -> list[Crossing]
     def f(x: float, k: int) -> float:
         mu = loop.eigenvalues(np.array([x]), response(np.array([x])))[0]
         return float(np.sort(np.abs(mu))[k] - 1.0)
+
+    from scipy.optimize import brentq  # here: not every importer of this module looks for crossings
 
     found: list[Crossing] = []
     for k in range(loop.size):
