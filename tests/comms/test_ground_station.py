@@ -10,6 +10,7 @@ with itself. The flight is the session's short run of the paper's scenario (20 s
 from __future__ import annotations
 
 import io
+import json
 import math
 import socket
 import struct
@@ -373,17 +374,34 @@ def test_positions_and_attitude_match_the_trajectories(flight) -> None:
     assert all(abs(ms[-1].lat - ms[0].lat) + abs(ms[-1].lon - ms[0].lon) > 100 for ms in moved)  # > ~1 m
 
 
+#: mavlogdump.py run as its own ``__main__`` once per argument list, in one child interpreter
+#: (pymavlink and its dialect imported once, not once per UAV: 0.35 s of CPU each): prints
+#: {argument list: stdout} as JSON. A SystemExit or an error of the script ends the child nonzero.
+EACH_DUMP = """
+import contextlib, io, json, runpy, sys
+script, runs, out = sys.argv[1], json.loads(sys.argv[2]), {}
+for argv in runs:
+    sys.argv, buffer = [script, *argv], io.StringIO()
+    with contextlib.redirect_stdout(buffer):
+        runpy.run_path(script, run_name="__main__")
+    out[" ".join(argv)] = buffer.getvalue()
+print(json.dumps(out))
+"""
+
+
 @pytest.mark.slow
 def test_mavlogdump_csv_gives_the_same_positions(flight) -> None:
-    """pymavlink's mavlogdump.py --format csv, one UAV per --source-system."""
+    """pymavlink's mavlogdump.py --format csv, one UAV per --source-system (each a run of the
+    script of its own, in one child interpreter)."""
     path, _, traj = flight
-    procs = {i: subprocess.Popen([sys.executable, str(MAVLOGDUMP), "--format", "csv", "--types", "GLOBAL_POSITION_INT",
-                                  "--source-system", str(i), str(path / "gcs.tlog")],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for i in UAVS}
-    for i, proc in procs.items():
-        out, err = proc.communicate(timeout=120)
-        assert proc.returncode == 0, err
-        dump = pd.read_csv(io.StringIO(out))
+    runs = {i: ["--format", "csv", "--types", "GLOBAL_POSITION_INT", "--source-system", str(i), str(path / "gcs.tlog")]
+            for i in UAVS}
+    proc = subprocess.run([sys.executable, "-c", EACH_DUMP, str(MAVLOGDUMP), json.dumps(list(runs.values()))],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    dumps = json.loads(proc.stdout)
+    for i, argv in runs.items():
+        dump = pd.read_csv(io.StringIO(dumps[" ".join(argv)]))
         assert len(dump) == 201
         for _, d in dump.iterrows():
             ms = int(d["GLOBAL_POSITION_INT.time_boot_ms"])
