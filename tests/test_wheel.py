@@ -27,6 +27,7 @@ from pathlib import Path
 import pytest
 
 from tests import REPO
+from uavform.caches import cache_root
 
 #: Not copied into the build tree: outputs, caches, virtual environments, version control.
 IGNORED = ("build", "dist", "results", ".git", "*.egg-info", ".ci-venv", ".venv", "venv", "__pycache__",
@@ -137,7 +138,13 @@ def test_wheel_installs_and_runs_anywhere(wheel, tmp_path) -> None:
     assert listing.returncode == 0, listing.stderr
     assert [line.split()[0] for line in listing.stdout.splitlines()] == ["formation10", "paper", "paper3d", "ring6"]
 
-    # An empty FMU cache: the FMU is compiled from the wheel's C files (package data).
+    # An empty FMU cache: the FMU is compiled from the wheel's C files (package data). The
+    # syntheses this environment has cached are copied in (a hit is re-certified by the wheel's
+    # own code, without a solver): the paper's gains need not be solved again (1.4 s of CPU);
+    # with none cached the wheel's run solves them, as on a new machine.
+    synthesis_cache = cache_root() / "synthesis"
+    if synthesis_cache.is_dir():
+        shutil.copytree(synthesis_cache, tmp_path / "cache" / "uavform" / "synthesis")
     run = _run([str(uavform), "run", "--set", "run.duration=2", "--quiet", "--no-figures"], cwd=work,
                extra_env={"XDG_CACHE_HOME": str(tmp_path / "cache")})
     assert run.returncode == 6, run.stdout + run.stderr  # 2 s from spread starts: not settled
