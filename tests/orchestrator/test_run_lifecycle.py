@@ -26,7 +26,7 @@ from uavform.orchestrator.runs.directory import RunDirectory
 from uavform.orchestrator.runs.csv_files import read_trajectories
 from uavform.orchestrator.scenario import PAPER_SCENARIO
 
-SHORT = ("--set", "run.duration=3")
+SHORT = ("--set", "run.duration=1")  # the flight's length matters to none of these tests
 
 
 def start_run(out: Path, *extra: str, env: dict[str, str] | None = None) -> subprocess.Popen:
@@ -81,7 +81,7 @@ def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
     meta = json.loads((run / "run.json").read_text())
     assert meta["status"] == "completed" and meta["files_missing"], meta["files_missing"]
     traj = pd.read_csv(run / "trajectories.csv")
-    assert traj["time"].max() == pytest.approx(3.0)
+    assert traj["time"].max() == pytest.approx(1.0)
     assert "missing" in out and "Traceback" not in err
 
 

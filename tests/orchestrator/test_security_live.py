@@ -35,7 +35,9 @@ from uavform.comms.signing import MAVLINK_EPOCH_UNIX_S, sign_packet, signing_tim
 
 # --no-figures: the figures are drawn after the flight, from its files (nothing here reads them);
 # the flight, its sockets and every file compared below are the same with or without them.
-ARGS = ("run", "--set", "run.duration=8", "--set", 'synthesis.gains="paper"', "--quiet", "--no-figures")
+# 6 s: past the preplayed packets' times (5.005 to 5.105 s), so that a run which kept them until
+# their time would fly with them; each second more is 0.13 s of CPU per run.
+ARGS = ("run", "--set", "run.duration=6", "--set", 'synthesis.gains="paper"', "--quiet", "--no-figures")
 NODES = 8  # the paper's network: 6 UAVs, 2 leaders, one socket each
 
 
@@ -116,7 +118,7 @@ def test_forged_and_preplayed_packets_from_a_local_process_do_not_change_a_live_
             if proc.poll() is None:
                 proc.kill()
                 proc.wait(timeout=10)
-    assert reference.returncode == attacked.returncode == 6, err_ref + err_att  # 8 s: not settled
+    assert reference.returncode == attacked.returncode == 6, err_ref + err_att  # 6 s: not settled
     a, b = tmp_path / "reference" / "paper-seed0", tmp_path / "attacked" / "paper-seed0"
     # Every attack datagram reached the attacked run while it flew, and was refused.
     nodes = pd.read_csv(b / "nodes.csv")
