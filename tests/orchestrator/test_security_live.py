@@ -87,7 +87,9 @@ def preplayed(tlog: Path, start: float, end: float) -> list[bytes]:
     log = mavutil.mavlink_connection(str(tlog))
     out = []
     while (m := log.recv_match(type=["LOCAL_POSITION_NED", "POSITION_TARGET_LOCAL_NED"])) is not None:
-        if start <= m._timestamp - MAVLINK_EPOCH_UNIX_S < end:
+        if m._timestamp - MAVLINK_EPOCH_UNIX_S >= end:
+            break  # a .tlog is written in simulation time order: the rest is later (0.75 s of parsing)
+        if start <= m._timestamp - MAVLINK_EPOCH_UNIX_S:
             out.append(bytes(m.get_msgbuf()))
     log.close()
     return out
