@@ -171,12 +171,14 @@ def test_bad_out_is_a_one_line_error(tmp_path, capsys, out) -> None:
 
 @pytest.mark.slow
 def test_ctrl_c_during_synthesis_stops_the_run(tmp_path) -> None:
-    """A 20-UAV synthesis (several seconds of IPOPT): Ctrl-C stops the run with 130 and
+    """A 10-UAV synthesis (several seconds of IPOPT): Ctrl-C stops the run with 130 and
     nothing is written (IPOPT would otherwise swallow it and the run go on). The synthesis
     comes before any file (the run directory after the pre-flight check): its cache miss,
     logged with -v, says it has started."""
     text = PAPER_SCENARIO.read_text()
-    n = 20
+    # 10 UAVs: the synthesis still lasts many seconds (13 s on a busy host), each IPOPT solve
+    # less than with 20, and the run stops when the solve under way returns (20: up to 17 s).
+    n = 10
     edges = [f"{{ receiver = {i}, sender = {1 + (i - 1) // 3 * 3} }}" for i in range(1, n + 1) if (i - 1) % 3]
     edges += [f"{{ receiver = {i}, sender = {i - 3} }}" for i in range(4, n + 1, 3)]
     body = text.split("[graph]")[0] + (
