@@ -16,14 +16,13 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-import pickle
 from typing import Any
 
 import numpy as np
 
 from uavform.controller import synthesis
 
-_MEMO: dict[bytes, Any] = {}
+_MEMO: dict[str, Any] = {}
 _real_synthesize = synthesis.synthesize
 _SIGNATURE = inspect.signature(_real_synthesize)
 
@@ -49,7 +48,9 @@ def memo_synthesize(*args: Any, **kwargs: Any) -> Any:
         call["weights"] = synthesis.synthesis_weights(call["weights"], call.pop("integral"))
     except ValueError:
         return _real_synthesize(*args, **kwargs)
-    key = pickle.dumps(sorted((name, _value(v)) for name, v in call.items()))
+    # repr, not pickle: pickle's bytes depend on which equal objects are the same object (its
+    # back-references), so equal calls could miss; repr is exact for floats and bytes
+    key = repr(sorted((name, _value(v)) for name, v in call.items()))
     if key not in _MEMO:
         _MEMO[key] = _real_synthesize(*args, **kwargs)
     return _MEMO[key]

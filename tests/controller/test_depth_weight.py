@@ -103,18 +103,20 @@ def test_auto_keeps_the_papers_design_on_depth_one_and_searches_deeper_graphs() 
 
 
 def test_auto_searches_below_one_when_the_paper_theorem_fails(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    graph = chain_graph(8)
+    # The paper's graph (depth 1: searched only because rho = 1 fails) with max_gamma = 2: the
+    # problem of test_a_gamma_bound_the_paper_theorem_cannot_meet..., solved once in this file.
+    graph = paper_graph()
     with pytest.raises(InfeasibleSynthesis):
-        synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0, depth_weight=1.0)
+        synthesize(graph, solver="clarabel", max_gamma=2.0, depth_weight=1.0)
     # The search solved once: a miss and a rejected entry of the cache solve the very problem of
     # ``auto`` (the same arguments: tests/controller/synthesis_memo.py), which each searched the
     # weights again; what is checked below is what the cache stores, reads and rejects.
     monkeypatch.setattr(synthesis_cache, "synthesize", memo_synthesize)
-    auto = memo_synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0)
-    assert auto.depth_weight < 1 and auto.gamma <= 8.0 and auto.certificate.passed
+    auto = memo_synthesize(graph, solver="clarabel", max_gamma=2.0)
+    assert auto.depth_weight < 1 and auto.gamma <= 2.0 and auto.certificate.passed
     # The cache stores the weight, and a hit is the same design.
-    first = cached_synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0, cache_dir=tmp_path)
-    hit = cached_synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0, cache_dir=tmp_path)
+    first = cached_synthesize(graph, solver="clarabel", max_gamma=2.0, cache_dir=tmp_path)
+    hit = cached_synthesize(graph, solver="clarabel", max_gamma=2.0, cache_dir=tmp_path)
     assert first.depth_weight == hit.depth_weight == auto.depth_weight
     assert hit.Kr.tobytes() == auto.Kr.tobytes()
     (entry,) = tmp_path.glob("*.json")
@@ -122,7 +124,7 @@ def test_auto_searches_below_one_when_the_paper_theorem_fails(tmp_path: Path, mo
     assert data["depth_weight"] == auto.depth_weight
     data["depth_weight"] = 1.0  # the point is not certified for another weight: solved again
     entry.write_text(json.dumps(data))
-    again = cached_synthesize(graph, constraints=DISK, solver="clarabel", max_gamma=8.0, cache_dir=tmp_path)
+    again = cached_synthesize(graph, solver="clarabel", max_gamma=2.0, cache_dir=tmp_path)
     assert again.depth_weight == auto.depth_weight and again.Kr.tobytes() == auto.Kr.tobytes()
     assert json.loads(entry.read_text())["depth_weight"] == auto.depth_weight
 
@@ -136,6 +138,6 @@ def test_a_bad_depth_weight_is_refused(bad) -> None:
 def test_a_gamma_bound_the_paper_theorem_cannot_meet_is_met_with_a_depth_weight() -> None:
     """max_gamma = 2 on the paper's graph: infeasible with rho = 1 (optimum 3.19); the search
     certifies a design below it (measured: rho = 0.05, gamma 1.79, true norm 1.78)."""
-    result = synthesize(paper_graph(), solver="clarabel", max_gamma=2.0)
+    result = memo_synthesize(paper_graph(), solver="clarabel", max_gamma=2.0)  # also the search test's
     assert result.depth_weight < 1 and result.gamma <= 2.0 and result.certificate.passed
     assert result.certificate.hinf_norm <= result.gamma
