@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from uavform.controller import synthesis
+from uavform.controller.backends import clarabel_sdp
 
 _MEMO: dict[str, Any] = {}
 _real_synthesize = synthesis.synthesize
@@ -54,3 +55,18 @@ def memo_synthesize(*args: Any, **kwargs: Any) -> Any:
     if key not in _MEMO:
         _MEMO[key] = _real_synthesize(*args, **kwargs)
     return _MEMO[key]
+
+
+_DUAL_MEMO: dict[str, Any] = {}
+_real_dual_point = clarabel_sdp.dual_point
+
+
+def memo_dual_point(lmi: Any, *, eps: float = 1e-6, rtol: float = clarabel_sdp.TIGHT_RTOL) -> Any:
+    """:func:`uavform.controller.backends.clarabel_sdp.dual_point` (Clarabel's dual point of the
+    synthesis program; deterministic like ``synthesize``), solved once per process for that
+    program: keyed on what defines it (the LMI's graph, weights, active constraints and depth
+    weight, by value) and the margin and tolerance. The blocks are read, never changed."""
+    key = repr([_value(v) for v in (lmi.graph, lmi.weights, lmi.constraints, lmi.depth_weight, eps, rtol)])
+    if key not in _DUAL_MEMO:
+        _DUAL_MEMO[key] = _real_dual_point(lmi, eps=eps, rtol=rtol)
+    return _DUAL_MEMO[key]

@@ -17,7 +17,7 @@ from uavform.controller.synthesis import SynthesisResult, synthesize
 from uavform.controller import synthesis_cache
 from uavform.controller.synthesis_cache import MAX_FILE_BYTES, cached_synthesize, default_cache_dir
 
-from .synthesis_memo import memo_synthesize
+from .synthesis_memo import memo_dual_point, memo_synthesize
 
 
 @pytest.fixture(autouse=True)
@@ -27,8 +27,10 @@ def _solve_each_problem_once(monkeypatch: pytest.MonkeyPatch) -> None:
     argument): the tests below spoil the paper graph's entry a dozen times, and each rejection
     solved the same problem again for the same result. What they check is the cache: the entry
     ignored with its warning, the result that of a solve (``fresh``: synthesize called directly,
-    never memoized, against the first real solve by the cache) and the file rewritten."""
+    never memoized, against the first real solve by the cache) and the file rewritten. Likewise
+    Clarabel's dual point that each rewrite of the (casadi) entry solves for: once per program."""
     monkeypatch.setattr(synthesis_cache, "synthesize", memo_synthesize)
+    monkeypatch.setattr(synthesis_cache, "dual_point", memo_dual_point)
 
 
 def _same(a: SynthesisResult, b: SynthesisResult) -> None:
@@ -44,9 +46,14 @@ def fresh(paper_graph) -> SynthesisResult:
 
 @pytest.fixture(scope="module")
 def filled(tmp_path_factory: pytest.TempPathFactory, fresh: SynthesisResult, paper_graph) -> Path:
-    """A cache directory with the entry of the paper's graph (written by a miss)."""
+    """A cache directory with the entry of the paper's graph (written by a miss: the memo's
+    real solve, which the spoiled entries' solves below share; this module-scoped fixture is set
+    up before the autouse one patches the cache module)."""
     cache = tmp_path_factory.mktemp("filled")
-    _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(synthesis_cache, "synthesize", memo_synthesize)
+        patch.setattr(synthesis_cache, "dual_point", memo_dual_point)
+        _same(cached_synthesize(paper_graph, cache_dir=cache), fresh)
     return cache
 
 
@@ -77,7 +84,9 @@ def test_the_key_holds_what_synthesis_reads(cache: Path, caplog: pytest.LogCaptu
         cached_synthesize(paper_graph, solver="clarabel", cache_dir=cache)
     assert caplog.text.count("synthesis cache miss") == 2 and "hit" not in caplog.text
     assert len(list(cache.glob("*.json"))) == 3
-    _same(other, synthesize(paper_graph, weights))
+    # the miss solved the problem of these weights (the memo's solve, keyed on them, is the one
+    # the cache made: a solve of other weights, or of the paper's, would not be this object's bits)
+    _same(other, memo_synthesize(paper_graph, weights))
 
 
 @pytest.fixture
