@@ -111,15 +111,18 @@ def test_auto_falls_back_when_casadi_fails(paper_graph, default_weights, monkeyp
     assert r.certificate.passed
 
 
-def test_auto_falls_back_when_casadi_certificate_fails(paper_graph, default_weights, monkeypatch) -> None:
-    """A point whose certificate fails (here: mu halved, so the LMI no longer holds) is not used."""
-    real = casadi_barrier.solve
+def test_auto_falls_back_when_casadi_certificate_fails(paper_graph, default_weights, monkeypatch,
+                                                      paper_results) -> None:
+    """A point whose certificate fails (here: mu halved, so the LMI no longer holds) is not used.
+    The point is casadi's own on this problem (``paper_results``: the real solve of this very
+    LMI, its vector rebuilt by ``join`` as the synthesis cache does), then spoiled."""
+    casadi = paper_results["casadi"]
 
     def optimistic(lmi, **kwargs):
-        out = real(lmi, **kwargs)
-        x = out.x.copy()
+        p = casadi.point
+        x = lmi.join(p.mu, p.J, p.Yr, p.Yc)
         x[0] *= 0.5
-        return BackendOutcome(x=x, status=out.status, iterations=out.iterations, accurate=True)
+        return BackendOutcome(x=x, status=casadi.status, iterations=casadi.iterations, accurate=True)
 
     monkeypatch.setattr(casadi_barrier, "solve", optimistic)
     r = synthesize(paper_graph, default_weights)
