@@ -29,7 +29,9 @@ def test_matches_a_delayed_double_integrator_simulation() -> None:
     """Independent check: integrate Eq. 4 on double integrators with delayed neighbour and
     leader states (method of steps on a fine grid) and compare the settled errors."""
     graph = formation_graph(6)
-    tau, dt = 0.2, 1e-3
+    # dt = 5 ms (tau = 40 steps; Euler's dt |lambda| about 0.1): the settled errors do not depend
+    # on the step (measured: 4.69e-4 from the formula's at 1, 2, 5 and 10 ms); 60 s to settle
+    tau, dt = 0.2, 5e-3
     (krp, krv), (kcp, kcv) = PAPER_KR[0, [0, 2]], PAPER_KC[0, [0, 2]]
     theta, W = np.asarray(graph.theta, dtype=float), graph.W
     deg = W.sum(axis=1)

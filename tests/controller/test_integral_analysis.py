@@ -115,8 +115,11 @@ def test_integral_loops_are_checked() -> None:
 
 def _flown_lag(compensation: str, tau: float) -> np.ndarray:
     """The paper's formation under the law with integral action on double integrators (Euler,
-    10 ms), every received state (neighbours' and leaders') tau old: the errors after 60 s (about ten times the slowest time constant)."""
-    dt = 0.01
+    20 ms: tau = 0.1 s is 5 steps; the settled errors do not depend on the step, measured 4.36e-6
+    and 4.22e-6 off the prediction at 10 and 20 ms, 1.04e-5 and 1.02e-5 from 0 with "predict"),
+    every received state (neighbours' and leaders') tau old: the errors after 60 s (about ten
+    times the slowest time constant)."""
+    dt = 0.02
     lag = round(tau / dt)
     laws = FormationLaws(PAPER, KR, KC, PLAN, compensation)
     h = np.array([PLAN.offset(i) for i in range(1, 7)])
