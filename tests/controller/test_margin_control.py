@@ -38,7 +38,8 @@ def test_pade_converges_to_the_exact_margin_of_the_pair() -> None:
     Kr, Kc = np.array([[-1.0, -1.0]]), np.array([[-2.0, 0.0]])
     exact = delay_margin(PAIR, Kr, Kc).margin
     loop = axis_loops(PAIR, Kr, Kc)[0]
-    errors = [abs(pade_margin(loop, k, 0.5 * exact, 1.5 * exact) / exact - 1) for k in (1, 2, 3, 6)]
+    # 30 bisection steps: the bracket ends at 1e-9 of the margin, below the 1e-6 asked
+    errors = [abs(pade_margin(loop, k, 0.5 * exact, 1.5 * exact, iterations=30) / exact - 1) for k in (1, 2, 3, 6)]
     assert errors[0] > errors[1] > errors[2] and errors[0] > 1e-3
     assert errors[-1] < 1e-6
 
@@ -51,7 +52,10 @@ def test_pade_converges_to_the_exact_margin_with_a_lagging_plant(paper_graph) ->
     exact = delay_margin(paper_graph, PAPER_KR, PAPER_KC, lag_response(*LAG))
     assert 0 < exact.margin < 0.05
     loop = axis_loops(paper_graph, PAPER_KR, PAPER_KC)[0]
-    errors = [abs(pade_margin(loop, k, 0.5 * exact.margin, 1.5 * exact.margin, LAG) / exact.margin - 1) for k in (1, 2, 8)]
+    # 24 bisection steps (not the default 40): the bracket of width margin ends at 3e-8 margin,
+    # far below the 1e-5 asked; each step builds and factors the Pade model once
+    errors = [abs(pade_margin(loop, k, 0.5 * exact.margin, 1.5 * exact.margin, LAG, iterations=24) / exact.margin - 1)
+              for k in (1, 2, 8)]
     assert errors[0] > errors[-1] and errors[-1] < 1e-5
     assert abscissa(loop, 0.9 * exact.margin, 8, LAG) < 0 < abscissa(loop, 1.1 * exact.margin, 8, LAG)
     # the Pade model's pole at the margin sits at the exact crossing frequency
