@@ -58,7 +58,9 @@ def test_the_law_flies_the_stacked_integral_model() -> None:
         if k:
             q += dt * p_err
         u2 = (K @ np.hstack([q, p_err, v_err]).reshape(-1)).reshape(6, 2)
-        assert u == pytest.approx(u2, abs=1e-9)
+        # pytest.approx(u2, abs=1e-9) without its per-element objects at each of 2500 steps
+        # (abs alone: no relative tolerance either way)
+        assert u.shape == u2.shape and np.abs(u - u2).max() <= 1e-9, (k, u, u2)
         P, V = P + dt * V, V + dt * (u + omega)
         P2, V2 = P2 + dt * V2, V2 + dt * (u2 + omega)
     assert np.abs(p_err).max() < 0.01 and np.abs(q).max() > 0.05  # converged, the integrals holding Omega
