@@ -14,8 +14,26 @@ from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, sy
 
 
 @pytest.fixture(scope="module")
-def paper_results(paper_graph, default_weights):
-    return {name: synthesize(paper_graph, default_weights, solver=name) for name in ("casadi", "clarabel")}
+def casadi_outcomes() -> list:
+    """``(lmi, eps, mu_max, outcome)`` of every call of the real casadi backend made by the
+    module's ``paper_results`` (kept, not replaced)."""
+    return []
+
+
+@pytest.fixture(scope="module")
+def paper_results(paper_graph, default_weights, casadi_outcomes):
+    real = casadi_barrier.solve
+
+    def kept(lmi, **kwargs):
+        outcome = real(lmi, **kwargs)
+        casadi_outcomes.append((lmi, kwargs.get("eps"), kwargs.get("mu_max"), outcome))
+        return outcome
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(casadi_barrier, "solve", kept)
+        results = {"casadi": synthesize(paper_graph, default_weights, solver="casadi")}
+    results["clarabel"] = synthesize(paper_graph, default_weights, solver="clarabel")
+    return results
 
 
 def test_backends_agree_on_paper_scenario(paper_results) -> None:
@@ -147,9 +165,14 @@ def test_backends_directly_report_infeasibility(paper_graph, default_weights) ->
             backend.solve(lmi, mu_max=1.0)
 
 
-def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weights) -> None:
+def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weights, paper_results,
+                                                    casadi_outcomes) -> None:
+    """The backend's own outcome (not the synthesis' result) of its solve of the paper's LMI
+    with eps = 1e-6 and no bound: the one ``paper_results``' casadi synthesis made."""
+    ((solved, eps, mu_max, out),) = casadi_outcomes
+    assert eps == 1e-6 and mu_max is None
     lmi = Theorem1LMI(paper_graph, default_weights)
-    out = casadi_barrier.solve(lmi, eps=1e-6)
+    assert solved.evaluate(out.x).tobytes() == lmi.evaluate(out.x).tobytes() and solved.constraints is None
     assert out.accurate
     M = lmi.evaluate(out.x)
     assert np.linalg.eigvalsh(M)[-1] <= -1e-6 * (1 - 1e-6)
