@@ -44,7 +44,9 @@ def _settled_errors(graph, tau_l: float, tau_n: float, v: float, dt: float = 5e-
 @pytest.mark.parametrize(("tau_l", "tau_n"), [(0.02, 0.08), (0.08, 0.02)])
 def test_the_leader_and_neighbour_delays_each_lag_as_predicted(paper_graph, tau_l: float, tau_n: float) -> None:
     v = 1.5  # m/s, along the axis
-    simulated = _settled_errors(paper_graph, tau_l, tau_n, v)
+    # 10 ms steps (the delays 2 and 8 steps): the settled errors are the continuous steady
+    # state whatever the step (measured 7.67e-7 and 7.64e-7 off at 5 and 10 ms; 120 s to settle)
+    simulated = _settled_errors(paper_graph, tau_l, tau_n, v, dt=1e-2)
     predicted = steady_delay_lag(paper_graph, PAPER_KR[:1, [0, 2]], PAPER_KC[:1, [0, 2]],
                                  np.full((paper_graph.N, 1), v), tau_n, leader_delay=tau_l)[:, 0]
     assert simulated == pytest.approx(predicted, abs=1e-5), (simulated, predicted)
