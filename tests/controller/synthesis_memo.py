@@ -15,13 +15,18 @@ read, never changed, by the tests that share them.
 from __future__ import annotations
 
 import dataclasses
+import fcntl
+import hashlib
 import inspect
+import pickle
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from uavform.controller import synthesis
 from uavform.controller.backends import clarabel_sdp
+from uavform.controller.graph import CommGraph
 
 _MEMO: dict[str, Any] = {}
 _real_synthesize = synthesis.synthesize
@@ -29,8 +34,10 @@ _SIGNATURE = inspect.signature(_real_synthesize)
 
 
 def _value(obj: Any) -> Any:
-    """``obj`` as plain data: a dataclass by its fields (not its cached properties), an array by
-    dtype, shape and bytes."""
+    """``obj`` as plain data: a graph by its size, theta and edges, a dataclass by its fields (not
+    its cached properties), an array by dtype, shape and bytes; its repr is the key."""
+    if isinstance(obj, CommGraph):  # not a dataclass: what defines it (not its cached properties)
+        return ("CommGraph", obj.n_uavs, _value(obj.theta), _value(obj.edges))
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         return (type(obj).__qualname__, tuple((f.name, _value(getattr(obj, f.name))) for f in dataclasses.fields(obj)))
     if isinstance(obj, np.ndarray):
@@ -40,20 +47,52 @@ def _value(obj: Any) -> Any:
     return obj
 
 
-def memo_synthesize(*args: Any, **kwargs: Any) -> Any:
-    """``synthesize(*args, **kwargs)``, solved once per process for that problem."""
+def _key(args: tuple, kwargs: dict) -> str | None:
+    """The memo's key of ``synthesize(*args, **kwargs)`` (None: weights that do not resolve)."""
     bound = _SIGNATURE.bind(*args, **kwargs)
     bound.apply_defaults()
     call = dict(bound.arguments)
     try:
         call["weights"] = synthesis.synthesis_weights(call["weights"], call.pop("integral"))
     except ValueError:
-        return _real_synthesize(*args, **kwargs)
+        return None
     # repr, not pickle: pickle's bytes depend on which equal objects are the same object (its
-    # back-references), so equal calls could miss; repr is exact for floats and bytes
-    key = repr(sorted((name, _value(v)) for name, v in call.items()))
+    # back-references) and on cached properties, so equal calls could miss; repr is exact for
+    # floats and bytes
+    return repr(sorted((name, _value(v)) for name, v in call.items()))
+
+
+def memo_synthesize(*args: Any, **kwargs: Any) -> Any:
+    """``synthesize(*args, **kwargs)``, solved once per process for that problem."""
+    key = _key(args, kwargs)
+    if key is None:
+        return _real_synthesize(*args, **kwargs)
     if key not in _MEMO:
         _MEMO[key] = _real_synthesize(*args, **kwargs)
+    return _MEMO[key]
+
+
+def shared_synthesize(root: Path, *args: Any, **kwargs: Any) -> Any:
+    """``synthesize(*args, **kwargs)``, solved once per test session for that problem: the first
+    process (pytest-xdist worker) to need it solves it under a lock and pickles the result into
+    ``root`` (the directory every worker's basetemp is in, tests/controller/conftest.py), the
+    others read it (a pickle keeps every float's bits). An exception is not stored."""
+    key = _key(args, kwargs)
+    if key is None:
+        return _real_synthesize(*args, **kwargs)
+    if key not in _MEMO:
+        folder = root / "synthesis_memo"
+        folder.mkdir(exist_ok=True)
+        name = hashlib.sha256(key.encode()).hexdigest()
+        with open(folder / f"{name}.lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            stored = folder / f"{name}.pickle"
+            if stored.exists():
+                result = pickle.loads(stored.read_bytes())
+            else:
+                result = _real_synthesize(*args, **kwargs)
+                stored.write_bytes(pickle.dumps(result))
+        _MEMO[key] = result
     return _MEMO[key]
 
 

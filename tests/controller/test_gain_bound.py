@@ -11,7 +11,6 @@ from uavform.controller.graph import CommGraph, Edge, chain_graph
 from uavform.controller.lmi import Theorem1LMI
 from uavform.controller.model import DesignWeights
 from uavform.controller.paper_gains import PAPER_KC, PAPER_KR
-from uavform.controller.synthesis import synthesize
 
 
 def _certifies(graph: CommGraph, weights: DesignWeights, Kr: np.ndarray, Kc: np.ndarray, mu: float,
@@ -28,13 +27,15 @@ RING = CommGraph(4, [Edge(i, i % 4 + 1) for i in range(1, 5)] + [Edge(i % 4 + 1,
 
 @pytest.mark.parametrize("graph, n", [("paper", 2), (RING, 2), (chain_graph(4), 2), (chain_graph(3), 3)],
                          ids=["paper-2d", "ring4", "chain4", "chain3-3d"])
-def test_the_bound_of_synthesized_gains_is_their_gamma(graph, n, paper_graph) -> None:
+def test_the_bound_of_synthesized_gains_is_their_gamma(graph, n, paper_graph, session_synthesize) -> None:
     """Theorem 1's own gains: the synthesis' J is feasible for them, and any (mu, J) with Y = K J
     is a point of the synthesis' LMI, so the bound for the gains is the synthesis' gamma (the
     synthesis by the other backend, CasADi's barrier method: an independent solve)."""
     graph = paper_graph if graph == "paper" else graph
     weights = DesignWeights.default(n)
-    result = synthesize(graph, weights, solver="casadi", depth_weight=1.0)  # the bound is for rho = 1
+    # the bound is for rho = 1; solved once a session (the 3-D chain's casadi design is also
+    # test_synthesis.py's test_three_dimensional_formation's: tests/controller/conftest.py)
+    result = session_synthesize(graph, weights, solver="casadi", depth_weight=1.0)
     bound = lmi_bound(graph, weights, result.Kr, result.Kc)
     assert bound is not None and bound.passed
     assert bound.gamma == pytest.approx(result.gamma, rel=2e-4)

@@ -81,10 +81,11 @@ def test_auto_uses_casadi_without_fallback(paper_graph, default_weights) -> None
 
 
 @pytest.mark.parametrize("solver", ["casadi", "clarabel"])
-def test_three_dimensional_formation(solver) -> None:
-    """n = 3 works: gains are 3 x 6 and the result is certified."""
+def test_three_dimensional_formation(solver, session_synthesize) -> None:
+    """n = 3 works: gains are 3 x 6 and the result is certified. Solved once a session (the
+    casadi design is also test_gain_bound.py's chain3-3d one: tests/controller/conftest.py)."""
     graph = CommGraph(3, [Edge(2, 1), Edge(3, 2)], [1, 0, 0])
-    r = synthesize(graph, DesignWeights.default(3), solver=solver, depth_weight=1.0)  # the paper's theorem
+    r = session_synthesize(graph, DesignWeights.default(3), solver=solver, depth_weight=1.0)  # the paper's theorem
     assert r.Kr.shape == (3, 6) and r.Kc.shape == (3, 6)
     assert r.certificate.passed, r.certificate.failures
 
