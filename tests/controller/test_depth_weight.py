@@ -79,12 +79,12 @@ def test_rho_one_is_the_papers_lmi_bit_for_bit() -> None:
 
 
 def test_a_weight_below_one_certifies_a_smaller_bound_on_a_chain() -> None:
-    graph = chain_graph(8)
+    graph = chain_graph(6)  # depth 5 (a chain of 8 took 1.6 s more CPU in these two tests for the same verdicts)
     # the chain's rho = 1 design, solved once in this file (also the next test's; tests/controller/synthesis_memo.py)
     common = memo_synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)
     weighted = synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=0.8)
     assert weighted.depth_weight == 0.8 and weighted.certificate.passed
-    assert weighted.gamma < 0.75 * common.gamma  # measured: 7.5 against 11.2
+    assert weighted.gamma < 0.75 * common.gamma  # measured: 4.60 against 7.61 (chain of 8: 5.38 against 11.2)
     loop = closed_loop(graph, DesignWeights.default(), weighted.Kr, weighted.Kc)
     assert hinf_norm(loop.A, loop.B, loop.C, loop.D).norm <= weighted.gamma
     assert weighted.certificate.max_frequency <= 25.0 * (1 + 1e-6)
@@ -94,7 +94,7 @@ def test_auto_keeps_the_papers_design_on_depth_one_and_searches_deeper_graphs() 
     paper = synthesize(paper_graph(), solver="clarabel")
     assert paper.depth_weight == 1.0  # depth 1: the paper's design, although 0.8 bounds it lower
     assert synthesize(paper_graph(), solver="clarabel", depth_weight=0.8).gamma < paper.gamma
-    graph = chain_graph(8)
+    graph = chain_graph(6)
     common = memo_synthesize(graph, constraints=DISK, solver="clarabel", depth_weight=1.0)  # the test above's
     auto = synthesize(graph, constraints=DISK, solver="clarabel")
     assert auto.depth_weight < 1 and auto.gamma < 0.75 * common.gamma and auto.certificate.passed
