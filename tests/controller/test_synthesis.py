@@ -14,8 +14,26 @@ from uavform.controller.synthesis import InfeasibleSynthesis, SynthesisError, sy
 
 
 @pytest.fixture(scope="module")
-def paper_results(paper_graph, default_weights):
-    return {name: synthesize(paper_graph, default_weights, solver=name) for name in ("casadi", "clarabel")}
+def casadi_outcomes() -> list:
+    """``(lmi, eps, mu_max, outcome)`` of every call of the real casadi backend made by the
+    module's ``paper_results`` (kept, not replaced)."""
+    return []
+
+
+@pytest.fixture(scope="module")
+def paper_results(paper_graph, default_weights, casadi_outcomes):
+    real = casadi_barrier.solve
+
+    def kept(lmi, **kwargs):
+        outcome = real(lmi, **kwargs)
+        casadi_outcomes.append((lmi, kwargs.get("eps"), kwargs.get("mu_max"), outcome))
+        return outcome
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(casadi_barrier, "solve", kept)
+        results = {"casadi": synthesize(paper_graph, default_weights, solver="casadi")}
+    results["clarabel"] = synthesize(paper_graph, default_weights, solver="clarabel")
+    return results
 
 
 def test_backends_agree_on_paper_scenario(paper_results) -> None:
@@ -63,10 +81,11 @@ def test_auto_uses_casadi_without_fallback(paper_graph, default_weights) -> None
 
 
 @pytest.mark.parametrize("solver", ["casadi", "clarabel"])
-def test_three_dimensional_formation(solver) -> None:
-    """n = 3 works: gains are 3 x 6 and the result is certified."""
+def test_three_dimensional_formation(solver, session_synthesize) -> None:
+    """n = 3 works: gains are 3 x 6 and the result is certified. Solved once a session (the
+    casadi design is also test_gain_bound.py's chain3-3d one: tests/controller/conftest.py)."""
     graph = CommGraph(3, [Edge(2, 1), Edge(3, 2)], [1, 0, 0])
-    r = synthesize(graph, DesignWeights.default(3), solver=solver, depth_weight=1.0)  # the paper's theorem
+    r = session_synthesize(graph, DesignWeights.default(3), solver=solver, depth_weight=1.0)  # the paper's theorem
     assert r.Kr.shape == (3, 6) and r.Kc.shape == (3, 6)
     assert r.certificate.passed, r.certificate.failures
 
@@ -111,15 +130,18 @@ def test_auto_falls_back_when_casadi_fails(paper_graph, default_weights, monkeyp
     assert r.certificate.passed
 
 
-def test_auto_falls_back_when_casadi_certificate_fails(paper_graph, default_weights, monkeypatch) -> None:
-    """A point whose certificate fails (here: mu halved, so the LMI no longer holds) is not used."""
-    real = casadi_barrier.solve
+def test_auto_falls_back_when_casadi_certificate_fails(paper_graph, default_weights, monkeypatch,
+                                                      paper_results) -> None:
+    """A point whose certificate fails (here: mu halved, so the LMI no longer holds) is not used.
+    The point is casadi's own on this problem (``paper_results``: the real solve of this very
+    LMI, its vector rebuilt by ``join`` as the synthesis cache does), then spoiled."""
+    casadi = paper_results["casadi"]
 
     def optimistic(lmi, **kwargs):
-        out = real(lmi, **kwargs)
-        x = out.x.copy()
+        p = casadi.point
+        x = lmi.join(p.mu, p.J, p.Yr, p.Yc)
         x[0] *= 0.5
-        return BackendOutcome(x=x, status=out.status, iterations=out.iterations, accurate=True)
+        return BackendOutcome(x=x, status=casadi.status, iterations=casadi.iterations, accurate=True)
 
     monkeypatch.setattr(casadi_barrier, "solve", optimistic)
     r = synthesize(paper_graph, default_weights)
@@ -144,9 +166,14 @@ def test_backends_directly_report_infeasibility(paper_graph, default_weights) ->
             backend.solve(lmi, mu_max=1.0)
 
 
-def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weights) -> None:
+def test_casadi_point_is_strictly_feasible_with_margin(paper_graph, default_weights, paper_results,
+                                                    casadi_outcomes) -> None:
+    """The backend's own outcome (not the synthesis' result) of its solve of the paper's LMI
+    with eps = 1e-6 and no bound: the one ``paper_results``' casadi synthesis made."""
+    ((solved, eps, mu_max, out),) = casadi_outcomes
+    assert eps == 1e-6 and mu_max is None
     lmi = Theorem1LMI(paper_graph, default_weights)
-    out = casadi_barrier.solve(lmi, eps=1e-6)
+    assert solved.evaluate(out.x).tobytes() == lmi.evaluate(out.x).tobytes() and solved.constraints is None
     assert out.accurate
     M = lmi.evaluate(out.x)
     assert np.linalg.eigvalsh(M)[-1] <= -1e-6 * (1 - 1e-6)
