@@ -50,9 +50,17 @@ def run_dirs(out: Path) -> list[Path]:
     return sorted(p for p in out.iterdir() if p.is_dir() and not p.name.startswith("."))
 
 
-def flying(out: Path) -> bool:
-    """The flight has started: its log is being streamed into the partial directory."""
-    return any(out.glob(".*.partial/.trajectories.csv.tmp"))
+def logging_steps(out: Path) -> bool:
+    """Steps are being logged: the streamed log holds a row past its header (its first block of
+    LOG_BLOCK_STEPS steps was flown), whatever the host's speed."""
+    for path in out.glob(".*.partial/.trajectories.csv.tmp"):
+        try:
+            with open(path) as log:
+                if log.readline() and log.readline():
+                    return True
+        except FileNotFoundError:  # renamed meanwhile
+            pass
+    return False
 
 
 def writing_results(out: Path) -> bool:
@@ -88,8 +96,7 @@ def test_ctrl_c_while_writing_the_results_keeps_the_run(tmp_path) -> None:
 @pytest.mark.slow
 def test_two_ctrl_c_during_the_flight_keep_the_interrupted_run(tmp_path) -> None:
     proc = start_run(tmp_path, "--set", "run.duration=60")
-    assert wait_for(lambda: flying(tmp_path))
-    time.sleep(0.3)  # in the flight
+    assert wait_for(lambda: logging_steps(tmp_path))  # in the flight, its first steps logged
     proc.send_signal(signal.SIGINT)
     assert wait_for(lambda: writing_results(tmp_path), timeout=30)
     proc.send_signal(signal.SIGINT)  # the second one, while the results are written
@@ -111,8 +118,7 @@ def test_an_interrupted_flight_is_kept_complete(tmp_path, signum, code) -> None:
     tmp.mkdir()
     out = tmp_path / "out"
     proc = start_run(out, "--set", "run.duration=60", "--no-figures", env={**os.environ, "TMPDIR": str(tmp)})
-    assert wait_for(lambda: out.exists() and flying(out))
-    time.sleep(0.3)
+    assert wait_for(lambda: out.exists() and logging_steps(out))
     proc.send_signal(signum)
     stdout, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
