@@ -454,13 +454,14 @@ def plot_compare_errors(paths: Sequence[str | Path], out: str | Path,
 
 
 def ensure_run_figures(run: RunData, figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
-    """Write a run's figures in ``figure_format`` (:func:`~uavform.orchestrator.runs.figures.plot_run`,
-    with the dimension and the saturation limits from ``run.json``) if any of them is missing in
-    that format (a run drawn as PNG gets its PDFs); the paths written (none if all are there or
-    the run has no ``trajectories.csv``)."""
+    """Write those of a run's figures in ``figure_format`` that are missing in that format
+    (:func:`~uavform.orchestrator.runs.figures.plot_run`, with the dimension and the saturation
+    limits from ``run.json``; a run drawn as PNG gets its PDFs; the figures there are not drawn
+    again); the paths written (none if all are there or the run has no ``trajectories.csv``)."""
     scenario = run.scenario
     n = int(scenario.get("formation", {}).get("dimension", 2))
-    if all((run.path / name).is_file() for name in figure_names(n, figure_format)):
+    missing = [name for name in figure_names(n, figure_format) if not (run.path / name).is_file()]
+    if not missing:
         return []
     if not (run.path / "trajectories.csv").is_file():
         log.warning("%s: no trajectories.csv: the figures cannot be drawn", run.path)
@@ -471,4 +472,5 @@ def ensure_run_figures(run: RunData, figure_format: str = DEFAULT_FIGURE_FORMAT)
     except (KeyError, TypeError, ValueError):
         raise ValueError(f"{run.path / 'run.json'}: no saturation.propeller_force and tilt_torque pairs "
                          "in its scenario") from None
-    return plot_run(run.path, dimension=n, force_limits=force, torque_limits=torque, figure_format=figure_format)
+    return plot_run(run.path, dimension=n, force_limits=force, torque_limits=torque, figure_format=figure_format,
+                    only=missing)

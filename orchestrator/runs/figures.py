@@ -5,7 +5,7 @@ every figure (:func:`save_figure`: PNG, PDF or SVG, :mod:`.figure_formats`)."""
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Callable, Collection, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -255,12 +255,18 @@ def plot_run(
     force_limits: tuple[float, float],
     torque_limits: tuple[float, float],
     figure_format: str = DEFAULT_FIGURE_FORMAT,
+    only: Collection[str] | None = None,
 ) -> list[Path]:
     """Write the :func:`figure_names` files (fig4..fig7, and ``altitude`` for ``dimension`` 3) in
     ``figure_format`` (png, pdf or svg) into ``run_dir`` and return their paths in order;
-    ``force_limits`` in N, ``torque_limits`` in N.m."""
+    ``force_limits`` in N, ``torque_limits`` in N.m. ``only``: just these of the names (e.g. the
+    missing ones; ValueError for a name that is not one of them); default every one."""
     run_dir = Path(run_dir)
     names = figure_names(dimension, figure_format)  # a bad format before any reading
+    if only is not None:
+        if unknown := sorted(set(only) - set(names)):
+            raise ValueError(f"not a figure of this run: {', '.join(unknown)}; its figures are {', '.join(names)}")
+        names = tuple(name for name in names if name in only)
     traj = read_decimated(run_dir / "trajectories.csv", TRAJ_COLUMNS)
     leaders_path = run_dir / "leaders.csv"
     leaders = read_decimated(leaders_path, LEADER_COLUMNS) if leaders_path.exists() else None
@@ -275,14 +281,12 @@ def plot_run(
 
 def _draw_run(run_dir: Path, names: tuple[str, ...], traj: pd.DataFrame, leaders: pd.DataFrame | None,
               dimension: int, force_limits: tuple[float, float], torque_limits: tuple[float, float]) -> list[Path]:
-    trajectories, errors, forces, torques = names[:4]
-    out = [
-        save_figure(_fig_trajectories(traj, leaders), run_dir / trajectories),
-        save_figure(_fig_errors(traj, dimension), run_dir / errors),
-        save_figure(_fig_actuators(traj, "f", force_limits, "Propeller forces", "force [N]"), run_dir / forces),
-        save_figure(_fig_actuators(traj, "tau", torque_limits, "Rotor tilt torques", "torque [N.m]"),
-                    run_dir / torques),
-    ]
-    if dimension == 3:
-        out.append(save_figure(_fig_altitude(traj), run_dir / names[4]))
-    return out
+    """Draw and write each of ``names`` (file names of :func:`figure_names`), in their order."""
+    draw: dict[str, Callable[[], Figure]] = {
+        PAPER_FIGURES[0]: lambda: _fig_trajectories(traj, leaders),
+        PAPER_FIGURES[1]: lambda: _fig_errors(traj, dimension),
+        PAPER_FIGURES[2]: lambda: _fig_actuators(traj, "f", force_limits, "Propeller forces", "force [N]"),
+        PAPER_FIGURES[3]: lambda: _fig_actuators(traj, "tau", torque_limits, "Rotor tilt torques", "torque [N.m]"),
+        ALTITUDE_FIGURE: lambda: _fig_altitude(traj),
+    }
+    return [save_figure(draw[Path(name).stem](), run_dir / name) for name in names]
