@@ -29,7 +29,7 @@ from uavform.orchestrator.analysis import (
     scenario_keys,
     sweep_metrics,
 )
-from uavform.orchestrator.analysis.plots import Prediction, plot_sweep
+from uavform.orchestrator.analysis.plots import Prediction
 from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 from uavform.orchestrator.sweeps.rows import METRICS, sweep_columns, sweep_row
 
@@ -144,6 +144,7 @@ def test_analyze_a_run_prints_its_table_and_redraws_missing_figures(cli, run_cop
     code, out, err = cli("analyze", str(run_copy))
     assert code == 0, err
     assert (run_copy / "fig5_errors.png").read_bytes()[:8] == PNG_MAGIC and "fig5_errors.png" in out
+    assert out.splitlines()[-1] == f"plots: {run_copy / 'fig5_errors.png'}"  # the figures there are not drawn again
     code, out, err = cli("analyze", str(run_copy), "--csv", "--no-plots")
     assert code == 0, err
     assert out == (run_copy / "summary.csv").read_text()  # the same table, the same text
@@ -298,9 +299,8 @@ def test_files_of_earlier_versions_read_never_settled_as_inf(sweep_dir, tmp_path
 @pytest.fixture(scope="module")
 def analyzed_sweep(sweep_dir, tmp_path_factory) -> tuple[Path, int, str, str]:
     """``uavform analyze`` (in this process) on a copy of the test sweep: (the copy, exit code,
-    stdout, stderr). Its plots are those of ``plot_sweep`` without a prediction (the CLI calls
-    ``plots.plot_sweep(sweep)``): the analyze test checks them, the prediction test compares
-    its predicted plots with them instead of drawing every plot a third time. Read only."""
+    stdout, stderr). Its plots are those of ``plot_sweep`` without a prediction (the sweep has
+    no prediction.json), as PNG. Read only."""
     import contextlib
 
     from uavform.orchestrator.cli import main
@@ -333,19 +333,42 @@ def test_analyze_a_sweep_prints_the_table_and_writes_the_plots(cli, analyzed_swe
         load_sweep(copy)["max_rms_position_error"].tolist())
 
 
+#: The prediction of :func:`svg_sweep` (a sweep's ``prediction.json``), and a text of each kind it draws.
+PREDICTION = {"margin_s": {"ideal plant": 0.03, "measured plant": 0.02}, "lag_per_s": -2.4}
+MARGIN_TEXT, LAG_TEXT = "delay margin, ideal plant: 0.03 s", "predicted steady lag: 2.4 m per s of delay"
+
+
+@pytest.fixture(scope="module")
+def svg_sweep(sweep_dir, tmp_path_factory) -> tuple[Path, int, str, str]:
+    """``uavform analyze --figure-format svg`` (in this process) on a copy of the test sweep with
+    :data:`PREDICTION` as its ``prediction.json``: (the copy, exit code, stdout, stderr). The
+    format test checks the SVG files; the prediction test where the prediction is drawn, from
+    the texts an SVG keeps beside its glyphs (one drawing of the sweep's plots for both)."""
+    import contextlib
+
+    from uavform.orchestrator.analysis import PREDICTION_FILE
+    from uavform.orchestrator.cli import main
+
+    copy = Path(shutil.copytree(sweep_dir[0], tmp_path_factory.mktemp("svg") / "sweep"))
+    (copy / PREDICTION_FILE).write_text(json.dumps(PREDICTION))
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(["analyze", str(copy), "--figure-format", "svg"])
+    return copy, code, out.getvalue(), err.getvalue()
+
+
 @pytest.mark.slow
-def test_the_prediction_is_drawn_against_a_delay(sweep_dir, analyzed_sweep, tmp_path) -> None:
-    sweep = load_sweep(sweep_dir[0])
-    plain, predicted = analyzed_sweep[0], tmp_path / "predicted"  # plain: plot_sweep(sweep) by `uavform analyze`
-    predicted.mkdir()
-    paths = plot_sweep(sweep, predicted, {"margin_s": {"ideal plant": 0.03, "measured plant": 0.02},
-                                          "lag_per_s": -2.4})
-    changed = {p.name for p in paths if p.read_bytes() != (plain / p.name).read_bytes()}
+def test_the_prediction_is_drawn_against_a_delay(svg_sweep) -> None:
+    copy, code, _, err = svg_sweep
+    assert code == 0, err
+    texts = {p.name.removesuffix(".svg"): p.read_text(encoding="utf-8") for p in copy.glob("*.svg")}
+    assert len(texts) == 8
     # drawn on the plots against the delay and on the heatmaps (delay on x); not against the loss
-    assert changed == {"heatmap_max_rms_position_error.png", "heatmap_verdict.png",
-                       "max_rms_position_error_vs_comms.default.delay.png",
-                       "max_position_error_window_vs_comms.default.delay.png",
-                       "max_command_std_window_vs_comms.default.delay.png"}
+    assert {name for name, text in texts.items() if MARGIN_TEXT in text} == {
+        "heatmap_max_rms_position_error", "heatmap_verdict", "max_rms_position_error_vs_comms.default.delay",
+        "max_position_error_window_vs_comms.default.delay", "max_command_std_window_vs_comms.default.delay"}
+    assert {name for name, text in texts.items() if LAG_TEXT in text} == {"max_position_error_window_vs_comms.default.delay"}
+    assert not any("delay margin" in text or "steady lag" in text for name, text in texts.items() if "loss" in name)
 
 
 @pytest.mark.parametrize("value, needle", [
@@ -457,10 +480,9 @@ def test_the_sweep_figures_are_labelled_in_words_with_units(sweep_dir) -> None:
 
 
 @pytest.mark.slow
-def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, sweep_dir, run_copy, tmp_path) -> None:
+def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, svg_sweep, run_copy) -> None:
     """A sweep's plots as SVG (the label text inside), a run's figures as PDF beside its PNGs."""
-    copy = Path(shutil.copytree(sweep_dir[0], tmp_path / "sweep"))
-    code, out, err = cli("analyze", str(copy), "--figure-format", "svg")
+    copy, code, out, err = svg_sweep
     assert code == 0, err
     written = out.splitlines()[-1].removeprefix("plots: ").split(", ")
     assert len(written) == 8 and all(w.endswith(".svg") for w in written) and not list(copy.glob("*.png"))
