@@ -5,7 +5,7 @@ a run's paper figures when missing (:func:`uavform.orchestrator.runs.figures.plo
 
 Axes, titles and legends in words with units (:mod:`.labels`). Each ``*_figure`` function
 builds a matplotlib Figure, its ``plot_*`` twin writes it. matplotlib's Agg backend,
-constrained layout, lines decimated to what a figure shows; every figure written atomically
+constrained layout (the compare figure: fixed margins), lines decimated to what a figure shows; every figure written atomically
 next to the data, as PNG, PDF or SVG (:func:`uavform.orchestrator.runs.figures.save_figure`).
 """
 
@@ -37,7 +37,7 @@ from uavform.orchestrator.runs.figure_formats import (
     checked_figure_format,
     figure_format_of,
 )
-from uavform.orchestrator.runs.figures import figure_names, plot_run, save_figure  # noqa: E402
+from uavform.orchestrator.runs.figures import figure_names, fixed_margins, plot_run, save_figure  # noqa: E402
 from uavform.orchestrator.sweeps.rows import VERDICTS  # noqa: E402
 from uavform.orchestrator.sweeps.spec import is_delay_key  # noqa: E402
 
@@ -416,7 +416,7 @@ def compare_errors_figure(paths: Sequence[str | Path], labels: Sequence[str] | N
     """The Figure of :func:`plot_compare_errors` (None if no run has a ``trajectories.csv``)."""
     if labels is not None and len(labels) != len(paths):
         raise ValueError(f"{len(labels)} labels for {len(paths)} runs; give one per run")
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, layout="constrained")
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     drawn = 0
     for i, path in enumerate(paths):
         run = load_run(path)
@@ -438,6 +438,10 @@ def compare_errors_figure(paths: Sequence[str | Path], labels: Sequence[str] | N
     top.legend(loc="best", fontsize="x-small")
     bottom.set_xlabel("time [s]")
     top.set_title("Formation position errors")
+    # Fixed margins, not constrained layout (which drew the figure twice and measured every tick
+    # label of the log axes, half the drawing time): the labels are fixed texts, the tick labels
+    # powers of ten.
+    fixed_margins(fig, left=0.85, right=0.2, bottom=0.55, top=0.4, hgap=0.25)
     return fig
 
 
