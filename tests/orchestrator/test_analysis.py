@@ -34,6 +34,8 @@ from uavform.orchestrator.runs.csv_files import FLOAT_FORMAT
 from uavform.orchestrator.sweeps.rows import METRICS, sweep_columns, sweep_row
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+#: The first bytes of a file of each figure format.
+MAGIC = {"png": PNG_MAGIC, "pdf": b"%PDF-", "svg": b"<?xml"}
 #: The base scenario of the test sweep: the paper's, 1 s, with the published gains (no synthesis).
 SWEEP_BASE = {"run.duration": "1", "synthesis.gains": '"paper"'}
 SWEEP_AXES = [{"keys": ["comms.default.delay"], "values": [[0.0], [0.05]]},
@@ -401,10 +403,11 @@ def test_compare_names_the_differing_keys_and_overlays_the_errors(cli, short_run
     assert {"run.duration", "run.tolerance", "run.verdict_window", "synthesis.gains", "comms.default.delay",
             "comms.default.loss"} <= set(table.attrs["differing"])
     assert "seed" not in table.attrs["differing"] and table.loc[runs[1], "comms.default.delay"] == 0.05
-    plot = tmp_path / "errors.png"
+    plot = tmp_path / "errors.svg"  # --plot's suffix names the format (--figure-format: test_compare_labels_the_runs)
     code, out, err = cli("compare", *runs, "--plot", str(plot))
     assert code == 0, err
-    assert "comms.default.delay" in out.splitlines()[0] and plot.read_bytes()[:8] == PNG_MAGIC
+    assert "comms.default.delay" in out.splitlines()[0] and plot.read_bytes().startswith(MAGIC["svg"])
+    assert out.splitlines()[-1] == f"plot: {plot}"
     assert any(line.startswith("max_rms_position_error ") for line in out.splitlines())
     code, out, err = cli("compare", *runs, "--csv", "--no-plots")
     assert code == 0, err
@@ -447,8 +450,6 @@ def test_runs_indexes_runs_and_sweeps(cli, run_copy, sweep_dir) -> None:
 
 # ------------------------------------------------------------------------------ figures for a paper
 
-#: The first bytes of a file of each figure format.
-MAGIC = {"png": PNG_MAGIC, "pdf": b"%PDF-", "svg": b"<?xml"}
 
 
 @pytest.mark.slow
@@ -481,7 +482,8 @@ def test_the_sweep_figures_are_labelled_in_words_with_units(sweep_dir) -> None:
 
 @pytest.mark.slow
 def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, svg_sweep, run_copy) -> None:
-    """A sweep's plots as SVG (the label text inside), a run's figures as PDF beside its PNGs."""
+    """A sweep's plots as SVG (the label text inside), a run's figures as SVG beside its PNGs (PDF:
+    compare's plot here; plot_run's PDFs in tests/orchestrator/runs/test_figures.py)."""
     copy, code, out, err = svg_sweep
     assert code == 0, err
     written = out.splitlines()[-1].removeprefix("plots: ").split(", ")
@@ -489,13 +491,15 @@ def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, svg_sweep, 
     heatmap = (copy / "heatmap_max_rms_position_error.svg").read_text(encoding="utf-8")
     assert heatmap.startswith("<?xml") and "<svg" in heatmap
     assert "communication delay [s]" in heatmap and "packet loss probability" in heatmap
-    code, out, err = cli("analyze", str(run_copy), "--figure-format", "pdf")
+    pngs = sorted(p.name for p in run_copy.glob("*.png"))
+    code, out, err = cli("analyze", str(run_copy), "--figure-format", "svg")
     assert code == 0, err
-    pdfs = sorted(p.name for p in run_copy.glob("*.pdf"))
-    assert pdfs == ["fig4_trajectories.pdf", "fig5_errors.pdf", "fig6_forces.pdf", "fig7_torques.pdf"]
-    assert all((run_copy / name).read_bytes().startswith(MAGIC["pdf"]) for name in pdfs)
-    assert f"plots: {run_copy / pdfs[0]}" in out
-    code, out, err = cli("analyze", str(run_copy), "--figure-format", "pdf")  # all there: none drawn again
+    svgs = sorted(p.name for p in run_copy.glob("*.svg"))
+    assert svgs == ["fig4_trajectories.svg", "fig5_errors.svg", "fig6_forces.svg", "fig7_torques.svg"]
+    assert all((run_copy / name).read_bytes().startswith(MAGIC["svg"]) for name in svgs)
+    assert "time [s]" in (run_copy / "fig5_errors.svg").read_text(encoding="utf-8")
+    assert f"plots: {run_copy / svgs[0]}" in out and sorted(p.name for p in run_copy.glob("*.png")) == pngs
+    code, out, err = cli("analyze", str(run_copy), "--figure-format", "svg")  # all there: none drawn again
     assert code == 0 and "plots:" not in out, err
     with pytest.raises(SystemExit) as stop:  # argparse's choices: exit 2, one line
         cli("analyze", str(run_copy), "--figure-format", "jpg")
@@ -519,11 +523,10 @@ def test_compare_labels_the_runs(cli, sweep_dir, tmp_path, monkeypatch) -> None:
     import matplotlib.pyplot as plt
 
     plt.close(fig)
-    code, out, err = cli("compare", *runs, "--plot", str(tmp_path / "e.pdf"))
+    code, out, err = cli("compare", *runs, "--no-plots")  # --plot's suffix: test_compare_names_the_differing_keys...
     assert code == 0, err
     header = out.splitlines()[1]
     assert "delay=0 s, loss=0" in header and "delay=0.05 s, loss=0.3" in header and runs[0] not in header
-    assert (tmp_path / "e.pdf").read_bytes().startswith(MAGIC["pdf"])
     code, out, err = cli("compare", *runs, "--labels", "ideal,$50 ms$", "--csv", "--no-plots")
     assert code == 0, err
     csv = pd.read_csv(io.StringIO(out))
