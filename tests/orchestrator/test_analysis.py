@@ -482,8 +482,9 @@ def test_the_sweep_figures_are_labelled_in_words_with_units(sweep_dir) -> None:
 
 @pytest.mark.slow
 def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, svg_sweep, run_copy) -> None:
-    """A sweep's plots as SVG (the label text inside), a run's figures as SVG beside its PNGs (PDF:
-    compare's plot here; plot_run's PDFs in tests/orchestrator/runs/test_figures.py)."""
+    """A sweep's plots as SVG (the label text inside), a run's figures as SVG beside its PNGs, the
+    axes in words with units (an SVG keeps each label's text as a comment beside its glyphs).
+    PDF: compare's plot here; plot_run's PDFs in tests/orchestrator/runs/test_figures.py."""
     copy, code, out, err = svg_sweep
     assert code == 0, err
     written = out.splitlines()[-1].removeprefix("plots: ").split(", ")
@@ -491,14 +492,16 @@ def test_analyze_writes_the_figures_in_the_format_asked(cli, capsys, svg_sweep, 
     heatmap = (copy / "heatmap_max_rms_position_error.svg").read_text(encoding="utf-8")
     assert heatmap.startswith("<?xml") and "<svg" in heatmap
     assert "communication delay [s]" in heatmap and "packet loss probability" in heatmap
-    pngs = sorted(p.name for p in run_copy.glob("*.png"))
+    pngs = {p.name: p.stat().st_mtime_ns for p in run_copy.glob("*.png")}
     code, out, err = cli("analyze", str(run_copy), "--figure-format", "svg")
     assert code == 0, err
     svgs = sorted(p.name for p in run_copy.glob("*.svg"))
     assert svgs == ["fig4_trajectories.svg", "fig5_errors.svg", "fig6_forces.svg", "fig7_torques.svg"]
     assert all((run_copy / name).read_bytes().startswith(MAGIC["svg"]) for name in svgs)
-    assert "time [s]" in (run_copy / "fig5_errors.svg").read_text(encoding="utf-8")
-    assert f"plots: {run_copy / svgs[0]}" in out and sorted(p.name for p in run_copy.glob("*.png")) == pngs
+    errors = (run_copy / "fig5_errors.svg").read_text(encoding="utf-8")
+    assert "<svg" in errors[:2000] and "time [s]" in errors and "$e_x$ [m]" in errors
+    assert f"plots: {run_copy / svgs[0]}" in out
+    assert {p.name: p.stat().st_mtime_ns for p in run_copy.glob("*.png")} == pngs  # no PNG written
     code, out, err = cli("analyze", str(run_copy), "--figure-format", "svg")  # all there: none drawn again
     assert code == 0 and "plots:" not in out, err
     with pytest.raises(SystemExit) as stop:  # argparse's choices: exit 2, one line

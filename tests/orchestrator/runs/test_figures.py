@@ -72,6 +72,17 @@ def test_plot_run_writes_four_pngs(planar) -> None:
     assert not [f for f in tmp_path.iterdir() if ".tmp" in f.name]
 
 
+def test_plot_run_draws_only_the_figures_asked(tmp_path: Path) -> None:
+    """``only``: just those of the names (the trajectories, the figure of one panel); a name that
+    is not one of the run's figures is refused before anything is read or drawn."""
+    with pytest.raises(ValueError, match=r"not a figure of this run: altitude\.png"):
+        plot_run(tmp_path, dimension=2, **LIMITS, only=["altitude.png"])  # no trajectories.csv: not read
+    _make_run(tmp_path)
+    paths = plot_run(tmp_path, dimension=2, **LIMITS, only=[NAMES[0]])
+    assert paths == [tmp_path / NAMES[0]] and [p.name for p in tmp_path.glob("*.png")] == [NAMES[0]]
+    assert paths[0].read_bytes().startswith(PNG_MAGIC)
+
+
 def test_plot_run_missing_column(tmp_path: Path) -> None:
     _make_run(tmp_path)
     df = pd.read_csv(tmp_path / "trajectories.csv").drop(columns=["tau3"])
@@ -110,10 +121,12 @@ def test_figure_names_take_the_format() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fmt", ["pdf", "svg"])
+@pytest.mark.parametrize("fmt", ["pdf"])
 def test_plot_run_writes_each_format(tmp_path: Path, fmt: str) -> None:
     """Real files of the format (magic bytes) under the format's names, the axes in words with
-    units (an SVG keeps each label's text as a comment beside its glyphs)."""
+    units (an SVG keeps each label's text as a comment beside its glyphs). SVG: a real run's
+    figures through ``uavform analyze --figure-format svg`` (tests/orchestrator/test_analysis.py:
+    the same names, magic bytes, label texts and no PNG written), and save_figure's test below."""
     _make_run(tmp_path)
     paths = plot_run(tmp_path, dimension=2, **LIMITS, figure_format=fmt)
     assert [p.name for p in paths] == [n.replace(".png", f".{fmt}") for n in NAMES]
