@@ -13,6 +13,7 @@ import select
 import shutil
 import signal
 import stat
+import sys
 import threading
 import time
 from collections.abc import Mapping
@@ -143,12 +144,16 @@ def _lost(run: int, message: str, io: bool = True) -> dict[str, Any]:
 
 
 def _worker_name() -> str:
-    try:
-        from distributed import get_worker
-
-        return str(get_worker().name)
-    except (ImportError, ValueError):
-        return str(os.getpid())
+    """The Dask worker's name on a Dask worker, else this process's pid. A Dask worker has
+    imported ``distributed`` already; a local worker process has not, and importing it only to
+    learn that this is no Dask worker cost each local worker about 0.7 s of CPU at its first run."""
+    distributed = sys.modules.get("distributed")
+    if distributed is not None:
+        try:
+            return str(distributed.get_worker().name)
+        except (AttributeError, ValueError):
+            pass
+    return str(os.getpid())
 
 
 def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
