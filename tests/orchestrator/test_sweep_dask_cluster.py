@@ -6,7 +6,13 @@ summary.csv of ``--workers 1`` byte for byte, and afterwards those directories a
 only files the workers leave are Dask's own, in the ``--local-directory`` given them (a
 directory of its own, looked at too: nothing of uavform in it). A client of another uavform
 version, a worker with another uavform installed and a worker that cannot import uavform's
-sweep code are each refused with one line naming both versions, before anything flies."""
+sweep code are each refused with one line naming both versions, before anything flies.
+
+One cluster (a scheduler, two workers under their nannies) serves the tests in turn: the
+refused workers join it (a worker process of their own, no nanny) beside its two and leave it
+after; the lost scheduler's test, last, kills its scheduler (its workers end with it) and
+resumes on a new scheduler at the same address. Each destructive test stays real (a SIGKILLed
+worker, a SIGKILLed scheduler, a SIGKILLed client process)."""
 
 from __future__ import annotations
 
@@ -14,7 +20,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -29,8 +34,10 @@ pytestmark = pytest.mark.slow  # real processes, real flights
 
 pytest.importorskip("distributed")
 
-# 8 runs of 1 s with the paper's gains (no synthesis): 2 delays x 2 losses x 2 seeds.
-GRID = ["--grid", "comms.default.delay=0,0.05", "--grid", "comms.default.loss=0,0.2", "--grid", "run.duration=1",
+# 8 runs of 1 s with the paper's gains (no synthesis): 2 jitters x 2 losses x 2 seeds. Jitter, not
+# a delay: a swept delay makes every finished sweep measure `uavform margin`'s prediction in the
+# client (about 2 s of CPU a sweep, nothing of Dask's; test_sweep.py checks it, --dask local too).
+GRID = ["--grid", "comms.default.jitter=0,0.05", "--grid", "comms.default.loss=0,0.2", "--grid", "run.duration=1",
         "--grid", 'synthesis.gains="paper"', "--seeds", "2", "--quiet", "--no-plots"]
 
 #: Each worker's own directories, which must be empty after the sweep.
@@ -41,71 +48,153 @@ def _files(root: Path) -> list[str]:
     return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
 
 
-class Cluster:
-    """The scheduler's address and process, and each worker's directories (``OWN`` and
-    ``scratch``, its ``--local-directory``)."""
-
-    def __init__(self, address: str, workers: list[dict[str, Path]], scheduler: subprocess.Popen[bytes]) -> None:
-        self.address, self.workers, self.scheduler = address, workers, scheduler
-
-
-@contextmanager
-def _cluster(root: Path, workers: int = 2, pythonpath: Path | None = None, port: int = 0) -> Iterator[Cluster]:
-    """A ``dask scheduler`` (on ``port``, 0: any) and ``workers`` ``dask worker`` processes (one
-    process, one thread each, under their nanny) on 127.0.0.1, all killed when the block ends;
-    ``pythonpath``: the workers' PYTHONPATH."""
+def _environment(dirs: dict[str, Path], pythonpath: Path | None) -> dict[str, str]:
+    """A Dask process's environment: its own HOME, XDG_CACHE_HOME and TMPDIR (``dirs``), a PATH
+    of the venv's bin directory alone (no compiler), no CC; ``pythonpath``: its PYTHONPATH."""
     bin_dir = str(Path(sys.executable).parent)
     for compiler in ("cc", "gcc", "clang"):
         assert shutil.which(compiler, path=bin_dir) is None  # the workers' PATH has no compiler
     base = {k: v for k, v in os.environ.items() if k not in ("CC", "PYTHONPATH", "XDG_CACHE_HOME", "TMPDIR")}
-    processes: list[subprocess.Popen[bytes]] = []
+    return {**base, "HOME": str(dirs["home"]), "XDG_CACHE_HOME": str(dirs["cache"]), "TMPDIR": str(dirs["tmp"]),
+            "PATH": bin_dir, **({"PYTHONPATH": str(pythonpath)} if pythonpath else {})}
 
-    def start(argv: list[str], name: str) -> dict[str, Path]:
-        dirs = {d: root / name / d for d in (*OWN, "scratch")}
-        for d in dirs.values():
-            d.mkdir(parents=True, exist_ok=True)
-        env = {**base, "HOME": str(dirs["home"]), "XDG_CACHE_HOME": str(dirs["cache"]), "TMPDIR": str(dirs["tmp"]),
-               "PATH": bin_dir, **({"PYTHONPATH": str(pythonpath)} if pythonpath and name != "scheduler" else {})}
-        with open(root / f"{name}.log", "wb") as log:
-            processes.append(subprocess.Popen([sys.executable, "-m", *argv], cwd=dirs["cwd"], env=env, stdout=log,
-                                              stderr=subprocess.STDOUT, start_new_session=True))
-        return dirs
 
-    scheduler_file = root / "scheduler.json"
-    try:
-        start(["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard",
-               "--scheduler-file", str(scheduler_file)], "scheduler")
-        deadline = time.monotonic() + 60
-        while not scheduler_file.exists():
-            assert time.monotonic() < deadline and processes[0].poll() is None, (root / "scheduler.log").read_text()
-            time.sleep(0.1)
-        time.sleep(0.2)  # written, then read
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
-        dirs = [start(["distributed.cli.dask_worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard",
-                       "--name", f"w{i}", "--local-directory", str(root / f"worker{i}" / "scratch")], f"worker{i}")
-                for i in range(workers)]
+def _start(root: Path, argv: list[str], name: str, pythonpath: Path | None = None) -> tuple[subprocess.Popen[bytes],
+                                                                                             dict[str, Path]]:
+    """``python -m ARGV`` in a session of its own, its directories (``OWN`` and ``scratch``)
+    under ``root/name``, its output in ``root/name.log``."""
+    dirs = {d: root / name / d for d in (*OWN, "scratch")}
+    for d in dirs.values():
+        d.mkdir(parents=True, exist_ok=True)
+    with open(root / f"{name}.log", "wb") as log:
+        process = subprocess.Popen([sys.executable, "-m", *argv], cwd=dirs["cwd"], env=_environment(dirs, pythonpath),
+                                   stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    return process, dirs
+
+
+def _worker_argv(address: str, name: str, scratch: Path, nanny: bool) -> list[str]:
+    return ["distributed.cli.dask_worker", address, "--nthreads", "1", "--no-dashboard", "--name", name,
+            "--local-directory", str(scratch), *(["--nworkers", "1"] if nanny else ["--no-nanny"])]
+
+
+def _stop(processes: list[subprocess.Popen[bytes]]) -> None:
+    """SIGTERM to each process's session (SIGKILL after 20 s), the last started first."""
+    for process in processes[::-1]:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGTERM)
+    for process in processes[::-1]:
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
+class Cluster:
+    """The scheduler's address and process, and each worker's directories (``OWN`` and
+    ``scratch``, its ``--local-directory``); :meth:`stop` ends them all."""
+
+    def __init__(self, root: Path, workers: int = 2, port: int = 0, nanny: bool = True) -> None:
+        """A ``dask scheduler`` (on ``port``, 0: any) and ``workers`` ``dask worker`` processes (one
+        thread each, ``nanny``: under their nanny, one process each) on 127.0.0.1."""
+        self.root, self.processes, self.workers = root, [], []
+        try:
+            scheduler_file = root / "scheduler.json"
+            self.scheduler, _ = self._add(_start(root, ["distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port",
+                                                        str(port), "--no-dashboard", "--scheduler-file",
+                                                        str(scheduler_file)], "scheduler"))
+            deadline = time.monotonic() + 60
+            while not scheduler_file.exists():
+                assert time.monotonic() < deadline and self.scheduler.poll() is None, (root / "scheduler.log").read_text()
+                time.sleep(0.1)
+            time.sleep(0.2)  # written, then read
+            self.address = json.loads(scheduler_file.read_text())["address"]
+            assert self.address.startswith("tcp://127.0.0.1:")
+            self.workers = [self._add(_start(root, _worker_argv(self.address, f"w{i}", root / f"worker{i}" / "scratch",
+                                                                nanny), f"worker{i}"))[1] for i in range(workers)]
+            self.wait_for(workers)
+        except BaseException:
+            self.stop()
+            raise
+
+    def _add(self, started: tuple[subprocess.Popen[bytes], dict[str, Path]]) -> tuple[subprocess.Popen[bytes],
+                                                                                       dict[str, Path]]:
+        self.processes.append(started[0])
+        return started
+
+    def wait_for(self, workers: int) -> None:
+        """Until exactly ``workers`` workers are connected to the scheduler (60 s at most)."""
         from distributed import Client
 
-        with Client(address, timeout=60) as client:
+        with Client(self.address, timeout=60) as client:
             client.wait_for_workers(workers, timeout=60)
-        yield Cluster(address, dirs, processes[0])
+            deadline = time.monotonic() + 60
+            while len(client.nthreads()) != workers:
+                assert time.monotonic() < deadline, client.nthreads()
+                time.sleep(0.1)
+
+    @contextmanager
+    def joined_by(self, name: str, pythonpath: Path) -> Iterator[None]:
+        """One more worker, ``name`` (a process of its own, no nanny, its PYTHONPATH
+        ``pythonpath``), connected to this scheduler while the block runs; then it is stopped
+        and the scheduler has its own workers alone again."""
+        process, _ = _start(self.root, _worker_argv(self.address, name, self.root / name / "scratch", nanny=False),
+                            name, pythonpath)
+        try:
+            self.wait_for(len(self.workers) + 1)
+            yield
+        finally:
+            _stop([process])
+        self.wait_for(len(self.workers))
+
+    def stop(self) -> None:
+        _stop(self.processes)
+
+
+@contextmanager
+def _cluster(root: Path, workers: int = 2, port: int = 0, nanny: bool = True) -> Iterator[Cluster]:
+    """A :class:`Cluster`, all its processes stopped when the block ends."""
+    running = Cluster(root, workers, port, nanny)
+    try:
+        yield running
     finally:
-        for process in processes[::-1]:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGTERM)
-        for process in processes[::-1]:
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait()
+        running.stop()
+
+
+class _Shared:
+    """The module's cluster (:class:`Cluster`, two workers under their nannies), started again
+    if a test killed its scheduler (the lost scheduler's test, the file's last, does)."""
+
+    def __init__(self, root: Path) -> None:
+        self.root, self.current, self.started = root, None, 0
+
+    def get(self) -> Cluster:
+        if self.current is not None and self.current.scheduler.poll() is not None:
+            self.current.stop()
+            self.current = None
+        if self.current is None:
+            self.started += 1
+            self.current = Cluster(self.root / f"cluster{self.started}")
+        return self.current
+
+    def stop(self) -> None:
+        if self.current is not None:
+            self.current.stop()
 
 
 @pytest.fixture(scope="module")
-def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Cluster]:
-    with _cluster(tmp_path_factory.mktemp("cluster")) as running:
-        yield running
+def shared(tmp_path_factory: pytest.TempPathFactory) -> Iterator[_Shared]:
+    clusters = _Shared(tmp_path_factory.mktemp("cluster"))
+    try:
+        yield clusters
+    finally:
+        clusters.stop()
+
+
+@pytest.fixture
+def cluster(shared: _Shared) -> Cluster:
+    """The module's cluster (its scheduler and two workers w0, w1 under their nannies)."""
+    return shared.get()
 
 
 @pytest.fixture(scope="module")
@@ -164,26 +253,28 @@ def _old_uavform(root: Path, *, without_sweep_code: bool) -> Path:
     return root
 
 
-def test_a_worker_with_another_installed_uavform_is_refused(tmp_path: Path, cli) -> None:
+def test_a_worker_with_another_installed_uavform_is_refused(cluster: Cluster, tmp_path: Path, cli) -> None:
     """The worker's own uavform (0.0.1, first on its PYTHONPATH) is not the client's: the line
-    names both, as the worker's check saw them."""
-    with _cluster(tmp_path / "cluster", workers=1,
-                  pythonpath=_old_uavform(tmp_path / "old", without_sweep_code=False)) as old:
-        code, _, err = cli("sweep", *GRID, "--dask", old.address, "--out", str(tmp_path / "out"))
+    names it and both versions, as the worker's check saw them, though the cluster's two other
+    workers have the client's; nothing flies."""
+    with cluster.joined_by("old", _old_uavform(tmp_path / "old", without_sweep_code=False)):
+        code, _, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path / "out"))
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "has uavform 0.0.1, the client uavform " in lines[0], err
+    assert not list((tmp_path / "out" / "paper-sweep" / "runs").glob("0*"))  # nothing flown
 
 
-def test_a_worker_without_the_sweep_code_is_refused(tmp_path: Path, cli) -> None:
-    """A worker that cannot import the task's function: one line, not a lost run per task."""
-    with _cluster(tmp_path / "cluster", workers=1,
-                  pythonpath=_old_uavform(tmp_path / "old", without_sweep_code=True)) as old:
-        code, _, err = cli("sweep", *GRID, "--dask", old.address, "--out", str(tmp_path / "out"))
+def test_a_worker_without_the_sweep_code_is_refused(cluster: Cluster, tmp_path: Path, cli) -> None:
+    """A worker that cannot import the task's function (beside two that can): one line, not a
+    lost run per task; nothing flies."""
+    with cluster.joined_by("old", _old_uavform(tmp_path / "old", without_sweep_code=True)):
+        code, _, err = cli("sweep", *GRID, "--dask", cluster.address, "--out", str(tmp_path / "out"))
     assert code == 2
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "has no uavform sweep code (ModuleNotFoundError: No module named 'uavform.orchestrator')" \
         in lines[0] and "install uavform" in lines[0], err
+    assert not list((tmp_path / "out" / "paper-sweep" / "runs").glob("0*"))  # nothing flown
 
 
 # -- item 3: faults ---------------------------------------------------------------------------
@@ -252,42 +343,6 @@ def test_a_worker_killed_mid_run_has_its_run_flown_elsewhere(cluster: Cluster, r
         client.wait_for_workers(2, timeout=60)  # w0 is back for the next test
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def test_a_lost_scheduler_keeps_what_finished_and_the_same_command_resumes(reference: Path, tmp_path: Path, cli,
-                                                                          caplog) -> None:
-    port = _free_port()
-    sweep = tmp_path / "out" / "paper-sweep"
-    with _cluster(tmp_path / "first", workers=1, port=port) as first:
-        killer = _when(lambda: len(_runs_kept(sweep)) >= 3, lambda: os.killpg(first.scheduler.pid, signal.SIGKILL))
-        started = time.monotonic()
-        code, out, err = cli("sweep", *GRID, "--dask", first.address, "--out", str(tmp_path / "out"))
-        stopped = time.monotonic() - started
-        killer.join(timeout=1)
-    kept = _runs_kept(sweep)
-    assert code == 1 and 3 <= len(kept) < 8, (out, err)
-    lines = err.strip().splitlines()
-    assert len(lines) == 1 and "connection to the Dask scheduler was lost mid-sweep" in lines[0], err
-    assert f"{len(kept)} of 8 runs are kept in {sweep}; start the scheduler again and rerun the same command" in lines[0]
-    assert "Traceback" not in err and stopped < 60
-    import pandas as pd
-
-    assert [f"{r:05d}" for r in pd.read_csv(sweep / "summary.csv")["run"]] == kept  # what finished has its row
-    before = {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept}
-    with _cluster(tmp_path / "second", workers=1, port=port) as second:
-        assert second.address == first.address
-        with caplog.at_level("INFO", logger="uavform.orchestrator.sweeps.engine"):
-            code, out, err = cli("sweep", *GRID, "--dask", second.address, "--out", str(tmp_path / "out"))
-    assert code == 0, err
-    assert f"resuming {sweep}: {len(kept)} of 8 runs done" in caplog.text
-    assert (sweep / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
-    assert {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept} == before  # not flown again
-
-
 def test_a_killed_client_loses_at_most_its_runs_in_flight(cluster: Cluster, reference: Path, tmp_path: Path, cli,
                                                          caplog) -> None:
     """SIGKILL to the sweep's own process (the client) mid-sweep: the runs it had written are
@@ -315,3 +370,40 @@ def test_a_killed_client_loses_at_most_its_runs_in_flight(cluster: Cluster, refe
     assert f"resuming {sweep}: {len(kept)} of 8 runs done" in caplog.text
     assert (sweep / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
     assert {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept} == before
+
+
+def test_a_lost_scheduler_keeps_what_finished_and_the_same_command_resumes(cluster: Cluster, reference: Path,
+                                                                          tmp_path: Path, cli, caplog) -> None:
+    """SIGKILL to the module's scheduler mid-sweep (this test comes last: the cluster's workers
+    end with their scheduler, and a test after this one would get a new cluster): one line, the
+    runs written kept; a new scheduler at the same address, the same command flies the others."""
+    first = cluster
+    port = int(first.address.rsplit(":", 1)[1])
+    sweep = tmp_path / "out" / "paper-sweep"
+    try:
+        killer = _when(lambda: len(_runs_kept(sweep)) >= 3, lambda: os.killpg(first.scheduler.pid, signal.SIGKILL))
+        started = time.monotonic()
+        code, out, err = cli("sweep", *GRID, "--dask", first.address, "--out", str(tmp_path / "out"))
+        stopped = time.monotonic() - started
+        killer.join(timeout=1)
+    finally:
+        first.stop()  # its workers: ended by themselves, or now
+    assert first.scheduler.returncode == -signal.SIGKILL  # the scheduler was killed, not stopped here
+    kept = _runs_kept(sweep)
+    assert code == 1 and 3 <= len(kept) < 8, (out, err)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "connection to the Dask scheduler was lost mid-sweep" in lines[0], err
+    assert f"{len(kept)} of 8 runs are kept in {sweep}; start the scheduler again and rerun the same command" in lines[0]
+    assert "Traceback" not in err and stopped < 60
+    import pandas as pd
+
+    assert [f"{r:05d}" for r in pd.read_csv(sweep / "summary.csv")["run"]] == kept  # what finished has its row
+    before = {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept}
+    with _cluster(tmp_path / "second", workers=1, port=port, nanny=False) as second:
+        assert second.address == first.address
+        with caplog.at_level("INFO", logger="uavform.orchestrator.sweeps.engine"):
+            code, out, err = cli("sweep", *GRID, "--dask", second.address, "--out", str(tmp_path / "out"))
+    assert code == 0, err
+    assert f"resuming {sweep}: {len(kept)} of 8 runs done" in caplog.text
+    assert (sweep / "summary.csv").read_bytes() == (reference / "summary.csv").read_bytes()
+    assert {name: (sweep / "runs" / name / "timing.json").read_bytes() for name in kept} == before  # not flown again
