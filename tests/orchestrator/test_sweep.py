@@ -113,13 +113,14 @@ def test_the_runs_keep_a_10_hz_trajectory_that_compare_plots(reference: Path, cl
 
 
 def test_two_workers_and_dask_give_the_same_summary(reference: Path, tmp_path) -> None:
-    """Also: `--dask local` keeps Dask's INFO lines (scheduler, nannies) to itself without -v (a
-    process of its own: Dask configures its loggers when first imported)."""
+    """Also: `--dask local` keeps Dask's INFO lines (scheduler, nanny) to itself without -v (a
+    process of its own: Dask configures its loggers when first imported). One Dask worker (its
+    nanny, its process) is enough here: test_sweep_dask_cluster.py flies on two real workers."""
     # The reference flew on two workers; one worker gives the same bytes (the interrupted and
     # resumed sweep of test_an_interrupted_sweep_resumes_without_repeating_a_run, on one worker).
     assert len(set(pd.read_csv(reference / "timings.csv")["worker"])) == 2  # both workers flew
     pytest.importorskip("distributed")
-    argv = [sys.executable, "-c", MAIN, "sweep", *GRID, "--dask", "local", "--workers", "2", "--no-plots",
+    argv = [sys.executable, "-c", MAIN, "sweep", *GRID, "--dask", "local", "--workers", "1", "--no-plots",
             "--out", str(tmp_path / "dask")]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=180, check=False)
     assert done.returncode == 0, done.stderr
