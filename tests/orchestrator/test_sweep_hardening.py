@@ -1,7 +1,8 @@
 """`uavform sweep` against what it finds and where it writes (issue 21, items 2-5, 12, 13): bad
 --out paths, sweep size, a resume that checks every file it reads (sweep.json, the lock, each run
-directory), a full disk writing the tables, duplicate grid values. Real sweeps of 1 s runs with the
-paper's gains, one worker. (A sweep on a full tmpfs, the interrupt count, Dask's log lines and the
+directory), a full disk writing the tables, duplicate grid values. Real sweeps of 0.5 s runs with
+the paper's gains, one worker (what is checked is the sweep's files, not the flights: half a
+second flies each delay or jitter swept, up to 0.15 s, and a third of a run's cost). (A sweep on a full tmpfs, the interrupt count, Dask's log lines and the
 workers that die with their sweep: test_sweep_hardening_processes.py, a file of its own so that
 pytest-xdist runs it beside this one.)"""
 
@@ -25,11 +26,13 @@ from uavform.orchestrator.sweeps.spec import MAX_RUNS, SweepSpecError, sweep_spe
 
 pytestmark = pytest.mark.slow  # most tests here sweep (real flights)
 
-AXES = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=1", "--grid", 'synthesis.gains="paper"']
-# The finished sweep that resumes are tried on: 16 runs (delays 0 to 0.15 s), so that one resume
-# can fly again the 15 runs of FLOWN_AGAIN (runs 1 to 15; run 0 is left as it is).
+AXES = ["--grid", "comms.default.delay=0,0.05", "--grid", "run.duration=0.5", "--grid", 'synthesis.gains="paper"']
+# The finished sweep that resumes are tried on: 16 runs (jitters 0 to 0.15 s), so that one resume
+# can fly again the 15 runs of FLOWN_AGAIN (runs 1 to 15; run 0 is left as it is). Jitter, not a
+# delay: a swept delay makes each finished sweep measure `uavform margin`'s prediction (about 2 s
+# of CPU, nothing these tests look at; test_sweep.py checks it).
 RUNS = 16
-SWEEP = ["--grid", "comms.default.delay=" + ",".join(f"{0.01 * r:.2f}" for r in range(RUNS)), *AXES[2:],
+SWEEP = ["--grid", "comms.default.jitter=" + ",".join(f"{0.01 * r:.2f}" for r in range(RUNS)), *AXES[2:],
          "--workers", "1", "--quiet", "--no-plots"]
 
 
