@@ -92,9 +92,14 @@ def test_did_you_mean_for_an_unknown_grid_key(cli, tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_unreachable_dask_address(cli, tmp_path) -> None:
+def test_unreachable_dask_address(cli, tmp_path, monkeypatch) -> None:
+    """A real connection attempt, refused until the timeout, shortened from the 3 s a user waits
+    (idle seconds here, the same code path)."""
+    from uavform.orchestrator.sweeps import plan
+
+    monkeypatch.setattr(plan, "DASK_CONNECT_TIMEOUT", 0.5)
     code, _, err = cli("sweep", "--grid", "run.tolerance=1", "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path))
-    assert code == 2 and "--dask tcp://127.0.0.1:9: cannot reach the Dask scheduler" in err, err
+    assert code == 2 and "--dask tcp://127.0.0.1:9: cannot reach the Dask scheduler within 0.5 s" in err, err
     assert err.count("\n") == 1 and not list(tmp_path.iterdir())
 
 
