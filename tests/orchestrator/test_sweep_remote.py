@@ -105,22 +105,43 @@ def test_the_temporary_directory_goes_also_when_the_task_fails(tmp_path: Path, m
 
 def test_only_the_directories_of_dead_tasks_are_removed(tmp_path: Path, monkeypatch) -> None:
     """A live task's directory (its lock held) stays; one whose task's process died (SIGKILL:
-    the kernel released its lock) goes; one without a lock stays until it is an hour old."""
+    the kernel released its lock) goes; one without a lock stays until it is an hour old.
+
+    The task's process is a fork of this one (a process of its own, its lock taken by its own
+    ``_run_dir`` after the fork, SIGKILLed), not a new interpreter: that would import all of
+    uavform's flying code (about 2.5 s of CPU) to take one lock."""
     import os
+    import select
     import signal
-    import subprocess
-    import sys
     import tempfile
     import time
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    code = ("import sys, tempfile, time; tempfile.tempdir = sys.argv[1]\n"
-            "from uavform.orchestrator.sweeps.remote import _run_dir\n"
-            "with _run_dir(3) as root:\n    (root / 'data').write_text('x'); print(root, flush=True); time.sleep(60)\n")
-    dead = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
-    dead_dir = Path(dead.stdout.readline().strip())
-    os.kill(dead.pid, signal.SIGKILL)
-    dead.wait()
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the task's process: nothing but the product's _run_dir, then wait to be killed
+        try:
+            os.close(read_end)
+            with remote._run_dir(3) as root:
+                (root / "data").write_text("x")
+                os.write(write_end, f"{root}\n".encode())
+                time.sleep(60)
+        finally:
+            os._exit(0)
+    os.close(write_end)
+    try:
+        said = b""
+        deadline = time.monotonic() + 30
+        while not said.endswith(b"\n"):
+            assert select.select([read_end], [], [], max(0.0, deadline - time.monotonic()))[0], "no directory in 30 s"
+            chunk = os.read(read_end, 4096)
+            assert chunk, "the task's process ended before its directory was made"
+            said += chunk
+        dead_dir = Path(said.decode().strip())
+    finally:
+        os.close(read_end)
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
     unlocked = tmp_path / f"{remote.RUN_DIR_PREFIX}00004-x"
     unlocked.mkdir()
     other = tmp_path / "uavform-other"
