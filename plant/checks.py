@@ -43,12 +43,18 @@ def simulate(fmu: ExtractedFMU, inputs: Callable[[float], dict[str, float]], dur
     """Outputs at every communication point (rows), inputs held over each step."""
     uav = PlantInstance(fmu, "check", parameters, inputs(0.0))
     try:
-        rows = [uav.get(OUT)]
-        for k in range(int(round(duration / h))):
+        steps = int(round(duration / h))
+        rows = np.empty((steps + 1, len(OUT)))
+        sample = np.empty(len(OUT))
+        read = uav.output_reader(OUT, sample)  # bound once: no lookup by name per step
+        read()
+        rows[0] = sample
+        for k in range(steps):
             uav.set(inputs(k * h))
             uav.step(h)
-            rows.append(uav.get(OUT))
-        return np.array(rows)
+            read()
+            rows[k + 1] = sample
+        return rows
     finally:
         uav.close()
 

@@ -117,12 +117,18 @@ def measure_point(fmu: ExtractedFMU, axis: str, amplitude: float, omega: float, 
     uav = PlantInstance(fmu, "frequency-response", parameters, {command: amplitude})
     try:
         rows = np.empty((n_drive + n_rest + 1, len(names)))
-        rows[0] = uav.get(names)
+        # Calls bound once (as the master's): a point is thousands of steps (62.8 s at 0.1 rad/s),
+        # and a lookup by name per step cost a third of the step.
+        sample, u = np.empty(len(names)), np.zeros(1)
+        read, write = uav.output_reader(names, sample), uav.input_writer((command,), u)
+        read()
+        rows[0] = sample
         for k in range(n_drive + n_rest):
-            u = amplitude * math.cos(omega * k * h) if k < n_drive else 0.0
-            uav.set({command: u})
+            u[0] = amplitude * math.cos(omega * k * h) if k < n_drive else 0.0
+            write()
             uav.step(h)
-            rows[k + 1] = uav.get(names)
+            read()
+            rows[k + 1] = sample
     finally:
         uav.close()
     t = np.arange(len(rows)) * h
