@@ -32,7 +32,7 @@ def test_formation10_flies_with_its_defaults(tmp_path) -> None:
     """Unconstrained it saturates the propellers and crashes (docs/synthesis.md); with the
     defaults it settles: every UAV within 0.3 m at 30 s and no saturation after 5 s."""
     scenario = load_scenario(resolve_scenario("formation10"), {"run.duration": "30"})
-    outcome = run_scenario(scenario, tmp_path, figures=False)
+    outcome = run_scenario(scenario, tmp_path, figures=False, keep=())  # the summary is all it reads
     assert outcome.status == "completed"
     summary = outcome.summary
     assert summary["final_position_error"].max() < 0.3

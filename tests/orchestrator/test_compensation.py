@@ -20,9 +20,11 @@ def steady_errors(tmp_path, compensation: str, seed: int) -> tuple[np.ndarray, n
     lag), N x 2 each, m, ENU."""
     scenario = load_scenario(None, {"run.duration": "30", "comms.default.delay": str(DELAY), "seed": str(seed),
                                     "controller.compensation": f'"{compensation}"'})
-    run = run_scenario(scenario, tmp_path / compensation, figures=False)
+    # The trajectory alone: the tlogs, the ground-station stream and the other files are not
+    # read here (the flight is the same, bit for bit: lockstep); ~15 % of a 30 s flight's CPU.
+    run = run_scenario(scenario, tmp_path / compensation, figures=False, keep=("trajectories.csv",))
     assert run.status == "completed"
-    traj = pd.read_csv(run.path / "trajectories.csv")
+    traj = pd.read_csv(run.path / "trajectories.csv", usecols=["time", "uav", "ex", "ey"])
     last = traj[traj["time"] >= 25.0].groupby("uav")[["ex", "ey"]].mean()
     Kr, Kc, _ = flight_gains(scenario)
     velocities = np.array([scenario.formation.leaders[g - 1].velocity for g in scenario.formation.groups])

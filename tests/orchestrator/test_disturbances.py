@@ -16,6 +16,11 @@ from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import DisturbanceSpec, ScenarioError, load_scenario
 
+#: The files the flights below write: the trajectory (and run.json, summary.csv) is all they read;
+#: the tlogs, the ground-station stream and the other files would cost ~15 % of a flight's CPU
+#: and leave the flight as it is, bit for bit (lockstep; those files: tests/orchestrator/test_run.py).
+TRAJECTORY = ("trajectories.csv",)
+
 
 def _one(text: str) -> DisturbanceSpec:
     return load_scenario(None, {"disturbances": f"[{text}]"}).disturbances[0]
@@ -85,9 +90,9 @@ def test_a_constant_disturbance_leaves_the_predicted_offset(kind: str, tmp_path)
     starts = [list(np.asarray(plan.leaders[plan.groups[i - 1] - 1].position) + plan.offset(i) + predicted[i - 1])
               for i in range(1, base.graph.N + 1)]
     scenario = load_scenario(None, {**static, "run.initial_positions": json.dumps(starts)})
-    outcome = run_scenario(scenario, tmp_path, figures=False)
+    outcome = run_scenario(scenario, tmp_path, figures=False, keep=TRAJECTORY)
     assert outcome.status == "completed"
-    traj = pd.read_csv(outcome.path / "trajectories.csv")
+    traj = pd.read_csv(outcome.path / "trajectories.csv", usecols=["time", "uav", "ex", "ey", "ax_cmd"])
     held = traj[traj["time"] >= 6.0].groupby("uav")[["ex", "ey", "ax_cmd"]].mean().to_numpy()
     assert held[:, 0] == pytest.approx(predicted[:, 0], rel=0.02)
     assert np.all(np.abs(held[:, 1]) < 0.02 * predicted[:, 0])
@@ -114,7 +119,7 @@ def test_the_log_holds_wind_omega_and_z_and_the_summary_their_effect(tmp_path) -
         "run.duration": "3", "synthesis.gains": '"paper"', "wind.steady": "[2, -1, 0]",
         "synthesis.C": json.dumps(C), "synthesis.D": json.dumps(D), "synthesis.Dd": json.dumps(Dd),
         "disturbances": '[{kind = "command", amplitude = [1, -2, 0], uavs = [3], start = 1, stop = 2}]'})
-    outcome = run_scenario(scenario, tmp_path, figures=False)
+    outcome = run_scenario(scenario, tmp_path, figures=False, keep=TRAJECTORY)
     traj = pd.read_csv(outcome.path / "trajectories.csv")
     on = (traj["uav"] == 3) & (traj["time"] >= 1.0) & (traj["time"] < 2.0 - 1e-9)
     assert traj.loc[on, ["omega_x", "omega_y", "omega_z"]].drop_duplicates().to_numpy().tolist() == [[1, -2, 0]]
@@ -168,7 +173,7 @@ def test_integral_action_removes_a_constant_disturbance_in_flight(tmp_path) -> N
                                     "disturbances": '[{kind = "command", amplitude = [1, 0, 0]}]'})
     Kr, Kc, info = flight_gains(scenario)
     assert Kr.shape == (2, 6) and info["constrained"] and info["certificate"]["max_frequency"] <= 25.0
-    outcome = run_scenario(scenario, tmp_path, figures=False)
+    outcome = run_scenario(scenario, tmp_path, figures=False, keep=TRAJECTORY)
     traj = pd.read_csv(outcome.path / "trajectories.csv")
     end = traj[traj["time"] >= 38.0]
     assert np.hypot(end["ex"], end["ey"]).max() < 0.01

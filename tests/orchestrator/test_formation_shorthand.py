@@ -334,7 +334,9 @@ def check_flight(outcome, n: int) -> None:
     assert (summary["min_separation"] > 0).all()
 
 
-SHORT_FLIGHT = {"run.duration": "5"}  # the plumbing of a real flight, not the formation's accuracy
+#: The plumbing of a real flight, not the formation's accuracy: 2 s (200 steps of every FMU, link
+#: and law) give the summary every figure check_flight reads.
+SHORT_FLIGHT = {"run.duration": "2"}
 
 
 @pytest.mark.slow  # a flight (its synthesis is cached after the first)
@@ -347,7 +349,7 @@ def test_a_ring_of_6_in_two_vs_flies(tmp_path: Path) -> None:
         '[formation]\ngroups = [1, 2, 1, 1, 2, 2]\nshape = "v"\n'
         f"{LEADER}[[leaders]]\nposition = [7.0, -1.0]\nvelocity = [1.0, 0.2]\n[run]\ninitial_spread = 1.0\n")),
         SHORT_FLIGHT)
-    check_flight(run_scenario(ring, tmp_path / "out", figures=False), 6)
+    check_flight(run_scenario(ring, tmp_path / "out", figures=False, keep=()), 6)  # the summary is all it reads
 
 
 @pytest.mark.slow
@@ -357,15 +359,15 @@ def test_a_circle_of_10_flies(tmp_path: Path) -> None:
     circle = load_scenario(write(tmp_path, "circle10", (
         f'[graph]\nuavs = 10\ntopology = "star"\n[formation]\nshape = "circle"\n{LEADER}')), SHORT_FLIGHT)
     assert min(math.dist(a, b) for a, b in itertools.combinations(circle.formation.offsets, 2)) == pytest.approx(2.0)
-    check_flight(run_scenario(circle, tmp_path / "out", figures=False), 10)
+    check_flight(run_scenario(circle, tmp_path / "out", figures=False, keep=()), 10)
 
 
 @pytest.mark.slow
 def test_a_grid_of_9_from_uavform_init_flies(cli, tmp_path: Path, monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     assert cli("init", "grid9", "--uavs", "9", "--topology", "star", "--shape", "grid")[0] == 0
-    code, _, err = cli("run", "grid9.toml", "--set", "run.duration=5", "--out", "out", "--no-figures", "--quiet")
-    assert code == 6, err  # 5 s: completed, not settled yet
+    code, _, err = cli("run", "grid9.toml", "--set", "run.duration=2", "--out", "out", "--no-figures", "--quiet")
+    assert code == 6, err  # 2 s: completed, not settled yet
     run = json.loads((tmp_path / "out" / "grid9-seed0" / "run.json").read_text(encoding="utf-8"))
     assert run["status"] == "completed"
     summary = pd.read_csv(tmp_path / "out" / "grid9-seed0" / "summary.csv")

@@ -11,13 +11,27 @@ import pytest
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
-SHORT = {"run.duration": "2", "run.verdict_window": "1", "run.tolerance": "5"}
+#: 2 s judged with a 2.2 m tolerance: some UAVs settle within it mid-flight, at a time between
+#: two 10 Hz samples (the second test), so the summaries compared in the first carry settling
+#: times of 10 ms resolution as well as the other metrics.
+SHORT = {"run.duration": "2", "run.verdict_window": "1", "run.tolerance": "2.2"}
+#: What the tests read: the files that log_rate decimates (and run.json, summary.csv).
+KEEP = ("trajectories.csv", "leaders.csv")
+
+
+@pytest.fixture(scope="module")
+def flights(tmp_path_factory):
+    """The same flight logged at every step and at 10 Hz (run.log_rate = 10), flown once for
+    both tests (they only read the run directories)."""
+    root = tmp_path_factory.mktemp("log_rate")
+    full = run_scenario(load_scenario(None, SHORT), root / "full", figures=False, keep=KEEP)
+    thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10"}), root / "thin", figures=False, keep=KEEP)
+    return full, thin
 
 
 @pytest.mark.slow
-def test_log_rate_decimates_the_files_not_the_metrics(tmp_path) -> None:
-    full = run_scenario(load_scenario(None, SHORT), tmp_path / "full", figures=False)
-    thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10"}), tmp_path / "thin", figures=False)
+def test_log_rate_decimates_the_files_not_the_metrics(flights) -> None:
+    full, thin = flights
     rows_full = pd.read_csv(full.path / "trajectories.csv")
     rows_thin = pd.read_csv(thin.path / "trajectories.csv")
     assert sorted(rows_full["time"].unique())[:3] == pytest.approx([0.0, 0.01, 0.02])
@@ -35,11 +49,10 @@ def test_log_rate_decimates_the_files_not_the_metrics(tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_a_decimated_summary_differs_from_one_of_the_decimated_file(tmp_path) -> None:
+def test_a_decimated_summary_differs_from_one_of_the_decimated_file(flights) -> None:
     """The summary is not recomputed from the 10 Hz file: its settling time has 10 ms
     resolution, which a 10 Hz log cannot give."""
-    thin = run_scenario(load_scenario(None, {**SHORT, "run.log_rate": "10", "run.tolerance": "2.2"}),
-                        tmp_path, figures=False)
+    _, thin = flights
     settle = pd.read_csv(thin.path / "summary.csv")["settling_time"]
     settle = settle[np.isfinite(settle)]  # inf: never settled
     assert not settle.empty

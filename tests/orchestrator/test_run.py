@@ -128,10 +128,12 @@ def test_bad_mavlink_out(tmp_path, capsys) -> None:
 
 @pytest.mark.slow
 def test_diverging_run_stops_with_its_status(tmp_path, cli) -> None:
-    # A 20 m bound (instead of 1000 m) catches the diverging formation within seconds; the
+    # A 20 m bound (instead of 1000 m) catches the diverging formation within seconds (2.71 s); the
     # pre-flight check, which refuses these gains (tests/orchestrator/test_preflight.py), is off.
+    # --no-figures: they would cost three times the flight and do not depend on its status
+    # (test_two_runs_same_seed_identical_and_never_overwritten checks them).
     code, stdout, err = cli("run", "--set", "synthesis.gain_scale=-1", "--set", "run.max_distance=20", "--quiet",
-                            "--set", 'run.preflight="off"', "--out", str(tmp_path))
+                            "--set", 'run.preflight="off"', "--no-figures", "--out", str(tmp_path))
     assert code == 1, err
     assert stdout.startswith("diverged (UAV ")
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())

@@ -16,6 +16,11 @@ from uavform.orchestrator.cosim.gains import flight_gains
 from uavform.orchestrator.runs.run import run_scenario
 from uavform.orchestrator.scenario import ScenarioError, load_scenario
 
+#: The files the flights below write: the trajectory (and run.json, summary.csv) is all they read;
+#: the tlogs, the ground-station stream and the other files would cost ~15 % of a flight's CPU
+#: and leave the flight as it is, bit for bit (lockstep; those files: tests/orchestrator/test_run.py).
+TRAJECTORY = ("trajectories.csv",)
+
 
 def test_calm_by_default_and_three_components() -> None:
     assert load_scenario(None).wind.steady == (0.0, 0.0, 0.0) and load_scenario(None).wind.calm
@@ -68,9 +73,9 @@ def test_a_steady_wind_leaves_the_predicted_offset(plants: dict[str, str], tmp_p
                for i in uavs}  # static leaders: the planned positions at any t
     starts = [list(planned[i] + predicted[i - 1]) for i in uavs]
     scenario = load_scenario(None, {**static, "run.initial_positions": json.dumps(starts)})
-    outcome = run_scenario(scenario, tmp_path, figures=False)
+    outcome = run_scenario(scenario, tmp_path, figures=False, keep=TRAJECTORY)
     assert outcome.status == "completed"
-    traj = pd.read_csv(outcome.path / "trajectories.csv")
+    traj = pd.read_csv(outcome.path / "trajectories.csv", usecols=["time", "uav", "ex", "ey"])
     held = traj[traj["time"] >= 6.0].groupby("uav")[["ex", "ey"]].mean().to_numpy()
     assert held[:, 0] == pytest.approx(predicted[:, 0], rel=0.02)
     assert np.all(np.abs(held[:, 1]) < 0.02 * np.abs(predicted[:, 0]))
@@ -78,7 +83,8 @@ def test_a_steady_wind_leaves_the_predicted_offset(plants: dict[str, str], tmp_p
         return
     # calm, the same start drifts back to the formation: the offset is the wind's
     calm = load_scenario(None, {**static, "wind.steady": "[0, 0, 0]", "run.initial_positions": json.dumps(starts)})
-    back = pd.read_csv(run_scenario(calm, tmp_path / "calm", figures=False).path / "trajectories.csv")
+    back = pd.read_csv(run_scenario(calm, tmp_path / "calm", figures=False, keep=TRAJECTORY).path / "trajectories.csv",
+                       usecols=["time", "uav", "ex"])
     assert np.all(np.abs(back[back["time"] >= 11.0].groupby("uav")["ex"].mean().to_numpy()) < 0.3 * predicted[:, 0])
 
 
@@ -121,7 +127,8 @@ def test_a_gust_on_one_uav_pushes_it_and_its_followers_less(tmp_path) -> None:
     starts = [list(np.asarray(plan.leaders[plan.groups[i - 1] - 1].position) + plan.offset(i)) for i in range(1, 7)]
     scenario = load_scenario(None, {**base, "run.initial_positions": json.dumps(starts),
                                     "wind.gusts": '[{start = 1, duration = 2, amplitude = [0, 4, 0], uavs = [5]}]'})
-    traj = pd.read_csv(run_scenario(scenario, tmp_path, figures=False).path / "trajectories.csv")
+    traj = pd.read_csv(run_scenario(scenario, tmp_path, figures=False, keep=TRAJECTORY).path / "trajectories.csv",
+                       usecols=["time", "uav", "ex", "ey"])
     traj["e"] = np.hypot(traj["ex"], traj["ey"])
     peak = traj[(traj["time"] >= 1) & (traj["time"] < 4)].groupby("uav")["e"].max()
     assert peak[5] > 0.05 and peak[5] > 10 * peak[3], peak.to_dict()

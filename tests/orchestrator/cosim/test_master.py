@@ -13,7 +13,7 @@ from uavform.comms.messages import NodeId
 from uavform.comms.network import CommsNetwork
 from uavform.controller.graph import CommGraph
 from uavform.controller.law import FormationLaws, FormationPlan, LeaderPlan
-from uavform.controller.synthesis import synthesize
+from uavform.controller.synthesis_cache import cached_synthesize
 from uavform.orchestrator.cosim.columns import LOG_COLUMNS
 from uavform.orchestrator.cosim.master import LOG_BLOCK_STEPS, _Received, fly
 from uavform.orchestrator.scenario import load_scenario
@@ -24,7 +24,7 @@ from uavform.orchestrator.runs.signals import handle_termination
 def setup(tiltrotor_fmu):
     scenario = load_scenario()
     graph = scenario.graph
-    gains = synthesize(graph, scenario.design_weights())
+    gains = cached_synthesize(graph, scenario.design_weights())  # synthesize's gains bit for bit, solved once per cache
     plan = scenario.formation
     return scenario, graph, gains, plan, tiltrotor_fmu
 
@@ -40,11 +40,19 @@ def run(setup, duration: float, Kr=None, Kc=None, plant_parameters=None, max_dis
                    plant_parameters=scenario.plant_parameters() if plant_parameters is None else plant_parameters)
 
 
-@pytest.mark.slow
-def test_short_flight_reduces_the_formation_error(setup) -> None:
+@pytest.fixture(scope="module")
+def eight_seconds(setup) -> np.ndarray:
+    """The log of an 8 s flight of the paper's scenario (completed), flown once: the tests below
+    read it (the first test) or compare other flights with its first steps (lockstep: the same
+    start, the same steps, whatever the duration)."""
     flight = run(setup, 8.0)
     assert flight.status == "completed"
-    A = flight.array()
+    return flight.array()
+
+
+@pytest.mark.slow
+def test_short_flight_reduces_the_formation_error(setup, eight_seconds) -> None:
+    A = eight_seconds
     assert A.shape[1] == len(LOG_COLUMNS)
     err = np.hypot(A[:, LOG_COLUMNS.index("ex")], A[:, LOG_COLUMNS.index("ey")])
     t = A[:, 0]
@@ -62,9 +70,11 @@ def test_short_flight_reduces_the_formation_error(setup) -> None:
     assert np.abs(A[:, LOG_COLUMNS.index("ez")]).max() < 0.5
 
 
-def test_lockstep_is_deterministic(setup) -> None:
-    a, b = run(setup, 2.0), run(setup, 2.0)
-    assert np.array_equal(a.array(), b.array())
+def test_lockstep_is_deterministic(setup, eight_seconds) -> None:
+    """A second flight, in new FMU instances and on new sockets, repeats the first's steps bit
+    for bit (its first 2 s: the same steps whatever the duration)."""
+    again = run(setup, 2.0).array()
+    assert len(again) == 201 * setup[1].N and np.array_equal(again, eight_seconds[:len(again)])
 
 
 def test_reversed_gains_diverge_with_a_status(setup) -> None:
@@ -96,10 +106,10 @@ def test_a_plant_that_fails_mid_flight_ends_the_run_as_diverged(setup) -> None:
     assert "non-finite" in flight.message and len(flight.array()) >= 6
 
 
-def test_the_log_reaches_the_sink_in_whole_steps_up_to_an_interrupt(setup) -> None:
+def test_the_log_reaches_the_sink_in_whole_steps_up_to_an_interrupt(setup, eight_seconds) -> None:
     """The master hands its rows over in blocks of whole steps (LOG_BLOCK_STEPS, the last one
     shorter); an interrupt mid-block still hands over every step flown, the same rows as an
-    uninterrupted flight's first steps."""
+    uninterrupted flight's first steps (the 8 s flight's, kept without a sink)."""
     scenario, graph, gains, plan, fmu = setup
     r = scenario.run
     steps_flown = LOG_BLOCK_STEPS + 37  # interrupted in the second block
@@ -121,9 +131,7 @@ def test_the_log_reaches_the_sink_in_whole_steps_up_to_an_interrupt(setup) -> No
     logged = np.concatenate(blocks)
     times = logged[:, 0].reshape(-1, graph.N)
     assert np.all(times == times[:, :1]) and np.allclose(times[:, 0], np.arange(steps_flown + 1) * r.step)
-    whole = fly_with(None)
-    assert whole.status == "completed"
-    assert np.array_equal(logged, whole.array()[:len(logged)])
+    assert len(eight_seconds) > len(logged) and np.array_equal(logged, eight_seconds[:len(logged)])
 
 
 @pytest.mark.parametrize("steps", [3 * LOG_BLOCK_STEPS, LOG_BLOCK_STEPS + 10])
