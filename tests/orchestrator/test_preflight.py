@@ -1,6 +1,6 @@
 """The pre-flight check in ``uavform run`` and ``uavform sweep`` (run.preflight): a refused loop
 exits 2 with one line and writes nothing; "warn" flies with the warning in run.json and the
-printed line; "off" skips it. The flights are 2 s long."""
+printed line; "off" skips it. The flights are 1 s long."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import pytest
 #: (model-plant margin 9.41 ms), and 30 ms on every link: refused.
 SLOW = ("--set", "plant.tilt_ref_bandwidth=20", "--set", 'synthesis.gains="paper"')
 REFUSED = (*SLOW, "--set", "comms.default.delay=0.03")
-SHORT = ("--set", "run.duration=2", "--no-figures", "--quiet")
+SHORT = ("--set", "run.duration=1", "--no-figures", "--quiet")
 
 
 def one_error_line(code: int, out: str, err: str) -> str:
@@ -43,14 +43,14 @@ def test_an_unstable_loop_is_refused_as_unstable(tmp_path, cli, overrides) -> No
 @pytest.mark.slow
 def test_warn_flies_with_the_warnings_in_run_json_and_the_line(tmp_path, cli) -> None:
     code, stdout, err = cli("run", *REFUSED, *SHORT, "--set", 'run.preflight="warn"', "--out", str(tmp_path))
-    assert code == 6, err  # flown: 2 s do not settle
+    assert code == 6, err  # flown: 1 s does not settle
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     check = meta["preflight"]
     assert check["mode"] == "warn" and check["stable"] is True
     assert check["delay_margin"] == pytest.approx(0.0094, abs=5e-4) and check["largest_delay"] == 0.03
     margin, duration = check["warnings"]
     assert margin == check["refusal"] and "below the largest link delay 30 ms" in margin
-    assert duration.startswith("pre-flight: run.duration 2 s is shorter than the predicted settling time")
+    assert duration.startswith("pre-flight: run.duration 1 s is shorter than the predicted settling time")
     (line,) = stdout.splitlines()
     assert f"[{margin}] [{duration}]: {tmp_path / 'paper-seed0'}" in line
     assert meta["timings_seconds"]["preflight"] < 1.0

@@ -27,12 +27,12 @@ def sha(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-SHORT = ("--set", "run.duration=3")
+SHORT = ("--set", "run.duration=2")
 
 
 @pytest.mark.slow
 def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> None:
-    """Also the verdict of a flight that completes but does not converge: 3 s from the spread
+    """Also the verdict of a flight that completes but does not converge: 2 s from the spread
     starts leave errors far above the 5 cm tolerance and still moving: not settled, exit code 6. The first run is
     a real process, the second this one (without figures): the same files from two processes."""
     args = ("run", *SHORT, "--quiet", "--out", str(tmp_path))
@@ -43,8 +43,8 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> No
     a, b = tmp_path / "paper-seed0", tmp_path / "paper-seed0-2"
     assert first.stdout.startswith("completed, not settled (UAV ") and "(not settled)" in first.stdout
     assert len(first.stdout.splitlines()) == 1
-    # 3 s are far below the predicted settling time: the pre-flight warning, in brackets, before the path
-    assert first.stdout.rstrip().endswith(f" 0.05 m)]: {a}") and " [pre-flight: run.duration 3 s " in first.stdout
+    # 2 s are far below the predicted settling time: the pre-flight warning, in brackets, before the path
+    assert first.stdout.rstrip().endswith(f" 0.05 m)]: {a}") and " [pre-flight: run.duration 2 s " in first.stdout
     for name in FILES:
         assert (a / name).is_file() and (b / name).is_file() is not name.endswith(".png"), name
     for name in ("trajectories.csv", "comms.csv", "summary.csv", "gcs.tlog"):  # gcs.tlog: unsigned
@@ -53,12 +53,12 @@ def test_two_runs_same_seed_identical_and_never_overwritten(tmp_path, cli) -> No
     assert sha(a / "tlogs" / "uav1.tlog") != sha(b / "tlogs" / "uav1.tlog")
     assert sorted(p.name for p in (a / "tlogs").iterdir()) == [f"uav{i}.tlog" for i in range(1, 7)]
     traj = pd.read_csv(a / "trajectories.csv")
-    assert traj["time"].max() == pytest.approx(3.0) and sorted(traj["uav"].unique()) == [1, 2, 3, 4, 5, 6]
+    assert traj["time"].max() == pytest.approx(2.0) and sorted(traj["uav"].unique()) == [1, 2, 3, 4, 5, 6]
     meta = json.loads((a / "run.json").read_text())
     assert meta["status"] == "completed" and meta["seed"] == 0 and len(meta["fmu_sha256"]) == 64
     verdict = meta["verdict"]
     assert verdict["converged"] is False and verdict["reason"] in first.stdout
-    assert verdict["worst_position_error"] >= verdict["tolerance"] == 0.05 and verdict["window"] == 3.0
+    assert verdict["worst_position_error"] >= verdict["tolerance"] == 0.05 and verdict["window"] == 2.0
     assert meta["scenario"]["comms"]["key"] is None and meta["gains"]["backend"] == "casadi"
     assert not list(tmp_path.glob(".*partial"))
 
@@ -115,9 +115,9 @@ def test_realtime_run_with_live_mavlink_output(tmp_path, cli) -> None:
     assert code == 6 and stdout.startswith("completed, not settled"), err
     meta = json.loads((tmp_path / "paper-seed0" / "run.json").read_text())
     assert meta["mode"] == "realtime"
-    assert 2.95 <= meta["flight_wall_seconds"] < 4.5  # paced to the wall clock, within a step
+    assert 1.95 <= meta["flight_wall_seconds"] < 3.5  # paced to the wall clock, within a step
     assert counts["HEARTBEAT"] >= 6 and counts["GPS_GLOBAL_ORIGIN"] >= 6 and counts["HOME_POSITION"] >= 6
-    assert counts["LOCAL_POSITION_NED"] == counts["GLOBAL_POSITION_INT"] == counts["ATTITUDE"] == 6 * 31  # 10 Hz
+    assert counts["LOCAL_POSITION_NED"] == counts["GLOBAL_POSITION_INT"] == counts["ATTITUDE"] == 6 * 21  # 10 Hz
     assert systems == {1, 2, 3, 4, 5, 6}
 
 

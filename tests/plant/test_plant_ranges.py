@@ -17,9 +17,8 @@ import pytest
 
 from uavform.orchestrator.scenario import PLANT_KEYS, load_scenario
 from uavform.plant.fmu_runner import PlantInstance
-from uavform.plant.tiltrotor import MODELLED, OUTPUTS
+from uavform.plant.tiltrotor import MODELLED
 
-OUT = [o.name for o in OUTPUTS]
 H = 0.02  # communication step, s (the inner step stays 1 ms)
 HOVER, STEP = 5.0, 2.0  # s
 
@@ -38,15 +37,15 @@ def test_the_plant_hovers_and_follows_a_step_at_each_end_of_its_range(tiltrotor_
     value = _value(name, end)
     parameters = {name: value, **({f"assumed_{name}": value} if name in MODELLED else {})}
     uav = PlantInstance(tiltrotor_fmu, f"{name}-{end}", parameters)
-    columns = [OUT.index(n) for n in ("x", "y", "z", "vx")]
-    rows = [uav.get(OUT)[columns]]
+    columns = ("x", "y", "z", "vx")  # the outputs read, by name, at every step
+    rows = [uav.get(columns)]
     try:
         n_hover, n_step = round(HOVER / H), round(STEP / H)
         for k in range(n_hover + n_step):
             if k == n_hover:
                 uav.set({"ax_cmd": 1.0})
             uav.step(H)
-            rows.append(uav.get(OUT)[columns])
+            rows.append(uav.get(columns))
     finally:
         uav.close()
     Y = np.array(rows)
