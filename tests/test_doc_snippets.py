@@ -39,7 +39,7 @@ ROOT = REPO  # the checkout
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 _FENCE = re.compile(r"^```(\w*)\s*$")
 _DIRECTIVE = re.compile(r"^<!--\s*snippet-test:\s*(.*?)\s*-->\s*$")
-_RUNNABLE = {"python", "sh", "toml", "text"}
+_RUNNABLE = {"python", "sh", "toml", "text", "yaml"}
 _COMMAND_LIKE = re.compile(r"^(uavform|python3?|pip|\$|cd|from|import)\b")
 
 
@@ -252,6 +252,14 @@ def test_toml_snippets_load(snippet: Snippet, tmp_path: Path) -> None:
     path = tmp_path / "snippet.toml"
     path.write_text(text, encoding="utf-8")
     load_scenario(path)  # raises ScenarioError naming the key if the docs are wrong
+
+
+@pytest.mark.parametrize("snippet", [s for s in ALL if s.lang == "yaml"], ids=_ids([s for s in ALL if s.lang == "yaml"]))
+def test_yaml_snippets_parse(snippet: Snippet) -> None:
+    """A YAML block (a Dask configuration file) parses to a mapping."""
+    import yaml
+
+    assert isinstance(yaml.safe_load(snippet.adjusted()), dict), snippet.where
 
 
 _SYNOPSIS = re.compile(r"^\s*uavform ([a-z-]+)\b(.*)$")

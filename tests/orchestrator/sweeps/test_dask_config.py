@@ -47,7 +47,7 @@ def test_the_documented_configuration_file_holds_the_settings() -> None:
     from tests import REPO
 
     text = (REPO / "docs" / "sweeps.md").read_text()
-    block = re.search(r"```yaml\n# ~/.config/dask/uavform.yaml[^\n]*\n(.*?)```", text, re.S)
+    block = re.search(r"```yaml\n# ~/.config/dask/cpu-bound-workers.yaml[^\n]*\n(.*?)```", text, re.S)
     assert block, "docs/sweeps.md: the Dask configuration file's block"
     with dask.config.set(yaml.safe_load(block.group(1))):
         assert {key: dask.config.get(key) for key in CPU_BOUND_DASK_CONFIG} == CPU_BOUND_DASK_CONFIG
