@@ -34,46 +34,40 @@ if TYPE_CHECKING:
 threadpool_limits(limits=1, user_api="blas")  # also if a plugin imported numpy before this file
 
 
-#: The slowest test files (5 s or more), slowest first (measured on 2 busy cores with a cold
-#: synthesis cache, pytest --junitxml, 2026-12-22). pyproject's addopts run the suite with
+#: The slowest test files (5 s or more), slowest first (measured on this 2-core host with the
+#: whole suite, pytest --durations=0, 2026-12-22, after the suite's speed-up). pyproject's addopts run the suite with
 #: ``--dist loadfile --no-loadscope-reorder``, so pytest-xdist hands out whole files in
 #: collection order: these go first (longest processing time first) and the many short files
 #: fill in behind them, instead of a long file starting last and leaving the other worker idle (xdist's own reorder sorts files by their number of
 #: tests, which puts these near the end). Only the order changes: every file still runs whole on
 #: one worker, its tests in their order. A file not listed keeps its place after these.
 SLOW_FILES_FIRST = (
-    "tests/orchestrator/test_analysis.py",
-    "tests/orchestrator/analysis/test_preflight.py",
     "tests/orchestrator/test_sweep_dask_cluster.py",
+    "tests/orchestrator/test_analysis.py",
     "tests/orchestrator/test_sweep.py",
     "tests/orchestrator/test_run_lifecycle.py",
-    "tests/orchestrator/test_sweep_hardening.py",
-    "tests/test_doc_snippets.py",
     "tests/test_wheel.py",
-    "tests/orchestrator/test_formation_shorthand.py",
+    "tests/orchestrator/test_sweep_hardening.py",
     "tests/orchestrator/analysis/test_attenuation_command.py",
-    "tests/controller/test_synthesis.py",
-    "tests/orchestrator/test_run.py",
+    "tests/orchestrator/test_sweep_hardening_processes.py",
     "tests/orchestrator/test_disturbances.py",
-    "tests/orchestrator/test_cli.py",
-    "tests/controller/test_depth_weight.py",
-    "tests/controller/test_synthesis_cache.py",
+    "tests/controller/test_synthesis.py",
     "tests/orchestrator/test_compensation.py",
     "tests/orchestrator/analysis/test_margin_report.py",
-    "tests/orchestrator/runs/test_figures.py",
-    "tests/orchestrator/test_sweep_hardening_processes.py",
-    "tests/orchestrator/analysis/test_preflight_theorem1_alone.py",
+    "tests/orchestrator/test_run.py",
     "tests/controller/test_constraints.py",
-    "tests/orchestrator/test_wind.py",
     "tests/plant/test_plant_fmu.py",
-    "tests/orchestrator/test_cli_synthesize_cache.py",
+    "tests/orchestrator/runs/test_figures.py",
+    "tests/test_doc_snippets.py",
+    "tests/orchestrator/test_cli.py",
+    "tests/controller/test_synthesis_cache.py",
+    "tests/orchestrator/test_wind.py",
     "tests/orchestrator/test_bundled_designs.py",
-    "tests/controller/test_gain_bound.py",
-    "tests/comms/test_ground_station.py",
-    "tests/orchestrator/test_3d.py",
+    "tests/orchestrator/test_cli_synthesize_cache.py",
     "tests/orchestrator/test_cli_broken_pipe.py",
+    "tests/comms/test_ground_station.py",
     "tests/orchestrator/test_security_live.py",
-    "tests/orchestrator/test_sweep_failed_runs.py",
+    "tests/controller/test_depth_weight.py",
 )
 
 
