@@ -28,6 +28,8 @@ from uavform.controller import graph
 from uavform.controller.graph import CommGraph
 from uavform.controller.model import DesignWeights
 
+from tests.session_cache import computed_once, session_dir
+
 if TYPE_CHECKING:
     from uavform.plant.fmu_runner import ExtractedFMU
 
@@ -112,24 +114,16 @@ def short_run(tmp_path_factory):
     Flown once per test session: under pytest-xdist the first worker to need it flies it into
     the session's shared temporary directory and the others read its outcome (read-only).
     """
-    import fcntl
-    import pickle
-
     from uavform.orchestrator.runs.run import run_scenario
     from uavform.orchestrator.scenario import load_scenario
 
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the directory that every worker's basetemp is in
-    outcome_file = root / "short_run.pickle"
-    with open(root / "short_run.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if outcome_file.exists():
-            return pickle.loads(outcome_file.read_bytes())
+    root = session_dir(tmp_path_factory)
+
+    def fly():
         scenario = load_scenario(None, {"run.duration": "20", "run.verdict_window": "5", "run.tolerance": "1.0"})
-        outcome = run_scenario(scenario, root / "short_run")
-        outcome_file.write_bytes(pickle.dumps(outcome))
-        return outcome
+        return run_scenario(scenario, root / "short_run")
+
+    return computed_once(root, "short_run", fly)
 
 
 @pytest.fixture

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from typing import Any
 
 import pytest
+
+from tests.session_cache import session_dir
 
 from .synthesis_memo import shared_synthesize
 
@@ -16,9 +17,7 @@ def session_synthesize(tmp_path_factory: pytest.TempPathFactory) -> Callable[...
     """``synthesize`` solved once per test session for each problem (synthesis_memo.shared_synthesize):
     for the designs that tests of several files only read (the paper's casadi design, the
     three-dimensional chain's), whichever xdist worker runs them."""
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent  # the directory that every worker's basetemp is in (tests/conftest.py short_run)
+    root = session_dir(tmp_path_factory)
 
     def solve(*args: Any, **kwargs: Any) -> Any:
         return shared_synthesize(root, *args, **kwargs)

@@ -15,10 +15,8 @@ read, never changed, by the tests that share them.
 from __future__ import annotations
 
 import dataclasses
-import fcntl
 import hashlib
 import inspect
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +25,8 @@ import numpy as np
 from uavform.controller import synthesis
 from uavform.controller.backends import clarabel_sdp
 from uavform.controller.graph import CommGraph
+
+from tests.session_cache import computed_once
 
 _MEMO: dict[str, Any] = {}
 _real_synthesize = synthesis.synthesize
@@ -81,18 +81,8 @@ def shared_synthesize(root: Path, *args: Any, **kwargs: Any) -> Any:
     if key is None:
         return _real_synthesize(*args, **kwargs)
     if key not in _MEMO:
-        folder = root / "synthesis_memo"
-        folder.mkdir(exist_ok=True)
-        name = hashlib.sha256(key.encode()).hexdigest()
-        with open(folder / f"{name}.lock", "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            stored = folder / f"{name}.pickle"
-            if stored.exists():
-                result = pickle.loads(stored.read_bytes())
-            else:
-                result = _real_synthesize(*args, **kwargs)
-                stored.write_bytes(pickle.dumps(result))
-        _MEMO[key] = result
+        _MEMO[key] = computed_once(root / "synthesis_memo", hashlib.sha256(key.encode()).hexdigest(),
+                                   lambda: _real_synthesize(*args, **kwargs))
     return _MEMO[key]
 
 
